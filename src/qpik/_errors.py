@@ -1,0 +1,106 @@
+"""The qpik exception hierarchy.
+
+Every exception qpik raises derives from :class:`QpikError`. Subclasses also inherit
+the builtin category they belong to (``ValueError``, ``LookupError``, ...), so code that
+catches builtin categories keeps working. Messages are composed inside the exception.
+
+Programming errors (wrong shapes, unknown names, invalid parameters, missing backends)
+raise; runtime faults of a control tick are reported as a :class:`qpik.Status` instead,
+unless the controller was built with ``strict=True``.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+from typing import Any
+
+
+def did_you_mean(name: str, choices: Iterable[str], *, n: int = 1) -> str:
+    """Return ``"; did you mean 'x'?"`` for the closest choice, or ``""``."""
+    matches = difflib.get_close_matches(str(name), [str(c) for c in choices], n=n, cutoff=0.6)
+    if not matches:
+        return ""
+    return "; did you mean " + " or ".join(repr(m) for m in matches) + "?"
+
+
+class QpikError(Exception):
+    """Root of every exception raised by qpik."""
+
+
+class InvalidInput(QpikError, ValueError):
+    """An argument has the wrong shape, range or value."""
+
+
+class InvalidTarget(InvalidInput):
+    """A task target is non-finite, of the wrong shape, or not a valid rotation."""
+
+
+class InvalidState(InvalidInput):
+    """A configuration (measured or given) is non-finite or not a valid element of the
+    configuration manifold (for example a zero quaternion)."""
+
+
+class FrameNotFound(InvalidInput, LookupError):
+    """A task names a frame the model lacks."""
+
+    def __init__(self, name: str | int, kind: str, available: list[str]) -> None:
+        self.name = name
+        self.kind = kind
+        self.available = available
+        shown = ", ".join(repr(a) for a in available[:40])
+        more = f" (+{len(available) - 40} more)" if len(available) > 40 else ""
+        super().__init__(
+            f"{kind} {name!r} not found in the model{did_you_mean(str(name), available)} "
+            f"Available {kind}s: {shown or '(none)'}{more}"
+        )
+
+
+class ModelError(QpikError, ValueError):
+    """A model cannot be found, does not compile, or cannot be controlled."""
+
+
+class ModelMismatch(InvalidInput):
+    """A task or limit was built for another model than the controller's."""
+
+
+class BackendError(QpikError):
+    """Base class of QP backend problems."""
+
+
+class BackendUnavailable(BackendError, ImportError):
+    """The requested backend is unknown or not installed."""
+
+
+class BackendConfigError(BackendError, ValueError):
+    """A backend setting is unknown or out of range."""
+
+
+class SolverError(BackendError, RuntimeError):
+    """A backend raised or returned garbage while solving. Carries the problem."""
+
+    def __init__(self, message: str, *, problem: Any = None) -> None:
+        super().__init__(message)
+        self.problem = problem
+
+
+class StepFailed(QpikError, RuntimeError):
+    """Raised by a ``strict=True`` controller when a tick does not return OK.
+
+    Attributes:
+        result: The :class:`qpik.StepResult` of the failed tick.
+        problem: The QP of the failed tick (for post-mortem), or None.
+    """
+
+    def __init__(self, message: str, *, result: Any = None, problem: Any = None) -> None:
+        super().__init__(message)
+        self.result = result
+        self.problem = problem
+
+
+class NotWithinLimits(StepFailed):
+    """Raised by a strict controller whose configuration is outside its joint ranges."""
+
+
+class SpecError(QpikError, ValueError):
+    """An experiment spec file is malformed. The message names the file and key path."""

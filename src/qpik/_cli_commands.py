@@ -1,0 +1,3 @@
+"""Subcommands of the ``qpik`` CLI (registered with :func:`qpik.cli.command`)."""
+
+from __future__ import annotations

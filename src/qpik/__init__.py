@@ -18,6 +18,10 @@ from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
 from ._status import Status as Status
+from ._controller import Controller as Controller
+from ._controller import StepResult as StepResult
+from ._controller import solve_ik as solve_ik
+from ._limits import default_limits as default_limits
 
 __version__ = "0.1.0"
 
@@ -25,6 +29,7 @@ __all__ = [
     "BackendConfigError",
     "BackendError",
     "BackendUnavailable",
+    "Controller",
     "FrameNotFound",
     "InvalidInput",
     "InvalidState",
@@ -36,6 +41,9 @@ __all__ = [
     "SolverError",
     "SpecError",
     "StepFailed",
+    "StepResult",
     "Status",
     "__version__",
+    "default_limits",
+    "solve_ik",
 ]

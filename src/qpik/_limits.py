@@ -1,0 +1,127 @@
+"""Limits: qpik's safe default set, built from mink's limit classes.
+
+qpik uses mink's limits unchanged (``mink.ConfigurationLimit``, ``mink.VelocityLimit``,
+``mink.FreeJointVelocityLimit``, ``mink.CollisionAvoidanceLimit``, or any user
+``mink.Limit``). The QP assembly recognises the box-shaped ones and passes them to the
+backend as variable bounds; every other limit becomes inequality rows.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import mink
+import mujoco
+import numpy as np
+
+from ._errors import InvalidInput
+
+_log = logging.getLogger("qpik")
+
+DEFAULT_HINGE_VELOCITY = math.pi
+"""Velocity limit [rad/s] used for a hinge joint whose robot has no metadata."""
+DEFAULT_SLIDE_VELOCITY = 1.0
+"""Velocity limit [m/s] used for a slide joint whose robot has no metadata."""
+DEFAULT_FREE_JOINT_VELOCITY = (1.0, 3.0)
+"""(linear [m/s], angular [rad/s]) bound on a floating base when the metadata has none."""
+
+
+def joint_velocity_limits(
+    model: mujoco.MjModel, velocity_limits: Mapping[str, float] | None
+) -> dict[str, float]:
+    """Velocity limit per hinge and slide joint of ``model``.
+
+    Args:
+        model: The MuJoCo model.
+        velocity_limits: Joint name -> limit ([rad/s] hinge, [m/s] slide), usually from
+            the robot's metadata. Joints missing from it get ``DEFAULT_HINGE_VELOCITY`` or
+            ``DEFAULT_SLIDE_VELOCITY`` (logged once).
+
+    Returns:
+        Joint name -> positive finite limit, for every named hinge and slide joint.
+    """
+    given = dict(velocity_limits or {})
+    out: dict[str, float] = {}
+    defaulted: list[str] = []
+    for jid in range(model.njnt):
+        jtype = model.jnt_type[jid]
+        if jtype not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            continue
+        name = model.joint(jid).name
+        if not name:
+            continue
+        if name in given:
+            value = float(given.pop(name))
+        else:
+            value = (
+                DEFAULT_HINGE_VELOCITY
+                if jtype == mujoco.mjtJoint.mjJNT_HINGE
+                else DEFAULT_SLIDE_VELOCITY
+            )
+            defaulted.append(name)
+        if not (math.isfinite(value) and value > 0.0):
+            raise InvalidInput(
+                f"velocity limit of joint {name!r} must be positive and finite, got {value}"
+            )
+        out[name] = value
+    if given:
+        raise InvalidInput(
+            f"velocity limits name joints the model lacks (or that are not hinge/slide): "
+            f"{sorted(given)}"
+        )
+    if defaulted:
+        _log.info(
+            "no velocity limit given for %d joint(s) (%s...); using %.3g rad/s (hinge) / "
+            "%.3g m/s (slide)",
+            len(defaulted),
+            ", ".join(defaulted[:3]),
+            DEFAULT_HINGE_VELOCITY,
+            DEFAULT_SLIDE_VELOCITY,
+        )
+    return out
+
+
+def default_limits(
+    model: mujoco.MjModel,
+    *,
+    velocity_limits: Mapping[str, float] | None = None,
+    free_joint_velocity_limit: tuple[float, float] | None = None,
+) -> list[mink.Limit]:
+    """qpik's safe default limit set.
+
+    Joint position limits (``mink.ConfigurationLimit``), joint velocity limits
+    (``mink.VelocityLimit``) and, when the model has exactly one free joint, a
+    floating-base velocity bound (``mink.FreeJointVelocityLimit``).
+
+    Args:
+        model: The MuJoCo model.
+        velocity_limits: Joint name -> limit in [rad/s] or [m/s] (robot metadata).
+        free_joint_velocity_limit: (linear [m/s], angular [rad/s]) for the floating base.
+
+    Returns:
+        The list of mink limits.
+    """
+    limits: list[mink.Limit] = [mink.ConfigurationLimit(model)]
+    vel = joint_velocity_limits(model, velocity_limits)
+    if vel:
+        limits.append(mink.VelocityLimit(model, vel))
+    n_free = int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE))
+    if n_free == 1:
+        lin, ang = free_joint_velocity_limit or DEFAULT_FREE_JOINT_VELOCITY
+        limits.append(
+            mink.FreeJointVelocityLimit(model, max_linear_velocity=lin, max_angular_velocity=ang)
+        )
+    elif n_free > 1:
+        _log.warning("model has %d free joints: no default floating-base velocity limit", n_free)
+    return limits
+
+
+def robot_limit_facts(robot_or_model: Any) -> tuple[dict[str, float] | None, Any]:
+    """(velocity_limits, free_joint_velocity_limit) of a ``qpik.Robot``, or (None, None)."""
+    return (
+        getattr(robot_or_model, "velocity_limits", None) or None,
+        getattr(robot_or_model, "free_joint_velocity_limit", None),
+    )

@@ -1,0 +1,675 @@
+"""QP assembly: tasks, limits and constraints into preallocated buffers.
+
+Each tick the assembler turns the controller's tasks and limits into one quadratic
+program in *velocity* units (``v = dq / dt`` in [rad/s] or [m/s] per dof)::
+
+    minimize    1/2 v^T H v + c^T v
+    subject to  lb <= v <= ub,   G v <= h,   A v = b
+
+``H`` and the constraint matrices are exactly mink's (``mink.build_ik``); ``c``, the
+bounds and the right-hand sides are mink's divided by ``dt``. The minimizer is therefore
+mink's displacement divided by ``dt``, and the gradient is of order one, which suits the
+absolute tolerances of iterative backends.
+
+Fast paths exist for the common mink task types (``FrameTask``, ``RelativeFrameTask``,
+``ComTask``, ``PostureTask``, ``DampingTask``, matched by exact type) and for box-shaped
+limits (``ConfigurationLimit``, ``VelocityLimit``, the angular part of
+``FreeJointVelocityLimit``), which become variable bounds. Every other task goes through
+its own ``compute_qp_residual`` / ``compute_qp_objective`` and every other limit through
+its own ``compute_qp_inequalities``, so any mink task or limit works unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import mink
+from mink.tasks import BaseTask
+import mujoco
+import numpy as np
+from mink.lie import _lie_ops_c as _native
+
+from ._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
+
+_FRAME_OBJ = {
+    "body": mujoco.mjtObj.mjOBJ_BODY,
+    "geom": mujoco.mjtObj.mjOBJ_GEOM,
+    "site": mujoco.mjtObj.mjOBJ_SITE,
+}
+_FRAME_COUNT = {"body": "nbody", "geom": "ngeom", "site": "nsite"}
+_FRAME_JAC = {"body": mujoco.mj_jacBody, "geom": mujoco.mj_jacGeom, "site": mujoco.mj_jacSite}
+_FRAME_XPOS = {"body": "xpos", "geom": "geom_xpos", "site": "site_xpos"}
+_FRAME_XMAT = {"body": "xmat", "geom": "geom_xmat", "site": "site_xmat"}
+
+
+def frame_names(model: mujoco.MjModel, kind: str) -> list[str]:
+    """Names of all frames of ``kind`` ('body', 'geom' or 'site') in ``model``."""
+    obj = _FRAME_OBJ[kind]
+    count = getattr(model, _FRAME_COUNT[kind])
+    return [n for i in range(count) if (n := mujoco.mj_id2name(model, obj, i))]
+
+
+def resolve_frame(model: mujoco.MjModel, name: str | int, kind: str) -> int:
+    """Return the id of frame ``name`` of type ``kind``, or raise :class:`FrameNotFound`."""
+    if kind not in _FRAME_OBJ:
+        raise FrameNotFound(kind, "frame type", list(_FRAME_OBJ))
+    count = getattr(model, _FRAME_COUNT[kind])
+    if isinstance(name, str):
+        fid = mujoco.mj_name2id(model, _FRAME_OBJ[kind], name)
+    else:
+        fid = int(name) if 0 <= int(name) < count else -1
+    if fid < 0:
+        raise FrameNotFound(name, kind, frame_names(model, kind))
+    return int(fid)
+
+
+def _check_cost(task: Any, label: str) -> None:
+    cost = np.asarray(getattr(task, "cost", 0.0), dtype=float)
+    if not np.all(np.isfinite(cost)) or np.any(cost < 0):
+        raise InvalidInput(f"{label}: cost must be finite and >= 0, got {cost}")
+    gain = float(getattr(task, "gain", 1.0))
+    if not (np.isfinite(gain) and 0.0 <= gain <= 1.0):
+        raise InvalidInput(f"{label}: gain must be in [0, 1], got {gain}")
+    lm = float(getattr(task, "lm_damping", 0.0))
+    if not (np.isfinite(lm) and lm >= 0.0):
+        raise InvalidInput(f"{label}: lm_damping must be finite and >= 0, got {lm}")
+
+
+# --------------------------------------------------------------------------- tasks
+#
+# Every objective task writes k rows: W = cost * J (k, nv) and the residual
+# r = cost * gain * e / dt (k,), so that mink's objective is H = W^T W + mu I and, in
+# velocity units, c = r @ W (mink: c = -(cost * (-gain e)) @ W, divided by dt).
+
+
+class _RowTerm:
+    """A task contributing ``k`` rows to ``W`` and ``r``."""
+
+    k: int
+    task: Any
+    error: np.ndarray
+    """Unweighted error (k,) of the last evaluation."""
+
+    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unweighted (J (k, nv), e (k,)) at the current kinematics."""
+        raise NotImplementedError
+
+    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        """Write ``W`` (k, nv) and ``r`` (k,) with ``scale = 1/dt``; return the LM term
+        ``lm_damping * |cost * gain * e|^2`` (mink's mu, displacement units)."""
+        J, e = self.jacobian_error()
+        task = self.task
+        cost = task.cost
+        np.multiply(J, cost[:, None], out=W)
+        np.multiply(e, cost, out=r)
+        lm = task.lm_damping
+        mu = float(lm * task.gain * task.gain * r.dot(r)) if lm else 0.0
+        r *= task.gain * scale
+        return mu
+
+
+class _FrameTerm(_RowTerm):
+    """``mink.FrameTask``: computed with mink's own native SE(3) operations."""
+
+    k = 6
+
+    def __init__(self, task: mink.FrameTask, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.task = task
+        fid = resolve_frame(model, task.frame_name, task.frame_type)
+        kind = task.frame_type
+        self._jacfn = _FRAME_JAC[kind]
+        self._model, self._data, self._id = model, data, fid
+        self._xpos = getattr(data, _FRAME_XPOS[kind])[fid]
+        self._xmat = getattr(data, _FRAME_XMAT[kind])[fid]
+        self._jac = np.zeros((6, model.nv))
+        self._jp, self._jr = self._jac[:3], self._jac[3:]
+        self._J = np.zeros((6, model.nv))
+        self.error = np.zeros(6)
+
+    def _target(self) -> np.ndarray:
+        target = self.task.transform_target_to_world
+        if target is None:
+            raise InvalidTarget(f"FrameTask on {self.task.frame_name!r}: target not set")
+        return target.wxyz_xyz
+
+    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
+        t = self._target()
+        self._jacfn(self._model, self._data, self._jp, self._jr, self._id)
+        frame = _native.xmat_xpos_to_wxyz_xyz(self._xmat, self._xpos)
+        self.error = _native.se3_rminus(t, frame)
+        M = _native.se3_jlog(_native.se3_inverse_multiply(t, frame)) @ (
+            _native.se3_rotation_adjoint_from_xmat(self._xmat)
+        )
+        M *= -1.0
+        np.matmul(M, self._jac, out=self._J)
+        return self._J, self.error
+
+    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        t = self._target()
+        task = self.task
+        cost = task.cost
+        self._jacfn(self._model, self._data, self._jp, self._jr, self._id)
+        frame = _native.xmat_xpos_to_wxyz_xyz(self._xmat, self._xpos)
+        err = _native.se3_rminus(t, frame)
+        self.error = err
+        M = _native.se3_jlog(_native.se3_inverse_multiply(t, frame)) @ (
+            _native.se3_rotation_adjoint_from_xmat(self._xmat)
+        )
+        # Fold -cost into the 6x6 factor so the (6, nv) product is written only once.
+        M *= -cost[:, None]
+        np.matmul(M, self._jac, out=W)
+        np.multiply(err, cost, out=r)
+        lm = task.lm_damping
+        gain = task.gain
+        mu = float(lm * gain * gain * r.dot(r)) if lm else 0.0
+        r *= gain * scale
+        return mu
+
+
+class _RelativeFrameTerm(_RowTerm):
+    """``mink.RelativeFrameTask`` with mink's native SE(3) operations."""
+
+    k = 6
+
+    def __init__(
+        self, task: mink.RelativeFrameTask, model: mujoco.MjModel, data: mujoco.MjData
+    ) -> None:
+        self.task = task
+        self._f = self._frame(model, data, task.frame_name, task.frame_type)
+        self._r = self._frame(model, data, task.root_name, task.root_type)
+        self._model, self._data = model, data
+        self._J = np.zeros((6, model.nv))
+        self.error = np.zeros(6)
+
+    @staticmethod
+    def _frame(model: mujoco.MjModel, data: mujoco.MjData, name: str | int, kind: str) -> tuple:
+        fid = resolve_frame(model, name, kind)
+        jac = np.zeros((6, model.nv))
+        return (
+            _FRAME_JAC[kind],
+            fid,
+            getattr(data, _FRAME_XPOS[kind])[fid],
+            getattr(data, _FRAME_XMAT[kind])[fid],
+            jac,
+            jac[:3],
+            jac[3:],
+        )
+
+    def _local(self, fr: tuple) -> tuple[np.ndarray, np.ndarray]:
+        jacfn, fid, xpos, xmat, jac, jp, jr = fr
+        jacfn(self._model, self._data, jp, jr, fid)
+        jac_local = _native.se3_rotation_adjoint_from_xmat(xmat) @ jac
+        return jac_local, _native.xmat_xpos_to_wxyz_xyz(xmat, xpos)
+
+    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
+        target = self.task.transform_target_to_root
+        if target is None:
+            raise InvalidTarget(f"RelativeFrameTask on {self.task.frame_name!r}: target not set")
+        jf, pose_f = self._local(self._f)
+        jr, pose_r = self._local(self._r)
+        frame = _native.se3_inverse_multiply(pose_r, pose_f)
+        t = target.wxyz_xyz
+        self.error = _native.se3_rminus(frame, t)
+        T_ft = _native.se3_inverse_multiply(t, frame)
+        A_rf = _native.se3_adjoint(_native.se3_inverse(frame))
+        jf -= A_rf @ jr
+        np.matmul(_native.se3_jlog(T_ft), jf, out=self._J)
+        return self._J, self.error
+
+
+class _ComTerm(_RowTerm):
+    """``mink.ComTask``: the CoM of the subtree of body 1 (MuJoCo's ``mj_jacSubtreeCom``)."""
+
+    k = 3
+
+    def __init__(self, task: mink.ComTask, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        if model.nbody < 2:
+            raise InvalidInput("ComTask needs a model with at least one body")
+        self.task = task
+        self._model, self._data = model, data
+        self._com = data.subtree_com[1]
+        self._J = np.zeros((3, model.nv))
+        self.error = np.zeros(3)
+
+    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
+        target = self.task.target_com
+        if target is None:
+            raise InvalidTarget("ComTask: target not set")
+        mujoco.mj_jacSubtreeCom(self._model, self._data, self._J, 1)
+        self.error = self._com - target
+        return self._J, self.error
+
+
+class _PostureTerm(_RowTerm):
+    """``mink.PostureTask`` / ``mink.DampingTask``: J = I with the floating-base columns
+    zeroed. Its rows of ``W`` are constant; they are rewritten only when the cost changes."""
+
+    def __init__(self, task: mink.PostureTask, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        if task.nq != model.nq or task.k != model.nv:
+            raise ModelMismatch(
+                f"{type(task).__name__} was built for a model with nq={task.nq}, nv={task.k}; "
+                f"the controller's model has nq={model.nq}, nv={model.nv}"
+            )
+        self.task = task
+        self.k = model.nv
+        self._damping_only = type(task) is mink.DampingTask
+        self._model, self._qpos = model, data.qpos
+        self._mask = np.ones(model.nv)
+        self._has_free = task._v_ids is not None
+        if self._has_free:
+            self._mask[np.asarray(task._v_ids)] = 0.0
+        self.error = np.zeros(model.nv)
+        self._cost_key = b""
+        self._J = np.diag(self._mask)
+
+    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
+        self._evaluate()
+        return self._J, self.error
+
+    def _evaluate(self) -> None:
+        if self._damping_only:
+            return
+        target = self.task.target_q
+        if target is None:
+            raise InvalidTarget("PostureTask: target not set")
+        e = np.empty(self.k)
+        mujoco.mj_differentiatePos(self._model, e, 1.0, target, self._qpos)
+        if self._has_free:
+            e *= self._mask
+        self.error = e
+
+    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        task = self.task
+        cost = task.cost
+        key = cost.tobytes()
+        if key != self._cost_key:
+            W[:] = np.diag(cost * self._mask)
+            self._cost_key = key
+        if self._damping_only:
+            return 0.0
+        self._evaluate()
+        np.multiply(self.error, cost, out=r)
+        lm = task.lm_damping
+        gain = task.gain
+        mu = float(lm * gain * gain * r.dot(r)) if lm else 0.0
+        r *= gain * scale
+        return mu
+
+
+class _GenericRowTerm(_RowTerm):
+    """Any ``mink.Task`` without a fast path: its own error and Jacobian."""
+
+    def __init__(self, task: mink.Task, configuration: mink.Configuration) -> None:
+        self.task = task
+        self._configuration = configuration
+        self.k = int(np.asarray(task.cost).shape[0])
+        self.error = np.zeros(self.k)
+
+    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self._configuration
+        self.error = np.array(self.task.compute_error(cfg), dtype=float)
+        return np.asarray(self.task.compute_jacobian(cfg), dtype=float), self.error
+
+
+class _ResidualTerm:
+    """A ``mink.Task`` that overrides ``compute_qp_residual``: its own weighted rows."""
+
+    def __init__(self, task: mink.Task, configuration: mink.Configuration) -> None:
+        self.task = task
+        self._configuration = configuration
+        self.error = np.zeros(0)
+
+    def fill(self, H: np.ndarray, c: np.ndarray, scale: float) -> float:
+        Wt, wet, mu = self.task.compute_qp_residual(self._configuration)
+        H += Wt.T @ Wt
+        c -= (wet @ Wt) * scale
+        cost = np.asarray(self.task.cost, dtype=float)
+        gain = float(self.task.gain)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.error = np.where(cost * gain > 0, -wet / (cost * gain), 0.0)
+        return float(mu)
+
+
+class _DenseTerm:
+    """A ``BaseTask`` without a residual (e.g. kinetic-energy regularization): its own
+    dense (H, c)."""
+
+    def __init__(self, task: BaseTask, configuration: mink.Configuration) -> None:
+        self.task = task
+        self._configuration = configuration
+        self.error = np.zeros(0)
+
+    def fill(self, H: np.ndarray, c: np.ndarray, scale: float) -> float:
+        H_task, c_task = self.task.compute_qp_objective(self._configuration)
+        H += H_task
+        c += np.asarray(c_task) * scale
+        return 0.0
+
+
+def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> Any:
+    model, data = configuration.model, configuration.data
+    if not isinstance(task, BaseTask):
+        raise InvalidInput(
+            f"{label}: expected a mink task (mink.Task or mink.BaseTask), got {type(task).__name__}"
+        )
+    if isinstance(task, mink.Task):
+        _check_cost(task, label)
+    kind = type(task)
+    if kind is mink.FrameTask:
+        return _FrameTerm(task, model, data)
+    if kind is mink.RelativeFrameTask:
+        return _RelativeFrameTerm(task, model, data)
+    if kind is mink.ComTask:
+        return _ComTerm(task, model, data)
+    if kind in (mink.PostureTask, mink.DampingTask):
+        return _PostureTerm(task, model, data)
+    for attr_name, attr_type in (("frame_name", "frame_type"), ("root_name", "root_type")):
+        if hasattr(task, attr_name) and hasattr(task, attr_type):
+            resolve_frame(model, getattr(task, attr_name), getattr(task, attr_type))
+    if isinstance(task, mink.PostureTask) and (task.nq != model.nq or task.k != model.nv):
+        raise ModelMismatch(f"{label}: {kind.__name__} was built for another model")
+    if isinstance(task, mink.Task):
+        if type(task).compute_qp_residual is mink.Task.compute_qp_residual:
+            return _GenericRowTerm(task, configuration)
+        return _ResidualTerm(task, configuration)
+    return _DenseTerm(task, configuration)
+
+
+# -------------------------------------------------------------------------- limits
+
+
+class Assembler:
+    """Builds the tick's QP into preallocated buffers (velocity units).
+
+    Attributes:
+        H: Hessian (nv, nv), mink's.
+        c: Linear term (nv,) = mink's / dt.
+        lb, ub: Variable bounds (nv,) in [rad/s] / [m/s] (``±inf`` where unbounded).
+        G, h: Inequality rows (m, nv), (m,) in velocity units, or None.
+        A, b: Equality rows (p, nv), (p,) in velocity units, or None.
+        W: Stacked cost-weighted Jacobian of all row tasks (k, nv).
+        r: Stacked residual ``cost * gain * e / dt`` (k,) [1/s].
+        limit_violation: The configuration is outside a joint range (beyond 1e-9).
+        position_margin: Smallest distance of a limited joint to its range [rad or m].
+    """
+
+    def __init__(
+        self,
+        configuration: mink.Configuration,
+        *,
+        tasks: Sequence[Any],
+        limits: Sequence[Any],
+        constraints: Sequence[Any],
+    ) -> None:
+        model, data = configuration.model, configuration.data
+        self._configuration = configuration
+        self._model, self._data = model, data
+        nv = model.nv
+        self.nv = nv
+        self.tasks = tuple(tasks)
+        self.limits = tuple(limits)
+        self.constraints = tuple(constraints)
+
+        # Objective tasks.
+        self._terms: list[Any] = []  # in task order, for telemetry
+        row_terms: list[_RowTerm] = []
+        self._other_terms: list[Any] = []  # _DenseTerm / _ResidualTerm
+        for i, task in enumerate(self.tasks):
+            term = _compile_task(task, configuration, f"tasks[{i}] ({type(task).__name__})")
+            self._terms.append(term)
+            if isinstance(term, _RowTerm):
+                row_terms.append(term)
+            else:
+                self._other_terms.append(term)
+        k = sum(t.k for t in row_terms)
+        self.W = np.zeros((k, nv))
+        self.r = np.zeros(k)
+        self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
+        row = 0
+        for t in row_terms:
+            self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
+            row += t.k
+        self.H = np.zeros((nv, nv))
+        self._Hd = self.H.reshape(-1)[:: nv + 1]
+        self.c = np.zeros(nv)
+
+        # Equality constraints (exact tasks).
+        self._eq_terms: list[tuple[Any, slice]] = []
+        p = 0
+        for i, task in enumerate(self.constraints):
+            label = f"constraints[{i}] ({type(task).__name__})"
+            if not isinstance(task, mink.Task):
+                raise InvalidInput(f"{label}: expected a mink.Task, got {type(task).__name__}")
+            term = _compile_task(task, configuration, label)
+            if not isinstance(term, _RowTerm):
+                term = _GenericRowTerm(task, configuration)
+            self._eq_terms.append((term, slice(p, p + term.k)))
+            p += term.k
+        self.A: np.ndarray | None = np.zeros((p, nv)) if p else None
+        self.b: np.ndarray | None = np.zeros(p) if p else None
+
+        # Limits.
+        self.lb = np.full(nv, -np.inf)
+        self.ub = np.full(nv, np.inf)
+        self.G: np.ndarray | None = None
+        self.h: np.ndarray | None = None
+        self.limit_violation = False
+        self.position_margin = np.inf
+        self._setup_limits(model)
+
+    # -- limits ---------------------------------------------------------------------
+
+    def _setup_limits(self, model: mujoco.MjModel) -> None:
+        nv = model.nv
+        qadr_of_dof = np.zeros(nv, dtype=np.intp)
+        for d in range(nv):
+            j = model.dof_jntid[d]
+            qadr_of_dof[d] = model.jnt_qposadr[j] + (d - model.jnt_dofadr[j])
+        self._qadr_of_dof = qadr_of_dof
+        # Position box over the limited hinge/slide dofs: rows [hi; lo] (2, n_lim).
+        self._pos_dofs = np.zeros(0, dtype=np.intp)
+        self._pos_range = np.zeros((2, 0))
+        self._pos_gain = np.zeros(0)
+        self._vel_hi = np.full(nv, np.inf)  # |v| <= vel_hi  [rad/s]
+        self._generic_limits: list[Any] = []
+        self._ball_limits: list[tuple[Any, int]] = []
+        self._free_lin: list[tuple[np.ndarray, slice]] = []
+        self._free_lin_max: list[tuple[np.ndarray, int]] = []
+        for i, limit in enumerate(self.limits):
+            label = f"limits[{i}] ({type(limit).__name__})"
+            if not isinstance(limit, mink.Limit):
+                raise InvalidInput(f"{label}: expected a mink.Limit, got {type(limit).__name__}")
+            kind = type(limit)
+            if kind is mink.ConfigurationLimit:
+                if limit.model.nq != model.nq or limit.model.nv != nv:
+                    raise ModelMismatch(f"{label} was built for another model")
+                self._setup_position(limit, label)
+            elif kind is mink.VelocityLimit:
+                self._setup_velocity(limit, label)
+            elif kind is mink.FreeJointVelocityLimit:
+                self._setup_free(limit, label)
+            else:
+                lm = getattr(limit, "model", None)
+                if isinstance(lm, mujoco.MjModel) and (lm.nq != model.nq or lm.nv != nv):
+                    raise ModelMismatch(f"{label} was built for another model")
+                self._generic_limits.append(limit)
+        self._neg_vel_hi = -self._vel_hi
+        n_pos = len(self._pos_dofs)
+        self._pos_qadr = qadr_of_dof[self._pos_dofs]
+        self._pos_full = len(self._pos_dofs) == nv and bool(
+            np.all(self._pos_dofs == np.arange(nv))
+        )
+        self._pos_buf = np.zeros((2, n_pos))
+        self._pos_bounds = np.zeros((2, n_pos))
+        n_lin = 6 * len(self._free_lin)
+        self._G_fixed = np.zeros((n_lin, nv))
+        self._h_fixed = np.zeros(n_lin)
+        for i, (lin, _) in enumerate(self._free_lin_max):
+            self._h_fixed[6 * i : 6 * i + 3] = lin
+            self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
+        self._has_dynamic_rows = bool(self._generic_limits or self._ball_limits)
+
+    def _setup_position(self, limit: mink.ConfigurationLimit, label: str) -> None:
+        model = self._model
+        gain = float(limit.gain)
+        idx = np.asarray(limit.indices, dtype=np.intp)
+        if len(idx) == 0 and not len(limit._ball_qposadr):
+            return
+        qadr = self._qadr_of_dof[idx]
+        lo, hi = limit.lower[qadr], limit.upper[qadr]
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            bad = [
+                model.joint(int(model.dof_jntid[d])).name
+                for d, a, b in zip(idx, lo, hi, strict=True)
+                if not (np.isfinite(a) and np.isfinite(b))
+            ]
+            raise InvalidInput(f"{label}: joint(s) {bad} have a non-finite range")
+        if len(limit._ball_qposadr):
+            self._ball_limits.append((limit, 2 * len(idx)))
+        if len(self._pos_dofs):
+            # Several position limits: keep the tightest box per dof (gains must agree).
+            full_hi = np.full(model.nv, np.inf)
+            full_lo = np.full(model.nv, -np.inf)
+            full_g = np.full(model.nv, np.nan)
+            full_hi[self._pos_dofs] = self._pos_range[0]
+            full_lo[self._pos_dofs] = self._pos_range[1]
+            full_g[self._pos_dofs] = self._pos_gain
+            clash = ~np.isnan(full_g[idx]) & (full_g[idx] != gain)
+            if clash.any():
+                self._generic_limits.append(limit)
+                return
+            full_hi[idx] = np.minimum(full_hi[idx], hi)
+            full_lo[idx] = np.maximum(full_lo[idx], lo)
+            full_g[idx] = gain
+            dofs = np.flatnonzero(~np.isnan(full_g))
+            self._pos_dofs = dofs
+            self._pos_range = np.vstack([full_hi[dofs], full_lo[dofs]])
+            self._pos_gain = full_g[dofs]
+        else:
+            self._pos_dofs = idx
+            self._pos_range = np.vstack([hi, lo])
+            self._pos_gain = np.full(len(idx), gain)
+
+    def _setup_velocity(self, limit: mink.VelocityLimit, label: str) -> None:
+        if limit.projection_matrix is None:
+            return
+        if limit.projection_matrix.shape[1] != self.nv:
+            raise ModelMismatch(f"{label} was built for another model")
+        lim = np.asarray(limit.limit, dtype=float)
+        if not np.all(np.isfinite(lim)) or np.any(lim <= 0):
+            raise InvalidInput(f"{label}: velocity limits must be positive and finite: {lim}")
+        idx = np.asarray(limit.indices, dtype=np.intp)
+        self._vel_hi[idx] = np.minimum(self._vel_hi[idx], lim)
+
+    def _setup_free(self, limit: mink.FreeJointVelocityLimit, label: str) -> None:
+        if limit._nv != self.nv:
+            raise ModelMismatch(f"{label} was built for another model")
+        dof0 = int(limit._lin_dofs[0])
+        if limit.angular_max is not None:
+            ang = np.arange(dof0 + 3, dof0 + 6)
+            self._vel_hi[ang] = np.minimum(self._vel_hi[ang], limit.angular_max)
+        if limit.linear_max is not None:
+            R = self._data.xmat[limit.base_body_id]
+            self._free_lin.append((R, slice(dof0, dof0 + 3)))
+            self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
+
+    def assemble_bounds(self, dt: float) -> None:
+        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state."""
+        lb, ub = self.lb, self.ub
+        self.limit_violation = False
+        if len(self._pos_dofs):
+            buf = self._pos_buf
+            qd = self._data.qpos[self._pos_qadr]
+            np.subtract(self._pos_range, qd, out=buf)  # [hi - q; lo - q]
+            margin = min(float(buf[0].min()), -float(buf[1].max()))
+            self.position_margin = margin
+            bounds = self._pos_bounds
+            np.multiply(buf, self._pos_gain, out=bounds)
+            bounds *= 1.0 / dt
+            if self._pos_full:
+                np.minimum(self._vel_hi, bounds[0], out=ub)
+                np.maximum(self._neg_vel_hi, bounds[1], out=lb)
+            else:
+                ub[:] = self._vel_hi
+                lb[:] = self._neg_vel_hi
+                d = self._pos_dofs
+                ub[d] = np.minimum(ub[d], bounds[0])
+                lb[d] = np.maximum(lb[d], bounds[1])
+            if margin < -1e-9:
+                self.limit_violation = True
+                # Outside the range the position bound can demand more than the velocity
+                # limit allows: return toward the range at the velocity limit instead.
+                bad = lb > ub
+                if bad.any():
+                    above = np.zeros(self.nv, dtype=bool)
+                    above[self._pos_dofs] = buf[0] < 0
+                    fix_up = bad & above
+                    ub[fix_up] = lb[fix_up]
+                    fix_lo = bad & ~above
+                    lb[fix_lo] = ub[fix_lo]
+        else:
+            ub[:] = self._vel_hi
+            lb[:] = self._neg_vel_hi
+        # General rows.
+        Gf = self._G_fixed
+        for i, (R, cols) in enumerate(self._free_lin):
+            RT = R.reshape(3, 3).T
+            Gf[6 * i : 6 * i + 3, cols] = RT
+            np.negative(RT, out=Gf[6 * i + 3 : 6 * i + 6, cols])
+        if not self._has_dynamic_rows:
+            if Gf.shape[0]:
+                self.G, self.h = Gf, self._h_fixed
+            return
+        G_parts: list[np.ndarray] = [Gf] if Gf.shape[0] else []
+        h_parts: list[np.ndarray] = [self._h_fixed] if Gf.shape[0] else []
+        cfg = self._configuration
+        for limit, skip in self._ball_limits:
+            con = limit.compute_qp_inequalities(cfg, dt)
+            if con.G is not None and con.h is not None and con.G.shape[0] > skip:
+                G_parts.append(con.G[skip:])
+                h_parts.append(con.h[skip:] / dt)
+        for limit in self._generic_limits:
+            con = limit.compute_qp_inequalities(cfg, dt)
+            if con.G is not None and con.h is not None and con.G.shape[0]:
+                G_parts.append(np.asarray(con.G, dtype=float))
+                h_parts.append(np.asarray(con.h, dtype=float) / dt)
+        if G_parts:
+            self.G = np.vstack(G_parts)
+            self.h = np.concatenate(h_parts)
+        else:
+            self.G = self.h = None
+
+    # -- objective ------------------------------------------------------------------
+
+    def assemble_objective(self, dt: float, damping: float) -> float:
+        """Fill ``H`` and ``c`` (velocity units). Returns mink's summed LM term mu."""
+        scale = 1.0 / dt
+        mu = 0.0
+        for fill, Wr, rr in self._row_fill:
+            mu += fill(Wr, rr, scale)
+        H, c, W = self.H, self.c, self.W
+        np.matmul(W.T, W, out=H)
+        np.matmul(self.r, W, out=c)
+        for term in self._other_terms:
+            mu += term.fill(H, c, scale)
+        self._Hd += damping + mu
+        return mu
+
+    def assemble_equalities(self, dt: float) -> None:
+        """Fill ``A`` and ``b`` (velocity units) from the exact constraints."""
+        if self.A is None or self.b is None:
+            return
+        for term, s in self._eq_terms:
+            J, e = term.jacobian_error()
+            self.A[s] = J
+            np.multiply(e, -term.task.gain / dt, out=self.b[s])
+
+    def task_errors(self) -> tuple[np.ndarray, ...]:
+        """Unweighted error of each task (task order) from the last assembly (fresh arrays:
+        every term allocates a new error array per evaluation)."""
+        return tuple([t.error for t in self._terms])
+
+    def constraint_errors(self) -> tuple[np.ndarray, ...]:
+        """Unweighted error of each exact constraint from the last assembly."""
+        return tuple([t.error for t, _ in self._eq_terms])

@@ -17,6 +17,16 @@ from ._errors import QpikError as QpikError
 from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
+from ._models import FootInfo as FootInfo
+from ._models import FrameKind as FrameKind
+from ._models import FreeJoint as FreeJoint
+from ._models import LimitedJoint as LimitedJoint
+from ._models import Robot as Robot
+from ._models import RobotMetadata as RobotMetadata
+from ._models import load_model as load_model
+from ._models import load_robot as load_robot
+from ._models import model_fingerprint as model_fingerprint
+from ._models import shipped_models as shipped_models
 from ._status import Status as Status
 
 __version__ = "0.1.0"
@@ -25,17 +35,27 @@ __all__ = [
     "BackendConfigError",
     "BackendError",
     "BackendUnavailable",
+    "FootInfo",
+    "FrameKind",
     "FrameNotFound",
+    "FreeJoint",
     "InvalidInput",
     "InvalidState",
     "InvalidTarget",
+    "LimitedJoint",
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
     "QpikError",
+    "Robot",
+    "RobotMetadata",
     "SolverError",
     "SpecError",
-    "StepFailed",
     "Status",
+    "StepFailed",
     "__version__",
+    "load_model",
+    "load_robot",
+    "model_fingerprint",
+    "shipped_models",
 ]

@@ -1,0 +1,758 @@
+"""Find and load robot models: the shipped ones (``models/<name>/``) and any MJCF file.
+
+A shipped model is a folder holding the robot MJCF, a ``scene.xml`` (floor and light around
+it) and a ``robot.toml`` with the facts MuJoCo does not store: velocity limits, which sites
+are end effectors or feet, the sole size of each foot and the default keyframe. A user's
+own MJCF loads without any metadata; metadata can be given explicitly (a path or a dict).
+
+:class:`Robot` bundles a compiled model with those facts, checked against the model.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import os
+import sys
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Union
+
+import mujoco
+import numpy as np
+
+from ._errors import InvalidInput, ModelError, did_you_mean
+from ._resources import data_dir
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+METADATA_FILE = "robot.toml"
+"""Name of the metadata file in a shipped model's folder."""
+
+FRAME_ROLES = ("end_effectors", "feet", "hands", "head", "torso", "pelvis")
+"""Roles a ``[frames]`` table may assign site names to."""
+
+_MJCF_SUFFIXES = (".xml", ".mjcf")
+
+PathLike = Union[str, "os.PathLike[str]"]
+MetadataSource = Union[PathLike, Mapping[str, Any], "RobotMetadata"]
+
+
+class FrameKind(str, enum.Enum):
+    """The kinds of MuJoCo objects a frame task can follow (mink's ``frame_type``)."""
+
+    BODY = "body"
+    GEOM = "geom"
+    SITE = "site"
+
+
+_FRAME_OBJ = {
+    FrameKind.BODY: (mujoco.mjtObj.mjOBJ_BODY, "nbody"),
+    FrameKind.GEOM: (mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
+    FrameKind.SITE: (mujoco.mjtObj.mjOBJ_SITE, "nsite"),
+}
+
+
+# --------------------------------------------------------------------------------------
+# Metadata (robot.toml)
+
+
+@dataclass(frozen=True)
+class FootInfo:
+    """A foot: the site at the centre of its sole and the sole's size."""
+
+    site: str
+    """Name of the site at the sole centre (z axis normal to the sole, pointing up)."""
+    sole_size: tuple[float, float] | None = None
+    """(length along the site x axis, width along its y axis) in [m], or None if unknown."""
+
+
+@dataclass(frozen=True)
+class RobotMetadata:
+    """The contents of a ``robot.toml`` file, parsed strictly (unknown keys are errors)."""
+
+    description: str = ""
+    """One line describing the robot."""
+    model: str | None = None
+    """File name of the robot MJCF, relative to the metadata file."""
+    scene: str | None = None
+    """File name of the scene MJCF (robot plus floor and light), relative to the metadata file."""
+    default_keyframe: str | None = None
+    """Keyframe to start from when none is given."""
+    velocity_limits: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    """Joint name -> maximum absolute velocity in [rad/s] (hinge) or [m/s] (slide)."""
+    free_joint_velocity_limit: tuple[float, float] | None = None
+    """(linear [m/s], angular [rad/s]) bound on every free joint's twist, or None."""
+    frames: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: MappingProxyType({}))
+    """Role (one of :data:`FRAME_ROLES`) -> site names."""
+    feet: Mapping[str, FootInfo] = field(default_factory=lambda: MappingProxyType({}))
+    """Foot site name -> :class:`FootInfo`, in the order of ``frames.feet``."""
+    source: str = "<metadata>"
+    """Where the metadata came from (a file path, or ``<metadata dict>``), for messages."""
+
+    @classmethod
+    def from_file(cls, path: PathLike) -> RobotMetadata:
+        """Read and check a ``robot.toml`` file.
+
+        Raises:
+            ModelError: The file is missing, is not TOML, or has an unknown or invalid key;
+                the message names the file and the key.
+        """
+        path = Path(path)
+        try:
+            with path.open("rb") as f:
+                data = tomllib.load(f)
+        except FileNotFoundError as err:
+            raise ModelError(f"robot metadata file {str(path)!r} does not exist") from err
+        except (OSError, tomllib.TOMLDecodeError) as err:
+            raise ModelError(f"{path}: cannot read robot metadata: {err}") from err
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], *, source: str = "<metadata dict>"
+    ) -> RobotMetadata:
+        """Check a metadata mapping with the layout of ``robot.toml``.
+
+        Args:
+            data: The mapping (as ``tomllib`` returns it).
+            source: Name used in error messages.
+
+        Raises:
+            ModelError: A key is unknown or a value is invalid; the message names ``source``
+                and the key path.
+        """
+        p = _Parser(source)
+        data = p.table(data, "")
+        p.keys(
+            data,
+            "",
+            (
+                "description",
+                "model",
+                "scene",
+                "default_keyframe",
+                "velocity_limits",
+                "free_joint_velocity_limit",
+                "frames",
+                "feet",
+            ),
+        )
+        description = p.string(data.get("description", ""), "description")
+        model = p.opt_string(data.get("model"), "model")
+        scene = p.opt_string(data.get("scene"), "scene")
+        default_keyframe = p.opt_string(data.get("default_keyframe"), "default_keyframe")
+
+        velocity_limits: dict[str, float] = {}
+        vel = p.table(data.get("velocity_limits", {}), "velocity_limits")
+        for joint, value in vel.items():
+            velocity_limits[joint] = p.positive(value, f"velocity_limits.{joint}")
+
+        free_limit: tuple[float, float] | None = None
+        if "free_joint_velocity_limit" in data:
+            key = "free_joint_velocity_limit"
+            fj = p.table(data[key], key)
+            p.keys(fj, key, ("linear", "angular"), required=("linear", "angular"))
+            free_limit = (
+                p.positive(fj["linear"], f"{key}.linear"),
+                p.positive(fj["angular"], f"{key}.angular"),
+            )
+
+        frames: dict[str, tuple[str, ...]] = {}
+        fr = p.table(data.get("frames", {}), "frames")
+        p.keys(fr, "frames", FRAME_ROLES)
+        for role, names in fr.items():
+            frames[role] = p.names(names, f"frames.{role}")
+
+        feet_tab = p.table(data.get("feet", {}), "feet")
+        foot_sites = frames.get("feet")
+        if foot_sites is None:
+            foot_sites = tuple(feet_tab)
+            if foot_sites:
+                frames["feet"] = foot_sites
+        feet: dict[str, FootInfo] = {}
+        for site, info in feet_tab.items():
+            if site not in foot_sites:
+                raise ModelError(
+                    f"{source}: feet.{site}: {site!r} is not listed in frames.feet "
+                    f"{list(foot_sites)}{did_you_mean(site, foot_sites)}"
+                )
+            key = f"feet.{site}"
+            info = p.table(info, key)
+            p.keys(info, key, ("sole_size",))
+            sole = None
+            if "sole_size" in info:
+                sole = p.pair(info["sole_size"], f"{key}.sole_size")
+            feet[site] = FootInfo(site=site, sole_size=sole)
+        feet = {s: feet.get(s, FootInfo(site=s)) for s in foot_sites}
+
+        return cls(
+            description=description,
+            model=model,
+            scene=scene,
+            default_keyframe=default_keyframe,
+            velocity_limits=MappingProxyType(velocity_limits),
+            free_joint_velocity_limit=free_limit,
+            frames=MappingProxyType(frames),
+            feet=MappingProxyType(feet),
+            source=source,
+        )
+
+
+class _Parser:
+    """Type checks for metadata values; every error names the source and the key path."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, problem: str) -> ModelError:
+        where = f"{key}: " if key else ""
+        return ModelError(f"{self.source}: {where}{problem}")
+
+    def table(self, value: Any, key: str) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(key, f"expected a table, got {type(value).__name__}")
+        return value
+
+    def keys(
+        self,
+        table: Mapping[str, Any],
+        key: str,
+        allowed: Sequence[str],
+        *,
+        required: Sequence[str] = (),
+    ) -> None:
+        prefix = f"{key}." if key else ""
+        for k in table:
+            if k not in allowed:
+                raise self.fail(
+                    f"{prefix}{k}",
+                    f"unknown key{did_you_mean(k, allowed)} (allowed: {', '.join(allowed)})",
+                )
+        for k in required:
+            if k not in table:
+                raise self.fail(f"{prefix}{k}", "missing required key")
+
+    def string(self, value: Any, key: str) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, f"expected a string, got {value!r}")
+        return value
+
+    def opt_string(self, value: Any, key: str) -> str | None:
+        return None if value is None else self.string(value, key)
+
+    def positive(self, value: Any, key: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, f"expected a number, got {value!r}")
+        if not (math.isfinite(value) and value > 0):
+            raise self.fail(key, f"expected a finite number > 0, got {value!r}")
+        return float(value)
+
+    def names(self, value: Any, key: str) -> tuple[str, ...]:
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise self.fail(key, f"expected a list of site names, got {value!r}")
+        if len(set(value)) != len(value):
+            raise self.fail(key, f"duplicate names in {value!r}")
+        return tuple(value)
+
+    def pair(self, value: Any, key: str) -> tuple[float, float]:
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.fail(key, f"expected [length, width] in [m], got {value!r}")
+        a, b = (self.positive(v, key) for v in value)
+        return (a, b)
+
+
+# --------------------------------------------------------------------------------------
+# Finding and compiling models
+
+
+def shipped_models() -> list[str]:
+    """Names of the robot models shipped with qpik, sorted."""
+    root = data_dir("models")
+    return sorted(p.name for p in root.iterdir() if (p / METADATA_FILE).is_file())
+
+
+def _shipped_dir(name: str) -> Path:
+    names = shipped_models()
+    if name not in names:
+        raise ModelError(
+            f"unknown robot model {name!r}{did_you_mean(name, names)} "
+            f"Shipped models: {', '.join(names)}. "
+            "To load your own MJCF, pass a path to the .xml file."
+        )
+    return data_dir("models") / name
+
+
+def _looks_like_path(name_or_path: PathLike) -> bool:
+    if isinstance(name_or_path, os.PathLike):
+        return True
+    s = str(name_or_path)
+    return (
+        "/" in s
+        or os.sep in s
+        or (os.altsep is not None and os.altsep in s)
+        or s.lower().endswith(_MJCF_SUFFIXES)
+    )
+
+
+@contextmanager
+def _mujoco_messages() -> Iterator[list[str]]:
+    """Collect MuJoCo's warnings instead of letting it print them (and write a
+    ``MUJOCO_LOG.TXT`` into the working directory).
+
+    MuJoCo's warning hook is process-global; it is restored on exit.
+    """
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _compile(path: Path) -> mujoco.MjModel:
+    if not path.exists():
+        raise ModelError(f"model file {str(path)!r} does not exist")
+    if path.is_dir():
+        raise ModelError(f"model path {str(path)!r} is a directory, expected an MJCF .xml file")
+    with _mujoco_messages() as messages:
+        try:
+            model = mujoco.MjModel.from_xml_path(str(path))
+        except Exception as err:  # MuJoCo reports every compile failure as an exception
+            detail = " ".join(str(err).split())
+            raise ModelError(f"{path}: MuJoCo could not compile the model: {detail}") from err
+    for msg in messages:
+        warnings.warn(f"{path}: MuJoCo warning: {msg}", RuntimeWarning, stacklevel=3)
+    return model
+
+
+def _resolve(name_or_path: PathLike, *, scene: bool) -> tuple[str, Path, RobotMetadata | None]:
+    """Return (name, MJCF path to compile, metadata or None)."""
+    if _looks_like_path(name_or_path):
+        if scene:
+            raise InvalidInput(
+                "scene=True selects the scene of a shipped model; pass the scene file's "
+                "path instead when loading your own MJCF"
+            )
+        path = Path(name_or_path).expanduser()
+        return path.stem, path, None
+    name = str(name_or_path)
+    folder = _shipped_dir(name)
+    meta = RobotMetadata.from_file(folder / METADATA_FILE)
+    file = meta.scene if scene else meta.model
+    if file is None:
+        key = "scene" if scene else "model"
+        raise ModelError(f"{meta.source}: {key}: missing; cannot locate the MJCF file")
+    return name, folder / file, meta
+
+
+def load_model(name_or_path: PathLike, *, scene: bool = False) -> mujoco.MjModel:
+    """Compile a shipped robot model (by name) or any MJCF file (by path).
+
+    Args:
+        name_or_path: A shipped model name (see :func:`shipped_models`) or a path to an MJCF
+            file. Strings containing a path separator or ending in ``.xml`` are paths.
+        scene: For a shipped model, load its ``scene.xml`` (robot on a floor, with a
+            light) instead of the bare robot.
+
+    Returns:
+        The compiled model.
+
+    Raises:
+        ModelError: Unknown shipped name (the message lists the shipped names), a missing
+            file, or an MJCF that does not compile (the message names the file and carries
+            MuJoCo's message).
+    """
+    _, path, _ = _resolve(name_or_path, scene=scene)
+    return _compile(path)
+
+
+def load_robot(
+    name_or_path: PathLike,
+    *,
+    scene: bool = False,
+    metadata: MetadataSource | None = None,
+) -> Robot:
+    """Load a model with its metadata as a :class:`Robot`.
+
+    Args:
+        name_or_path: A shipped model name or a path to an MJCF file.
+        scene: For a shipped model, load its ``scene.xml`` instead of the bare robot.
+        metadata: Metadata to use instead of the shipped ``robot.toml``: a path to a TOML
+            file, a mapping with the same layout, or a :class:`RobotMetadata`. A user's own
+            MJCF has no metadata unless this is given.
+
+    Raises:
+        ModelError: As :func:`load_model`; also invalid metadata, or metadata that names
+            joints, sites or keyframes the model lacks.
+    """
+    name, path, meta = _resolve(name_or_path, scene=scene)
+    model = _compile(path)
+    if metadata is not None:
+        meta = _as_metadata(metadata)
+    return Robot._build(model, name=name, path=path, metadata=meta)
+
+
+def _as_metadata(metadata: MetadataSource) -> RobotMetadata:
+    if isinstance(metadata, RobotMetadata):
+        return metadata
+    if isinstance(metadata, Mapping):
+        return RobotMetadata.from_dict(metadata)
+    if isinstance(metadata, (str, os.PathLike)):
+        return RobotMetadata.from_file(metadata)
+    raise TypeError(
+        f"metadata must be a path, a mapping or a RobotMetadata, not {type(metadata).__name__}"
+    )
+
+
+def model_fingerprint(model: mujoco.MjModel) -> tuple[int, int, tuple[str, ...]]:
+    """(nq, nv, joint names): equal for models a task or limit can be shared between."""
+    names = tuple(
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, i) or "" for i in range(model.njnt)
+    )
+    return (int(model.nq), int(model.nv), names)
+
+
+# --------------------------------------------------------------------------------------
+# Robot
+
+
+@dataclass(frozen=True)
+class FreeJoint:
+    """A free (6-DoF floating-base) joint."""
+
+    name: str
+    """Joint name."""
+    id: int
+    """Joint id."""
+    body_id: int
+    """Id of the body it moves."""
+    qpos: slice
+    """Its 7 entries of ``qpos``: position [m] then unit quaternion (w, x, y, z)."""
+    qvel: slice
+    """Its 6 entries of ``qvel``: linear [m/s] then angular [rad/s] velocity."""
+
+
+@dataclass(frozen=True)
+class LimitedJoint:
+    """A joint with a position range (``jnt_limited``)."""
+
+    name: str
+    """Joint name."""
+    id: int
+    """Joint id."""
+    type: mujoco.mjtJoint
+    """Joint type (hinge, slide or ball)."""
+    qposadr: int
+    """Address of its first entry in ``qpos``."""
+    dofadr: int
+    """Address of its first entry in ``qvel``."""
+    range: np.ndarray = field(repr=False)
+    """(2,) lower and upper bound in [rad] or [m]; for a ball joint (0, max angle [rad])."""
+
+
+class Robot:
+    """A compiled MuJoCo model plus the robot facts qpik needs, checked against the model.
+
+    Build one with :func:`load_robot` or :meth:`Robot.from_model`. Attributes are read-only;
+    mappings are read-only views and arrays are read-only (``keyframe()`` returns a copy).
+    """
+
+    model: mujoco.MjModel
+    """The compiled model (shared, not copied)."""
+    name: str
+    """Shipped model name, else the MJCF file's stem, else the model's own name."""
+    path: Path | None
+    """The MJCF file the model was compiled from, or None."""
+    metadata: RobotMetadata
+    """The metadata (empty when none was given)."""
+    nq: int
+    """Number of configuration coordinates."""
+    nv: int
+    """Number of degrees of freedom."""
+    nu: int
+    """Number of actuators."""
+    joint_names: tuple[str, ...]
+    """Names of all joints, by id."""
+    free_joints: tuple[FreeJoint, ...]
+    """The free joints (floating bases)."""
+    limited_joints: tuple[LimitedJoint, ...]
+    """The joints with a position range, by id."""
+    velocity_limits: Mapping[str, float]
+    """Joint name -> max absolute velocity in [rad/s] or [m/s] (from metadata; may be empty)."""
+    free_joint_velocity_limit: tuple[float, float] | None
+    """(linear [m/s], angular [rad/s]) limit for free joints (from metadata), or None."""
+    sites: tuple[str, ...]
+    """Names of all sites, by id."""
+    bodies: tuple[str, ...]
+    """Names of all bodies, by id (``world`` first)."""
+    geoms: tuple[str, ...]
+    """Names of all geoms, by id (unnamed geoms are ``""``)."""
+    frame_roles: Mapping[str, tuple[str, ...]]
+    """Role (``end_effectors``, ``feet``, ``hands``, ``head``, ``torso``, ``pelvis``) -> sites."""
+    end_effectors: tuple[str, ...]
+    """Site names of the end effectors (metadata role ``end_effectors``)."""
+    feet: Mapping[str, FootInfo]
+    """Foot site name -> :class:`FootInfo` (metadata ``[frames] feet`` and ``[feet.*]``)."""
+    keyframes: Mapping[str, np.ndarray]
+    """Keyframe name -> read-only (nq,) qpos; unnamed keyframes are called ``key<i>``."""
+    default_keyframe: str | None
+    """Keyframe to start from (metadata ``default_keyframe``), or None."""
+    joint_actuators: Mapping[str, int]
+    """Joint name -> id of the first actuator that drives that joint directly."""
+    fingerprint: tuple[int, int, tuple[str, ...]]
+    """(nq, nv, joint names), to detect tasks or limits built for another model."""
+
+    __slots__ = (
+        "bodies",
+        "default_keyframe",
+        "end_effectors",
+        "feet",
+        "fingerprint",
+        "frame_roles",
+        "free_joint_velocity_limit",
+        "free_joints",
+        "geoms",
+        "joint_actuators",
+        "joint_names",
+        "keyframes",
+        "limited_joints",
+        "metadata",
+        "model",
+        "name",
+        "nq",
+        "nu",
+        "nv",
+        "path",
+        "sites",
+        "velocity_limits",
+    )
+
+    def __init__(self) -> None:
+        raise TypeError("use qpik.load_robot(...) or qpik.Robot.from_model(model)")
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"Robot is read-only (cannot set {name!r})")
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, nu={self.nu})"
+
+    @classmethod
+    def from_model(
+        cls,
+        model: mujoco.MjModel,
+        *,
+        metadata: MetadataSource | None = None,
+        name: str | None = None,
+    ) -> Robot:
+        """Wrap an already compiled model.
+
+        Args:
+            model: The model.
+            metadata: A path to a ``robot.toml``-style file, a mapping with its layout, a
+                :class:`RobotMetadata`, or None for none.
+            name: Name to report; default the model's own name.
+
+        Raises:
+            ModelError: ``nv == 0`` (nothing to control), a non-finite or empty joint range,
+                or metadata naming joints, sites or keyframes the model lacks.
+        """
+        if not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel, not {type(model).__name__}")
+        meta = None if metadata is None else _as_metadata(metadata)
+        return cls._build(model, name=name, path=None, metadata=meta)
+
+    @classmethod
+    def _build(
+        cls,
+        model: mujoco.MjModel,
+        *,
+        name: str | None,
+        path: Path | None,
+        metadata: RobotMetadata | None,
+    ) -> Robot:
+        self = object.__new__(cls)
+        meta = metadata if metadata is not None else RobotMetadata()
+        where = str(path) if path is not None else (name or "model")
+        if model.nv == 0:
+            raise ModelError(f"{where}: nothing to control: the model has no degrees of freedom")
+
+        def names(obj: mujoco.mjtObj, count: int) -> tuple[str, ...]:
+            return tuple(mujoco.mj_id2name(model, obj, i) or "" for i in range(count))
+
+        joint_names = names(mujoco.mjtObj.mjOBJ_JOINT, model.njnt)
+        sites = names(mujoco.mjtObj.mjOBJ_SITE, model.nsite)
+        bodies = names(mujoco.mjtObj.mjOBJ_BODY, model.nbody)
+        geoms = names(mujoco.mjtObj.mjOBJ_GEOM, model.ngeom)
+
+        free: list[FreeJoint] = []
+        limited: list[LimitedJoint] = []
+        for j in range(model.njnt):
+            jtype = mujoco.mjtJoint(int(model.jnt_type[j]))
+            qadr, vadr = int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+            if jtype == mujoco.mjtJoint.mjJNT_FREE:
+                free.append(
+                    FreeJoint(
+                        name=joint_names[j],
+                        id=j,
+                        body_id=int(model.jnt_bodyid[j]),
+                        qpos=slice(qadr, qadr + 7),
+                        qvel=slice(vadr, vadr + 6),
+                    )
+                )
+            elif model.jnt_limited[j]:
+                rng = np.array(model.jnt_range[j], dtype=float)
+                if not np.all(np.isfinite(rng)):
+                    raise ModelError(
+                        f"{where}: joint {joint_names[j]!r} has non-finite range {rng.tolist()}"
+                    )
+                if not rng[0] < rng[1]:
+                    raise ModelError(
+                        f"{where}: joint {joint_names[j]!r} has an empty range {rng.tolist()}"
+                    )
+                rng.setflags(write=False)
+                limited.append(
+                    LimitedJoint(
+                        name=joint_names[j],
+                        id=j,
+                        type=jtype,
+                        qposadr=qadr,
+                        dofadr=vadr,
+                        range=rng,
+                    )
+                )
+
+        # Metadata must describe this model: check every name it uses.
+        src = meta.source
+        joint_set = set(joint_names)
+        for joint in meta.velocity_limits:
+            if joint not in joint_set:
+                raise ModelError(
+                    f"{src}: velocity_limits.{joint}: no joint {joint!r} in the model"
+                    f"{did_you_mean(joint, joint_names)}"
+                )
+            jtype = mujoco.mjtJoint(int(model.jnt_type[joint_names.index(joint)]))
+            if jtype not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise ModelError(
+                    f"{src}: velocity_limits.{joint}: only hinge and slide joints take a "
+                    f"scalar velocity limit ({joint!r} is {jtype.name}); use "
+                    "free_joint_velocity_limit for free joints"
+                )
+        site_set = set(sites)
+        for role, role_sites in meta.frames.items():
+            for site in role_sites:
+                if site not in site_set:
+                    raise ModelError(
+                        f"{src}: frames.{role}: no site {site!r} in the model"
+                        f"{did_you_mean(site, sites)}"
+                    )
+        if meta.free_joint_velocity_limit is not None and not free:
+            raise ModelError(f"{src}: free_joint_velocity_limit: the model has no free joint")
+
+        keyframes: dict[str, np.ndarray] = {}
+        for k in range(model.nkey):
+            kname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_KEY, k) or f"key{k}"
+            q = np.array(model.key_qpos[k], dtype=float)
+            q.setflags(write=False)
+            keyframes[kname] = q
+        if meta.default_keyframe is not None and meta.default_keyframe not in keyframes:
+            raise ModelError(
+                f"{src}: default_keyframe: no keyframe {meta.default_keyframe!r} in the model"
+                f"{did_you_mean(meta.default_keyframe, keyframes)} "
+                f"(keyframes: {', '.join(keyframes) or 'none'})"
+            )
+
+        joint_actuators: dict[str, int] = {}
+        for a in range(model.nu):
+            if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+                jname = joint_names[int(model.actuator_trnid[a, 0])]
+                joint_actuators.setdefault(jname, a)
+
+        # MuJoCo stores the model's own name first in its name buffer.
+        own_name = bytes(model.names).split(b"\x00", 1)[0].decode() or "model"
+
+        set_ = object.__setattr__
+        set_(self, "model", model)
+        set_(self, "name", name if name is not None else own_name)
+        set_(self, "path", path)
+        set_(self, "metadata", meta)
+        set_(self, "nq", int(model.nq))
+        set_(self, "nv", int(model.nv))
+        set_(self, "nu", int(model.nu))
+        set_(self, "joint_names", joint_names)
+        set_(self, "free_joints", tuple(free))
+        set_(self, "limited_joints", tuple(limited))
+        set_(self, "velocity_limits", MappingProxyType(dict(meta.velocity_limits)))
+        set_(self, "free_joint_velocity_limit", meta.free_joint_velocity_limit)
+        set_(self, "sites", sites)
+        set_(self, "bodies", bodies)
+        set_(self, "geoms", geoms)
+        set_(self, "frame_roles", MappingProxyType(dict(meta.frames)))
+        set_(self, "end_effectors", meta.frames.get("end_effectors", ()))
+        set_(self, "feet", MappingProxyType(dict(meta.feet)))
+        set_(self, "keyframes", MappingProxyType(keyframes))
+        set_(self, "default_keyframe", meta.default_keyframe)
+        set_(self, "joint_actuators", MappingProxyType(joint_actuators))
+        set_(self, "fingerprint", (int(model.nq), int(model.nv), joint_names))
+        return self
+
+    def frames(self, kind: FrameKind | str) -> tuple[str, ...]:
+        """Names of all frames of one kind (``"body"``, ``"geom"`` or ``"site"``), by id.
+
+        Raises:
+            InvalidInput: Unknown kind.
+        """
+        try:
+            k = FrameKind(kind)
+        except ValueError:
+            kinds = [m.value for m in FrameKind]
+            raise InvalidInput(
+                f"unknown frame kind {kind!r}{did_you_mean(str(kind), kinds)} "
+                f"(kinds: {', '.join(kinds)})"
+            ) from None
+        return {
+            FrameKind.BODY: self.bodies,
+            FrameKind.GEOM: self.geoms,
+            FrameKind.SITE: self.sites,
+        }[k]
+
+    def _key_name(self, name: str | None) -> str:
+        if name is None:
+            if self.default_keyframe is None:
+                raise InvalidInput(
+                    f"robot {self.name!r} has no default keyframe; pass a name "
+                    f"(keyframes: {', '.join(self.keyframes) or 'none'})"
+                )
+            return self.default_keyframe
+        if name not in self.keyframes:
+            raise InvalidInput(
+                f"robot {self.name!r} has no keyframe {name!r}"
+                f"{did_you_mean(name, self.keyframes)} "
+                f"Keyframes: {', '.join(repr(k) for k in self.keyframes) or '(none)'}"
+            )
+        return name
+
+    def keyframe(self, name: str | None = None) -> np.ndarray:
+        """A copy of a keyframe's qpos, shape (nq,).
+
+        Args:
+            name: Keyframe name; None means :attr:`default_keyframe`.
+
+        Raises:
+            InvalidInput: Unknown name (the message lists the keyframes), or ``name`` is
+                None and there is no default keyframe.
+        """
+        return np.array(self.keyframes[self._key_name(name)])
+
+    def keyframe_ctrl(self, name: str | None = None) -> np.ndarray:
+        """A copy of a keyframe's ctrl, shape (nu,) (same lookup rules as :meth:`keyframe`)."""
+        index = list(self.keyframes).index(self._key_name(name))
+        return np.array(self.model.key_ctrl[index])

@@ -3,6 +3,9 @@
 Public API: only the names re-exported here (and listed in ``__all__``) are public.
 """
 
+from ._controller import Controller as Controller
+from ._controller import StepResult as StepResult
+from ._controller import solve_ik as solve_ik
 from ._errors import BackendConfigError as BackendConfigError
 from ._errors import BackendError as BackendError
 from ._errors import BackendUnavailable as BackendUnavailable
@@ -17,11 +20,18 @@ from ._errors import QpikError as QpikError
 from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
-from ._status import Status as Status
-from ._controller import Controller as Controller
-from ._controller import StepResult as StepResult
-from ._controller import solve_ik as solve_ik
 from ._limits import default_limits as default_limits
+from ._models import FootInfo as FootInfo
+from ._models import FrameKind as FrameKind
+from ._models import FreeJoint as FreeJoint
+from ._models import LimitedJoint as LimitedJoint
+from ._models import Robot as Robot
+from ._models import RobotMetadata as RobotMetadata
+from ._models import load_model as load_model
+from ._models import load_robot as load_robot
+from ._models import model_fingerprint as model_fingerprint
+from ._models import shipped_models as shipped_models
+from ._status import Status as Status
 
 __version__ = "0.1.0"
 
@@ -30,20 +40,30 @@ __all__ = [
     "BackendError",
     "BackendUnavailable",
     "Controller",
+    "FootInfo",
+    "FrameKind",
     "FrameNotFound",
+    "FreeJoint",
     "InvalidInput",
     "InvalidState",
     "InvalidTarget",
+    "LimitedJoint",
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
     "QpikError",
+    "Robot",
+    "RobotMetadata",
     "SolverError",
     "SpecError",
+    "Status",
     "StepFailed",
     "StepResult",
-    "Status",
     "__version__",
     "default_limits",
+    "load_model",
+    "load_robot",
+    "model_fingerprint",
+    "shipped_models",
     "solve_ik",
 ]

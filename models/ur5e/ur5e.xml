@@ -45,7 +45,10 @@
 
   <worldbody>
     <body name="base" childclass="ur5e">
-      <geom name="base" type="cylinder" size="0.075 0.045" pos="0 0 0.045" rgba="0.3 0.3 0.32 1"/>
+      <!-- base mass: Universal_Robots_ROS2_Description (which notes it "might be incorrect");
+           the base is welded to the world, so it never enters the dynamics -->
+      <geom name="base" type="cylinder" size="0.075 0.045" pos="0 0 0.045" mass="4.0"
+        rgba="0.3 0.3 0.32 1"/>
       <body name="shoulder_link">
         <inertial mass="3.761" pos="0 -0.00193 0.13689"
           fullinertia="0.0070021 0.00657286 0.00648091 1.053e-05 7.3e-07 -0.00049994"/>

@@ -57,8 +57,7 @@ def _panda() -> Scenario:
     q0 = robot.keyframe("home")
 
     def make_tasks(cfg: mink.Configuration) -> tuple[list, Callable[[float], None]]:
-        ft = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=1.0,
-                            lm_damping=1.0)
+        ft = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1.0)
         pt = mink.PostureTask(model, cost=1e-2)
         ft.set_target_from_configuration(cfg)
         pt.set_target_from_configuration(cfg)
@@ -104,8 +103,13 @@ def _humanoid() -> Scenario:
             w = 2.0 * np.pi * 0.4
             for i, h in enumerate(hand_tasks):
                 side = 1.0 if i else -1.0
-                off = np.array([0.12 * np.sin(w * t), side * 0.05 * np.sin(2 * w * t),
-                                0.1 * np.sin(w * t + side)])
+                off = np.array(
+                    [
+                        0.12 * np.sin(w * t),
+                        side * 0.05 * np.sin(2 * w * t),
+                        0.1 * np.sin(w * t + side),
+                    ]
+                )
                 h.set_target(mink.SE3.from_translation(off) @ H0[i])
 
         return tasks, move
@@ -218,9 +222,9 @@ def run(sc: Scenario, *, blocks: int, block: int, solver: str, dt: float) -> dic
 
 def _table(rows: list[dict], solver: str) -> str:
     lines = [
-        f"| scenario | nv | qpik median [us] | qpik p95 [us] | mink median [us] | "
-        f"mink p95 [us] | floor median [us] | qpik/mink (paired median; min-max) | "
-        f"max abs(v_qpik - v_mink) [rad/s] |",
+        "| scenario | nv | qpik median [us] | qpik p95 [us] | mink median [us] | "
+        "mink p95 [us] | floor median [us] | qpik/mink (paired median; min-max) | "
+        "max abs(v_qpik - v_mink) [rad/s] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:

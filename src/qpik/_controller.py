@@ -15,9 +15,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import mink
-from mink.tasks import BaseTask
 import mujoco
 import numpy as np
+from mink.tasks import BaseTask
 
 from ._backends import Backend, BackendResult, make_backend
 from ._errors import (
@@ -297,8 +297,11 @@ class Controller:
         # Joint bookkeeping.
         jt = mj_model.jnt_type
         self._quat_adr = np.array(
-            [a + (3 if t == _FREE else 0) for t, a in zip(jt, mj_model.jnt_qposadr, strict=True)
-             if t in (_FREE, _BALL)],
+            [
+                a + (3 if t == _FREE else 0)
+                for t, a in zip(jt, mj_model.jnt_qposadr, strict=True)
+                if t in (_FREE, _BALL)
+            ],
             dtype=np.intp,
         )
         lim = mink.ConfigurationLimit(mj_model)
@@ -307,9 +310,7 @@ class Controller:
         self._lim_qadr = np.asarray(qadr, dtype=np.intp)
         self._lim_lo = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 0].copy()
         self._lim_hi = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 1].copy()
-        self._lim_names = [
-            mj_model.joint(int(mj_model.dof_jntid[d])).name for d in self._lim_dofs
-        ]
+        self._lim_names = [mj_model.joint(int(mj_model.dof_jntid[d])).name for d in self._lim_dofs]
         bad = ~(np.isfinite(self._lim_lo) & np.isfinite(self._lim_hi))
         if bad.any():
             from ._errors import ModelError
@@ -456,7 +457,14 @@ class Controller:
             dt = self.max_dt
         if self._latched:
             return self._finish(
-                Status.FAULT_LATCHED, None, dt, t_start, 0.0, 0, "", overrun,
+                Status.FAULT_LATCHED,
+                None,
+                dt,
+                t_start,
+                0.0,
+                0,
+                "",
+                overrun,
                 "controller latched after repeated failures; call reset()",
             )
         qp = self._qp
@@ -469,7 +477,12 @@ class Controller:
             raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
         if not self._problem_finite(qp):
             return self._fail(
-                Status.INVALID_STATE, dt, t_start, 0.0, 0, overrun,
+                Status.INVALID_STATE,
+                dt,
+                t_start,
+                0.0,
+                0,
+                overrun,
                 "the assembled QP has non-finite entries (state, target or limit)",
             )
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
@@ -482,8 +495,7 @@ class Controller:
             if v is not None:
                 status = Status.RELAXED
                 unmet = tuple(
-                    f"constraints[{i}] ({type(t).__name__})"
-                    for i, t in enumerate(self.constraints)
+                    f"constraints[{i}] ({type(t).__name__})" for i, t in enumerate(self.constraints)
                 )
             else:
                 info = info2
@@ -501,17 +513,22 @@ class Controller:
         if not math.isfinite(qpos.dot(qpos)):
             qpos[:] = q_old
             return self._fail(
-                Status.SOLVER_ERROR, dt, t_start, solve_time, iters, overrun,
+                Status.SOLVER_ERROR,
+                dt,
+                t_start,
+                solve_time,
+                iters,
+                overrun,
                 "integration produced a non-finite configuration",
             )
 
         # Progress ratio of the requested correction (Drake's alpha, per tick).
         progress = 1.0
         r = qp.r
-        if r.shape[0]:
-            e2 = r.dot(r)
-            if e2 > self._stuck_e2:
-                progress = -float(r.dot(qp.W.dot(v))) / float(e2)
+        e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
+        if e2 > self._stuck_e2:
+            # r . (W v) = (W^T r) . v = c_rows . v
+            progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
         if progress < self.stuck_progress:
             self._stuck_count += 1
             if self._stuck_count >= self.stuck_ticks and status is Status.OK:
@@ -528,8 +545,19 @@ class Controller:
             mujoco.mj_makeConstraint(self.model, self._data)
         self._fail_count = 0
         return self._finish(
-            status, v, dt, t_start, solve_time, iters, backend_name, overrun, "",
-            errors=errors, progress=progress, margin=margin, unmet=unmet,
+            status,
+            v,
+            dt,
+            t_start,
+            solve_time,
+            iters,
+            backend_name,
+            overrun,
+            "",
+            errors=errors,
+            progress=progress,
+            margin=margin,
+            unmet=unmet,
         )
 
     def _clamp(self, qpos: np.ndarray, q_old: np.ndarray) -> None:
@@ -548,23 +576,22 @@ class Controller:
     @staticmethod
     def _problem_finite(qp: Assembler) -> bool:
         # A dot product propagates NaN and inf at a fraction of isfinite().all()'s cost.
+        # The floating-base rows come from the kinematics, so H covers them; rows of
+        # general limits and equality constraints are checked on their own.
         Hf = qp.H.ravel()
-        if not (math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))):
-            return False
-        if qp.G is not None and qp.h is not None:
-            if not (np.isfinite(qp.G).all() and not np.isnan(qp.h).any()):
-                return False
-        if qp.A is not None and qp.b is not None:
-            if not (np.isfinite(qp.A).all() and np.isfinite(qp.b).all()):
-                return False
-        return True
+        finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))
+        if finite and qp._has_dynamic_rows and qp.G is not None and qp.h is not None:
+            finite = bool(np.isfinite(qp.G).all()) and not bool(np.isnan(qp.h).any())
+        if finite and qp.A is not None and qp.b is not None:
+            finite = bool(np.isfinite(qp.A).all() and np.isfinite(qp.b).all())
+        return finite
 
     def _solve(
         self, qp: Assembler
     ) -> tuple[np.ndarray | None, tuple[Status, str], float, int, str]:
         """Try each backend in turn. Returns (v or None, (status, message), time, iters,
         backend name)."""
-        if (qp.lb > qp.ub + self.bound_tol).any():
+        if qp.limit_violation and (qp.lb > qp.ub + self.bound_tol).any():
             bad = np.flatnonzero(qp.lb > qp.ub + self.bound_tol)
             return None, (Status.INFEASIBLE, f"empty bounds on dofs {bad.tolist()}"), 0.0, 0, ""
         solve_time = 0.0
@@ -572,9 +599,7 @@ class Controller:
         info: tuple[Status, str] = (Status.SOLVER_ERROR, "no backend ran")
         for backend in self._backends:
             try:
-                res = backend.solve(
-                    qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b
-                )
+                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
             except SolverError as err:
                 info = (Status.SOLVER_ERROR, f"{_bname(backend)}: {err}")
                 continue
@@ -591,9 +616,7 @@ class Controller:
             info = (checked[0], f"{_bname(backend)}: {checked[1]}")
         return None, info, solve_time, iters, ""
 
-    def _check_solution(
-        self, qp: Assembler, res: BackendResult
-    ) -> np.ndarray | tuple[Status, str]:
+    def _check_solution(self, qp: Assembler, res: BackendResult) -> np.ndarray | tuple[Status, str]:
         if not res.found:
             return Status.INFEASIBLE, f"no solution ({res.status})"
         x = res.x

@@ -47,8 +47,8 @@ def joint_velocity_limits(
     out: dict[str, float] = {}
     defaulted: list[str] = []
     for jid in range(model.njnt):
-        jtype = model.jnt_type[jid]
-        if jtype not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+        jtype = int(model.jnt_type[jid])
+        if jtype not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
             continue
         name = model.joint(jid).name
         if not name:
@@ -58,7 +58,7 @@ def joint_velocity_limits(
         else:
             value = (
                 DEFAULT_HINGE_VELOCITY
-                if jtype == mujoco.mjtJoint.mjJNT_HINGE
+                if jtype == int(mujoco.mjtJoint.mjJNT_HINGE)
                 else DEFAULT_SLIDE_VELOCITY
             )
             defaulted.append(name)

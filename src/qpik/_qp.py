@@ -25,10 +25,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import mink
-from mink.tasks import BaseTask
 import mujoco
 import numpy as np
 from mink.lie import _lie_ops_c as _native
+from mink.tasks import BaseTask
 
 from ._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
 
@@ -126,6 +126,9 @@ class _FrameTerm(_RowTerm):
         self._jp, self._jr = self._jac[:3], self._jac[3:]
         self._J = np.zeros((6, model.nv))
         self.error = np.zeros(6)
+        self._key: tuple = ()
+        self._neg_cost_col = np.zeros((6, 1))
+        self._r_coef = np.zeros(6)
 
     def _target(self) -> np.ndarray:
         target = self.task.transform_target_to_world
@@ -149,6 +152,12 @@ class _FrameTerm(_RowTerm):
         t = self._target()
         task = self.task
         cost = task.cost
+        key = (cost.tobytes(), task.gain, scale)
+        if key != self._key:
+            # Cost, gain and period rarely change: cache the per-row factors.
+            self._key = key
+            self._neg_cost_col = -cost[:, None]
+            self._r_coef = cost * (task.gain * scale)
         self._jacfn(self._model, self._data, self._jp, self._jr, self._id)
         frame = _native.xmat_xpos_to_wxyz_xyz(self._xmat, self._xpos)
         err = _native.se3_rminus(t, frame)
@@ -157,14 +166,11 @@ class _FrameTerm(_RowTerm):
             _native.se3_rotation_adjoint_from_xmat(self._xmat)
         )
         # Fold -cost into the 6x6 factor so the (6, nv) product is written only once.
-        M *= -cost[:, None]
+        M *= self._neg_cost_col
         np.matmul(M, self._jac, out=W)
-        np.multiply(err, cost, out=r)
+        np.multiply(err, self._r_coef, out=r)
         lm = task.lm_damping
-        gain = task.gain
-        mu = float(lm * gain * gain * r.dot(r)) if lm else 0.0
-        r *= gain * scale
-        return mu
+        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
 
 
 class _RelativeFrameTerm(_RowTerm):
@@ -260,7 +266,8 @@ class _PostureTerm(_RowTerm):
         if self._has_free:
             self._mask[np.asarray(task._v_ids)] = 0.0
         self.error = np.zeros(model.nv)
-        self._cost_key = b""
+        self._key: tuple = ()
+        self._r_coef = np.zeros(model.nv)
         self._J = np.diag(self._mask)
 
     def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
@@ -282,19 +289,17 @@ class _PostureTerm(_RowTerm):
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
         task = self.task
         cost = task.cost
-        key = cost.tobytes()
-        if key != self._cost_key:
+        key = (cost.tobytes(), task.gain, scale)
+        if key != self._key:
             W[:] = np.diag(cost * self._mask)
-            self._cost_key = key
+            self._r_coef = cost * (task.gain * scale)
+            self._key = key
         if self._damping_only:
             return 0.0
         self._evaluate()
-        np.multiply(self.error, cost, out=r)
+        np.multiply(self.error, self._r_coef, out=r)
         lm = task.lm_damping
-        gain = task.gain
-        mu = float(lm * gain * gain * r.dot(r)) if lm else 0.0
-        r *= gain * scale
-        return mu
+        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
 
 
 class _GenericRowTerm(_RowTerm):
@@ -356,13 +361,13 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
     if isinstance(task, mink.Task):
         _check_cost(task, label)
     kind = type(task)
-    if kind is mink.FrameTask:
+    if kind is mink.FrameTask and isinstance(task, mink.FrameTask):
         return _FrameTerm(task, model, data)
-    if kind is mink.RelativeFrameTask:
+    if kind is mink.RelativeFrameTask and isinstance(task, mink.RelativeFrameTask):
         return _RelativeFrameTerm(task, model, data)
-    if kind is mink.ComTask:
+    if kind is mink.ComTask and isinstance(task, mink.ComTask):
         return _ComTerm(task, model, data)
-    if kind in (mink.PostureTask, mink.DampingTask):
+    if kind in (mink.PostureTask, mink.DampingTask) and isinstance(task, mink.PostureTask):
         return _PostureTerm(task, model, data)
     for attr_name, attr_type in (("frame_name", "frame_type"), ("root_name", "root_type")):
         if hasattr(task, attr_name) and hasattr(task, attr_type):
@@ -433,6 +438,8 @@ class Assembler:
         self.H = np.zeros((nv, nv))
         self._Hd = self.H.reshape(-1)[:: nv + 1]
         self.c = np.zeros(nv)
+        # r @ W alone (c before dense terms): the progress ratio needs it.
+        self.c_rows = self.c if not self._other_terms else np.zeros(nv)
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
@@ -481,13 +488,15 @@ class Assembler:
             if not isinstance(limit, mink.Limit):
                 raise InvalidInput(f"{label}: expected a mink.Limit, got {type(limit).__name__}")
             kind = type(limit)
-            if kind is mink.ConfigurationLimit:
+            if kind is mink.ConfigurationLimit and isinstance(limit, mink.ConfigurationLimit):
                 if limit.model.nq != model.nq or limit.model.nv != nv:
                     raise ModelMismatch(f"{label} was built for another model")
                 self._setup_position(limit, label)
-            elif kind is mink.VelocityLimit:
+            elif kind is mink.VelocityLimit and isinstance(limit, mink.VelocityLimit):
                 self._setup_velocity(limit, label)
-            elif kind is mink.FreeJointVelocityLimit:
+            elif kind is mink.FreeJointVelocityLimit and isinstance(
+                limit, mink.FreeJointVelocityLimit
+            ):
                 self._setup_free(limit, label)
             else:
                 lm = getattr(limit, "model", None)
@@ -497,11 +506,12 @@ class Assembler:
         self._neg_vel_hi = -self._vel_hi
         n_pos = len(self._pos_dofs)
         self._pos_qadr = qadr_of_dof[self._pos_dofs]
-        self._pos_full = len(self._pos_dofs) == nv and bool(
-            np.all(self._pos_dofs == np.arange(nv))
-        )
+        self._pos_full = len(self._pos_dofs) == nv and bool(np.all(self._pos_dofs == np.arange(nv)))
         self._pos_buf = np.zeros((2, n_pos))
         self._pos_bounds = np.zeros((2, n_pos))
+        self._pos_sign = np.array([[1.0], [-1.0]])
+        self._pos_scale = np.zeros((2, n_pos))  # [gain / dt; -gain / dt]
+        self._pos_dt = 0.0
         n_lin = 6 * len(self._free_lin)
         self._G_fixed = np.zeros((n_lin, nv))
         self._h_fixed = np.zeros(n_lin)
@@ -582,11 +592,14 @@ class Assembler:
             buf = self._pos_buf
             qd = self._data.qpos[self._pos_qadr]
             np.subtract(self._pos_range, qd, out=buf)  # [hi - q; lo - q]
-            margin = min(float(buf[0].min()), -float(buf[1].max()))
+            buf[1] *= -1.0  # [hi - q; q - lo]: both >= 0 inside the range
+            margin = float(buf.min())
             self.position_margin = margin
+            if dt != self._pos_dt:
+                self._pos_dt = dt
+                np.multiply(self._pos_sign, self._pos_gain / dt, out=self._pos_scale)
             bounds = self._pos_bounds
-            np.multiply(buf, self._pos_gain, out=bounds)
-            bounds *= 1.0 / dt
+            np.multiply(buf, self._pos_scale, out=bounds)
             if self._pos_full:
                 np.minimum(self._vel_hi, bounds[0], out=ub)
                 np.maximum(self._neg_vel_hi, bounds[1], out=lb)
@@ -651,6 +664,8 @@ class Assembler:
         H, c, W = self.H, self.c, self.W
         np.matmul(W.T, W, out=H)
         np.matmul(self.r, W, out=c)
+        if self._other_terms:
+            self.c_rows[:] = c
         for term in self._other_terms:
             mu += term.fill(H, c, scale)
         self._Hd += damping + mu

@@ -71,7 +71,3 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _load_commands() -> None:
     """Import the modules that register subcommands."""
     from . import _cli_commands  # noqa: F401
-
-
-if __name__ == "__main__":
-    sys.exit(main())

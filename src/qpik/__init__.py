@@ -3,6 +3,15 @@
 Public API: only the names re-exported here (and listed in ``__all__``) are public.
 """
 
+from ._backends import Backend as Backend
+from ._backends import BackendName as BackendName
+from ._backends import BackendOutcome as BackendOutcome
+from ._backends import BackendResult as BackendResult
+from ._backends import QPData as QPData
+from ._backends import available_backends as available_backends
+from ._backends import make_backend as make_backend
+from ._backends import register_backend as register_backend
+from ._backends import unregister_backend as unregister_backend
 from ._errors import BackendConfigError as BackendConfigError
 from ._errors import BackendError as BackendError
 from ._errors import BackendUnavailable as BackendUnavailable
@@ -22,8 +31,12 @@ from ._status import Status as Status
 __version__ = "0.1.0"
 
 __all__ = [
+    "Backend",
     "BackendConfigError",
     "BackendError",
+    "BackendName",
+    "BackendOutcome",
+    "BackendResult",
     "BackendUnavailable",
     "FrameNotFound",
     "InvalidInput",
@@ -32,10 +45,15 @@ __all__ = [
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
+    "QPData",
     "QpikError",
     "SolverError",
     "SpecError",
-    "StepFailed",
     "Status",
+    "StepFailed",
     "__version__",
+    "available_backends",
+    "make_backend",
+    "register_backend",
+    "unregister_backend",
 ]

@@ -268,9 +268,11 @@ def test_all_builtin_backends_installed_here() -> None:
 def test_random_qps_match_exact(name: BackendName) -> None:
     rng = np.random.default_rng(7)
     worst = 0.0
-    for trial in range(60):
+    for trial in range(150):
         n = int(rng.integers(2, 46))
-        m = 0 if trial % 3 == 0 else int(rng.integers(1, 12))
+        # Up to 15 rows, so small n gets more rows than variables (degenerate, thin
+        # feasible sets: proxsuite's default eps_primal_inf calls some infeasible).
+        m = 0 if trial % 3 == 0 else int(rng.integers(1, 16))
         p = 0 if trial % 2 == 0 else int(rng.integers(1, min(4, n)))
         mu = 10.0 ** rng.uniform(-3, 0)
         qp = random_qp(rng, n, m, p, mu=mu)

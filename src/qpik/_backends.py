@@ -642,13 +642,14 @@ class OsqpBackend(Backend):
     name = BackendName.OSQP
     package = "osqp"
     # ADMM is a first-order method: at osqp's defaults (eps 1e-3, no polishing) the
-    # velocity can be off by several rad/s where limits bind. Polishing recovers the
-    # exact active-set solution when it succeeds; the tight eps keep the answer within
-    # 1e-5 rad/s when it does not (see docs/backends.md for the measurements).
+    # velocity was off by up to 4.8 rad/s on the G1 sequence. Polishing (solving the KKT
+    # system of the guessed active set) recovers the exact solution when it succeeds;
+    # eps 1e-9 makes the active-set guess reliable and bounds the error to about 2.5e-5
+    # rad/s where it does not (1e-8: 2.5e-4). Measurements in docs/backends.md.
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType(
         {
-            "eps_abs": 1e-8,
-            "eps_rel": 1e-8,
+            "eps_abs": 1e-9,
+            "eps_rel": 1e-9,
             "polishing": True,
             "polish_refine_iter": 5,
             "adaptive_rho": 1,
@@ -833,8 +834,11 @@ class ProxqpBackend(Backend):
 
     ``proxqp.dense.QP(n, p, m, box_constraints=True)`` is initialized once and
     ``update``-d each tick; a change of row counts builds it anew. Warm start uses
-    ``InitialGuess.WARM_START_WITH_PREVIOUS_RESULT``; a cold adapter uses
-    ``EQUALITY_CONSTRAINED_INITIAL_GUESS`` (proxsuite's default) on every solve.
+    ``InitialGuess.COLD_START_WITH_PREVIOUS_RESULT``: the previous primal-dual solution
+    with freshly reset proximal parameters. (``WARM_START_WITH_PREVIOUS_RESULT`` also
+    keeps the previous penalties and took up to 700 iterations on some G1 ticks instead
+    of at most 22.) A cold adapter uses ``EQUALITY_CONSTRAINED_INITIAL_GUESS``
+    (proxsuite's default) on every solve.
 
     Unlike the other backends, two adapters given the same QPs are not bitwise
     reproducible: proxsuite's vectorized kernels (its AVX2/AVX-512 build is chosen at
@@ -847,7 +851,10 @@ class ProxqpBackend(Backend):
     # eps_abs bounds proxsuite's primal and dual residuals, not the distance to the
     # optimum, which can be about eps_abs / lambda_min(H) larger (complementarity is not
     # checked). At 1e-9 the velocity missed by up to 4.6e-5 rad/s on the Panda sequence;
-    # 1e-11 keeps it below 1e-7 for a few percent more time (see docs/backends.md).
+    # 1e-11 keeps it below 1e-7 for a few percent more time. eps_primal_inf stays at
+    # proxsuite's 1e-4: tighter values stop it from calling a few degenerate feasible QPs
+    # infeasible, but then a really infeasible QP takes up to max_iter (over 100 ms) to
+    # get its verdict. Measurements in docs/backends.md.
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType(
         {"eps_abs": 1e-11, "eps_rel": 0.0, "max_iter": 10000, "verbose": False}
     )
@@ -933,7 +940,7 @@ class ProxqpBackend(Backend):
             for key, value in self._settings.items():
                 setattr(solver.settings, key, value)
             solver.settings.initial_guess = (
-                proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                proxqp.InitialGuess.COLD_START_WITH_PREVIOUS_RESULT
                 if self.warm_start
                 else proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             )

@@ -293,8 +293,7 @@ def test_task_or_limit_for_another_model() -> None:
         qpik.Controller(
             robot,
             tasks=tasks,
-            limits=[mink.VelocityLimit(other, {})]
-            + [mink.VelocityLimit(other, {"shoulder_pan_joint": 1.0})],
+            limits=[mink.VelocityLimit(other, {"shoulder_pan_joint": 1.0})],
         )
 
 

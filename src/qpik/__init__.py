@@ -3,6 +3,15 @@
 Public API: only the names re-exported here (and listed in ``__all__``) are public.
 """
 
+from ._backends import Backend as Backend
+from ._backends import BackendName as BackendName
+from ._backends import BackendOutcome as BackendOutcome
+from ._backends import BackendResult as BackendResult
+from ._backends import QPData as QPData
+from ._backends import available_backends as available_backends
+from ._backends import make_backend as make_backend
+from ._backends import register_backend as register_backend
+from ._backends import unregister_backend as unregister_backend
 from ._controller import Controller as Controller
 from ._controller import StepResult as StepResult
 from ._controller import solve_ik as solve_ik
@@ -36,8 +45,12 @@ from ._status import Status as Status
 __version__ = "0.1.0"
 
 __all__ = [
+    "Backend",
     "BackendConfigError",
     "BackendError",
+    "BackendName",
+    "BackendOutcome",
+    "BackendResult",
     "BackendUnavailable",
     "Controller",
     "FootInfo",
@@ -51,6 +64,7 @@ __all__ = [
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
+    "QPData",
     "QpikError",
     "Robot",
     "RobotMetadata",
@@ -60,10 +74,14 @@ __all__ = [
     "StepFailed",
     "StepResult",
     "__version__",
+    "available_backends",
     "default_limits",
     "load_model",
     "load_robot",
+    "make_backend",
     "model_fingerprint",
+    "register_backend",
     "shipped_models",
     "solve_ik",
+    "unregister_backend",
 ]

@@ -259,7 +259,7 @@ class _PostureTerm(_RowTerm):
             )
         self.task = task
         self.k = model.nv
-        self._damping_only = type(task) is mink.DampingTask
+        self._damping_only = isinstance(task, mink.DampingTask)
         self._model, self._qpos = model, data.qpos
         self._mask = np.ones(model.nv)
         self._has_free = task._v_ids is not None
@@ -352,6 +352,25 @@ class _DenseTerm:
         return 0.0
 
 
+_MATH = (
+    "compute_error",
+    "compute_jacobian",
+    "compute_qp_objective",
+    "compute_qp_residual",
+    "_error_and_jacobian",
+)
+
+
+def _same_math(kind: type, base: type) -> bool:
+    """True when ``kind`` is ``base`` or a subclass that keeps all of ``base``'s math (for
+    example a subclass that only validates its setters): the fast path then applies."""
+    if kind is base:
+        return True
+    if not issubclass(kind, base):
+        return False
+    return all(getattr(kind, m, None) is getattr(base, m, None) for m in _MATH)
+
+
 def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> Any:
     model, data = configuration.model, configuration.data
     if not isinstance(task, BaseTask):
@@ -361,13 +380,15 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
     if isinstance(task, mink.Task):
         _check_cost(task, label)
     kind = type(task)
-    if kind is mink.FrameTask and isinstance(task, mink.FrameTask):
+    if _same_math(kind, mink.FrameTask) and isinstance(task, mink.FrameTask):
         return _FrameTerm(task, model, data)
-    if kind is mink.RelativeFrameTask and isinstance(task, mink.RelativeFrameTask):
+    if _same_math(kind, mink.RelativeFrameTask) and isinstance(task, mink.RelativeFrameTask):
         return _RelativeFrameTerm(task, model, data)
-    if kind is mink.ComTask and isinstance(task, mink.ComTask):
+    if _same_math(kind, mink.ComTask) and isinstance(task, mink.ComTask):
         return _ComTerm(task, model, data)
-    if kind in (mink.PostureTask, mink.DampingTask) and isinstance(task, mink.PostureTask):
+    if (_same_math(kind, mink.PostureTask) or _same_math(kind, mink.DampingTask)) and isinstance(
+        task, mink.PostureTask
+    ):
         return _PostureTerm(task, model, data)
     for attr_name, attr_type in (("frame_name", "frame_type"), ("root_name", "root_type")):
         if hasattr(task, attr_name) and hasattr(task, attr_type):

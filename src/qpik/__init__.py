@@ -41,6 +41,11 @@ from ._models import load_robot as load_robot
 from ._models import model_fingerprint as model_fingerprint
 from ._models import shipped_models as shipped_models
 from ._status import Status as Status
+from ._tasks import ComTask as ComTask
+from ._tasks import DampingTask as DampingTask
+from ._tasks import FrameTask as FrameTask
+from ._tasks import PostureTask as PostureTask
+from ._tasks import RelativeFrameTask as RelativeFrameTask
 
 __version__ = "0.1.0"
 
@@ -52,10 +57,13 @@ __all__ = [
     "BackendOutcome",
     "BackendResult",
     "BackendUnavailable",
+    "ComTask",
     "Controller",
+    "DampingTask",
     "FootInfo",
     "FrameKind",
     "FrameNotFound",
+    "FrameTask",
     "FreeJoint",
     "InvalidInput",
     "InvalidState",
@@ -64,8 +72,10 @@ __all__ = [
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
+    "PostureTask",
     "QPData",
     "QpikError",
+    "RelativeFrameTask",
     "Robot",
     "RobotMetadata",
     "SolverError",

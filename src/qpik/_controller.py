@@ -23,17 +23,21 @@ from ._backends import Backend, BackendResult, make_backend
 from ._errors import (
     InvalidInput,
     InvalidState,
+    ModelError,
+    ModelMismatch,
     NotWithinLimits,
     QpikError,
     SolverError,
     StepFailed,
 )
 from ._limits import default_limits, robot_limit_facts
+from ._models import model_fingerprint
 from ._qp import Assembler
 from ._status import Status
 
 _log = logging.getLogger("qpik")
 
+_OK_INFO = (Status.OK, "")
 _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
 
@@ -61,7 +65,11 @@ class StepResult:
             start of the tick (negative: outside).
         overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
         message: Human-readable detail for non-OK statuses.
-        unmet_constraints: Names of exact constraints relaxed into objectives (RELAXED).
+        unmet_constraints: Exact constraints the command does not meet (RELAXED: those
+            whose residual exceeds ``bound_tol``; INFEASIBLE: those the diagnostic solve
+            could not meet), as ``"constraints[i] (TaskType)"``.
+        attempts: The fallback chain's failures on this tick, in order, as
+            ``(backend, status, message)``; empty when the first backend succeeded.
     """
 
     __slots__ = (
@@ -69,6 +77,7 @@ class StepResult:
         "_active",
         "_bounds",
         "_sigma_min",
+        "attempts",
         "backend",
         "constraint_errors",
         "dt",
@@ -106,6 +115,7 @@ class StepResult:
         message: str,
         unmet_constraints: tuple[str, ...],
         W: np.ndarray | None,
+        attempts: tuple[tuple[str, Status, str], ...] = (),
     ) -> None:
         self.status = status
         self.velocity = velocity
@@ -124,6 +134,7 @@ class StepResult:
         self.overrun = overrun
         self.message = message
         self.unmet_constraints = unmet_constraints
+        self.attempts = attempts
         self._W = W
         self._sigma_min: float | None = None
 
@@ -170,7 +181,7 @@ class StepResult:
         )
 
 
-def _check_dt(dt: float) -> float:
+def _check_dt(dt: Any) -> float:
     try:
         value = float(dt)
     except (TypeError, ValueError):
@@ -243,9 +254,8 @@ class Controller:
                 f"model must be a qpik.Robot or mujoco.MjModel, got {type(model).__name__}"
             )
         if mj_model.nv == 0:
-            from ._errors import ModelError
-
             raise ModelError("the model has no degrees of freedom: nothing to control")
+        _check_model_ranges(mj_model)
         self._robot = model if model is not mj_model else None
         self.model = mj_model
         nq, nv = mj_model.nq, mj_model.nv
@@ -277,6 +287,7 @@ class Controller:
         self.tasks = tuple(tasks)
         self.limits = tuple(limits)
         self.constraints = tuple(constraints)
+        _check_limit_models(mj_model, self.limits)
         self._qp = Assembler(
             self._configuration, tasks=self.tasks, limits=self.limits, constraints=self.constraints
         )
@@ -311,14 +322,7 @@ class Controller:
         self._lim_lo = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 0].copy()
         self._lim_hi = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 1].copy()
         self._lim_names = [mj_model.joint(int(mj_model.dof_jntid[d])).name for d in self._lim_dofs]
-        bad = ~(np.isfinite(self._lim_lo) & np.isfinite(self._lim_hi))
-        if bad.any():
-            from ._errors import ModelError
-
-            raise ModelError(
-                f"joint(s) {[n for n, b in zip(self._lim_names, bad, strict=True) if b]} "
-                "have a non-finite range"
-            )
+        _log_construction_facts(mj_model, self.tasks, self.limits)
 
         # Position limits in the QP keep integrated joints in range by construction
         # (dq <= gain * (q_max - q)); clamp explicitly only when some limited joint is
@@ -334,6 +338,9 @@ class Controller:
         self._last_status: Status | None = None
         self._stuck_count = 0
         self._overruns = 0
+        self._last_overrun = False
+        self._t_prev: float | None = None
+        self._cause: BaseException | None = None  # exception behind the last failure
 
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
@@ -435,21 +442,29 @@ class Controller:
 
     # ------------------------------------------------------------------ step
 
-    def step(self, *, dt: float) -> StepResult:
+    def step(self, *, dt: float | None = None, t: float | None = None) -> StepResult:
         """Run one tick: assemble, solve, check, integrate, commit.
 
         Args:
-            dt: Control period in [s] (clamped to ``max_dt``).
+            dt: Control period in [s] (clamped to ``max_dt``). May be omitted when ``t``
+                is given after the first tick.
+            t: Timestamp of this tick in [s] (for example ``time.monotonic()``). When
+                given, ``dt`` defaults to the time since the previous timestamped tick (on
+                the first one, ``dt`` or the controller's ``period`` is used). Timestamps
+                must increase strictly.
 
         Returns:
             The tick's :class:`StepResult`. ``result.status.moves`` tells whether the
             configuration advanced.
 
         Raises:
-            InvalidInput: ``dt`` not positive and finite, or a task target is malformed.
+            InvalidInput: ``dt`` not positive and finite, ``t`` not increasing, or a task
+                target is malformed.
             StepFailed: With ``strict=True``, when the status is not OK.
         """
         t_start = time.perf_counter()
+        if t is not None:
+            dt = self._dt_from_timestamp(t, dt)
         if not (type(dt) is float and 0.0 < dt <= self.max_dt):  # fast path for the usual
             dt = _check_dt(dt)
         overrun = dt > self.max_dt
@@ -483,66 +498,82 @@ class Controller:
                 0.0,
                 0,
                 overrun,
-                "the assembled QP has non-finite entries (state, target or limit)",
+                f"the QP has non-finite entries: {self._non_finite_source(qp)}",
             )
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
-        v, info, solve_time, iters, backend_name = self._solve(qp)
+        v, info, solve_time, iters, backend_name, attempts = self._solve(qp)
         unmet: tuple[str, ...] = ()
-        if v is None and qp.A is not None and self.relax:
-            v, info2, st2, it2, backend_name = self._solve_relaxed(dt)
-            solve_time += st2
-            iters += it2
+        message = ""
+        if v is None:
+            v, status, info, unmet, attempts, solve_time, iters, backend_name = self._degrade(
+                dt, status, info, attempts, solve_time, iters
+            )
             if v is not None:
-                status = Status.RELAXED
-                unmet = tuple(
-                    f"constraints[{i}] ({type(t).__name__})" for i, t in enumerate(self.constraints)
-                )
-            else:
-                info = info2
+                message = info[1]
+        elif attempts and status is Status.OK:
+            status = Status.FALLBACK
         if v is None:
             fail_status, message = info
-            return self._fail(fail_status, dt, t_start, solve_time, iters, overrun, message)
-
-        # Integrate on the manifold (in place; the solution is already checked, and the
-        # old configuration is kept to roll back should the result not be finite).
-        qpos = self._data.qpos
-        q_old = qpos.copy()
-        mujoco.mj_integratePos(self.model, qpos, v, dt)
-        if self._clamp_needed or qp.limit_violation:
-            self._clamp(qpos, q_old)
-        if not math.isfinite(qpos.dot(qpos)):
-            qpos[:] = q_old
             return self._fail(
-                Status.SOLVER_ERROR,
+                fail_status,
                 dt,
                 t_start,
                 solve_time,
                 iters,
                 overrun,
-                "integration produced a non-finite configuration",
+                message,
+                attempts=attempts,
+                unmet=unmet,
             )
 
-        # Progress ratio of the requested correction (Drake's alpha, per tick).
-        progress = 1.0
-        r = qp.r
-        e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
-        if e2 > self._stuck_e2:
-            # r . (W v) = (W^T r) . v = c_rows . v
-            progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
-        if progress < self.stuck_progress:
-            self._stuck_count += 1
-            if self._stuck_count >= self.stuck_ticks and status is Status.OK:
-                status = Status.STUCK
-        else:
-            self._stuck_count = 0
+        # Integrate on the manifold in place, keeping the old configuration: the commit
+        # below either completes (new q and its kinematics) or, on any exception
+        # (KeyboardInterrupt included), is rolled back to the old q and its kinematics.
+        qpos = self._data.qpos
+        q_old = qpos.copy()
+        try:
+            mujoco.mj_integratePos(self.model, qpos, v, dt)
+            if self._clamp_needed or qp.limit_violation:
+                self._clamp(qpos, q_old)
+            if not math.isfinite(qpos.dot(qpos)):
+                qpos[:] = q_old
+                bad_q = not math.isfinite(q_old.dot(q_old))
+                return self._fail(
+                    Status.INVALID_STATE if bad_q else Status.SOLVER_ERROR,
+                    dt,
+                    t_start,
+                    solve_time,
+                    iters,
+                    overrun,
+                    "the configuration is not finite (written directly into the "
+                    "configuration's data?); use sync()"
+                    if bad_q
+                    else "integration produced a non-finite configuration",
+                    attempts=attempts,
+                )
 
-        # Commit: kinematics of the new configuration for the next tick and the tasks.
-        errors = qp.task_errors()
-        margin = qp.position_margin
-        mujoco.mj_kinematics(self.model, self._data)
-        mujoco.mj_comPos(self.model, self._data)
-        if self._neq:
-            mujoco.mj_makeConstraint(self.model, self._data)
+            # Progress ratio of the requested correction (Drake's alpha, per tick).
+            progress = 1.0
+            r = qp.r
+            e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
+            if e2 > self._stuck_e2:
+                # r . (W v) = (W^T r) . v = c_rows . v
+                progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
+            stuck_count = self._stuck_count + 1 if progress < self.stuck_progress else 0
+            if stuck_count >= self.stuck_ticks and status is Status.OK:
+                status = Status.STUCK
+
+            # Commit: kinematics of the new configuration for the next tick and the tasks.
+            errors = qp.task_errors()
+            margin = qp.position_margin
+            mujoco.mj_kinematics(self.model, self._data)
+            mujoco.mj_comPos(self.model, self._data)
+            if self._neq:
+                mujoco.mj_makeConstraint(self.model, self._data)
+        except BaseException:
+            self._rollback(q_old)
+            raise
+        self._stuck_count = stuck_count
         self._fail_count = 0
         return self._finish(
             status,
@@ -553,12 +584,47 @@ class Controller:
             iters,
             backend_name,
             overrun,
-            "",
+            message,
             errors=errors,
             progress=progress,
             margin=margin,
             unmet=unmet,
+            attempts=attempts,
         )
+
+    def _dt_from_timestamp(self, t: Any, dt: Any) -> Any:
+        try:
+            now = float(t)
+        except (TypeError, ValueError):
+            raise InvalidInput(f"t must be a timestamp in [s], got {t!r}") from None
+        if not math.isfinite(now):
+            raise InvalidInput(f"t must be finite, got {now}")
+        prev = self._t_prev
+        if prev is not None and not now > prev:
+            raise InvalidInput(
+                f"timestamps must increase: t = {now!r} s after t = {prev!r} s "
+                "(use a monotonic clock such as time.monotonic())"
+            )
+        if dt is None:
+            if prev is not None:
+                dt = now - prev
+            elif self.period is not None:
+                dt = self.period
+            else:
+                raise InvalidInput(
+                    "the first step(t=...) needs dt= (or a controller period=): there is no "
+                    "previous timestamp"
+                )
+        self._t_prev = now
+        return dt
+
+    def _rollback(self, q_old: np.ndarray) -> None:
+        """Restore ``q_old`` and its kinematics after an interrupted commit."""
+        self._data.qpos[:] = q_old
+        mujoco.mj_kinematics(self.model, self._data)
+        mujoco.mj_comPos(self.model, self._data)
+        if self._neq:
+            mujoco.mj_makeConstraint(self.model, self._data)
 
     def _clamp(self, qpos: np.ndarray, q_old: np.ndarray) -> None:
         """Keep limited joints in range, never pushing one further out than it was."""
@@ -577,44 +643,243 @@ class Controller:
     def _problem_finite(qp: Assembler) -> bool:
         # A dot product propagates NaN and inf at a fraction of isfinite().all()'s cost.
         # The floating-base rows come from the kinematics, so H covers them; rows of
-        # general limits and equality constraints are checked on their own.
+        # general limits and equality constraints are checked on their own. A NaN joint
+        # position makes the position margin NaN (the bounds then hold NaN).
         Hf = qp.H.ravel()
-        finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))
+        margin = qp.position_margin
+        finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c)) and margin == margin
         if finite and qp._has_dynamic_rows and qp.G is not None and qp.h is not None:
             finite = bool(np.isfinite(qp.G).all()) and not bool(np.isnan(qp.h).any())
         if finite and qp.A is not None and qp.b is not None:
             finite = bool(np.isfinite(qp.A).all() and np.isfinite(qp.b).all())
         return finite
 
+    def _non_finite_source(self, qp: Assembler) -> str:
+        """Name what made the assembled QP non-finite (fault path only)."""
+        q = self._data.qpos
+        bad = np.flatnonzero(~np.isfinite(q))
+        if bad.size:
+            return f"q[{int(bad[0])}] = {q[bad[0]]} (the configuration)"
+        found = []
+        for i, (task, term) in enumerate(zip(self.tasks, qp._terms, strict=True)):
+            cost = np.asarray(getattr(task, "cost", 0.0), dtype=float)
+            err = np.asarray(getattr(term, "error", ()), dtype=float)
+            what = type(task).__name__
+            if not np.isfinite(cost).all():
+                found.append(f"tasks[{i}] ({what}) cost")
+            elif not np.isfinite(err).all():
+                found.append(f"tasks[{i}] ({what}) error (its target?)")
+        for i, (term, _) in enumerate(qp._eq_terms):
+            if not np.isfinite(np.asarray(term.error, dtype=float)).all():
+                found.append(f"constraints[{i}] ({type(term.task).__name__}) error")
+        if (
+            qp.G is not None
+            and qp.h is not None
+            and not (np.isfinite(qp.G).all() and not np.isnan(qp.h).any())
+        ):
+            found.append("inequality rows of the limits (G, h)")
+        if not found and not (np.isfinite(qp.H).all() and np.isfinite(qp.c).all()):
+            found.append("the objective (H, c)")
+        return ", ".join(found) or "unknown source"
+
     def _solve(
         self, qp: Assembler
-    ) -> tuple[np.ndarray | None, tuple[Status, str], float, int, str]:
-        """Try each backend in turn. Returns (v or None, (status, message), time, iters,
-        backend name)."""
+    ) -> tuple[
+        np.ndarray | None,
+        tuple[Status, str],
+        float,
+        int,
+        str,
+        tuple[tuple[str, Status, str], ...],
+    ]:
+        """Try each backend of the chain in turn. Returns (v or None, (status, message) of
+        the last failure, time, iterations, backend name, failed attempts)."""
+        self._cause = None
         if qp.limit_violation and (qp.lb > qp.ub + self.bound_tol).any():
             bad = np.flatnonzero(qp.lb > qp.ub + self.bound_tol)
-            return None, (Status.INFEASIBLE, f"empty bounds on dofs {bad.tolist()}"), 0.0, 0, ""
+            return (
+                None,
+                (Status.INFEASIBLE, f"empty bounds on {self._dof_names(bad)}"),
+                0.0,
+                0,
+                "",
+                (),
+            )
         solve_time = 0.0
         iters = 0
-        info: tuple[Status, str] = (Status.SOLVER_ERROR, "no backend ran")
+        attempts: tuple[tuple[str, Status, str], ...] = ()
         for backend in self._backends:
+            name = _bname(backend)
             try:
                 res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
             except SolverError as err:
-                info = (Status.SOLVER_ERROR, f"{_bname(backend)}: {err}")
+                self._cause = err
+                attempts += ((name, Status.SOLVER_ERROR, str(err)),)
                 continue
             except QpikError:
                 raise
             except Exception as err:  # a backend bug must not escape as a foreign type
-                info = (Status.SOLVER_ERROR, f"{_bname(backend)} raised {err!r}")
+                backend.reset()
+                self._cause = err
+                attempts += ((name, Status.SOLVER_ERROR, f"{name} raised {err!r}"),)
                 continue
             solve_time += res.solve_time
             iters += res.iterations
             checked = self._check_solution(qp, res)
             if isinstance(checked, np.ndarray):
-                return checked, (Status.OK, ""), solve_time, iters, _bname(backend)
-            info = (checked[0], f"{_bname(backend)}: {checked[1]}")
-        return None, info, solve_time, iters, ""
+                return checked, _OK_INFO, solve_time, iters, name, attempts
+            if res.found:
+                # The backend believes it succeeded: forget its warm start, which may
+                # hold the rejected (non-finite or infeasible) iterate.
+                backend.reset()
+            attempts += ((name, checked[0], f"{name}: {checked[1]}"),)
+            if res.info.get("warm_started"):
+                # First step of the fallback: a warm start can mislead a backend (proxqp
+                # and osqp report spurious infeasibility): retry it once from cold.
+                x, attempt, st, it = self._cold_retry(backend, name, qp)
+                solve_time += st
+                iters += it
+                if x is not None:
+                    return x, _OK_INFO, solve_time, iters, name, attempts
+                attempts += (attempt,)
+        last = attempts[-1] if attempts else ("", Status.SOLVER_ERROR, "no backend ran")
+        return None, (last[1], last[2]), solve_time, iters, "", attempts
+
+    def _cold_retry(
+        self, backend: Backend, name: str, qp: Assembler
+    ) -> tuple[np.ndarray | None, tuple[str, Status, str], float, int]:
+        label = f"{name} (cold retry)"
+        backend.reset()
+        try:
+            res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
+        except QpikError as err:
+            if not isinstance(err, SolverError):
+                raise
+            self._cause = err
+            return None, (label, Status.SOLVER_ERROR, f"{label}: {err}"), 0.0, 0
+        except Exception as err:
+            backend.reset()
+            self._cause = err
+            return None, (label, Status.SOLVER_ERROR, f"{label} raised {err!r}"), 0.0, 0
+        checked = self._check_solution(qp, res)
+        if isinstance(checked, np.ndarray):
+            return checked, (label, Status.OK, ""), res.solve_time, res.iterations
+        if res.found:
+            backend.reset()
+        return (
+            None,
+            (label, checked[0], f"{label}: {checked[1]}"),
+            res.solve_time,
+            res.iterations,
+        )
+
+    def _dof_names(self, dofs: np.ndarray) -> str:
+        m = self.model
+        out = []
+        for d in dofs.tolist():
+            j = int(m.dof_jntid[d])
+            out.append(f"dof {d} (joint {m.joint(j).name!r})")
+        return ", ".join(out)
+
+    def _degrade(
+        self,
+        dt: float,
+        status: Status,
+        info: tuple[Status, str],
+        attempts: tuple[tuple[str, Status, str], ...],
+        solve_time: float,
+        iters: int,
+    ) -> tuple[
+        np.ndarray | None,
+        Status,
+        tuple[Status, str],
+        tuple[str, ...],
+        tuple[tuple[str, Status, str], ...],
+        float,
+        int,
+        str,
+    ]:
+        """Second step of the fallback (fault path only): the whole chain failed; with
+        exact constraints, solve again with them relaxed into objectives, and report the
+        constraints that cannot be met. Returns v (None: hold) and the tick's facts."""
+        qp = self._qp
+        if info[0] is Status.INFEASIBLE and self._hold_feasible(qp):
+            # v = 0 satisfies every bound, row and equality: the QP is feasible (and
+            # strictly convex), so the backends' claim is wrong.
+            info = (
+                Status.SOLVER_ERROR,
+                f"{info[1]}; but holding still satisfies every limit and constraint, so the "
+                "QP is feasible: the backend failed",
+            )
+        if qp.A is None:
+            if info[0] is Status.INFEASIBLE:
+                info = (info[0], f"{info[1]}; {self._infeasibility_detail(qp, dt)}")
+            return None, status, info, (), attempts, solve_time, iters, ""
+        cause = self._cause
+        v, _, st2, it2, name, att2 = self._solve_relaxed(dt)
+        self._cause = cause
+        solve_time += st2
+        iters += it2
+        attempts = attempts + tuple((f"{a} (relaxed)", s, m) for a, s, m in att2)
+        if v is None:
+            return None, status, info, (), attempts, solve_time, iters, ""
+        unmet, detail = self._unmet_constraints(v)
+        if self.relax:
+            if status is Status.OK:
+                status = Status.RELAXED
+            note = f"unmet: {detail}" if detail else "all met within tolerance"
+            info = (Status.RELAXED, f"{info[1]}; exact constraints relaxed into objectives, {note}")
+            return v, status, info, unmet, attempts, solve_time, iters, name
+        # Relaxation disabled: hold, but say which constraints conflict.
+        if unmet:
+            info = (info[0], f"{info[1]}; cannot be met together: {detail}")
+        return None, status, info, unmet, attempts, solve_time, iters, ""
+
+    def _hold_feasible(self, qp: Assembler) -> bool:
+        tol = self.bound_tol
+        if (qp.lb > tol).any() or (qp.ub < -tol).any():
+            return False
+        if qp.G is not None and qp.h is not None and (qp.h < -tol).any():
+            return False
+        return not (qp.b is not None and (np.abs(qp.b) > tol).any())
+
+    def _unmet_constraints(self, v: np.ndarray) -> tuple[tuple[str, ...], str]:
+        qp = self._qp
+        A, b = qp.A, qp.b
+        if A is None or b is None:
+            return (), ""
+        names: list[str] = []
+        parts: list[str] = []
+        for i, (term, sl) in enumerate(qp._eq_terms):
+            res = float(np.max(np.abs(A[sl] @ v - b[sl])))
+            if res > self.bound_tol * (1.0 + float(np.max(np.abs(b[sl])))):
+                name = f"constraints[{i}] ({type(term.task).__name__})"
+                names.append(name)
+                parts.append(f"{name} residual {res:.3g}")
+        return tuple(names), ", ".join(parts)
+
+    def _infeasibility_detail(self, qp: Assembler, dt: float) -> str:
+        """Which limits exclude holding still (fault path only; Drake's
+        GetInfeasibleConstraintNames in spirit)."""
+        out = []
+        bad = np.flatnonzero(qp.lb > qp.ub + self.bound_tol)
+        if bad.size:
+            out.append(f"empty velocity bounds on {self._dof_names(bad)}")
+        cfg = self._configuration
+        for i, limit in enumerate(self.limits):
+            try:
+                con = limit.compute_qp_inequalities(cfg, dt)
+            except Exception:  # diagnostics must not raise
+                continue
+            if con.G is None or con.h is None or not len(con.h):
+                continue
+            worst = float(np.min(con.h))
+            if worst < -self.bound_tol * dt:
+                out.append(
+                    f"limits[{i}] ({type(limit).__name__}) excludes v = 0 "
+                    f"(row needs {worst / dt:.3g} from a zero command)"
+                )
+        return "; ".join(out) or "no single limit excludes holding still (a combination does)"
 
     def _check_solution(self, qp: Assembler, res: BackendResult) -> np.ndarray | tuple[Status, str]:
         if not res.found:
@@ -644,7 +909,14 @@ class Controller:
 
     def _solve_relaxed(
         self, dt: float
-    ) -> tuple[np.ndarray | None, tuple[Status, str], float, int, str]:
+    ) -> tuple[
+        np.ndarray | None,
+        tuple[Status, str],
+        float,
+        int,
+        str,
+        tuple[tuple[str, Status, str], ...],
+    ]:
         """Re-solve with the exact constraints as heavily weighted objectives."""
         if self._relaxed_qp is None:
             self._relaxed_qp = Assembler(
@@ -662,7 +934,7 @@ class Controller:
             rq.H += w2 * (qp.A.T @ qp.A)
             rq.c -= w2 * (qp.b @ qp.A)
         if not self._problem_finite(rq):
-            return None, (Status.INVALID_STATE, "non-finite relaxed problem"), 0.0, 0, ""
+            return None, (Status.INVALID_STATE, "non-finite relaxed problem"), 0.0, 0, "", ()
         return self._solve(rq)
 
     def _fail(
@@ -674,12 +946,27 @@ class Controller:
         iters: int,
         overrun: bool,
         message: str,
+        *,
+        attempts: tuple[tuple[str, Status, str], ...] = (),
+        unmet: tuple[str, ...] = (),
     ) -> StepResult:
         self._fail_count += 1
         if self._fail_count >= self.latch_after:
             self._latched = True
             message += f" (latched after {self._fail_count} consecutive failures)"
-        return self._finish(status, None, dt, t_start, solve_time, iters, "", overrun, message)
+        return self._finish(
+            status,
+            None,
+            dt,
+            t_start,
+            solve_time,
+            iters,
+            "",
+            overrun,
+            message,
+            attempts=attempts,
+            unmet=unmet,
+        )
 
     def _finish(
         self,
@@ -697,6 +984,7 @@ class Controller:
         progress: float = 0.0,
         margin: float | None = None,
         unmet: tuple[str, ...] = (),
+        attempts: tuple[tuple[str, Status, str], ...] = (),
     ) -> StepResult:
         qp = self._qp
         moved = v is not None
@@ -707,6 +995,18 @@ class Controller:
             overrun = True
         if overrun:
             self._overruns += 1
+        if overrun is not self._last_overrun:
+            # Edge-triggered, like the status log: one record when overruns start.
+            if overrun:
+                _log.warning(
+                    "qpik tick overrun: dt clamped to max_dt = %g s or tick time %.3g ms "
+                    "above the period",
+                    self.max_dt,
+                    tick_time * 1e3,
+                )
+            self._last_overrun = overrun
+        if attempts and moved and not message:
+            message = "; ".join(m for _, _, m in attempts)
         result = StepResult(
             status=status,
             velocity=v if v is not None else self._zero_v.copy(),
@@ -725,6 +1025,7 @@ class Controller:
             message=message,
             unmet_constraints=unmet,
             W=qp.W.copy() if moved else None,
+            attempts=attempts,
         )
         if status is not self._last_status:
             level = logging.DEBUG if status is Status.OK else logging.WARNING
@@ -735,7 +1036,10 @@ class Controller:
             detail = message
             if status is Status.LIMIT_VIOLATION:
                 detail = self._violation_detail()
-            raise exc(f"tick returned {status.name}: {detail}", result=result, problem=qp)
+            cause = self._cause if not moved else None
+            raise exc(f"tick returned {status.name}: {detail}", result=result, problem=qp) from (
+                cause
+            )
         return result
 
     def _violation_detail(self) -> str:
@@ -745,6 +1049,65 @@ class Controller:
             if val < lo - 1e-9 or val > hi + 1e-9:
                 out.append(f"joint {name!r} = {val:.4g} outside [{lo:.4g}, {hi:.4g}]")
         return "; ".join(out) or "configuration outside its joint ranges"
+
+
+def _check_model_ranges(model: mujoco.MjModel) -> None:
+    """Raise ModelError for a limited joint with a non-finite range: daqp, proxqp and
+    quadprog silently drop a NaN bound, so the joint would have no limit at all."""
+    for j in range(model.njnt):
+        if model.jnt_limited[j]:
+            lo, hi = model.jnt_range[j]
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ModelError(f"joint {model.joint(j).name!r} has non-finite range [{lo}, {hi}]")
+
+
+def _check_limit_models(model: mujoco.MjModel, limits: Sequence[Any]) -> None:
+    """A limit that keeps its model must have been built for this one (nq, nv, names)."""
+    mine = model_fingerprint(model)
+    for i, limit in enumerate(limits):
+        other = getattr(limit, "model", None)
+        if isinstance(other, mujoco.MjModel) and other is not model:
+            theirs = model_fingerprint(other)
+            if theirs != mine:
+                raise ModelMismatch(
+                    f"limits[{i}] ({type(limit).__name__}) was built for another model "
+                    f"(nq={theirs[0]}, nv={theirs[1]}, joints {list(theirs[2][:5])}...); the "
+                    f"controller's has nq={mine[0]}, nv={mine[1]}, joints {list(mine[2][:5])}..."
+                )
+
+
+_COST_RATIO_WARN = 1e10
+
+
+def _log_construction_facts(
+    model: mujoco.MjModel, tasks: Sequence[Any], limits: Sequence[Any]
+) -> None:
+    """One-time notes: joints without a position range, ill-conditioned task weights."""
+    hinge_slide = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+    unbounded = [
+        model.joint(j).name or f"#{j}"
+        for j in range(model.njnt)
+        if model.jnt_type[j] in hinge_slide and not model.jnt_limited[j]
+    ]
+    if unbounded and any(isinstance(lim, mink.ConfigurationLimit) for lim in limits):
+        _log.info(
+            "%d joint(s) have no position range (velocity limits still apply): %s",
+            len(unbounded),
+            ", ".join(unbounded[:10]) + (" ..." if len(unbounded) > 10 else ""),
+        )
+    costs: list[float] = []
+    for task in tasks:
+        cost = np.asarray(getattr(task, "cost", ()), dtype=float).ravel()
+        costs.extend(float(c) for c in cost if c > 0.0)
+    if costs and max(costs) / min(costs) > _COST_RATIO_WARN:
+        _log.warning(
+            "task costs span %.3g (from %.3g to %.3g): the QP is ill-conditioned; backends "
+            "may lose accuracy (keep the ratio below %.0e)",
+            max(costs) / min(costs),
+            min(costs),
+            max(costs),
+            _COST_RATIO_WARN,
+        )
 
 
 def _bname(backend: Backend) -> str:

@@ -84,6 +84,27 @@ def joint_velocity_limits(
     return out
 
 
+def _ball_velocity_limits(model: mujoco.MjModel, given: dict[str, float]) -> dict[str, Any]:
+    """Angular velocity limit (3,) [rad/s] of every named ball joint; removes the ball
+    joints' entries from ``given``. Without it, a limited ball joint's cone row (a
+    first-order linearization, undefined at the identity) lets one tick jump past the cone.
+    """
+    out: dict[str, Any] = {}
+    for jid in range(model.njnt):
+        if int(model.jnt_type[jid]) != int(mujoco.mjtJoint.mjJNT_BALL):
+            continue
+        name = model.joint(jid).name
+        if not name:
+            continue
+        value = float(given.pop(name, DEFAULT_HINGE_VELOCITY))
+        if not (math.isfinite(value) and value > 0.0):
+            raise InvalidInput(
+                f"velocity limit of ball joint {name!r} must be positive and finite, got {value}"
+            )
+        out[name] = np.full(3, value)
+    return out
+
+
 def default_limits(
     model: mujoco.MjModel,
     *,
@@ -93,8 +114,9 @@ def default_limits(
     """qpik's safe default limit set.
 
     Joint position limits (``mink.ConfigurationLimit``), joint velocity limits
-    (``mink.VelocityLimit``) and, when the model has exactly one free joint, a
-    floating-base velocity bound (``mink.FreeJointVelocityLimit``).
+    (``mink.VelocityLimit``; per angular component for ball joints) and, when the model
+    has exactly one free joint, a floating-base velocity bound
+    (``mink.FreeJointVelocityLimit``).
 
     Args:
         model: The MuJoCo model.
@@ -105,7 +127,10 @@ def default_limits(
         The list of mink limits.
     """
     limits: list[mink.Limit] = [mink.ConfigurationLimit(model)]
-    vel = joint_velocity_limits(model, velocity_limits)
+    given = dict(velocity_limits or {})
+    ball = _ball_velocity_limits(model, given)
+    vel: dict[str, Any] = dict(joint_velocity_limits(model, given))
+    vel.update(ball)
     if vel:
         limits.append(mink.VelocityLimit(model, vel))
     n_free = int(np.sum(model.jnt_type == mujoco.mjtJoint.mjJNT_FREE))

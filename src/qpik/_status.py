@@ -8,9 +8,9 @@ import enum
 class Status(enum.Enum):
     """Outcome of one :meth:`qpik.Controller.step`.
 
-    Only ``OK`` (and ``LIMIT_VIOLATION`` / ``RELAXED`` / ``STUCK``, which still command a
-    valid, limit-respecting velocity) move the robot; every other status holds it (zero
-    velocity, configuration unchanged).
+    Only ``OK`` (and ``LIMIT_VIOLATION`` / ``FALLBACK`` / ``RELAXED`` / ``STUCK``, which
+    still command a valid, limit-respecting velocity) move the robot; every other status
+    holds it (zero velocity, configuration unchanged).
     """
 
     OK = "ok"
@@ -20,6 +20,10 @@ class Status(enum.Enum):
     LIMIT_VIOLATION = "limit_violation"
     """The configuration started outside its joint ranges; the command returns toward
     them at no more than the velocity limits."""
+    FALLBACK = "fallback"
+    """The configured backend failed on this tick; a fallback backend of the chain produced
+    a valid command (``StepResult.backend`` names it, ``StepResult.attempts`` lists the
+    failures before it)."""
     RELAXED = "relaxed"
     """The exact constraints could not be met; they were solved as heavily weighted
     objectives instead (see ``StepResult.unmet_constraints``)."""
@@ -30,7 +34,8 @@ class Status(enum.Enum):
     INACCURATE = "inaccurate"
     """The backend's solution violates the bounds or constraints beyond tolerance; holds."""
     INVALID_STATE = "invalid_state"
-    """The configuration is non-finite or otherwise unusable; holds."""
+    """The QP cannot be built from finite data: the configuration, a target, a cost or a
+    limit is non-finite (the message names which); holds without calling a backend."""
     FAULT_LATCHED = "fault_latched"
     """Too many consecutive failures: the controller holds until ``reset()``."""
 
@@ -45,4 +50,6 @@ class Status(enum.Enum):
         return self is Status.OK
 
 
-_MOVING = frozenset({Status.OK, Status.STUCK, Status.LIMIT_VIOLATION, Status.RELAXED})
+_MOVING = frozenset(
+    {Status.OK, Status.STUCK, Status.LIMIT_VIOLATION, Status.FALLBACK, Status.RELAXED}
+)

@@ -141,7 +141,9 @@ class FaultyBackend(Backend):
             time.sleep(self.plan.sleep)
             return self.inner.solve(*qp, warm_start=warm_start)
         if mode == "infeasible":
-            return BackendResult(None, False, "injected infeasible", 3, 1e-6, BackendOutcome.INFEASIBLE)
+            return BackendResult(
+                None, False, "injected infeasible", 3, 1e-6, BackendOutcome.INFEASIBLE
+            )
         x: Any
         found = True
         if mode == "nan":
@@ -179,9 +181,7 @@ def faulty(monkeypatch: pytest.MonkeyPatch) -> Iterator[FaultPlan]:
         qpik.unregister_backend("faulty")
 
 
-def replace_backend(
-    monkeypatch: pytest.MonkeyPatch, name: str, plan: FaultPlan
-) -> None:
+def replace_backend(monkeypatch: pytest.MonkeyPatch, name: str, plan: FaultPlan) -> None:
     """Make the built-in backend ``name`` a FaultyBackend around the real one (for code
     that only accepts built-in names, such as spec files), for this test only."""
     from qpik import _backends

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 from mink.tasks import BaseTask
 
-from ._backends import Backend, BackendResult, make_backend
+from ._backends import Backend, BackendOutcome, BackendResult, make_backend
 from ._errors import (
     InvalidInput,
     InvalidState,
@@ -32,7 +32,7 @@ from ._errors import (
 )
 from ._limits import default_limits, robot_limit_facts
 from ._models import model_fingerprint
-from ._qp import Assembler
+from ._qp import Assembler, _PostureTerm, _RowTerm
 from ._status import Status
 
 _log = logging.getLogger("qpik")
@@ -48,7 +48,7 @@ class StepResult:
     Attributes:
         status: What happened (:class:`qpik.Status`).
         velocity: Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick holds.
-        q: Configuration (nq,) after the tick (unchanged when the tick holds).
+        q: Configuration (nq,) after the tick (unchanged when the tick holds); read-only.
         dt: Period actually integrated [s] (clamped to ``max_dt``).
         solve_time: Wall time of the backend call(s) [s].
         tick_time: Wall time of the whole step [s].
@@ -60,7 +60,9 @@ class StepResult:
         active_bounds: Indices of dofs whose velocity sits on a bound (within 1e-9).
         sigma_min: Smallest singular value of the stacked weighted task Jacobian.
         progress: Fraction of the requested task correction the command achieves
-            (1 = all of it; near 0 = no progress, as at a singular or unreachable target).
+            (1 = all of it; near 0 = no progress, as at a singular or unreachable target),
+            over the tasks other than posture and damping regularizers (whose residual
+            persists at any converged pose).
         limit_margin: Smallest distance [rad or m] of a limited joint to its range at the
             start of the tick (negative: outside).
         overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
@@ -307,11 +309,13 @@ class Controller:
 
         # Joint bookkeeping.
         jt = mj_model.jnt_type
+        # int(): a pybind enum compares unequal to a numpy int inside ``in (...)``.
+        free, ball = int(_FREE), int(_BALL)
         self._quat_adr = np.array(
             [
-                a + (3 if t == _FREE else 0)
+                a + (3 if int(t) == free else 0)
                 for t, a in zip(jt, mj_model.jnt_qposadr, strict=True)
-                if t in (_FREE, _BALL)
+                if int(t) in (free, ball)
             ],
             dtype=np.intp,
         )
@@ -342,6 +346,8 @@ class Controller:
         self._t_prev: float | None = None
         self._cause: BaseException | None = None  # exception behind the last failure
 
+        self._setup_progress()
+        self._q_good = mj_model.qpos0.copy()  # last committed or synced q (read-only)
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
 
@@ -398,9 +404,40 @@ class Controller:
             quat /= norm
         return arr
 
+    def _setup_progress(self) -> None:
+        """Rows of the progress ratio: those of the tasks other than posture and damping
+        regularizers, whose residual remains at a converged pose and would read as STUCK.
+        All rows when there are only regularizers."""
+        qp = self._qp
+        main: list[int] = []
+        row = 0
+        for term in qp._terms:
+            if isinstance(term, _RowTerm):
+                if not isinstance(term, _PostureTerm):
+                    main.extend(range(row, row + term.k))
+                row += term.k
+        self._prog_r: np.ndarray | None = None
+        self._prog_W: np.ndarray | None = None
+        self._prog_idx: np.ndarray | None = None
+        if not main or len(main) == row:
+            return
+        a, b = main[0], main[-1] + 1
+        if b - a == len(main):
+            self._prog_r, self._prog_W = qp.r[a:b], qp.W[a:b]  # views of the buffers
+        else:
+            self._prog_idx = np.asarray(main, dtype=np.intp)
+            self._prog_r = qp.r[self._prog_idx]
+
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
         self._configuration.update()
+        good = q.copy()
+        good.flags.writeable = False
+        self._q_good = good
+
+    def _restore_good_q(self) -> None:
+        """Put back the last committed (or synced) configuration and its kinematics."""
+        self._rollback(self._q_good)
 
     def sync(self, q: Any) -> None:
         """Set the measured configuration (closed loop) before a step.
@@ -491,6 +528,10 @@ class Controller:
         except mink.MinkError as err:
             raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
         if not self._problem_finite(qp):
+            source = self._non_finite_source(qp)
+            if not math.isfinite(self._data.qpos.dot(self._data.qpos)):
+                self._restore_good_q()
+                source += "; restored the last valid configuration (use sync() to set q)"
             return self._fail(
                 Status.INVALID_STATE,
                 dt,
@@ -498,7 +539,7 @@ class Controller:
                 0.0,
                 0,
                 overrun,
-                f"the QP has non-finite entries: {self._non_finite_source(qp)}",
+                f"the QP has non-finite entries: {source}",
             )
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
         v, info, solve_time, iters, backend_name, attempts = self._solve(qp)
@@ -538,6 +579,8 @@ class Controller:
             if not math.isfinite(qpos.dot(qpos)):
                 qpos[:] = q_old
                 bad_q = not math.isfinite(q_old.dot(q_old))
+                if bad_q:
+                    self._restore_good_q()
                 return self._fail(
                     Status.INVALID_STATE if bad_q else Status.SOLVER_ERROR,
                     dt,
@@ -545,20 +588,30 @@ class Controller:
                     solve_time,
                     iters,
                     overrun,
-                    "the configuration is not finite (written directly into the "
-                    "configuration's data?); use sync()"
+                    "the configuration was not finite (written directly into the "
+                    "configuration's data?); restored the last valid one (use sync())"
                     if bad_q
                     else "integration produced a non-finite configuration",
                     attempts=attempts,
                 )
 
-            # Progress ratio of the requested correction (Drake's alpha, per tick).
+            # Progress ratio of the requested correction (Drake's alpha, per tick), over
+            # the tasks other than posture/damping regularizers.
             progress = 1.0
-            r = qp.r
-            e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
-            if e2 > self._stuck_e2:
-                # r . (W v) = (W^T r) . v = c_rows . v
-                progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
+            rm = self._prog_r
+            if rm is None:
+                r = qp.r
+                e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
+                if e2 > self._stuck_e2:
+                    # r . (W v) = (W^T r) . v = c_rows . v
+                    progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
+            else:
+                if self._prog_idx is not None:
+                    rm = qp.r[self._prog_idx]
+                e2 = float(rm.dot(rm)) * dt * dt
+                if e2 > self._stuck_e2:
+                    Wm = self._prog_W if self._prog_idx is None else qp.W[self._prog_idx]
+                    progress = -float(rm.dot(Wm @ v)) * dt * dt / e2
             stuck_count = self._stuck_count + 1 if progress < self.stuck_progress else 0
             if stuck_count >= self.stuck_ticks and status is Status.OK:
                 status = Status.STUCK
@@ -570,27 +623,29 @@ class Controller:
             mujoco.mj_comPos(self.model, self._data)
             if self._neq:
                 mujoco.mj_makeConstraint(self.model, self._data)
+            self._stuck_count = stuck_count
+            self._fail_count = 0
+            # Inside the try: a strict controller that raises here commits nothing.
+            return self._finish(
+                status,
+                v,
+                dt,
+                t_start,
+                solve_time,
+                iters,
+                backend_name,
+                overrun,
+                message,
+                errors=errors,
+                progress=progress,
+                margin=margin,
+                unmet=unmet,
+                attempts=attempts,
+                q_start=q_old,
+            )
         except BaseException:
             self._rollback(q_old)
             raise
-        self._stuck_count = stuck_count
-        self._fail_count = 0
-        return self._finish(
-            status,
-            v,
-            dt,
-            t_start,
-            solve_time,
-            iters,
-            backend_name,
-            overrun,
-            message,
-            errors=errors,
-            progress=progress,
-            margin=margin,
-            unmet=unmet,
-            attempts=attempts,
-        )
 
     def _dt_from_timestamp(self, t: Any, dt: Any) -> Any:
         try:
@@ -733,9 +788,10 @@ class Controller:
                 # hold the rejected (non-finite or infeasible) iterate.
                 backend.reset()
             attempts += ((name, checked[0], f"{name}: {checked[1]}"),)
-            if res.info.get("warm_started"):
+            if res.info.get("warm_started") and res.outcome is not BackendOutcome.LIMIT_REACHED:
                 # First step of the fallback: a warm start can mislead a backend (proxqp
-                # and osqp report spurious infeasibility): retry it once from cold.
+                # reports spurious infeasibility): retry it once from cold. Not after an
+                # iteration or time limit, which a retry would only double.
                 x, attempt, st, it = self._cold_retry(backend, name, qp)
                 solve_time += st
                 iters += it
@@ -985,6 +1041,7 @@ class Controller:
         margin: float | None = None,
         unmet: tuple[str, ...] = (),
         attempts: tuple[tuple[str, Status, str], ...] = (),
+        q_start: np.ndarray | None = None,
     ) -> StepResult:
         qp = self._qp
         moved = v is not None
@@ -1007,10 +1064,14 @@ class Controller:
             self._last_overrun = overrun
         if attempts and moved and not message:
             message = "; ".join(m for _, _, m in attempts)
+        q = self._data.qpos.copy()
+        q.flags.writeable = False  # shared with the controller as its restore point
+        if moved:
+            self._q_good = q
         result = StepResult(
             status=status,
             velocity=v if v is not None else self._zero_v.copy(),
-            q=self._data.qpos.copy(),
+            q=q,
             dt=dt,
             solve_time=solve_time,
             tick_time=tick_time,
@@ -1035,15 +1096,16 @@ class Controller:
             exc = NotWithinLimits if status is Status.LIMIT_VIOLATION else StepFailed
             detail = message
             if status is Status.LIMIT_VIOLATION:
-                detail = self._violation_detail()
+                detail = self._violation_detail(q_start)
             cause = self._cause if not moved else None
             raise exc(f"tick returned {status.name}: {detail}", result=result, problem=qp) from (
                 cause
             )
         return result
 
-    def _violation_detail(self) -> str:
-        q = self._data.qpos[self._lim_qadr]
+    def _violation_detail(self, q_start: np.ndarray | None) -> str:
+        """The joints outside their range at the start of the tick."""
+        q = (self._data.qpos if q_start is None else q_start)[self._lim_qadr]
         out = []
         for name, val, lo, hi in zip(self._lim_names, q, self._lim_lo, self._lim_hi, strict=True):
             if val < lo - 1e-9 or val > hi + 1e-9:
@@ -1052,13 +1114,13 @@ class Controller:
 
 
 def _check_model_ranges(model: mujoco.MjModel) -> None:
-    """Raise ModelError for a limited joint with a non-finite range: daqp, proxqp and
-    quadprog silently drop a NaN bound, so the joint would have no limit at all."""
+    """Raise ModelError for a joint with a non-finite range. Limited, it would have no
+    limit at all (daqp, proxqp and quadprog silently drop a NaN bound); unlimited (MuJoCo's
+    autolimits turns a NaN range off), the model file is still wrong."""
     for j in range(model.njnt):
-        if model.jnt_limited[j]:
-            lo, hi = model.jnt_range[j]
-            if not (math.isfinite(lo) and math.isfinite(hi)):
-                raise ModelError(f"joint {model.joint(j).name!r} has non-finite range [{lo}, {hi}]")
+        lo, hi = model.jnt_range[j]
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ModelError(f"joint {model.joint(j).name!r} has non-finite range [{lo}, {hi}]")
 
 
 def _check_limit_models(model: mujoco.MjModel, limits: Sequence[Any]) -> None:
@@ -1083,11 +1145,11 @@ def _log_construction_facts(
     model: mujoco.MjModel, tasks: Sequence[Any], limits: Sequence[Any]
 ) -> None:
     """One-time notes: joints without a position range, ill-conditioned task weights."""
-    hinge_slide = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+    hinge_slide = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     unbounded = [
         model.joint(j).name or f"#{j}"
         for j in range(model.njnt)
-        if model.jnt_type[j] in hinge_slide and not model.jnt_limited[j]
+        if int(model.jnt_type[j]) in hinge_slide and not model.jnt_limited[j]
     ]
     if unbounded and any(isinstance(lim, mink.ConfigurationLimit) for lim in limits):
         _log.info(

@@ -661,8 +661,17 @@ class Assembler:
         for limit, skip in self._ball_limits:
             con = limit.compute_qp_inequalities(cfg, dt)
             if con.G is not None and con.h is not None and con.G.shape[0] > skip:
-                G_parts.append(con.G[skip:])
-                h_parts.append(con.h[skip:] / dt)
+                Gb, hb = con.G[skip:], con.h[skip:] / dt
+                if (con.h[skip:] < -1e-9).any():  # beyond 1e-9 rad, as for hinges
+                    # Outside its cone: as for hinges, return at no more than the
+                    # velocity limit instead of demanding a rate no bound allows (the
+                    # row's axis has unit norm, so v = -v_max * axis meets the box; the
+                    # 1e-6 keeps an axis-aligned row off the box's face for quadprog).
+                    self.limit_violation = True
+                    vmax = np.array([np.min(self._vel_hi[g != 0.0], initial=np.inf) for g in Gb])
+                    hb = np.maximum(hb, -vmax * (1.0 - 1e-6))
+                G_parts.append(Gb)
+                h_parts.append(hb)
         for limit in self._generic_limits:
             con = limit.compute_qp_inequalities(cfg, dt)
             if con.G is not None and con.h is not None and con.G.shape[0]:

@@ -500,11 +500,11 @@ class PostureTask(_Validated, mink.PostureTask):
             raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
         self._init_validation(gain, lm_damping, strict)
         self._model_ref = model
-        jt = model.jnt_type
+        free, ball = int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL)
         self._quat_adr = [
-            int(a) + (3 if t == mujoco.mjtJoint.mjJNT_FREE else 0)
-            for t, a in zip(jt, model.jnt_qposadr, strict=True)
-            if t in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL)
+            int(a) + (3 if int(t) == free else 0)
+            for t, a in zip(model.jnt_type, model.jnt_qposadr, strict=True)
+            if int(t) in (free, ball)
         ]
         self._nv = model.nv
         super().__init__(model, cost, gain, lm_damping)

@@ -48,7 +48,8 @@ class StepResult:
     Attributes:
         status: What happened (:class:`qpik.Status`).
         velocity: Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick holds.
-        q: Configuration (nq,) after the tick (unchanged when the tick holds); read-only.
+        q: Configuration (nq,) after the tick (unchanged when the tick holds). Treat it as
+            read-only: the controller keeps it to restore a corrupted configuration.
         dt: Period actually integrated [s] (clamped to ``max_dt``).
         solve_time: Wall time of the backend call(s) [s].
         tick_time: Wall time of the whole step [s].
@@ -60,9 +61,9 @@ class StepResult:
         active_bounds: Indices of dofs whose velocity sits on a bound (within 1e-9).
         sigma_min: Smallest singular value of the stacked weighted task Jacobian.
         progress: Fraction of the requested task correction the command achieves
-            (1 = all of it; near 0 = no progress, as at a singular or unreachable target),
-            over the tasks other than posture and damping regularizers (whose residual
-            persists at any converged pose).
+            (1 = all of it; near 0 = no progress, as at a singular or unreachable target).
+            It is 1 when the tasks other than posture and damping regularizers have
+            converged (the regularizers' residual persists at any converged pose).
         limit_margin: Smallest distance [rad or m] of a limited joint to its range at the
             start of the tick (negative: outside).
         overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
@@ -347,7 +348,7 @@ class Controller:
         self._cause: BaseException | None = None  # exception behind the last failure
 
         self._setup_progress()
-        self._q_good = mj_model.qpos0.copy()  # last committed or synced q (read-only)
+        self._q_good = mj_model.qpos0.copy()  # last committed or synced q
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
 
@@ -405,9 +406,9 @@ class Controller:
         return arr
 
     def _setup_progress(self) -> None:
-        """Rows of the progress ratio: those of the tasks other than posture and damping
-        regularizers, whose residual remains at a converged pose and would read as STUCK.
-        All rows when there are only regularizers."""
+        """Rows that decide convergence for the progress ratio: those of the tasks other
+        than posture and damping regularizers (whose residual remains at a converged pose
+        and would read as STUCK). None: all rows."""
         qp = self._qp
         main: list[int] = []
         row = 0
@@ -417,13 +418,12 @@ class Controller:
                     main.extend(range(row, row + term.k))
                 row += term.k
         self._prog_r: np.ndarray | None = None
-        self._prog_W: np.ndarray | None = None
         self._prog_idx: np.ndarray | None = None
         if not main or len(main) == row:
             return
         a, b = main[0], main[-1] + 1
         if b - a == len(main):
-            self._prog_r, self._prog_W = qp.r[a:b], qp.W[a:b]  # views of the buffers
+            self._prog_r = qp.r[a:b]  # a view of the residual buffer
         else:
             self._prog_idx = np.asarray(main, dtype=np.intp)
             self._prog_r = qp.r[self._prog_idx]
@@ -431,9 +431,7 @@ class Controller:
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
         self._configuration.update()
-        good = q.copy()
-        good.flags.writeable = False
-        self._q_good = good
+        self._q_good = q.copy()
 
     def _restore_good_q(self) -> None:
         """Put back the last committed (or synced) configuration and its kinematics."""
@@ -567,58 +565,57 @@ class Controller:
                 unmet=unmet,
             )
 
-        # Integrate on the manifold in place, keeping the old configuration: the commit
-        # below either completes (new q and its kinematics) or, on any exception
-        # (KeyboardInterrupt included), is rolled back to the old q and its kinematics.
+        # Integrate on the manifold into a new array; the configuration is written only
+        # in the commit below, which either completes (new q and its kinematics) or, on
+        # any exception (KeyboardInterrupt included), is rolled back to the last committed
+        # q and its kinematics.
         qpos = self._data.qpos
-        q_old = qpos.copy()
+        q_new = qpos.copy()
+        mujoco.mj_integratePos(self.model, q_new, v, dt)
+        if self._clamp_needed or qp.limit_violation:
+            self._clamp(q_new, qpos)
+        if not math.isfinite(q_new.dot(q_new)):
+            bad_q = not math.isfinite(qpos.dot(qpos))
+            if bad_q:
+                self._restore_good_q()
+            return self._fail(
+                Status.INVALID_STATE if bad_q else Status.SOLVER_ERROR,
+                dt,
+                t_start,
+                solve_time,
+                iters,
+                overrun,
+                "the configuration was not finite (written directly into the "
+                "configuration's data?); restored the last valid one (use sync())"
+                if bad_q
+                else "integration produced a non-finite configuration",
+                attempts=attempts,
+            )
+
+        # Progress ratio of the requested correction (Drake's alpha, per tick). A stack
+        # whose tasks other than posture/damping regularizers have converged progresses
+        # by definition: the regularizers' residual persists at any converged pose.
+        progress = 1.0
+        rm = self._prog_r
+        if rm is not None and self._prog_idx is not None:
+            rm = qp.r[self._prog_idx]
+        if rm is None or float(rm.dot(rm)) * dt * dt > self._stuck_e2:
+            r = qp.r
+            e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
+            if e2 > self._stuck_e2:
+                # r . (W v) = (W^T r) . v = c_rows . v
+                progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
+        stuck_count = self._stuck_count + 1 if progress < self.stuck_progress else 0
+        if stuck_count >= self.stuck_ticks and status is Status.OK:
+            status = Status.STUCK
+        errors = qp.task_errors()
+        margin = qp.position_margin
+
+        q_prev = self._q_good  # the configuration at the start of this tick
         try:
-            mujoco.mj_integratePos(self.model, qpos, v, dt)
-            if self._clamp_needed or qp.limit_violation:
-                self._clamp(qpos, q_old)
-            if not math.isfinite(qpos.dot(qpos)):
-                qpos[:] = q_old
-                bad_q = not math.isfinite(q_old.dot(q_old))
-                if bad_q:
-                    self._restore_good_q()
-                return self._fail(
-                    Status.INVALID_STATE if bad_q else Status.SOLVER_ERROR,
-                    dt,
-                    t_start,
-                    solve_time,
-                    iters,
-                    overrun,
-                    "the configuration was not finite (written directly into the "
-                    "configuration's data?); restored the last valid one (use sync())"
-                    if bad_q
-                    else "integration produced a non-finite configuration",
-                    attempts=attempts,
-                )
-
-            # Progress ratio of the requested correction (Drake's alpha, per tick), over
-            # the tasks other than posture/damping regularizers.
-            progress = 1.0
-            rm = self._prog_r
-            if rm is None:
-                r = qp.r
-                e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
-                if e2 > self._stuck_e2:
-                    # r . (W v) = (W^T r) . v = c_rows . v
-                    progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
-            else:
-                if self._prog_idx is not None:
-                    rm = qp.r[self._prog_idx]
-                e2 = float(rm.dot(rm)) * dt * dt
-                if e2 > self._stuck_e2:
-                    Wm = self._prog_W if self._prog_idx is None else qp.W[self._prog_idx]
-                    progress = -float(rm.dot(Wm @ v)) * dt * dt / e2
-            stuck_count = self._stuck_count + 1 if progress < self.stuck_progress else 0
-            if stuck_count >= self.stuck_ticks and status is Status.OK:
-                status = Status.STUCK
-
-            # Commit: kinematics of the new configuration for the next tick and the tasks.
-            errors = qp.task_errors()
-            margin = qp.position_margin
+            # Commit: the new configuration and its kinematics (for the next tick and for
+            # the tasks' set_target_from_configuration).
+            qpos[:] = q_new
             mujoco.mj_kinematics(self.model, self._data)
             mujoco.mj_comPos(self.model, self._data)
             if self._neq:
@@ -641,10 +638,11 @@ class Controller:
                 margin=margin,
                 unmet=unmet,
                 attempts=attempts,
-                q_start=q_old,
+                q_start=q_prev,
+                q_new=q_new,
             )
         except BaseException:
-            self._rollback(q_old)
+            self._rollback(q_prev)
             raise
 
     def _dt_from_timestamp(self, t: Any, dt: Any) -> Any:
@@ -1042,6 +1040,7 @@ class Controller:
         unmet: tuple[str, ...] = (),
         attempts: tuple[tuple[str, Status, str], ...] = (),
         q_start: np.ndarray | None = None,
+        q_new: np.ndarray | None = None,
     ) -> StepResult:
         qp = self._qp
         moved = v is not None
@@ -1064,10 +1063,10 @@ class Controller:
             self._last_overrun = overrun
         if attempts and moved and not message:
             message = "; ".join(m for _, _, m in attempts)
-        q = self._data.qpos.copy()
-        q.flags.writeable = False  # shared with the controller as its restore point
-        if moved:
-            self._q_good = q
+        if q_new is None:
+            q = self._data.qpos.copy()
+        else:
+            q = self._q_good = q_new  # also the restore point should q be corrupted
         result = StepResult(
             status=status,
             velocity=v if v is not None else self._zero_v.copy(),

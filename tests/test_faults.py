@@ -837,6 +837,8 @@ def _f18(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
 def _f19(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
     """NaN (or inf) in a joint range: ModelError at construction."""
     if variant == "xml-nan":
+        # MuJoCo logs its NaN warning to MUJOCO_LOG.TXT in the working directory.
+        request.getfixturevalue("monkeypatch").chdir(request.getfixturevalue("tmp_path"))
         xml = UNLIMITED_XML.replace('name="a" type="hinge"', 'name="a" type="hinge" range="nan 1"')
         model = mujoco.MjModel.from_xml_string(xml)
         match = r"joint 'a' has non-finite range \[nan, "

@@ -292,6 +292,7 @@ class Backend(abc.ABC):
         b: FloatArray | None = None,
         *,
         warm_start: FloatArray | None = None,
+        check: bool = True,
     ) -> BackendResult:
         """Solve ``min 0.5 x'Hx + c'x  s.t.  lb <= x <= ub, Gx <= h, Ax = b``.
 
@@ -306,6 +307,9 @@ class Backend(abc.ABC):
             b: Equality values ``(p,)``, or None.
             warm_start: Explicit primal initial guess ``(n,)``, used instead of the
                 previous solution (ignored by backends without warm start).
+            check: Validate shapes, dtypes and ``lb <= ub``. The controller passes False:
+                its assembler owns C-contiguous float64 arrays of fixed shapes and checks
+                ``lb <= ub`` itself, and the checks cost more than a small solve.
 
         Returns:
             The backend's answer. A failed solve (``found`` False) also resets the
@@ -316,6 +320,9 @@ class Backend(abc.ABC):
             SolverError: The backend raised; the original exception is chained and the
                 QP is attached as ``err.problem`` (a :class:`QPData`).
         """
+        if not check:
+            qp = QPData(H, c, lb, ub, G, h, A, b)
+            return self._run(qp, None, trusted=True)
         qp = self._check_problem(H, c, lb, ub, G, h, A, b)
         x0 = None
         if warm_start is not None:
@@ -336,6 +343,10 @@ class Backend(abc.ABC):
                 outcome=BackendOutcome.INFEASIBLE,
                 info={"update_time": 0.0, "setup": False, "warm_started": False},
             )
+        return self._run(qp, x0)
+
+    def _run(self, qp: QPData, x0: FloatArray | None, *, trusted: bool = False) -> BackendResult:
+        self._trusted = trusted
         try:
             result = self._solve(qp, x0)
         except BaseException as err:
@@ -532,6 +543,8 @@ class DaqpBackend(Backend):
         self._model: Any = None
         self._shape: tuple[int, int] | None = None
         self._buffers: tuple[Any, ...] = ()
+        self._box_arrays: tuple[Any, ...] = ()
+        self._trusted = False
 
     def _fill(self, qp: QPData, m: int, p: int) -> None:
         """Copy the tick's data into the adapter-owned arrays daqp points to."""
@@ -549,9 +562,74 @@ class DaqpBackend(Backend):
             bupper[n + m :] = qp.b
             blower[n + m :] = qp.b
 
+    def _solve_box(self, qp: QPData) -> BackendResult:
+        """Bounds only: daqp reads the caller's arrays in place (it keeps pointers and does
+        not write them), so nothing is copied; a change of arrays sets up anew."""
+        import daqp
+
+        t0 = time.perf_counter()
+        arrays = (qp.H, qp.c, qp.ub, qp.lb)
+        bound = self._box_arrays
+        setup = (
+            self._model is None
+            or len(bound) != 4
+            or any(a is not b for a, b in zip(arrays, bound, strict=True))
+        )
+        if setup:
+            model = daqp.Model()
+            model.settings = dict(self._settings)
+            self._box_sense = np.zeros(self.n, dtype=np.intc)
+            flag, _ = model.setup(qp.H, qp.c, np.zeros((0, self.n)), qp.ub, qp.lb, self._box_sense)
+            self._model, self._shape, self._box_arrays = model, (0, 0), arrays
+        else:
+            flag = self._model.update(H=qp.H, f=qp.c, bupper=qp.ub, blower=qp.lb)
+        t1 = time.perf_counter()
+        if flag < 0:
+            self._box_arrays = ()
+            word, outcome = _DAQP_EXIT.get(flag, (f"exitflag {flag}", BackendOutcome.FAILED))
+            return _result(
+                None,
+                found=False,
+                status=f"{word} ({'setup' if setup else 'update'})",
+                iterations=0,
+                solve_time=0.0,
+                outcome=outcome,
+                update_time=t1 - t0,
+                setup=setup,
+                warm_started=False,
+            )
+        x, _fval, exitflag, info = self._model.solve()
+        t2 = time.perf_counter()
+        if exitflag > 0:
+            return BackendResult(
+                np.array(x, dtype=np.float64),
+                True,
+                _DAQP_EXIT[exitflag][0],
+                info["iterations"],
+                t2 - t1,
+                BackendOutcome.SOLVED,
+                {"update_time": t1 - t0, "setup": setup, "warm_started": not setup},
+            )
+        word, outcome = _DAQP_EXIT.get(exitflag, (f"exitflag {exitflag}", BackendOutcome.FAILED))
+        return _result(
+            x,
+            found=False,
+            status=word,
+            iterations=info["iterations"],
+            solve_time=t2 - t1,
+            outcome=outcome,
+            update_time=t1 - t0,
+            setup=setup,
+            warm_started=not setup,
+        )
+
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import daqp
 
+        if self._trusted and qp.G is None and qp.A is None and self.warm_start:
+            # The controller's arrays persist across ticks: let daqp read them in place.
+            return self._solve_box(qp)
+        self._box_arrays = ()
         n = self.n
         m = 0 if qp.G is None else qp.G.shape[0]
         p = 0 if qp.A is None else qp.A.shape[0]

@@ -599,7 +599,7 @@ class Controller:
         info: tuple[Status, str] = (Status.SOLVER_ERROR, "no backend ran")
         for backend in self._backends:
             try:
-                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
+                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, check=False)
             except SolverError as err:
                 info = (Status.SOLVER_ERROR, f"{_bname(backend)}: {err}")
                 continue

@@ -76,8 +76,7 @@ class BackendOutcome(enum.Enum):
     """Any other failure (non-convex, unbounded, cycling, setup rejected, ...)."""
 
 
-@dataclasses.dataclass(frozen=True)
-class BackendResult:
+class BackendResult(NamedTuple):
     """What one :meth:`Backend.solve` call returned.
 
     Attributes:
@@ -101,7 +100,7 @@ class BackendResult:
     iterations: int
     solve_time: float
     outcome: BackendOutcome
-    info: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    info: Mapping[str, Any] = MappingProxyType({})
 
 
 class QPData(NamedTuple):
@@ -570,10 +569,13 @@ class DaqpBackend(Backend):
         t0 = time.perf_counter()
         arrays = (qp.H, qp.c, qp.ub, qp.lb)
         bound = self._box_arrays
-        setup = (
-            self._model is None
-            or len(bound) != 4
-            or any(a is not b for a, b in zip(arrays, bound, strict=True))
+        setup = not (
+            self._model is not None
+            and len(bound) == 4
+            and arrays[0] is bound[0]
+            and arrays[1] is bound[1]
+            and arrays[2] is bound[2]
+            and arrays[3] is bound[3]
         )
         if setup:
             model = daqp.Model()

@@ -57,8 +57,8 @@ class StepResult:
         sigma_min: Smallest singular value of the stacked weighted task Jacobian.
         progress: Fraction of the requested task correction the command achieves
             (1 = all of it; near 0 = no progress, as at a singular or unreachable target).
-        limit_margin: Smallest distance [rad or m] of a limited joint to its range at the
-            start of the tick (negative: outside).
+        limit_margin: Smallest distance [rad or m] of a limited joint to its range in ``q``
+            (negative: outside).
         overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
         message: Human-readable detail for non-OK statuses.
         unmet_constraints: Names of exact constraints relaxed into objectives (RELAXED).
@@ -68,12 +68,13 @@ class StepResult:
         "_W",
         "_active",
         "_bounds",
+        "_margin",
+        "_ranges",
         "_sigma_min",
         "backend",
         "constraint_errors",
         "dt",
         "iterations",
-        "limit_margin",
         "message",
         "overrun",
         "progress",
@@ -88,7 +89,6 @@ class StepResult:
 
     def __init__(
         self,
-        *,
         status: Status,
         velocity: np.ndarray,
         q: np.ndarray,
@@ -99,13 +99,13 @@ class StepResult:
         backend: str,
         task_errors: tuple[np.ndarray, ...],
         constraint_errors: tuple[np.ndarray, ...],
-        bounds: tuple[np.ndarray, np.ndarray] | None,
         progress: float,
-        limit_margin: float,
         overrun: bool,
         message: str,
         unmet_constraints: tuple[str, ...],
         W: np.ndarray | None,
+        bounds: tuple[np.ndarray, np.ndarray] | None,
+        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     ) -> None:
         self.status = status
         self.velocity = velocity
@@ -117,15 +117,29 @@ class StepResult:
         self.backend = backend
         self.task_errors = task_errors
         self.constraint_errors = constraint_errors
-        self._bounds = bounds
-        self._active: np.ndarray | None = None
         self.progress = progress
-        self.limit_margin = limit_margin
         self.overrun = overrun
         self.message = message
         self.unmet_constraints = unmet_constraints
         self._W = W
+        self._bounds = bounds
+        self._ranges = ranges
+        self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
+        self._margin: float | None = None
+
+    @property
+    def limit_margin(self) -> float:
+        """Smallest distance [rad or m] of a limited hinge/slide joint to its range in
+        ``q`` (negative: outside; ``inf`` when no joint is limited). Computed lazily."""
+        if self._margin is None:
+            r = self._ranges
+            if r is None or not len(r[0]):
+                self._margin = math.inf
+            else:
+                qa = self.q[r[0]]
+                self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
+        return self._margin
 
     @property
     def ok(self) -> bool:
@@ -142,8 +156,7 @@ class StepResult:
             if W is None or W.shape[0] == 0:
                 self._sigma_min = math.nan
             else:
-                s = np.linalg.svd(W, compute_uv=False)
-                self._sigma_min = float(s[-1]) if W.shape[0] >= W.shape[1] else 0.0
+                self._sigma_min = float(np.linalg.svd(W, compute_uv=False)[-1])
         return self._sigma_min
 
     @property
@@ -329,6 +342,7 @@ class Controller:
         self._tol2 = self.bound_tol**2 * nv
         self._stuck_e2 = self.stuck_error**2
         self._zero_v = np.zeros(nv)
+        self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
         self._fail_count = 0
         self._latched = False
         self._last_status: Status | None = None
@@ -394,6 +408,7 @@ class Controller:
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
         self._configuration.update()
+        self._maybe_outside = True
 
     def sync(self, q: Any) -> None:
         """Set the measured configuration (closed loop) before a step.
@@ -470,7 +485,7 @@ class Controller:
         qp = self._qp
         try:
             qp.assemble_objective(dt, self.damping)
-            qp.assemble_bounds(dt)
+            qp.assemble_bounds(dt, check_range=self._maybe_outside)
             if qp.A is not None:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
@@ -537,8 +552,10 @@ class Controller:
             self._stuck_count = 0
 
         # Commit: kinematics of the new configuration for the next tick and the tasks.
+        # A configuration that started in range stays in range (position box, clip);
+        # one that started outside is checked again next tick.
+        self._maybe_outside = qp.limit_violation
         errors = qp.task_errors()
-        margin = qp.position_margin
         mujoco.mj_kinematics(self.model, self._data)
         mujoco.mj_comPos(self.model, self._data)
         if self._neq:
@@ -556,7 +573,6 @@ class Controller:
             "",
             errors=errors,
             progress=progress,
-            margin=margin,
             unmet=unmet,
         )
 
@@ -695,7 +711,6 @@ class Controller:
         *,
         errors: tuple[np.ndarray, ...] | None = None,
         progress: float = 0.0,
-        margin: float | None = None,
         unmet: tuple[str, ...] = (),
     ) -> StepResult:
         qp = self._qp
@@ -708,23 +723,23 @@ class Controller:
         if overrun:
             self._overruns += 1
         result = StepResult(
-            status=status,
-            velocity=v if v is not None else self._zero_v.copy(),
-            q=self._data.qpos.copy(),
-            dt=dt,
-            solve_time=solve_time,
-            tick_time=tick_time,
-            iterations=iters,
-            backend=backend,
-            task_errors=errors,
-            constraint_errors=qp.constraint_errors() if qp.A is not None else (),
-            bounds=(qp.lb.copy(), qp.ub.copy()) if moved else None,
-            progress=progress,
-            limit_margin=qp.position_margin if margin is None else margin,
-            overrun=overrun,
-            message=message,
-            unmet_constraints=unmet,
-            W=qp.W.copy() if moved else None,
+            status,
+            v if v is not None else self._zero_v.copy(),
+            self._data.qpos.copy(),
+            dt,
+            solve_time,
+            tick_time,
+            iters,
+            backend,
+            errors,
+            qp.constraint_errors() if qp.A is not None else (),
+            progress,
+            overrun,
+            message,
+            unmet,
+            qp.W[: qp.task_rows].copy() if moved else None,
+            (qp.lb.copy(), qp.ub.copy()) if moved else None,
+            self._ranges,
         )
         if status is not self._last_status:
             level = logging.DEBUG if status is Status.OK else logging.WARNING

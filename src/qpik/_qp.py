@@ -414,7 +414,8 @@ class Assembler:
         lb, ub: Variable bounds (nv,) in [rad/s] / [m/s] (``±inf`` where unbounded).
         G, h: Inequality rows (m, nv), (m,) in velocity units, or None.
         A, b: Equality rows (p, nv), (p,) in velocity units, or None.
-        W: Stacked cost-weighted Jacobian of all row tasks (k, nv).
+        W: Stacked cost-weighted Jacobian of all row tasks (k, nv); its first
+            ``task_rows`` rows are those of non-posture tasks.
         r: Stacked residual ``cost * gain * e / dt`` (k,) [1/s].
         limit_violation: The configuration is outside a joint range (beyond 1e-9).
         position_margin: Smallest distance of a limited joint to its range [rad or m].
@@ -448,6 +449,9 @@ class Assembler:
                 row_terms.append(term)
             else:
                 self._other_terms.append(term)
+        # Posture-like rows last: W[:task_rows] is the Jacobian of the "real" tasks.
+        row_terms.sort(key=lambda t: isinstance(t, _PostureTerm))
+        self.task_rows = sum(t.k for t in row_terms if not isinstance(t, _PostureTerm))
         k = sum(t.k for t in row_terms)
         self.W = np.zeros((k, nv))
         self.r = np.zeros(k)
@@ -530,8 +534,7 @@ class Assembler:
         self._pos_full = len(self._pos_dofs) == nv and bool(np.all(self._pos_dofs == np.arange(nv)))
         self._pos_buf = np.zeros((2, n_pos))
         self._pos_bounds = np.zeros((2, n_pos))
-        self._pos_sign = np.array([[1.0], [-1.0]])
-        self._pos_scale = np.zeros((2, n_pos))  # [gain / dt; -gain / dt]
+        self._pos_scale = np.zeros((2, n_pos))  # gain / dt on both rows
         self._pos_dt = 0.0
         n_lin = 6 * len(self._free_lin)
         self._G_fixed = np.zeros((n_lin, nv))
@@ -605,20 +608,24 @@ class Assembler:
             self._free_lin.append((R, slice(dof0, dof0 + 3)))
             self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
 
-    def assemble_bounds(self, dt: float) -> None:
-        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state."""
+    def assemble_bounds(self, dt: float, *, check_range: bool = True) -> None:
+        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state.
+
+        Args:
+            dt: Control period in [s].
+            check_range: Look for joints outside their range (sets ``limit_violation``
+                and ``position_margin``, and makes an empty box feasible again). The
+                controller skips it when the configuration is known to be in range.
+        """
         lb, ub = self.lb, self.ub
         self.limit_violation = False
         if len(self._pos_dofs):
             buf = self._pos_buf
             qd = self._data.qpos[self._pos_qadr]
             np.subtract(self._pos_range, qd, out=buf)  # [hi - q; lo - q]
-            buf[1] *= -1.0  # [hi - q; q - lo]: both >= 0 inside the range
-            margin = float(buf.min())
-            self.position_margin = margin
             if dt != self._pos_dt:
                 self._pos_dt = dt
-                np.multiply(self._pos_sign, self._pos_gain / dt, out=self._pos_scale)
+                np.multiply(np.ones((2, 1)), self._pos_gain / dt, out=self._pos_scale)
             bounds = self._pos_bounds
             np.multiply(buf, self._pos_scale, out=bounds)
             if self._pos_full:
@@ -630,18 +637,22 @@ class Assembler:
                 d = self._pos_dofs
                 ub[d] = np.minimum(ub[d], bounds[0])
                 lb[d] = np.maximum(lb[d], bounds[1])
-            if margin < -1e-9:
-                self.limit_violation = True
-                # Outside the range the position bound can demand more than the velocity
-                # limit allows: return toward the range at the velocity limit instead.
-                bad = lb > ub
-                if bad.any():
-                    above = np.zeros(self.nv, dtype=bool)
-                    above[self._pos_dofs] = buf[0] < 0
-                    fix_up = bad & above
-                    ub[fix_up] = lb[fix_up]
-                    fix_lo = bad & ~above
-                    lb[fix_lo] = ub[fix_lo]
+            if check_range:
+                margin = min(float(buf[0].min()), -float(buf[1].max()))
+                self.position_margin = margin
+                if margin < -1e-9:
+                    self.limit_violation = True
+                    # Outside the range the position bound can demand more than the
+                    # velocity limit allows: return toward the range at the velocity
+                    # limit instead.
+                    bad = lb > ub
+                    if bad.any():
+                        above = np.zeros(self.nv, dtype=bool)
+                        above[self._pos_dofs] = buf[0] < 0
+                        fix_up = bad & above
+                        ub[fix_up] = lb[fix_up]
+                        fix_lo = bad & ~above
+                        lb[fix_lo] = ub[fix_lo]
         else:
             ub[:] = self._vel_hi
             lb[:] = self._neg_vel_hi

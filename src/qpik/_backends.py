@@ -544,6 +544,7 @@ class DaqpBackend(Backend):
         self._buffers: tuple[Any, ...] = ()
         self._box_arrays: tuple[Any, ...] = ()
         self._trusted = False
+        self._no_rows = np.zeros((0, self.n))
 
     def _fill(self, qp: QPData, m: int, p: int) -> None:
         """Copy the tick's data into the adapter-owned arrays daqp points to."""
@@ -561,30 +562,54 @@ class DaqpBackend(Backend):
             bupper[n + m :] = qp.b
             blower[n + m :] = qp.b
 
-    def _solve_box(self, qp: QPData) -> BackendResult:
-        """Bounds only: daqp reads the caller's arrays in place (it keeps pointers and does
-        not write them), so nothing is copied; a change of arrays sets up anew."""
+    @staticmethod
+    def _stacked(qp: QPData) -> tuple[FloatArray, FloatArray] | None:
+        """The caller's (upper, lower) arrays when its bounds and row bounds are views of
+        two stacked arrays ``[ub; h]`` and ``[lb; -inf]`` (the controller's layout)."""
+        if qp.G is None:
+            return qp.ub, qp.lb
+        up, lo = qp.ub.base, qp.lb.base
+        if (
+            up is not None
+            and lo is not None
+            and qp.h is not None
+            and qp.h.base is up
+            and up.shape == (qp.ub.shape[0] + qp.h.shape[0],)
+            and lo.shape == up.shape
+        ):
+            return up, lo
+        return None
+
+    def _solve_box(self, qp: QPData, stacked: tuple[FloatArray, FloatArray]) -> BackendResult:
+        """Zero copy: daqp reads the caller's persistent arrays in place (it keeps pointers
+        and does not write them); new arrays, or a new row count, set up anew."""
         import daqp
 
         t0 = time.perf_counter()
-        arrays = (qp.H, qp.c, qp.ub, qp.lb)
+        upper, lower = stacked
+        rows = qp.G if qp.G is not None else self._no_rows
+        arrays = (qp.H, qp.c, rows, upper, lower)
         bound = self._box_arrays
         setup = not (
             self._model is not None
-            and len(bound) == 4
+            and len(bound) == 5
             and arrays[0] is bound[0]
             and arrays[1] is bound[1]
             and arrays[2] is bound[2]
             and arrays[3] is bound[3]
+            and arrays[4] is bound[4]
         )
         if setup:
             model = daqp.Model()
             model.settings = dict(self._settings)
-            self._box_sense = np.zeros(self.n, dtype=np.intc)
-            flag, _ = model.setup(qp.H, qp.c, np.zeros((0, self.n)), qp.ub, qp.lb, self._box_sense)
-            self._model, self._shape, self._box_arrays = model, (0, 0), arrays
+            self._box_sense = np.zeros(upper.shape[0], dtype=np.intc)
+            flag, _ = model.setup(qp.H, qp.c, rows, upper, lower, self._box_sense)
+            m = rows.shape[0]
+            self._model, self._shape, self._box_arrays = model, (m, 0), arrays
+        elif rows.shape[0]:
+            flag = self._model.update(H=qp.H, f=qp.c, A=rows, bupper=upper, blower=lower)
         else:
-            flag = self._model.update(H=qp.H, f=qp.c, bupper=qp.ub, blower=qp.lb)
+            flag = self._model.update(H=qp.H, f=qp.c, bupper=upper, blower=lower)
         t1 = time.perf_counter()
         if flag < 0:
             self._box_arrays = ()
@@ -628,9 +653,11 @@ class DaqpBackend(Backend):
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import daqp
 
-        if self._trusted and qp.G is None and qp.A is None and self.warm_start:
+        if self._trusted and qp.A is None and self.warm_start:
             # The controller's arrays persist across ticks: let daqp read them in place.
-            return self._solve_box(qp)
+            stacked = self._stacked(qp)
+            if stacked is not None:
+                return self._solve_box(qp, stacked)
         self._box_arrays = ()
         n = self.n
         m = 0 if qp.G is None else qp.G.shape[0]

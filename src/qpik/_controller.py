@@ -649,12 +649,18 @@ class Controller:
                 return Status.SOLVER_ERROR, "solution is not finite"
             return Status.INACCURATE, f"solution violates its bounds by {math.sqrt(dev):.3g}"
         if qp.G is not None and qp.h is not None:
-            viol = float(np.max(qp.G @ xc - qp.h))
-            if viol > self.bound_tol * (1.0 + float(np.max(np.abs(qp.h)))):
+            res_rows = qp.G @ xc
+            res_rows -= qp.h
+            viol = float(res_rows.max())
+            if viol > self.bound_tol and viol > self.bound_tol * (
+                1.0 + float(np.abs(qp.h).max())
+            ):
                 return Status.INACCURATE, f"solution violates an inequality by {viol:.3g}"
         if qp.A is not None and qp.b is not None:
-            viol = float(np.max(np.abs(qp.A @ xc - qp.b)))
-            if viol > self.bound_tol * (1.0 + float(np.max(np.abs(qp.b)))):
+            viol = float(np.abs(qp.A @ xc - qp.b).max())
+            if viol > self.bound_tol and viol > self.bound_tol * (
+                1.0 + float(np.abs(qp.b).max())
+            ):
                 return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
         return xc
 

@@ -482,8 +482,6 @@ class Assembler:
         self.b: np.ndarray | None = np.zeros(p) if p else None
 
         # Limits.
-        self.lb = np.full(nv, -np.inf)
-        self.ub = np.full(nv, np.inf)
         self.G: np.ndarray | None = None
         self.h: np.ndarray | None = None
         self.limit_violation = False
@@ -529,16 +527,29 @@ class Assembler:
                     raise ModelMismatch(f"{label} was built for another model")
                 self._generic_limits.append(limit)
         self._neg_vel_hi = -self._vel_hi
-        n_pos = len(self._pos_dofs)
-        self._pos_qadr = qadr_of_dof[self._pos_dofs]
-        self._pos_full = len(self._pos_dofs) == nv and bool(np.all(self._pos_dofs == np.arange(nv)))
+        # Full-length (2, nv) box [hi; lo], infinite on unlimited dofs (free joints,
+        # balls, unlimited hinges): one vector operation per step, no index scatter.
+        self._pos_box = np.vstack([np.full(nv, np.inf), np.full(nv, -np.inf)])
+        self._pos_box[0, self._pos_dofs] = self._pos_range[0]
+        self._pos_box[1, self._pos_dofs] = self._pos_range[1]
+        gain_full = np.ones(nv)
+        gain_full[self._pos_dofs] = self._pos_gain
+        self._pos_gain = gain_full
+        self._pos_qadr = qadr_of_dof
+        n_pos = nv
         self._pos_buf = np.zeros((2, n_pos))
         self._pos_bounds = np.zeros((2, n_pos))
         self._pos_scale = np.zeros((2, n_pos))  # gain / dt on both rows
         self._pos_dt = 0.0
         n_lin = 6 * len(self._free_lin)
         self._G_fixed = np.zeros((n_lin, nv))
-        self._h_fixed = np.zeros(n_lin)
+        # Bounds and fixed row bounds share one buffer each ([ub; h] and [lb; -inf]), so
+        # a backend that takes them stacked (daqp) reads them without a copy.
+        self.upper = np.full(nv + n_lin, np.inf)
+        self.lower = np.full(nv + n_lin, -np.inf)
+        self.ub = self.upper[:nv]
+        self.lb = self.lower[:nv]
+        self._h_fixed = self.upper[nv:]
         for i, (lin, _) in enumerate(self._free_lin_max):
             self._h_fixed[6 * i : 6 * i + 3] = lin
             self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
@@ -622,21 +633,14 @@ class Assembler:
         if len(self._pos_dofs):
             buf = self._pos_buf
             qd = self._data.qpos[self._pos_qadr]
-            np.subtract(self._pos_range, qd, out=buf)  # [hi - q; lo - q]
+            np.subtract(self._pos_box, qd, out=buf)  # [hi - q; lo - q]
             if dt != self._pos_dt:
                 self._pos_dt = dt
                 np.multiply(np.ones((2, 1)), self._pos_gain / dt, out=self._pos_scale)
             bounds = self._pos_bounds
             np.multiply(buf, self._pos_scale, out=bounds)
-            if self._pos_full:
-                np.minimum(self._vel_hi, bounds[0], out=ub)
-                np.maximum(self._neg_vel_hi, bounds[1], out=lb)
-            else:
-                ub[:] = self._vel_hi
-                lb[:] = self._neg_vel_hi
-                d = self._pos_dofs
-                ub[d] = np.minimum(ub[d], bounds[0])
-                lb[d] = np.maximum(lb[d], bounds[1])
+            np.minimum(self._vel_hi, bounds[0], out=ub)
+            np.maximum(self._neg_vel_hi, bounds[1], out=lb)
             if check_range:
                 margin = min(float(buf[0].min()), -float(buf[1].max()))
                 self.position_margin = margin
@@ -647,8 +651,7 @@ class Assembler:
                     # limit instead.
                     bad = lb > ub
                     if bad.any():
-                        above = np.zeros(self.nv, dtype=bool)
-                        above[self._pos_dofs] = buf[0] < 0
+                        above = buf[0] < 0
                         fix_up = bad & above
                         ub[fix_up] = lb[fix_up]
                         fix_lo = bad & ~above

@@ -344,6 +344,23 @@ class Backend(abc.ABC):
             )
         return self._run(qp, x0)
 
+    def bind(self, source: Any) -> Callable[[], BackendResult]:
+        """Bind a persistent problem and return a function that solves its current data.
+
+        ``source`` has attributes ``H, c, lb, ub, G, h, A, b`` (the controller's
+        assembler) holding C-contiguous float64 arrays of fixed shapes (``G``/``h``
+        and ``A``/``b`` may be None), rewritten in place between calls, with
+        ``lb <= ub``. Each call solves the data as they are then, without re-validating
+        them. Adapters may override this with a leaner path; the result is the same as
+        ``solve``'s.
+        """
+
+        def solve() -> BackendResult:
+            src = source
+            return self.solve(src.H, src.c, src.lb, src.ub, src.G, src.h, src.A, src.b, check=False)
+
+        return solve
+
     def _run(self, qp: QPData, x0: FloatArray | None, *, trusted: bool = False) -> BackendResult:
         self._trusted = trusted
         try:
@@ -545,6 +562,9 @@ class DaqpBackend(Backend):
         self._box_arrays: tuple[Any, ...] = ()
         self._trusted = False
         self._no_rows = np.zeros((0, self.n))
+        state = getattr(self, "_bound_state", None)
+        if state is not None:
+            state[0] = None
 
     def _fill(self, qp: QPData, m: int, p: int) -> None:
         """Copy the tick's data into the adapter-owned arrays daqp points to."""
@@ -561,6 +581,71 @@ class DaqpBackend(Backend):
             rows[m:] = qp.A
             bupper[n + m :] = qp.b
             blower[n + m :] = qp.b
+
+    def bind(self, source: Any) -> Callable[[], BackendResult]:
+        """daqp reads the source's arrays in place: each call is ``update`` + ``solve``.
+
+        Used while the source's bounds and inequality rows are the stacked views
+        ``[ub; h]`` / ``[lb; -inf]`` of two persistent arrays and there are no equality
+        rows; otherwise (and after any failure) the general path runs."""
+        import daqp
+
+        generic = super().bind(source)
+        solved = BackendOutcome.SOLVED
+        perf = time.perf_counter
+        state: list[Any] = [None, None]  # [model, rows it was set up with]
+        self._bound_state = state
+        no_rows = np.zeros((0, self.n))
+
+        def solve() -> BackendResult:
+            src = source
+            G = src.G
+            model, rows = state
+            if model is None or G is not rows or src.A is not None:
+                stacked_fn = getattr(src, "stacked_bounds", None)
+                stacked = stacked_fn() if stacked_fn is not None else None
+                if stacked is None or not self.warm_start:
+                    state[0] = None
+                    return generic()
+                model = daqp.Model()
+                model.settings = dict(self._settings)
+                self._bound_sense = np.zeros(stacked[0].shape[0], dtype=np.intc)
+                rows_arg = G if G is not None else no_rows
+                t0 = perf()
+                flag, _ = model.setup(
+                    src.H, src.c, rows_arg, stacked[0], stacked[1], self._bound_sense
+                )
+                self._bound_arrays = (stacked[0], stacked[1])
+            else:
+                upper, lower = self._bound_arrays
+                t0 = perf()
+                if G is None:
+                    flag = model.update(H=src.H, f=src.c, bupper=upper, blower=lower)
+                else:
+                    flag = model.update(H=src.H, f=src.c, A=G, bupper=upper, blower=lower)
+            if flag < 0:
+                state[0] = None
+                return generic()
+            x, _fval, exitflag, info = model.solve()
+            elapsed = perf() - t0
+            if exitflag == 1:
+                state[0], state[1] = model, G
+                # daqp returns a new array per solve: no copy needed.
+                return BackendResult(x, True, "EXIT_OPTIMAL", info["iterations"], elapsed, solved)
+            state[0] = None  # a failed solve forgets the workspace, like reset()
+            word, outcome = _DAQP_EXIT.get(
+                exitflag, (f"exitflag {exitflag}", BackendOutcome.FAILED)
+            )
+            return _result(
+                x,
+                found=exitflag > 0,
+                status=word,
+                iterations=info["iterations"],
+                solve_time=elapsed,
+                outcome=outcome,
+            )
+
+        return solve
 
     @staticmethod
     def _stacked(qp: QPData) -> tuple[FloatArray, FloatArray] | None:

@@ -34,6 +34,8 @@ from ._status import Status
 
 _log = logging.getLogger("qpik")
 
+# The clip ufunc itself: np.clip's Python wrapper costs about 1 us per call.
+_clip = (getattr(np, "_core", None) or np.core).umath.clip
 _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
 
@@ -65,9 +67,9 @@ class StepResult:
     """
 
     __slots__ = (
-        "_W",
         "_active",
-        "_bounds",
+        "_block",
+        "_layout",
         "_margin",
         "_ranges",
         "_sigma_min",
@@ -77,7 +79,6 @@ class StepResult:
         "iterations",
         "message",
         "overrun",
-        "progress",
         "q",
         "solve_time",
         "status",
@@ -99,12 +100,11 @@ class StepResult:
         backend: str,
         task_errors: tuple[np.ndarray, ...],
         constraint_errors: tuple[np.ndarray, ...],
-        progress: float,
         overrun: bool,
         message: str,
         unmet_constraints: tuple[str, ...],
-        W: np.ndarray | None,
-        bounds: tuple[np.ndarray, np.ndarray] | None,
+        block: np.ndarray | None,
+        layout: tuple[int, int, int, int],
         ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     ) -> None:
         self.status = status
@@ -117,16 +117,33 @@ class StepResult:
         self.backend = backend
         self.task_errors = task_errors
         self.constraint_errors = constraint_errors
-        self.progress = progress
         self.overrun = overrun
         self.message = message
         self.unmet_constraints = unmet_constraints
-        self._W = W
-        self._bounds = bounds
+        self._block = block
+        self._layout = layout
         self._ranges = ranges
         self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
         self._margin: float | None = None
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the requested task correction this tick's command achieves:
+        ``-(r . W v) / (r . r)`` over the task rows (posture and damping excluded), with
+        ``W`` the weighted task Jacobian and ``r`` the weighted error per second. 1 is
+        all of it; about 0 no progress (singular or unreachable target); negative when
+        other objectives (posture) pull against the tasks. 1.0 when the tasks are met or
+        the tick held. Computed lazily."""
+        if self._block is None:
+            return 1.0
+        k, nv, _, task_rows = self._layout
+        W = self._block[: task_rows * nv].reshape(task_rows, nv)
+        r = self._block[k * nv : k * nv + task_rows]
+        e2 = float(r.dot(r))
+        if e2 * self.dt * self.dt <= 1e-16:
+            return 1.0
+        return -float(r.dot(W @ self.velocity)) / e2
 
     @property
     def limit_margin(self) -> float:
@@ -152,7 +169,10 @@ class StepResult:
         frame, relative-frame, CoM and other residual tasks; posture and damping excluded).
         Computed on first access. ``nan`` when there are no such rows."""
         if self._sigma_min is None:
-            W = self._W
+            W = None
+            if self._block is not None:
+                _, nv, _, task_rows = self._layout
+                W = self._block[: task_rows * nv].reshape(task_rows, nv)
             if W is None or W.shape[0] == 0:
                 self._sigma_min = math.nan
             else:
@@ -163,10 +183,12 @@ class StepResult:
     def active_bounds(self) -> np.ndarray:
         """Indices of dofs whose velocity sits on a bound (within 1e-9) [computed lazily]."""
         if self._active is None:
-            if self._bounds is None:
+            if self._block is None:
                 self._active = np.zeros(0, dtype=np.intp)
             else:
-                lb, ub = self._bounds
+                k, nv, nb, _ = self._layout
+                ub = self._block[k * nv + k : k * nv + k + nv]
+                lb = self._block[k * nv + k + nb : k * nv + k + nb + nv]
                 v = self.velocity
                 self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
         return self._active
@@ -220,10 +242,12 @@ class Controller:
         period: Nominal control period [s]; a tick whose wall time exceeds it is flagged.
         latch_after: Consecutive failed ticks before the controller latches
             ``FAULT_LATCHED`` (until ``reset()``).
-        stuck_ticks: Consecutive ticks of ``progress < stuck_progress`` (with a non-zero
-            error) before the status becomes ``STUCK``.
-        stuck_progress: Progress ratio below which a tick counts as making no progress.
-        stuck_error: Weighted error norm below which a task stack counts as converged.
+        stuck_ticks: Consecutive ticks with the tasks' weighted error above
+            ``stuck_error`` while ``|v| < stuck_speed`` before the status becomes
+            ``STUCK`` (a far, unreachable or singular target: the robot stalls short).
+        stuck_speed: Velocity norm [rad/s] below which the robot counts as not moving.
+        stuck_error: Weighted task error norm [cost * (m or rad)] above which the tasks
+            count as unmet.
         bound_tol: Tolerance on bound and constraint residuals of a solution [rad/s].
     """
 
@@ -246,7 +270,7 @@ class Controller:
         period: float | None = None,
         latch_after: int = 50,
         stuck_ticks: int = 100,
-        stuck_progress: float = 1e-3,
+        stuck_speed: float = 1e-3,
         stuck_error: float = 1e-4,
         bound_tol: float = 1e-6,
     ) -> None:
@@ -272,7 +296,7 @@ class Controller:
         self.max_dt = _check_dt(max_dt)
         self.period = None if period is None else _check_dt(period)
         self.bound_tol = _nonneg("bound_tol", bound_tol)
-        self.stuck_progress = _nonneg("stuck_progress", stuck_progress)
+        self.stuck_speed = _nonneg("stuck_speed", stuck_speed)
         self.stuck_error = _nonneg("stuck_error", stuck_error)
         for name, val in (("latch_after", latch_after), ("stuck_ticks", stuck_ticks)):
             if not isinstance(val, int) or val < 1:
@@ -341,7 +365,14 @@ class Controller:
         self._neq = int(mj_model.neq)
         self._tol2 = self.bound_tol**2 * nv
         self._stuck_e2 = self.stuck_error**2
+        self._stuck_v2 = self.stuck_speed**2
         self._zero_v = np.zeros(nv)
+        self._bindings: dict[int, list[Any]] = {}
+        self._primary = self._bound(self._qp)[0]
+        self._layout = (*self._qp.layout, self._qp.task_rows)
+        self._r_task = self._qp.r[: self._qp.task_rows]
+        self._need_backup = not bool(np.isfinite(self._qp._vel_hi).all())
+        self._v_shape = (nv,)
         self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
         self._fail_count = 0
         self._latched = False
@@ -501,7 +532,28 @@ class Controller:
                 "the assembled QP has non-finite entries (state, target or limit)",
             )
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
-        v, info, solve_time, iters, backend_name = self._solve(qp)
+        # Fast path: the primary backend's answer, checked (finite, right shape, inside
+        # the bounds and rows); anything else goes through the full fallback chain.
+        v = None
+        if not qp.limit_violation and qp.A is None:
+            try:
+                res = self._primary()
+            except Exception:  # the full chain below reports it
+                res = None
+            if res is not None and res.found:
+                x = res.x
+                if type(x) is np.ndarray and x.shape == self._v_shape:
+                    xc = _clip(x, qp.lb, qp.ub)
+                    d = x - xc
+                    if d.dot(d) <= self._tol2 and (qp.G is None or self._rows_ok(qp, xc)):
+                        v = xc
+                        solve_time, iters, backend_name = (
+                            res.solve_time,
+                            res.iterations,
+                            self.solver,
+                        )
+        if v is None:
+            v, info, solve_time, iters, backend_name = self._solve(qp)
         unmet: tuple[str, ...] = ()
         if v is None and qp.A is not None and self.relax:
             v, info2, st2, it2, backend_name = self._solve_relaxed(dt)
@@ -521,11 +573,12 @@ class Controller:
         # Integrate on the manifold (in place; the solution is already checked, and the
         # old configuration is kept to roll back should the result not be finite).
         qpos = self._data.qpos
-        q_old = qpos.copy()
+        q_old = qpos.copy() if self._need_backup or qp.limit_violation else qpos
         mujoco.mj_integratePos(self.model, qpos, v, dt)
         if self._clamp_needed or qp.limit_violation:
             self._clamp(qpos, q_old)
-        if not math.isfinite(qpos.dot(qpos)):
+        # With every dof bounded, a checked v cannot make q non-finite.
+        if self._need_backup and not math.isfinite(qpos.dot(qpos)):
             qpos[:] = q_old
             return self._fail(
                 Status.SOLVER_ERROR,
@@ -538,13 +591,10 @@ class Controller:
             )
 
         # Progress ratio of the requested correction (Drake's alpha, per tick).
-        progress = 1.0
-        r = qp.r
-        e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
-        if e2 > self._stuck_e2:
-            # r . (W v) = (W^T r) . v = c_rows . v
-            progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
-        if progress < self.stuck_progress:
+        # Stall detection: the tasks (posture and damping rows excluded, they are
+        # regularization) keep an error while the robot no longer moves.
+        r = self._r_task
+        if float(r.dot(r)) * dt * dt > self._stuck_e2 and float(v.dot(v)) < self._stuck_v2:
             self._stuck_count += 1
             if self._stuck_count >= self.stuck_ticks and status is Status.OK:
                 status = Status.STUCK
@@ -572,7 +622,6 @@ class Controller:
             overrun,
             "",
             errors=errors,
-            progress=progress,
             unmet=unmet,
         )
 
@@ -591,11 +640,14 @@ class Controller:
 
     @staticmethod
     def _problem_finite(qp: Assembler) -> bool:
-        # A dot product propagates NaN and inf at a fraction of isfinite().all()'s cost.
-        # The floating-base rows come from the kinematics, so H covers them; rows of
-        # general limits and equality constraints are checked on their own.
-        Hf = qp.H.ravel()
-        finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))
+        # c = r @ W carries any NaN/inf of the task errors, Jacobians and configuration
+        # (a dot product propagates them at a fraction of isfinite().all()'s cost); H is
+        # checked itself only when dense task terms add to it. Rows of general limits
+        # and equality constraints are checked on their own.
+        finite = math.isfinite(qp.c.dot(qp.c))
+        if finite and qp._other_terms:
+            Hf = qp.H.ravel()
+            finite = math.isfinite(Hf.dot(Hf))
         if finite and qp._has_dynamic_rows and qp.G is not None and qp.h is not None:
             finite = bool(np.isfinite(qp.G).all()) and not bool(np.isnan(qp.h).any())
         if finite and qp.A is not None and qp.b is not None:
@@ -632,6 +684,22 @@ class Controller:
             info = (checked[0], f"{_bname(backend)}: {checked[1]}")
         return None, info, solve_time, iters, ""
 
+    def _rows_ok(self, qp: Assembler, x: np.ndarray) -> bool:
+        if qp.G is None or qp.h is None:
+            return True
+        res_rows = qp.G @ x
+        res_rows -= qp.h
+        viol = float(res_rows.max())
+        return viol <= self.bound_tol or viol <= self.bound_tol * (1.0 + float(np.abs(qp.h).max()))
+
+    def _bound(self, qp: Assembler) -> list[Any]:
+        """Per-backend solve functions bound to ``qp``'s persistent arrays."""
+        fns = self._bindings.get(id(qp))
+        if fns is None:
+            fns = [backend.bind(qp) for backend in self._backends]
+            self._bindings[id(qp)] = fns
+        return fns
+
     def _check_solution(self, qp: Assembler, res: BackendResult) -> np.ndarray | tuple[Status, str]:
         if not res.found:
             return Status.INFEASIBLE, f"no solution ({res.status})"
@@ -652,15 +720,11 @@ class Controller:
             res_rows = qp.G @ xc
             res_rows -= qp.h
             viol = float(res_rows.max())
-            if viol > self.bound_tol and viol > self.bound_tol * (
-                1.0 + float(np.abs(qp.h).max())
-            ):
+            if viol > self.bound_tol and viol > self.bound_tol * (1.0 + float(np.abs(qp.h).max())):
                 return Status.INACCURATE, f"solution violates an inequality by {viol:.3g}"
         if qp.A is not None and qp.b is not None:
             viol = float(np.abs(qp.A @ xc - qp.b).max())
-            if viol > self.bound_tol and viol > self.bound_tol * (
-                1.0 + float(np.abs(qp.b).max())
-            ):
+            if viol > self.bound_tol and viol > self.bound_tol * (1.0 + float(np.abs(qp.b).max())):
                 return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
         return xc
 
@@ -716,7 +780,6 @@ class Controller:
         message: str,
         *,
         errors: tuple[np.ndarray, ...] | None = None,
-        progress: float = 0.0,
         unmet: tuple[str, ...] = (),
     ) -> StepResult:
         qp = self._qp
@@ -739,12 +802,11 @@ class Controller:
             backend,
             errors,
             qp.constraint_errors() if qp.A is not None else (),
-            progress,
             overrun,
             message,
             unmet,
-            qp.W[: qp.task_rows].copy() if moved else None,
-            (qp.lb.copy(), qp.ub.copy()) if moved else None,
+            qp.telemetry() if moved else None,
+            self._layout,
             self._ranges,
         )
         if status is not self._last_status:

@@ -149,8 +149,11 @@ class _FrameTerm(_RowTerm):
         return self._J, self.error
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
-        t = self._target()
         task = self.task
+        target = task.transform_target_to_world
+        if target is None:
+            raise InvalidTarget(f"FrameTask on {task.frame_name!r}: target not set")
+        t = target.wxyz_xyz
         cost = task.cost
         key = (cost.tobytes(), task.gain, scale)
         if key != self._key:
@@ -171,6 +174,75 @@ class _FrameTerm(_RowTerm):
         np.multiply(err, self._r_coef, out=r)
         lm = task.lm_damping
         return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
+
+
+class _FrameBatch(_RowTerm):
+    """Several ``mink.FrameTask`` rows computed together: per frame only MuJoCo's Jacobian
+    and mink's native SE(3) calls; cost weighting and the (6, nv) products are one batched
+    operation for all frames. Each member term's ``error`` is kept for telemetry."""
+
+    def __init__(self, terms: list[_FrameTerm], nv: int) -> None:
+        nf = len(terms)
+        self.terms = terms
+        self.k = 6 * nf
+        self.task = None
+        self._jac = np.zeros((nf, 6, nv))
+        for i, t in enumerate(terms):
+            t._jac = self._jac[i]
+            t._jp, t._jr = t._jac[:3], t._jac[3:]
+        self._M = np.zeros((nf, 6, 6))
+        self._E = np.zeros((nf, 6))
+        self._neg_cost = np.zeros((nf, 6, 1))
+        self._r_coef = np.zeros((nf, 6))
+        self._lm = np.zeros(nf)
+        self._key: tuple = ()
+        self.error = np.zeros(0)
+        self._calls = [
+            (t, t._jacfn, t._model, t._data, t._jp, t._jr, t._id, t._xmat, t._xpos, self._M[i])
+            for i, t in enumerate(terms)
+        ]
+
+    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        E = self._E
+        x2w = _native.xmat_xpos_to_wxyz_xyz
+        rminus = _native.se3_rminus
+        jlog = _native.se3_jlog
+        invmul = _native.se3_inverse_multiply
+        radj = _native.se3_rotation_adjoint_from_xmat
+        key = [scale]
+        for i, (t, jacfn, m, d, jp, jr, fid, xmat, xpos, Mi) in enumerate(self._calls):
+            task = t.task
+            target = task.transform_target_to_world
+            if target is None:
+                raise InvalidTarget(f"FrameTask on {task.frame_name!r}: target not set")
+            tw = target.wxyz_xyz
+            jacfn(m, d, jp, jr, fid)
+            frame = x2w(xmat, xpos)
+            err = rminus(tw, frame)
+            t.error = err
+            E[i] = err
+            np.matmul(jlog(invmul(tw, frame)), radj(xmat), out=Mi)
+            key.append(task.cost.tobytes())
+            key.append(task.gain)
+            key.append(task.lm_damping)
+        tkey = tuple(key)
+        if tkey != self._key:
+            self._key = tkey
+            for i, t in enumerate(self.terms):
+                cost = t.task.cost
+                self._neg_cost[i, :, 0] = -cost
+                self._r_coef[i] = cost * (t.task.gain * scale)
+                self._lm[i] = t.task.lm_damping
+            self._any_lm = bool(self._lm.any())
+        M = self._M
+        M *= self._neg_cost
+        nf = len(self.terms)
+        np.matmul(M, self._jac, out=W.reshape(nf, 6, -1))
+        r2 = r.reshape(nf, 6)
+        np.multiply(E, self._r_coef, out=r2)
+        if self._any_lm:
+            return float(self._lm.dot(np.einsum("ij,ij->i", r2, r2))) / (scale * scale)
+        return 0.0
 
 
 class _RelativeFrameTerm(_RowTerm):
@@ -263,6 +335,8 @@ class _PostureTerm(_RowTerm):
         self._model, self._qpos = model, data.qpos
         self._mask = np.ones(model.nv)
         self._has_free = task._v_ids is not None
+        simple = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+        self._plain = model.nq == model.nv and all(int(t) in simple for t in model.jnt_type)
         if self._has_free:
             self._mask[np.asarray(task._v_ids)] = 0.0
         self.error = np.zeros(model.nv)
@@ -280,10 +354,14 @@ class _PostureTerm(_RowTerm):
         target = self.task.target_q
         if target is None:
             raise InvalidTarget("PostureTask: target not set")
-        e = np.empty(self.k)
-        mujoco.mj_differentiatePos(self._model, e, 1.0, target, self._qpos)
-        if self._has_free:
-            e *= self._mask
+        if self._plain:
+            # Hinge/slide only: mj_differentiatePos is exactly this subtraction.
+            e = self._qpos - target
+        else:
+            e = np.empty(self.k)
+            mujoco.mj_differentiatePos(self._model, e, 1.0, target, self._qpos)
+            if self._has_free:
+                e *= self._mask
         self.error = e
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
@@ -449,17 +527,15 @@ class Assembler:
                 row_terms.append(term)
             else:
                 self._other_terms.append(term)
+        # Plain frame tasks are computed as one batch when there are several.
+        frames = [t for t in row_terms if type(t) is _FrameTerm]
+        if len(frames) >= 2:
+            row_terms = [_FrameBatch(frames, nv)] + [t for t in row_terms if t not in frames]
         # Posture-like rows last: W[:task_rows] is the Jacobian of the "real" tasks.
         row_terms.sort(key=lambda t: isinstance(t, _PostureTerm))
         self.task_rows = sum(t.k for t in row_terms if not isinstance(t, _PostureTerm))
-        k = sum(t.k for t in row_terms)
-        self.W = np.zeros((k, nv))
-        self.r = np.zeros(k)
-        self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
-        row = 0
-        for t in row_terms:
-            self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
-            row += t.k
+        self._row_terms_sorted = row_terms
+        self.k = sum(t.k for t in row_terms)
         self.H = np.zeros((nv, nv))
         self._Hd = self.H.reshape(-1)[:: nv + 1]
         self.c = np.zeros(nv)
@@ -543,13 +619,28 @@ class Assembler:
         self._pos_dt = 0.0
         n_lin = 6 * len(self._free_lin)
         self._G_fixed = np.zeros((n_lin, nv))
-        # Bounds and fixed row bounds share one buffer each ([ub; h] and [lb; -inf]), so
-        # a backend that takes them stacked (daqp) reads them without a copy.
-        self.upper = np.full(nv + n_lin, np.inf)
-        self.lower = np.full(nv + n_lin, -np.inf)
+        # One block holds W, [ub; h] and [lb; -inf]: a tick's telemetry is one copy, and
+        # a backend that takes bounds and row bounds stacked (daqp) reads them in place.
+        k = self.k
+        nb = nv + n_lin
+        self._block = np.zeros(k * nv + k + 2 * nb)
+        self.W = self._block[: k * nv].reshape(k, nv)
+        self.r = self._block[k * nv : k * nv + k]
+        self.upper = self._block[k * nv + k : k * nv + k + nb]
+        self.lower = self._block[k * nv + k + nb :]
+        self.upper[:] = np.inf
+        self.lower[:] = -np.inf
         self.ub = self.upper[:nv]
         self.lb = self.lower[:nv]
         self._h_fixed = self.upper[nv:]
+        self.layout = (k, nv, nb)
+        """(rows of W, nv, length of upper/lower) of the telemetry block
+        ``[W (k*nv) | r (k) | upper (nb) | lower (nb)]``."""
+        self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
+        row = 0
+        for t in self._row_terms_sorted:
+            self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
+            row += t.k
         for i, (lin, _) in enumerate(self._free_lin_max):
             self._h_fixed[6 * i : 6 * i + 3] = lin
             self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
@@ -714,6 +805,17 @@ class Assembler:
             J, e = term.jacobian_error()
             self.A[s] = J
             np.multiply(e, -term.task.gain / dt, out=self.b[s])
+
+    def stacked_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(upper, lower) = ([ub; h], [lb; -inf])`` while the only rows are the fixed
+        floating-base rows (``G`` is then always the same array); None otherwise."""
+        if self._has_dynamic_rows or self.A is not None:
+            return None
+        return self.upper, self.lower
+
+    def telemetry(self) -> np.ndarray:
+        """A copy of the block holding W, r, [ub; h] and [lb; -inf] (see ``layout``)."""
+        return self._block.copy()
 
     def task_errors(self) -> tuple[np.ndarray, ...]:
         """Unweighted error of each task (task order) from the last assembly (fresh arrays:

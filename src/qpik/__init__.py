@@ -3,6 +3,9 @@
 Public API: only the names re-exported here (and listed in ``__all__``) are public.
 """
 
+# MuJoCo picks its OpenGL backend when first imported: _gl chooses a headless one first.
+from . import _gl as _gl  # isort: split
+
 from ._errors import BackendConfigError as BackendConfigError
 from ._errors import BackendError as BackendError
 from ._errors import BackendUnavailable as BackendUnavailable
@@ -17,6 +20,14 @@ from ._errors import QpikError as QpikError
 from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
+from ._report import RunResult as RunResult
+from ._report import TimeSeries as TimeSeries
+from ._runner import Experiment as Experiment
+from ._runner import run as run
+from ._runner import validate as validate_spec
+from ._spec import Spec as Spec
+from ._spec import load_spec as load_spec
+from ._spec import loads_spec as loads_spec
 from ._status import Status as Status
 
 __version__ = "0.1.0"
@@ -25,6 +36,7 @@ __all__ = [
     "BackendConfigError",
     "BackendError",
     "BackendUnavailable",
+    "Experiment",
     "FrameNotFound",
     "InvalidInput",
     "InvalidState",
@@ -33,9 +45,16 @@ __all__ = [
     "ModelMismatch",
     "NotWithinLimits",
     "QpikError",
+    "RunResult",
     "SolverError",
+    "Spec",
     "SpecError",
-    "StepFailed",
     "Status",
+    "StepFailed",
+    "TimeSeries",
     "__version__",
+    "load_spec",
+    "loads_spec",
+    "run",
+    "validate_spec",
 ]

@@ -1,0 +1,1295 @@
+"""Experiment specs: the schema of ``tasks/*.toml`` and its strict loader.
+
+A spec names a model and its initial keyframe, the control rate and duration, the mode
+(``kinematic`` or ``physics``), the solver, the tasks with their targets, the limits and the
+acceptance criteria of the run. :func:`load_spec` checks every key before any tick: unknown
+keys, wrong types, out-of-range or non-finite values, and names the model lacks (frames,
+joints, keyframes) raise :class:`qpik.SpecError` with the file, the key path and, when a
+close name exists, a "did you mean" hint::
+
+    tasks/panda_circle.toml: tasks[0].postion_cost: unknown key; did you mean 'position_cost'?
+
+The schema is written out in the ``_read_*`` functions below (one per table) and documented
+for users in ``tasks/README.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+
+from ._errors import QpikError, SpecError, did_you_mean
+from ._targets import (
+    TARGET_TYPES,
+    Circle,
+    ComShift,
+    Keyframe,
+    Line,
+    Offset,
+    Static,
+    Target,
+    ValueKind,
+    Waypoint,
+    Waypoints,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+Vec3 = tuple[float, float, float]
+Cost = float | tuple[float, ...]
+
+
+class Mode(enum.Enum):
+    """How the runner closes the loop."""
+
+    KINEMATIC = "kinematic"
+    """The controller integrates its own velocity (pure IK)."""
+    PHYSICS = "physics"
+    """A MuJoCo simulation with position actuators; the controller reads the measured state."""
+
+
+class TaskType(enum.Enum):
+    """Task types a spec can use (each one maps to a mink task)."""
+
+    FRAME = "frame"
+    """``mink.FrameTask``: position and orientation of a frame."""
+    POSITION = "position"
+    """``mink.FrameTask`` with ``orientation_cost = 0``."""
+    ORIENTATION = "orientation"
+    """``mink.FrameTask`` with ``position_cost = 0``."""
+    RELATIVE_FRAME = "relative_frame"
+    """``mink.RelativeFrameTask``: pose of a frame in another frame."""
+    COM = "com"
+    """``mink.ComTask``: the whole-body centre of mass."""
+    POSTURE = "posture"
+    """``mink.PostureTask``: a joint configuration (regularizer / null-space task)."""
+    DAMPING = "damping"
+    """``mink.DampingTask``: penalize joint velocity."""
+    KINETIC_ENERGY = "kinetic_energy"
+    """``mink.KineticEnergyRegularizationTask``: penalize kinetic energy."""
+    LOOK_AT = "look_at"
+    """``mink.LookAtTask``: point a frame axis at a world point."""
+    AXIS_ALIGN = "axis_align"
+    """``mink.AxisAlignTask``: align a frame axis with a world direction."""
+    EQUALITY = "equality"
+    """``mink.EqualityConstraintTask``: the model's equality constraints."""
+    DOF_FREEZING = "dof_freezing"
+    """``mink.DofFreezingTask``: hold some joints still (an exact constraint by default)."""
+
+    @property
+    def value_kind(self) -> ValueKind | None:
+        """What the task's target is, or None for tasks without a target."""
+        return _VALUE_KIND.get(self)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Names of the scalar error channels the runner reports for this task type."""
+        return _CHANNELS[self]
+
+
+_VALUE_KIND = {
+    TaskType.FRAME: ValueKind.POSE,
+    TaskType.POSITION: ValueKind.POSE,
+    TaskType.ORIENTATION: ValueKind.POSE,
+    TaskType.RELATIVE_FRAME: ValueKind.POSE,
+    TaskType.COM: ValueKind.POINT,
+    TaskType.LOOK_AT: ValueKind.POINT,
+    TaskType.POSTURE: ValueKind.POSTURE,
+    TaskType.AXIS_ALIGN: ValueKind.DIRECTION,
+}
+
+_CHANNELS: dict[TaskType, tuple[str, ...]] = {
+    TaskType.FRAME: ("position", "orientation"),
+    TaskType.POSITION: ("position",),
+    TaskType.ORIENTATION: ("orientation",),
+    TaskType.RELATIVE_FRAME: ("position", "orientation"),
+    TaskType.COM: ("position",),
+    TaskType.POSTURE: ("joints",),
+    TaskType.LOOK_AT: ("angle",),
+    TaskType.AXIS_ALIGN: ("angle",),
+    TaskType.DAMPING: (),
+    TaskType.KINETIC_ENERGY: (),
+    TaskType.EQUALITY: (),
+    TaskType.DOF_FREEZING: (),
+}
+
+CHANNEL_UNITS = {"position": "m", "orientation": "rad", "joints": "rad", "angle": "rad"}
+"""Unit of each error channel."""
+
+FRAME_TYPES = ("site", "body", "geom")
+SOLVERS = ("daqp", "osqp", "proxqp", "quadprog")
+
+# ----------------------------------------------------------------------------------------
+# The spec data model
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task of a spec.
+
+    Attributes:
+        name: Unique name, used for error channels and acceptance criteria.
+        type: The task type.
+        path: Key path in the spec file (``tasks[2]``), for messages.
+        frame: Frame name (frame-like tasks), else None.
+        frame_type: ``site``, ``body`` or ``geom`` (resolved against the model).
+        root: Root frame of a relative frame task, else None.
+        root_type: Type of ``root``.
+        position_cost: Position cost [cost]/[m], scalar or (3,).
+        orientation_cost: Orientation cost [cost]/[rad], scalar or (3,).
+        cost: Cost of the other task types: scalar, (3,) for CoM or (nv,) for posture and
+            damping.
+        gain: Task gain in [0, 1].
+        lm_damping: Levenberg-Marquardt damping (>= 0).
+        priority: Priority level; 0 is the only level the controller solves today.
+        constraint: Enforce the task exactly (passed to ``Controller(constraints=...)``).
+        axis: Frame axis of look-at and axis-align tasks, in the frame's coordinates.
+        joints: Joint names of a dof-freezing task.
+        equalities: Equality names of an equality task (None: all of the model's).
+        target: How the reference moves; None holds the start value.
+    """
+
+    name: str
+    type: TaskType
+    path: str
+    frame: str | None = None
+    frame_type: str | None = None
+    root: str | None = None
+    root_type: str | None = None
+    position_cost: Cost = 1.0
+    orientation_cost: Cost = 1.0
+    cost: Cost = 1.0
+    gain: float = 1.0
+    lm_damping: float = 0.0
+    priority: int = 0
+    constraint: bool = False
+    axis: Vec3 = (0.0, 0.0, 1.0)
+    joints: tuple[str, ...] = ()
+    equalities: tuple[str, ...] | None = None
+    target: Target | None = None
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Error channel names of this task, ``"<name>.<channel>"``."""
+        return tuple(f"{self.name}.{c}" for c in self.type.channels)
+
+
+@dataclass(frozen=True)
+class ConfigurationLimitSpec:
+    """``mink.ConfigurationLimit`` settings.
+
+    Attributes:
+        gain: Fraction of the distance to a limit a joint may close per tick, in (0, 1].
+        min_distance: Margin kept from the joint ranges [rad] or [m].
+    """
+
+    gain: float = 0.95
+    min_distance: float = 0.0
+
+
+@dataclass(frozen=True)
+class VelocityLimitSpec:
+    """Joint velocity limits.
+
+    Attributes:
+        scale: Factor on the robot's velocity limits (> 0).
+        joints: Joint name -> maximum speed [rad/s] or [m/s], overriding the robot's.
+    """
+
+    scale: float = 1.0
+    joints: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FreeJointLimitSpec:
+    """``mink.FreeJointVelocityLimit`` settings (None leaves a part free).
+
+    Attributes:
+        max_linear_velocity: Base linear speed [m/s].
+        max_angular_velocity: Base angular speed [rad/s].
+    """
+
+    max_linear_velocity: float | None = None
+    max_angular_velocity: float | None = None
+
+
+@dataclass(frozen=True)
+class CollisionLimitSpec:
+    """``mink.CollisionAvoidanceLimit`` settings.
+
+    Attributes:
+        pairs: Pairs of geom-name groups to keep apart.
+        min_distance: Minimum distance between geoms [m].
+        detection_distance: Distance at which the limit becomes active [m].
+        gain: Approach gain in (0, 1].
+    """
+
+    pairs: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = ()
+    min_distance: float = 0.005
+    detection_distance: float = 0.01
+    gain: float = 0.85
+
+
+@dataclass(frozen=True)
+class LimitsSpec:
+    """The limits of a run. ``None`` turns a limit off; every default is on.
+
+    ``default`` is True when nothing was overridden, in which case the runner passes
+    ``limits=None`` to the controller (qpik's own safe default set).
+    """
+
+    configuration: ConfigurationLimitSpec | None = ConfigurationLimitSpec()
+    velocity: VelocityLimitSpec | None = VelocityLimitSpec()
+    free_joint: FreeJointLimitSpec | None = FreeJointLimitSpec()
+    collision: CollisionLimitSpec | None = None
+    default: bool = True
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """Acceptance criteria of a run (None: not checked).
+
+    Attributes:
+        settling_time: Errors before this time [s] are ignored by the error criteria.
+        max_error: Error channel -> maximum error after settling [m] or [rad].
+        rms_error: Error channel -> maximum RMS error after settling.
+        final_error: Error channel -> maximum error at the last tick.
+        max_joint_limit_violations: Maximum number of (tick, joint) position violations.
+        max_velocity_limit_violations: Maximum number of (tick, joint) velocity violations.
+        max_non_ok_ticks: Maximum number of ticks whose status is not OK.
+    """
+
+    settling_time: float = 0.0
+    max_error: Mapping[str, float] = field(default_factory=dict)
+    rms_error: Mapping[str, float] = field(default_factory=dict)
+    final_error: Mapping[str, float] = field(default_factory=dict)
+    max_joint_limit_violations: int | None = None
+    max_velocity_limit_violations: int | None = None
+    max_non_ok_ticks: int | None = None
+
+
+@dataclass(frozen=True)
+class PhysicsSpec:
+    """Settings of physics mode.
+
+    Attributes:
+        timestep: Simulation time step [s]; None keeps the model's.
+        gravity_compensation: Add the gravity and Coriolis forces of the actuated joints
+            as a feedforward joint force (like a real arm's torque controller).
+    """
+
+    timestep: float | None = None
+    gravity_compensation: bool = False
+
+
+@dataclass(frozen=True)
+class VideoSpec:
+    """Video settings: frame rate [Hz] and image size [px]."""
+
+    fps: float = 30.0
+    width: int = 640
+    height: int = 480
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A validated experiment spec (see the module docstring and ``tasks/README.md``).
+
+    Attributes:
+        source: The file it was read from (None for specs built in code).
+        name: Short name (the file's stem).
+        description: One-line description.
+        model: Shipped robot name, or a path to an MJCF file.
+        keyframe: Initial keyframe name, or None for the model's ``qpos0``.
+        rate: Control rate [Hz].
+        duration: Run length [s].
+        mode: Default mode.
+        modes: Modes the spec supports (its acceptance criteria hold in each).
+        solver: QP backend name.
+        solver_settings: Backend settings merged over qpik's defaults.
+        damping: Global Levenberg-Marquardt damping of the controller.
+        tasks: The tasks, in order.
+        limits: The limits.
+        physics: Physics-mode settings.
+        acceptance: Criteria of every mode.
+        acceptance_by_mode: Per-mode criteria overriding ``acceptance``.
+        video: Video settings.
+    """
+
+    source: Path | None
+    name: str
+    description: str
+    model: str
+    keyframe: str | None
+    rate: float
+    duration: float
+    mode: Mode
+    modes: tuple[Mode, ...]
+    solver: str
+    solver_settings: Mapping[str, Any]
+    damping: float
+    tasks: tuple[TaskSpec, ...]
+    limits: LimitsSpec
+    physics: PhysicsSpec
+    acceptance: Criteria
+    acceptance_by_mode: Mapping[Mode, Criteria]
+    video: VideoSpec
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return 1.0 / self.rate
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Every error channel of the spec's tasks, in task order."""
+        return tuple(c for t in self.tasks for c in t.channels)
+
+    def criteria(self, mode: Mode) -> Criteria:
+        """The acceptance criteria that apply in ``mode``."""
+        return self.acceptance_by_mode.get(mode, self.acceptance)
+
+    def display_name(self) -> str:
+        """The file as given by the user (for messages), or the spec's name."""
+        return str(self.source) if self.source is not None else self.name
+
+
+# ----------------------------------------------------------------------------------------
+# Loading
+# ----------------------------------------------------------------------------------------
+
+
+def shipped_specs() -> dict[str, Path]:
+    """Shipped spec files by name (stem), sorted by name."""
+    from ._resources import data_dir
+
+    try:
+        folder = data_dir("tasks")
+    except QpikError:
+        return {}
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def resolve_spec_path(spec: str | Path) -> Path:
+    """Return the file of ``spec``: an existing path, or the name of a shipped spec."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    shipped = shipped_specs()
+    if path.suffix == "" and str(spec) in shipped:
+        return shipped[str(spec)]
+    if path.exists():
+        raise SpecError(f"{spec}: not a file")
+    hint = did_you_mean(str(spec), list(shipped))
+    raise SpecError(
+        f"{spec}: no such spec file{hint or ''} (shipped specs: {', '.join(shipped) or 'none'})"
+    )
+
+
+def load_spec(spec: str | Path, *, check_model: bool = True) -> Spec:
+    """Read and validate a spec file.
+
+    Args:
+        spec: Path of a ``.toml`` file, or the name of a shipped spec (``panda_circle``).
+        check_model: Also load the model and check frames, joints and keyframes.
+
+    Raises:
+        SpecError: With ``"<file>: <key path>: <problem>"`` for the first problem found.
+    """
+    path = resolve_spec_path(spec)
+    shown = str(spec) if Path(spec).is_file() else str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise SpecError(f"{shown}: cannot read: {err}") from err
+    return loads_spec(text, source=Path(shown), check_model=check_model)
+
+
+def loads_spec(text: str, *, source: str | Path | None = None, check_model: bool = True) -> Spec:
+    """Validate a spec given as TOML text (see :func:`load_spec`)."""
+    name = Path(source).stem if source is not None else "spec"
+    ctx = _Ctx(str(source) if source is not None else "<spec>")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(f"{ctx.file}: not valid TOML: {_one_line(str(err))}") from None
+    spec = _read_spec(ctx, data, name=name, source=Path(source) if source is not None else None)
+    if check_model:
+        spec = check_against_model(spec)
+    return spec
+
+
+def spec_error(spec: Spec, key: str, message: str) -> SpecError:
+    """A :class:`SpecError` about ``key`` of ``spec`` (``key`` may be empty)."""
+    where = f"{key}: " if key else ""
+    return SpecError(f"{spec.display_name()}: {where}{_one_line(message)}")
+
+
+def _one_line(message: str) -> str:
+    return " ".join(str(message).split())
+
+
+class _Ctx:
+    def __init__(self, file: str) -> None:
+        self.file = file
+
+    def error(self, path: str, message: str) -> SpecError:
+        where = f"{path}: " if path else ""
+        return SpecError(f"{self.file}: {where}{_one_line(message)}")
+
+
+_MISSING: Any = object()
+
+
+def _join(path: str, key: str | int) -> str:
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    return f"{path}.{key}" if path else key
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if isinstance(value, (int, float)):
+        return f"a number ({value})"
+    if isinstance(value, str):
+        return f"a string ({value!r})"
+    if isinstance(value, list):
+        return f"an array of length {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+class _Table:
+    """A TOML table being read: rejects unknown keys up front, then reads typed values."""
+
+    def __init__(
+        self,
+        ctx: _Ctx,
+        path: str,
+        data: Any,
+        allowed: Iterable[str],
+        *,
+        required: Iterable[str] = (),
+        what: str = "",
+    ) -> None:
+        if not isinstance(data, dict):
+            raise ctx.error(path, f"expected a table, got {_describe(data)}")
+        self.ctx = ctx
+        self.path = path
+        self.data = data
+        allowed = list(allowed)
+        for key in data:
+            if key not in allowed:
+                hint = did_you_mean(key, allowed)
+                extra = hint or f" ({what or 'allowed keys'}: {', '.join(allowed)})"
+                raise ctx.error(_join(path, key), f"unknown key{extra}")
+        for key in required:
+            if key not in data:
+                raise ctx.error(_join(path, key), "missing required key")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def at(self, key: str) -> str:
+        return _join(self.path, key)
+
+    def raw(self, key: str, default: Any = _MISSING) -> Any:
+        if key in self.data:
+            return self.data[key]
+        if default is _MISSING:
+            raise self.ctx.error(self.at(key), "missing required key")
+        return default
+
+    def string(self, key: str, default: Any = _MISSING, *, choices: Sequence[str] = ()) -> Any:
+        value = self.raw(key, default)
+        if value is default and key not in self.data:
+            return value
+        return _string(self.ctx, self.at(key), value, choices=choices)
+
+    def number(self, key: str, default: Any = _MISSING, **bounds: float) -> Any:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        return _number(self.ctx, self.at(key), value, **bounds)
+
+    def integer(self, key: str, default: Any = _MISSING, *, ge: int | None = None) -> Any:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.ctx.error(self.at(key), f"expected an integer, got {_describe(value)}")
+        if ge is not None and value < ge:
+            raise self.ctx.error(self.at(key), f"must be >= {ge}, got {value}")
+        return value
+
+    def boolean(self, key: str, default: Any = _MISSING) -> Any:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if not isinstance(value, bool):
+            raise self.ctx.error(
+                self.at(key), f"expected a boolean (true/false), got {_describe(value)}"
+            )
+        return value
+
+    def vector(self, key: str, default: Any = _MISSING, *, n: int = 3, **bounds: float) -> Any:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        return _vector(self.ctx, self.at(key), value, n=n, **bounds)
+
+    def cost(self, key: str, default: Any, *, sizes: Sequence[int] | None) -> Cost:
+        """A non-negative scalar or a vector of one of ``sizes`` (None: any length)."""
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if isinstance(value, list):
+            if sizes is not None and len(value) not in sizes:
+                shapes = " or ".join(str(s) for s in sizes)
+                raise self.ctx.error(
+                    self.at(key),
+                    f"expected a number or an array of length {shapes}, "
+                    f"got an array of length {len(value)}",
+                )
+            return _vector(self.ctx, self.at(key), value, n=len(value), ge=0.0)
+        return float(_number(self.ctx, self.at(key), value, ge=0.0))
+
+
+def _string(ctx: _Ctx, path: str, value: Any, *, choices: Sequence[str] = ()) -> str:
+    if not isinstance(value, str):
+        raise ctx.error(path, f"expected a string, got {_describe(value)}")
+    if choices and value not in choices:
+        hint = did_you_mean(value, choices)
+        raise ctx.error(
+            path, f"unknown value {value!r}{hint or ''} (choose from {', '.join(choices)})"
+        )
+    return value
+
+
+def _number(
+    ctx: _Ctx,
+    path: str,
+    value: Any,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ctx.error(path, f"expected a number, got {_describe(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ctx.error(path, f"must be finite, got {x}")
+    if gt is not None and not x > gt:
+        raise ctx.error(path, f"must be > {gt:g}, got {x:g}")
+    if ge is not None and not x >= ge:
+        raise ctx.error(path, f"must be >= {ge:g}, got {x:g}")
+    if le is not None and not x <= le:
+        raise ctx.error(path, f"must be <= {le:g}, got {x:g}")
+    if lt is not None and not x < lt:
+        raise ctx.error(path, f"must be < {lt:g}, got {x:g}")
+    return x
+
+
+def _vector(ctx: _Ctx, path: str, value: Any, *, n: int, **bounds: float) -> tuple[float, ...]:
+    if not isinstance(value, list):
+        raise ctx.error(path, f"expected an array of {n} numbers, got {_describe(value)}")
+    if len(value) != n:
+        raise ctx.error(path, f"expected an array of {n} numbers, got {len(value)}")
+    return tuple(_number(ctx, _join(path, i), v, **bounds) for i, v in enumerate(value))
+
+
+def _names(ctx: _Ctx, path: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, list):
+        raise ctx.error(path, f"expected an array of names, got {_describe(value)}")
+    return tuple(_string(ctx, _join(path, i), v) for i, v in enumerate(value))
+
+
+_TOP_KEYS = (
+    "description",
+    "model",
+    "keyframe",
+    "run",
+    "solver",
+    "tasks",
+    "limits",
+    "physics",
+    "acceptance",
+    "video",
+)
+
+
+def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | None) -> Spec:
+    top = _Table(ctx, "", data, _TOP_KEYS, required=("model", "run", "tasks"))
+    model = top.string("model")
+    if not model.strip():
+        raise ctx.error("model", "must not be empty")
+    run = _Table(
+        ctx, "run", top.raw("run"), ("rate", "duration", "mode", "modes"), required=("duration",)
+    )
+    rate = run.number("rate", 100.0, gt=0.0, le=100_000.0)
+    duration = run.number("duration", gt=0.0)
+    mode_names = [m.value for m in Mode]
+    mode = Mode(run.string("mode", "kinematic", choices=mode_names))
+    if run.has("modes"):
+        raw_modes = run.raw("modes")
+        if not isinstance(raw_modes, list) or not raw_modes:
+            raise ctx.error("run.modes", "expected a non-empty array of mode names")
+        modes = tuple(
+            Mode(_string(ctx, f"run.modes[{i}]", m, choices=mode_names))
+            for i, m in enumerate(raw_modes)
+        )
+        if mode not in modes:
+            raise ctx.error("run.mode", f"{mode.value!r} is not one of run.modes")
+    else:
+        modes = (mode,)
+
+    solver, settings, damping = _read_solver(ctx, top.raw("solver", {}))
+    tasks = _read_tasks(ctx, top.raw("tasks"))
+    limits = _read_limits(ctx, top.raw("limits", {}))
+    physics = _read_physics(ctx, top.raw("physics", {}))
+    video = _read_video(ctx, top.raw("video", {}))
+    acceptance, by_mode = _read_acceptance(ctx, top.raw("acceptance", {}), tasks)
+    return Spec(
+        source=source,
+        name=name,
+        description=top.string("description", ""),
+        model=model,
+        keyframe=top.string("keyframe", None),
+        rate=rate,
+        duration=duration,
+        mode=mode,
+        modes=modes,
+        solver=solver,
+        solver_settings=settings,
+        damping=damping,
+        tasks=tasks,
+        limits=limits,
+        physics=physics,
+        acceptance=acceptance,
+        acceptance_by_mode=by_mode,
+        video=video,
+    )
+
+
+def _read_solver(ctx: _Ctx, data: Any) -> tuple[str, dict[str, Any], float]:
+    t = _Table(ctx, "solver", data, ("name", "damping", "settings"))
+    name = t.string("name", "daqp", choices=SOLVERS)
+    damping = t.number("damping", 1e-12, ge=0.0)
+    raw = t.raw("settings", {})
+    if not isinstance(raw, dict):
+        raise ctx.error("solver.settings", f"expected a table, got {_describe(raw)}")
+    settings: dict[str, Any] = {}
+    for key, value in raw.items():
+        path = f"solver.settings.{key}"
+        if isinstance(value, (bool, str)):
+            settings[key] = value
+        elif isinstance(value, (int, float)):
+            settings[key] = value if isinstance(value, int) else _number(ctx, path, value)
+        else:
+            raise ctx.error(path, f"expected a number, boolean or string, got {_describe(value)}")
+    return name, settings, damping
+
+
+_COMMON_TASK_KEYS = ("type", "name", "gain", "lm_damping", "priority", "constraint", "target")
+_FRAME_KEYS = ("frame", "frame_type")
+_TASK_KEYS: dict[TaskType, tuple[str, ...]] = {
+    TaskType.FRAME: (*_FRAME_KEYS, "position_cost", "orientation_cost"),
+    TaskType.POSITION: (*_FRAME_KEYS, "position_cost"),
+    TaskType.ORIENTATION: (*_FRAME_KEYS, "orientation_cost"),
+    TaskType.RELATIVE_FRAME: (
+        *_FRAME_KEYS,
+        "root",
+        "root_type",
+        "position_cost",
+        "orientation_cost",
+    ),
+    TaskType.COM: ("cost",),
+    TaskType.POSTURE: ("cost",),
+    TaskType.DAMPING: ("cost",),
+    TaskType.KINETIC_ENERGY: ("cost",),
+    TaskType.LOOK_AT: (*_FRAME_KEYS, "axis", "cost"),
+    TaskType.AXIS_ALIGN: (*_FRAME_KEYS, "axis", "cost"),
+    TaskType.EQUALITY: ("cost", "equalities"),
+    TaskType.DOF_FREEZING: ("joints",),
+}
+# Tasks whose targets have no natural "hold the start" default.
+_TARGET_REQUIRED = {TaskType.LOOK_AT}
+# Vector costs: the allowed lengths (0 stands for "one per dof", checked against the model).
+_COST_SIZES: dict[TaskType, tuple[int, ...]] = {
+    TaskType.COM: (1, 3),
+    TaskType.POSTURE: (1, 0),
+    TaskType.DAMPING: (1, 0),
+    TaskType.KINETIC_ENERGY: (1,),
+    TaskType.LOOK_AT: (1,),
+    TaskType.AXIS_ALIGN: (1,),
+    TaskType.EQUALITY: (1,),
+}
+
+
+def _read_tasks(ctx: _Ctx, data: Any) -> tuple[TaskSpec, ...]:
+    if not isinstance(data, list):
+        raise ctx.error("tasks", f"expected an array of tables ([[tasks]]), got {_describe(data)}")
+    if not data:
+        raise ctx.error("tasks", "at least one task is required")
+    tasks = [_read_task(ctx, f"tasks[{i}]", d) for i, d in enumerate(data)]
+    seen: dict[str, str] = {}
+    for task in tasks:
+        if task.name in seen:
+            raise ctx.error(
+                f"{task.path}.name",
+                f"duplicate task name {task.name!r} (also {seen[task.name]}); set a unique 'name'",
+            )
+        seen[task.name] = task.path
+    if all(t.constraint for t in tasks):
+        raise ctx.error("tasks", "at least one task must be an objective (constraint = false)")
+    return tuple(tasks)
+
+
+def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
+    if not isinstance(data, dict):
+        raise ctx.error(path, f"expected a table, got {_describe(data)}")
+    if "type" not in data:
+        raise ctx.error(f"{path}.type", "missing required key")
+    type_names = [t.value for t in TaskType]
+    kind = TaskType(_string(ctx, f"{path}.type", data["type"], choices=type_names))
+    allowed = (*_COMMON_TASK_KEYS, *_TASK_KEYS[kind])
+    required: list[str] = []
+    if "frame" in _TASK_KEYS[kind]:
+        required.append("frame")
+    if kind is TaskType.RELATIVE_FRAME:
+        required.append("root")
+    if kind is TaskType.DOF_FREEZING:
+        required.append("joints")
+    if kind in _TARGET_REQUIRED:
+        required.append("target")
+    t = _Table(ctx, path, data, allowed, required=required, what=f"keys of a {kind.value!r} task")
+    values: dict[str, Any] = {}
+    for key in ("frame", "root"):
+        if t.has(key):
+            values[key] = t.string(key)
+    for key in ("frame_type", "root_type"):
+        if t.has(key):
+            values[key] = t.string(key, choices=FRAME_TYPES)
+    for key in ("position_cost", "orientation_cost"):
+        if key in allowed:
+            values[key] = t.cost(key, 1.0, sizes=(1, 3))
+    if kind is TaskType.POSITION:
+        values["orientation_cost"] = 0.0
+    if kind is TaskType.ORIENTATION:
+        values["position_cost"] = 0.0
+    if "cost" in allowed:
+        sizes = _COST_SIZES[kind]
+        # (nv,)-sized costs are checked against the model later; accept any length here.
+        values["cost"] = t.cost("cost", 1.0, sizes=None if 0 in sizes else sizes)
+    if "axis" in allowed:
+        values["axis"] = t.vector("axis", (0.0, 0.0, 1.0))
+        if sum(a * a for a in values["axis"]) < 1e-18:
+            raise ctx.error(t.at("axis"), "must be a non-zero vector")
+    if t.has("joints"):
+        values["joints"] = _names(ctx, t.at("joints"), t.raw("joints"))
+        if not values["joints"]:
+            raise ctx.error(t.at("joints"), "must name at least one joint")
+    if t.has("equalities"):
+        values["equalities"] = _names(ctx, t.at("equalities"), t.raw("equalities"))
+    values["gain"] = t.number("gain", 1.0, ge=0.0, le=1.0)
+    values["lm_damping"] = t.number("lm_damping", 0.0, ge=0.0)
+    values["priority"] = t.integer("priority", 0, ge=0)
+    values["constraint"] = t.boolean("constraint", kind is TaskType.DOF_FREEZING)
+    default_name = values.get("frame") or kind.value
+    name = t.string("name", default_name)
+    if not name or any(ch in name for ch in ".[] "):
+        raise ctx.error(
+            t.at("name"), f"must be non-empty without spaces, dots or brackets: {name!r}"
+        )
+    target = None
+    if t.has("target"):
+        if kind.value_kind is None:
+            raise ctx.error(t.at("target"), f"a {kind.value!r} task has no target")
+        target = _read_target(ctx, t.at("target"), t.raw("target"), kind)
+    return TaskSpec(name=name, type=kind, path=path, target=target, **values)
+
+
+# Keys of each target type, by the kind of value it applies to.
+_TARGET_KEYS: dict[str, dict[ValueKind, tuple[str, ...]]] = {
+    "static": {
+        ValueKind.POSE: ("position", "wxyz", "rpy_deg"),
+        ValueKind.POINT: ("position",),
+        ValueKind.POSTURE: ("joints",),
+        ValueKind.DIRECTION: ("direction",),
+    },
+    "offset": {
+        ValueKind.POSE: ("position", "rpy_deg", "duration", "start_time"),
+        ValueKind.POINT: ("position", "duration", "start_time"),
+        ValueKind.POSTURE: ("joints", "duration", "start_time"),
+    },
+    "com_shift": {ValueKind.POINT: ("offset", "duration", "start_time")},
+    "circle": {
+        ValueKind.POSE: ("radius", "period", "normal", "ramp"),
+        ValueKind.POINT: ("radius", "period", "normal", "ramp"),
+    },
+    "line": {ValueKind.POSE: ("offset", "period"), ValueKind.POINT: ("offset", "period")},
+    "waypoints": {ValueKind.POSE: ("points", "relative"), ValueKind.POINT: ("points", "relative")},
+    "keyframe": {ValueKind.POSTURE: ("keyframe", "duration", "start_time")},
+}
+
+
+def _read_target(ctx: _Ctx, path: str, data: Any, task: TaskType) -> Target:
+    if not isinstance(data, dict):
+        raise ctx.error(path, f"expected a table, got {_describe(data)}")
+    if "type" not in data:
+        raise ctx.error(f"{path}.type", "missing required key")
+    kind = _string(ctx, f"{path}.type", data["type"], choices=list(TARGET_TYPES))
+    vk = task.value_kind
+    assert vk is not None  # checked by the caller (internal invariant, not user input)
+    by_kind = _TARGET_KEYS[kind]
+    if vk not in by_kind:
+        usable = [k for k, v in _TARGET_KEYS.items() if vk in v]
+        raise ctx.error(
+            f"{path}.type",
+            f"a {kind!r} target does not apply to a {task.value!r} task "
+            f"(usable: {', '.join(usable)})",
+        )
+    t = _Table(ctx, path, data, ("type", *by_kind[vk]), what=f"keys of a {kind!r} target here")
+    if kind == "static":
+        if t.has("wxyz") and t.has("rpy_deg"):
+            raise ctx.error(t.at("rpy_deg"), "give either 'wxyz' or 'rpy_deg', not both")
+        wxyz = t.vector("wxyz", None, n=4)
+        if wxyz is not None and sum(a * a for a in wxyz) < 1e-12:
+            raise ctx.error(t.at("wxyz"), "quaternion must be non-zero")
+        direction = t.vector("direction", None)
+        if direction is not None and sum(a * a for a in direction) < 1e-18:
+            raise ctx.error(t.at("direction"), "must be a non-zero vector")
+        if vk is ValueKind.POINT and task is TaskType.LOOK_AT and not t.has("position"):
+            raise ctx.error(t.at("position"), "missing required key")
+        return Static(
+            position=t.vector("position", None),
+            wxyz=wxyz,
+            rpy_deg=t.vector("rpy_deg", None),
+            joints=_joint_table(ctx, t, "joints"),
+            direction=direction,
+        )
+    if task is TaskType.LOOK_AT:
+        # A look-at task starts with no target point to offset from.
+        raise ctx.error(f"{path}.type", "a 'look_at' task takes a 'static' target")
+    if kind in ("offset", "com_shift"):
+        cls = ComShift if kind == "com_shift" else Offset
+        pos_key = "offset" if kind == "com_shift" else "position"
+        if kind == "com_shift" and not t.has("offset"):
+            raise ctx.error(t.at("offset"), "missing required key")
+        return cls(
+            position=t.vector(pos_key, (0.0, 0.0, 0.0)),
+            rpy_deg=t.vector("rpy_deg", (0.0, 0.0, 0.0)),
+            joints=_joint_table(ctx, t, "joints"),
+            duration=t.number("duration", 0.0, ge=0.0),
+            start_time=t.number("start_time", 0.0, ge=0.0),
+        )
+    if kind == "circle":
+        normal = t.vector("normal", (0.0, 0.0, 1.0))
+        if sum(a * a for a in normal) < 1e-18:
+            raise ctx.error(t.at("normal"), "must be a non-zero vector")
+        return Circle(
+            radius=t.number("radius", 0.1, gt=0.0),
+            period=t.number("period", 4.0, gt=0.0),
+            normal=normal,
+            ramp=t.number("ramp", 0.0, ge=0.0),
+        )
+    if kind == "line":
+        return Line(
+            offset=t.vector("offset", (0.1, 0.0, 0.0)), period=t.number("period", 2.0, gt=0.0)
+        )
+    if kind == "waypoints":
+        return _read_waypoints(ctx, t, vk)
+    keyframe = t.string("keyframe", None)
+    if keyframe is None:
+        raise ctx.error(t.at("keyframe"), "missing required key")
+    return Keyframe(
+        keyframe=keyframe,
+        duration=t.number("duration", 0.0, ge=0.0),
+        start_time=t.number("start_time", 0.0, ge=0.0),
+    )
+
+
+def _joint_table(ctx: _Ctx, t: _Table, key: str) -> dict[str, float]:
+    if not t.has(key):
+        return {}
+    raw = t.raw(key)
+    if not isinstance(raw, dict):
+        raise ctx.error(t.at(key), f"expected a table of joint name = value, got {_describe(raw)}")
+    if not raw:
+        raise ctx.error(t.at(key), "must name at least one joint")
+    return {str(k): _number(ctx, _join(t.at(key), k), v) for k, v in raw.items()}
+
+
+def _read_waypoints(ctx: _Ctx, t: _Table, vk: ValueKind) -> Waypoints:
+    raw = t.raw("points", None)
+    if raw is None:
+        raise ctx.error(t.at("points"), "missing required key")
+    if not isinstance(raw, list) or not raw:
+        raise ctx.error(t.at("points"), "expected a non-empty array of waypoint tables")
+    keys = ("time", "position", "rpy_deg") if vk is ValueKind.POSE else ("time", "position")
+    points = []
+    last = 0.0
+    for i, item in enumerate(raw):
+        path = f"{t.at('points')}[{i}]"
+        w = _Table(ctx, path, item, keys, required=("time",), what="keys of a waypoint")
+        time = w.number("time", gt=0.0)
+        if time <= last:
+            raise ctx.error(
+                w.at("time"), f"waypoint times must increase strictly, got {time:g} after {last:g}"
+            )
+        last = time
+        if not (w.has("position") or w.has("rpy_deg")):
+            raise ctx.error(path, "a waypoint needs 'position' or 'rpy_deg'")
+        points.append(
+            Waypoint(
+                time=time, position=w.vector("position", None), rpy_deg=w.vector("rpy_deg", None)
+            )
+        )
+    return Waypoints(points=tuple(points), relative=t.boolean("relative", True))
+
+
+def _read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
+    t = _Table(ctx, "limits", data, ("configuration", "velocity", "free_joint", "collision"))
+    if not data:
+        return LimitsSpec()
+
+    def toggle(key: str) -> tuple[bool, _Table | None]:
+        raw = t.raw(key, key != "collision")
+        if isinstance(raw, bool):
+            return raw, None
+        if isinstance(raw, dict):
+            return True, _Table(ctx, t.at(key), raw, _LIMIT_KEYS[key])
+        raise ctx.error(t.at(key), f"expected true, false or a table, got {_describe(raw)}")
+
+    on, sub = toggle("configuration")
+    configuration = None
+    if on:
+        configuration = ConfigurationLimitSpec(
+            gain=sub.number("gain", 0.95, gt=0.0, le=1.0) if sub else 0.95,
+            min_distance=sub.number("min_distance", 0.0) if sub else 0.0,
+        )
+    on, sub = toggle("velocity")
+    velocity = None
+    if on:
+        joints: dict[str, float] = {}
+        if sub and sub.has("joints"):
+            joints = _joint_table(ctx, sub, "joints")
+            for k, v in joints.items():
+                if not v > 0:
+                    raise ctx.error(f"limits.velocity.joints.{k}", f"must be > 0, got {v:g}")
+        velocity = VelocityLimitSpec(
+            scale=sub.number("scale", 1.0, gt=0.0) if sub else 1.0, joints=joints
+        )
+    on, sub = toggle("free_joint")
+    free_joint = None
+    if on:
+        free_joint = FreeJointLimitSpec(
+            max_linear_velocity=sub.number("max_linear_velocity", None, gt=0.0) if sub else None,
+            max_angular_velocity=sub.number("max_angular_velocity", None, gt=0.0) if sub else None,
+        )
+    on, sub = toggle("collision")
+    collision = None
+    if on:
+        if sub is None or not sub.has("pairs"):
+            raise ctx.error("limits.collision.pairs", "missing required key")
+        collision = CollisionLimitSpec(
+            pairs=_read_pairs(ctx, "limits.collision.pairs", sub.raw("pairs")),
+            min_distance=sub.number("min_distance", 0.005),
+            detection_distance=sub.number("detection_distance", 0.01, gt=0.0),
+            gain=sub.number("gain", 0.85, gt=0.0, le=1.0),
+        )
+    default = (
+        configuration == ConfigurationLimitSpec()
+        and velocity == VelocityLimitSpec()
+        and free_joint == FreeJointLimitSpec()
+        and collision is None
+    )
+    return LimitsSpec(configuration, velocity, free_joint, collision, default=default)
+
+
+_LIMIT_KEYS = {
+    "configuration": ("gain", "min_distance"),
+    "velocity": ("scale", "joints"),
+    "free_joint": ("max_linear_velocity", "max_angular_velocity"),
+    "collision": ("pairs", "min_distance", "detection_distance", "gain"),
+}
+
+
+def _read_pairs(
+    ctx: _Ctx, path: str, raw: Any
+) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+    if not isinstance(raw, list) or not raw:
+        raise ctx.error(path, "expected a non-empty array of [[geoms...], [geoms...]] pairs")
+    pairs = []
+    for i, pair in enumerate(raw):
+        p = f"{path}[{i}]"
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ctx.error(p, "expected a pair [[geom names], [geom names]]")
+        a = _names(ctx, f"{p}[0]", pair[0])
+        b = _names(ctx, f"{p}[1]", pair[1])
+        pairs.append((a, b))
+    return tuple(pairs)
+
+
+def _read_physics(ctx: _Ctx, data: Any) -> PhysicsSpec:
+    t = _Table(ctx, "physics", data, ("timestep", "gravity_compensation"))
+    return PhysicsSpec(
+        timestep=t.number("timestep", None, gt=0.0, le=0.1),
+        gravity_compensation=t.boolean("gravity_compensation", False),
+    )
+
+
+def _read_video(ctx: _Ctx, data: Any) -> VideoSpec:
+    t = _Table(ctx, "video", data, ("fps", "width", "height"))
+    width = t.integer("width", 640, ge=16)
+    height = t.integer("height", 480, ge=16)
+    if width > 4096 or height > 4096:
+        raise ctx.error("video", "width and height must be <= 4096")
+    return VideoSpec(fps=t.number("fps", 30.0, gt=0.0, le=240.0), width=width, height=height)
+
+
+_CRITERIA_KEYS = (
+    "settling_time",
+    "max_error",
+    "rms_error",
+    "final_error",
+    "max_joint_limit_violations",
+    "max_velocity_limit_violations",
+    "max_non_ok_ticks",
+)
+
+
+def _read_acceptance(
+    ctx: _Ctx, data: Any, tasks: Sequence[TaskSpec]
+) -> tuple[Criteria, dict[Mode, Criteria]]:
+    modes = [m.value for m in Mode]
+    t = _Table(ctx, "acceptance", data, (*_CRITERIA_KEYS, *modes))
+    base = _read_criteria(ctx, t, tasks, None)
+    by_mode = {}
+    for m in Mode:
+        if t.has(m.value):
+            sub = _Table(ctx, t.at(m.value), t.raw(m.value), _CRITERIA_KEYS)
+            by_mode[m] = _read_criteria(ctx, sub, tasks, base)
+    return base, by_mode
+
+
+def _read_criteria(
+    ctx: _Ctx, t: _Table, tasks: Sequence[TaskSpec], base: Criteria | None
+) -> Criteria:
+    values: dict[str, Any] = {}
+    if t.has("settling_time"):
+        values["settling_time"] = t.number("settling_time", ge=0.0)
+    for key in ("max_error", "rms_error", "final_error"):
+        if t.has(key):
+            merged = dict(getattr(base, key)) if base else {}
+            merged.update(_read_error_bounds(ctx, t.at(key), t.raw(key), tasks))
+            values[key] = merged
+    for key in ("max_joint_limit_violations", "max_velocity_limit_violations", "max_non_ok_ticks"):
+        if t.has(key):
+            values[key] = t.integer(key, ge=0)
+    return dataclasses.replace(base or Criteria(), **values)
+
+
+def _read_error_bounds(
+    ctx: _Ctx, path: str, raw: Any, tasks: Sequence[TaskSpec]
+) -> dict[str, float]:
+    if not isinstance(raw, dict):
+        raise ctx.error(path, f"expected a table of task name = bound, got {_describe(raw)}")
+    by_name = {t.name: t for t in tasks if t.type.channels}
+    bounds: dict[str, float] = {}
+    for name, value in raw.items():
+        p = _join(path, name)
+        if name not in by_name:
+            hint = did_you_mean(name, list(by_name))
+            raise ctx.error(
+                p,
+                f"no task named {name!r} with an error{hint or ''} "
+                f"(tasks: {', '.join(by_name) or 'none'})",
+            )
+        channels = by_name[name].type.channels
+        if isinstance(value, dict):
+            sub = _Table(ctx, p, value, channels, what=f"error channels of task {name!r}")
+            for ch in value:
+                bounds[f"{name}.{ch}"] = sub.number(ch, gt=0.0)
+        elif len(channels) == 1:
+            bounds[f"{name}.{channels[0]}"] = _number(ctx, p, value, gt=0.0)
+        else:
+            raise ctx.error(
+                p,
+                f"task {name!r} has {len(channels)} error channels; give a table "
+                + "{"
+                + ", ".join(f"{c} = ..." for c in channels)
+                + "}",
+            )
+    return bounds
+
+
+# ----------------------------------------------------------------------------------------
+# Checks against the model
+# ----------------------------------------------------------------------------------------
+
+
+def load_spec_robot(spec: Spec) -> Any:
+    """Load the robot a spec names; a missing model is a :class:`SpecError` on ``model``."""
+    from ._models import load_robot
+
+    model: str | Path = spec.model
+    if spec.source is not None and (spec.model.endswith(".xml") or "/" in spec.model):
+        candidate = spec.source.parent / spec.model
+        model = candidate if candidate.exists() else Path(spec.model)
+    try:
+        return load_robot(model)
+    except QpikError as err:
+        raise spec_error(spec, "model", str(err)) from None
+
+
+def _names_of(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str]:
+    names = (mujoco.mj_id2name(model, obj, i) for i in range(count))
+    return [n for n in names if n]
+
+
+def _frame_names(model: mujoco.MjModel) -> dict[str, list[str]]:
+    return {
+        "site": _names_of(model, mujoco.mjtObj.mjOBJ_SITE, model.nsite),
+        "body": _names_of(model, mujoco.mjtObj.mjOBJ_BODY, model.nbody),
+        "geom": _names_of(model, mujoco.mjtObj.mjOBJ_GEOM, model.ngeom),
+    }
+
+
+def _resolve_frame(
+    spec: Spec, model: mujoco.MjModel, path: str, name: str, frame_type: str | None
+) -> str:
+    frames = _frame_names(model)
+    if frame_type is not None:
+        if name in frames[frame_type]:
+            return frame_type
+        hint = did_you_mean(name, frames[frame_type])
+        other = [k for k in FRAME_TYPES if name in frames[k]]
+        also = f" (it is a {other[0]}: set {path}_type = {other[0]!r})" if other else ""
+        raise spec_error(spec, path, f"{frame_type} {name!r} not found in the model{hint}{also}")
+    for kind in FRAME_TYPES:
+        if name in frames[kind]:
+            return kind
+    every = frames["site"] + frames["body"]
+    hint = did_you_mean(name, every)
+    listing = ", ".join(every[:30]) + (" ..." if len(every) > 30 else "")
+    raise spec_error(
+        spec, path, f"no site, body or geom named {name!r} in the model{hint} (frames: {listing})"
+    )
+
+
+def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec:
+    """Check the names a spec uses against its model; resolve frame types.
+
+    Args:
+        spec: A structurally valid spec.
+        model: The model to check against; None loads the spec's robot.
+
+    Returns:
+        The spec with every ``frame_type`` / ``root_type`` filled in.
+    """
+    if model is None:
+        model = _model_of(load_spec_robot(spec))
+    keys = _names_of(model, mujoco.mjtObj.mjOBJ_KEY, model.nkey)
+    joints = _names_of(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)
+    if spec.keyframe is not None and spec.keyframe not in keys:
+        hint = did_you_mean(spec.keyframe, keys)
+        raise spec_error(
+            spec,
+            "keyframe",
+            f"keyframe {spec.keyframe!r} not found in the model{hint} "
+            f"(keyframes: {', '.join(keys) or 'none'})",
+        )
+    tasks = []
+    for task in spec.tasks:
+        changes: dict[str, Any] = {}
+        if task.frame is not None:
+            changes["frame_type"] = _resolve_frame(
+                spec, model, f"{task.path}.frame", task.frame, task.frame_type
+            )
+        if task.root is not None:
+            changes["root_type"] = _resolve_frame(
+                spec, model, f"{task.path}.root", task.root, task.root_type
+            )
+        if (
+            task.type in (TaskType.POSTURE, TaskType.DAMPING)
+            and isinstance(task.cost, tuple)
+            and len(task.cost) != model.nv
+        ):
+            raise spec_error(
+                spec,
+                f"{task.path}.cost",
+                f"expected a number or an array of length nv = {model.nv}, "
+                f"got an array of length {len(task.cost)}",
+            )
+        for i, j in enumerate(task.joints):
+            _check_joint(spec, f"{task.path}.joints[{i}]", j, joints)
+        if task.type is TaskType.EQUALITY:
+            eqs = _names_of(model, mujoco.mjtObj.mjOBJ_EQUALITY, model.neq)
+            if model.neq == 0:
+                raise spec_error(spec, task.path, "the model has no equality constraints")
+            for i, e in enumerate(task.equalities or ()):
+                if e not in eqs:
+                    raise spec_error(
+                        spec,
+                        f"{task.path}.equalities[{i}]",
+                        f"equality {e!r} not found{did_you_mean(e, eqs)}",
+                    )
+        target = task.target
+        tpath = f"{task.path}.target"
+        if isinstance(target, (Static, Offset)):
+            for j in target.joints:
+                _check_joint(spec, f"{tpath}.joints.{j}", j, joints)
+        if isinstance(target, Keyframe) and target.keyframe not in keys:
+            raise spec_error(
+                spec,
+                f"{tpath}.keyframe",
+                f"keyframe {target.keyframe!r} not found in the model"
+                f"{did_you_mean(target.keyframe, keys)} (keyframes: {', '.join(keys) or 'none'})",
+            )
+        tasks.append(dataclasses.replace(task, **changes) if changes else task)
+    lim = spec.limits
+    if lim.velocity is not None:
+        for j in lim.velocity.joints:
+            _check_joint(spec, f"limits.velocity.joints.{j}", j, joints)
+    if lim.collision is not None:
+        geoms = _names_of(model, mujoco.mjtObj.mjOBJ_GEOM, model.ngeom)
+        for i, pair in enumerate(lim.collision.pairs):
+            for side, group in enumerate(pair):
+                for k, g in enumerate(group):
+                    if g not in geoms:
+                        raise spec_error(
+                            spec,
+                            f"limits.collision.pairs[{i}][{side}][{k}]",
+                            f"geom {g!r} not found in the model{did_you_mean(g, geoms)}",
+                        )
+    return dataclasses.replace(spec, tasks=tuple(tasks))
+
+
+def _check_joint(spec: Spec, path: str, name: str, joints: list[str]) -> None:
+    if name not in joints:
+        hint = did_you_mean(name, joints)
+        raise spec_error(spec, path, f"joint {name!r} not found in the model{hint}")
+
+
+def _model_of(robot: Any) -> mujoco.MjModel:
+    """The ``MjModel`` of a :class:`qpik.Robot` (or an ``MjModel`` itself)."""
+    if isinstance(robot, mujoco.MjModel):
+        return robot
+    return robot.model

@@ -6,6 +6,9 @@ Public API: only the names re-exported here (and listed in ``__all__``) are publ
 # MuJoCo picks its OpenGL backend when first imported: _gl chooses a headless one first.
 from . import _gl as _gl  # isort: split
 
+from ._controller import Controller as Controller
+from ._controller import StepResult as StepResult
+from ._controller import solve_ik as solve_ik
 from ._errors import BackendConfigError as BackendConfigError
 from ._errors import BackendError as BackendError
 from ._errors import BackendUnavailable as BackendUnavailable
@@ -20,6 +23,7 @@ from ._errors import QpikError as QpikError
 from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
+from ._limits import default_limits as default_limits
 from ._report import RunResult as RunResult
 from ._report import TimeSeries as TimeSeries
 from ._runner import Experiment as Experiment
@@ -36,6 +40,7 @@ __all__ = [
     "BackendConfigError",
     "BackendError",
     "BackendUnavailable",
+    "Controller",
     "Experiment",
     "FrameNotFound",
     "InvalidInput",
@@ -51,10 +56,13 @@ __all__ = [
     "SpecError",
     "Status",
     "StepFailed",
+    "StepResult",
     "TimeSeries",
     "__version__",
+    "default_limits",
     "load_spec",
     "loads_spec",
     "run",
+    "solve_ik",
     "validate_spec",
 ]

@@ -417,13 +417,14 @@ class _PoseFunction:
 
 
 def _segment(times: list[float], t: float) -> tuple[int, float]:
-    """Index ``i`` of the segment ``[times[i], times[i+1]]`` holding ``t`` and its phase."""
-    if t <= times[0]:
-        return 0, 0.0
+    """Index ``i`` of the segment ``[times[i], times[i+1]]`` holding ``t`` and its phase.
+
+    Zero-length segments are passed as soon as ``t`` reaches them (a jump at that time).
+    """
     for i in range(len(times) - 1):
         t0, t1 = times[i], times[i + 1]
         if t < t1:
-            return i, (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+            return i, max(0.0, (t - t0) / (t1 - t0)) if t1 > t0 else 0.0
     return len(times) - 2, 1.0
 
 

@@ -297,8 +297,11 @@ class Controller:
         # Joint bookkeeping.
         jt = mj_model.jnt_type
         self._quat_adr = np.array(
-            [a + (3 if t == _FREE else 0) for t, a in zip(jt, mj_model.jnt_qposadr, strict=True)
-             if t in (_FREE, _BALL)],
+            [
+                a + (3 if t == _FREE else 0)
+                for t, a in zip(jt, mj_model.jnt_qposadr, strict=True)
+                if t in (_FREE, _BALL)
+            ],
             dtype=np.intp,
         )
         lim = mink.ConfigurationLimit(mj_model)
@@ -307,9 +310,7 @@ class Controller:
         self._lim_qadr = np.asarray(qadr, dtype=np.intp)
         self._lim_lo = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 0].copy()
         self._lim_hi = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 1].copy()
-        self._lim_names = [
-            mj_model.joint(int(mj_model.dof_jntid[d])).name for d in self._lim_dofs
-        ]
+        self._lim_names = [mj_model.joint(int(mj_model.dof_jntid[d])).name for d in self._lim_dofs]
         bad = ~(np.isfinite(self._lim_lo) & np.isfinite(self._lim_hi))
         if bad.any():
             from ._errors import ModelError
@@ -456,7 +457,14 @@ class Controller:
             dt = self.max_dt
         if self._latched:
             return self._finish(
-                Status.FAULT_LATCHED, None, dt, t_start, 0.0, 0, "", overrun,
+                Status.FAULT_LATCHED,
+                None,
+                dt,
+                t_start,
+                0.0,
+                0,
+                "",
+                overrun,
                 "controller latched after repeated failures; call reset()",
             )
         qp = self._qp
@@ -469,7 +477,12 @@ class Controller:
             raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
         if not self._problem_finite(qp):
             return self._fail(
-                Status.INVALID_STATE, dt, t_start, 0.0, 0, overrun,
+                Status.INVALID_STATE,
+                dt,
+                t_start,
+                0.0,
+                0,
+                overrun,
                 "the assembled QP has non-finite entries (state, target or limit)",
             )
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
@@ -482,8 +495,7 @@ class Controller:
             if v is not None:
                 status = Status.RELAXED
                 unmet = tuple(
-                    f"constraints[{i}] ({type(t).__name__})"
-                    for i, t in enumerate(self.constraints)
+                    f"constraints[{i}] ({type(t).__name__})" for i, t in enumerate(self.constraints)
                 )
             else:
                 info = info2
@@ -501,7 +513,12 @@ class Controller:
         if not math.isfinite(qpos.dot(qpos)):
             qpos[:] = q_old
             return self._fail(
-                Status.SOLVER_ERROR, dt, t_start, solve_time, iters, overrun,
+                Status.SOLVER_ERROR,
+                dt,
+                t_start,
+                solve_time,
+                iters,
+                overrun,
                 "integration produced a non-finite configuration",
             )
 
@@ -528,8 +545,19 @@ class Controller:
             mujoco.mj_makeConstraint(self.model, self._data)
         self._fail_count = 0
         return self._finish(
-            status, v, dt, t_start, solve_time, iters, backend_name, overrun, "",
-            errors=errors, progress=progress, margin=margin, unmet=unmet,
+            status,
+            v,
+            dt,
+            t_start,
+            solve_time,
+            iters,
+            backend_name,
+            overrun,
+            "",
+            errors=errors,
+            progress=progress,
+            margin=margin,
+            unmet=unmet,
         )
 
     def _clamp(self, qpos: np.ndarray, q_old: np.ndarray) -> None:
@@ -572,9 +600,7 @@ class Controller:
         info: tuple[Status, str] = (Status.SOLVER_ERROR, "no backend ran")
         for backend in self._backends:
             try:
-                res = backend.solve(
-                    qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b
-                )
+                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
             except SolverError as err:
                 info = (Status.SOLVER_ERROR, f"{_bname(backend)}: {err}")
                 continue
@@ -591,9 +617,7 @@ class Controller:
             info = (checked[0], f"{_bname(backend)}: {checked[1]}")
         return None, info, solve_time, iters, ""
 
-    def _check_solution(
-        self, qp: Assembler, res: BackendResult
-    ) -> np.ndarray | tuple[Status, str]:
+    def _check_solution(self, qp: Assembler, res: BackendResult) -> np.ndarray | tuple[Status, str]:
         if not res.found:
             return Status.INFEASIBLE, f"no solution ({res.status})"
         x = res.x

@@ -497,9 +497,7 @@ class Assembler:
         self._neg_vel_hi = -self._vel_hi
         n_pos = len(self._pos_dofs)
         self._pos_qadr = qadr_of_dof[self._pos_dofs]
-        self._pos_full = len(self._pos_dofs) == nv and bool(
-            np.all(self._pos_dofs == np.arange(nv))
-        )
+        self._pos_full = len(self._pos_dofs) == nv and bool(np.all(self._pos_dofs == np.arange(nv)))
         self._pos_buf = np.zeros((2, n_pos))
         self._pos_bounds = np.zeros((2, n_pos))
         n_lin = 6 * len(self._free_lin)

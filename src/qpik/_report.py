@@ -68,7 +68,10 @@ class JointTable:
         names, qadr, vadr, lo, hi, vm = [], [], [], [], [], []
         vmax = vmax or {}
         for j in range(model.njnt):
-            if model.jnt_type[j] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            if int(model.jnt_type[j]) not in (
+                int(mujoco.mjtJoint.mjJNT_HINGE),
+                int(mujoco.mjtJoint.mjJNT_SLIDE),
+            ):
                 continue
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
             names.append(name)
@@ -645,7 +648,7 @@ def summary_table(result: RunResult) -> Any:
     from rich.table import Table
 
     m = result.metrics
-    title = f"{m.get('spec', '')} [{m.get('mode', '')}, {m.get('solver', '')}]"
+    title = f"{m.get('spec', '')} ({m.get('mode', '')}, {m.get('solver', '')})"
     table = Table(title=title, show_lines=False)
     table.add_column("quantity")
     table.add_column("value", justify="right")

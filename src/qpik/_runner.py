@@ -32,6 +32,7 @@ import numpy as np
 from mink.tasks.task import BaseTask
 
 from ._errors import QpikError, SpecError
+from ._limits import DEFAULT_FREE_JOINT_VELOCITY, joint_velocity_limits, robot_limit_facts
 from ._report import (
     METRICS_FILE,
     TIMESERIES_FILE,
@@ -68,44 +69,38 @@ def _robot_model(robot: Any) -> mujoco.MjModel:
     return robot if isinstance(robot, mujoco.MjModel) else robot.model
 
 
-def _robot_velocity_limits(robot: Any) -> dict[str, float]:
-    """Joint name -> velocity limit [rad/s] or [m/s] from the robot's metadata."""
-    limits = getattr(robot, "velocity_limits", None)
-    if limits is None:
-        return {}
-    return {str(k): float(v) for k, v in dict(limits).items()}
-
-
 def _robot_scene(robot: Any) -> mujoco.MjModel:
-    """The robot's simulation scene (with a floor): ``scene.xml`` next to its MJCF."""
-    for name in ("load_scene", "scene_model"):
-        fn = getattr(robot, name, None)
-        if callable(fn):
-            return fn()
-    path = getattr(robot, "scene_path", None) or getattr(robot, "scene", None)
-    if isinstance(path, mujoco.MjModel):
-        return path
-    if path is not None:
-        return mujoco.MjModel.from_xml_path(str(path))
-    return _robot_model(robot)
+    """A fresh simulation model of ``robot``: its ``scene.xml`` (robot plus floor) when the
+    robot has one, else a fresh copy of its own MJCF (never the controller's instance,
+    since physics settings are changed on it)."""
+    from ._models import load_model
+
+    meta = getattr(robot, "metadata", None)
+    path = getattr(robot, "path", None)
+    if path is None:
+        raise QpikError("the robot has no file to build a simulation from")
+    scene = getattr(meta, "scene", None)
+    if scene:
+        return load_model(Path(path).parent / scene)
+    return load_model(path)
 
 
 def _robot_joint_actuators(robot: Any, scene: mujoco.MjModel) -> dict[str, int]:
-    """Joint name -> id of the position actuator driving it in ``scene``."""
-    declared = getattr(robot, "joint_actuators", None)
+    """Joint name -> id in ``scene`` of the position actuator driving that joint.
+
+    ``Robot.joint_actuators`` gives ids in the robot's own model; they are matched to the
+    scene by actuator name (a scene may add actuators of its own).
+    """
+    model = _robot_model(robot)
+    declared = dict(getattr(robot, "joint_actuators", None) or {})
     out: dict[str, int] = {}
-    if declared:
-        for joint, act in dict(declared).items():
-            aid = act if isinstance(act, int) else scene.actuator(str(act)).id
-            out[str(joint)] = int(aid)
-        return out
-    for a in range(scene.nu):
-        if scene.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
-            continue
-        j = int(scene.actuator_trnid[a, 0])
-        name = mujoco.mj_id2name(scene, mujoco.mjtObj.mjOBJ_JOINT, j)
-        if name:
-            out[name] = a
+    for joint, aid in declared.items():
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(aid))
+        sid = mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_ACTUATOR, name) if name else -1
+        if sid < 0:
+            sid = int(aid) if int(aid) < scene.nu else -1
+        if sid >= 0:
+            out[str(joint)] = sid
     return out
 
 
@@ -177,14 +172,22 @@ class KinematicPlant:
 class PhysicsPlant:
     """MuJoCo simulation driven through position actuators (closed loop).
 
+    Each control tick sets ``ctrl`` of every actuated joint to the controller's integrated
+    ``q`` and runs ``decimation`` physics steps.
+
     Args:
         robot_model: The controlled model (the controller's).
         scene: The simulated model (the robot plus a floor); its joints must include every
-            joint of ``robot_model`` by name.
+            joint of ``robot_model`` by name. Not shared with the controller.
         q0: Initial configuration of ``robot_model``, (nq,).
         dt: Control period [s].
         joint_actuators: Joint name -> position actuator id in ``scene``.
-        gravity_compensation: Compensate gravity on every body (fixed-base robots only).
+        gravity_compensation: Add the bias forces (gravity, Coriolis) of the actuated
+            joints as a feedforward force.
+        velocity_feedforward: Lead each position command by ``(kv / kp) v`` so that the
+            actuator's force becomes ``kp (q_cmd - q) - kv (qdot - v)``: its damping then
+            acts on the error to the commanded velocity ``v`` instead of braking all
+            motion. It goes through the actuator, so its force range still applies.
     """
 
     closed_loop = True
@@ -198,23 +201,34 @@ class PhysicsPlant:
         dt: float,
         joint_actuators: Mapping[str, int],
         gravity_compensation: bool = False,
+        velocity_feedforward: bool = False,
     ) -> None:
         self.model = scene
         self.data = mujoco.MjData(scene)
         self._qmap = _qpos_map(robot_model, scene)
         self._vmap = _dof_map(robot_model, scene)
         self.decimation = max(1, round(dt / scene.opt.timestep))
-        if gravity_compensation:
-            scene.body_gravcomp[:] = 1.0
-        acts, qadr = [], []
+        acts, qadr, vadr, sdofs = [], [], [], []
         for joint, aid in joint_actuators.items():
             jid = mujoco.mj_name2id(robot_model, mujoco.mjtObj.mjOBJ_JOINT, joint)
-            if jid < 0:
+            sj = mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_JOINT, joint)
+            if jid < 0 or sj < 0:
                 continue
             acts.append(aid)
             qadr.append(int(robot_model.jnt_qposadr[jid]))
+            vadr.append(int(robot_model.jnt_dofadr[jid]))
+            sdofs.append(int(scene.jnt_dofadr[sj]))
         self._act = np.asarray(acts, dtype=int)
         self._act_qadr = np.asarray(qadr, dtype=int)
+        self._act_vadr = np.asarray(vadr, dtype=int)
+        self._act_dofs = np.asarray(sdofs, dtype=int)
+        # Position actuators: force = kp (ctrl - q) - kv qdot, with gainprm[0] = kp and
+        # biasprm = (0, -kp, -kv).
+        kp = np.asarray(scene.actuator_gainprm[self._act, 0], dtype=float)
+        kv = -np.asarray(scene.actuator_biasprm[self._act, 2], dtype=float)
+        self._lead = np.divide(kv, kp, out=np.zeros_like(kv), where=kp > 0)
+        self.gravity_compensation = gravity_compensation
+        self.velocity_feedforward = velocity_feedforward
         self.data.qpos[self._qmap] = q0
         self.data.ctrl[self._act] = q0[self._act_qadr]
         mujoco.mj_forward(scene, self.data)
@@ -231,9 +245,16 @@ class PhysicsPlant:
         return np.array(self.data.qvel[self._vmap], dtype=float)
 
     def command(self, q: np.ndarray, velocity: np.ndarray) -> None:
-        self.data.ctrl[self._act] = q[self._act_qadr]
+        d = self.data
+        ctrl = q[self._act_qadr]
+        if self.velocity_feedforward:
+            ctrl = ctrl + self._lead * velocity[self._act_vadr]
+        d.ctrl[self._act] = ctrl
         for _ in range(self.decimation):
-            mujoco.mj_step(self.model, self.data)
+            if self.gravity_compensation:
+                # qfrc_bias is from the start of the previous physics step: one step of lag.
+                d.qfrc_applied[self._act_dofs] = d.qfrc_bias[self._act_dofs]
+            mujoco.mj_step(self.model, d)
 
     def render_data(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         return self.model, self.data
@@ -539,6 +560,7 @@ class Experiment:
                 dt=self.dt,
                 joint_actuators=_robot_joint_actuators(self.robot, self.scene),
                 gravity_compensation=spec.physics.gravity_compensation,
+                velocity_feedforward=spec.physics.velocity_feedforward,
             )
         else:
             try:
@@ -596,14 +618,6 @@ class Experiment:
                 f"control period {spec.dt:g} s is shorter than the physics time step "
                 f"{scene.opt.timestep:g} s",
             )
-        if spec.physics.gravity_compensation and any(
-            scene.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE for j in range(scene.njnt)
-        ):
-            raise spec_error(
-                spec,
-                "physics.gravity_compensation",
-                "gravity compensation is for fixed-base robots (this one has a free joint)",
-            )
         acts = _robot_joint_actuators(self.robot, scene)
         if not acts:
             raise spec_error(
@@ -612,10 +626,15 @@ class Experiment:
         return scene
 
     def _velocity_limits(self) -> dict[str, float]:
+        """Joint name -> the velocity limit the controller enforces (empty when off)."""
         lim = self.spec.limits
         if lim.velocity is None:
             return {}
-        base = _robot_velocity_limits(self.robot)
+        given, _ = robot_limit_facts(self.robot)
+        try:
+            base = joint_velocity_limits(self.model, given)
+        except QpikError as err:
+            raise spec_error(self.spec, "model", str(err)) from None
         out = {k: v * lim.velocity.scale for k, v in base.items()}
         out.update(lim.velocity.joints)
         return out
@@ -637,12 +656,13 @@ class Experiment:
         has_free = any(model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE for j in range(model.njnt))
         if lim.free_joint is not None and has_free:
             fj = lim.free_joint
-            defaults = _default_free_joint_limits()
+            _, robot_free = robot_limit_facts(self.robot)
+            lin, ang = robot_free or DEFAULT_FREE_JOINT_VELOCITY
             out.append(
                 mink.FreeJointVelocityLimit(
                     model,
-                    max_linear_velocity=fj.max_linear_velocity or defaults[0],
-                    max_angular_velocity=fj.max_angular_velocity or defaults[1],
+                    max_linear_velocity=fj.max_linear_velocity or lin,
+                    max_angular_velocity=fj.max_angular_velocity or ang,
                 )
             )
         if lim.collision is not None:
@@ -657,11 +677,6 @@ class Experiment:
                 )
             )
         return out
-
-
-def _default_free_joint_limits() -> tuple[float, float]:
-    """qpik's default free-joint limits: linear [m/s], angular [rad/s]."""
-    return 1.0, 3.0
 
 
 def _error_key(err: Exception) -> str:
@@ -892,6 +907,7 @@ def run(
             "timestep": exp.plant.model.opt.timestep,
             "decimation": exp.plant.decimation,
             "gravity_compensation": spec.physics.gravity_compensation,
+            "velocity_feedforward": spec.physics.velocity_feedforward,
         }
     metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
     if video_path is not None:

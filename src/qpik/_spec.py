@@ -286,12 +286,20 @@ class PhysicsSpec:
 
     Attributes:
         timestep: Simulation time step [s]; None keeps the model's.
-        gravity_compensation: Add the gravity and Coriolis forces of the actuated joints
-            as a feedforward joint force (like a real arm's torque controller).
+        gravity_compensation: Add the gravity and Coriolis forces (``qfrc_bias``) of the
+            actuated joints as a feedforward joint force, as a real arm's joint controller
+            does.
+        velocity_feedforward: Lead each position command by ``(kv / kp) v`` (the
+            actuator's damping over stiffness times the commanded velocity), so the
+            position actuator's damping acts on the velocity *error* instead of braking
+            every motion. Without it a damped servo (time constant ``kv / kp``, 0.1 s on
+            the shipped arms) cannot follow a controller that re-reads the measured state
+            every tick.
     """
 
     timestep: float | None = None
     gravity_compensation: bool = False
+    velocity_feedforward: bool = True
 
 
 @dataclass(frozen=True)
@@ -1048,10 +1056,11 @@ def _read_pairs(
 
 
 def _read_physics(ctx: _Ctx, data: Any) -> PhysicsSpec:
-    t = _Table(ctx, "physics", data, ("timestep", "gravity_compensation"))
+    t = _Table(ctx, "physics", data, ("timestep", "gravity_compensation", "velocity_feedforward"))
     return PhysicsSpec(
         timestep=t.number("timestep", None, gt=0.0, le=0.1),
         gravity_compensation=t.boolean("gravity_compensation", False),
+        velocity_feedforward=t.boolean("velocity_feedforward", True),
     )
 
 

@@ -24,6 +24,16 @@ from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
 from ._limits import default_limits as default_limits
+from ._models import FootInfo as FootInfo
+from ._models import FrameKind as FrameKind
+from ._models import FreeJoint as FreeJoint
+from ._models import LimitedJoint as LimitedJoint
+from ._models import Robot as Robot
+from ._models import RobotMetadata as RobotMetadata
+from ._models import load_model as load_model
+from ._models import load_robot as load_robot
+from ._models import model_fingerprint as model_fingerprint
+from ._models import shipped_models as shipped_models
 from ._report import RunResult as RunResult
 from ._report import TimeSeries as TimeSeries
 from ._runner import Experiment as Experiment
@@ -42,14 +52,20 @@ __all__ = [
     "BackendUnavailable",
     "Controller",
     "Experiment",
+    "FootInfo",
+    "FrameKind",
     "FrameNotFound",
+    "FreeJoint",
     "InvalidInput",
     "InvalidState",
     "InvalidTarget",
+    "LimitedJoint",
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
     "QpikError",
+    "Robot",
+    "RobotMetadata",
     "RunResult",
     "SolverError",
     "Spec",
@@ -60,9 +76,13 @@ __all__ = [
     "TimeSeries",
     "__version__",
     "default_limits",
+    "load_model",
+    "load_robot",
     "load_spec",
     "loads_spec",
+    "model_fingerprint",
     "run",
+    "shipped_models",
     "solve_ik",
     "validate_spec",
 ]

@@ -380,11 +380,15 @@ class _Binding:
         self.static = True
         self.reference: Any = None
         model = config.model
-        self._free_dofs = np.zeros(model.nv, dtype=bool)
+        # Posture error: over the dofs the posture task regulates (not the floating base,
+        # as in mink's PostureTask, nor dofs given a zero cost).
+        self._posture_dofs = np.ones(model.nv, dtype=bool)
         for j in range(model.njnt):
             if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
                 a = model.jnt_dofadr[j]
-                self._free_dofs[a : a + 6] = True
+                self._posture_dofs[a : a + 6] = False
+        if isinstance(spec.cost, tuple) and len(spec.cost) == model.nv:
+            self._posture_dofs &= np.asarray(spec.cost) > 0
         kind = spec.type.value_kind
         if kind is None:
             return
@@ -439,7 +443,7 @@ class _Binding:
         if s.type is TaskType.POSTURE:
             dq = np.zeros(config.model.nv)
             mujoco.mj_differentiatePos(config.model, dq, 1.0, ref, config.q)
-            return [float(np.linalg.norm(dq[~self._free_dofs]))]
+            return [float(np.linalg.norm(dq[self._posture_dofs]))]
         T = config.get_transform_frame_to_world(*_frame(s))
         a = np.asarray(s.axis, dtype=float)
         axis_world = T.rotation().as_matrix() @ (a / np.linalg.norm(a))

@@ -62,7 +62,8 @@ def _angle(a: mink.SE3, b: mink.SE3) -> float:
 def test_min_jerk_boundary_conditions() -> None:
     assert min_jerk(0.0) == 0.0
     assert min_jerk(1.0) == pytest.approx(1.0)
-    assert min_jerk(-1.0) == 0.0 and min_jerk(2.0) == 1.0
+    assert min_jerk(-1.0) == 0.0
+    assert min_jerk(2.0) == 1.0
     h = 1e-4
     for tau in (0.0, 1.0):
         # zero velocity and acceleration at both ends (central differences around the end)
@@ -77,7 +78,8 @@ def test_plane_axes_are_orthonormal_and_right_handed() -> None:
     for n in ((0, 0, 1), (1, 0, 0), (0.3, -2, 0.5)):
         u, v = plane_axes(n)
         nn = np.asarray(n, float) / np.linalg.norm(n)
-        assert abs(u @ v) < 1e-12 and abs(u @ nn) < 1e-12
+        assert abs(u @ v) < 1e-12
+        assert abs(u @ nn) < 1e-12
         np.testing.assert_allclose(np.cross(u, v), nn, atol=1e-12)
 
 
@@ -115,7 +117,7 @@ def test_line_goes_back_and_forth(model: mujoco.MjModel) -> None:
     traj = Line(offset=(0.0, 0.2, 0.0), period=2.0).bind(start, model=model)
     p0 = start.translation()
     np.testing.assert_allclose(traj.at(0.0).translation(), p0, atol=1e-12)
-    np.testing.assert_allclose(traj.at(1.0).translation(), p0 + [0, 0.2, 0], atol=1e-12)
+    np.testing.assert_allclose(traj.at(1.0).translation(), [*p0, 0, 0.2, 0], atol=1e-12)
     np.testing.assert_allclose(traj.at(2.0).translation(), p0, atol=1e-12)
     assert _angle(traj.at(0.7), start) < 1e-9
 
@@ -133,9 +135,9 @@ def test_waypoints_pass_through_each_waypoint_at_rest(model: mujoco.MjModel) -> 
     p0 = start.translation()
     R0 = start.rotation().as_matrix()
     expected = {
-        1.0: (p0 + [0.1, 0, 0], R0),
-        2.0: (p0 + [0.1, 0.1, 0], R0 @ rpy_matrix((0, 0, 45))),
-        3.0: (p0 + [0.1, 0.1, 0], R0),
+        1.0: ([*p0, 0.1, 0, 0], R0),
+        2.0: ([*p0, 0.1, 0.1, 0], R0 @ rpy_matrix((0, 0, 45))),
+        3.0: ([*p0, 0.1, 0.1, 0], R0),
     }
     for t, (p, R) in expected.items():
         T = traj.at(t)
@@ -166,7 +168,7 @@ def test_offset_blends_position_and_local_rotation(model: mujoco.MjModel) -> Non
     traj = off.bind(start, model=model)
     np.testing.assert_allclose(traj.at(0.4).translation(), start.translation(), atol=1e-12)
     end = traj.at(1.5)
-    np.testing.assert_allclose(end.translation(), start.translation() + [0, 0, -0.1], atol=1e-12)
+    np.testing.assert_allclose(end.translation(), [*start.translation(), 0, 0, -0.1], atol=1e-12)
     R0 = start.rotation().as_matrix()
     np.testing.assert_allclose(
         end.rotation().as_matrix(), R0 @ rpy_matrix((90.0, 0.0, 0.0)), atol=1e-9
@@ -193,7 +195,8 @@ def test_static_targets_keep_unspecified_parts(model: mujoco.MjModel) -> None:
     np.testing.assert_allclose(T.translation(), start.translation())
     q0 = model.qpos0.copy()
     q = Static(joints={"hinge": 0.5}).bind(q0, model=model).at(0.0)
-    assert q[7] == 0.5 and np.array_equal(q[:7], q0[:7])
+    assert q[7] == 0.5
+    assert np.array_equal(q[:7], q0[:7])
     d = Static(direction=(0.0, 0.0, 2.0)).bind(np.array([1.0, 0, 0]), model=model).at(0.0)
     np.testing.assert_allclose(d, [0, 0, 1])
 

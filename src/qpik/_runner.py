@@ -865,6 +865,12 @@ def run(
     out_dir.mkdir(parents=True, exist_ok=True)
     console = Console(stderr=True)
     n = exp.n_ticks()
+    if abs(exp.dt - spec.dt) > 1e-9 * spec.dt:
+        # Physics runs a whole number of simulation steps per control tick.
+        console.print(
+            f"[yellow]{spec.name}: control rate {spec.rate:g} Hz is not a divisor of the "
+            f"physics rate; running at {1.0 / exp.dt:g} Hz[/yellow]"
+        )
     on_tick, finish_video = _capture(exp, out_dir, video=video, viewer=viewer, console=console)
     started = time.perf_counter()
     if progress:
@@ -901,6 +907,7 @@ def run(
         "mode": exp.mode.value,
         "solver": spec.solver,
         "rate": 1.0 / exp.dt,
+        "requested_rate": spec.rate,
         "dt": exp.dt,
         "duration": spec.duration,
         "wall_time": wall,

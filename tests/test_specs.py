@@ -1,0 +1,51 @@
+"""Every shipped spec runs headless, in each mode it allows, and meets its own acceptance
+criteria."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import qpik
+from qpik._spec import shipped_specs
+
+SHIPPED = {
+    "planar_2link_reach",
+    "planar_3link_redundancy",
+    "panda_circle",
+    "panda_waypoints",
+    "ur5e_square",
+    "humanoid_reach",
+}
+
+
+def _cases() -> list[tuple[str, str]]:
+    cases = []
+    for name, path in shipped_specs().items():
+        spec = qpik.load_spec(path, check_model=False)
+        cases.extend((name, m.value) for m in spec.modes)
+    return cases
+
+
+def test_the_issue_s_specs_are_shipped() -> None:
+    assert set(shipped_specs()) >= SHIPPED
+    for name, path in shipped_specs().items():
+        spec = qpik.load_spec(path)
+        assert spec.description, name
+        criteria = [spec.criteria(m) for m in spec.modes]
+        # Each spec checks tracking and safety, in every mode it supports.
+        for c in criteria:
+            assert c.max_error, name
+            assert c.max_joint_limit_violations == 0, name
+            assert c.max_velocity_limit_violations == 0, name
+            assert c.max_non_ok_ticks == 0, name
+
+
+@pytest.mark.parametrize(("name", "mode"), _cases())
+def test_shipped_spec_meets_its_acceptance(tmp_path: Path, name: str, mode: str) -> None:
+    result = qpik.run(name, mode=mode, out=tmp_path, progress=False)
+    assert result.metrics["mode"] == mode
+    assert result.passed, [f"{c.name} = {c.value:.4g} > {c.limit:.4g}" for c in result.failures]
+    # Each criterion was evaluated on real data (not vacuously on an empty window).
+    assert all(c.value == c.value and c.value != float("inf") for c in result.criteria)

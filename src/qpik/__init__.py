@@ -6,6 +6,15 @@ Public API: only the names re-exported here (and listed in ``__all__``) are publ
 # MuJoCo picks its OpenGL backend when first imported: _gl chooses a headless one first.
 from . import _gl as _gl  # isort: split
 
+from ._backends import Backend as Backend
+from ._backends import BackendName as BackendName
+from ._backends import BackendOutcome as BackendOutcome
+from ._backends import BackendResult as BackendResult
+from ._backends import QPData as QPData
+from ._backends import available_backends as available_backends
+from ._backends import make_backend as make_backend
+from ._backends import register_backend as register_backend
+from ._backends import unregister_backend as unregister_backend
 from ._controller import Controller as Controller
 from ._controller import StepResult as StepResult
 from ._controller import solve_ik as solve_ik
@@ -47,8 +56,12 @@ from ._status import Status as Status
 __version__ = "0.1.0"
 
 __all__ = [
+    "Backend",
     "BackendConfigError",
     "BackendError",
+    "BackendName",
+    "BackendOutcome",
+    "BackendResult",
     "BackendUnavailable",
     "Controller",
     "Experiment",
@@ -63,6 +76,7 @@ __all__ = [
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
+    "QPData",
     "QpikError",
     "Robot",
     "RobotMetadata",
@@ -75,14 +89,18 @@ __all__ = [
     "StepResult",
     "TimeSeries",
     "__version__",
+    "available_backends",
     "default_limits",
     "load_model",
     "load_robot",
     "load_spec",
     "loads_spec",
+    "make_backend",
     "model_fingerprint",
+    "register_backend",
     "run",
     "shipped_models",
     "solve_ik",
+    "unregister_backend",
     "validate_spec",
 ]

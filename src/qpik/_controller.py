@@ -15,9 +15,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import mink
-from mink.tasks import BaseTask
 import mujoco
 import numpy as np
+from mink.tasks import BaseTask
 
 from ._backends import Backend, BackendResult, make_backend
 from ._errors import (
@@ -57,8 +57,8 @@ class StepResult:
         sigma_min: Smallest singular value of the stacked weighted task Jacobian.
         progress: Fraction of the requested task correction the command achieves
             (1 = all of it; near 0 = no progress, as at a singular or unreachable target).
-        limit_margin: Smallest distance [rad or m] of a limited joint to its range at the
-            start of the tick (negative: outside).
+        limit_margin: Smallest distance [rad or m] of a limited joint to its range in ``q``
+            (negative: outside).
         overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
         message: Human-readable detail for non-OK statuses.
         unmet_constraints: Names of exact constraints relaxed into objectives (RELAXED).
@@ -68,12 +68,13 @@ class StepResult:
         "_W",
         "_active",
         "_bounds",
+        "_margin",
+        "_ranges",
         "_sigma_min",
         "backend",
         "constraint_errors",
         "dt",
         "iterations",
-        "limit_margin",
         "message",
         "overrun",
         "progress",
@@ -88,7 +89,6 @@ class StepResult:
 
     def __init__(
         self,
-        *,
         status: Status,
         velocity: np.ndarray,
         q: np.ndarray,
@@ -99,13 +99,13 @@ class StepResult:
         backend: str,
         task_errors: tuple[np.ndarray, ...],
         constraint_errors: tuple[np.ndarray, ...],
-        bounds: tuple[np.ndarray, np.ndarray] | None,
         progress: float,
-        limit_margin: float,
         overrun: bool,
         message: str,
         unmet_constraints: tuple[str, ...],
         W: np.ndarray | None,
+        bounds: tuple[np.ndarray, np.ndarray] | None,
+        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     ) -> None:
         self.status = status
         self.velocity = velocity
@@ -117,15 +117,29 @@ class StepResult:
         self.backend = backend
         self.task_errors = task_errors
         self.constraint_errors = constraint_errors
-        self._bounds = bounds
-        self._active: np.ndarray | None = None
         self.progress = progress
-        self.limit_margin = limit_margin
         self.overrun = overrun
         self.message = message
         self.unmet_constraints = unmet_constraints
         self._W = W
+        self._bounds = bounds
+        self._ranges = ranges
+        self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
+        self._margin: float | None = None
+
+    @property
+    def limit_margin(self) -> float:
+        """Smallest distance [rad or m] of a limited hinge/slide joint to its range in
+        ``q`` (negative: outside; ``inf`` when no joint is limited). Computed lazily."""
+        if self._margin is None:
+            r = self._ranges
+            if r is None or not len(r[0]):
+                self._margin = math.inf
+            else:
+                qa = self.q[r[0]]
+                self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
+        return self._margin
 
     @property
     def ok(self) -> bool:
@@ -142,8 +156,7 @@ class StepResult:
             if W is None or W.shape[0] == 0:
                 self._sigma_min = math.nan
             else:
-                s = np.linalg.svd(W, compute_uv=False)
-                self._sigma_min = float(s[-1]) if W.shape[0] >= W.shape[1] else 0.0
+                self._sigma_min = float(np.linalg.svd(W, compute_uv=False)[-1])
         return self._sigma_min
 
     @property
@@ -329,6 +342,7 @@ class Controller:
         self._tol2 = self.bound_tol**2 * nv
         self._stuck_e2 = self.stuck_error**2
         self._zero_v = np.zeros(nv)
+        self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
         self._fail_count = 0
         self._latched = False
         self._last_status: Status | None = None
@@ -394,6 +408,7 @@ class Controller:
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
         self._configuration.update()
+        self._maybe_outside = True
 
     def sync(self, q: Any) -> None:
         """Set the measured configuration (closed loop) before a step.
@@ -470,7 +485,7 @@ class Controller:
         qp = self._qp
         try:
             qp.assemble_objective(dt, self.damping)
-            qp.assemble_bounds(dt)
+            qp.assemble_bounds(dt, check_range=self._maybe_outside)
             if qp.A is not None:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
@@ -525,10 +540,10 @@ class Controller:
         # Progress ratio of the requested correction (Drake's alpha, per tick).
         progress = 1.0
         r = qp.r
-        if r.shape[0]:
-            e2 = r.dot(r)
-            if e2 > self._stuck_e2:
-                progress = -float(r.dot(qp.W.dot(v))) / float(e2)
+        e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
+        if e2 > self._stuck_e2:
+            # r . (W v) = (W^T r) . v = c_rows . v
+            progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
         if progress < self.stuck_progress:
             self._stuck_count += 1
             if self._stuck_count >= self.stuck_ticks and status is Status.OK:
@@ -537,8 +552,10 @@ class Controller:
             self._stuck_count = 0
 
         # Commit: kinematics of the new configuration for the next tick and the tasks.
+        # A configuration that started in range stays in range (position box, clip);
+        # one that started outside is checked again next tick.
+        self._maybe_outside = qp.limit_violation
         errors = qp.task_errors()
-        margin = qp.position_margin
         mujoco.mj_kinematics(self.model, self._data)
         mujoco.mj_comPos(self.model, self._data)
         if self._neq:
@@ -556,7 +573,6 @@ class Controller:
             "",
             errors=errors,
             progress=progress,
-            margin=margin,
             unmet=unmet,
         )
 
@@ -576,23 +592,22 @@ class Controller:
     @staticmethod
     def _problem_finite(qp: Assembler) -> bool:
         # A dot product propagates NaN and inf at a fraction of isfinite().all()'s cost.
+        # The floating-base rows come from the kinematics, so H covers them; rows of
+        # general limits and equality constraints are checked on their own.
         Hf = qp.H.ravel()
-        if not (math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))):
-            return False
-        if qp.G is not None and qp.h is not None:
-            if not (np.isfinite(qp.G).all() and not np.isnan(qp.h).any()):
-                return False
-        if qp.A is not None and qp.b is not None:
-            if not (np.isfinite(qp.A).all() and np.isfinite(qp.b).all()):
-                return False
-        return True
+        finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))
+        if finite and qp._has_dynamic_rows and qp.G is not None and qp.h is not None:
+            finite = bool(np.isfinite(qp.G).all()) and not bool(np.isnan(qp.h).any())
+        if finite and qp.A is not None and qp.b is not None:
+            finite = bool(np.isfinite(qp.A).all() and np.isfinite(qp.b).all())
+        return finite
 
     def _solve(
         self, qp: Assembler
     ) -> tuple[np.ndarray | None, tuple[Status, str], float, int, str]:
         """Try each backend in turn. Returns (v or None, (status, message), time, iters,
         backend name)."""
-        if (qp.lb > qp.ub + self.bound_tol).any():
+        if qp.limit_violation and (qp.lb > qp.ub + self.bound_tol).any():
             bad = np.flatnonzero(qp.lb > qp.ub + self.bound_tol)
             return None, (Status.INFEASIBLE, f"empty bounds on dofs {bad.tolist()}"), 0.0, 0, ""
         solve_time = 0.0
@@ -600,7 +615,7 @@ class Controller:
         info: tuple[Status, str] = (Status.SOLVER_ERROR, "no backend ran")
         for backend in self._backends:
             try:
-                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
+                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, check=False)
             except SolverError as err:
                 info = (Status.SOLVER_ERROR, f"{_bname(backend)}: {err}")
                 continue
@@ -634,12 +649,18 @@ class Controller:
                 return Status.SOLVER_ERROR, "solution is not finite"
             return Status.INACCURATE, f"solution violates its bounds by {math.sqrt(dev):.3g}"
         if qp.G is not None and qp.h is not None:
-            viol = float(np.max(qp.G @ xc - qp.h))
-            if viol > self.bound_tol * (1.0 + float(np.max(np.abs(qp.h)))):
+            res_rows = qp.G @ xc
+            res_rows -= qp.h
+            viol = float(res_rows.max())
+            if viol > self.bound_tol and viol > self.bound_tol * (
+                1.0 + float(np.abs(qp.h).max())
+            ):
                 return Status.INACCURATE, f"solution violates an inequality by {viol:.3g}"
         if qp.A is not None and qp.b is not None:
-            viol = float(np.max(np.abs(qp.A @ xc - qp.b)))
-            if viol > self.bound_tol * (1.0 + float(np.max(np.abs(qp.b)))):
+            viol = float(np.abs(qp.A @ xc - qp.b).max())
+            if viol > self.bound_tol and viol > self.bound_tol * (
+                1.0 + float(np.abs(qp.b).max())
+            ):
                 return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
         return xc
 
@@ -696,7 +717,6 @@ class Controller:
         *,
         errors: tuple[np.ndarray, ...] | None = None,
         progress: float = 0.0,
-        margin: float | None = None,
         unmet: tuple[str, ...] = (),
     ) -> StepResult:
         qp = self._qp
@@ -709,23 +729,23 @@ class Controller:
         if overrun:
             self._overruns += 1
         result = StepResult(
-            status=status,
-            velocity=v if v is not None else self._zero_v.copy(),
-            q=self._data.qpos.copy(),
-            dt=dt,
-            solve_time=solve_time,
-            tick_time=tick_time,
-            iterations=iters,
-            backend=backend,
-            task_errors=errors,
-            constraint_errors=qp.constraint_errors() if qp.A is not None else (),
-            bounds=(qp.lb.copy(), qp.ub.copy()) if moved else None,
-            progress=progress,
-            limit_margin=qp.position_margin if margin is None else margin,
-            overrun=overrun,
-            message=message,
-            unmet_constraints=unmet,
-            W=qp.W.copy() if moved else None,
+            status,
+            v if v is not None else self._zero_v.copy(),
+            self._data.qpos.copy(),
+            dt,
+            solve_time,
+            tick_time,
+            iters,
+            backend,
+            errors,
+            qp.constraint_errors() if qp.A is not None else (),
+            progress,
+            overrun,
+            message,
+            unmet,
+            qp.W[: qp.task_rows].copy() if moved else None,
+            (qp.lb.copy(), qp.ub.copy()) if moved else None,
+            self._ranges,
         )
         if status is not self._last_status:
             level = logging.DEBUG if status is Status.OK else logging.WARNING

@@ -25,10 +25,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import mink
-from mink.tasks import BaseTask
 import mujoco
 import numpy as np
 from mink.lie import _lie_ops_c as _native
+from mink.tasks import BaseTask
 
 from ._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
 
@@ -126,6 +126,9 @@ class _FrameTerm(_RowTerm):
         self._jp, self._jr = self._jac[:3], self._jac[3:]
         self._J = np.zeros((6, model.nv))
         self.error = np.zeros(6)
+        self._key: tuple = ()
+        self._neg_cost_col = np.zeros((6, 1))
+        self._r_coef = np.zeros(6)
 
     def _target(self) -> np.ndarray:
         target = self.task.transform_target_to_world
@@ -149,6 +152,12 @@ class _FrameTerm(_RowTerm):
         t = self._target()
         task = self.task
         cost = task.cost
+        key = (cost.tobytes(), task.gain, scale)
+        if key != self._key:
+            # Cost, gain and period rarely change: cache the per-row factors.
+            self._key = key
+            self._neg_cost_col = -cost[:, None]
+            self._r_coef = cost * (task.gain * scale)
         self._jacfn(self._model, self._data, self._jp, self._jr, self._id)
         frame = _native.xmat_xpos_to_wxyz_xyz(self._xmat, self._xpos)
         err = _native.se3_rminus(t, frame)
@@ -157,14 +166,11 @@ class _FrameTerm(_RowTerm):
             _native.se3_rotation_adjoint_from_xmat(self._xmat)
         )
         # Fold -cost into the 6x6 factor so the (6, nv) product is written only once.
-        M *= -cost[:, None]
+        M *= self._neg_cost_col
         np.matmul(M, self._jac, out=W)
-        np.multiply(err, cost, out=r)
+        np.multiply(err, self._r_coef, out=r)
         lm = task.lm_damping
-        gain = task.gain
-        mu = float(lm * gain * gain * r.dot(r)) if lm else 0.0
-        r *= gain * scale
-        return mu
+        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
 
 
 class _RelativeFrameTerm(_RowTerm):
@@ -253,14 +259,15 @@ class _PostureTerm(_RowTerm):
             )
         self.task = task
         self.k = model.nv
-        self._damping_only = type(task) is mink.DampingTask
+        self._damping_only = isinstance(task, mink.DampingTask)
         self._model, self._qpos = model, data.qpos
         self._mask = np.ones(model.nv)
         self._has_free = task._v_ids is not None
         if self._has_free:
             self._mask[np.asarray(task._v_ids)] = 0.0
         self.error = np.zeros(model.nv)
-        self._cost_key = b""
+        self._key: tuple = ()
+        self._r_coef = np.zeros(model.nv)
         self._J = np.diag(self._mask)
 
     def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
@@ -282,19 +289,17 @@ class _PostureTerm(_RowTerm):
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
         task = self.task
         cost = task.cost
-        key = cost.tobytes()
-        if key != self._cost_key:
+        key = (cost.tobytes(), task.gain, scale)
+        if key != self._key:
             W[:] = np.diag(cost * self._mask)
-            self._cost_key = key
+            self._r_coef = cost * (task.gain * scale)
+            self._key = key
         if self._damping_only:
             return 0.0
         self._evaluate()
-        np.multiply(self.error, cost, out=r)
+        np.multiply(self.error, self._r_coef, out=r)
         lm = task.lm_damping
-        gain = task.gain
-        mu = float(lm * gain * gain * r.dot(r)) if lm else 0.0
-        r *= gain * scale
-        return mu
+        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
 
 
 class _GenericRowTerm(_RowTerm):
@@ -347,6 +352,25 @@ class _DenseTerm:
         return 0.0
 
 
+_MATH = (
+    "compute_error",
+    "compute_jacobian",
+    "compute_qp_objective",
+    "compute_qp_residual",
+    "_error_and_jacobian",
+)
+
+
+def _same_math(kind: type, base: type) -> bool:
+    """True when ``kind`` is ``base`` or a subclass that keeps all of ``base``'s math (for
+    example a subclass that only validates its setters): the fast path then applies."""
+    if kind is base:
+        return True
+    if not issubclass(kind, base):
+        return False
+    return all(getattr(kind, m, None) is getattr(base, m, None) for m in _MATH)
+
+
 def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> Any:
     model, data = configuration.model, configuration.data
     if not isinstance(task, BaseTask):
@@ -356,13 +380,15 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
     if isinstance(task, mink.Task):
         _check_cost(task, label)
     kind = type(task)
-    if kind is mink.FrameTask:
+    if _same_math(kind, mink.FrameTask) and isinstance(task, mink.FrameTask):
         return _FrameTerm(task, model, data)
-    if kind is mink.RelativeFrameTask:
+    if _same_math(kind, mink.RelativeFrameTask) and isinstance(task, mink.RelativeFrameTask):
         return _RelativeFrameTerm(task, model, data)
-    if kind is mink.ComTask:
+    if _same_math(kind, mink.ComTask) and isinstance(task, mink.ComTask):
         return _ComTerm(task, model, data)
-    if kind in (mink.PostureTask, mink.DampingTask):
+    if (_same_math(kind, mink.PostureTask) or _same_math(kind, mink.DampingTask)) and isinstance(
+        task, mink.PostureTask
+    ):
         return _PostureTerm(task, model, data)
     for attr_name, attr_type in (("frame_name", "frame_type"), ("root_name", "root_type")):
         if hasattr(task, attr_name) and hasattr(task, attr_type):
@@ -388,7 +414,8 @@ class Assembler:
         lb, ub: Variable bounds (nv,) in [rad/s] / [m/s] (``±inf`` where unbounded).
         G, h: Inequality rows (m, nv), (m,) in velocity units, or None.
         A, b: Equality rows (p, nv), (p,) in velocity units, or None.
-        W: Stacked cost-weighted Jacobian of all row tasks (k, nv).
+        W: Stacked cost-weighted Jacobian of all row tasks (k, nv); its first
+            ``task_rows`` rows are those of non-posture tasks.
         r: Stacked residual ``cost * gain * e / dt`` (k,) [1/s].
         limit_violation: The configuration is outside a joint range (beyond 1e-9).
         position_margin: Smallest distance of a limited joint to its range [rad or m].
@@ -422,6 +449,9 @@ class Assembler:
                 row_terms.append(term)
             else:
                 self._other_terms.append(term)
+        # Posture-like rows last: W[:task_rows] is the Jacobian of the "real" tasks.
+        row_terms.sort(key=lambda t: isinstance(t, _PostureTerm))
+        self.task_rows = sum(t.k for t in row_terms if not isinstance(t, _PostureTerm))
         k = sum(t.k for t in row_terms)
         self.W = np.zeros((k, nv))
         self.r = np.zeros(k)
@@ -433,6 +463,8 @@ class Assembler:
         self.H = np.zeros((nv, nv))
         self._Hd = self.H.reshape(-1)[:: nv + 1]
         self.c = np.zeros(nv)
+        # r @ W alone (c before dense terms): the progress ratio needs it.
+        self.c_rows = self.c if not self._other_terms else np.zeros(nv)
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
@@ -450,8 +482,6 @@ class Assembler:
         self.b: np.ndarray | None = np.zeros(p) if p else None
 
         # Limits.
-        self.lb = np.full(nv, -np.inf)
-        self.ub = np.full(nv, np.inf)
         self.G: np.ndarray | None = None
         self.h: np.ndarray | None = None
         self.limit_violation = False
@@ -481,13 +511,15 @@ class Assembler:
             if not isinstance(limit, mink.Limit):
                 raise InvalidInput(f"{label}: expected a mink.Limit, got {type(limit).__name__}")
             kind = type(limit)
-            if kind is mink.ConfigurationLimit:
+            if kind is mink.ConfigurationLimit and isinstance(limit, mink.ConfigurationLimit):
                 if limit.model.nq != model.nq or limit.model.nv != nv:
                     raise ModelMismatch(f"{label} was built for another model")
                 self._setup_position(limit, label)
-            elif kind is mink.VelocityLimit:
+            elif kind is mink.VelocityLimit and isinstance(limit, mink.VelocityLimit):
                 self._setup_velocity(limit, label)
-            elif kind is mink.FreeJointVelocityLimit:
+            elif kind is mink.FreeJointVelocityLimit and isinstance(
+                limit, mink.FreeJointVelocityLimit
+            ):
                 self._setup_free(limit, label)
             else:
                 lm = getattr(limit, "model", None)
@@ -495,14 +527,29 @@ class Assembler:
                     raise ModelMismatch(f"{label} was built for another model")
                 self._generic_limits.append(limit)
         self._neg_vel_hi = -self._vel_hi
-        n_pos = len(self._pos_dofs)
-        self._pos_qadr = qadr_of_dof[self._pos_dofs]
-        self._pos_full = len(self._pos_dofs) == nv and bool(np.all(self._pos_dofs == np.arange(nv)))
+        # Full-length (2, nv) box [hi; lo], infinite on unlimited dofs (free joints,
+        # balls, unlimited hinges): one vector operation per step, no index scatter.
+        self._pos_box = np.vstack([np.full(nv, np.inf), np.full(nv, -np.inf)])
+        self._pos_box[0, self._pos_dofs] = self._pos_range[0]
+        self._pos_box[1, self._pos_dofs] = self._pos_range[1]
+        gain_full = np.ones(nv)
+        gain_full[self._pos_dofs] = self._pos_gain
+        self._pos_gain = gain_full
+        self._pos_qadr = qadr_of_dof
+        n_pos = nv
         self._pos_buf = np.zeros((2, n_pos))
         self._pos_bounds = np.zeros((2, n_pos))
+        self._pos_scale = np.zeros((2, n_pos))  # gain / dt on both rows
+        self._pos_dt = 0.0
         n_lin = 6 * len(self._free_lin)
         self._G_fixed = np.zeros((n_lin, nv))
-        self._h_fixed = np.zeros(n_lin)
+        # Bounds and fixed row bounds share one buffer each ([ub; h] and [lb; -inf]), so
+        # a backend that takes them stacked (daqp) reads them without a copy.
+        self.upper = np.full(nv + n_lin, np.inf)
+        self.lower = np.full(nv + n_lin, -np.inf)
+        self.ub = self.upper[:nv]
+        self.lb = self.lower[:nv]
+        self._h_fixed = self.upper[nv:]
         for i, (lin, _) in enumerate(self._free_lin_max):
             self._h_fixed[6 * i : 6 * i + 3] = lin
             self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
@@ -572,40 +619,43 @@ class Assembler:
             self._free_lin.append((R, slice(dof0, dof0 + 3)))
             self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
 
-    def assemble_bounds(self, dt: float) -> None:
-        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state."""
+    def assemble_bounds(self, dt: float, *, check_range: bool = True) -> None:
+        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state.
+
+        Args:
+            dt: Control period in [s].
+            check_range: Look for joints outside their range (sets ``limit_violation``
+                and ``position_margin``, and makes an empty box feasible again). The
+                controller skips it when the configuration is known to be in range.
+        """
         lb, ub = self.lb, self.ub
         self.limit_violation = False
         if len(self._pos_dofs):
             buf = self._pos_buf
             qd = self._data.qpos[self._pos_qadr]
-            np.subtract(self._pos_range, qd, out=buf)  # [hi - q; lo - q]
-            margin = min(float(buf[0].min()), -float(buf[1].max()))
-            self.position_margin = margin
+            np.subtract(self._pos_box, qd, out=buf)  # [hi - q; lo - q]
+            if dt != self._pos_dt:
+                self._pos_dt = dt
+                np.multiply(np.ones((2, 1)), self._pos_gain / dt, out=self._pos_scale)
             bounds = self._pos_bounds
-            np.multiply(buf, self._pos_gain, out=bounds)
-            bounds *= 1.0 / dt
-            if self._pos_full:
-                np.minimum(self._vel_hi, bounds[0], out=ub)
-                np.maximum(self._neg_vel_hi, bounds[1], out=lb)
-            else:
-                ub[:] = self._vel_hi
-                lb[:] = self._neg_vel_hi
-                d = self._pos_dofs
-                ub[d] = np.minimum(ub[d], bounds[0])
-                lb[d] = np.maximum(lb[d], bounds[1])
-            if margin < -1e-9:
-                self.limit_violation = True
-                # Outside the range the position bound can demand more than the velocity
-                # limit allows: return toward the range at the velocity limit instead.
-                bad = lb > ub
-                if bad.any():
-                    above = np.zeros(self.nv, dtype=bool)
-                    above[self._pos_dofs] = buf[0] < 0
-                    fix_up = bad & above
-                    ub[fix_up] = lb[fix_up]
-                    fix_lo = bad & ~above
-                    lb[fix_lo] = ub[fix_lo]
+            np.multiply(buf, self._pos_scale, out=bounds)
+            np.minimum(self._vel_hi, bounds[0], out=ub)
+            np.maximum(self._neg_vel_hi, bounds[1], out=lb)
+            if check_range:
+                margin = min(float(buf[0].min()), -float(buf[1].max()))
+                self.position_margin = margin
+                if margin < -1e-9:
+                    self.limit_violation = True
+                    # Outside the range the position bound can demand more than the
+                    # velocity limit allows: return toward the range at the velocity
+                    # limit instead.
+                    bad = lb > ub
+                    if bad.any():
+                        above = buf[0] < 0
+                        fix_up = bad & above
+                        ub[fix_up] = lb[fix_up]
+                        fix_lo = bad & ~above
+                        lb[fix_lo] = ub[fix_lo]
         else:
             ub[:] = self._vel_hi
             lb[:] = self._neg_vel_hi
@@ -649,6 +699,8 @@ class Assembler:
         H, c, W = self.H, self.c, self.W
         np.matmul(W.T, W, out=H)
         np.matmul(self.r, W, out=c)
+        if self._other_terms:
+            self.c_rows[:] = c
         for term in self._other_terms:
             mu += term.fill(H, c, scale)
         self._Hd += damping + mu

@@ -117,7 +117,7 @@ def test_line_goes_back_and_forth(model: mujoco.MjModel) -> None:
     traj = Line(offset=(0.0, 0.2, 0.0), period=2.0).bind(start, model=model)
     p0 = start.translation()
     np.testing.assert_allclose(traj.at(0.0).translation(), p0, atol=1e-12)
-    np.testing.assert_allclose(traj.at(1.0).translation(), [*p0, 0, 0.2, 0], atol=1e-12)
+    np.testing.assert_allclose(traj.at(1.0).translation(), p0 + np.array([0, 0.2, 0]), atol=1e-12)
     np.testing.assert_allclose(traj.at(2.0).translation(), p0, atol=1e-12)
     assert _angle(traj.at(0.7), start) < 1e-9
 
@@ -135,9 +135,9 @@ def test_waypoints_pass_through_each_waypoint_at_rest(model: mujoco.MjModel) -> 
     p0 = start.translation()
     R0 = start.rotation().as_matrix()
     expected = {
-        1.0: ([*p0, 0.1, 0, 0], R0),
-        2.0: ([*p0, 0.1, 0.1, 0], R0 @ rpy_matrix((0, 0, 45))),
-        3.0: ([*p0, 0.1, 0.1, 0], R0),
+        1.0: (p0 + np.array([0.1, 0, 0]), R0),
+        2.0: (p0 + np.array([0.1, 0.1, 0]), R0 @ rpy_matrix((0, 0, 45))),
+        3.0: (p0 + np.array([0.1, 0.1, 0]), R0),
     }
     for t, (p, R) in expected.items():
         T = traj.at(t)
@@ -168,7 +168,7 @@ def test_offset_blends_position_and_local_rotation(model: mujoco.MjModel) -> Non
     traj = off.bind(start, model=model)
     np.testing.assert_allclose(traj.at(0.4).translation(), start.translation(), atol=1e-12)
     end = traj.at(1.5)
-    np.testing.assert_allclose(end.translation(), [*start.translation(), 0, 0, -0.1], atol=1e-12)
+    np.testing.assert_allclose(end.translation(), start.translation() + np.array([0, 0, -0.1]), atol=1e-12)
     R0 = start.rotation().as_matrix()
     np.testing.assert_allclose(
         end.rotation().as_matrix(), R0 @ rpy_matrix((90.0, 0.0, 0.0)), atol=1e-9

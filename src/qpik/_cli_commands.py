@@ -161,7 +161,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _configure_specs(p: argparse.ArgumentParser) -> None:
-    p.description = "List the experiment specs shipped with qpik, with a one-line description."
+    p.description = (
+        "List the experiment specs shipped with qpik: name, one-line description, robot "
+        "model and the modes each supports. Run one with 'qpik run NAME', check one with "
+        "'qpik validate NAME'; copy a file from the list as a starting point for your own."
+    )
 
 
 @command("specs", help="list the shipped experiment specs")

@@ -17,7 +17,8 @@ def test_run_passes_and_writes_outputs(tmp_path: Path, capsys: pytest.CaptureFix
     out = tmp_path / "run"
     assert cli.main(["run", "planar_2link_reach", "--out", str(out)]) == 0
     _, err = capsys.readouterr()
-    assert "200/200" in err and "PASS" in err
+    assert "200/200" in err
+    assert "PASS" in err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["acceptance"]["passed"] is True
     assert metrics["mode"] == "kinematic"
@@ -75,7 +76,8 @@ def test_bad_overrides_exit_2(
     assert code == 2
     _, err = capsys.readouterr()
     assert fragment in err
-    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.count("\n") == 1
+    assert "Traceback" not in err
 
 
 def test_mode_the_spec_does_not_allow_exits_2(
@@ -93,7 +95,8 @@ def test_bad_mode_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
         cli.main(["run", "planar_2link_reach", "--mode", "dynamic"])
     assert exc.value.code == 2
     _, err = capsys.readouterr()
-    assert "invalid choice: 'dynamic'" in err and "Traceback" not in err
+    assert "invalid choice: 'dynamic'" in err
+    assert "Traceback" not in err
 
 
 def test_viewer_without_a_display_says_so_and_runs_headless(
@@ -119,7 +122,8 @@ def test_specs_lists_every_shipped_spec(capsys: pytest.CaptureFixture[str]) -> N
     for name, line in zip(names, lines, strict=True):
         assert line.startswith(name)
         assert len(line.split(None, 1)[1]) > 20  # a description follows the name
-    assert "humanoid_reach" in out and "[humanoid; kinematic]" in out
+    assert "humanoid_reach" in out
+    assert "[humanoid; kinematic]" in out
 
 
 def test_validate_ok(capsys: pytest.CaptureFixture[str]) -> None:

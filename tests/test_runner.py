@@ -176,8 +176,10 @@ def test_progress_bar_and_summary_on_stderr(
 ) -> None:
     qpik.run("planar_2link_reach", out=tmp_path, progress=True, duration=1.5)
     _, err = capsys.readouterr()
-    assert "150/150" in err and "ticks" in err  # the progress bar's final state
-    assert "acceptance" in err and "PASS" in err  # the summary table
+    assert "150/150" in err
+    assert "ticks" in err
+    assert "acceptance" in err
+    assert "PASS" in err
 
 
 @pytest.mark.slow
@@ -224,6 +226,7 @@ def test_video(tmp_path: Path) -> None:
         pytest.skip(f"no offscreen OpenGL here: {proc.stderr.strip()}")
     assert proc.returncode == 0, proc.stderr
     video = out / "video.mp4"
-    assert video.is_file() and video.stat().st_size > 1000
+    assert video.is_file()
+    assert video.stat().st_size > 1000
     assert b"ftyp" in video.read_bytes()[:64]
     assert json.loads((out / "metrics.json").read_text())["video"] == "video.mp4"

@@ -168,7 +168,8 @@ def test_offset_blends_position_and_local_rotation(model: mujoco.MjModel) -> Non
     traj = off.bind(start, model=model)
     np.testing.assert_allclose(traj.at(0.4).translation(), start.translation(), atol=1e-12)
     end = traj.at(1.5)
-    np.testing.assert_allclose(end.translation(), start.translation() + np.array([0, 0, -0.1]), atol=1e-12)
+    expected = start.translation() + np.array([0, 0, -0.1])
+    np.testing.assert_allclose(end.translation(), expected, atol=1e-12)
     R0 = start.rotation().as_matrix()
     np.testing.assert_allclose(
         end.rotation().as_matrix(), R0 @ rpy_matrix((90.0, 0.0, 0.0)), atol=1e-9

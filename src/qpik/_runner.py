@@ -538,7 +538,7 @@ class Experiment:
         for b in self._bindings:
             b.update(0.0, first=True)
         objectives = [b.task for b in self._bindings if not b.spec.constraint]
-        constraints = [b.task for b in self._bindings if b.spec.constraint]
+        constraints = [cast(mink.Task, b.task) for b in self._bindings if b.spec.constraint]
         self.vmax = self._velocity_limits()
         try:
             self.controller = Controller(

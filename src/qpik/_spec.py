@@ -153,7 +153,7 @@ class TaskSpec:
             damping.
         gain: Task gain in [0, 1].
         lm_damping: Levenberg-Marquardt damping (>= 0).
-        priority: Priority level; 0 is the only level the controller solves today.
+        priority: Priority level; reserved: only 0 is accepted today.
         constraint: Enforce the task exactly (passed to ``Controller(constraints=...)``).
         axis: Frame axis of look-at and axis-align tasks, in the frame's coordinates.
         joints: Joint names of a dof-freezing task.
@@ -818,7 +818,16 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
     values["gain"] = t.number("gain", 1.0, ge=0.0, le=1.0)
     values["lm_damping"] = t.number("lm_damping", 0.0, ge=0.0)
     values["priority"] = t.integer("priority", 0, ge=0)
+    if values["priority"] != 0:
+        # Reserved for hierarchical (strict-priority) solving; refuse rather than ignore.
+        raise ctx.error(
+            t.at("priority"),
+            "priority levels are not supported yet: every task is solved at priority 0 "
+            "(use costs to weigh tasks, or constraint = true to enforce one exactly)",
+        )
     values["constraint"] = t.boolean("constraint", kind is TaskType.DOF_FREEZING)
+    if values["constraint"] and kind is TaskType.KINETIC_ENERGY:
+        raise ctx.error(t.at("constraint"), "a 'kinetic_energy' task cannot be a constraint")
     default_name = values.get("frame") or kind.value
     name = t.string("name", default_name)
     if not name or any(ch in name for ch in ".[] "):

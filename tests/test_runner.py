@@ -230,3 +230,118 @@ def test_video(tmp_path: Path) -> None:
     assert video.stat().st_size > 1000
     assert b"ftyp" in video.read_bytes()[:64]
     assert json.loads((out / "metrics.json").read_text())["video"] == "video.mp4"
+
+
+ALL_TASK_TYPES = """\
+model = "panda"
+keyframe = "home"
+[run]
+rate = 100.0
+duration = 1.0
+[[tasks]]
+name = "rel"
+type = "relative_frame"
+frame = "tcp"
+root = "link0"
+position_cost = 1.0
+orientation_cost = 0.1
+[tasks.target]
+type = "offset"
+position = [0.0, 0.05, 0.0]
+duration = 0.5
+[[tasks]]
+name = "look"
+type = "look_at"
+frame = "tcp"
+axis = [0.0, 0.0, 1.0]
+cost = 0.1
+target = { type = "static", position = [0.5, 0.0, 0.0] }
+[[tasks]]
+name = "align"
+type = "axis_align"
+frame = "link7"
+axis = [0.0, 0.0, 1.0]
+cost = 0.01
+[[tasks]]
+type = "damping"
+cost = 1e-3
+[[tasks]]
+type = "kinetic_energy"
+cost = 1e-4
+[[tasks]]
+name = "freeze"
+type = "dof_freezing"
+joints = ["joint7"]
+[[tasks]]
+type = "posture"
+cost = 1e-3
+target = { type = "keyframe", keyframe = "home", duration = 0.5 }
+[acceptance]
+max_error = { rel = { position = 0.01, orientation = 0.5 }, look = 1.0, align = 1.0 }
+"""
+
+
+def test_every_task_type_builds_and_runs(tmp_path: Path) -> None:
+    path = tmp_path / "all.toml"
+    path.write_text(ALL_TASK_TYPES)
+    result = qpik.run(path, out=tmp_path / "run", progress=False)
+    ts = result.timeseries
+    assert all(s.moves for s in ts.statuses())
+    assert np.ptp(ts.q[:, 6]) == 0.0  # joint7 frozen by the dof_freezing constraint
+    look = ts.error("look.angle")
+    assert look[-1] < 0.7 * look[0]  # the tool turns toward the look-at point
+    assert set(ts.error_names) == {
+        "rel.position",
+        "rel.orientation",
+        "look.angle",
+        "align.angle",
+        "posture.joints",
+    }
+
+
+def test_com_shift_on_the_humanoid(tmp_path: Path) -> None:
+    text = """\
+model = "humanoid"
+keyframe = "stand"
+[run]
+rate = 100.0
+duration = 1.5
+[[tasks]]
+name = "left_foot"
+type = "frame"
+frame = "left_foot"
+position_cost = 10.0
+orientation_cost = 10.0
+[[tasks]]
+name = "right_foot"
+type = "frame"
+frame = "right_foot"
+position_cost = 10.0
+orientation_cost = 10.0
+[[tasks]]
+name = "com"
+type = "com"
+cost = 10.0
+gain = 0.5
+target = { type = "com_shift", offset = [0.0, 0.04, -0.03], duration = 1.0 }
+[[tasks]]
+type = "posture"
+cost = 1e-2
+[acceptance]
+final_error = { com = 1e-3, left_foot = { position = 1e-3, orientation = 1e-2 } }
+"""
+    path = tmp_path / "shift.toml"
+    path.write_text(text)
+    result = qpik.run(path, out=tmp_path / "run", progress=False)
+    assert result.passed, result.failures
+    robot = qpik.load_robot("humanoid")
+
+    def com(q: np.ndarray) -> np.ndarray:
+        data = mujoco.MjData(robot.model)
+        data.qpos[:] = q
+        mujoco.mj_kinematics(robot.model, data)
+        mujoco.mj_comPos(robot.model, data)
+        return np.array(data.subtree_com[1])
+
+    com0, com1 = com(result.timeseries.q[0]), com(result.timeseries.q[-1])
+    np.testing.assert_allclose(com1 - com0, [0.0, 0.04, -0.03], atol=2e-3)

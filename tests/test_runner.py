@@ -185,10 +185,11 @@ def test_progress_bar_and_summary_on_stderr(
 @pytest.mark.slow
 def test_long_humanoid_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """60 s of simulated time on the humanoid: progress bar, and consistent outputs."""
+    n = round(60.0 * qpik.load_spec("humanoid_reach").rate)
     result = qpik.run("humanoid_reach", out=tmp_path, duration=60.0, progress=True)
     _, err = capsys.readouterr()
-    assert "6000/6000" in err
-    assert result.metrics["ticks"] == 6000
+    assert f"{n}/{n} ticks" in err
+    assert result.metrics["ticks"] == n
     assert result.metrics["wall_time"] < 60.0
     _check_consistency(tmp_path, result)
     assert result.passed, result.failures

@@ -9,6 +9,7 @@ video and says why.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -93,14 +94,25 @@ class VideoWriter:
 
 
 class _Viewer:
+    """Shows each tick in the passive viewer, paced to real time."""
+
     def __init__(self, exp: Any, handle: Any) -> None:
         self._exp = exp
         self._handle = handle
+        self._start: float | None = None
 
     def on_tick(self, rec: Any) -> None:
-        if self._handle.is_running():
+        if not self._handle.is_running():
+            return
+        now = time.perf_counter()
+        if self._start is None:
+            self._start = now - rec.t
+        ahead = rec.t + self._exp.dt - (now - self._start)
+        if ahead > 0:
+            time.sleep(ahead)
+        with self._handle.lock():
             self._exp.plant.render_data()
-            self._handle.sync()
+        self._handle.sync()
 
     def close(self) -> None:
         self._handle.close()

@@ -1010,16 +1010,15 @@ class QuadprogBackend(Backend):
         return {}
 
     def reset(self) -> None:
-        pass
+        self._eye = np.eye(self.n)
 
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import quadprog
 
-        n = self.n
-        eye = np.eye(n)
+        eye = self._eye
         fixed = qp.lb == qp.ub
-        lo = np.isfinite(qp.lb) & ~fixed
-        hi = np.isfinite(qp.ub) & ~fixed
+        lo = np.isfinite(qp.lb)
+        hi = np.isfinite(qp.ub)
         blocks: list[FloatArray] = []
         rhs: list[Any] = []
         # quadprog's constraints are C^T x >= b with the first meq rows as equalities.
@@ -1027,6 +1026,8 @@ class QuadprogBackend(Backend):
             blocks.append(qp.A)
             rhs.append(qp.b)
         if fixed.any():
+            lo &= ~fixed
+            hi &= ~fixed
             blocks.append(eye[fixed])
             rhs.append(qp.lb[fixed])
         meq = sum(blk.shape[0] for blk in blocks)
@@ -1035,13 +1036,11 @@ class QuadprogBackend(Backend):
             rhs.append(-qp.h)  # type: ignore[operator]
         blocks += [eye[lo], -eye[hi]]
         rhs += [qp.lb[lo], -qp.ub[hi]]
-        C = np.vstack(blocks)
+        C = np.concatenate(blocks)
         bvec = np.concatenate(rhs)
         t1 = time.perf_counter()
         try:
-            x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(
-                qp.H, -qp.c, np.ascontiguousarray(C.T), bvec, meq
-            )
+            x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(qp.H, -qp.c, C.T, bvec, meq)
         except ValueError as err:
             if _QUADPROG_INFEASIBLE not in str(err):
                 raise

@@ -13,6 +13,9 @@ Run from the repository root (needs ``../shared/models/menagerie``)::
     PYTHONPATH=src python benchmarks/bench_backends.py [--ticks 500] [--repeats 3]
 
 It prints a markdown table and writes it to ``benchmarks/RESULTS_backends.md``.
+With ``--tolerances`` it instead prints how far each backend lands from mink's answer
+under several tolerance settings (warm and cold), the measurements behind qpik's
+default settings in ``docs/backends.md``.
 """
 
 from __future__ import annotations
@@ -102,6 +105,58 @@ def time_qpsolvers(
     return times.min(axis=0), err
 
 
+TOLERANCE_CASES: list[tuple[str, str, dict[str, Any]]] = [
+    ("daqp", "daqp defaults (qpik's)", {}),
+    (
+        "osqp",
+        "osqp defaults: eps 1e-3, no polishing",
+        {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": False},
+    ),
+    ("osqp", "eps 1e-6, polishing", {"eps_abs": 1e-6, "eps_rel": 1e-6}),
+    ("osqp", "eps 1e-8, polishing", {"eps_abs": 1e-8, "eps_rel": 1e-8}),
+    ("osqp", "eps 1e-9, no polishing", {"polishing": False}),
+    ("osqp", "eps 1e-9, polishing (qpik)", {}),
+    ("proxqp", "proxsuite defaults: eps_abs 1e-5", {"eps_abs": 1e-5}),
+    ("proxqp", "eps_abs 1e-9", {"eps_abs": 1e-9}),
+    ("proxqp", "eps_abs 1e-11 (qpik)", {}),
+    ("quadprog", "(no settings)", {}),
+]
+
+
+def tolerances(tests: Any, ticks: int) -> str:
+    lines = [
+        "| sequence | backend | settings | warm max err [rad/s] | cold max err [rad/s] "
+        "| warm median iters | warm median [µs] | cold median [µs] |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for robot in ("panda", "g1"):
+        seq = tests.mink_sequence(robot, ticks)
+        n = seq[0]["H"].shape[0]
+        for name, label, settings in TOLERANCE_CASES:
+            if name not in {b.value for b in available_backends()}:
+                continue
+            cells = []
+            iters: list[int] = []
+            for warm in (True, False):
+                backend = make_backend(name, n, settings=settings, warm_start=warm)
+                err, times = 0.0, []
+                with _quiet_c_stdout():
+                    for qp in seq:
+                        t0 = time.perf_counter()
+                        result = backend.solve(*_args(qp))
+                        times.append(time.perf_counter() - t0)
+                        if warm:
+                            iters.append(result.iterations)
+                        x = result.x if result.x is not None else result.info["x_raw"]
+                        err = max(err, float(np.abs(x - qp["v_mink"]).max()))
+                cells.append((err, float(np.median(times)) * 1e6))
+            lines.append(
+                f"| {robot} (nv={n}) | {name} | {label} | {cells[0][0]:.1e} | {cells[1][0]:.1e} "
+                f"| {np.median(iters):.0f} | {cells[0][1]:.0f} | {cells[1][1]:.0f} |"
+            )
+    return "\n".join(lines)
+
+
 def machine() -> str:
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError):
@@ -125,6 +180,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ticks", type=int, default=500, help="ticks per robot sequence")
     parser.add_argument("--repeats", type=int, default=3, help="repeats per tick (min kept)")
+    parser.add_argument(
+        "--tolerances", action="store_true", help="print the tolerance study instead"
+    )
     args = parser.parse_args()
 
     tests = _load_test_module()
@@ -132,6 +190,9 @@ def main() -> int:
         print("benchmark needs ../shared/models/menagerie next to the repository", file=sys.stderr)
         return 1
     warnings.filterwarnings("ignore")  # qpsolvers/osqp deprecation chatter
+    if args.tolerances:
+        print(tolerances(tests, args.ticks))
+        return 0
     skip = 5  # first ticks include setup; reported as steady state
     rows = []
     for robot in ("panda", "g1"):

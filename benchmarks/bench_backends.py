@@ -114,6 +114,7 @@ TOLERANCE_CASES: list[tuple[str, str, dict[str, Any]]] = [
     ),
     ("osqp", "eps 1e-6, polishing", {"eps_abs": 1e-6, "eps_rel": 1e-6}),
     ("osqp", "eps 1e-8, polishing", {"eps_abs": 1e-8, "eps_rel": 1e-8}),
+    ("osqp", "eps 1e-8, no polishing", {"eps_abs": 1e-8, "eps_rel": 1e-8, "polishing": False}),
     ("osqp", "eps 1e-9, no polishing", {"polishing": False}),
     ("osqp", "eps 1e-9, polishing (qpik)", {}),
     ("proxqp", "proxsuite defaults: eps_abs 1e-5", {"eps_abs": 1e-5}),
@@ -126,7 +127,7 @@ TOLERANCE_CASES: list[tuple[str, str, dict[str, Any]]] = [
 def tolerances(tests: Any, ticks: int) -> str:
     lines = [
         "| sequence | backend | settings | warm max err [rad/s] | cold max err [rad/s] "
-        "| warm median iters | warm median [µs] | cold median [µs] |",
+        "| warm / cold median iters | warm median [µs] | cold median [µs] |",
         "|---|---|---|---:|---:|---:|---:|---:|",
     ]
     for robot in ("panda", "g1"):
@@ -136,7 +137,7 @@ def tolerances(tests: Any, ticks: int) -> str:
             if name not in {b.value for b in available_backends()}:
                 continue
             cells = []
-            iters: list[int] = []
+            iters: dict[bool, list[int]] = {True: [], False: []}
             for warm in (True, False):
                 backend = make_backend(name, n, settings=settings, warm_start=warm)
                 err, times = 0.0, []
@@ -145,14 +146,14 @@ def tolerances(tests: Any, ticks: int) -> str:
                         t0 = time.perf_counter()
                         result = backend.solve(*_args(qp))
                         times.append(time.perf_counter() - t0)
-                        if warm:
-                            iters.append(result.iterations)
+                        iters[warm].append(result.iterations)
                         x = result.x if result.x is not None else result.info["x_raw"]
                         err = max(err, float(np.abs(x - qp["v_mink"]).max()))
                 cells.append((err, float(np.median(times)) * 1e6))
             lines.append(
                 f"| {robot} (nv={n}) | {name} | {label} | {cells[0][0]:.1e} | {cells[1][0]:.1e} "
-                f"| {np.median(iters):.0f} | {cells[0][1]:.0f} | {cells[1][1]:.0f} |"
+                f"| {np.median(iters[True]):.0f} / {np.median(iters[False]):.0f} "
+                f"| {cells[0][1]:.0f} | {cells[1][1]:.0f} |"
             )
     return "\n".join(lines)
 
@@ -164,7 +165,11 @@ def machine() -> str:
             if line.startswith("model name"):
                 cpu = line.split(":", 1)[1].strip()
                 break
-    return f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}"
+    load = ""
+    with contextlib.suppress(OSError):
+        # Other jobs on a shared machine inflate the absolute times (less so the ratios).
+        load = ", load average at start " + " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    return f"{cpu}, {os.cpu_count()} logical cores, {platform.system()} {platform.release()}{load}"
 
 
 def versions() -> str:

@@ -52,7 +52,7 @@ class BackendName(str, enum.Enum):
     """The QP backends qpik ships adapters for."""
 
     DAQP = "daqp"
-    """Dual active-set solver (exact up to its feasibility tolerance); qpik's default."""
+    """Dual active-set solver (exact up to its feasibility tolerance); fastest here."""
     OSQP = "osqp"
     """ADMM solver (first-order; accurate only with polishing and tight tolerances)."""
     PROXQP = "proxqp"
@@ -644,8 +644,8 @@ class OsqpBackend(Backend):
     # ADMM is a first-order method: at osqp's defaults (eps 1e-3, no polishing) the
     # velocity was off by up to 4.8 rad/s on the G1 sequence. Polishing (solving the KKT
     # system of the guessed active set) recovers the exact solution when it succeeds;
-    # eps 1e-9 makes the active-set guess reliable and bounds the error to about 2.5e-5
-    # rad/s where it does not (1e-8: 2.5e-4). Measurements in docs/backends.md.
+    # eps 1e-9 makes the active-set guess reliable and bounds the error to 1e-5..6e-5
+    # rad/s where it does not (1e-8: up to 5.8e-4). Measurements in docs/backends.md.
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType(
         {
             "eps_abs": 1e-9,

@@ -391,9 +391,13 @@ def test_infeasible_is_reported_and_does_not_poison_next_tick(name: BackendName)
 @pytest.mark.parametrize("name", BACKENDS, ids=_ids)
 def test_crossed_bounds_are_infeasible_without_calling_the_backend(name: BackendName) -> None:
     qp = {"H": np.eye(3), "c": np.zeros(3), "lb": np.array([0, 2.0, 0]), "ub": np.ones(3)}
-    result = solve(make_backend(name, 3), qp)
+    backend = make_backend(name, 3)
+    nominal = next(control_loop(3, 0, 0, 1))
+    solve(backend, nominal)
+    result = solve(backend, qp)
     assert (result.found, result.outcome, result.x) == (False, BackendOutcome.INFEASIBLE, None)
     assert result.status == "lb[1] = 2 > ub[1] = 1 (qpik pre-check)"
+    assert_same(solve(backend, nominal).x, solve(make_backend(name, 3), nominal).x, name)
 
 
 @pytest.mark.parametrize(

@@ -325,8 +325,10 @@ class Backend(abc.ABC):
         bad = np.flatnonzero(qp.lb > qp.ub)
         if bad.size:
             # Checked here because osqp rejects such data inside update() without raising
-            # and then solves the previous tick's problem.
+            # and then solves the previous tick's problem. Reset like any failed solve, so
+            # the tick after a fault is answered as by a fresh adapter.
             i = int(bad[0])
+            self.reset()
             return BackendResult(
                 x=None,
                 found=False,

@@ -52,7 +52,7 @@ class BackendName(str, enum.Enum):
     """The QP backends qpik ships adapters for."""
 
     DAQP = "daqp"
-    """Dual active-set solver (exact up to its feasibility tolerance); qpik's default."""
+    """Dual active-set solver (exact up to its feasibility tolerance); fastest here."""
     OSQP = "osqp"
     """ADMM solver (first-order; accurate only with polishing and tight tolerances)."""
     PROXQP = "proxqp"
@@ -331,8 +331,10 @@ class Backend(abc.ABC):
         bad = np.flatnonzero(qp.lb > qp.ub)
         if bad.size:
             # Checked here because osqp rejects such data inside update() without raising
-            # and then solves the previous tick's problem.
+            # and then solves the previous tick's problem. Reset like any failed solve, so
+            # the tick after a fault is answered as by a fresh adapter.
             i = int(bad[0])
+            self.reset()
             return BackendResult(
                 x=None,
                 found=False,
@@ -836,8 +838,8 @@ class OsqpBackend(Backend):
     # ADMM is a first-order method: at osqp's defaults (eps 1e-3, no polishing) the
     # velocity was off by up to 4.8 rad/s on the G1 sequence. Polishing (solving the KKT
     # system of the guessed active set) recovers the exact solution when it succeeds;
-    # eps 1e-9 makes the active-set guess reliable and bounds the error to about 2.5e-5
-    # rad/s where it does not (1e-8: 2.5e-4). Measurements in docs/backends.md.
+    # eps 1e-9 makes the active-set guess reliable and bounds the error to 1e-5..6e-5
+    # rad/s where it does not (1e-8: up to 5.8e-4). Measurements in docs/backends.md.
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType(
         {
             "eps_abs": 1e-9,
@@ -1202,16 +1204,15 @@ class QuadprogBackend(Backend):
         return {}
 
     def reset(self) -> None:
-        pass
+        self._eye = np.eye(self.n)
 
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import quadprog
 
-        n = self.n
-        eye = np.eye(n)
+        eye = self._eye
         fixed = qp.lb == qp.ub
-        lo = np.isfinite(qp.lb) & ~fixed
-        hi = np.isfinite(qp.ub) & ~fixed
+        lo = np.isfinite(qp.lb)
+        hi = np.isfinite(qp.ub)
         blocks: list[FloatArray] = []
         rhs: list[Any] = []
         # quadprog's constraints are C^T x >= b with the first meq rows as equalities.
@@ -1219,6 +1220,8 @@ class QuadprogBackend(Backend):
             blocks.append(qp.A)
             rhs.append(qp.b)
         if fixed.any():
+            lo &= ~fixed
+            hi &= ~fixed
             blocks.append(eye[fixed])
             rhs.append(qp.lb[fixed])
         meq = sum(blk.shape[0] for blk in blocks)
@@ -1227,13 +1230,11 @@ class QuadprogBackend(Backend):
             rhs.append(-qp.h)  # type: ignore[operator]
         blocks += [eye[lo], -eye[hi]]
         rhs += [qp.lb[lo], -qp.ub[hi]]
-        C = np.vstack(blocks)
+        C = np.concatenate(blocks)
         bvec = np.concatenate(rhs)
         t1 = time.perf_counter()
         try:
-            x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(
-                qp.H, -qp.c, np.ascontiguousarray(C.T), bvec, meq
-            )
+            x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(qp.H, -qp.c, C.T, bvec, meq)
         except ValueError as err:
             if _QUADPROG_INFEASIBLE not in str(err):
                 raise

@@ -166,13 +166,17 @@ class StepResult:
     @property
     def sigma_min(self) -> float:
         """Smallest singular value of the stacked cost-weighted task Jacobian (rows of the
-        frame, relative-frame, CoM and other residual tasks; posture and damping excluded).
+        frame, relative-frame, CoM and other residual tasks with non-zero cost; posture
+        and damping excluded).
         Computed on first access. ``nan`` when there are no such rows."""
         if self._sigma_min is None:
             W = None
             if self._block is not None:
                 _, nv, _, task_rows = self._layout
                 W = self._block[: task_rows * nv].reshape(task_rows, nv)
+                # Rows of zero cost (a position-only frame task's orientation) are not
+                # part of the task: they would make every sigma_min zero.
+                W = W[np.abs(W).max(axis=1) > 0.0]
             if W is None or W.shape[0] == 0:
                 self._sigma_min = math.nan
             else:

@@ -177,9 +177,10 @@ class _FrameTerm(_RowTerm):
 
 
 class _FrameBatch(_RowTerm):
-    """Several ``mink.FrameTask`` rows computed together: per frame only MuJoCo's Jacobian
-    and mink's native SE(3) calls; cost weighting and the (6, nv) products are one batched
-    operation for all frames. Each member term's ``error`` is kept for telemetry."""
+    """Several ``mink.FrameTask`` rows computed in one loop: per frame MuJoCo's Jacobian,
+    mink's native SE(3) calls and one (6, nv) product; cost weighting, residuals and the
+    LM term are one operation for all frames. Each member's ``error`` is kept for
+    telemetry."""
 
     def __init__(self, terms: list[_FrameTerm], nv: int) -> None:
         nf = len(terms)
@@ -190,27 +191,38 @@ class _FrameBatch(_RowTerm):
         for i, t in enumerate(terms):
             t._jac = self._jac[i]
             t._jp, t._jr = t._jac[:3], t._jac[3:]
-        self._M = np.zeros((nf, 6, 6))
         self._E = np.zeros((nf, 6))
-        self._neg_cost = np.zeros((nf, 6, 1))
+        self._neg_cost = np.zeros((6 * nf, 1))
         self._r_coef = np.zeros((nf, 6))
-        self._lm = np.zeros(nf)
+        self._lm6 = np.zeros(6 * nf)
+        self._any_lm = False
         self._key: tuple = ()
+        self._W: np.ndarray | None = None
+        self._W_rows: list[np.ndarray] = []
+        self._index = list(range(nf))
         self.error = np.zeros(0)
         self._calls = [
-            (t, t._jacfn, t._model, t._data, t._jp, t._jr, t._id, t._xmat, t._xpos, self._M[i])
-            for i, t in enumerate(terms)
+            (t, t._jacfn, t._model, t._data, t._jp, t._jr, t._id, t._xmat, t._xpos, t._jac)
+            for t in terms
         ]
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        if W is not self._W:
+            # Per-frame (6, nv) products: numpy's stacked matmul is much slower than a
+            # few 2-D BLAS calls at these sizes.
+            self._W = W
+            self._W_rows = [W[6 * i : 6 * i + 6] for i in range(len(self.terms))]
         E = self._E
         x2w = _native.xmat_xpos_to_wxyz_xyz
         rminus = _native.se3_rminus
         jlog = _native.se3_jlog
         invmul = _native.se3_inverse_multiply
         radj = _native.se3_rotation_adjoint_from_xmat
+        matmul = np.matmul
         key = [scale]
-        for i, (t, jacfn, m, d, jp, jr, fid, xmat, xpos, Mi) in enumerate(self._calls):
+        for (t, jacfn, m, d, jp, jr, fid, xmat, xpos, jac), Wi, i in zip(
+            self._calls, self._W_rows, self._index, strict=True
+        ):
             task = t.task
             target = task.transform_target_to_world
             if target is None:
@@ -221,7 +233,7 @@ class _FrameBatch(_RowTerm):
             err = rminus(tw, frame)
             t.error = err
             E[i] = err
-            np.matmul(jlog(invmul(tw, frame)), radj(xmat), out=Mi)
+            matmul(jlog(invmul(tw, frame)) @ radj(xmat), jac, out=Wi)
             key.append(task.cost.tobytes())
             key.append(task.gain)
             key.append(task.lm_damping)
@@ -230,18 +242,14 @@ class _FrameBatch(_RowTerm):
             self._key = tkey
             for i, t in enumerate(self.terms):
                 cost = t.task.cost
-                self._neg_cost[i, :, 0] = -cost
+                self._neg_cost[6 * i : 6 * i + 6, 0] = -cost
                 self._r_coef[i] = cost * (t.task.gain * scale)
-                self._lm[i] = t.task.lm_damping
-            self._any_lm = bool(self._lm.any())
-        M = self._M
-        M *= self._neg_cost
-        nf = len(self.terms)
-        np.matmul(M, self._jac, out=W.reshape(nf, 6, -1))
-        r2 = r.reshape(nf, 6)
-        np.multiply(E, self._r_coef, out=r2)
+                self._lm6[6 * i : 6 * i + 6] = t.task.lm_damping
+            self._any_lm = bool(self._lm6.any())
+        W *= self._neg_cost
+        np.multiply(E, self._r_coef, out=r.reshape(len(self.terms), 6))
         if self._any_lm:
-            return float(self._lm.dot(np.einsum("ij,ij->i", r2, r2))) / (scale * scale)
+            return float((r * self._lm6).dot(r)) / (scale * scale)
         return 0.0
 
 

@@ -12,7 +12,7 @@ Run from the repository root (needs ``../shared/models/menagerie``)::
 
     PYTHONPATH=src python benchmarks/bench_backends.py [--ticks 500] [--repeats 3]
 
-It prints a markdown table and writes it to ``benchmarks/RESULTS_backends.md``.
+It prints a markdown table and writes it to its section of ``benchmarks/RESULTS.md``.
 With ``--tolerances`` it instead prints how far each backend lands from mink's answer
 under several tolerance settings (warm and cold), the measurements behind qpik's
 default settings in ``docs/backends.md``.
@@ -254,7 +254,10 @@ def main() -> int:
         f"{table}\n"
     )
     print(report)
-    (HERE / "RESULTS_backends.md").write_text(report)
+    sys.path.insert(0, str(HERE))
+    from _results import write_section
+
+    write_section("backends", report.replace("# Backend adapters", "## Backend adapters", 1))
     return 0
 
 

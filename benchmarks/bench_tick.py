@@ -264,7 +264,10 @@ def main(argv: list[str] | None = None) -> int:
             f"daqp {_ver('daqp')}, qpik {qpik.__version__}\n\n"
             "Goal: qpik/mink <= 0.25 on the Panda and <= 0.35 on the humanoid (daqp).\n\n"
         )
-        _write_section("tick", header + table + "\n")
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from _results import write_section
+
+        write_section("tick", header + table + "\n")
     return 0
 
 
@@ -281,21 +284,6 @@ def _ver(pkg: str) -> str:
         return version(pkg)
     except Exception:
         return "?"
-
-
-def _write_section(key: str, text: str) -> None:
-    """Replace the section between <!-- key --> markers in RESULTS.md (or append it)."""
-    path = ROOT / "benchmarks" / "RESULTS.md"
-    start, end = f"<!-- {key} -->", f"<!-- /{key} -->"
-    body = path.read_text() if path.exists() else "# Benchmark results\n\n"
-    block = f"{start}\n{text}{end}\n"
-    if start in body and end in body:
-        pre, rest = body.split(start, 1)
-        _, post = rest.split(end, 1)
-        body = pre + block + post.lstrip("\n")
-    else:
-        body = body.rstrip("\n") + "\n\n" + block
-    path.write_text(body)
 
 
 if __name__ == "__main__":

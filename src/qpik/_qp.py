@@ -388,6 +388,44 @@ class _PostureTerm(_RowTerm):
         return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
 
 
+class _PostureDiag:
+    """A posture or damping task added onto the Hessian diagonal (H += cost^2, c +=
+    cost^2 * gain * e / dt) instead of as nv rows of W: cheaper when nv is large."""
+
+    def __init__(self, term: _PostureTerm) -> None:
+        self.term = term
+        self.task = term.task
+        nv = term.k
+        self._key: tuple = ()
+        self._d2 = np.zeros(nv)
+        self._coef = np.zeros(nv)
+        self._tmp = np.zeros(nv)
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.term.error
+
+    def fill(self, H_diag: np.ndarray, c: np.ndarray, scale: float) -> float:
+        term, task = self.term, self.task
+        cost = task.cost
+        key = (cost.tobytes(), task.gain, scale)
+        if key != self._key:
+            self._key = key
+            np.multiply(cost * cost, term._mask, out=self._d2)
+            np.multiply(self._d2, task.gain * scale, out=self._coef)
+        H_diag += self._d2
+        if term._damping_only:
+            return 0.0
+        term._evaluate()
+        e = term.error
+        np.multiply(self._coef, e, out=self._tmp)
+        c += self._tmp
+        lm = task.lm_damping
+        if lm:
+            return lm * task.gain * task.gain * float(self._d2.dot(e * e))
+        return 0.0
+
+
 class _GenericRowTerm(_RowTerm):
     """Any ``mink.Task`` without a fast path: its own error and Jacobian."""
 
@@ -491,6 +529,10 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
 # -------------------------------------------------------------------------- limits
 
 
+_DIAG_POSTURE_NV = 12
+"""Models with more dofs than this get posture and damping tasks on the diagonal."""
+
+
 class Assembler:
     """Builds the tick's QP into preallocated buffers (velocity units).
 
@@ -539,6 +581,12 @@ class Assembler:
         frames = [t for t in row_terms if type(t) is _FrameTerm]
         if len(frames) >= 2:
             row_terms = [_FrameBatch(frames, nv)] + [t for t in row_terms if t not in frames]
+        # Posture and damping: as rows of W for small models (one product for all), on
+        # the Hessian diagonal for large ones (nv rows would dominate W^T W).
+        self._diag_terms: list[_PostureDiag] = []
+        if nv > _DIAG_POSTURE_NV:
+            self._diag_terms = [_PostureDiag(t) for t in row_terms if isinstance(t, _PostureTerm)]
+            row_terms = [t for t in row_terms if not isinstance(t, _PostureTerm)]
         # Posture-like rows last: W[:task_rows] is the Jacobian of the "real" tasks.
         row_terms.sort(key=lambda t: isinstance(t, _PostureTerm))
         self.task_rows = sum(t.k for t in row_terms if not isinstance(t, _PostureTerm))
@@ -547,8 +595,6 @@ class Assembler:
         self.H = np.zeros((nv, nv))
         self._Hd = self.H.reshape(-1)[:: nv + 1]
         self.c = np.zeros(nv)
-        # r @ W alone (c before dense terms): the progress ratio needs it.
-        self.c_rows = self.c if not self._other_terms else np.zeros(nv)
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
@@ -798,8 +844,8 @@ class Assembler:
         H, c, W = self.H, self.c, self.W
         np.matmul(W.T, W, out=H)
         np.matmul(self.r, W, out=c)
-        if self._other_terms:
-            self.c_rows[:] = c
+        for dterm in self._diag_terms:
+            mu += dterm.fill(self._Hd, c, scale)
         for term in self._other_terms:
             mu += term.fill(H, c, scale)
         self._Hd += damping + mu

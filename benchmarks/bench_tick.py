@@ -5,8 +5,8 @@ Run from the repository root:
     python benchmarks/bench_tick.py            # full run, writes benchmarks/RESULTS.md
     python benchmarks/bench_tick.py --quick    # short run, prints only
 
-Scenarios (shipped models):
-- panda: FrameTask on the TCP tracking a 10 cm circle (with a small wrist rotation) plus a
+Scenarios (shipped models, from tests/scenarios.py, the ones the tests compare to mink):
+- panda: FrameTask on the TCP tracking a 10 cm circle (with wrist rotations) plus a
   PostureTask; ConfigurationLimit + VelocityLimit (datasheet limits).
 - humanoid: both feet (FrameTask), CoM, both hands moving, posture; ConfigurationLimit,
   VelocityLimit and FreeJointVelocityLimit.
@@ -28,7 +28,6 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import mink
@@ -40,89 +39,23 @@ import qpik
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@dataclass
-class Scenario:
-    name: str
-    model: mujoco.MjModel
-    q0: np.ndarray
-    make_tasks: Callable[[mink.Configuration], tuple[list, Callable[[float], None]]]
-    make_limits: Callable[[mujoco.MjModel], list]
-    frames: list[str]
-    com: bool
+sys.path.insert(0, str(ROOT / "tests"))
+from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
 
 
 def _panda() -> Scenario:
-    robot = qpik.load_robot("panda")
-    model = robot.model
-    q0 = robot.keyframe("home")
-
-    def make_tasks(cfg: mink.Configuration) -> tuple[list, Callable[[float], None]]:
-        ft = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=1.0, lm_damping=1.0)
-        pt = mink.PostureTask(model, cost=1e-2)
-        ft.set_target_from_configuration(cfg)
-        pt.set_target_from_configuration(cfg)
-        T0 = ft.transform_target_to_world.copy()
-
-        def move(t: float) -> None:
-            w = 2.0 * np.pi * 0.5
-            offset = np.array([0.0, 0.1 * np.cos(w * t) - 0.1, 0.1 * np.sin(w * t)])
-            rot = mink.SO3.from_rpy_radians(0.2 * np.sin(w * t), 0.0, 0.0)
-            ft.set_target(mink.SE3.from_translation(offset) @ T0 @ mink.SE3.from_rotation(rot))
-
-        return [ft, pt], move
-
-    def make_limits(m: mujoco.MjModel) -> list:
-        return [mink.ConfigurationLimit(m), mink.VelocityLimit(m, robot.velocity_limits)]
-
-    return Scenario("panda", model, q0, make_tasks, make_limits, ["tcp"], False)
+    return shipped_arm("panda", amplitude=0.1)
 
 
 def _humanoid() -> Scenario:
-    robot = qpik.load_robot("humanoid")
-    model = robot.model
-    q0 = robot.keyframe(robot.default_keyframe or "stand")
-    feet = list(robot.feet)
-    hands = ["left_hand", "right_hand"]
+    return shipped_humanoid()
 
-    def make_tasks(cfg: mink.Configuration) -> tuple[list, Callable[[float], None]]:
-        foot_tasks = [
-            mink.FrameTask(f, "site", position_cost=10.0, orientation_cost=10.0) for f in feet
-        ]
-        hand_tasks = [
-            mink.FrameTask(h, "site", position_cost=1.0, orientation_cost=0.2, lm_damping=1.0)
-            for h in hands
-        ]
-        com = mink.ComTask(cost=10.0)
-        posture = mink.PostureTask(model, cost=1e-1)
-        tasks = [*foot_tasks, com, *hand_tasks, posture]
-        for t in tasks:
-            t.set_target_from_configuration(cfg)
-        H0 = [h.transform_target_to_world.copy() for h in hand_tasks]
 
-        def move(t: float) -> None:
-            w = 2.0 * np.pi * 0.4
-            for i, h in enumerate(hand_tasks):
-                side = 1.0 if i else -1.0
-                off = np.array(
-                    [
-                        0.12 * np.sin(w * t),
-                        side * 0.05 * np.sin(2 * w * t),
-                        0.1 * np.sin(w * t + side),
-                    ]
-                )
-                h.set_target(mink.SE3.from_translation(off) @ H0[i])
-
-        return tasks, move
-
-    def make_limits(m: mujoco.MjModel) -> list:
-        lin, ang = robot.free_joint_velocity_limit or (1.0, 3.0)
-        return [
-            mink.ConfigurationLimit(m),
-            mink.VelocityLimit(m, robot.velocity_limits),
-            mink.FreeJointVelocityLimit(m, max_linear_velocity=lin, max_angular_velocity=ang),
-        ]
-
-    return Scenario("humanoid", model, q0, make_tasks, make_limits, [*feet, *hands], True)
+def _frames(sc: Scenario) -> tuple[list[str], bool]:
+    """Site frames and whether a CoM task is present (for the floor)."""
+    frames = [t.frame_name for t in sc.tasks if isinstance(t, mink.FrameTask)]
+    com = any(isinstance(t, mink.ComTask) for t in sc.tasks)
+    return frames, com
 
 
 def _floor_fn(sc: Scenario, cfg: mink.Configuration, ctrl: qpik.Controller) -> Callable[[], None]:
@@ -131,7 +64,8 @@ def _floor_fn(sc: Scenario, cfg: mink.Configuration, ctrl: qpik.Controller) -> C
 
     m, d = sc.model, cfg.data
     nv = m.nv
-    ids = [m.site(f).id for f in sc.frames]
+    frames, has_com = _frames(sc)
+    ids = [m.site(f).id for f in frames]
     jp, jr = np.zeros((3, nv)), np.zeros((3, nv))
     jc = np.zeros((3, nv))
     qp = ctrl._qp
@@ -149,21 +83,21 @@ def _floor_fn(sc: Scenario, cfg: mink.Configuration, ctrl: qpik.Controller) -> C
         mujoco.mj_comPos(m, d)
         for i in ids:
             mujoco.mj_jacSite(m, d, jp, jr, i)
-        if sc.com:
+        if has_com:
             mujoco.mj_jacSubtreeCom(m, d, jc, 1)
         daqp.solve(H, c, A, bu, bl, sense)
 
     return floor
 
 
-def run(sc: Scenario, *, blocks: int, block: int, solver: str, dt: float) -> dict:
-    cfg_m = mink.Configuration(sc.model, sc.q0)
-    cfg_q = mink.Configuration(sc.model, sc.q0)
-    tasks_m, move_m = sc.make_tasks(cfg_m)
-    tasks_q, move_q = sc.make_tasks(cfg_q)
-    limits_m = sc.make_limits(sc.model)
-    limits_q = sc.make_limits(sc.model)
-    ctrl = qpik.Controller(sc.model, tasks=tasks_q, limits=limits_q, solver=solver, q0=sc.q0)
+def run(make: Callable[[], Scenario], *, blocks: int, block: int, solver: str, dt: float) -> dict:
+    # Two identical scenarios (own tasks and targets): one for qpik, one for mink.
+    sc_q, sc_m = make(), make()
+    cfg_m = mink.Configuration(sc_m.model, sc_m.q0)
+    ctrl = qpik.Controller(
+        sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, solver=solver, q0=sc_q.q0
+    )
+    sc = sc_q
     pc = time.perf_counter
     t_q: list[float] = []
     t_m: list[float] = []
@@ -176,7 +110,7 @@ def run(sc: Scenario, *, blocks: int, block: int, solver: str, dt: float) -> dic
         bq: list[float] = []
         bm: list[float] = []
         for _ in range(block):
-            move_q(k_q * dt)
+            sc_q.move(k_q * dt)
             t0 = pc()
             res = ctrl.step(dt=dt)
             bq.append(pc() - t0)
@@ -184,9 +118,9 @@ def run(sc: Scenario, *, blocks: int, block: int, solver: str, dt: float) -> dic
             if not res.status.moves:
                 raise RuntimeError(f"qpik tick failed: {res.status} {res.message}")
         for _ in range(block):
-            move_m(k_m * dt)
+            sc_m.move(k_m * dt)
             t0 = pc()
-            v = mink.solve_ik(cfg_m, tasks_m, dt, solver, damping=1e-12, limits=limits_m)
+            v = mink.solve_ik(cfg_m, sc_m.tasks, dt, solver, damping=1e-12, limits=sc_m.limits)
             cfg_m.integrate_inplace(v, dt)
             bm.append(pc() - t0)
             k_m += 1
@@ -246,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     blocks, block = (4, 100) if args.quick else (args.blocks, args.block)
     rows = [
-        run(sc(), blocks=blocks, block=block, solver=args.solver, dt=0.005)
-        for sc in (_panda, _humanoid)
+        run(make, blocks=blocks, block=block, solver=args.solver, dt=0.005)
+        for make in (_panda, _humanoid)
     ]
     table = _table(rows, args.solver)
     print(table)

@@ -321,7 +321,7 @@ class Backend(abc.ABC):
         """
         if not check:
             qp = QPData(H, c, lb, ub, G, h, A, b)
-            return self._run(qp, None, trusted=True)
+            return self._run(qp, None)
         qp = self._check_problem(H, c, lb, ub, G, h, A, b)
         x0 = None
         if warm_start is not None:
@@ -363,8 +363,7 @@ class Backend(abc.ABC):
 
         return solve
 
-    def _run(self, qp: QPData, x0: FloatArray | None, *, trusted: bool = False) -> BackendResult:
-        self._trusted = trusted
+    def _run(self, qp: QPData, x0: FloatArray | None) -> BackendResult:
         try:
             result = self._solve(qp, x0)
         except BaseException as err:
@@ -561,9 +560,6 @@ class DaqpBackend(Backend):
         self._model: Any = None
         self._shape: tuple[int, int] | None = None
         self._buffers: tuple[Any, ...] = ()
-        self._box_arrays: tuple[Any, ...] = ()
-        self._trusted = False
-        self._no_rows = np.zeros((0, self.n))
         state = getattr(self, "_bound_state", None)
         if state is not None:
             state[0] = None
@@ -649,103 +645,9 @@ class DaqpBackend(Backend):
 
         return solve
 
-    @staticmethod
-    def _stacked(qp: QPData) -> tuple[FloatArray, FloatArray] | None:
-        """The caller's (upper, lower) arrays when its bounds and row bounds are views of
-        two stacked arrays ``[ub; h]`` and ``[lb; -inf]`` (the controller's layout)."""
-        if qp.G is None:
-            return qp.ub, qp.lb
-        up, lo = qp.ub.base, qp.lb.base
-        if (
-            up is not None
-            and lo is not None
-            and qp.h is not None
-            and qp.h.base is up
-            and up.shape == (qp.ub.shape[0] + qp.h.shape[0],)
-            and lo.shape == up.shape
-        ):
-            return up, lo
-        return None
-
-    def _solve_box(self, qp: QPData, stacked: tuple[FloatArray, FloatArray]) -> BackendResult:
-        """Zero copy: daqp reads the caller's persistent arrays in place (it keeps pointers
-        and does not write them); new arrays, or a new row count, set up anew."""
-        import daqp
-
-        t0 = time.perf_counter()
-        upper, lower = stacked
-        rows = qp.G if qp.G is not None else self._no_rows
-        arrays = (qp.H, qp.c, rows, upper, lower)
-        bound = self._box_arrays
-        setup = not (
-            self._model is not None
-            and len(bound) == 5
-            and arrays[0] is bound[0]
-            and arrays[1] is bound[1]
-            and arrays[2] is bound[2]
-            and arrays[3] is bound[3]
-            and arrays[4] is bound[4]
-        )
-        if setup:
-            model = daqp.Model()
-            model.settings = dict(self._settings)
-            self._box_sense = np.zeros(upper.shape[0], dtype=np.intc)
-            flag, _ = model.setup(qp.H, qp.c, rows, upper, lower, self._box_sense)
-            m = rows.shape[0]
-            self._model, self._shape, self._box_arrays = model, (m, 0), arrays
-        elif rows.shape[0]:
-            flag = self._model.update(H=qp.H, f=qp.c, A=rows, bupper=upper, blower=lower)
-        else:
-            flag = self._model.update(H=qp.H, f=qp.c, bupper=upper, blower=lower)
-        t1 = time.perf_counter()
-        if flag < 0:
-            self._box_arrays = ()
-            word, outcome = _DAQP_EXIT.get(flag, (f"exitflag {flag}", BackendOutcome.FAILED))
-            return _result(
-                None,
-                found=False,
-                status=f"{word} ({'setup' if setup else 'update'})",
-                iterations=0,
-                solve_time=0.0,
-                outcome=outcome,
-                update_time=t1 - t0,
-                setup=setup,
-                warm_started=False,
-            )
-        x, _fval, exitflag, info = self._model.solve()
-        t2 = time.perf_counter()
-        if exitflag > 0:
-            return BackendResult(
-                np.array(x, dtype=np.float64),
-                True,
-                _DAQP_EXIT[exitflag][0],
-                info["iterations"],
-                t2 - t1,
-                BackendOutcome.SOLVED,
-                {"update_time": t1 - t0, "setup": setup, "warm_started": not setup},
-            )
-        word, outcome = _DAQP_EXIT.get(exitflag, (f"exitflag {exitflag}", BackendOutcome.FAILED))
-        return _result(
-            x,
-            found=False,
-            status=word,
-            iterations=info["iterations"],
-            solve_time=t2 - t1,
-            outcome=outcome,
-            update_time=t1 - t0,
-            setup=setup,
-            warm_started=not setup,
-        )
-
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import daqp
 
-        if self._trusted and qp.A is None and self.warm_start:
-            # The controller's arrays persist across ticks: let daqp read them in place.
-            stacked = self._stacked(qp)
-            if stacked is not None:
-                return self._solve_box(qp, stacked)
-        self._box_arrays = ()
         n = self.n
         m = 0 if qp.G is None else qp.G.shape[0]
         p = 0 if qp.A is None else qp.A.shape[0]

@@ -34,6 +34,7 @@ MODES = (
     "nan",  # report success with an all-NaN solution
     "inf",  # report success with an infinite entry
     "garbage",  # report success with a huge finite solution (violates the bounds)
+    "violate",  # report success with the real solution pushed 1e-3 past its upper bound
     "short",  # report success with a solution of length n - 1
     "none",  # report success with x = None
     "fail_with_x",  # report failure but carry an iterate of 2.1e9 (like osqp)
@@ -140,6 +141,11 @@ class FaultyBackend(Backend):
         if mode == "slow":
             time.sleep(self.plan.sleep)
             return self.inner.solve(*qp, warm_start=warm_start)
+        if mode == "violate":
+            res = self.inner.solve(*qp, warm_start=warm_start)
+            x = np.array(res.x, dtype=float)
+            x[0] = (qp.ub[0] if np.isfinite(qp.ub[0]) else x[0]) + 1e-3
+            return BackendResult(x, True, "injected violate", 1, 1e-6, BackendOutcome.SOLVED)
         if mode == "infeasible":
             return BackendResult(
                 None, False, "injected infeasible", 3, 1e-6, BackendOutcome.INFEASIBLE

@@ -490,14 +490,22 @@ def _f05(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     h.survived(ctrl, before, h.step(ctrl), Status.OK)
 
 
-@fault("F06", per_backend=True, marks=(pytest.mark.slow,))
+@fault("F06", "damped", "undamped", per_backend=True, marks=(pytest.mark.slow,))
 def _f06(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
     """Target 100 m outside the workspace: bounded, extends, then STUCK. (The target's
     orientation is the world's: with orientation_cost 0 it still shapes mink's SE(3)-log
     position error, and a 75 deg mismatch 100 m away steers the arm sideways.)"""
-    ctrl, (ft,) = arm(h, planar, backend, q0=[0.3, 1.0], posture=None)
+    undamped = variant == "undamped"
+    ctrl, (ft,) = arm(h, planar, backend, q0=[0.3, 1.0], posture=None, lm=0.0 if undamped else 0.1)
     ft.set_target(np.array([1.0, 0.0, 0.0, 0.0, 100.0, 0.0, 0.0]))
-    results = h.run(ctrl, 400)
+    results = h.run(ctrl, 600)
+    if undamped:
+        # mink's lm_damping = 0: the stretched arm chatters at the singularity, at no more
+        # than the velocity limit and inside the joint ranges (qpik's tasks default to 0.1).
+        assert all(np.abs(r.velocity).max() <= VMAX + 1e-9 for r in results)
+        assert all(np.abs(r.q).max() <= HI for r in results)
+        assert np.abs(ctrl.q).max() < 0.05  # extended
+        return
     q2 = [abs(r.q[1]) for r in results]
     assert all(np.abs(r.velocity).max() <= VMAX + 1e-9 for r in results)
     bad = [(i, a, b) for i, (a, b) in enumerate(itertools.pairwise(q2)) if a < b - 1e-12]
@@ -747,11 +755,13 @@ def _f15(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     with pytest.raises(ValueError, match="read-only"):
         ctrl.q[0] = np.nan
     h.run(ctrl, 2)
-    h.plan.mode, h.plan.at = "inf", (2,)
+    h.plan.mode, h.plan.start = "inf", 2
     before = h.snapshot(ctrl)
     res = h.step(ctrl)
     assert guard == []
-    h.survived(ctrl, before, res, Status.SOLVER_ERROR, message="faulty: solution is not finite")
+    h.survived(
+        ctrl, before, res, Status.SOLVER_ERROR, message=r"faulty \(cold retry\): solution is not"
+    )
 
 
 @fault("F16", "in-backend", "in-commit", "in-backend-strict")
@@ -1121,7 +1131,16 @@ def _f30(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         )
 
 
-@fault("F31", "nan", "inf", "short", "none", "real-nan-input", per_backend=("real-nan-input",))
+@fault(
+    "F31",
+    "nan",
+    "inf",
+    "short",
+    "none",
+    "transient",
+    "real-nan-input",
+    per_backend=("real-nan-input",),
+)
 def _f31(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
     """A backend reporting success with a NaN, infinite or wrongly sized solution."""
     if variant == "real-nan-input":
@@ -1137,16 +1156,27 @@ def _f31(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         return
     ctrl, _ = faulty_arm(h, planar, "daqp")
     h.run(ctrl, 2)
-    h.plan.mode, h.plan.at = variant, (2,)
+    if variant == "transient":
+        # One bad answer: the retry from cold (step 1 of the fallback) succeeds.
+        h.plan.mode, h.plan.at = "nan", (2,)
+        before = h.snapshot(ctrl)
+        res = h.step(ctrl)
+        assert res.backend == "faulty"
+        assert res.attempts == (("faulty", Status.SOLVER_ERROR, "faulty: solution is not finite"),)
+        h.survived(ctrl, before, res, Status.FALLBACK, message="faulty: solution is not finite")
+        return
+    h.plan.mode, h.plan.start = variant, 2
     before = h.snapshot(ctrl)
     message = {
-        "nan": r"faulty: solution is not finite",
-        "inf": r"faulty: solution is not finite",
-        "short": r"faulty: solution has shape \(1,\), expected \(2,\)",
-        "none": r"faulty: solution has shape None, expected \(2,\)",
+        "nan": r"faulty \(cold retry\): solution is not finite",
+        "inf": r"faulty \(cold retry\): solution is not finite",
+        "short": r"faulty \(cold retry\): solution has shape \(1,\), expected \(2,\)",
+        "none": r"faulty \(cold retry\): solution has shape None, expected \(2,\)",
     }[variant]
-    h.survived(ctrl, before, h.step(ctrl), Status.SOLVER_ERROR, message=message)
-    assert h.plan.instances[0].resets >= 1  # its warm start was dropped
+    res = h.step(ctrl)
+    assert [a[0] for a in res.attempts] == ["faulty", "faulty (cold retry)"]
+    h.survived(ctrl, before, res, Status.SOLVER_ERROR, message=message)
+    assert h.plan.instances[0].resets >= 2  # its warm start was dropped after each
 
 
 @fault("F32", "double", "real-infeasible", per_backend=("real-infeasible",))
@@ -1161,7 +1191,7 @@ def _f32(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         return
     ctrl, _ = faulty_arm(h, planar, "daqp")
     h.run(ctrl, 2)
-    h.plan.mode, h.plan.at = "fail_with_x", (2,)
+    h.plan.mode, h.plan.start = "fail_with_x", 2
     before = h.snapshot(ctrl)
     # Holding still is feasible here, so a backend that finds no solution has failed.
     h.survived(
@@ -1192,7 +1222,10 @@ def _f33(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         before = h.snapshot(ctrl)
         res = h.step(ctrl)
         assert res.backend == backend
-        assert [(a[0], a[1]) for a in res.attempts] == [("faulty", Status.SOLVER_ERROR)]
+        assert [(a[0], a[1]) for a in res.attempts] == [
+            ("faulty", Status.SOLVER_ERROR),
+            ("faulty (cold retry)", Status.SOLVER_ERROR),
+        ]
         nxt = h.survived(
             ctrl, before, res, Status.FALLBACK, message=r"faulty raised RuntimeError: injected"
         )
@@ -1263,21 +1296,24 @@ def _f34(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         return
     ctrl, _ = faulty_arm(h, planar, "daqp")
     h.run(ctrl, 2)
-    h.plan.mode, h.plan.at = variant if variant == "garbage" else "garbage", (2,)
+    h.plan.mode, h.plan.start = variant, 2
     before = h.snapshot(ctrl)
     h.survived(
         ctrl,
         before,
         h.step(ctrl),
         Status.INACCURATE,
-        message=r"faulty: solution violates its bounds by",
+        message=r"faulty \(cold retry\): solution violates its bounds by",
     )
 
 
-@fault("F35", "nan-limit-row", "nan-q-bypassing-sync", per_backend=True)
+@fault("F35", "nan-limit-row", "nan-q-with-posture", "nan-q-bounds-only", per_backend=True)
 def _f35(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
-    """NaN in h (a limit) or in q (written past sync()): caught before the backend (which
-    would drop the row) and before MuJoCo."""
+    """NaN in h (a limit), or in q written past sync() (which validates): caught before the
+    backend (which would drop the row) and before MuJoCo; the last valid q is restored.
+    With only a frame task, a NaN joint position shows up in its bounds alone: the backend
+    then solves once without that bound and its answer is rejected (the controller does
+    not pay a per-tick bounds check for a write its API forbids)."""
     guard = request.getfixturevalue("guard")
     h.plan.inner = backend
     if variant == "nan-limit-row":
@@ -1295,20 +1331,20 @@ def _f35(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
             nominal=False,
         )
         return
-    ctrl, _ = arm(h, planar, "faulty", posture=None)
+    with_posture = variant == "nan-q-with-posture"
+    ctrl, _ = arm(h, planar, "faulty", posture=1e-2 if with_posture else None)
     h.run(ctrl, 2)
     good = ctrl.q.copy()
+    before = h.snapshot(ctrl)
     ctrl.configuration.data.qpos[0] = np.nan  # what the docs forbid: not through sync()
     calls = h.plan.instances[0].calls
     res = h.step(ctrl)
-    assert h.plan.instances[0].calls == calls
+    if with_posture:
+        assert h.plan.instances[0].calls == calls
     assert guard == []
-    assert res.status is Status.INVALID_STATE, res.message
-    assert re.search(r"q\[0\] = nan \(the configuration\)", res.message)
-    check_outputs(res)
-    ctrl.sync(good)
-    before = h.snapshot(ctrl)
-    h.survived(ctrl, before, h.step(ctrl), Status.OK)
+    assert re.search(r"q\[0\] = nan \(the configuration\).*restored the last valid", res.message)
+    np.testing.assert_array_equal(ctrl.q, good)
+    h.survived(ctrl, before, res, Status.INVALID_STATE)
 
 
 @fault("F36", "quadprog-damping-0", "default-damping", per_backend=("default-damping",))
@@ -1316,7 +1352,8 @@ def _f36(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     """Rank-deficient task Jacobian: the default damping keeps H positive definite on every
     backend; damping=0 with quadprog raises at construction."""
     three = qpik.load_robot("planar_3link")
-    ft = qpik.FrameTask("ee", "site", 1.0, 0.0)  # 3 dofs, 2 independent rows (z row is 0)
+    # 3 dofs, 2 independent rows (the z row is 0); no LM damping to make H regular.
+    ft = qpik.FrameTask("ee", "site", 1.0, 0.0, lm_damping=0.0)
     ft.set_target(position=[0.5, 0.5, 0.0])
     q0 = three.keyframe("home")
     if variant == "quadprog-damping-0":
@@ -1357,7 +1394,7 @@ def _f37(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     ctrl, _ = faulty_arm(h, planar, "daqp")
     h.run(ctrl, 2)
     mode = "infeasible" if variant == "failure-as-status" else "raise"
-    h.plan.mode, h.plan.at = mode, (2,)
+    h.plan.mode, h.plan.start = mode, 2
     before = h.snapshot(ctrl)
     h.survived(ctrl, before, h.step(ctrl), Status.SOLVER_ERROR, message="faulty")
 

@@ -37,10 +37,12 @@ TRACED_BOUND = 16 * 1024
 float per tick would be 240 kB)."""
 RSS_BOUND = 2 * 1024 * 1024
 """Largest growth of the resident set over the timed run [bytes]."""
+BLOCKS = 20
 P99_RATIO = 1.5
 P99_SLACK = 25e-6
-"""The second half's p99 tick time may exceed the first half's by this factor plus this
-[s] (scheduler noise on a shared machine); a per-tick cost that grows fails it."""
+"""The run is cut into ``BLOCKS`` blocks; the median of the second half's block p99 tick
+times may exceed the first half's by this factor plus this [s]. A per-tick cost that
+grows fails it; a burst of load from other processes (a few blocks) does not."""
 
 
 class _Count(logging.Handler):
@@ -70,6 +72,7 @@ class SoakReport:
     traced_growth: int
     p50: float
     p99_halves: tuple[float, float]
+    p99_blocks: list[float]
     statuses: Counter[str]
     log_records: list[str] = field(default_factory=list)
     max_velocity: float = 0.0
@@ -102,8 +105,10 @@ class SoakReport:
         return (
             f"{self.n} ticks in {self.wall:.1f} s; RSS growth {self.rss_growth / 1024:.0f} kB; "
             f"traced growth over {self.traced} more ticks {self.traced_growth} B; tick p50 "
-            f"{self.p50 * 1e6:.1f} us, p99 {a * 1e6:.1f} us (first half) / {b * 1e6:.1f} us "
-            f"(second half); statuses {dict(self.statuses)}; log records after warm-up "
+            f"{self.p50 * 1e6:.1f} us, median block p99 {a * 1e6:.1f} us (first half) / "
+            f"{b * 1e6:.1f} us (second half), worst block p99 "
+            f"{max(self.p99_blocks) * 1e6:.1f} us; statuses {dict(self.statuses)}; "
+            "log records after warm-up "
             f"{self.log_records}; max |v| {self.max_velocity:.3f} rad/s"
         )
 
@@ -178,7 +183,8 @@ def soak(n: int, *, robot: str = "planar_2link", traced: int = TRACED) -> SoakRe
     finally:
         log.removeHandler(handler)
         log.setLevel(old_level)
-    half = n // 2
+    blocks = [float(np.percentile(b, 99)) for b in np.array_split(tick, BLOCKS)]
+    half = BLOCKS // 2
     return SoakReport(
         n=n,
         wall=wall,
@@ -186,7 +192,8 @@ def soak(n: int, *, robot: str = "planar_2link", traced: int = TRACED) -> SoakRe
         traced=traced,
         traced_growth=traced_growth,
         p50=float(np.median(tick)),
-        p99_halves=(float(np.percentile(tick[:half], 99)), float(np.percentile(tick[half:], 99))),
+        p99_halves=(float(np.median(blocks[:half])), float(np.median(blocks[half:]))),
+        p99_blocks=blocks,
         statuses=statuses,
         log_records=[r.getMessage() for r in handler.records],
         max_velocity=state["max_v"],

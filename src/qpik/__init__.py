@@ -3,6 +3,9 @@
 Public API: only the names re-exported here (and listed in ``__all__``) are public.
 """
 
+# MuJoCo picks its OpenGL backend when first imported: _gl chooses a headless one first.
+from . import _gl as _gl  # isort: split
+
 from ._backends import Backend as Backend
 from ._backends import BackendName as BackendName
 from ._backends import BackendOutcome as BackendOutcome
@@ -40,6 +43,14 @@ from ._models import load_model as load_model
 from ._models import load_robot as load_robot
 from ._models import model_fingerprint as model_fingerprint
 from ._models import shipped_models as shipped_models
+from ._report import RunResult as RunResult
+from ._report import TimeSeries as TimeSeries
+from ._runner import Experiment as Experiment
+from ._runner import run as run
+from ._runner import validate as validate_spec
+from ._spec import Spec as Spec
+from ._spec import load_spec as load_spec
+from ._spec import loads_spec as loads_spec
 from ._status import Status as Status
 from ._tasks import ComTask as ComTask
 from ._tasks import DampingTask as DampingTask
@@ -60,6 +71,7 @@ __all__ = [
     "ComTask",
     "Controller",
     "DampingTask",
+    "Experiment",
     "FootInfo",
     "FrameKind",
     "FrameNotFound",
@@ -78,20 +90,27 @@ __all__ = [
     "RelativeFrameTask",
     "Robot",
     "RobotMetadata",
+    "RunResult",
     "SolverError",
+    "Spec",
     "SpecError",
     "Status",
     "StepFailed",
     "StepResult",
+    "TimeSeries",
     "__version__",
     "available_backends",
     "default_limits",
     "load_model",
     "load_robot",
+    "load_spec",
+    "loads_spec",
     "make_backend",
     "model_fingerprint",
     "register_backend",
+    "run",
     "shipped_models",
     "solve_ik",
     "unregister_backend",
+    "validate_spec",
 ]

@@ -52,7 +52,7 @@ class BackendName(str, enum.Enum):
     """The QP backends qpik ships adapters for."""
 
     DAQP = "daqp"
-    """Dual active-set solver (exact up to its feasibility tolerance); qpik's default."""
+    """Dual active-set solver (exact up to its feasibility tolerance); fastest here."""
     OSQP = "osqp"
     """ADMM solver (first-order; accurate only with polishing and tight tolerances)."""
     PROXQP = "proxqp"
@@ -76,8 +76,7 @@ class BackendOutcome(enum.Enum):
     """Any other failure (non-convex, unbounded, cycling, setup rejected, ...)."""
 
 
-@dataclasses.dataclass(frozen=True)
-class BackendResult:
+class BackendResult(NamedTuple):
     """What one :meth:`Backend.solve` call returned.
 
     Attributes:
@@ -101,7 +100,7 @@ class BackendResult:
     iterations: int
     solve_time: float
     outcome: BackendOutcome
-    info: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    info: Mapping[str, Any] = MappingProxyType({})
 
 
 class QPData(NamedTuple):
@@ -292,6 +291,7 @@ class Backend(abc.ABC):
         b: FloatArray | None = None,
         *,
         warm_start: FloatArray | None = None,
+        check: bool = True,
     ) -> BackendResult:
         """Solve ``min 0.5 x'Hx + c'x  s.t.  lb <= x <= ub, Gx <= h, Ax = b``.
 
@@ -306,6 +306,9 @@ class Backend(abc.ABC):
             b: Equality values ``(p,)``, or None.
             warm_start: Explicit primal initial guess ``(n,)``, used instead of the
                 previous solution (ignored by backends without warm start).
+            check: Validate shapes, dtypes and ``lb <= ub``. The controller passes False:
+                its assembler owns C-contiguous float64 arrays of fixed shapes and checks
+                ``lb <= ub`` itself, and the checks cost more than a small solve.
 
         Returns:
             The backend's answer. A failed solve (``found`` False) also resets the
@@ -316,6 +319,9 @@ class Backend(abc.ABC):
             SolverError: The backend raised; the original exception is chained and the
                 QP is attached as ``err.problem`` (a :class:`QPData`).
         """
+        if not check:
+            qp = QPData(H, c, lb, ub, G, h, A, b)
+            return self._run(qp, None)
         qp = self._check_problem(H, c, lb, ub, G, h, A, b)
         x0 = None
         if warm_start is not None:
@@ -325,8 +331,10 @@ class Backend(abc.ABC):
         bad = np.flatnonzero(qp.lb > qp.ub)
         if bad.size:
             # Checked here because osqp rejects such data inside update() without raising
-            # and then solves the previous tick's problem.
+            # and then solves the previous tick's problem. Reset like any failed solve, so
+            # the tick after a fault is answered as by a fresh adapter.
             i = int(bad[0])
+            self.reset()
             return BackendResult(
                 x=None,
                 found=False,
@@ -336,6 +344,26 @@ class Backend(abc.ABC):
                 outcome=BackendOutcome.INFEASIBLE,
                 info={"update_time": 0.0, "setup": False, "warm_started": False},
             )
+        return self._run(qp, x0)
+
+    def bind(self, source: Any) -> Callable[[], BackendResult]:
+        """Bind a persistent problem and return a function that solves its current data.
+
+        ``source`` has attributes ``H, c, lb, ub, G, h, A, b`` (the controller's
+        assembler) holding C-contiguous float64 arrays of fixed shapes (``G``/``h``
+        and ``A``/``b`` may be None), rewritten in place between calls, with
+        ``lb <= ub``. Each call solves the data as they are then, without re-validating
+        them. Adapters may override this with a leaner path; the result is the same as
+        ``solve``'s.
+        """
+
+        def solve() -> BackendResult:
+            src = source
+            return self.solve(src.H, src.c, src.lb, src.ub, src.G, src.h, src.A, src.b, check=False)
+
+        return solve
+
+    def _run(self, qp: QPData, x0: FloatArray | None) -> BackendResult:
         try:
             result = self._solve(qp, x0)
         except BaseException as err:
@@ -532,6 +560,9 @@ class DaqpBackend(Backend):
         self._model: Any = None
         self._shape: tuple[int, int] | None = None
         self._buffers: tuple[Any, ...] = ()
+        state = getattr(self, "_bound_state", None)
+        if state is not None:
+            state[0] = None
 
     def _fill(self, qp: QPData, m: int, p: int) -> None:
         """Copy the tick's data into the adapter-owned arrays daqp points to."""
@@ -548,6 +579,71 @@ class DaqpBackend(Backend):
             rows[m:] = qp.A
             bupper[n + m :] = qp.b
             blower[n + m :] = qp.b
+
+    def bind(self, source: Any) -> Callable[[], BackendResult]:
+        """daqp reads the source's arrays in place: each call is ``update`` + ``solve``.
+
+        Used while the source's bounds and inequality rows are the stacked views
+        ``[ub; h]`` / ``[lb; -inf]`` of two persistent arrays and there are no equality
+        rows; otherwise (and after any failure) the general path runs."""
+        import daqp
+
+        generic = super().bind(source)
+        solved = BackendOutcome.SOLVED
+        perf = time.perf_counter
+        state: list[Any] = [None, None]  # [model, rows it was set up with]
+        self._bound_state = state
+        no_rows = np.zeros((0, self.n))
+
+        def solve() -> BackendResult:
+            src = source
+            G = src.G
+            model, rows = state
+            if model is None or G is not rows or src.A is not None:
+                stacked_fn = getattr(src, "stacked_bounds", None)
+                stacked = stacked_fn() if stacked_fn is not None else None
+                if stacked is None or not self.warm_start:
+                    state[0] = None
+                    return generic()
+                model = daqp.Model()
+                model.settings = dict(self._settings)
+                self._bound_sense = np.zeros(stacked[0].shape[0], dtype=np.intc)
+                rows_arg = G if G is not None else no_rows
+                t0 = perf()
+                flag, _ = model.setup(
+                    src.H, src.c, rows_arg, stacked[0], stacked[1], self._bound_sense
+                )
+                self._bound_arrays = (stacked[0], stacked[1])
+            else:
+                upper, lower = self._bound_arrays
+                t0 = perf()
+                if G is None:
+                    flag = model.update(H=src.H, f=src.c, bupper=upper, blower=lower)
+                else:
+                    flag = model.update(H=src.H, f=src.c, A=G, bupper=upper, blower=lower)
+            if flag < 0:
+                state[0] = None
+                return generic()
+            x, _fval, exitflag, info = model.solve()
+            elapsed = perf() - t0
+            if exitflag == 1:
+                state[0], state[1] = model, G
+                # daqp returns a new array per solve: no copy needed.
+                return BackendResult(x, True, "EXIT_OPTIMAL", info["iterations"], elapsed, solved)
+            state[0] = None  # a failed solve forgets the workspace, like reset()
+            word, outcome = _DAQP_EXIT.get(
+                exitflag, (f"exitflag {exitflag}", BackendOutcome.FAILED)
+            )
+            return _result(
+                x,
+                found=exitflag > 0,
+                status=word,
+                iterations=info["iterations"],
+                solve_time=elapsed,
+                outcome=outcome,
+            )
+
+        return solve
 
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import daqp
@@ -644,8 +740,8 @@ class OsqpBackend(Backend):
     # ADMM is a first-order method: at osqp's defaults (eps 1e-3, no polishing) the
     # velocity was off by up to 4.8 rad/s on the G1 sequence. Polishing (solving the KKT
     # system of the guessed active set) recovers the exact solution when it succeeds;
-    # eps 1e-9 makes the active-set guess reliable and bounds the error to about 2.5e-5
-    # rad/s where it does not (1e-8: 2.5e-4). Measurements in docs/backends.md.
+    # eps 1e-9 makes the active-set guess reliable and bounds the error to 1e-5..6e-5
+    # rad/s where it does not (1e-8: up to 5.8e-4). Measurements in docs/backends.md.
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType(
         {
             "eps_abs": 1e-9,
@@ -1010,16 +1106,15 @@ class QuadprogBackend(Backend):
         return {}
 
     def reset(self) -> None:
-        pass
+        self._eye = np.eye(self.n)
 
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import quadprog
 
-        n = self.n
-        eye = np.eye(n)
+        eye = self._eye
         fixed = qp.lb == qp.ub
-        lo = np.isfinite(qp.lb) & ~fixed
-        hi = np.isfinite(qp.ub) & ~fixed
+        lo = np.isfinite(qp.lb)
+        hi = np.isfinite(qp.ub)
         blocks: list[FloatArray] = []
         rhs: list[Any] = []
         # quadprog's constraints are C^T x >= b with the first meq rows as equalities.
@@ -1027,6 +1122,8 @@ class QuadprogBackend(Backend):
             blocks.append(qp.A)
             rhs.append(qp.b)
         if fixed.any():
+            lo &= ~fixed
+            hi &= ~fixed
             blocks.append(eye[fixed])
             rhs.append(qp.lb[fixed])
         meq = sum(blk.shape[0] for blk in blocks)
@@ -1035,13 +1132,11 @@ class QuadprogBackend(Backend):
             rhs.append(-qp.h)  # type: ignore[operator]
         blocks += [eye[lo], -eye[hi]]
         rhs += [qp.lb[lo], -qp.ub[hi]]
-        C = np.vstack(blocks)
+        C = np.concatenate(blocks)
         bvec = np.concatenate(rhs)
         t1 = time.perf_counter()
         try:
-            x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(
-                qp.H, -qp.c, np.ascontiguousarray(C.T), bvec, meq
-            )
+            x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(qp.H, -qp.c, C.T, bvec, meq)
         except ValueError as err:
             if _QUADPROG_INFEASIBLE not in str(err):
                 raise

@@ -32,11 +32,13 @@ from ._errors import (
 )
 from ._limits import default_limits, robot_limit_facts
 from ._models import model_fingerprint
-from ._qp import Assembler, _PostureTerm, _RowTerm
+from ._qp import Assembler
 from ._status import Status
 
 _log = logging.getLogger("qpik")
 
+# The clip ufunc itself: np.clip's Python wrapper costs about 1 us per call.
+_clip = (getattr(np, "_core", None) or np.core).umath.clip
 _OK_INFO = (Status.OK, "")
 _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
@@ -62,10 +64,8 @@ class StepResult:
         sigma_min: Smallest singular value of the stacked weighted task Jacobian.
         progress: Fraction of the requested task correction the command achieves
             (1 = all of it; near 0 = no progress, as at a singular or unreachable target).
-            It is 1 when the tasks other than posture and damping regularizers have
-            converged (the regularizers' residual persists at any converged pose).
-        limit_margin: Smallest distance [rad or m] of a limited joint to its range at the
-            start of the tick (negative: outside).
+        limit_margin: Smallest distance [rad or m] of a limited joint to its range in ``q``
+            (negative: outside).
         overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
         message: Human-readable detail for non-OK statuses.
         unmet_constraints: Exact constraints the command does not meet (RELAXED: those
@@ -76,19 +76,19 @@ class StepResult:
     """
 
     __slots__ = (
-        "_W",
         "_active",
-        "_bounds",
+        "_block",
+        "_layout",
+        "_margin",
+        "_ranges",
         "_sigma_min",
         "attempts",
         "backend",
         "constraint_errors",
         "dt",
         "iterations",
-        "limit_margin",
         "message",
         "overrun",
-        "progress",
         "q",
         "solve_time",
         "status",
@@ -100,7 +100,6 @@ class StepResult:
 
     def __init__(
         self,
-        *,
         status: Status,
         velocity: np.ndarray,
         q: np.ndarray,
@@ -111,13 +110,12 @@ class StepResult:
         backend: str,
         task_errors: tuple[np.ndarray, ...],
         constraint_errors: tuple[np.ndarray, ...],
-        bounds: tuple[np.ndarray, np.ndarray] | None,
-        progress: float,
-        limit_margin: float,
         overrun: bool,
         message: str,
         unmet_constraints: tuple[str, ...],
-        W: np.ndarray | None,
+        block: np.ndarray | None,
+        layout: tuple[int, int, int, int],
+        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         attempts: tuple[tuple[str, Status, str], ...] = (),
     ) -> None:
         self.status = status
@@ -130,16 +128,47 @@ class StepResult:
         self.backend = backend
         self.task_errors = task_errors
         self.constraint_errors = constraint_errors
-        self._bounds = bounds
-        self._active: np.ndarray | None = None
-        self.progress = progress
-        self.limit_margin = limit_margin
         self.overrun = overrun
         self.message = message
         self.unmet_constraints = unmet_constraints
+        self._block = block
+        self._layout = layout
+        self._ranges = ranges
         self.attempts = attempts
-        self._W = W
+        self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
+        self._margin: float | None = None
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the requested task correction this tick's command achieves:
+        ``-(r . W v) / (r . r)`` over the task rows (posture and damping excluded), with
+        ``W`` the weighted task Jacobian and ``r`` the weighted error per second. 1 is
+        all of it; about 0 no progress (singular or unreachable target); negative when
+        other objectives (posture) pull against the tasks. 1.0 when the tasks are met or
+        the tick held. Computed lazily."""
+        if self._block is None:
+            return 1.0
+        k, nv, _, task_rows = self._layout
+        W = self._block[: task_rows * nv].reshape(task_rows, nv)
+        r = self._block[k * nv : k * nv + task_rows]
+        e2 = float(r.dot(r))
+        if e2 * self.dt * self.dt <= 1e-16:
+            return 1.0
+        return -float(r.dot(W @ self.velocity)) / e2
+
+    @property
+    def limit_margin(self) -> float:
+        """Smallest distance [rad or m] of a limited hinge/slide joint to its range in
+        ``q`` (negative: outside; ``inf`` when no joint is limited). Computed lazily."""
+        if self._margin is None:
+            r = self._ranges
+            if r is None or not len(r[0]):
+                self._margin = math.inf
+            else:
+                qa = self.q[r[0]]
+                self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
+        return self._margin
 
     @property
     def ok(self) -> bool:
@@ -149,25 +178,33 @@ class StepResult:
     @property
     def sigma_min(self) -> float:
         """Smallest singular value of the stacked cost-weighted task Jacobian (rows of the
-        frame, relative-frame, CoM and other residual tasks; posture and damping excluded).
+        frame, relative-frame, CoM and other residual tasks with non-zero cost; posture
+        and damping excluded).
         Computed on first access. ``nan`` when there are no such rows."""
         if self._sigma_min is None:
-            W = self._W
+            W = None
+            if self._block is not None:
+                _, nv, _, task_rows = self._layout
+                W = self._block[: task_rows * nv].reshape(task_rows, nv)
+                # Rows of zero cost (a position-only frame task's orientation) are not
+                # part of the task: they would make every sigma_min zero.
+                W = W[np.abs(W).max(axis=1) > 0.0]
             if W is None or W.shape[0] == 0:
                 self._sigma_min = math.nan
             else:
-                s = np.linalg.svd(W, compute_uv=False)
-                self._sigma_min = float(s[-1]) if W.shape[0] >= W.shape[1] else 0.0
+                self._sigma_min = float(np.linalg.svd(W, compute_uv=False)[-1])
         return self._sigma_min
 
     @property
     def active_bounds(self) -> np.ndarray:
         """Indices of dofs whose velocity sits on a bound (within 1e-9) [computed lazily]."""
         if self._active is None:
-            if self._bounds is None:
+            if self._block is None:
                 self._active = np.zeros(0, dtype=np.intp)
             else:
-                lb, ub = self._bounds
+                k, nv, nb, _ = self._layout
+                ub = self._block[k * nv + k : k * nv + k + nv]
+                lb = self._block[k * nv + k + nb : k * nv + k + nb + nv]
                 v = self.velocity
                 self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
         return self._active
@@ -221,10 +258,12 @@ class Controller:
         period: Nominal control period [s]; a tick whose wall time exceeds it is flagged.
         latch_after: Consecutive failed ticks before the controller latches
             ``FAULT_LATCHED`` (until ``reset()``).
-        stuck_ticks: Consecutive ticks of ``progress < stuck_progress`` (with a non-zero
-            error) before the status becomes ``STUCK``.
-        stuck_progress: Progress ratio below which a tick counts as making no progress.
-        stuck_error: Weighted error norm below which a task stack counts as converged.
+        stuck_ticks: Consecutive ticks with the tasks' weighted error above
+            ``stuck_error`` while ``|v| < stuck_speed`` before the status becomes
+            ``STUCK`` (a far, unreachable or singular target: the robot stalls short).
+        stuck_speed: Velocity norm [rad/s] below which the robot counts as not moving.
+        stuck_error: Weighted task error norm [cost * (m or rad)] above which the tasks
+            count as unmet.
         bound_tol: Tolerance on bound and constraint residuals of a solution [rad/s].
     """
 
@@ -247,7 +286,7 @@ class Controller:
         period: float | None = None,
         latch_after: int = 50,
         stuck_ticks: int = 100,
-        stuck_progress: float = 1e-3,
+        stuck_speed: float = 1e-3,
         stuck_error: float = 1e-4,
         bound_tol: float = 1e-6,
     ) -> None:
@@ -272,7 +311,7 @@ class Controller:
         self.max_dt = _check_dt(max_dt)
         self.period = None if period is None else _check_dt(period)
         self.bound_tol = _nonneg("bound_tol", bound_tol)
-        self.stuck_progress = _nonneg("stuck_progress", stuck_progress)
+        self.stuck_speed = _nonneg("stuck_speed", stuck_speed)
         self.stuck_error = _nonneg("stuck_error", stuck_error)
         for name, val in (("latch_after", latch_after), ("stuck_ticks", stuck_ticks)):
             if not isinstance(val, int) or val < 1:
@@ -337,7 +376,15 @@ class Controller:
         self._neq = int(mj_model.neq)
         self._tol2 = self.bound_tol**2 * nv
         self._stuck_e2 = self.stuck_error**2
+        self._stuck_v2 = self.stuck_speed**2
         self._zero_v = np.zeros(nv)
+        self._bindings: dict[int, list[Any]] = {}
+        self._primary = self._bound(self._qp)[0]
+        self._layout = (*self._qp.layout, self._qp.task_rows)
+        self._r_task = self._qp.r[: self._qp.task_rows]
+        self._need_backup = not bool(np.isfinite(self._qp._vel_hi).all())
+        self._v_shape = (nv,)
+        self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
         self._fail_count = 0
         self._latched = False
         self._last_status: Status | None = None
@@ -346,9 +393,8 @@ class Controller:
         self._last_overrun = False
         self._t_prev: float | None = None
         self._cause: BaseException | None = None  # exception behind the last failure
-
-        self._setup_progress()
         self._q_good = mj_model.qpos0.copy()  # last committed or synced q
+
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
 
@@ -405,37 +451,16 @@ class Controller:
             quat /= norm
         return arr
 
-    def _setup_progress(self) -> None:
-        """Rows that decide convergence for the progress ratio: those of the tasks other
-        than posture and damping regularizers (whose residual remains at a converged pose
-        and would read as STUCK). None: all rows."""
-        qp = self._qp
-        main: list[int] = []
-        row = 0
-        for term in qp._terms:
-            if isinstance(term, _RowTerm):
-                if not isinstance(term, _PostureTerm):
-                    main.extend(range(row, row + term.k))
-                row += term.k
-        self._prog_r: np.ndarray | None = None
-        self._prog_idx: np.ndarray | None = None
-        if not main or len(main) == row:
-            return
-        a, b = main[0], main[-1] + 1
-        if b - a == len(main):
-            self._prog_r = qp.r[a:b]  # a view of the residual buffer
-        else:
-            self._prog_idx = np.asarray(main, dtype=np.intp)
-            self._prog_r = qp.r[self._prog_idx]
-
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
         self._configuration.update()
+        self._maybe_outside = True
         self._q_good = q.copy()
 
     def _restore_good_q(self) -> None:
         """Put back the last committed (or synced) configuration and its kinematics."""
         self._rollback(self._q_good)
+        self._maybe_outside = True
 
     def sync(self, q: Any) -> None:
         """Set the measured configuration (closed loop) before a step.
@@ -495,7 +520,8 @@ class Controller:
         Raises:
             InvalidInput: ``dt`` not positive and finite, ``t`` not increasing, or a task
                 target is malformed.
-            StepFailed: With ``strict=True``, when the status is not OK.
+            StepFailed: With ``strict=True``, when the status is not OK (the tick then
+                commits nothing).
         """
         t_start = time.perf_counter()
         if t is not None:
@@ -520,7 +546,7 @@ class Controller:
         qp = self._qp
         try:
             qp.assemble_objective(dt, self.damping)
-            qp.assemble_bounds(dt)
+            qp.assemble_bounds(dt, check_range=self._maybe_outside)
             if qp.A is not None:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
@@ -540,17 +566,47 @@ class Controller:
                 f"the QP has non-finite entries: {source}",
             )
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
-        v, info, solve_time, iters, backend_name, attempts = self._solve(qp)
+        # Fast path: the primary backend's answer, checked (finite, right shape, inside
+        # the bounds and rows); anything else goes through the graded fallback.
+        v = None
+        attempts: tuple[tuple[str, Status, str], ...] = ()
+        skip = 0
+        if not qp.limit_violation and qp.A is None:
+            fast_err = None
+            try:
+                res = self._primary()
+            except Exception as err:  # the full chain below reports it
+                res = None
+                fast_err = err
+            if res is not None and res.found:
+                x = res.x
+                if type(x) is np.ndarray and x.shape == self._v_shape:
+                    xc = _clip(x, qp.lb, qp.ub)
+                    d = x - xc
+                    if d.dot(d) <= self._tol2 and (qp.G is None or self._rows_ok(qp, xc)):
+                        v = xc
+                        solve_time, iters, backend_name = (
+                            res.solve_time,
+                            res.iterations,
+                            self.solver,
+                        )
+            if v is None:
+                attempts, skip = self._fast_failure(qp, res, fast_err)
         unmet: tuple[str, ...] = ()
         message = ""
         if v is None:
-            v, status, info, unmet, attempts, solve_time, iters, backend_name = self._degrade(
-                dt, status, info, attempts, solve_time, iters
+            v, info, solve_time, iters, backend_name, more = self._solve(
+                qp, skip=skip, retry=bool(attempts)
             )
-            if v is not None:
-                message = info[1]
-        elif attempts and status is Status.OK:
-            status = Status.FALLBACK
+            attempts += more
+            if v is None:
+                v, status, info, unmet, attempts, solve_time, iters, backend_name = self._degrade(
+                    dt, status, info, attempts, solve_time, iters
+                )
+                if v is not None:
+                    message = info[1]
+            elif attempts and status is Status.OK:
+                status = Status.FALLBACK
         if v is None:
             fail_status, message = info
             return self._fail(
@@ -565,62 +621,56 @@ class Controller:
                 unmet=unmet,
             )
 
-        # Integrate on the manifold into a new array; the configuration is written only
-        # in the commit below, which either completes (new q and its kinematics) or, on
-        # any exception (KeyboardInterrupt included), is rolled back to the last committed
-        # q and its kinematics.
+        # Integrate on the manifold in place. The commit either completes (new q and its
+        # kinematics) or, on any exception (KeyboardInterrupt included), is rolled back to
+        # the configuration the tick started from (``_q_good``, kept without a copy).
         qpos = self._data.qpos
-        q_new = qpos.copy()
-        mujoco.mj_integratePos(self.model, q_new, v, dt)
-        if self._clamp_needed or qp.limit_violation:
-            self._clamp(q_new, qpos)
-        if not math.isfinite(q_new.dot(q_new)):
-            bad_q = not math.isfinite(qpos.dot(qpos))
-            if bad_q:
-                self._restore_good_q()
-            return self._fail(
-                Status.INVALID_STATE if bad_q else Status.SOLVER_ERROR,
-                dt,
-                t_start,
-                solve_time,
-                iters,
-                overrun,
-                "the configuration was not finite (written directly into the "
-                "configuration's data?); restored the last valid one (use sync())"
-                if bad_q
-                else "integration produced a non-finite configuration",
-                attempts=attempts,
-            )
-
-        # Progress ratio of the requested correction (Drake's alpha, per tick). A stack
-        # whose tasks other than posture/damping regularizers have converged progresses
-        # by definition: the regularizers' residual persists at any converged pose.
-        progress = 1.0
-        rm = self._prog_r
-        if rm is not None and self._prog_idx is not None:
-            rm = qp.r[self._prog_idx]
-        if rm is None or float(rm.dot(rm)) * dt * dt > self._stuck_e2:
-            r = qp.r
-            e2 = float(r.dot(r)) * dt * dt  # |weighted error|^2
-            if e2 > self._stuck_e2:
-                # r . (W v) = (W^T r) . v = c_rows . v
-                progress = -float(qp.c_rows.dot(v)) * dt * dt / e2
-        stuck_count = self._stuck_count + 1 if progress < self.stuck_progress else 0
-        if stuck_count >= self.stuck_ticks and status is Status.OK:
-            status = Status.STUCK
-        errors = qp.task_errors()
-        margin = qp.position_margin
-
-        q_prev = self._q_good  # the configuration at the start of this tick
+        backup = self._need_backup or qp.limit_violation or self._clamp_needed
+        q_old = qpos.copy() if backup else qpos
+        q_prev = self._q_good
         try:
-            # Commit: the new configuration and its kinematics (for the next tick and for
-            # the tasks' set_target_from_configuration).
-            qpos[:] = q_new
+            mujoco.mj_integratePos(self.model, qpos, v, dt)
+            if self._clamp_needed or qp.limit_violation:
+                self._clamp(qpos, q_old)
+            # With every dof bounded, a checked v cannot make q non-finite.
+            if self._need_backup and not math.isfinite(qpos.dot(qpos)):
+                qpos[:] = q_old
+                bad_q = not math.isfinite(q_old.dot(q_old))
+                if bad_q:
+                    self._restore_good_q()
+                return self._fail(
+                    Status.INVALID_STATE if bad_q else Status.SOLVER_ERROR,
+                    dt,
+                    t_start,
+                    solve_time,
+                    iters,
+                    overrun,
+                    "the configuration was not finite (written directly into the "
+                    "configuration's data?); restored the last valid one (use sync())"
+                    if bad_q
+                    else "integration produced a non-finite configuration",
+                    attempts=attempts,
+                )
+
+            # Stall detection: the tasks (posture and damping rows excluded, they are
+            # regularization) keep an error while the robot no longer moves.
+            r = self._r_task
+            if float(r.dot(r)) * dt * dt > self._stuck_e2 and float(v.dot(v)) < self._stuck_v2:
+                self._stuck_count += 1
+                if self._stuck_count >= self.stuck_ticks and status is Status.OK:
+                    status = Status.STUCK
+            else:
+                self._stuck_count = 0
+
+            # Commit: kinematics of the new configuration for the next tick and the
+            # tasks. A configuration that started in range stays in range (position box,
+            # clip); one that started outside is checked again next tick.
+            self._maybe_outside = qp.limit_violation
+            errors = qp.task_errors()
             mujoco.mj_kinematics(self.model, self._data)
             mujoco.mj_comPos(self.model, self._data)
             if self._neq:
                 mujoco.mj_makeConstraint(self.model, self._data)
-            self._stuck_count = stuck_count
             self._fail_count = 0
             # Inside the try: a strict controller that raises here commits nothing.
             return self._finish(
@@ -634,12 +684,9 @@ class Controller:
                 overrun,
                 message,
                 errors=errors,
-                progress=progress,
-                margin=margin,
                 unmet=unmet,
                 attempts=attempts,
                 q_start=q_prev,
-                q_new=q_new,
             )
         except BaseException:
             self._rollback(q_prev)
@@ -678,6 +725,7 @@ class Controller:
         mujoco.mj_comPos(self.model, self._data)
         if self._neq:
             mujoco.mj_makeConstraint(self.model, self._data)
+        self._maybe_outside = True
 
     def _clamp(self, qpos: np.ndarray, q_old: np.ndarray) -> None:
         """Keep limited joints in range, never pushing one further out than it was."""
@@ -694,13 +742,14 @@ class Controller:
 
     @staticmethod
     def _problem_finite(qp: Assembler) -> bool:
-        # A dot product propagates NaN and inf at a fraction of isfinite().all()'s cost.
-        # The floating-base rows come from the kinematics, so H covers them; rows of
-        # general limits and equality constraints are checked on their own. A NaN joint
-        # position makes the position margin NaN (the bounds then hold NaN).
-        Hf = qp.H.ravel()
-        margin = qp.position_margin
-        finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c)) and margin == margin
+        # c = r @ W carries any NaN/inf of the task errors, Jacobians and configuration
+        # (a dot product propagates them at a fraction of isfinite().all()'s cost); H is
+        # checked itself only when dense task terms add to it. Rows of general limits
+        # and equality constraints are checked on their own.
+        finite = math.isfinite(qp.c.dot(qp.c))
+        if finite and qp._other_terms:
+            Hf = qp.H.ravel()
+            finite = math.isfinite(Hf.dot(Hf))
         if finite and qp._has_dynamic_rows and qp.G is not None and qp.h is not None:
             finite = bool(np.isfinite(qp.G).all()) and not bool(np.isnan(qp.h).any())
         if finite and qp.A is not None and qp.b is not None:
@@ -735,8 +784,27 @@ class Controller:
             found.append("the objective (H, c)")
         return ", ".join(found) or "unknown source"
 
+    def _fast_failure(
+        self, qp: Assembler, res: BackendResult | None, err: BaseException | None
+    ) -> tuple[tuple[tuple[str, Status, str], ...], int]:
+        """Record why the primary's fast-path answer was not used (fault path only) and
+        make its retry in the chain a cold one. Returns (attempts, backends to skip)."""
+        name = self.solver
+        primary = self._backends[0]
+        self._cause = err
+        primary.reset()
+        if err is not None or res is None:
+            text = f"{name}: {err}" if isinstance(err, SolverError) else f"{name} raised {err!r}"
+            return ((name, Status.SOLVER_ERROR, text),), 0
+        checked = self._check_solution(qp, res)
+        if isinstance(checked, np.ndarray):  # cannot happen: the fast check is the same
+            checked = (Status.INACCURATE, "rejected by the fast-path check")
+        # A second run would only double an iteration or time limit.
+        skip = 1 if res.outcome is BackendOutcome.LIMIT_REACHED else 0
+        return ((name, checked[0], f"{name}: {checked[1]}"),), skip
+
     def _solve(
-        self, qp: Assembler
+        self, qp: Assembler, *, skip: int = 0, retry: bool = False
     ) -> tuple[
         np.ndarray | None,
         tuple[Status, str],
@@ -745,36 +813,36 @@ class Controller:
         str,
         tuple[tuple[str, Status, str], ...],
     ]:
-        """Try each backend of the chain in turn. Returns (v or None, (status, message) of
-        the last failure, time, iterations, backend name, failed attempts)."""
-        self._cause = None
+        """Try the backends of the chain in turn (after the first ``skip``; ``retry``: the
+        primary already failed this tick and runs again from cold). Returns (v or None,
+        (status, message) of the last failure, time, iterations, backend name, failed
+        attempts)."""
+        if not retry:
+            self._cause = None
         if qp.limit_violation and (qp.lb > qp.ub + self.bound_tol).any():
             bad = np.flatnonzero(qp.lb > qp.ub + self.bound_tol)
-            return (
-                None,
-                (Status.INFEASIBLE, f"empty bounds on {self._dof_names(bad)}"),
-                0.0,
-                0,
-                "",
-                (),
-            )
+            msg = f"empty bounds on {self._dof_names(bad)}"
+            return None, (Status.INFEASIBLE, msg), 0.0, 0, "", ()
         solve_time = 0.0
         iters = 0
         attempts: tuple[tuple[str, Status, str], ...] = ()
-        for backend in self._backends:
+        for i, backend in enumerate(self._backends):
+            if i < skip:
+                continue
             name = _bname(backend)
+            label = f"{name} (cold retry)" if retry and i == 0 else name
             try:
-                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
+                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, check=False)
             except SolverError as err:
                 self._cause = err
-                attempts += ((name, Status.SOLVER_ERROR, str(err)),)
+                attempts += ((label, Status.SOLVER_ERROR, f"{label}: {err}"),)
                 continue
             except QpikError:
                 raise
             except Exception as err:  # a backend bug must not escape as a foreign type
                 backend.reset()
                 self._cause = err
-                attempts += ((name, Status.SOLVER_ERROR, f"{name} raised {err!r}"),)
+                attempts += ((label, Status.SOLVER_ERROR, f"{label} raised {err!r}"),)
                 continue
             solve_time += res.solve_time
             iters += res.iterations
@@ -785,11 +853,15 @@ class Controller:
                 # The backend believes it succeeded: forget its warm start, which may
                 # hold the rejected (non-finite or infeasible) iterate.
                 backend.reset()
-            attempts += ((name, checked[0], f"{name}: {checked[1]}"),)
-            if res.info.get("warm_started") and res.outcome is not BackendOutcome.LIMIT_REACHED:
-                # First step of the fallback: a warm start can mislead a backend (proxqp
-                # reports spurious infeasibility): retry it once from cold. Not after an
-                # iteration or time limit, which a retry would only double.
+            attempts += ((label, checked[0], f"{label}: {checked[1]}"),)
+            if (
+                not (retry and i == 0)
+                and res.info.get("warm_started")
+                and res.outcome is not BackendOutcome.LIMIT_REACHED
+            ):
+                # A warm start can mislead a backend (proxqp reports spurious
+                # infeasibility): retry it once from cold. Not after an iteration or
+                # time limit, which a retry would only double.
                 x, attempt, st, it = self._cold_retry(backend, name, qp)
                 solve_time += st
                 iters += it
@@ -805,7 +877,7 @@ class Controller:
         label = f"{name} (cold retry)"
         backend.reset()
         try:
-            res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b)
+            res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, check=False)
         except QpikError as err:
             if not isinstance(err, SolverError):
                 raise
@@ -853,9 +925,10 @@ class Controller:
         int,
         str,
     ]:
-        """Second step of the fallback (fault path only): the whole chain failed; with
-        exact constraints, solve again with them relaxed into objectives, and report the
-        constraints that cannot be met. Returns v (None: hold) and the tick's facts."""
+        """Last steps of the fallback (fault path only): the whole chain failed. With
+        exact constraints, solve again with them relaxed into objectives and report the
+        constraints that cannot be met; otherwise hold, with a diagnosis. Returns v (None:
+        hold) and the tick's facts."""
         qp = self._qp
         if info[0] is Status.INFEASIBLE and self._hold_feasible(qp):
             # v = 0 satisfies every bound, row and equality: the QP is feasible (and
@@ -935,6 +1008,22 @@ class Controller:
                 )
         return "; ".join(out) or "no single limit excludes holding still (a combination does)"
 
+    def _rows_ok(self, qp: Assembler, x: np.ndarray) -> bool:
+        if qp.G is None or qp.h is None:
+            return True
+        res_rows = qp.G @ x
+        res_rows -= qp.h
+        viol = float(res_rows.max())
+        return viol <= self.bound_tol or viol <= self.bound_tol * (1.0 + float(np.abs(qp.h).max()))
+
+    def _bound(self, qp: Assembler) -> list[Any]:
+        """Per-backend solve functions bound to ``qp``'s persistent arrays."""
+        fns = self._bindings.get(id(qp))
+        if fns is None:
+            fns = [backend.bind(qp) for backend in self._backends]
+            self._bindings[id(qp)] = fns
+        return fns
+
     def _check_solution(self, qp: Assembler, res: BackendResult) -> np.ndarray | tuple[Status, str]:
         if not res.found:
             return Status.INFEASIBLE, f"no solution ({res.status})"
@@ -952,12 +1041,14 @@ class Controller:
                 return Status.SOLVER_ERROR, "solution is not finite"
             return Status.INACCURATE, f"solution violates its bounds by {math.sqrt(dev):.3g}"
         if qp.G is not None and qp.h is not None:
-            viol = float(np.max(qp.G @ xc - qp.h))
-            if viol > self.bound_tol * (1.0 + float(np.max(np.abs(qp.h)))):
+            res_rows = qp.G @ xc
+            res_rows -= qp.h
+            viol = float(res_rows.max())
+            if viol > self.bound_tol and viol > self.bound_tol * (1.0 + float(np.abs(qp.h).max())):
                 return Status.INACCURATE, f"solution violates an inequality by {viol:.3g}"
         if qp.A is not None and qp.b is not None:
-            viol = float(np.max(np.abs(qp.A @ xc - qp.b)))
-            if viol > self.bound_tol * (1.0 + float(np.max(np.abs(qp.b)))):
+            viol = float(np.abs(qp.A @ xc - qp.b).max())
+            if viol > self.bound_tol and viol > self.bound_tol * (1.0 + float(np.abs(qp.b).max())):
                 return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
         return xc
 
@@ -989,7 +1080,7 @@ class Controller:
             rq.c -= w2 * (qp.b @ qp.A)
         if not self._problem_finite(rq):
             return None, (Status.INVALID_STATE, "non-finite relaxed problem"), 0.0, 0, "", ()
-        return self._solve(rq)
+        return self._solve(rq, retry=True)
 
     def _fail(
         self,
@@ -1004,6 +1095,17 @@ class Controller:
         attempts: tuple[tuple[str, Status, str], ...] = (),
         unmet: tuple[str, ...] = (),
     ) -> StepResult:
+        qpos = self._data.qpos
+        if not math.isfinite(qpos.dot(qpos)):
+            # q was corrupted past sync() (its NaN reached only the bounds): hold at the
+            # last valid configuration, never report a non-finite one.
+            source = self._non_finite_source(self._qp)
+            self._restore_good_q()
+            status = Status.INVALID_STATE
+            message = (
+                f"the configuration is not finite: {source}; restored the last valid one "
+                f"(use sync() to set q); {message}"
+            )
         self._fail_count += 1
         if self._fail_count >= self.latch_after:
             self._latched = True
@@ -1035,12 +1137,9 @@ class Controller:
         message: str,
         *,
         errors: tuple[np.ndarray, ...] | None = None,
-        progress: float = 0.0,
-        margin: float | None = None,
         unmet: tuple[str, ...] = (),
         attempts: tuple[tuple[str, Status, str], ...] = (),
         q_start: np.ndarray | None = None,
-        q_new: np.ndarray | None = None,
     ) -> StepResult:
         qp = self._qp
         moved = v is not None
@@ -1063,29 +1162,27 @@ class Controller:
             self._last_overrun = overrun
         if attempts and moved and not message:
             message = "; ".join(m for _, _, m in attempts)
-        if q_new is None:
-            q = self._data.qpos.copy()
-        else:
-            q = self._q_good = q_new  # also the restore point should q be corrupted
+        q = self._data.qpos.copy()
+        if moved:
+            self._q_good = q  # also the restore point, should q be corrupted
         result = StepResult(
-            status=status,
-            velocity=v if v is not None else self._zero_v.copy(),
-            q=q,
-            dt=dt,
-            solve_time=solve_time,
-            tick_time=tick_time,
-            iterations=iters,
-            backend=backend,
-            task_errors=errors,
-            constraint_errors=qp.constraint_errors() if qp.A is not None else (),
-            bounds=(qp.lb.copy(), qp.ub.copy()) if moved else None,
-            progress=progress,
-            limit_margin=qp.position_margin if margin is None else margin,
-            overrun=overrun,
-            message=message,
-            unmet_constraints=unmet,
-            W=qp.W.copy() if moved else None,
-            attempts=attempts,
+            status,
+            v if v is not None else self._zero_v.copy(),
+            q,
+            dt,
+            solve_time,
+            tick_time,
+            iters,
+            backend,
+            errors,
+            qp.constraint_errors() if qp.A is not None else (),
+            overrun,
+            message,
+            unmet,
+            qp.telemetry() if moved else None,
+            self._layout,
+            self._ranges,
+            attempts,
         )
         if status is not self._last_status:
             level = logging.DEBUG if status is Status.OK else logging.WARNING

@@ -149,8 +149,11 @@ class _FrameTerm(_RowTerm):
         return self._J, self.error
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
-        t = self._target()
         task = self.task
+        target = task.transform_target_to_world
+        if target is None:
+            raise InvalidTarget(f"FrameTask on {task.frame_name!r}: target not set")
+        t = target.wxyz_xyz
         cost = task.cost
         key = (cost.tobytes(), task.gain, scale)
         if key != self._key:
@@ -171,6 +174,83 @@ class _FrameTerm(_RowTerm):
         np.multiply(err, self._r_coef, out=r)
         lm = task.lm_damping
         return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
+
+
+class _FrameBatch(_RowTerm):
+    """Several ``mink.FrameTask`` rows computed in one loop: per frame MuJoCo's Jacobian,
+    mink's native SE(3) calls and one (6, nv) product; cost weighting, residuals and the
+    LM term are one operation for all frames. Each member's ``error`` is kept for
+    telemetry."""
+
+    def __init__(self, terms: list[_FrameTerm], nv: int) -> None:
+        nf = len(terms)
+        self.terms = terms
+        self.k = 6 * nf
+        self.task = None
+        self._jac = np.zeros((nf, 6, nv))
+        for i, t in enumerate(terms):
+            t._jac = self._jac[i]
+            t._jp, t._jr = t._jac[:3], t._jac[3:]
+        self._E = np.zeros((nf, 6))
+        self._neg_cost = np.zeros((6 * nf, 1))
+        self._r_coef = np.zeros((nf, 6))
+        self._lm6 = np.zeros(6 * nf)
+        self._any_lm = False
+        self._key: tuple = ()
+        self._W: np.ndarray | None = None
+        self._W_rows: list[np.ndarray] = []
+        self._index = list(range(nf))
+        self.error = np.zeros(0)
+        self._calls = [
+            (t, t._jacfn, t._model, t._data, t._jp, t._jr, t._id, t._xmat, t._xpos, t._jac)
+            for t in terms
+        ]
+
+    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        if W is not self._W:
+            # Per-frame (6, nv) products: numpy's stacked matmul is much slower than a
+            # few 2-D BLAS calls at these sizes.
+            self._W = W
+            self._W_rows = [W[6 * i : 6 * i + 6] for i in range(len(self.terms))]
+        E = self._E
+        x2w = _native.xmat_xpos_to_wxyz_xyz
+        rminus = _native.se3_rminus
+        jlog = _native.se3_jlog
+        invmul = _native.se3_inverse_multiply
+        radj = _native.se3_rotation_adjoint_from_xmat
+        matmul = np.matmul
+        key = [scale]
+        for (t, jacfn, m, d, jp, jr, fid, xmat, xpos, jac), Wi, i in zip(
+            self._calls, self._W_rows, self._index, strict=True
+        ):
+            task = t.task
+            target = task.transform_target_to_world
+            if target is None:
+                raise InvalidTarget(f"FrameTask on {task.frame_name!r}: target not set")
+            tw = target.wxyz_xyz
+            jacfn(m, d, jp, jr, fid)
+            frame = x2w(xmat, xpos)
+            err = rminus(tw, frame)
+            t.error = err
+            E[i] = err
+            matmul(jlog(invmul(tw, frame)) @ radj(xmat), jac, out=Wi)
+            key.append(task.cost.tobytes())
+            key.append(task.gain)
+            key.append(task.lm_damping)
+        tkey = tuple(key)
+        if tkey != self._key:
+            self._key = tkey
+            for i, t in enumerate(self.terms):
+                cost = t.task.cost
+                self._neg_cost[6 * i : 6 * i + 6, 0] = -cost
+                self._r_coef[i] = cost * (t.task.gain * scale)
+                self._lm6[6 * i : 6 * i + 6] = t.task.lm_damping
+            self._any_lm = bool(self._lm6.any())
+        W *= self._neg_cost
+        np.multiply(E, self._r_coef, out=r.reshape(len(self.terms), 6))
+        if self._any_lm:
+            return float((r * self._lm6).dot(r)) / (scale * scale)
+        return 0.0
 
 
 class _RelativeFrameTerm(_RowTerm):
@@ -263,6 +343,8 @@ class _PostureTerm(_RowTerm):
         self._model, self._qpos = model, data.qpos
         self._mask = np.ones(model.nv)
         self._has_free = task._v_ids is not None
+        simple = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+        self._plain = model.nq == model.nv and all(int(t) in simple for t in model.jnt_type)
         if self._has_free:
             self._mask[np.asarray(task._v_ids)] = 0.0
         self.error = np.zeros(model.nv)
@@ -280,10 +362,14 @@ class _PostureTerm(_RowTerm):
         target = self.task.target_q
         if target is None:
             raise InvalidTarget("PostureTask: target not set")
-        e = np.empty(self.k)
-        mujoco.mj_differentiatePos(self._model, e, 1.0, target, self._qpos)
-        if self._has_free:
-            e *= self._mask
+        if self._plain:
+            # Hinge/slide only: mj_differentiatePos is exactly this subtraction.
+            e = self._qpos - target
+        else:
+            e = np.empty(self.k)
+            mujoco.mj_differentiatePos(self._model, e, 1.0, target, self._qpos)
+            if self._has_free:
+                e *= self._mask
         self.error = e
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
@@ -300,6 +386,44 @@ class _PostureTerm(_RowTerm):
         np.multiply(self.error, self._r_coef, out=r)
         lm = task.lm_damping
         return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
+
+
+class _PostureDiag:
+    """A posture or damping task added onto the Hessian diagonal (H += cost^2, c +=
+    cost^2 * gain * e / dt) instead of as nv rows of W: cheaper when nv is large."""
+
+    def __init__(self, term: _PostureTerm) -> None:
+        self.term = term
+        self.task = term.task
+        nv = term.k
+        self._key: tuple = ()
+        self._d2 = np.zeros(nv)
+        self._coef = np.zeros(nv)
+        self._tmp = np.zeros(nv)
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.term.error
+
+    def fill(self, H_diag: np.ndarray, c: np.ndarray, scale: float) -> float:
+        term, task = self.term, self.task
+        cost = task.cost
+        key = (cost.tobytes(), task.gain, scale)
+        if key != self._key:
+            self._key = key
+            np.multiply(cost * cost, term._mask, out=self._d2)
+            np.multiply(self._d2, task.gain * scale, out=self._coef)
+        H_diag += self._d2
+        if term._damping_only:
+            return 0.0
+        term._evaluate()
+        e = term.error
+        np.multiply(self._coef, e, out=self._tmp)
+        c += self._tmp
+        lm = task.lm_damping
+        if lm:
+            return lm * task.gain * task.gain * float(self._d2.dot(e * e))
+        return 0.0
 
 
 class _GenericRowTerm(_RowTerm):
@@ -405,6 +529,10 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
 # -------------------------------------------------------------------------- limits
 
 
+_DIAG_POSTURE_NV = 12
+"""Models with more dofs than this get posture and damping tasks on the diagonal."""
+
+
 class Assembler:
     """Builds the tick's QP into preallocated buffers (velocity units).
 
@@ -414,7 +542,8 @@ class Assembler:
         lb, ub: Variable bounds (nv,) in [rad/s] / [m/s] (``±inf`` where unbounded).
         G, h: Inequality rows (m, nv), (m,) in velocity units, or None.
         A, b: Equality rows (p, nv), (p,) in velocity units, or None.
-        W: Stacked cost-weighted Jacobian of all row tasks (k, nv).
+        W: Stacked cost-weighted Jacobian of all row tasks (k, nv); its first
+            ``task_rows`` rows are those of non-posture tasks.
         r: Stacked residual ``cost * gain * e / dt`` (k,) [1/s].
         limit_violation: The configuration is outside a joint range (beyond 1e-9).
         position_margin: Smallest distance of a limited joint to its range [rad or m].
@@ -448,19 +577,24 @@ class Assembler:
                 row_terms.append(term)
             else:
                 self._other_terms.append(term)
-        k = sum(t.k for t in row_terms)
-        self.W = np.zeros((k, nv))
-        self.r = np.zeros(k)
-        self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
-        row = 0
-        for t in row_terms:
-            self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
-            row += t.k
+        # Plain frame tasks are computed as one batch when there are several.
+        frames = [t for t in row_terms if type(t) is _FrameTerm]
+        if len(frames) >= 2:
+            row_terms = [_FrameBatch(frames, nv)] + [t for t in row_terms if t not in frames]
+        # Posture and damping: as rows of W for small models (one product for all), on
+        # the Hessian diagonal for large ones (nv rows would dominate W^T W).
+        self._diag_terms: list[_PostureDiag] = []
+        if nv > _DIAG_POSTURE_NV:
+            self._diag_terms = [_PostureDiag(t) for t in row_terms if isinstance(t, _PostureTerm)]
+            row_terms = [t for t in row_terms if not isinstance(t, _PostureTerm)]
+        # Posture-like rows last: W[:task_rows] is the Jacobian of the "real" tasks.
+        row_terms.sort(key=lambda t: isinstance(t, _PostureTerm))
+        self.task_rows = sum(t.k for t in row_terms if not isinstance(t, _PostureTerm))
+        self._row_terms_sorted = row_terms
+        self.k = sum(t.k for t in row_terms)
         self.H = np.zeros((nv, nv))
         self._Hd = self.H.reshape(-1)[:: nv + 1]
         self.c = np.zeros(nv)
-        # r @ W alone (c before dense terms): the progress ratio needs it.
-        self.c_rows = self.c if not self._other_terms else np.zeros(nv)
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
@@ -478,8 +612,6 @@ class Assembler:
         self.b: np.ndarray | None = np.zeros(p) if p else None
 
         # Limits.
-        self.lb = np.full(nv, -np.inf)
-        self.ub = np.full(nv, np.inf)
         self.G: np.ndarray | None = None
         self.h: np.ndarray | None = None
         self.limit_violation = False
@@ -525,17 +657,44 @@ class Assembler:
                     raise ModelMismatch(f"{label} was built for another model")
                 self._generic_limits.append(limit)
         self._neg_vel_hi = -self._vel_hi
-        n_pos = len(self._pos_dofs)
-        self._pos_qadr = qadr_of_dof[self._pos_dofs]
-        self._pos_full = len(self._pos_dofs) == nv and bool(np.all(self._pos_dofs == np.arange(nv)))
+        # Full-length (2, nv) box [hi; lo], infinite on unlimited dofs (free joints,
+        # balls, unlimited hinges): one vector operation per step, no index scatter.
+        self._pos_box = np.vstack([np.full(nv, np.inf), np.full(nv, -np.inf)])
+        self._pos_box[0, self._pos_dofs] = self._pos_range[0]
+        self._pos_box[1, self._pos_dofs] = self._pos_range[1]
+        gain_full = np.ones(nv)
+        gain_full[self._pos_dofs] = self._pos_gain
+        self._pos_gain = gain_full
+        self._pos_qadr = qadr_of_dof
+        n_pos = nv
         self._pos_buf = np.zeros((2, n_pos))
         self._pos_bounds = np.zeros((2, n_pos))
-        self._pos_sign = np.array([[1.0], [-1.0]])
-        self._pos_scale = np.zeros((2, n_pos))  # [gain / dt; -gain / dt]
+        self._pos_scale = np.zeros((2, n_pos))  # gain / dt on both rows
         self._pos_dt = 0.0
         n_lin = 6 * len(self._free_lin)
         self._G_fixed = np.zeros((n_lin, nv))
-        self._h_fixed = np.zeros(n_lin)
+        # One block holds W, [ub; h] and [lb; -inf]: a tick's telemetry is one copy, and
+        # a backend that takes bounds and row bounds stacked (daqp) reads them in place.
+        k = self.k
+        nb = nv + n_lin
+        self._block = np.zeros(k * nv + k + 2 * nb)
+        self.W = self._block[: k * nv].reshape(k, nv)
+        self.r = self._block[k * nv : k * nv + k]
+        self.upper = self._block[k * nv + k : k * nv + k + nb]
+        self.lower = self._block[k * nv + k + nb :]
+        self.upper[:] = np.inf
+        self.lower[:] = -np.inf
+        self.ub = self.upper[:nv]
+        self.lb = self.lower[:nv]
+        self._h_fixed = self.upper[nv:]
+        self.layout = (k, nv, nb)
+        """(rows of W, nv, length of upper/lower) of the telemetry block
+        ``[W (k*nv) | r (k) | upper (nb) | lower (nb)]``."""
+        self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
+        row = 0
+        for t in self._row_terms_sorted:
+            self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
+            row += t.k
         for i, (lin, _) in enumerate(self._free_lin_max):
             self._h_fixed[6 * i : 6 * i + 3] = lin
             self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
@@ -605,43 +764,43 @@ class Assembler:
             self._free_lin.append((R, slice(dof0, dof0 + 3)))
             self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
 
-    def assemble_bounds(self, dt: float) -> None:
-        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state."""
+    def assemble_bounds(self, dt: float, *, check_range: bool = True) -> None:
+        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state.
+
+        Args:
+            dt: Control period in [s].
+            check_range: Look for joints outside their range (sets ``limit_violation``
+                and ``position_margin``, and makes an empty box feasible again). The
+                controller skips it when the configuration is known to be in range.
+        """
         lb, ub = self.lb, self.ub
         self.limit_violation = False
         if len(self._pos_dofs):
             buf = self._pos_buf
             qd = self._data.qpos[self._pos_qadr]
-            np.subtract(self._pos_range, qd, out=buf)  # [hi - q; lo - q]
-            buf[1] *= -1.0  # [hi - q; q - lo]: both >= 0 inside the range
-            margin = float(buf.min())
-            self.position_margin = margin
+            np.subtract(self._pos_box, qd, out=buf)  # [hi - q; lo - q]
             if dt != self._pos_dt:
                 self._pos_dt = dt
-                np.multiply(self._pos_sign, self._pos_gain / dt, out=self._pos_scale)
+                np.multiply(np.ones((2, 1)), self._pos_gain / dt, out=self._pos_scale)
             bounds = self._pos_bounds
             np.multiply(buf, self._pos_scale, out=bounds)
-            if self._pos_full:
-                np.minimum(self._vel_hi, bounds[0], out=ub)
-                np.maximum(self._neg_vel_hi, bounds[1], out=lb)
-            else:
-                ub[:] = self._vel_hi
-                lb[:] = self._neg_vel_hi
-                d = self._pos_dofs
-                ub[d] = np.minimum(ub[d], bounds[0])
-                lb[d] = np.maximum(lb[d], bounds[1])
-            if margin < -1e-9:
-                self.limit_violation = True
-                # Outside the range the position bound can demand more than the velocity
-                # limit allows: return toward the range at the velocity limit instead.
-                bad = lb > ub
-                if bad.any():
-                    above = np.zeros(self.nv, dtype=bool)
-                    above[self._pos_dofs] = buf[0] < 0
-                    fix_up = bad & above
-                    ub[fix_up] = lb[fix_up]
-                    fix_lo = bad & ~above
-                    lb[fix_lo] = ub[fix_lo]
+            np.minimum(self._vel_hi, bounds[0], out=ub)
+            np.maximum(self._neg_vel_hi, bounds[1], out=lb)
+            if check_range:
+                margin = min(float(buf[0].min()), -float(buf[1].max()))
+                self.position_margin = margin
+                if margin < -1e-9:
+                    self.limit_violation = True
+                    # Outside the range the position bound can demand more than the
+                    # velocity limit allows: return toward the range at the velocity
+                    # limit instead.
+                    bad = lb > ub
+                    if bad.any():
+                        above = buf[0] < 0
+                        fix_up = bad & above
+                        ub[fix_up] = lb[fix_up]
+                        fix_lo = bad & ~above
+                        lb[fix_lo] = ub[fix_lo]
         else:
             ub[:] = self._vel_hi
             lb[:] = self._neg_vel_hi
@@ -694,8 +853,8 @@ class Assembler:
         H, c, W = self.H, self.c, self.W
         np.matmul(W.T, W, out=H)
         np.matmul(self.r, W, out=c)
-        if self._other_terms:
-            self.c_rows[:] = c
+        for dterm in self._diag_terms:
+            mu += dterm.fill(self._Hd, c, scale)
         for term in self._other_terms:
             mu += term.fill(H, c, scale)
         self._Hd += damping + mu
@@ -709,6 +868,17 @@ class Assembler:
             J, e = term.jacobian_error()
             self.A[s] = J
             np.multiply(e, -term.task.gain / dt, out=self.b[s])
+
+    def stacked_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(upper, lower) = ([ub; h], [lb; -inf])`` while the only rows are the fixed
+        floating-base rows (``G`` is then always the same array); None otherwise."""
+        if self._has_dynamic_rows or self.A is not None:
+            return None
+        return self.upper, self.lower
+
+    def telemetry(self) -> np.ndarray:
+        """A copy of the block holding W, r, [ub; h] and [lb; -inf] (see ``layout``)."""
+        return self._block.copy()
 
     def task_errors(self) -> tuple[np.ndarray, ...]:
         """Unweighted error of each task (task order) from the last assembly (fresh arrays:

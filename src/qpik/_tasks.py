@@ -13,7 +13,9 @@ set, in the style of Drake's setters:
   expected shape and a hint (``model has a free joint: nq = nv + 1``);
 - costs, gain and Levenberg-Marquardt damping: non-finite or negative values, and gains
   outside ``[0, 1]``, raise :class:`~qpik.InvalidInput` naming the parameter;
-- frame types: an unknown one raises :class:`~qpik.FrameNotFound` at construction.
+- frame types: an unknown one raises :class:`~qpik.FrameNotFound` at construction;
+- frame tasks default to ``lm_damping = 0.1`` (mink: 0), the safe default of the
+  reliability contract.
 
 A rejected value leaves the task unchanged (the previous target and costs are kept).
 """
@@ -39,6 +41,11 @@ QUAT_UNIT_TOL = 1e-3
 """A quaternion whose norm differs from 1 by more than this is reported when normalized."""
 ROTATION_TOL = 1e-6
 """Largest ``max |R^T R - I|`` accepted for a rotation matrix."""
+DEFAULT_LM_DAMPING = 0.1
+"""Default Levenberg-Marquardt damping of qpik's frame tasks (mink's is 0). The damping
+is ``lm_damping * |weighted error|^2``: negligible while tracking (1e-7 at 1 mm), strong
+for a far or unreachable target, where an undamped stretched arm chatters at its velocity
+limit at the singularity instead of holding."""
 
 _FRAME_TYPES = ("body", "geom", "site")
 _POSE_LABELS = ("qw", "qx", "qy", "qz", "x", "y", "z")
@@ -289,7 +296,8 @@ class FrameTask(_Validated, mink.FrameTask):
         position_cost: Cost [1/m], scalar or (3,), finite and >= 0.
         orientation_cost: Cost [1/rad], scalar or (3,), finite and >= 0.
         gain: Task gain in [0, 1].
-        lm_damping: Levenberg-Marquardt damping >= 0.
+        lm_damping: Levenberg-Marquardt damping >= 0 (default
+            :data:`DEFAULT_LM_DAMPING` = 0.1; mink's is 0).
         strict: Raise on a non-unit target quaternion instead of normalizing it.
 
     Raises:
@@ -305,7 +313,7 @@ class FrameTask(_Validated, mink.FrameTask):
         position_cost: npt.ArrayLike,
         orientation_cost: npt.ArrayLike,
         gain: float = 1.0,
-        lm_damping: float = 0.0,
+        lm_damping: float = DEFAULT_LM_DAMPING,
         *,
         strict: bool = False,
     ) -> None:
@@ -370,7 +378,7 @@ class RelativeFrameTask(_Validated, mink.RelativeFrameTask):
         position_cost: Cost [1/m], scalar or (3,), finite and >= 0.
         orientation_cost: Cost [1/rad], scalar or (3,), finite and >= 0.
         gain: Task gain in [0, 1].
-        lm_damping: Levenberg-Marquardt damping >= 0.
+        lm_damping: Levenberg-Marquardt damping >= 0 (default 0.1; mink's is 0).
         strict: Raise on a non-unit target quaternion instead of normalizing it.
     """
 
@@ -383,7 +391,7 @@ class RelativeFrameTask(_Validated, mink.RelativeFrameTask):
         position_cost: npt.ArrayLike,
         orientation_cost: npt.ArrayLike,
         gain: float = 1.0,
-        lm_damping: float = 0.0,
+        lm_damping: float = DEFAULT_LM_DAMPING,
         *,
         strict: bool = False,
     ) -> None:

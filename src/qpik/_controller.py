@@ -383,6 +383,8 @@ class Controller:
         self._layout = (*self._qp.layout, self._qp.task_rows)
         self._r_task = self._qp.r[: self._qp.task_rows]
         self._need_backup = not bool(np.isfinite(self._qp._vel_hi).all())
+        # The clamp needs the old configuration too.
+        self._backup = self._need_backup or self._clamp_needed
         self._v_shape = (nv,)
         self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
         self._fail_count = 0
@@ -569,15 +571,13 @@ class Controller:
         # Fast path: the primary backend's answer, checked (finite, right shape, inside
         # the bounds and rows); anything else goes through the graded fallback.
         v = None
-        attempts: tuple[tuple[str, Status, str], ...] = ()
-        skip = 0
+        extra = None  # (attempts, unmet constraints, message) of a recovered tick
         if not qp.limit_violation and qp.A is None:
-            fast_err = None
             try:
                 res = self._primary()
-            except Exception as err:  # the full chain below reports it
+            except Exception as err:  # the graded fallback below reports it
                 res = None
-                fast_err = err
+                self._cause = err
             if res is not None and res.found:
                 x = res.x
                 if type(x) is np.ndarray and x.shape == self._v_shape:
@@ -590,43 +590,19 @@ class Controller:
                             res.iterations,
                             self.solver,
                         )
-            if v is None:
-                attempts, skip = self._fast_failure(qp, res, fast_err)
-        unmet: tuple[str, ...] = ()
-        message = ""
+        else:
+            res = None
         if v is None:
-            v, info, solve_time, iters, backend_name, more = self._solve(
-                qp, skip=skip, retry=bool(attempts)
-            )
-            attempts += more
-            if v is None:
-                v, status, info, unmet, attempts, solve_time, iters, backend_name = self._degrade(
-                    dt, status, info, attempts, solve_time, iters
-                )
-                if v is not None:
-                    message = info[1]
-            elif attempts and status is Status.OK:
-                status = Status.FALLBACK
-        if v is None:
-            fail_status, message = info
-            return self._fail(
-                fail_status,
-                dt,
-                t_start,
-                solve_time,
-                iters,
-                overrun,
-                message,
-                attempts=attempts,
-                unmet=unmet,
-            )
+            out = self._recover(qp, dt, t_start, overrun, status, res)
+            if type(out) is StepResult:
+                return out  # held
+            v, status, solve_time, iters, backend_name, extra = out
 
         # Integrate on the manifold in place. The commit either completes (new q and its
         # kinematics) or, on any exception (KeyboardInterrupt included), is rolled back to
         # the configuration the tick started from (``_q_good``, kept without a copy).
         qpos = self._data.qpos
-        backup = self._need_backup or qp.limit_violation or self._clamp_needed
-        q_old = qpos.copy() if backup else qpos
+        q_old = qpos.copy() if self._backup or qp.limit_violation else qpos
         q_prev = self._q_good
         try:
             mujoco.mj_integratePos(self.model, qpos, v, dt)
@@ -649,7 +625,7 @@ class Controller:
                     "configuration's data?); restored the last valid one (use sync())"
                     if bad_q
                     else "integration produced a non-finite configuration",
-                    attempts=attempts,
+                    extra=extra,
                 )
 
             # Stall detection: the tasks (posture and damping rows excluded, they are
@@ -682,11 +658,9 @@ class Controller:
                 iters,
                 backend_name,
                 overrun,
-                message,
+                "",
                 errors=errors,
-                unmet=unmet,
-                attempts=attempts,
-                q_start=q_prev,
+                extra=extra,
             )
         except BaseException:
             self._rollback(q_prev)
@@ -784,6 +758,51 @@ class Controller:
             found.append("the objective (H, c)")
         return ", ".join(found) or "unknown source"
 
+    def _recover(
+        self,
+        qp: Assembler,
+        dt: float,
+        t_start: float,
+        overrun: bool,
+        status: Status,
+        res: BackendResult | None,
+    ) -> Any:
+        """The graded fallback (fault path only): a cold retry of the primary after a
+        failed fast path, the rest of the chain, relaxation of the exact constraints, and
+        finally a hold. Returns the held tick's StepResult, or (v, status, solve time,
+        iterations, backend, (attempts, unmet, message)) to integrate."""
+        attempts: tuple[tuple[str, Status, str], ...] = ()
+        skip = 0
+        fast = not qp.limit_violation and qp.A is None
+        if fast:
+            attempts, skip = self._fast_failure(qp, res, self._cause)
+        v, info, solve_time, iters, backend_name, more = self._solve(qp, skip=skip, retry=fast)
+        attempts += more
+        unmet: tuple[str, ...] = ()
+        message = ""
+        if v is None:
+            v, status, info, unmet, attempts, solve_time, iters, backend_name = self._degrade(
+                dt, status, info, attempts, solve_time, iters
+            )
+            if v is not None:
+                message = info[1]
+        elif attempts and status is Status.OK:
+            status = Status.FALLBACK
+        if v is None:
+            return self._fail(
+                info[0],
+                dt,
+                t_start,
+                solve_time,
+                iters,
+                overrun,
+                info[1],
+                extra=(attempts, unmet, ""),
+            )
+        if not message and attempts:
+            message = "; ".join(m for _, _, m in attempts)
+        return v, status, solve_time, iters, backend_name, (attempts, unmet, message)
+
     def _fast_failure(
         self, qp: Assembler, res: BackendResult | None, err: BaseException | None
     ) -> tuple[tuple[tuple[str, Status, str], ...], int]:
@@ -791,7 +810,6 @@ class Controller:
         make its retry in the chain a cold one. Returns (attempts, backends to skip)."""
         name = self.solver
         primary = self._backends[0]
-        self._cause = err
         primary.reset()
         if err is not None or res is None:
             text = f"{name}: {err}" if isinstance(err, SolverError) else f"{name} raised {err!r}"
@@ -1092,8 +1110,7 @@ class Controller:
         overrun: bool,
         message: str,
         *,
-        attempts: tuple[tuple[str, Status, str], ...] = (),
-        unmet: tuple[str, ...] = (),
+        extra: tuple[tuple[tuple[str, Status, str], ...], tuple[str, ...], str] | None = None,
     ) -> StepResult:
         qpos = self._data.qpos
         if not math.isfinite(qpos.dot(qpos)):
@@ -1111,17 +1128,7 @@ class Controller:
             self._latched = True
             message += f" (latched after {self._fail_count} consecutive failures)"
         return self._finish(
-            status,
-            None,
-            dt,
-            t_start,
-            solve_time,
-            iters,
-            "",
-            overrun,
-            message,
-            attempts=attempts,
-            unmet=unmet,
+            status, None, dt, t_start, solve_time, iters, "", overrun, message, extra=extra
         )
 
     def _finish(
@@ -1137,9 +1144,7 @@ class Controller:
         message: str,
         *,
         errors: tuple[np.ndarray, ...] | None = None,
-        unmet: tuple[str, ...] = (),
-        attempts: tuple[tuple[str, Status, str], ...] = (),
-        q_start: np.ndarray | None = None,
+        extra: tuple[tuple[tuple[str, Status, str], ...], tuple[str, ...], str] | None = None,
     ) -> StepResult:
         qp = self._qp
         moved = v is not None
@@ -1150,19 +1155,25 @@ class Controller:
             overrun = True
         if overrun:
             self._overruns += 1
-        if overrun is not self._last_overrun:
-            # Edge-triggered, like the status log: one record when overruns start.
-            if overrun:
+            if not self._last_overrun:
+                # Edge-triggered, like the status log: one record when overruns start.
                 _log.warning(
                     "qpik tick overrun: dt clamped to max_dt = %g s or tick time %.3g ms "
                     "above the period",
                     self.max_dt,
                     tick_time * 1e3,
                 )
-            self._last_overrun = overrun
-        if attempts and moved and not message:
-            message = "; ".join(m for _, _, m in attempts)
+                self._last_overrun = True
+        elif self._last_overrun:
+            self._last_overrun = False
+        if extra is None:
+            attempts: tuple[tuple[str, Status, str], ...] = ()
+            unmet: tuple[str, ...] = ()
+        else:
+            attempts, unmet, note = extra
+            message = message or note
         q = self._data.qpos.copy()
+        q_start = self._q_good
         if moved:
             self._q_good = q  # also the restore point, should q be corrupted
         result = StepResult(

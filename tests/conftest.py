@@ -40,7 +40,9 @@ MODES = (
     "fail_with_x",  # report failure but carry an iterate of 2.1e9 (like osqp)
     "infeasible",  # report primal infeasibility, no iterate
     "slow",  # sleep ``sleep`` seconds, then answer correctly
+    "mixed",  # cycle through MIXED, one per injected fault
 )
+MIXED = ("raise", "nan", "garbage", "short", "fail_with_x", "infeasible")
 
 
 @dataclass
@@ -133,6 +135,8 @@ class FaultyBackend(Backend):
             return self.inner.solve(*qp, warm_start=warm_start)
         self.injected += 1
         mode = self.plan.mode
+        if mode == "mixed":
+            mode = MIXED[(self.injected - 1) % len(MIXED)]
         n = self.n
         if mode == "raise":
             raise self.plan.exc("injected backend failure")
@@ -274,6 +278,7 @@ def finite(*arrays: Any) -> bool:
 __all__ = [
     "BACKENDS",
     "FREE_BODY_XML",
+    "MIXED",
     "MODES",
     "REPO",
     "UNLIMITED_XML",

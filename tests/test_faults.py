@@ -1658,3 +1658,78 @@ def test_fault(
 
 def test_every_checklist_id_has_a_case() -> None:
     assert sorted(CASES) == [f"F{i:02d}" for i in range(1, 47)]
+
+
+# ------------------------------------------- every shipped spec, with injected faults
+
+
+def _shipped_specs() -> list[str]:
+    try:
+        from qpik._spec import shipped_specs
+    except ImportError:
+        return []
+    return sorted(shipped_specs())
+
+
+_RUNS = [(name, "kinematic") for name in _shipped_specs()] + [("panda_circle", "physics")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "mode"), _RUNS, ids=[f"{n}-{m}" for n, m in _RUNS])
+def test_shipped_spec_with_injected_faults(
+    name: str, mode: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run of the spec (700 ticks) whose backend fails on 1% of its solves at random
+    (raising, or returning NaN, garbage, a short vector, failure with an iterate, or
+    infeasibility, in turn) completes; its metrics count every faulty tick; the robot
+    never receives a non-finite or out-of-limit command."""
+    runner = pytest.importorskip("qpik._runner", reason="the runner is not on this branch")
+    from conftest import replace_backend
+    from qpik._report import compute_metrics
+
+    spec = qpik.load_spec(name)
+    if mode not in {m.value for m in spec.modes}:
+        pytest.skip(f"{name} does not support {mode} mode")
+    plan = FaultPlan(mode="mixed", probability=0.01, seed=7)
+    replace_backend(monkeypatch, spec.solver, plan)
+    spec = qpik.load_spec(name)
+    exp = qpik.Experiment(spec, mode=mode)
+    n = 700
+    faulty_ticks: list[int] = []
+    commands: list[tuple[np.ndarray, np.ndarray]] = []
+    step, command = exp.controller.step, exp.plant.command
+
+    def counted_step(**kw: Any) -> qpik.StepResult:
+        before = plan.injected
+        res = step(**kw)
+        if plan.injected > before:
+            faulty_ticks.append(exp.tick_count)
+        return res
+
+    def recorded_command(q: np.ndarray, velocity: np.ndarray) -> None:
+        commands.append((np.array(q), np.array(velocity)))
+        command(q, velocity)
+
+    monkeypatch.setattr(exp.controller, "step", counted_step)
+    monkeypatch.setattr(exp.plant, "command", recorded_command)
+    ts = runner.run_loop(exp, n)
+    metrics = compute_metrics(ts, spec.criteria(exp.mode))
+
+    assert len(commands) == n
+    assert len(faulty_ticks) >= 5, "the seed injected too few faults: pick another"
+    statuses = ts.statuses()
+    for k in faulty_ticks:
+        assert statuses[k] in (Status.FALLBACK, Status.SOLVER_ERROR), (k, statuses[k])
+    counts = metrics["status_counts"]
+    recovered = counts.get(Status.FALLBACK.value, 0) + counts.get(Status.SOLVER_ERROR.value, 0)
+    assert recovered == len(faulty_ticks), (counts, len(faulty_ticks))
+    assert metrics["non_ok_ticks"] >= len(faulty_ticks)
+    assert metrics["joint_limits"]["violations"] == 0
+    assert metrics["velocity_limits"]["violations"] == 0
+    joints = exp.joints
+    for q, v in commands:
+        assert finite(q, v)
+        qj = q[joints.qadr]
+        assert np.all(qj >= joints.lower - 1e-9)
+        assert np.all(qj <= joints.upper + 1e-9)
+        assert np.all(np.abs(v[joints.vadr]) <= joints.vmax + 1e-9)

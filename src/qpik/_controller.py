@@ -848,39 +848,25 @@ class Controller:
             if i < skip:
                 continue
             name = _bname(backend)
-            label = f"{name} (cold retry)" if retry and i == 0 else name
-            try:
-                res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, check=False)
-            except SolverError as err:
-                self._cause = err
-                attempts += ((label, Status.SOLVER_ERROR, f"{label}: {err}"),)
-                continue
-            except QpikError:
-                raise
-            except Exception as err:  # a backend bug must not escape as a foreign type
-                backend.reset()
-                self._cause = err
-                attempts += ((label, Status.SOLVER_ERROR, f"{label} raised {err!r}"),)
-                continue
-            solve_time += res.solve_time
-            iters += res.iterations
-            checked = self._check_solution(qp, res)
-            if isinstance(checked, np.ndarray):
-                return checked, _OK_INFO, solve_time, iters, name, attempts
-            if res.found:
-                # The backend believes it succeeded: forget its warm start, which may
-                # hold the rejected (non-finite or infeasible) iterate.
-                backend.reset()
-            attempts += ((label, checked[0], f"{label}: {checked[1]}"),)
-            if (
-                not (retry and i == 0)
-                and res.info.get("warm_started")
-                and res.outcome is not BackendOutcome.LIMIT_REACHED
-            ):
-                # A warm start can mislead a backend (proxqp reports spurious
-                # infeasibility): retry it once from cold. Not after an iteration or
-                # time limit, which a retry would only double.
-                x, attempt, st, it = self._cold_retry(backend, name, qp)
+            retried = retry and i == 0
+            x, attempt, res, st, it = self._attempt(
+                backend, f"{name} (cold retry)" if retried else name, qp, cold=False
+            )
+            solve_time += st
+            iters += it
+            if x is not None:
+                return x, _OK_INFO, solve_time, iters, name, attempts
+            attempts += (attempt,)
+            limit = res is not None and res.outcome is BackendOutcome.LIMIT_REACHED
+            warm = res is not None and bool(res.info.get("warm_started"))
+            if not retried and not limit and (i == 0 or warm):
+                # First step of the fallback: retry the configured backend once from
+                # cold (a warm start misleads proxqp into spurious infeasibility; a
+                # transient fault passes), and any warm-started fallback the same way.
+                # Not after an iteration or time limit, which a retry would only double.
+                x, attempt, res, st, it = self._attempt(
+                    backend, f"{name} (cold retry)", qp, cold=True
+                )
                 solve_time += st
                 iters += it
                 if x is not None:
@@ -889,33 +875,33 @@ class Controller:
         last = attempts[-1] if attempts else ("", Status.SOLVER_ERROR, "no backend ran")
         return None, (last[1], last[2]), solve_time, iters, "", attempts
 
-    def _cold_retry(
-        self, backend: Backend, name: str, qp: Assembler
-    ) -> tuple[np.ndarray | None, tuple[str, Status, str], float, int]:
-        label = f"{name} (cold retry)"
-        backend.reset()
+    def _attempt(
+        self, backend: Backend, label: str, qp: Assembler, *, cold: bool
+    ) -> tuple[np.ndarray | None, tuple[str, Status, str], BackendResult | None, float, int]:
+        """One checked solve. Returns (v or None, the attempt's record, the backend's
+        result or None when it raised, solve time, iterations)."""
+        if cold:
+            backend.reset()
         try:
             res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, check=False)
-        except QpikError as err:
-            if not isinstance(err, SolverError):
-                raise
+        except SolverError as err:
             self._cause = err
-            return None, (label, Status.SOLVER_ERROR, f"{label}: {err}"), 0.0, 0
-        except Exception as err:
+            return None, (label, Status.SOLVER_ERROR, f"{label}: {err}"), None, 0.0, 0
+        except QpikError:
+            raise
+        except Exception as err:  # a backend bug must not escape as a foreign type
             backend.reset()
             self._cause = err
-            return None, (label, Status.SOLVER_ERROR, f"{label} raised {err!r}"), 0.0, 0
+            return None, (label, Status.SOLVER_ERROR, f"{label} raised {err!r}"), None, 0.0, 0
         checked = self._check_solution(qp, res)
         if isinstance(checked, np.ndarray):
-            return checked, (label, Status.OK, ""), res.solve_time, res.iterations
+            return checked, (label, Status.OK, ""), res, res.solve_time, res.iterations
         if res.found:
+            # The backend believes it succeeded: forget its warm start, which may hold
+            # the rejected (non-finite or infeasible) iterate.
             backend.reset()
-        return (
-            None,
-            (label, checked[0], f"{label}: {checked[1]}"),
-            res.solve_time,
-            res.iterations,
-        )
+        attempt = (label, checked[0], f"{label}: {checked[1]}")
+        return None, attempt, res, res.solve_time, res.iterations
 
     def _dof_names(self, dofs: np.ndarray) -> str:
         m = self.model

@@ -317,6 +317,9 @@ class _ComTerm(_RowTerm):
         self._com = data.subtree_com[1]
         self._J = np.zeros((3, model.nv))
         self.error = np.zeros(3)
+        self._key: tuple = ()
+        self._cost_col = np.zeros((3, 1))
+        self._r_coef = np.zeros(3)
 
     def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
         target = self.task.target_com
@@ -325,6 +328,26 @@ class _ComTerm(_RowTerm):
         mujoco.mj_jacSubtreeCom(self._model, self._data, self._J, 1)
         self.error = self._com - target
         return self._J, self.error
+
+    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        task = self.task
+        target = task.target_com
+        if target is None:
+            raise InvalidTarget("ComTask: target not set")
+        cost = task.cost
+        key = (cost.tobytes(), task.gain, scale)
+        if key != self._key:
+            self._key = key
+            self._cost_col = cost[:, None].copy()
+            self._r_coef = cost * (task.gain * scale)
+        # MuJoCo writes the Jacobian straight into W's rows; weighted in place.
+        mujoco.mj_jacSubtreeCom(self._model, self._data, W, 1)
+        W *= self._cost_col
+        err = self._com - target
+        self.error = err
+        np.multiply(err, self._r_coef, out=r)
+        lm = task.lm_damping
+        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
 
 
 class _PostureTerm(_RowTerm):

@@ -777,6 +777,8 @@ class Controller:
         if fast:
             attempts, skip = self._fast_failure(qp, res, self._cause)
         v, info, solve_time, iters, backend_name, more = self._solve(qp, skip=skip, retry=fast)
+        if not more and attempts:  # nothing left to try after the fast path's failure
+            info = (attempts[-1][1], attempts[-1][2])
         attempts += more
         unmet: tuple[str, ...] = ()
         message = ""

@@ -1456,12 +1456,6 @@ def _f39(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
 @fault("F40", per_backend=True)
 def _f40(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
     """Costs 1e12 next to 1e-3: a construction warning, and finite commands."""
-    if backend == "proxqp":
-        pytest.skip(
-            "proxqp needs ~20 s per tick here (max_iter 10000 x 1500 inner iterations "
-            "chasing eps_abs = 1e-11 on a Hessian of 1e24; it ends PROXQP_MAX_ITER_REACHED and "
-            "the controller holds with SOLVER_ERROR): too slow for the test run, reported"
-        )
     ft = qpik.FrameTask("ee", "site", 1e12, 0.0)
     pt = qpik.PostureTask(planar.model, cost=1e-3)
     ctrl = h.make(planar, tasks=[ft, pt], solver=backend, q0=planar.keyframe("home"))

@@ -952,7 +952,7 @@ class ProxqpBackend(Backend):
     # infeasible, but then a really infeasible QP takes up to max_iter (over 100 ms) to
     # get its verdict. Measurements in docs/backends.md.
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType(
-        {"eps_abs": 1e-11, "eps_rel": 0.0, "max_iter": 10000, "verbose": False}
+        {"eps_abs": 1e-11, "eps_rel": 0.0, "max_iter": 500, "max_iter_in": 200, "verbose": False}
     )
 
     @classmethod

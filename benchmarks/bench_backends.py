@@ -205,6 +205,8 @@ def main() -> int:
         n = seq[0]["H"].shape[0]
         for name in available_backends():
             settings = dict(make_backend(name, n).settings)
+            # qpsolvers' proxqp wrapper takes no inner-iteration cap.
+            settings.pop("max_iter_in", None)
             with _quiet_c_stdout():
                 t_ad, e_ad = time_adapter(name.value, seq, args.repeats)
                 t_qs, e_qs = time_qpsolvers(name.value, seq, args.repeats, settings)

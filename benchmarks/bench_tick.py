@@ -190,7 +190,8 @@ def main(argv: list[str] | None = None) -> int:
 
         header = (
             "## Tick time: qpik vs mink\n\n"
-            f"Command: `python benchmarks/bench_tick.py --solver {args.solver}` "
+            f"Command: `python benchmarks/bench_tick.py --solver {args.solver} "
+            f"--blocks {blocks} --block {block}` "
             f"({blocks} paired blocks of {block} ticks, dt = 5 ms)\n\n"
             f"Machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
             f"{_ncpu()} cores; Python {platform.python_version()}; "

@@ -40,6 +40,16 @@ _log = logging.getLogger("qpik")
 # The clip ufunc itself: np.clip's Python wrapper costs about 1 us per call.
 _clip = (getattr(np, "_core", None) or np.core).umath.clip
 _OK_INFO = (Status.OK, "")
+_SolveOutcome = tuple[
+    "np.ndarray | None",
+    "tuple[Status, str]",
+    float,
+    int,
+    str,
+    "tuple[tuple[str, Status, str], ...]",
+]
+"""(velocity or None, (status, message) of the last failure, solve time [s], iterations,
+backend name, failed attempts) of a solve through the backend chain."""
 _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
 
@@ -823,16 +833,7 @@ class Controller:
         skip = 1 if res.outcome is BackendOutcome.LIMIT_REACHED else 0
         return ((name, checked[0], f"{name}: {checked[1]}"),), skip
 
-    def _solve(
-        self, qp: Assembler, *, skip: int = 0, retry: bool = False
-    ) -> tuple[
-        np.ndarray | None,
-        tuple[Status, str],
-        float,
-        int,
-        str,
-        tuple[tuple[str, Status, str], ...],
-    ]:
+    def _solve(self, qp: Assembler, *, skip: int = 0, retry: bool = False) -> _SolveOutcome:
         """Try the backends of the chain in turn (after the first ``skip``; ``retry``: the
         primary already failed this tick and runs again from cold). Returns (v or None,
         (status, message) of the last failure, time, iterations, backend name, failed
@@ -1058,16 +1059,7 @@ class Controller:
                 return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
         return xc
 
-    def _solve_relaxed(
-        self, dt: float
-    ) -> tuple[
-        np.ndarray | None,
-        tuple[Status, str],
-        float,
-        int,
-        str,
-        tuple[tuple[str, Status, str], ...],
-    ]:
+    def _solve_relaxed(self, dt: float) -> _SolveOutcome:
         """Re-solve with the exact constraints as heavily weighted objectives."""
         if self._relaxed_qp is None:
             self._relaxed_qp = Assembler(

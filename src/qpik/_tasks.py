@@ -287,7 +287,21 @@ def _pose_target(
 # ----------------------------------------------------------------------------- tasks
 
 
-class FrameTask(_Validated, mink.FrameTask):
+class _PoseCosts:
+    """Validated position and orientation cost setters of the pose tasks."""
+
+    def set_position_cost(self, position_cost: npt.ArrayLike) -> None:
+        """Set the position cost [1/m]: a scalar or (3,), finite and >= 0."""
+        arr = _check_cost(type(self).__name__, "position_cost", position_cost, (1, 3))
+        super().set_position_cost(arr)  # type: ignore[misc]
+
+    def set_orientation_cost(self, orientation_cost: npt.ArrayLike) -> None:
+        """Set the orientation cost [1/rad]: a scalar or (3,), finite and >= 0."""
+        arr = _check_cost(type(self).__name__, "orientation_cost", orientation_cost, (1, 3))
+        super().set_orientation_cost(arr)  # type: ignore[misc]
+
+
+class FrameTask(_PoseCosts, _Validated, mink.FrameTask):
     """``mink.FrameTask`` with validated targets, costs and parameters.
 
     Args:
@@ -321,16 +335,6 @@ class FrameTask(_Validated, mink.FrameTask):
         _check_frame_type(type(self).__name__, "frame_type", frame_type)
         self._init_validation(gain, lm_damping, strict)
         super().__init__(frame_name, frame_type, position_cost, orientation_cost, gain, lm_damping)
-
-    def set_position_cost(self, position_cost: npt.ArrayLike) -> None:
-        """Set the position cost [1/m]: a scalar or (3,), finite and >= 0."""
-        arr = _check_cost(type(self).__name__, "position_cost", position_cost, (1, 3))
-        super().set_position_cost(arr)
-
-    def set_orientation_cost(self, orientation_cost: npt.ArrayLike) -> None:
-        """Set the orientation cost [1/rad]: a scalar or (3,), finite and >= 0."""
-        arr = _check_cost(type(self).__name__, "orientation_cost", orientation_cost, (1, 3))
-        super().set_orientation_cost(arr)
 
     def set_target(
         self,
@@ -367,7 +371,7 @@ class FrameTask(_Validated, mink.FrameTask):
         super().set_target(pose)
 
 
-class RelativeFrameTask(_Validated, mink.RelativeFrameTask):
+class RelativeFrameTask(_PoseCosts, _Validated, mink.RelativeFrameTask):
     """``mink.RelativeFrameTask`` with validated targets, costs and parameters.
 
     Args:
@@ -411,16 +415,6 @@ class RelativeFrameTask(_Validated, mink.RelativeFrameTask):
             gain,
             lm_damping,
         )
-
-    def set_position_cost(self, position_cost: npt.ArrayLike) -> None:
-        """Set the position cost [1/m]: a scalar or (3,), finite and >= 0."""
-        arr = _check_cost(type(self).__name__, "position_cost", position_cost, (1, 3))
-        super().set_position_cost(arr)
-
-    def set_orientation_cost(self, orientation_cost: npt.ArrayLike) -> None:
-        """Set the orientation cost [1/rad]: a scalar or (3,), finite and >= 0."""
-        arr = _check_cost(type(self).__name__, "orientation_cost", orientation_cost, (1, 3))
-        super().set_orientation_cost(arr)
 
     def set_target(
         self,

@@ -1016,12 +1016,22 @@ class Controller:
         return "; ".join(out) or "no single limit excludes holding still (a combination does)"
 
     def _rows_ok(self, qp: Assembler, x: np.ndarray) -> bool:
-        if qp.G is None or qp.h is None:
-            return True
-        res_rows = qp.G @ x
-        res_rows -= qp.h
-        viol = float(res_rows.max())
-        return viol <= self.bound_tol or viol <= self.bound_tol * (1.0 + float(np.abs(qp.h).max()))
+        return self._row_violation(qp.G, qp.h, x, equality=False) is None
+
+    def _row_violation(
+        self, M: np.ndarray | None, rhs: np.ndarray | None, x: np.ndarray, *, equality: bool
+    ) -> float | None:
+        """The largest violation of ``M x <= rhs`` (``== rhs`` with ``equality``) when it
+        exceeds ``bound_tol`` (absolute, or relative to the largest ``|rhs|``); else None."""
+        if M is None or rhs is None:
+            return None
+        res = M @ x
+        res -= rhs
+        viol = float(np.abs(res).max() if equality else res.max())
+        tol = self.bound_tol
+        if viol <= tol or viol <= tol * (1.0 + float(np.abs(rhs).max())):
+            return None
+        return viol
 
     def _bound(self, qp: Assembler) -> list[Any]:
         """Per-backend solve functions bound to ``qp``'s persistent arrays."""
@@ -1039,24 +1049,19 @@ class Controller:
             shape = None if x is None else getattr(x, "shape", type(x).__name__)
             return Status.SOLVER_ERROR, f"solution has shape {shape}, expected ({self.nv},)"
         # Clip into the bounds and measure how far that moved x; NaN and inf show up here.
-        xc = np.maximum(x, qp.lb)
-        np.minimum(xc, qp.ub, out=xc)
+        xc = _clip(x, qp.lb, qp.ub)
         d = x - xc
         dev = d.dot(d)
         if not dev <= self._tol2:
             if not np.isfinite(x).all():
                 return Status.SOLVER_ERROR, "solution is not finite"
             return Status.INACCURATE, f"solution violates its bounds by {math.sqrt(dev):.3g}"
-        if qp.G is not None and qp.h is not None:
-            res_rows = qp.G @ xc
-            res_rows -= qp.h
-            viol = float(res_rows.max())
-            if viol > self.bound_tol and viol > self.bound_tol * (1.0 + float(np.abs(qp.h).max())):
-                return Status.INACCURATE, f"solution violates an inequality by {viol:.3g}"
-        if qp.A is not None and qp.b is not None:
-            viol = float(np.abs(qp.A @ xc - qp.b).max())
-            if viol > self.bound_tol and viol > self.bound_tol * (1.0 + float(np.abs(qp.b).max())):
-                return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
+        viol = self._row_violation(qp.G, qp.h, xc, equality=False)
+        if viol is not None:
+            return Status.INACCURATE, f"solution violates an inequality by {viol:.3g}"
+        viol = self._row_violation(qp.A, qp.b, xc, equality=True)
+        if viol is not None:
+            return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
         return xc
 
     def _solve_relaxed(self, dt: float) -> _SolveOutcome:

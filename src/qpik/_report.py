@@ -712,6 +712,13 @@ def _fmt(x: float | None, unit: str = "") -> str:
     return f"{x:.3g}" + (f" {unit}" if unit else "")
 
 
+def _limit_cells(check: Any, unit: str = "") -> tuple[str, str]:
+    """The "limit" and "ok" cells of a summary row for an acceptance check (or none)."""
+    if not check:
+        return "", ""
+    return _fmt(check.limit, unit), "✓" if check.passed else "✗"
+
+
 def summary_table(result: RunResult) -> Any:
     """A :class:`rich.table.Table` summarizing a run (errors, timing, limits, acceptance)."""
     from rich.table import Table
@@ -729,8 +736,7 @@ def summary_table(result: RunResult) -> Any:
         table.add_row(
             f"{name} max error after {m['settling_time']:g} s",
             _fmt(e["max_after_settling"], e["unit"]),
-            _fmt(c.limit, e["unit"]) if c else "",
-            ("✓" if c.passed else "✗") if c else "",
+            *_limit_cells(c, e["unit"]),
         )
         for key, label, field_name in (
             ("rms_error", "RMS", "rms_after_settling"),
@@ -753,24 +759,20 @@ def summary_table(result: RunResult) -> Any:
     )
     status = ", ".join(f"{k} {v}" for k, v in m["status_counts"].items())
     c = checks.get("max_non_ok_ticks")
-    table.add_row(
-        "status counts", status, _fmt(c.limit) if c else "", ("✓" if c.passed else "✗") if c else ""
-    )
+    table.add_row("status counts", status, *_limit_cells(c))
     jl = m["joint_limits"]
     c = checks.get("max_joint_limit_violations")
     table.add_row(
         "joint-limit violations (min margin)",
         f"{jl['violations']} ({_fmt(jl['min_margin'])})",
-        _fmt(c.limit) if c else "",
-        ("✓" if c.passed else "✗") if c else "",
+        *_limit_cells(c),
     )
     vl = m["velocity_limits"]
     c = checks.get("max_velocity_limit_violations")
     table.add_row(
         "velocity-limit violations (max |v|/vmax)",
         f"{vl['violations']} ({_fmt(vl['max_ratio'])})",
-        _fmt(c.limit) if c else "",
-        ("✓" if c.passed else "✗") if c else "",
+        *_limit_cells(c),
     )
     table.add_row("σ_min (smallest seen)", _fmt(m["sigma_min"]["min"]), "", "")
     verdict = "[green]PASS[/green]" if result.passed else "[red]FAIL[/red]"

@@ -335,16 +335,9 @@ def build_task(spec: TaskSpec, model: mujoco.MjModel, *, dt: float) -> BaseTask:
         task = mink.KineticEnergyRegularizationTask(cost=float(np.max(spec.cost)))
         task.set_dt(dt)
         return task
-    if t is TaskType.LOOK_AT:
-        return mink.LookAtTask(
-            *_frame(spec),
-            axis=spec.axis,
-            cost=_cost(spec.cost),
-            gain=spec.gain,
-            lm_damping=spec.lm_damping,
-        )
-    if t is TaskType.AXIS_ALIGN:
-        return mink.AxisAlignTask(
+    if t in (TaskType.LOOK_AT, TaskType.AXIS_ALIGN):
+        axis_task = mink.LookAtTask if t is TaskType.LOOK_AT else mink.AxisAlignTask
+        return axis_task(
             *_frame(spec),
             axis=spec.axis,
             cost=_cost(spec.cost),

@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 from mink.tasks import BaseTask
 
+from . import _kernels as _k
 from ._backends import Backend, BackendOutcome, BackendResult, make_backend
 from ._errors import (
     InvalidInput,
@@ -38,8 +39,8 @@ from ._status import Status
 _log = logging.getLogger("qpik")
 
 # The clip ufunc itself: np.clip's Python wrapper costs about 1 us per call.
-_clip = (getattr(np, "_core", None) or np.core).umath.clip
 _OK_INFO = (Status.OK, "")
+_F64 = np.dtype(np.float64)
 _SolveOutcome = tuple[
     "np.ndarray | None",
     "tuple[Status, str]",
@@ -466,13 +467,11 @@ class Controller:
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
         self._configuration.update()
-        self._maybe_outside = True
         self._q_good = q.copy()
 
     def _restore_good_q(self) -> None:
         """Put back the last committed (or synced) configuration and its kinematics."""
         self._rollback(self._q_good)
-        self._maybe_outside = True
 
     def sync(self, q: Any) -> None:
         """Set the measured configuration (closed loop) before a step.
@@ -558,7 +557,7 @@ class Controller:
         qp = self._qp
         try:
             qp.assemble_objective(dt, self.damping)
-            qp.assemble_bounds(dt, check_range=self._maybe_outside)
+            qp.assemble_bounds(dt)
             if qp.A is not None:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
@@ -590,10 +589,10 @@ class Controller:
                 self._cause = err
             if res is not None and res.found:
                 x = res.x
-                if type(x) is np.ndarray and x.shape == self._v_shape:
-                    xc = _clip(x, qp.lb, qp.ub)
-                    d = x - xc
-                    if d.dot(d) <= self._tol2 and (qp.G is None or self._rows_ok(qp, xc)):
+                if type(x) is np.ndarray and x.shape == self._v_shape and x.dtype is _F64:
+                    xc = np.empty(self._v_shape)
+                    dev = _k.bound_deviation(x, qp.lb, qp.ub, xc)
+                    if dev <= self._tol2 and (qp.G is None or self._rows_ok(qp, xc)):
                         v = xc
                         solve_time, iters, backend_name = (
                             res.solve_time,
@@ -651,7 +650,6 @@ class Controller:
             # Commit: kinematics of the new configuration for the next tick and the
             # tasks. A configuration that started in range stays in range (position box,
             # clip); one that started outside is checked again next tick.
-            self._maybe_outside = qp.limit_violation
             errors = qp.task_errors()
             mujoco.mj_kinematics(self.model, self._data)
             mujoco.mj_comPos(self.model, self._data)
@@ -709,7 +707,6 @@ class Controller:
         mujoco.mj_comPos(self.model, self._data)
         if self._neq:
             mujoco.mj_makeConstraint(self.model, self._data)
-        self._maybe_outside = True
 
     def _clamp(self, qpos: np.ndarray, q_old: np.ndarray) -> None:
         """Keep limited joints in range, never pushing one further out than it was."""
@@ -726,14 +723,15 @@ class Controller:
 
     @staticmethod
     def _problem_finite(qp: Assembler) -> bool:
-        # c = r @ W carries any NaN/inf of the task errors, Jacobians and configuration
-        # (a dot product propagates them at a fraction of isfinite().all()'s cost); H is
-        # checked itself only when dense task terms add to it. Rows of general limits
-        # and equality constraints are checked on their own.
-        finite = math.isfinite(qp.c.dot(qp.c))
-        if finite and qp._other_terms:
+        # |c|^2 carries any NaN/inf of the task errors, Jacobians and configuration, and
+        # the position margin any of the configuration (both computed in the assembly's
+        # kernels); H and c are checked again only when dense task terms add to them. Rows of
+        # general limits and equality constraints are checked on their own.
+        m = qp.position_margin
+        finite = math.isfinite(qp.c_norm2) and m == m
+        if finite and qp._other_terms:  # they add to H and c after the kernel
             Hf = qp.H.ravel()
-            finite = math.isfinite(Hf.dot(Hf))
+            finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))
         if finite and qp._has_dynamic_rows and qp.G is not None and qp.h is not None:
             finite = bool(np.isfinite(qp.G).all()) and not bool(np.isnan(qp.h).any())
         if finite and qp.A is not None and qp.b is not None:
@@ -1049,9 +1047,8 @@ class Controller:
             shape = None if x is None else getattr(x, "shape", type(x).__name__)
             return Status.SOLVER_ERROR, f"solution has shape {shape}, expected ({self.nv},)"
         # Clip into the bounds and measure how far that moved x; NaN and inf show up here.
-        xc = _clip(x, qp.lb, qp.ub)
-        d = x - xc
-        dev = d.dot(d)
+        xc = np.empty(self.nv)
+        dev = _k.bound_deviation(np.ascontiguousarray(x, dtype=float), qp.lb, qp.ub, xc)
         if not dev <= self._tol2:
             if not np.isfinite(x).all():
                 return Status.SOLVER_ERROR, "solution is not finite"

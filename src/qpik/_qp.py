@@ -30,6 +30,7 @@ import numpy as np
 from mink.lie import _lie_ops_c as _native
 from mink.tasks import BaseTask
 
+from . import _kernels as _k
 from ._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
 
 _FRAME_OBJ = {
@@ -110,7 +111,8 @@ class _RowTerm:
 
 
 class _FrameTerm(_RowTerm):
-    """``mink.FrameTask``: computed with mink's own native SE(3) operations."""
+    """``mink.FrameTask``: computed with mink's own native SE(3) operations (as an exact
+    constraint; as an objective it is computed in a :class:`_FrameBatch`)."""
 
     k = 6
 
@@ -120,137 +122,110 @@ class _FrameTerm(_RowTerm):
         kind = task.frame_type
         self._jacfn = _FRAME_JAC[kind]
         self._model, self._data, self._id = model, data, fid
-        self._xpos = getattr(data, _FRAME_XPOS[kind])[fid]
-        self._xmat = getattr(data, _FRAME_XMAT[kind])[fid]
-        self._jac = np.zeros((6, model.nv))
+        self._xpos_all = getattr(data, _FRAME_XPOS[kind])
+        self._xmat_all = getattr(data, _FRAME_XMAT[kind])
+        self._ids = np.array([fid], dtype=np.intp)
+        self._jac1 = np.zeros((1, 6, model.nv))
+        self._jac = self._jac1[0]
         self._jp, self._jr = self._jac[:3], self._jac[3:]
         self._J = np.zeros((6, model.nv))
-        self.error = np.zeros(6)
-        self._key: tuple = ()
-        self._neg_cost_col = np.zeros((6, 1))
-        self._r_coef = np.zeros(6)
+        self._unit = (np.ones((1, 6)), np.array([[1.0, 0.0]]), np.zeros(6))
+        self._error = np.zeros(6)
+        self._batch: _FrameBatch | None = None
+        self._row = 0
 
-    def _target(self) -> np.ndarray:
+    @property
+    def error(self) -> np.ndarray:
+        """Unweighted error (6,) [m, rad] of the last evaluation (its row of the batch's
+        error array when computed in a batch)."""
+        batch = self._batch
+        return self._error if batch is None else batch.errors[self._row]
+
+    @error.setter
+    def error(self, value: np.ndarray) -> None:
+        self._error = value
+
+    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unweighted (J, e), by the same kernel as the batch (unit cost and gain)."""
         target = self.task.transform_target_to_world
         if target is None:
             raise InvalidTarget(f"FrameTask on {self.task.frame_name!r}: target not set")
-        return target.wxyz_xyz
-
-    def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
-        t = self._target()
         self._jacfn(self._model, self._data, self._jp, self._jr, self._id)
-        frame = _native.xmat_xpos_to_wxyz_xyz(self._xmat, self._xpos)
-        self.error = _native.se3_rminus(t, frame)
-        M = _native.se3_jlog(_native.se3_inverse_multiply(t, frame)) @ (
-            _native.se3_rotation_adjoint_from_xmat(self._xmat)
+        cost, gain_lm, r = self._unit
+        E = np.empty((1, 6))
+        _k.frame_rows(
+            self._xmat_all,
+            self._xpos_all,
+            self._ids,
+            target.wxyz_xyz[None],
+            self._jac1,
+            cost,
+            gain_lm,
+            1.0,
+            self._J,
+            r,
+            E,
         )
-        M *= -1.0
-        np.matmul(M, self._jac, out=self._J)
-        return self._J, self.error
-
-    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
-        task = self.task
-        target = task.transform_target_to_world
-        if target is None:
-            raise InvalidTarget(f"FrameTask on {task.frame_name!r}: target not set")
-        t = target.wxyz_xyz
-        cost = task.cost
-        key = (cost.tobytes(), task.gain, scale)
-        if key != self._key:
-            # Cost, gain and period rarely change: cache the per-row factors.
-            self._key = key
-            self._neg_cost_col = -cost[:, None]
-            self._r_coef = cost * (task.gain * scale)
-        self._jacfn(self._model, self._data, self._jp, self._jr, self._id)
-        frame = _native.xmat_xpos_to_wxyz_xyz(self._xmat, self._xpos)
-        err = _native.se3_rminus(t, frame)
-        self.error = err
-        M = _native.se3_jlog(_native.se3_inverse_multiply(t, frame)) @ (
-            _native.se3_rotation_adjoint_from_xmat(self._xmat)
-        )
-        # Fold -cost into the 6x6 factor so the (6, nv) product is written only once.
-        M *= self._neg_cost_col
-        np.matmul(M, self._jac, out=W)
-        np.multiply(err, self._r_coef, out=r)
-        lm = task.lm_damping
-        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
+        self._error = E[0]
+        return self._J, E[0]
 
 
 class _FrameBatch(_RowTerm):
-    """Several ``mink.FrameTask`` rows computed in one loop: per frame MuJoCo's Jacobian,
-    mink's native SE(3) calls and one (6, nv) product; cost weighting, residuals and the
-    LM term are one operation for all frames. Each member's ``error`` is kept for
-    telemetry."""
+    """The ``mink.FrameTask`` rows of one frame kind (sites, bodies or geoms): MuJoCo
+    writes each frame's world Jacobian, then one compiled kernel computes the errors,
+    weighted rows, residuals and LM term of all of them (:func:`qpik._kernels.frame_rows`,
+    mink's SE(3) arithmetic). Each member's ``error`` is a row of this tick's error array
+    (a fresh array per tick, so earlier results keep theirs)."""
 
     def __init__(self, terms: list[_FrameTerm], nv: int) -> None:
         nf = len(terms)
+        kind = terms[0].task.frame_type
+        data = terms[0]._data
         self.terms = terms
         self.k = 6 * nf
         self.task = None
-        self._jac = np.zeros((nf, 6, nv))
-        for i, t in enumerate(terms):
-            t._jac = self._jac[i]
-            t._jp, t._jr = t._jac[:3], t._jac[3:]
-        self._E = np.zeros((nf, 6))
-        self._neg_cost = np.zeros((6 * nf, 1))
-        self._r_coef = np.zeros((nf, 6))
-        self._lm6 = np.zeros(6 * nf)
-        self._any_lm = False
-        self._key: tuple = ()
-        self._W: np.ndarray | None = None
-        self._W_rows: list[np.ndarray] = []
-        self._index = list(range(nf))
         self.error = np.zeros(0)
-        self._calls = [
-            (t, t._jacfn, t._model, t._data, t._jp, t._jr, t._id, t._xmat, t._xpos, t._jac)
-            for t in terms
-        ]
+        self._xmat = getattr(data, _FRAME_XMAT[kind])
+        self._xpos = getattr(data, _FRAME_XPOS[kind])
+        self._ids = np.array([t._id for t in terms], dtype=np.intp)
+        self._jac = np.zeros((nf, 6, nv))
+        self._targets = np.zeros((nf, 7))
+        self._cost = np.zeros((nf, 6))
+        self._gain_lm = np.zeros((nf, 2))
+        self.errors = np.zeros((nf, 6))
+        self._inputs = []
+        for i, t in enumerate(terms):
+            t._batch, t._row = self, i
+            jac = self._jac[i]
+            self._inputs.append((t.task, t._jacfn, t._model, data, jac[:3], jac[3:], t._id, i))
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
-        if W is not self._W:
-            # Per-frame (6, nv) products: numpy's stacked matmul is much slower than a
-            # few 2-D BLAS calls at these sizes.
-            self._W = W
-            self._W_rows = [W[6 * i : 6 * i + 6] for i in range(len(self.terms))]
-        E = self._E
-        x2w = _native.xmat_xpos_to_wxyz_xyz
-        rminus = _native.se3_rminus
-        jlog = _native.se3_jlog
-        invmul = _native.se3_inverse_multiply
-        radj = _native.se3_rotation_adjoint_from_xmat
-        matmul = np.matmul
-        key = [scale]
-        for (t, jacfn, m, d, jp, jr, fid, xmat, xpos, jac), Wi, i in zip(
-            self._calls, self._W_rows, self._index, strict=True
-        ):
-            task = t.task
+        targets, cost, gain_lm = self._targets, self._cost, self._gain_lm
+        for task, jacfn, m, d, jp, jr, fid, i in self._inputs:
             target = task.transform_target_to_world
             if target is None:
                 raise InvalidTarget(f"FrameTask on {task.frame_name!r}: target not set")
-            tw = target.wxyz_xyz
+            targets[i] = target.wxyz_xyz
+            cost[i] = task.cost
+            gain_lm[i] = task.gain, task.lm_damping
             jacfn(m, d, jp, jr, fid)
-            frame = x2w(xmat, xpos)
-            err = rminus(tw, frame)
-            t.error = err
-            E[i] = err
-            matmul(jlog(invmul(tw, frame)) @ radj(xmat), jac, out=Wi)
-            key.append(task.cost.tobytes())
-            key.append(task.gain)
-            key.append(task.lm_damping)
-        tkey = tuple(key)
-        if tkey != self._key:
-            self._key = tkey
-            for i, t in enumerate(self.terms):
-                cost = t.task.cost
-                self._neg_cost[6 * i : 6 * i + 6, 0] = -cost
-                self._r_coef[i] = cost * (t.task.gain * scale)
-                self._lm6[6 * i : 6 * i + 6] = t.task.lm_damping
-            self._any_lm = bool(self._lm6.any())
-        W *= self._neg_cost
-        np.multiply(E, self._r_coef, out=r.reshape(len(self.terms), 6))
-        if self._any_lm:
-            return float((r * self._lm6).dot(r)) / (scale * scale)
-        return 0.0
+        E = np.empty_like(self.errors)
+        self.errors = E
+        return float(
+            _k.frame_rows(
+                self._xmat,
+                self._xpos,
+                self._ids,
+                targets,
+                self._jac,
+                cost,
+                gain_lm,
+                scale,
+                W,
+                r,
+                E,
+            )
+        )
 
 
 class _RelativeFrameTerm(_RowTerm):
@@ -317,9 +292,6 @@ class _ComTerm(_RowTerm):
         self._com = data.subtree_com[1]
         self._J = np.zeros((3, model.nv))
         self.error = np.zeros(3)
-        self._key: tuple = ()
-        self._cost_col = np.zeros((3, 1))
-        self._r_coef = np.zeros(3)
 
     def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
         target = self.task.target_com
@@ -334,20 +306,13 @@ class _ComTerm(_RowTerm):
         target = task.target_com
         if target is None:
             raise InvalidTarget("ComTask: target not set")
-        cost = task.cost
-        key = (cost.tobytes(), task.gain, scale)
-        if key != self._key:
-            self._key = key
-            self._cost_col = cost[:, None].copy()
-            self._r_coef = cost * (task.gain * scale)
         # MuJoCo writes the Jacobian straight into W's rows; weighted in place.
         mujoco.mj_jacSubtreeCom(self._model, self._data, W, 1)
-        W *= self._cost_col
         err = self._com - target
         self.error = err
-        np.multiply(err, self._r_coef, out=r)
+        ss = _k.scale_rows(W, r, err, task.cost, task.gain * scale)
         lm = task.lm_damping
-        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
+        return lm * ss / (scale * scale) if lm else 0.0
 
 
 class _PostureTerm(_RowTerm):
@@ -379,7 +344,9 @@ class _PostureTerm(_RowTerm):
         self._evaluate()
         return self._J, self.error
 
-    def _evaluate(self) -> None:
+    def _evaluate(self, *, masked: bool = True) -> None:
+        """The error ``q - q_target`` (nv,) into a fresh ``error`` array (floating-base
+        dofs zeroed unless ``masked`` is False: the caller then masks it)."""
         if self._damping_only:
             return
         target = self.task.target_q
@@ -391,7 +358,7 @@ class _PostureTerm(_RowTerm):
         else:
             e = np.empty(self.k)
             mujoco.mj_differentiatePos(self._model, e, 1.0, target, self._qpos)
-            if self._has_free:
+            if self._has_free and masked:
                 e *= self._mask
         self.error = e
 
@@ -413,40 +380,36 @@ class _PostureTerm(_RowTerm):
 
 class _PostureDiag:
     """A posture or damping task added onto the Hessian diagonal (H += cost^2, c +=
-    cost^2 * gain * e / dt) instead of as nv rows of W: cheaper when nv is large."""
+    cost^2 * gain * e / dt) instead of as nv rows of W: cheaper when nv is large. ``fill``
+    writes its diagonal ``d2`` and linear term ``c_add``."""
 
     def __init__(self, term: _PostureTerm) -> None:
         self.term = term
         self.task = term.task
         nv = term.k
         self._key: tuple = ()
-        self._d2 = np.zeros(nv)
+        self.d2 = np.zeros(nv)
+        self.c_add = np.zeros(nv)
         self._coef = np.zeros(nv)
-        self._tmp = np.zeros(nv)
 
     @property
     def error(self) -> np.ndarray:
         return self.term.error
 
-    def fill(self, H_diag: np.ndarray, c: np.ndarray, scale: float) -> float:
+    def fill(self, scale: float) -> float:
         term, task = self.term, self.task
         cost = task.cost
         key = (cost.tobytes(), task.gain, scale)
         if key != self._key:
             self._key = key
-            np.multiply(cost * cost, term._mask, out=self._d2)
-            np.multiply(self._d2, task.gain * scale, out=self._coef)
-        H_diag += self._d2
+            np.multiply(cost * cost, term._mask, out=self.d2)
+            np.multiply(self.d2, task.gain * scale, out=self._coef)
         if term._damping_only:
             return 0.0
-        term._evaluate()
-        e = term.error
-        np.multiply(self._coef, e, out=self._tmp)
-        c += self._tmp
+        term._evaluate(masked=False)
+        ss = _k.posture_diag(term.error, term._mask, self.d2, self._coef, self.c_add)
         lm = task.lm_damping
-        if lm:
-            return lm * task.gain * task.gain * float(self._d2.dot(e * e))
-        return 0.0
+        return lm * task.gain * task.gain * ss if lm else 0.0
 
 
 class _GenericRowTerm(_RowTerm):
@@ -600,10 +563,14 @@ class Assembler:
                 row_terms.append(term)
             else:
                 self._other_terms.append(term)
-        # Plain frame tasks are computed as one batch when there are several.
+        # Plain frame tasks are computed as one batch per frame kind.
         frames = [t for t in row_terms if type(t) is _FrameTerm]
-        if len(frames) >= 2:
-            row_terms = [_FrameBatch(frames, nv)] + [t for t in row_terms if t not in frames]
+        batches: list[_RowTerm] = [
+            _FrameBatch(group, nv)
+            for kind in _FRAME_OBJ
+            if (group := [t for t in frames if t.task.frame_type == kind])
+        ]
+        row_terms = batches + [t for t in row_terms if t not in frames]
         # Posture and damping: as rows of W for small models (one product for all), on
         # the Hessian diagonal for large ones (nv rows would dominate W^T W).
         self._diag_terms: list[_PostureDiag] = []
@@ -618,6 +585,11 @@ class Assembler:
         self.H = np.zeros((nv, nv))
         self._Hd = self.H.reshape(-1)[:: nv + 1]
         self.c = np.zeros(nv)
+        self._zeros = np.zeros(nv)
+        self.c_norm2 = 0.0
+        """``|c|^2`` of the last assembly (not finite when the objective is not)."""
+        self._d_sum = np.zeros(nv)
+        self._c_sum = np.zeros(nv)
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
@@ -689,11 +661,8 @@ class Assembler:
         gain_full[self._pos_dofs] = self._pos_gain
         self._pos_gain = gain_full
         self._pos_qadr = qadr_of_dof
-        n_pos = nv
-        self._pos_buf = np.zeros((2, n_pos))
-        self._pos_bounds = np.zeros((2, n_pos))
-        self._pos_scale = np.zeros((2, n_pos))  # gain / dt on both rows
-        self._pos_dt = 0.0
+        self._pos_hi = np.ascontiguousarray(self._pos_box[0])
+        self._pos_lo = np.ascontiguousarray(self._pos_box[1])
         n_lin = 6 * len(self._free_lin)
         self._G_fixed = np.zeros((n_lin, nv))
         # One block holds W, [ub; h] and [lb; -inf]: a tick's telemetry is one copy, and
@@ -787,46 +756,38 @@ class Assembler:
             self._free_lin.append((R, slice(dof0, dof0 + 3)))
             self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
 
-    def assemble_bounds(self, dt: float, *, check_range: bool = True) -> None:
-        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state.
+    def assemble_bounds(self, dt: float) -> None:
+        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state, and
+        ``position_margin`` / ``limit_violation`` (a joint outside its range: its box is
+        then made to return it at no more than its velocity limit).
 
         Args:
             dt: Control period in [s].
-            check_range: Look for joints outside their range (sets ``limit_violation``
-                and ``position_margin``, and makes an empty box feasible again). The
-                controller skips it when the configuration is known to be in range.
         """
         lb, ub = self.lb, self.ub
-        self.limit_violation = False
-        if len(self._pos_dofs):
-            buf = self._pos_buf
-            qd = self._data.qpos[self._pos_qadr]
-            np.subtract(self._pos_box, qd, out=buf)  # [hi - q; lo - q]
-            if dt != self._pos_dt:
-                self._pos_dt = dt
-                np.multiply(np.ones((2, 1)), self._pos_gain / dt, out=self._pos_scale)
-            bounds = self._pos_bounds
-            np.multiply(buf, self._pos_scale, out=bounds)
-            np.minimum(self._vel_hi, bounds[0], out=ub)
-            np.maximum(self._neg_vel_hi, bounds[1], out=lb)
-            if check_range:
-                margin = min(float(buf[0].min()), -float(buf[1].max()))
-                self.position_margin = margin
-                if margin < -1e-9:
-                    self.limit_violation = True
-                    # Outside the range the position bound can demand more than the
-                    # velocity limit allows: return toward the range at the velocity
-                    # limit instead.
-                    bad = lb > ub
-                    if bad.any():
-                        above = buf[0] < 0
-                        fix_up = bad & above
-                        ub[fix_up] = lb[fix_up]
-                        fix_lo = bad & ~above
-                        lb[fix_lo] = ub[fix_lo]
-        else:
-            ub[:] = self._vel_hi
-            lb[:] = self._neg_vel_hi
+        margin = _k.box_bounds(
+            self._data.qpos,
+            self._pos_qadr,
+            self._pos_hi,
+            self._pos_lo,
+            self._pos_gain,
+            self._vel_hi,
+            1.0 / dt,
+            ub,
+            lb,
+        )
+        self.position_margin = margin
+        self.limit_violation = margin < -1e-9
+        if self.limit_violation:
+            # Outside the range the position bound can demand more than the velocity
+            # limit allows: return toward the range at the velocity limit instead.
+            bad = lb > ub
+            if bad.any():
+                above = self._data.qpos[self._pos_qadr] > self._pos_hi
+                fix_up = bad & above
+                ub[fix_up] = lb[fix_up]
+                fix_lo = bad & ~above
+                lb[fix_lo] = ub[fix_lo]
         # General rows.
         Gf = self._G_fixed
         for i, (R, cols) in enumerate(self._free_lin):
@@ -873,14 +834,27 @@ class Assembler:
         mu = 0.0
         for fill, Wr, rr in self._row_fill:
             mu += fill(Wr, rr, scale)
-        H, c, W = self.H, self.c, self.W
-        np.matmul(W.T, W, out=H)
-        np.matmul(self.r, W, out=c)
-        for dterm in self._diag_terms:
-            mu += dterm.fill(self._Hd, c, scale)
-        for term in self._other_terms:
-            mu += term.fill(H, c, scale)
-        self._Hd += damping + mu
+        diag = self._diag_terms
+        if not diag:
+            d_add, c_add = self._zeros, self._zeros
+        elif len(diag) == 1:
+            mu += diag[0].fill(scale)
+            d_add, c_add = diag[0].d2, diag[0].c_add
+        else:
+            d_add, c_add = self._d_sum, self._c_sum
+            d_add[:] = 0.0
+            c_add[:] = 0.0
+            for dterm in diag:
+                mu += dterm.fill(scale)
+                d_add += dterm.d2
+                c_add += dterm.c_add
+        self.c_norm2 = _k.gram(self.W, self.r, self.H, self.c, d_add, c_add, damping + mu)
+        if self._other_terms:
+            mu_other = 0.0
+            for term in self._other_terms:
+                mu_other += term.fill(self.H, self.c, scale)
+            self._Hd += mu_other
+            mu += mu_other
         return mu
 
     def assemble_equalities(self, dt: float) -> None:

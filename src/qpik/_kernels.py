@@ -1,0 +1,384 @@
+"""Compiled kernels for the per-tick hot path (numba, compiled on first use and cached).
+
+A control tick is dominated by the fixed cost of each numpy call on small arrays, not by
+arithmetic. These kernels fuse the tick's array work into a few calls:
+
+- :func:`frame_rows`: the weighted rows, residuals and LM term of a batch of frame
+  tasks. Its SE(3) arithmetic follows mink's native operations (``mink.lie._lie_ops_c``)
+  step by step, in the same order of operations: the orientation-error angle in
+  particular is computed exactly as mink computes it, since the SE(3) Jacobian is
+  sensitive to rounding there (tests compare each operation with mink's to 1e-12).
+- :func:`gram`: ``H = W^T W + diag(d)``, ``c = r W``.
+- :func:`box_bounds`: joint position and velocity limits as one velocity box, and the
+  smallest distance of a limited joint to its range.
+- :func:`bound_deviation`: clip a solution into its box and measure how far that moved it.
+
+Conventions as in mink: quaternions are (w, x, y, z), poses ``wxyz_xyz`` (7,), tangents
+``[v; omega]`` (6,), matrices row-major.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_EPS = 1e-10
+
+
+@njit(cache=True, nogil=True)
+def _quat_rotate(w, x, y, z, v0, v1, v2):  # type: ignore[no-untyped-def]
+    """Rotate (v0, v1, v2) by the unit quaternion (w, x, y, z)."""
+    tx = 2.0 * (y * v2 - z * v1)
+    ty = 2.0 * (z * v0 - x * v2)
+    tz = 2.0 * (x * v1 - y * v0)
+    return (
+        v0 + w * tx + (y * tz - z * ty),
+        v1 + w * ty + (z * tx - x * tz),
+        v2 + w * tz + (x * ty - y * tx),
+    )
+
+
+@njit(cache=True, nogil=True)
+def _mat_to_quat(R):  # type: ignore[no-untyped-def]
+    """Unit quaternion of a row-major rotation matrix (9,) (Shepperd's method)."""
+    tr = R[0] + R[4] + R[8]
+    if tr > 0.0:
+        s = math.sqrt(tr + 1.0) * 2.0
+        w, x, y, z = 0.25 * s, (R[7] - R[5]) / s, (R[2] - R[6]) / s, (R[3] - R[1]) / s
+    elif R[0] > R[4] and R[0] > R[8]:
+        s = math.sqrt(1.0 + R[0] - R[4] - R[8]) * 2.0
+        w, x, y, z = (R[7] - R[5]) / s, 0.25 * s, (R[1] + R[3]) / s, (R[2] + R[6]) / s
+    elif R[4] > R[8]:
+        s = math.sqrt(1.0 + R[4] - R[0] - R[8]) * 2.0
+        w, x, y, z = (R[2] - R[6]) / s, (R[1] + R[3]) / s, 0.25 * s, (R[5] + R[7]) / s
+    else:
+        s = math.sqrt(1.0 + R[8] - R[0] - R[4]) * 2.0
+        w, x, y, z = (R[3] - R[1]) / s, (R[2] + R[6]) / s, (R[5] + R[7]) / s, 0.25 * s
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if n > 0.0:
+        inv = 1.0 / n
+        w, x, y, z = w * inv, x * inv, y * inv, z * inv
+    return w, x, y, z
+
+
+@njit(cache=True, nogil=True)
+def _inverse_multiply(a, b, out):  # type: ignore[no-untyped-def]
+    """``out = a^-1 b`` for poses ``wxyz_xyz`` (7,)."""
+    w, x, y, z = a[0], -a[1], -a[2], -a[3]
+    it0, it1, it2 = _quat_rotate(w, x, y, z, -a[4], -a[5], -a[6])
+    bw, bx, by, bz = b[0], b[1], b[2], b[3]
+    out[0] = w * bw - x * bx - y * by - z * bz
+    out[1] = w * bx + x * bw + y * bz - z * by
+    out[2] = w * by - x * bz + y * bw + z * bx
+    out[3] = w * bz + x * by - y * bx + z * bw
+    r0, r1, r2 = _quat_rotate(w, x, y, z, b[4], b[5], b[6])
+    out[4] = r0 + it0
+    out[5] = r1 + it1
+    out[6] = r2 + it2
+
+
+@njit(cache=True, nogil=True)
+def _skew(v0, v1, v2, out):  # type: ignore[no-untyped-def]
+    out[0, 0], out[0, 1], out[0, 2] = 0.0, -v2, v1
+    out[1, 0], out[1, 1], out[1, 2] = v2, 0.0, -v0
+    out[2, 0], out[2, 1], out[2, 2] = -v1, v0, 0.0
+
+
+@njit(cache=True, nogil=True)
+def _mm3(A, B, out):  # type: ignore[no-untyped-def]
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True, nogil=True)
+def _log(T, out, S):  # type: ignore[no-untyped-def]
+    """SE(3) logarithm of ``T`` (7,) into ``out`` (6,); ``S`` is (>=3, 3, 3) scratch."""
+    w, x, y, z = T[0], T[1], T[2], T[3]
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    norm = math.sqrt(x * x + y * y + z * z)
+    if norm < _EPS:
+        o0 = o1 = o2 = 0.0
+    else:
+        inv = 1.0 / norm
+        angle = 2.0 * math.atan2(norm, w)
+        o0, o1, o2 = angle * (x * inv), angle * (y * inv), angle * (z * inv)
+    theta = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    t2 = theta * theta
+    skw, skw2, vinv = S[0], S[1], S[2]
+    _skew(o0, o1, o2, skw)
+    _mm3(skw, skw, skw2)
+    if t2 < _EPS:
+        for i in range(3):
+            for j in range(3):
+                vinv[i, j] = -0.5 * skw[i, j] + skw2[i, j] / 12.0
+    else:
+        half = 0.5 * theta
+        coeff = (1.0 - 0.5 * theta * math.cos(half) / math.sin(half)) / t2
+        for i in range(3):
+            for j in range(3):
+                vinv[i, j] = -0.5 * skw[i, j] + coeff * skw2[i, j]
+    for i in range(3):
+        vinv[i, i] += 1.0
+    t0, t1, t2_ = T[4], T[5], T[6]
+    for i in range(3):
+        out[i] = vinv[i, 0] * t0 + vinv[i, 1] * t1 + vinv[i, 2] * t2_
+    out[3], out[4], out[5] = o0, o1, o2
+
+
+@njit(cache=True, nogil=True)
+def _ljacinv(o0, o1, o2, out):  # type: ignore[no-untyped-def]
+    """SO(3) left-Jacobian inverse (3, 3) of the rotation vector (o0, o1, o2)."""
+    theta = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    t2 = theta * theta
+    if theta < _EPS:
+        beta = (1.0 / 12.0) * (1.0 + t2 / 60.0 * (1.0 + t2 / 42.0 * (1.0 + t2 / 40.0)))
+    else:
+        beta = (1.0 / t2) * (1.0 - (theta * math.sin(theta) / (2.0 * (1.0 - math.cos(theta)))))
+    inner = o0 * o0 + o1 * o1 + o2 * o2
+    o = (o0, o1, o2)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = beta * (o[i] * o[j] - (inner if i == j else 0.0))
+    a0, a1, a2 = -0.5 * o0, -0.5 * o1, -0.5 * o2
+    out[0, 1] += -a2
+    out[0, 2] += a1
+    out[1, 0] += a2
+    out[1, 2] += -a0
+    out[2, 0] += -a1
+    out[2, 1] += a0
+    for i in range(3):
+        out[i, i] += 1.0
+
+
+@njit(cache=True, nogil=True)
+def _q_matrix(c, out, S):  # type: ignore[no-untyped-def]
+    """The Q block (3, 3) of the SE(3) Jacobian of the tangent ``c`` (6,); ``S`` is
+    (>=8, 3, 3) scratch."""
+    w0, w1, w2 = c[3], c[4], c[5]
+    theta = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    t2 = theta * theta
+    A = 0.5
+    if t2 < _EPS:
+        B = (1.0 / 6.0) + (1.0 / 120.0) * t2
+        C = -(1.0 / 24.0) + (1.0 / 720.0) * t2
+        D = -(1.0 / 60.0)
+    else:
+        t4 = t2 * t2
+        st = math.sin(theta)
+        ct = math.cos(theta)
+        B = (theta - st) / (t2 * theta)
+        C = (1.0 - 0.5 * t2 - ct) / t4
+        D = (2.0 * theta - 3.0 * st + theta * ct) / (2.0 * t4 * theta)
+    V, W, VW, WVW, VWW, WVWW, WWVW = S[0], S[1], S[2], S[3], S[4], S[5], S[6]
+    _skew(c[0], c[1], c[2], V)
+    _skew(w0, w1, w2, W)
+    _mm3(V, W, VW)
+    WV = VW.T  # (VW)^T = WV for skew matrices
+    _mm3(WV, W, WVW)
+    _mm3(VW, W, VWW)
+    _mm3(WVW, W, WVWW)
+    _mm3(W, WVW, WWVW)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = (
+                A * V[i, j]
+                + B * (WV[i, j] + VW[i, j] + WVW[i, j])
+                - C * (VWW[i, j] - VWW[j, i] - 3.0 * WVW[i, j])
+                + D * (WVWW[i, j] + WWVW[i, j])
+            )
+
+
+@njit(cache=True, nogil=True)
+def _jlog(T, out, S, neg):  # type: ignore[no-untyped-def]
+    """Right-Jacobian inverse (6, 6) of the SE(3) logarithm at ``T`` (7,); ``S`` is
+    (12, 3, 3) and ``neg`` (6,) scratch."""
+    _log(T, neg, S)
+    for i in range(6):
+        neg[i] = -neg[i]
+    out[:, :] = 0.0
+    if neg[3] * neg[3] + neg[4] * neg[4] + neg[5] * neg[5] < _EPS:
+        for i in range(6):
+            out[i, i] = 1.0
+        return
+    Q, lji, QJ, JQJ = S[8], S[9], S[10], S[11]
+    _q_matrix(neg, Q, S)
+    _ljacinv(neg[3], neg[4], neg[5], lji)
+    _mm3(Q, lji, QJ)
+    _mm3(lji, QJ, JQJ)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = lji[i, j]
+            out[i + 3, j + 3] = lji[i, j]
+            out[i, j + 3] = -JQJ[i, j]
+
+
+@njit(cache=True, nogil=True)
+def se3_ops(xmat, xpos, target):  # type: ignore[no-untyped-def]
+    """(pose, rminus(target, pose), jlog(target^-1 pose)) for a frame at ``xmat`` (9,),
+    ``xpos`` (3,): the three SE(3) results a frame task needs, for tests against mink."""
+    S = np.empty((12, 3, 3))
+    pose = np.empty(7)
+    pose[0], pose[1], pose[2], pose[3] = _mat_to_quat(xmat)
+    pose[4:] = xpos
+    tmp = np.empty(7)
+    err = np.empty(6)
+    _inverse_multiply(pose, target, tmp)
+    _log(tmp, err, S)
+    _inverse_multiply(target, pose, tmp)
+    jl = np.empty((6, 6))
+    _jlog(tmp, jl, S, np.empty(6))
+    return pose, err, jl
+
+
+@njit(cache=True, nogil=True)
+def frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E):  # type: ignore[no-untyped-def]
+    """Rows of ``nf`` frame tasks (mink's ``FrameTask``), in velocity units.
+
+    Args:
+        xmat, xpos: The frames' kind's world rotations (n, 9) and positions (n, 3).
+        ids: Frame ids (nf,) into ``xmat``/``xpos``.
+        targets: Target poses ``wxyz_xyz`` (nf, 7).
+        jac: World Jacobians (nf, 6, nv), translation rows first (``mj_jac*``).
+        cost, gain_lm: Per-frame costs (nf, 6) and (gain, LM damping) (nf, 2).
+        scale: 1 / dt [1/s].
+        W, r: Out: weighted Jacobian rows (6 nf, nv) and residuals (6 nf,) [1/s].
+        E: Out: unweighted errors (nf, 6) [m, rad], ``rminus(target, frame)``.
+
+    Returns:
+        mink's Levenberg-Marquardt term ``sum lm |cost gain e|^2`` (displacement units).
+    """
+    nv = jac.shape[2]
+    S = np.empty((12, 3, 3))
+    pose = np.empty(7)
+    tmp = np.empty(7)
+    jl = np.empty((6, 6))
+    jb = np.empty((6, nv))
+    neg = np.empty(6)
+    mu = 0.0
+    for f in range(ids.shape[0]):
+        fid = ids[f]
+        R = xmat[fid]
+        pose[0], pose[1], pose[2], pose[3] = _mat_to_quat(R)
+        pose[4], pose[5], pose[6] = xpos[fid, 0], xpos[fid, 1], xpos[fid, 2]
+        tw = targets[f]
+        # Error: rminus(target, frame) = log(frame^-1 target).
+        _inverse_multiply(pose, tw, tmp)
+        e = E[f]
+        _log(tmp, e, S)
+        # Jacobian: -jlog(target^-1 frame) (Ad(frame^-1) J_world), Ad = blockdiag(R^T, R^T).
+        _inverse_multiply(tw, pose, tmp)
+        _jlog(tmp, jl, S, neg)
+        J = jac[f]
+        for blk in range(2):
+            o = 3 * blk
+            for i in range(3):
+                for k in range(nv):
+                    jb[o + i, k] = R[i] * J[o, k] + R[3 + i] * J[o + 1, k] + R[6 + i] * J[o + 2, k]
+        g = gain_lm[f, 0] * scale
+        lm = gain_lm[f, 1]
+        ss = 0.0
+        for i in range(6):
+            row = 6 * f + i
+            ci = cost[f, i]
+            for k in range(nv):
+                acc = 0.0
+                for m in range(6):
+                    acc += jl[i, m] * jb[m, k]
+                W[row, k] = -ci * acc
+            ri = e[i] * (ci * g)
+            r[row] = ri
+            ss += ri * ri
+        mu += lm * ss
+    return mu / (scale * scale)
+
+
+@njit(cache=True, nogil=True)
+def scale_rows(W, r, e, cost, g):  # type: ignore[no-untyped-def]
+    """Weight task rows in place: ``W[i] *= cost[i]``, ``r[i] = e[i] (cost[i] g)``
+    (``g`` = gain / dt); returns ``|r|^2``."""
+    ss = 0.0
+    for i in range(W.shape[0]):
+        ci = cost[i]
+        for k in range(W.shape[1]):
+            W[i, k] *= ci
+        ri = e[i] * (ci * g)
+        r[i] = ri
+        ss += ri * ri
+    return ss
+
+
+@njit(cache=True, nogil=True)
+def posture_diag(e, mask, d2, coef, c_add):  # type: ignore[no-untyped-def]
+    """A posture task on the Hessian diagonal: mask ``e`` in place (floating-base dofs),
+    ``c_add = coef e``; returns ``sum d2 e^2`` (for the LM term)."""
+    ss = 0.0
+    for i in range(e.shape[0]):
+        ei = e[i] * mask[i]
+        e[i] = ei
+        c_add[i] = coef[i] * ei
+        ss += d2[i] * (ei * ei)
+    return ss
+
+
+@njit(cache=True, nogil=True)
+def gram(W, r, H, c, d_add, c_add, mu):  # type: ignore[no-untyped-def]
+    """``H = W^T W + diag(d_add + mu)`` and ``c = r W + c_add``; returns ``|c|^2``, which
+    carries any NaN or inf of the inputs."""
+    H[:, :] = W.T @ W
+    c[:] = r @ W
+    cc = 0.0
+    for i in range(H.shape[0]):
+        H[i, i] += d_add[i] + mu
+        ci = c[i] + c_add[i]
+        c[i] = ci
+        cc += ci * ci
+    return cc
+
+
+@njit(cache=True, nogil=True)
+def box_bounds(q, qadr, hi, lo, pgain, vmax, scale, ub, lb):  # type: ignore[no-untyped-def]
+    """Velocity box from position and velocity limits, per dof ``i``:
+    ``ub = min(vmax, pgain (hi - q) / dt)``, ``lb = max(-vmax, pgain (lo - q) / dt)``
+    (``hi``/``lo`` infinite on dofs without a position limit, where ``q`` is not read).
+
+    Returns the smallest distance of a limited dof to its range [rad or m] (negative:
+    outside; inf when no dof is limited; NaN when ``q`` is not finite)."""
+    for j in range(q.shape[0]):
+        if not math.isfinite(q[j]):
+            ub[:] = np.nan
+            lb[:] = np.nan
+            return np.nan
+    margin = np.inf
+    for i in range(ub.shape[0]):
+        h, lw, v = hi[i], lo[i], vmax[i]
+        if h == np.inf and lw == -np.inf:
+            ub[i] = v
+            lb[i] = -v
+            continue
+        qi = q[qadr[i]]
+        s = pgain[i] * scale
+        du, dl = h - qi, lw - qi
+        ub[i] = min(v, s * du)
+        lb[i] = max(-v, s * dl)
+        margin = min(margin, du, -dl)
+    return margin
+
+
+@njit(cache=True, nogil=True)
+def bound_deviation(x, lb, ub, out):  # type: ignore[no-untyped-def]
+    """Clip ``x`` into ``[lb, ub]`` into ``out``; return ``|x - out|^2`` (inf when ``x``
+    is not finite)."""
+    dev = 0.0
+    for i in range(x.shape[0]):
+        xi = x[i]
+        if not math.isfinite(xi):
+            return np.inf
+        ci = min(max(xi, lb[i]), ub[i])
+        out[i] = ci
+        d = xi - ci
+        dev += d * d
+    return dev

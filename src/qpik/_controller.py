@@ -640,7 +640,7 @@ class Controller:
             # Stall detection: the tasks (posture and damping rows excluded, they are
             # regularization) keep an error while the robot no longer moves.
             r = self._r_task
-            if float(r.dot(r)) * dt * dt > self._stuck_e2 and float(v.dot(v)) < self._stuck_v2:
+            if v.dot(v) < self._stuck_v2 and r.dot(r) * dt * dt > self._stuck_e2:
                 self._stuck_count += 1
                 if self._stuck_count >= self.stuck_ticks and status is Status.OK:
                     status = Status.STUCK
@@ -1023,9 +1023,12 @@ class Controller:
         exceeds ``bound_tol`` (absolute, or relative to the largest ``|rhs|``); else None."""
         if M is None or rhs is None:
             return None
-        res = M @ x
-        res -= rhs
-        viol = float(np.abs(res).max() if equality else res.max())
+        if equality:
+            res = M @ x
+            res -= rhs
+            viol = float(np.abs(res).max())
+        else:
+            viol = _k.row_excess(M, rhs, x)
         tol = self.bound_tol
         if viol <= tol or viol <= tol * (1.0 + float(np.abs(rhs).max())):
             return None

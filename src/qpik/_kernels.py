@@ -382,3 +382,46 @@ def bound_deviation(x, lb, ub, out):  # type: ignore[no-untyped-def]
         d = xi - ci
         dev += d * d
     return dev
+
+
+@njit(cache=True, nogil=True)
+def free_rows(xmat, bodies, dof0, G):  # type: ignore[no-untyped-def]
+    """Rows ``[R^T; -R^T]`` on the linear dofs of each free joint, in place in ``G``
+    (6 n, nv): the world-frame linear velocity limit of a floating base (mink's
+    ``FreeJointVelocityLimit``). ``R`` is the base body's rotation (``xmat`` row)."""
+    for i in range(bodies.shape[0]):
+        R = xmat[bodies[i]]
+        d = dof0[i]
+        for a in range(3):
+            for b in range(3):
+                v = R[3 * b + a]
+                G[6 * i + a, d + b] = v
+                G[6 * i + 3 + a, d + b] = -v
+
+
+@njit(cache=True, nogil=True)
+def row_excess(G, h, x):  # type: ignore[no-untyped-def]
+    """``max(G x - h)`` (-inf without rows; NaN when a row gives NaN)."""
+    worst = -np.inf
+    for i in range(G.shape[0]):
+        acc = 0.0
+        for k in range(G.shape[1]):
+            acc += G[i, k] * x[k]
+        d = acc - h[i]
+        if d != d:
+            return np.nan
+        worst = max(worst, d)
+    return worst
+
+
+@njit(cache=True, nogil=True)
+def posture_diag_plain(q, target, e, d2, coef, c_add):  # type: ignore[no-untyped-def]
+    """:func:`posture_diag` for a model of hinges and slides only (``nq == nv``): the
+    error ``e = q - target`` is computed here (what ``mj_differentiatePos`` gives)."""
+    ss = 0.0
+    for i in range(e.shape[0]):
+        ei = q[i] - target[i]
+        e[i] = ei
+        c_add[i] = coef[i] * ei
+        ss += d2[i] * (ei * ei)
+    return ss

@@ -192,6 +192,7 @@ class _FrameBatch(_RowTerm):
         self._targets = np.zeros((nf, 7))
         self._cost = np.zeros((nf, 6))
         self._gain_lm = np.zeros((nf, 2))
+        self._seen: list[tuple[float, float] | None] = [None] * nf  # (gain, lm) in _gain_lm
         self.errors = np.zeros((nf, 6))
         self._inputs = []
         for i, t in enumerate(terms):
@@ -200,14 +201,16 @@ class _FrameBatch(_RowTerm):
             self._inputs.append((t.task, t._jacfn, t._model, data, jac[:3], jac[3:], t._id, i))
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
-        targets, cost, gain_lm = self._targets, self._cost, self._gain_lm
+        targets, cost, gain_lm, seen = self._targets, self._cost, self._gain_lm, self._seen
         for task, jacfn, m, d, jp, jr, fid, i in self._inputs:
             target = task.transform_target_to_world
             if target is None:
                 raise InvalidTarget(f"FrameTask on {task.frame_name!r}: target not set")
             targets[i] = target.wxyz_xyz
             cost[i] = task.cost
-            gain_lm[i] = task.gain, task.lm_damping
+            gl = (task.gain, task.lm_damping)
+            if gl != seen[i]:
+                gain_lm[i] = seen[i] = gl
             jacfn(m, d, jp, jr, fid)
         E = np.empty_like(self.errors)
         self.errors = E
@@ -336,8 +339,6 @@ class _PostureTerm(_RowTerm):
         if self._has_free:
             self._mask[np.asarray(task._v_ids)] = 0.0
         self.error = np.zeros(model.nv)
-        self._key: tuple = ()
-        self._r_coef = np.zeros(model.nv)
         self._J = np.diag(self._mask)
 
     def jacobian_error(self) -> tuple[np.ndarray, np.ndarray]:
@@ -361,21 +362,6 @@ class _PostureTerm(_RowTerm):
             if self._has_free and masked:
                 e *= self._mask
         self.error = e
-
-    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
-        task = self.task
-        cost = task.cost
-        key = (cost.tobytes(), task.gain, scale)
-        if key != self._key:
-            W[:] = np.diag(cost * self._mask)
-            self._r_coef = cost * (task.gain * scale)
-            self._key = key
-        if self._damping_only:
-            return 0.0
-        self._evaluate()
-        np.multiply(self.error, self._r_coef, out=r)
-        lm = task.lm_damping
-        return lm * float(r.dot(r)) / (scale * scale) if lm else 0.0
 
 
 class _PostureDiag:
@@ -406,8 +392,16 @@ class _PostureDiag:
             np.multiply(self.d2, task.gain * scale, out=self._coef)
         if term._damping_only:
             return 0.0
-        term._evaluate(masked=False)
-        ss = _k.posture_diag(term.error, term._mask, self.d2, self._coef, self.c_add)
+        if term._plain:
+            target = task.target_q
+            if target is None:
+                raise InvalidTarget("PostureTask: target not set")
+            e = np.empty(term.k)
+            ss = _k.posture_diag_plain(term._qpos, target, e, self.d2, self._coef, self.c_add)
+            term.error = e
+        else:
+            term._evaluate(masked=False)
+            ss = _k.posture_diag(term.error, term._mask, self.d2, self._coef, self.c_add)
         lm = task.lm_damping
         return lm * task.gain * task.gain * ss if lm else 0.0
 
@@ -515,10 +509,6 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
 # -------------------------------------------------------------------------- limits
 
 
-_DIAG_POSTURE_NV = 12
-"""Models with more dofs than this get posture and damping tasks on the diagonal."""
-
-
 class Assembler:
     """Builds the tick's QP into preallocated buffers (velocity units).
 
@@ -529,7 +519,8 @@ class Assembler:
         G, h: Inequality rows (m, nv), (m,) in velocity units, or None.
         A, b: Equality rows (p, nv), (p,) in velocity units, or None.
         W: Stacked cost-weighted Jacobian of all row tasks (k, nv); its first
-            ``task_rows`` rows are those of non-posture tasks.
+            ``task_rows`` rows are all of them (posture and damping tasks go on the
+            Hessian's diagonal).
         r: Stacked residual ``cost * gain * e / dt`` (k,) [1/s].
         limit_violation: The configuration is outside a joint range (beyond 1e-9).
         position_margin: Smallest distance of a limited joint to its range [rad or m].
@@ -571,15 +562,10 @@ class Assembler:
             if (group := [t for t in frames if t.task.frame_type == kind])
         ]
         row_terms = batches + [t for t in row_terms if t not in frames]
-        # Posture and damping: as rows of W for small models (one product for all), on
-        # the Hessian diagonal for large ones (nv rows would dominate W^T W).
-        self._diag_terms: list[_PostureDiag] = []
-        if nv > _DIAG_POSTURE_NV:
-            self._diag_terms = [_PostureDiag(t) for t in row_terms if isinstance(t, _PostureTerm)]
-            row_terms = [t for t in row_terms if not isinstance(t, _PostureTerm)]
-        # Posture-like rows last: W[:task_rows] is the Jacobian of the "real" tasks.
-        row_terms.sort(key=lambda t: isinstance(t, _PostureTerm))
-        self.task_rows = sum(t.k for t in row_terms if not isinstance(t, _PostureTerm))
+        # Posture and damping (J = I): on the Hessian diagonal, not as nv rows of W.
+        self._diag_terms = [_PostureDiag(t) for t in row_terms if isinstance(t, _PostureTerm)]
+        row_terms = [t for t in row_terms if not isinstance(t, _PostureTerm)]
+        self.task_rows = sum(t.k for t in row_terms)
         self._row_terms_sorted = row_terms
         self.k = sum(t.k for t in row_terms)
         self.H = np.zeros((nv, nv))
@@ -629,7 +615,7 @@ class Assembler:
         self._vel_hi = np.full(nv, np.inf)  # |v| <= vel_hi  [rad/s]
         self._generic_limits: list[Any] = []
         self._ball_limits: list[tuple[Any, int]] = []
-        self._free_lin: list[tuple[np.ndarray, slice]] = []
+        self._free_lin: list[tuple[int, slice]] = []  # (base body, linear dofs)
         self._free_lin_max: list[tuple[np.ndarray, int]] = []
         for i, limit in enumerate(self.limits):
             label = f"limits[{i}] ({type(limit).__name__})"
@@ -664,6 +650,8 @@ class Assembler:
         self._pos_hi = np.ascontiguousarray(self._pos_box[0])
         self._pos_lo = np.ascontiguousarray(self._pos_box[1])
         n_lin = 6 * len(self._free_lin)
+        self._free_bodies = np.array([b for b, _ in self._free_lin], dtype=np.intp)
+        self._free_dof0 = np.array([s.start for _, s in self._free_lin], dtype=np.intp)
         self._G_fixed = np.zeros((n_lin, nv))
         # One block holds W, [ub; h] and [lb; -inf]: a tick's telemetry is one copy, and
         # a backend that takes bounds and row bounds stacked (daqp) reads them in place.
@@ -752,8 +740,7 @@ class Assembler:
             ang = np.arange(dof0 + 3, dof0 + 6)
             self._vel_hi[ang] = np.minimum(self._vel_hi[ang], limit.angular_max)
         if limit.linear_max is not None:
-            R = self._data.xmat[limit.base_body_id]
-            self._free_lin.append((R, slice(dof0, dof0 + 3)))
+            self._free_lin.append((int(limit.base_body_id), slice(dof0, dof0 + 3)))
             self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
 
     def assemble_bounds(self, dt: float) -> None:
@@ -790,10 +777,8 @@ class Assembler:
                 lb[fix_lo] = ub[fix_lo]
         # General rows.
         Gf = self._G_fixed
-        for i, (R, cols) in enumerate(self._free_lin):
-            RT = R.reshape(3, 3).T
-            Gf[6 * i : 6 * i + 3, cols] = RT
-            np.negative(RT, out=Gf[6 * i + 3 : 6 * i + 6, cols])
+        if self._free_bodies.shape[0]:
+            _k.free_rows(self._data.xmat, self._free_bodies, self._free_dof0, Gf)
         if not self._has_dynamic_rows:
             if Gf.shape[0]:
                 self.G, self.h = Gf, self._h_fixed

@@ -346,7 +346,7 @@ def test_bounds_are_boxes_not_rows() -> None:
     sc = SCENARIOS["humanoid"]()
     cfg = mink.Configuration(sc.model, sc.q0)
     qp = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=())
-    qp.assemble_bounds(0.01)
+    qp.assemble(0.01, 1e-12)
     assert qp.G is not None
     assert qp.G.shape == (6, sc.model.nv)
     assert np.isfinite(qp.ub[6:]).all()

@@ -89,10 +89,13 @@ class StepResult:
     __slots__ = (
         "_active",
         "_block",
+        "_errors",
         "_layout",
         "_margin",
         "_ranges",
         "_sigma_min",
+        "_snap",
+        "_task_errors",
         "attempts",
         "backend",
         "constraint_errors",
@@ -103,7 +106,6 @@ class StepResult:
         "q",
         "solve_time",
         "status",
-        "task_errors",
         "tick_time",
         "unmet_constraints",
         "velocity",
@@ -119,12 +121,13 @@ class StepResult:
         tick_time: float,
         iterations: int,
         backend: str,
-        task_errors: tuple[np.ndarray, ...],
+        errors: tuple[slice | np.ndarray, ...],
         constraint_errors: tuple[np.ndarray, ...],
         overrun: bool,
         message: str,
         unmet_constraints: tuple[str, ...],
-        block: np.ndarray | None,
+        snap: np.ndarray,
+        moved: bool,
         layout: tuple[int, int, int, int],
         ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
         attempts: tuple[tuple[str, Status, str], ...] = (),
@@ -137,12 +140,14 @@ class StepResult:
         self.tick_time = tick_time
         self.iterations = iterations
         self.backend = backend
-        self.task_errors = task_errors
+        self._errors = errors
+        self._snap = snap
+        self._task_errors: tuple[np.ndarray, ...] | None = None
         self.constraint_errors = constraint_errors
         self.overrun = overrun
         self.message = message
         self.unmet_constraints = unmet_constraints
-        self._block = block
+        self._block = snap if moved else None
         self._layout = layout
         self._ranges = ranges
         self.attempts = attempts
@@ -219,6 +224,18 @@ class StepResult:
                 v = self.velocity
                 self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
         return self._active
+
+    @property
+    def task_errors(self) -> tuple[np.ndarray, ...]:
+        """Unweighted error vector of each task, in task order, at the start of the tick
+        (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]). Read-only views."""
+        if self._task_errors is None:
+            snap = self._snap
+            errs = tuple(snap[e] if type(e) is slice else e for e in self._errors)
+            for e in errs:
+                e.flags.writeable = False
+            self._task_errors = errs
+        return self._task_errors
 
     @property
     def task_error_norms(self) -> tuple[float, ...]:
@@ -502,7 +519,7 @@ class Controller:
 
     def _hessian_is_pd(self) -> bool:
         try:
-            self._qp.assemble_objective(1.0, self.damping)
+            self._qp.assemble(1.0, self.damping)
         except Exception:
             return True  # targets not set yet; the backend reports it later
         try:
@@ -556,8 +573,7 @@ class Controller:
             )
         qp = self._qp
         try:
-            qp.assemble_objective(dt, self.damping)
-            qp.assemble_bounds(dt)
+            qp.assemble(dt, self.damping)
             if qp.A is not None:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
@@ -650,7 +666,7 @@ class Controller:
             # Commit: kinematics of the new configuration for the next tick and the
             # tasks. A configuration that started in range stays in range (position box,
             # clip); one that started outside is checked again next tick.
-            errors = qp.task_errors()
+            errors = qp.error_spec()
             mujoco.mj_kinematics(self.model, self._data)
             mujoco.mj_comPos(self.model, self._data)
             if self._neq:
@@ -1074,8 +1090,7 @@ class Controller:
                 constraints=(),
             )
         rq = self._relaxed_qp
-        rq.assemble_objective(dt, self.damping)
-        rq.assemble_bounds(dt)
+        rq.assemble(dt, self.damping)
         qp = self._qp
         if qp.A is not None and qp.b is not None:
             w2 = self.relax_cost**2
@@ -1128,13 +1143,13 @@ class Controller:
         overrun: bool,
         message: str,
         *,
-        errors: tuple[np.ndarray, ...] | None = None,
+        errors: tuple[slice | np.ndarray, ...] | None = None,
         extra: tuple[tuple[tuple[str, Status, str], ...], tuple[str, ...], str] | None = None,
     ) -> StepResult:
         qp = self._qp
         moved = v is not None
         if errors is None:
-            errors = qp.task_errors()
+            errors = qp.error_spec()
         tick_time = time.perf_counter() - t_start
         if self.period is not None and tick_time > self.period:
             overrun = True
@@ -1175,7 +1190,8 @@ class Controller:
             overrun,
             message,
             unmet,
-            qp.telemetry() if moved else None,
+            qp.telemetry(),
+            moved,
             self._layout,
             self._ranges,
             attempts,

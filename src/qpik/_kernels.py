@@ -425,3 +425,134 @@ def posture_diag_plain(q, target, e, d2, coef, c_add):  # type: ignore[no-untype
         c_add[i] = coef[i] * ei
         ss += d2[i] * (ei * ei)
     return ss
+
+
+# Offsets into the assembler's workspace (``lay``), see :func:`assemble`.
+(
+    L_NV,
+    L_K,
+    L_NB,
+    L_NF,
+    L_W,
+    L_R,
+    L_UP,
+    L_LO,
+    L_E,
+    L_PE,
+    L_H,
+    L_C,
+    L_DADD,
+    L_CADD,
+    L_COEF,
+    L_MASK,
+    L_D2P,
+    L_HI,
+    L_LOW,
+    L_PGAIN,
+    L_VMAX,
+    L_TGT,
+    L_COST,
+    L_GL,
+    L_JAC,
+    L_G,
+    L_MODE,
+    L_IDS,
+    L_QADR,
+    L_FB,
+    L_NFREE,
+    L_SIZE,
+) = range(32)
+
+
+@njit(cache=True, nogil=True)
+def assemble(ws, iw, lay, xmat, xpos, qpos, q_target, body_xmat, scale, mu_extra, post_lm):  # type: ignore[no-untyped-def]
+    """One tick's QP in the assembler's workspace ``ws`` (float) / ``iw`` (int), laid
+    out by ``lay`` (offsets ``L_*``):
+
+    1. the rows of the batched frame tasks (as :func:`frame_rows`, errors into ``E``);
+    2. the posture task on the diagonal (mode 1: ``e = q - q_target`` computed here;
+       mode 2: ``e`` already in ``PE`` from ``mj_differentiatePos``, masked here; 0: none);
+    3. ``H = W^T W + diag(d_add + d2p + mu)``, ``c = r W + c_add + coef e`` (``d2p``,
+       ``coef``: the posture's ``cost^2`` and ``cost^2 gain / dt``), where ``mu`` sums
+       ``mu_extra`` (damping and the LM terms of rows filled outside) and the LM terms
+       computed here (``post_lm`` = the posture's ``lm gain^2``);
+    4. the velocity box (:func:`box_bounds`) and the floating-base rows (:func:`free_rows`).
+
+    Returns ``(mu, |c|^2, position margin)``; the last two carry any NaN of the inputs.
+    """
+    nv, k, nb, nf = lay[L_NV], lay[L_K], lay[L_NB], lay[L_NF]
+    W = ws[lay[L_W] : lay[L_W] + k * nv].reshape((k, nv))
+    r = ws[lay[L_R] : lay[L_R] + k]
+    mu = mu_extra
+    if nf:
+        mu += frame_rows(
+            xmat,
+            xpos,
+            iw[lay[L_IDS] : lay[L_IDS] + nf],
+            ws[lay[L_TGT] : lay[L_TGT] + 7 * nf].reshape((nf, 7)),
+            ws[lay[L_JAC] : lay[L_JAC] + 6 * nf * nv].reshape((nf, 6, nv)),
+            ws[lay[L_COST] : lay[L_COST] + 6 * nf].reshape((nf, 6)),
+            ws[lay[L_GL] : lay[L_GL] + 2 * nf].reshape((nf, 2)),
+            scale,
+            W[: 6 * nf],
+            r[: 6 * nf],
+            ws[lay[L_E] : lay[L_E] + 6 * nf].reshape((nf, 6)),
+        )
+    H = ws[lay[L_H] : lay[L_H] + nv * nv].reshape((nv, nv))
+    c = ws[lay[L_C] : lay[L_C] + nv]
+    d_add = ws[lay[L_DADD] : lay[L_DADD] + nv]
+    c_add = ws[lay[L_CADD] : lay[L_CADD] + nv]
+    mode = lay[L_MODE]
+    if mode:
+        pe = ws[lay[L_PE] : lay[L_PE] + nv]
+        coef = ws[lay[L_COEF] : lay[L_COEF] + nv]
+        d2p = ws[lay[L_D2P] : lay[L_D2P] + nv]
+        if mode == 1:
+            for i in range(nv):
+                pe[i] = qpos[i] - q_target[i]
+        else:
+            mask = ws[lay[L_MASK] : lay[L_MASK] + nv]
+            for i in range(nv):
+                pe[i] = pe[i] * mask[i]
+        ss = 0.0
+        for i in range(nv):
+            ss += d2p[i] * (pe[i] * pe[i])
+        mu += post_lm * ss
+    if k:
+        H[:, :] = W.T @ W
+        c[:] = r @ W
+    else:
+        H[:, :] = 0.0
+        c[:] = 0.0
+    cc = 0.0
+    for i in range(nv):
+        ci = c[i] + c_add[i]
+        if mode:
+            H[i, i] += d_add[i] + d2p[i] + mu
+            ci += coef[i] * pe[i]
+        else:
+            H[i, i] += d_add[i] + mu
+        c[i] = ci
+        cc += ci * ci
+    upper = ws[lay[L_UP] : lay[L_UP] + nb]
+    lower = ws[lay[L_LO] : lay[L_LO] + nb]
+    margin = box_bounds(
+        qpos,
+        iw[lay[L_QADR] : lay[L_QADR] + nv],
+        ws[lay[L_HI] : lay[L_HI] + nv],
+        ws[lay[L_LOW] : lay[L_LOW] + nv],
+        ws[lay[L_PGAIN] : lay[L_PGAIN] + nv],
+        ws[lay[L_VMAX] : lay[L_VMAX] + nv],
+        scale,
+        upper[:nv],
+        lower[:nv],
+    )
+    nfree = lay[L_NFREE]
+    if nfree:
+        free_rows(
+            body_xmat,
+            iw[lay[L_FB] : lay[L_FB] + nfree],
+            iw[lay[L_FB] + nfree : lay[L_FB] + 2 * nfree],
+            ws[lay[L_G] : lay[L_G] + 6 * nfree * nv].reshape((6 * nfree, nv)),
+        )
+    return mu, cc, margin

@@ -174,34 +174,58 @@ class _FrameBatch(_RowTerm):
     """The ``mink.FrameTask`` rows of one frame kind (sites, bodies or geoms): MuJoCo
     writes each frame's world Jacobian, then one compiled kernel computes the errors,
     weighted rows, residuals and LM term of all of them (:func:`qpik._kernels.frame_rows`,
-    mink's SE(3) arithmetic). Each member's ``error`` is a row of this tick's error array
-    (a fresh array per tick, so earlier results keep theirs)."""
+    mink's SE(3) arithmetic). The assembler's first batch is computed inside its tick
+    kernel (:meth:`adopt` puts its arrays in the workspace); others by :meth:`fill`.
+    Each member's ``error`` is its row of ``errors`` (of the last evaluation)."""
 
     def __init__(self, terms: list[_FrameTerm], nv: int) -> None:
         nf = len(terms)
         kind = terms[0].task.frame_type
-        data = terms[0]._data
         self.terms = terms
         self.k = 6 * nf
         self.task = None
         self.error = np.zeros(0)
-        self._xmat = getattr(data, _FRAME_XMAT[kind])
-        self._xpos = getattr(data, _FRAME_XPOS[kind])
-        self._ids = np.array([t._id for t in terms], dtype=np.intp)
-        self._jac = np.zeros((nf, 6, nv))
-        self._targets = np.zeros((nf, 7))
-        self._cost = np.zeros((nf, 6))
-        self._gain_lm = np.zeros((nf, 2))
-        self._seen: list[tuple[float, float] | None] = [None] * nf  # (gain, lm) in _gain_lm
-        self.errors = np.zeros((nf, 6))
-        self._inputs = []
+        self._data = terms[0]._data
+        self.xmat = getattr(self._data, _FRAME_XMAT[kind])
+        self.xpos = getattr(self._data, _FRAME_XPOS[kind])
+        self.ids = np.array([t._id for t in terms], dtype=np.intp)
+        self._seen: list[tuple[float, float] | None] = [None] * nf  # (gain, lm) in gain_lm
         for i, t in enumerate(terms):
             t._batch, t._row = self, i
-            jac = self._jac[i]
-            self._inputs.append((t.task, t._jacfn, t._model, data, jac[:3], jac[3:], t._id, i))
+        self.adopt(
+            np.zeros((nf, 7)),
+            np.zeros((nf, 6)),
+            np.zeros((nf, 2)),
+            np.zeros((nf, 6, nv)),
+            np.zeros((nf, 6)),
+        )
 
-    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
-        targets, cost, gain_lm, seen = self._targets, self._cost, self._gain_lm, self._seen
+    def adopt(
+        self,
+        targets: np.ndarray,
+        cost: np.ndarray,
+        gain_lm: np.ndarray,
+        jac: np.ndarray,
+        errors: np.ndarray,
+    ) -> None:
+        """Use these arrays (views of the assembler's workspace) for the inputs."""
+        self.targets, self.cost, self.gain_lm, self.jac, self.errors = (
+            targets,
+            cost,
+            gain_lm,
+            jac,
+            errors,
+        )
+        self._seen = [None] * len(self.terms)
+        self._inputs = [
+            (t.task, t._jacfn, t._model, self._data, jac[i, :3], jac[i, 3:], t._id, i)
+            for i, t in enumerate(self.terms)
+        ]
+
+    def gather(self) -> None:
+        """Copy the tasks' targets, costs, gains and LM dampings into the input arrays
+        and let MuJoCo write the frames' Jacobians."""
+        targets, cost, gain_lm, seen = self.targets, self.cost, self.gain_lm, self._seen
         for task, jacfn, m, d, jp, jr, fid, i in self._inputs:
             target = task.transform_target_to_world
             if target is None:
@@ -212,17 +236,20 @@ class _FrameBatch(_RowTerm):
             if gl != seen[i]:
                 gain_lm[i] = seen[i] = gl
             jacfn(m, d, jp, jr, fid)
+
+    def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
+        self.gather()
         E = np.empty_like(self.errors)
         self.errors = E
         return float(
             _k.frame_rows(
-                self._xmat,
-                self._xpos,
-                self._ids,
-                targets,
-                self._jac,
-                cost,
-                gain_lm,
+                self.xmat,
+                self.xpos,
+                self.ids,
+                self.targets,
+                self.jac,
+                self.cost,
+                self.gain_lm,
                 scale,
                 W,
                 r,
@@ -382,14 +409,38 @@ class _PostureDiag:
     def error(self) -> np.ndarray:
         return self.term.error
 
-    def fill(self, scale: float) -> float:
-        term, task = self.term, self.task
+    def adopt(self, d2: np.ndarray, coef: np.ndarray) -> None:
+        """Use these arrays (views of the assembler's workspace) for ``cost^2`` and
+        ``cost^2 gain / dt``: the tick kernel then computes this task."""
+        self.d2, self._coef = d2, coef
+        self._key = ()
+
+    def _refresh(self, scale: float) -> None:
+        task = self.task
         cost = task.cost
         key = (cost.tobytes(), task.gain, scale)
         if key != self._key:
+            # Cost, gain and period rarely change: cache the per-dof factors.
             self._key = key
-            np.multiply(cost * cost, term._mask, out=self.d2)
+            np.multiply(cost * cost, self.term._mask, out=self.d2)
             np.multiply(self.d2, task.gain * scale, out=self._coef)
+
+    def prepare(self, scale: float, error: np.ndarray) -> tuple[np.ndarray, float]:
+        """For the tick kernel: refresh the factors, and return the target and the LM
+        factor ``lm gain^2``. Off hinge-and-slide models the error is computed here
+        (``mj_differentiatePos``, into ``error``; the kernel masks it)."""
+        self._refresh(scale)
+        term, task = self.term, self.task
+        target = task.target_q
+        if target is None:
+            raise InvalidTarget("PostureTask: target not set")
+        if not term._plain:
+            mujoco.mj_differentiatePos(term._model, error, 1.0, target, term._qpos)
+        return target, task.lm_damping * task.gain * task.gain
+
+    def fill(self, scale: float) -> float:
+        self._refresh(scale)
+        term, task = self.term, self.task
         if term._damping_only:
             return 0.0
         if term._plain:
@@ -554,28 +605,29 @@ class Assembler:
                 row_terms.append(term)
             else:
                 self._other_terms.append(term)
-        # Plain frame tasks are computed as one batch per frame kind.
+        # Plain frame tasks are computed as one batch per frame kind: the first batch
+        # inside the tick kernel (its rows first in W), others (mixed kinds) by their own
+        # fill, as are all other row tasks.
         frames = [t for t in row_terms if type(t) is _FrameTerm]
-        batches: list[_RowTerm] = [
+        batches = [
             _FrameBatch(group, nv)
             for kind in _FRAME_OBJ
             if (group := [t for t in frames if t.task.frame_type == kind])
         ]
-        row_terms = batches + [t for t in row_terms if t not in frames]
-        # Posture and damping (J = I): on the Hessian diagonal, not as nv rows of W.
-        self._diag_terms = [_PostureDiag(t) for t in row_terms if isinstance(t, _PostureTerm)]
-        row_terms = [t for t in row_terms if not isinstance(t, _PostureTerm)]
-        self.task_rows = sum(t.k for t in row_terms)
-        self._row_terms_sorted = row_terms
+        self._core_frames = batches[0] if batches else None
+        postures = [t for t in row_terms if isinstance(t, _PostureTerm)]
+        row_terms = [*batches, *(t for t in row_terms if t not in frames and t not in postures)]
+        # Posture and damping (J = I): on the Hessian diagonal, not as nv rows of W. The
+        # first posture task's error is computed inside the kernel, others in Python.
+        self._diag_terms = [_PostureDiag(t) for t in postures]
+        with_error = [d for d in self._diag_terms if not d.term._damping_only]
+        self._core_posture = with_error[0] if with_error else None
+        self._py_diag = [d for d in self._diag_terms if d is not self._core_posture]
+        self._row_terms_sorted: list[_RowTerm] = row_terms
         self.k = sum(t.k for t in row_terms)
-        self.H = np.zeros((nv, nv))
-        self._Hd = self.H.reshape(-1)[:: nv + 1]
-        self.c = np.zeros(nv)
-        self._zeros = np.zeros(nv)
+        self.task_rows = self.k
         self.c_norm2 = 0.0
         """``|c|^2`` of the last assembly (not finite when the objective is not)."""
-        self._d_sum = np.zeros(nv)
-        self._c_sum = np.zeros(nv)
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
@@ -653,32 +705,140 @@ class Assembler:
         self._free_bodies = np.array([b for b, _ in self._free_lin], dtype=np.intp)
         self._free_dof0 = np.array([s.start for _, s in self._free_lin], dtype=np.intp)
         self._G_fixed = np.zeros((n_lin, nv))
-        # One block holds W, [ub; h] and [lb; -inf]: a tick's telemetry is one copy, and
-        # a backend that takes bounds and row bounds stacked (daqp) reads them in place.
-        k = self.k
+        self._n_lin = n_lin
+        self._layout_workspace()
+        for i, (lin, _) in enumerate(self._free_lin_max):
+            self._h_fixed[6 * i : 6 * i + 3] = lin
+            self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
+        self._has_dynamic_rows = bool(self._generic_limits or self._ball_limits)
+
+    def _layout_workspace(self) -> None:
+        """Put every per-tick array in one float workspace (and the frame ids, dof
+        addresses and floating bases in one int workspace) so that the tick kernel
+        (:func:`qpik._kernels.assemble`) takes a handful of arguments. Its first part is
+        the telemetry block ``[W | r | upper | lower | E | PE]``: the weighted task
+        Jacobian, residuals, stacked bounds ``[ub; h]`` / ``[lb; -inf]``, and the errors of
+        the kernel's frame and posture tasks; a tick's snapshot is one copy of it."""
+        nv, k, n_lin = self.nv, self.k, self._n_lin
         nb = nv + n_lin
-        self._block = np.zeros(k * nv + k + 2 * nb)
-        self.W = self._block[: k * nv].reshape(k, nv)
-        self.r = self._block[k * nv : k * nv + k]
-        self.upper = self._block[k * nv + k : k * nv + k + nb]
-        self.lower = self._block[k * nv + k + nb :]
+        core = self._core_frames
+        nf = len(core.terms) if core is not None else 0
+        posture = self._core_posture
+        n_pe = nv if posture is not None else 0
+        K = _k
+        sizes = {
+            K.L_W: k * nv,
+            K.L_R: k,
+            K.L_UP: nb,
+            K.L_LO: nb,
+            K.L_E: 6 * nf,
+            K.L_PE: n_pe,
+            K.L_H: nv * nv,
+            K.L_C: nv,
+            K.L_DADD: nv,
+            K.L_CADD: nv,
+            K.L_COEF: nv,
+            K.L_MASK: nv,
+            K.L_D2P: nv,
+            K.L_HI: nv,
+            K.L_LOW: nv,
+            K.L_PGAIN: nv,
+            K.L_VMAX: nv,
+            K.L_TGT: 7 * nf,
+            K.L_COST: 6 * nf,
+            K.L_GL: 2 * nf,
+            K.L_JAC: 6 * nf * nv,
+            K.L_G: n_lin * nv,
+        }
+        lay = np.zeros(K.L_SIZE, dtype=np.intp)
+        off = 0
+        for key, size in sizes.items():  # in this order: the block comes first
+            lay[key] = off
+            off += size
+        self._block_size = lay[K.L_H]
+        ws = np.zeros(off)
+        self._ws = ws
+
+        def view(key: int, *shape: int) -> np.ndarray:
+            n = sizes[key]
+            return ws[lay[key] : lay[key] + n].reshape(shape)
+
+        self._block = ws[: self._block_size]
+        self.W = view(K.L_W, k, nv)
+        self.r = view(K.L_R, k)
+        self.upper = view(K.L_UP, nb)
+        self.lower = view(K.L_LO, nb)
         self.upper[:] = np.inf
         self.lower[:] = -np.inf
         self.ub = self.upper[:nv]
         self.lb = self.lower[:nv]
         self._h_fixed = self.upper[nv:]
+        self.H = view(K.L_H, nv, nv)
+        self._Hd = self.H.reshape(-1)[:: nv + 1]
+        self.c = view(K.L_C, nv)
+        self._d_add = view(K.L_DADD, nv)
+        self._c_add = view(K.L_CADD, nv)
+        view(K.L_HI, nv)[:] = self._pos_hi
+        view(K.L_LOW, nv)[:] = self._pos_lo
+        view(K.L_PGAIN, nv)[:] = self._pos_gain
+        view(K.L_VMAX, nv)[:] = self._vel_hi
+        self._pos_hi, self._pos_lo = view(K.L_HI, nv), view(K.L_LOW, nv)
+        self._pos_gain, self._vel_hi = view(K.L_PGAIN, nv), view(K.L_VMAX, nv)
+        self._G_fixed = view(K.L_G, n_lin, nv)
+        if core is not None:
+            core.adopt(
+                view(K.L_TGT, nf, 7),
+                view(K.L_COST, nf, 6),
+                view(K.L_GL, nf, 2),
+                view(K.L_JAC, nf, 6, nv),
+                view(K.L_E, nf, 6),
+            )
+        self._xmat_core = core.xmat if core is not None else self._data.site_xmat
+        self._xpos_core = core.xpos if core is not None else self._data.site_xpos
+        if posture is not None:
+            term = posture.term
+            lay[K.L_MODE] = 1 if term._plain else 2
+            view(K.L_MASK, nv)[:] = term._mask
+            posture.adopt(view(K.L_D2P, nv), view(K.L_COEF, nv))
+            term.error = view(K.L_PE, nv)
+        self._post_view = view(K.L_PE, n_pe)
+        self._no_target = np.zeros(self._model.nq)
+        # Int workspace: frame ids, qpos address of each dof, floating bases and their
+        # first dof.
+        ids = core.ids if core is not None else np.zeros(0, dtype=np.intp)
+        lay[K.L_NV], lay[K.L_K], lay[K.L_NB], lay[K.L_NF] = nv, k, nb, nf
+        lay[K.L_IDS] = 0
+        lay[K.L_QADR] = len(ids)
+        lay[K.L_FB] = len(ids) + nv
+        lay[K.L_NFREE] = len(self._free_bodies)
+        self._iw = np.concatenate([ids, self._pos_qadr, self._free_bodies, self._free_dof0]).astype(
+            np.intp
+        )
+        self._lay = lay
         self.layout = (k, nv, nb)
-        """(rows of W, nv, length of upper/lower) of the telemetry block
-        ``[W (k*nv) | r (k) | upper (nb) | lower (nb)]``."""
+        """(rows of W, nv, length of upper/lower) of the telemetry block."""
+        # Row tasks filled in Python (all but the kernel's frames), into W's rows.
         self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
         row = 0
         for t in self._row_terms_sorted:
-            self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
+            if t is not core:
+                self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
             row += t.k
-        for i, (lin, _) in enumerate(self._free_lin_max):
-            self._h_fixed[6 * i : 6 * i + 3] = lin
-            self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
-        self._has_dynamic_rows = bool(self._generic_limits or self._ball_limits)
+        # Where each task's error lives: a slice of the block, or None (the term's own
+        # array, captured at each tick).
+        spec: list[slice | None] = []
+        for term in self._terms:
+            if core is not None and isinstance(term, _FrameTerm) and term._batch is core:
+                o = lay[K.L_E] + 6 * term._row
+                spec.append(slice(o, o + 6))
+            elif posture is not None and term is posture.term:
+                spec.append(slice(lay[K.L_PE], lay[K.L_PE] + nv))
+            else:
+                spec.append(None)
+        self._err_spec = spec
+        self._err_const: tuple[slice | np.ndarray, ...] | None = None
+        if all(x is not None for x in spec):
+            self._err_const = tuple(x for x in spec if x is not None)
 
     def _setup_position(self, limit: mink.ConfigurationLimit, label: str) -> None:
         model = self._model
@@ -743,46 +903,83 @@ class Assembler:
             self._free_lin.append((int(limit.base_body_id), slice(dof0, dof0 + 3)))
             self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
 
-    def assemble_bounds(self, dt: float) -> None:
-        """Fill ``lb``, ``ub``, ``G``, ``h`` (velocity units) for the current state, and
-        ``position_margin`` / ``limit_violation`` (a joint outside its range: its box is
-        then made to return it at no more than its velocity limit).
+    def assemble(self, dt: float, damping: float) -> float:
+        """Build the tick's QP for the current state (velocity units): ``H``, ``c``,
+        ``lb``, ``ub``, ``G``, ``h``, and ``position_margin`` / ``limit_violation`` (a
+        joint outside its range: its box is then made to return it at no more than its
+        velocity limit). Equality rows are built by :meth:`assemble_equalities`.
 
         Args:
             dt: Control period in [s].
+            damping: Tikhonov damping added to the Hessian's diagonal.
+
+        Returns:
+            mink's summed Levenberg-Marquardt term mu (displacement units).
         """
-        lb, ub = self.lb, self.ub
-        margin = _k.box_bounds(
+        scale = 1.0 / dt
+        mu = damping
+        for fill, Wr, rr in self._row_fill:
+            mu += fill(Wr, rr, scale)
+        if self._py_diag:
+            d_add, c_add = self._d_add, self._c_add
+            d_add[:] = 0.0
+            c_add[:] = 0.0
+            for dterm in self._py_diag:
+                mu += dterm.fill(scale)
+                d_add += dterm.d2
+                c_add += dterm.c_add
+        core = self._core_frames
+        if core is not None:
+            core.gather()
+        posture = self._core_posture
+        q_target = self._no_target
+        post_lm = 0.0
+        if posture is not None:
+            q_target, post_lm = posture.prepare(scale, self._post_view)
+        mu, self.c_norm2, margin = _k.assemble(
+            self._ws,
+            self._iw,
+            self._lay,
+            self._xmat_core,
+            self._xpos_core,
             self._data.qpos,
-            self._pos_qadr,
-            self._pos_hi,
-            self._pos_lo,
-            self._pos_gain,
-            self._vel_hi,
-            1.0 / dt,
-            ub,
-            lb,
+            q_target,
+            self._data.xmat,
+            scale,
+            mu,
+            post_lm,
         )
+        if self._other_terms:
+            mu_other = 0.0
+            for term in self._other_terms:
+                mu_other += term.fill(self.H, self.c, scale)
+            self._Hd += mu_other
+            mu += mu_other
         self.position_margin = margin
         self.limit_violation = margin < -1e-9
         if self.limit_violation:
-            # Outside the range the position bound can demand more than the velocity
-            # limit allows: return toward the range at the velocity limit instead.
-            bad = lb > ub
-            if bad.any():
-                above = self._data.qpos[self._pos_qadr] > self._pos_hi
-                fix_up = bad & above
-                ub[fix_up] = lb[fix_up]
-                fix_lo = bad & ~above
-                lb[fix_lo] = ub[fix_lo]
-        # General rows.
+            self._return_to_range()
+        if self._n_lin and not self._has_dynamic_rows:
+            self.G, self.h = self._G_fixed, self._h_fixed
+        elif self._has_dynamic_rows:
+            self._general_rows(dt)
+        return float(mu - damping)
+
+    def _return_to_range(self) -> None:
+        """Outside the range the position bound can demand more than the velocity limit
+        allows: return toward the range at the velocity limit instead."""
+        lb, ub = self.lb, self.ub
+        bad = lb > ub
+        if bad.any():
+            above = self._data.qpos[self._pos_qadr] > self._pos_hi
+            fix_up = bad & above
+            ub[fix_up] = lb[fix_up]
+            fix_lo = bad & ~above
+            lb[fix_lo] = ub[fix_lo]
+
+    def _general_rows(self, dt: float) -> None:
+        """``G``, ``h``: the floating-base rows and the rows of general limits."""
         Gf = self._G_fixed
-        if self._free_bodies.shape[0]:
-            _k.free_rows(self._data.xmat, self._free_bodies, self._free_dof0, Gf)
-        if not self._has_dynamic_rows:
-            if Gf.shape[0]:
-                self.G, self.h = Gf, self._h_fixed
-            return
         G_parts: list[np.ndarray] = [Gf] if Gf.shape[0] else []
         h_parts: list[np.ndarray] = [self._h_fixed] if Gf.shape[0] else []
         cfg = self._configuration
@@ -811,37 +1008,6 @@ class Assembler:
         else:
             self.G = self.h = None
 
-    # -- objective ------------------------------------------------------------------
-
-    def assemble_objective(self, dt: float, damping: float) -> float:
-        """Fill ``H`` and ``c`` (velocity units). Returns mink's summed LM term mu."""
-        scale = 1.0 / dt
-        mu = 0.0
-        for fill, Wr, rr in self._row_fill:
-            mu += fill(Wr, rr, scale)
-        diag = self._diag_terms
-        if not diag:
-            d_add, c_add = self._zeros, self._zeros
-        elif len(diag) == 1:
-            mu += diag[0].fill(scale)
-            d_add, c_add = diag[0].d2, diag[0].c_add
-        else:
-            d_add, c_add = self._d_sum, self._c_sum
-            d_add[:] = 0.0
-            c_add[:] = 0.0
-            for dterm in diag:
-                mu += dterm.fill(scale)
-                d_add += dterm.d2
-                c_add += dterm.c_add
-        self.c_norm2 = _k.gram(self.W, self.r, self.H, self.c, d_add, c_add, damping + mu)
-        if self._other_terms:
-            mu_other = 0.0
-            for term in self._other_terms:
-                mu_other += term.fill(self.H, self.c, scale)
-            self._Hd += mu_other
-            mu += mu_other
-        return mu
-
     def assemble_equalities(self, dt: float) -> None:
         """Fill ``A`` and ``b`` (velocity units) from the exact constraints."""
         if self.A is None or self.b is None:
@@ -859,13 +1025,25 @@ class Assembler:
         return self.upper, self.lower
 
     def telemetry(self) -> np.ndarray:
-        """A copy of the block holding W, r, [ub; h] and [lb; -inf] (see ``layout``)."""
+        """A copy of the block holding W, r, [ub; h], [lb; -inf] and the kernel's task
+        errors (see ``layout`` and :meth:`error_spec`)."""
         return self._block.copy()
 
+    def error_spec(self) -> tuple[slice | np.ndarray, ...]:
+        """Where each task's error (task order) of the last assembly is: a slice of the
+        block (read from a :meth:`telemetry` copy), or the term's own array (a fresh
+        array per evaluation)."""
+        const = self._err_const
+        if const is not None:
+            return const
+        return tuple(
+            [t.error if s is None else s for t, s in zip(self._terms, self._err_spec, strict=True)]
+        )
+
     def task_errors(self) -> tuple[np.ndarray, ...]:
-        """Unweighted error of each task (task order) from the last assembly (fresh arrays:
-        every term allocates a new error array per evaluation)."""
-        return tuple([t.error for t in self._terms])
+        """Unweighted error of each task (task order) from the last assembly (copies)."""
+        snap = self._block.copy()
+        return tuple(snap[s] if type(s) is slice else s for s in self.error_spec())
 
     def constraint_errors(self) -> tuple[np.ndarray, ...]:
         """Unweighted error of each exact constraint from the last assembly."""

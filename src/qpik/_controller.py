@@ -411,6 +411,10 @@ class Controller:
         self._layout = (*self._qp.layout, self._qp.task_rows)
         self._r_task = self._qp.r[: self._qp.task_rows]
         self._need_backup = not bool(np.isfinite(self._qp._vel_hi).all())
+        # Without dense task terms, general limit rows or equality rows, the kernel's own
+        # finiteness flag covers the whole QP.
+        qp0 = self._qp
+        self._plain_checks = not (qp0._other_terms or qp0._has_dynamic_rows or qp0.A is not None)
         # The clamp needs the old configuration too.
         self._backup = self._need_backup or self._clamp_needed
         self._v_shape = (nv,)
@@ -578,7 +582,7 @@ class Controller:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
             raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
-        if not self._problem_finite(qp):
+        if not (qp.finite if self._plain_checks else self._problem_finite(qp)):
             source = self._non_finite_source(qp)
             if not math.isfinite(self._data.qpos.dot(self._data.qpos)):
                 self._restore_good_q()
@@ -607,8 +611,14 @@ class Controller:
                 x = res.x
                 if type(x) is np.ndarray and x.shape == self._v_shape and x.dtype is _F64:
                     xc = np.empty(self._v_shape)
-                    dev = _k.bound_deviation(x, qp.lb, qp.ub, xc)
-                    if dev <= self._tol2 and (qp.G is None or self._rows_ok(qp, xc)):
+                    G = qp.G
+                    if G is None:
+                        ok = _k.bound_deviation(x, qp.lb, qp.ub, xc) <= self._tol2
+                    else:
+                        dev, excess, hmax = _k.check_solution(x, qp.lb, qp.ub, xc, G, qp.h)
+                        tol = self.bound_tol
+                        ok = dev <= self._tol2 and (excess <= tol or excess <= tol * (1.0 + hmax))
+                    if ok:
                         v = xc
                         solve_time, iters, backend_name = (
                             res.solve_time,
@@ -672,6 +682,38 @@ class Controller:
             if self._neq:
                 mujoco.mj_makeConstraint(self.model, self._data)
             self._fail_count = 0
+            if (
+                status is Status.OK
+                and self._last_status is Status.OK
+                and extra is None
+                and qp.A is None
+                and not overrun
+                and not self._last_overrun
+            ):
+                # The usual tick: what _finish does, without the branches it cannot take.
+                tick_time = time.perf_counter() - t_start
+                if self.period is None or tick_time <= self.period:
+                    q = qpos.copy()
+                    self._q_good = q
+                    return StepResult(
+                        status,
+                        v,
+                        q,
+                        dt,
+                        solve_time,
+                        tick_time,
+                        iters,
+                        backend_name,
+                        errors,
+                        (),
+                        False,
+                        "",
+                        (),
+                        qp.telemetry(),
+                        True,
+                        self._layout,
+                        self._ranges,
+                    )
             # Inside the try: a strict controller that raises here commits nothing.
             return self._finish(
                 status,
@@ -1029,14 +1071,12 @@ class Controller:
                 )
         return "; ".join(out) or "no single limit excludes holding still (a combination does)"
 
-    def _rows_ok(self, qp: Assembler, x: np.ndarray) -> bool:
-        return self._row_violation(qp.G, qp.h, x, equality=False) is None
-
     def _row_violation(
         self, M: np.ndarray | None, rhs: np.ndarray | None, x: np.ndarray, *, equality: bool
     ) -> float | None:
         """The largest violation of ``M x <= rhs`` (``== rhs`` with ``equality``) when it
-        exceeds ``bound_tol`` (absolute, or relative to the largest ``|rhs|``); else None."""
+        exceeds ``bound_tol`` (absolute, or relative to the largest finite ``|rhs|``); else
+        None."""
         if M is None or rhs is None:
             return None
         if equality:
@@ -1046,7 +1086,10 @@ class Controller:
         else:
             viol = _k.row_excess(M, rhs, x)
         tol = self.bound_tol
-        if viol <= tol or viol <= tol * (1.0 + float(np.abs(rhs).max())):
+        if viol <= tol:
+            return None
+        finite = np.abs(rhs[np.isfinite(rhs)])
+        if viol <= tol * (1.0 + float(finite.max(initial=0.0))):
             return None
         return viol
 

@@ -28,7 +28,7 @@ _EPS = 1e-10
 
 
 @njit(cache=True, nogil=True)
-def _quat_rotate(w, x, y, z, v0, v1, v2):  # type: ignore[no-untyped-def]
+def _quat_rotate(w, x, y, z, v0, v1, v2):
     """Rotate (v0, v1, v2) by the unit quaternion (w, x, y, z)."""
     tx = 2.0 * (y * v2 - z * v1)
     ty = 2.0 * (z * v0 - x * v2)
@@ -41,7 +41,7 @@ def _quat_rotate(w, x, y, z, v0, v1, v2):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _mat_to_quat(R):  # type: ignore[no-untyped-def]
+def _mat_to_quat(R):
     """Unit quaternion of a row-major rotation matrix (9,) (Shepperd's method)."""
     tr = R[0] + R[4] + R[8]
     if tr > 0.0:
@@ -64,7 +64,7 @@ def _mat_to_quat(R):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _inverse_multiply(a, b, out):  # type: ignore[no-untyped-def]
+def _inverse_multiply(a, b, out):
     """``out = a^-1 b`` for poses ``wxyz_xyz`` (7,)."""
     w, x, y, z = a[0], -a[1], -a[2], -a[3]
     it0, it1, it2 = _quat_rotate(w, x, y, z, -a[4], -a[5], -a[6])
@@ -80,21 +80,21 @@ def _inverse_multiply(a, b, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _skew(v0, v1, v2, out):  # type: ignore[no-untyped-def]
+def _skew(v0, v1, v2, out):
     out[0, 0], out[0, 1], out[0, 2] = 0.0, -v2, v1
     out[1, 0], out[1, 1], out[1, 2] = v2, 0.0, -v0
     out[2, 0], out[2, 1], out[2, 2] = -v1, v0, 0.0
 
 
 @njit(cache=True, nogil=True)
-def _mm3(A, B, out):  # type: ignore[no-untyped-def]
+def _mm3(A, B, out):
     for i in range(3):
         for j in range(3):
             out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
 
 
 @njit(cache=True, nogil=True)
-def _log(T, out, S):  # type: ignore[no-untyped-def]
+def _log(T, out, S):
     """SE(3) logarithm of ``T`` (7,) into ``out`` (6,); ``S`` is (>=3, 3, 3) scratch."""
     w, x, y, z = T[0], T[1], T[2], T[3]
     if w < 0.0:
@@ -130,7 +130,7 @@ def _log(T, out, S):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _ljacinv(o0, o1, o2, out):  # type: ignore[no-untyped-def]
+def _ljacinv(o0, o1, o2, out):
     """SO(3) left-Jacobian inverse (3, 3) of the rotation vector (o0, o1, o2)."""
     theta = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
     t2 = theta * theta
@@ -155,7 +155,7 @@ def _ljacinv(o0, o1, o2, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _q_matrix(c, out, S):  # type: ignore[no-untyped-def]
+def _q_matrix(c, out, S):
     """The Q block (3, 3) of the SE(3) Jacobian of the tangent ``c`` (6,); ``S`` is
     (>=8, 3, 3) scratch."""
     w0, w1, w2 = c[3], c[4], c[5]
@@ -193,7 +193,7 @@ def _q_matrix(c, out, S):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def _jlog(T, out, S, neg):  # type: ignore[no-untyped-def]
+def _jlog(T, out, S, neg):
     """Right-Jacobian inverse (6, 6) of the SE(3) logarithm at ``T`` (7,); ``S`` is
     (12, 3, 3) and ``neg`` (6,) scratch."""
     _log(T, neg, S)
@@ -217,7 +217,7 @@ def _jlog(T, out, S, neg):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def se3_ops(xmat, xpos, target):  # type: ignore[no-untyped-def]
+def se3_ops(xmat, xpos, target):
     """(pose, rminus(target, pose), jlog(target^-1 pose)) for a frame at ``xmat`` (9,),
     ``xpos`` (3,): the three SE(3) results a frame task needs, for tests against mink."""
     S = np.empty((12, 3, 3))
@@ -235,7 +235,7 @@ def se3_ops(xmat, xpos, target):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E):  # type: ignore[no-untyped-def]
+def frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E):
     """Rows of ``nf`` frame tasks (mink's ``FrameTask``), in velocity units.
 
     Args:
@@ -297,7 +297,7 @@ def frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E):  #
 
 
 @njit(cache=True, nogil=True)
-def scale_rows(W, r, e, cost, g):  # type: ignore[no-untyped-def]
+def scale_rows(W, r, e, cost, g):
     """Weight task rows in place: ``W[i] *= cost[i]``, ``r[i] = e[i] (cost[i] g)``
     (``g`` = gain / dt); returns ``|r|^2``."""
     ss = 0.0
@@ -312,7 +312,7 @@ def scale_rows(W, r, e, cost, g):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def posture_diag(e, mask, d2, coef, c_add):  # type: ignore[no-untyped-def]
+def posture_diag(e, mask, d2, coef, c_add):
     """A posture task on the Hessian diagonal: mask ``e`` in place (floating-base dofs),
     ``c_add = coef e``; returns ``sum d2 e^2`` (for the LM term)."""
     ss = 0.0
@@ -325,7 +325,7 @@ def posture_diag(e, mask, d2, coef, c_add):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def gram(W, r, H, c, d_add, c_add, mu):  # type: ignore[no-untyped-def]
+def gram(W, r, H, c, d_add, c_add, mu):
     """``H = W^T W + diag(d_add + mu)`` and ``c = r W + c_add``; returns ``|c|^2``, which
     carries any NaN or inf of the inputs."""
     H[:, :] = W.T @ W
@@ -340,7 +340,7 @@ def gram(W, r, H, c, d_add, c_add, mu):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def box_bounds(q, qadr, hi, lo, pgain, vmax, scale, ub, lb):  # type: ignore[no-untyped-def]
+def box_bounds(q, qadr, hi, lo, pgain, vmax, scale, ub, lb):
     """Velocity box from position and velocity limits, per dof ``i``:
     ``ub = min(vmax, pgain (hi - q) / dt)``, ``lb = max(-vmax, pgain (lo - q) / dt)``
     (``hi``/``lo`` infinite on dofs without a position limit, where ``q`` is not read).
@@ -369,7 +369,7 @@ def box_bounds(q, qadr, hi, lo, pgain, vmax, scale, ub, lb):  # type: ignore[no-
 
 
 @njit(cache=True, nogil=True)
-def bound_deviation(x, lb, ub, out):  # type: ignore[no-untyped-def]
+def bound_deviation(x, lb, ub, out):
     """Clip ``x`` into ``[lb, ub]`` into ``out``; return ``|x - out|^2`` (inf when ``x``
     is not finite)."""
     dev = 0.0
@@ -385,7 +385,7 @@ def bound_deviation(x, lb, ub, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def free_rows(xmat, bodies, dof0, G):  # type: ignore[no-untyped-def]
+def free_rows(xmat, bodies, dof0, G):
     """Rows ``[R^T; -R^T]`` on the linear dofs of each free joint, in place in ``G``
     (6 n, nv): the world-frame linear velocity limit of a floating base (mink's
     ``FreeJointVelocityLimit``). ``R`` is the base body's rotation (``xmat`` row)."""
@@ -400,7 +400,7 @@ def free_rows(xmat, bodies, dof0, G):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def row_excess(G, h, x):  # type: ignore[no-untyped-def]
+def row_excess(G, h, x):
     """``max(G x - h)`` (-inf without rows; NaN when a row gives NaN)."""
     worst = -np.inf
     for i in range(G.shape[0]):
@@ -415,7 +415,7 @@ def row_excess(G, h, x):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, nogil=True)
-def posture_diag_plain(q, target, e, d2, coef, c_add):  # type: ignore[no-untyped-def]
+def posture_diag_plain(q, target, e, d2, coef, c_add):
     """:func:`posture_diag` for a model of hinges and slides only (``nq == nv``): the
     error ``e = q - target`` is computed here (what ``mj_differentiatePos`` gives)."""
     ss = 0.0
@@ -460,16 +460,24 @@ def posture_diag_plain(q, target, e, d2, coef, c_add):  # type: ignore[no-untype
     L_QADR,
     L_FB,
     L_NFREE,
+    L_NCOM,
+    L_COMROW,
+    L_CE,
+    L_CIN,
     L_SIZE,
-) = range(32)
+) = range(36)
 
 
 @njit(cache=True, nogil=True)
-def assemble(ws, iw, lay, xmat, xpos, qpos, q_target, body_xmat, scale, mu_extra, post_lm):  # type: ignore[no-untyped-def]
+def assemble(
+    ws, iw, lay, xmat, xpos, qpos, q_target, body_xmat, subtree_com, scale, mu_extra, post_lm
+):
     """One tick's QP in the assembler's workspace ``ws`` (float) / ``iw`` (int), laid
     out by ``lay`` (offsets ``L_*``):
 
-    1. the rows of the batched frame tasks (as :func:`frame_rows`, errors into ``E``);
+    1. the rows of the batched frame tasks (as :func:`frame_rows`, errors into ``E``) and
+       of the CoM task (Jacobian already in its rows of ``W`` from ``mj_jacSubtreeCom``,
+       inputs ``CIN`` = target (3), cost (3), gain, LM damping; error into ``CE``);
     2. the posture task on the diagonal (mode 1: ``e = q - q_target`` computed here;
        mode 2: ``e`` already in ``PE`` from ``mj_differentiatePos``, masked here; 0: none);
     3. ``H = W^T W + diag(d_add + d2p + mu)``, ``c = r W + c_add + coef e`` (``d2p``,
@@ -498,6 +506,22 @@ def assemble(ws, iw, lay, xmat, xpos, qpos, q_target, body_xmat, scale, mu_extra
             r[: 6 * nf],
             ws[lay[L_E] : lay[L_E] + 6 * nf].reshape((nf, 6)),
         )
+    if lay[L_NCOM]:
+        o = lay[L_COMROW]
+        cin = ws[lay[L_CIN] : lay[L_CIN] + 8]
+        ce = ws[lay[L_CE] : lay[L_CE] + 3]
+        g = cin[6] * scale
+        ss = 0.0
+        for i in range(3):
+            e = subtree_com[1, i] - cin[i]
+            ce[i] = e
+            ci = cin[3 + i]
+            for kk in range(nv):
+                W[o + i, kk] *= ci
+            ri = e * (ci * g)
+            r[o + i] = ri
+            ss += ri * ri
+        mu += cin[7] * ss / (scale * scale)
     H = ws[lay[L_H] : lay[L_H] + nv * nv].reshape((nv, nv))
     c = ws[lay[L_C] : lay[L_C] + nv]
     d_add = ws[lay[L_DADD] : lay[L_DADD] + nv]
@@ -556,3 +580,19 @@ def assemble(ws, iw, lay, xmat, xpos, qpos, q_target, body_xmat, scale, mu_extra
             ws[lay[L_G] : lay[L_G] + 6 * nfree * nv].reshape((6 * nfree, nv)),
         )
     return mu, cc, margin
+
+
+@njit(cache=True, nogil=True)
+def check_solution(x, lb, ub, out, G, h):
+    """A backend's solution checked in one pass: ``x`` clipped into ``[lb, ub]`` into
+    ``out``; returns ``(|x - out|^2, max(G out - h), max of the finite |h|)`` (the first
+    inf when ``x`` is not finite; the second -inf and the third 0 without rows)."""
+    dev = bound_deviation(x, lb, ub, out)
+    if not dev < np.inf:
+        return dev, np.inf, 0.0
+    hmax = 0.0
+    for i in range(h.shape[0]):
+        a = abs(h[i])
+        if a < np.inf:
+            hmax = max(hmax, a)
+    return dev, row_excess(G, h, out), hmax

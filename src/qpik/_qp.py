@@ -21,6 +21,7 @@ its own ``compute_qp_inequalities``, so any mink task or limit works unchanged.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -331,6 +332,28 @@ class _ComTerm(_RowTerm):
         self.error = self._com - target
         return self._J, self.error
 
+    def adopt(self, inputs: np.ndarray, error: np.ndarray, W: np.ndarray) -> None:
+        """Computed in the tick kernel: ``inputs`` (8,) receives target, cost, gain and LM
+        damping, ``W`` (its rows) the Jacobian; the kernel writes ``error``."""
+        self._in, self._W = inputs, W
+        self._tgt, self._cost, self._gl = inputs[:3], inputs[3:6], inputs[6:8]
+        self._seen: tuple[float, float] | None = None
+        self.error = error
+
+    def gather(self) -> None:
+        """Copy the task's target, cost, gain and LM damping into the kernel's inputs and
+        let MuJoCo write the Jacobian into W."""
+        task = self.task
+        target = task.target_com
+        if target is None:
+            raise InvalidTarget("ComTask: target not set")
+        self._tgt[:] = target
+        self._cost[:] = task.cost
+        gl = (task.gain, task.lm_damping)
+        if gl != self._seen:
+            self._gl[:] = self._seen = gl
+        mujoco.mj_jacSubtreeCom(self._model, self._data, self._W, 1)
+
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
         task = self.task
         target = task.target_com
@@ -616,7 +639,11 @@ class Assembler:
         ]
         self._core_frames = batches[0] if batches else None
         postures = [t for t in row_terms if isinstance(t, _PostureTerm)]
-        row_terms = [*batches, *(t for t in row_terms if t not in frames and t not in postures)]
+        rest = [t for t in row_terms if t not in frames and t not in postures]
+        # The first CoM task too (its rows right after the kernel's frames).
+        coms = [t for t in rest if type(t) is _ComTerm]
+        self._core_com = coms[0] if coms else None
+        row_terms = [*batches[:1], *coms[:1], *batches[1:], *(t for t in rest if t not in coms[:1])]
         # Posture and damping (J = I): on the Hessian diagonal, not as nv rows of W. The
         # first posture task's error is computed inside the kernel, others in Python.
         self._diag_terms = [_PostureDiag(t) for t in postures]
@@ -628,6 +655,9 @@ class Assembler:
         self.task_rows = self.k
         self.c_norm2 = 0.0
         """``|c|^2`` of the last assembly (not finite when the objective is not)."""
+        self.finite = True
+        """The last assembly's ``c`` and configuration were finite (what the kernel sees;
+        dense task terms, general limit rows and equality rows are checked apart)."""
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
@@ -716,15 +746,17 @@ class Assembler:
         """Put every per-tick array in one float workspace (and the frame ids, dof
         addresses and floating bases in one int workspace) so that the tick kernel
         (:func:`qpik._kernels.assemble`) takes a handful of arguments. Its first part is
-        the telemetry block ``[W | r | upper | lower | E | PE]``: the weighted task
+        the telemetry block ``[W | r | upper | lower | E | CE | PE]``: the weighted task
         Jacobian, residuals, stacked bounds ``[ub; h]`` / ``[lb; -inf]``, and the errors of
-        the kernel's frame and posture tasks; a tick's snapshot is one copy of it."""
+        the kernel's frame, CoM and posture tasks; a tick's snapshot is one copy of it."""
         nv, k, n_lin = self.nv, self.k, self._n_lin
         nb = nv + n_lin
         core = self._core_frames
         nf = len(core.terms) if core is not None else 0
         posture = self._core_posture
         n_pe = nv if posture is not None else 0
+        com = self._core_com
+        ncom = 1 if com is not None else 0
         K = _k
         sizes = {
             K.L_W: k * nv,
@@ -732,6 +764,7 @@ class Assembler:
             K.L_UP: nb,
             K.L_LO: nb,
             K.L_E: 6 * nf,
+            K.L_CE: 3 * ncom,
             K.L_PE: n_pe,
             K.L_H: nv * nv,
             K.L_C: nv,
@@ -747,6 +780,7 @@ class Assembler:
             K.L_TGT: 7 * nf,
             K.L_COST: 6 * nf,
             K.L_GL: 2 * nf,
+            K.L_CIN: 8 * ncom,
             K.L_JAC: 6 * nf * nv,
             K.L_G: n_lin * nv,
         }
@@ -793,6 +827,10 @@ class Assembler:
                 view(K.L_JAC, nf, 6, nv),
                 view(K.L_E, nf, 6),
             )
+        if com is not None:
+            o = 6 * nf
+            com.adopt(view(K.L_CIN, 8), view(K.L_CE, 3), self.W[o : o + 3])
+            lay[K.L_NCOM], lay[K.L_COMROW] = 1, o
         self._xmat_core = core.xmat if core is not None else self._data.site_xmat
         self._xpos_core = core.xpos if core is not None else self._data.site_xpos
         if posture is not None:
@@ -821,7 +859,7 @@ class Assembler:
         self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
         row = 0
         for t in self._row_terms_sorted:
-            if t is not core:
+            if t is not core and t is not com:
                 self._row_fill.append((t.fill, self.W[row : row + t.k], self.r[row : row + t.k]))
             row += t.k
         # Where each task's error lives: a slice of the block, or None (the term's own
@@ -831,6 +869,8 @@ class Assembler:
             if core is not None and isinstance(term, _FrameTerm) and term._batch is core:
                 o = lay[K.L_E] + 6 * term._row
                 spec.append(slice(o, o + 6))
+            elif com is not None and term is com:
+                spec.append(slice(lay[K.L_CE], lay[K.L_CE] + 3))
             elif posture is not None and term is posture.term:
                 spec.append(slice(lay[K.L_PE], lay[K.L_PE] + nv))
             else:
@@ -931,6 +971,8 @@ class Assembler:
         core = self._core_frames
         if core is not None:
             core.gather()
+        if self._core_com is not None:
+            self._core_com.gather()
         posture = self._core_posture
         q_target = self._no_target
         post_lm = 0.0
@@ -945,6 +987,7 @@ class Assembler:
             self._data.qpos,
             q_target,
             self._data.xmat,
+            self._data.subtree_com,
             scale,
             mu,
             post_lm,
@@ -956,6 +999,7 @@ class Assembler:
             self._Hd += mu_other
             mu += mu_other
         self.position_margin = margin
+        self.finite = self.c_norm2 < math.inf and margin == margin
         self.limit_violation = margin < -1e-9
         if self.limit_violation:
             self._return_to_range()

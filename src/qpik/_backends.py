@@ -617,10 +617,8 @@ class DaqpBackend(Backend):
             else:
                 upper, lower = self._bound_arrays
                 t0 = perf()
-                if G is None:
-                    flag = model.update(H=src.H, f=src.c, bupper=upper, blower=lower)
-                else:
-                    flag = model.update(H=src.H, f=src.c, A=G, bupper=upper, blower=lower)
+                # Positional: daqp's update(H, f, A, bupper, blower).
+                flag = model.update(src.H, src.c, G, upper, lower)
             if flag < 0:
                 state[0] = None
                 return generic()

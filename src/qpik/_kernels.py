@@ -20,6 +20,7 @@ Conventions as in mink: quaternions are (w, x, y, z), poses ``wxyz_xyz`` (7,), t
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -27,7 +28,17 @@ from numba import njit
 _EPS = 1e-10
 
 
-@njit(cache=True, nogil=True)
+def _kernel(fn: Any) -> Any:
+    """Compile ``fn`` with numba on first call, cached on disk (next to this module, or
+    in numba's user cache directory) so that later processes load it in milliseconds;
+    without any writable cache location, compiled anew in each process."""
+    try:
+        return njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return njit(nogil=True)(fn)
+
+
+@_kernel
 def _quat_rotate(w, x, y, z, v0, v1, v2):
     """Rotate (v0, v1, v2) by the unit quaternion (w, x, y, z)."""
     tx = 2.0 * (y * v2 - z * v1)
@@ -40,7 +51,7 @@ def _quat_rotate(w, x, y, z, v0, v1, v2):
     )
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _mat_to_quat(R):
     """Unit quaternion of a row-major rotation matrix (9,) (Shepperd's method)."""
     tr = R[0] + R[4] + R[8]
@@ -63,7 +74,7 @@ def _mat_to_quat(R):
     return w, x, y, z
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _inverse_multiply(a, b, out):
     """``out = a^-1 b`` for poses ``wxyz_xyz`` (7,)."""
     w, x, y, z = a[0], -a[1], -a[2], -a[3]
@@ -79,21 +90,21 @@ def _inverse_multiply(a, b, out):
     out[6] = r2 + it2
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _skew(v0, v1, v2, out):
     out[0, 0], out[0, 1], out[0, 2] = 0.0, -v2, v1
     out[1, 0], out[1, 1], out[1, 2] = v2, 0.0, -v0
     out[2, 0], out[2, 1], out[2, 2] = -v1, v0, 0.0
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _mm3(A, B, out):
     for i in range(3):
         for j in range(3):
             out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _log(T, out, S):
     """SE(3) logarithm of ``T`` (7,) into ``out`` (6,); ``S`` is (>=3, 3, 3) scratch."""
     w, x, y, z = T[0], T[1], T[2], T[3]
@@ -129,7 +140,7 @@ def _log(T, out, S):
     out[3], out[4], out[5] = o0, o1, o2
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _ljacinv(o0, o1, o2, out):
     """SO(3) left-Jacobian inverse (3, 3) of the rotation vector (o0, o1, o2)."""
     theta = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
@@ -154,7 +165,7 @@ def _ljacinv(o0, o1, o2, out):
         out[i, i] += 1.0
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _q_matrix(c, out, S):
     """The Q block (3, 3) of the SE(3) Jacobian of the tangent ``c`` (6,); ``S`` is
     (>=8, 3, 3) scratch."""
@@ -192,7 +203,7 @@ def _q_matrix(c, out, S):
             )
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def _jlog(T, out, S, neg):
     """Right-Jacobian inverse (6, 6) of the SE(3) logarithm at ``T`` (7,); ``S`` is
     (12, 3, 3) and ``neg`` (6,) scratch."""
@@ -216,7 +227,7 @@ def _jlog(T, out, S, neg):
             out[i, j + 3] = -JQJ[i, j]
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def se3_ops(xmat, xpos, target):
     """(pose, rminus(target, pose), jlog(target^-1 pose)) for a frame at ``xmat`` (9,),
     ``xpos`` (3,): the three SE(3) results a frame task needs, for tests against mink."""
@@ -234,7 +245,7 @@ def se3_ops(xmat, xpos, target):
     return pose, err, jl
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E):
     """Rows of ``nf`` frame tasks (mink's ``FrameTask``), in velocity units.
 
@@ -296,7 +307,7 @@ def frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E):
     return mu / (scale * scale)
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def scale_rows(W, r, e, cost, g):
     """Weight task rows in place: ``W[i] *= cost[i]``, ``r[i] = e[i] (cost[i] g)``
     (``g`` = gain / dt); returns ``|r|^2``."""
@@ -311,7 +322,7 @@ def scale_rows(W, r, e, cost, g):
     return ss
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def posture_diag(e, mask, d2, coef, c_add):
     """A posture task on the Hessian diagonal: mask ``e`` in place (floating-base dofs),
     ``c_add = coef e``; returns ``sum d2 e^2`` (for the LM term)."""
@@ -324,7 +335,7 @@ def posture_diag(e, mask, d2, coef, c_add):
     return ss
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def gram(W, r, H, c, d_add, c_add, mu):
     """``H = W^T W + diag(d_add + mu)`` and ``c = r W + c_add``; returns ``|c|^2``, which
     carries any NaN or inf of the inputs."""
@@ -339,7 +350,7 @@ def gram(W, r, H, c, d_add, c_add, mu):
     return cc
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def box_bounds(q, qadr, hi, lo, pgain, vmax, scale, ub, lb):
     """Velocity box from position and velocity limits, per dof ``i``:
     ``ub = min(vmax, pgain (hi - q) / dt)``, ``lb = max(-vmax, pgain (lo - q) / dt)``
@@ -368,7 +379,7 @@ def box_bounds(q, qadr, hi, lo, pgain, vmax, scale, ub, lb):
     return margin
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def bound_deviation(x, lb, ub, out):
     """Clip ``x`` into ``[lb, ub]`` into ``out``; return ``|x - out|^2`` (inf when ``x``
     is not finite)."""
@@ -384,7 +395,7 @@ def bound_deviation(x, lb, ub, out):
     return dev
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def free_rows(xmat, bodies, dof0, G):
     """Rows ``[R^T; -R^T]`` on the linear dofs of each free joint, in place in ``G``
     (6 n, nv): the world-frame linear velocity limit of a floating base (mink's
@@ -399,7 +410,7 @@ def free_rows(xmat, bodies, dof0, G):
                 G[6 * i + 3 + a, d + b] = -v
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def row_excess(G, h, x):
     """``max(G x - h)`` (-inf without rows; NaN when a row gives NaN)."""
     worst = -np.inf
@@ -414,7 +425,7 @@ def row_excess(G, h, x):
     return worst
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def posture_diag_plain(q, target, e, d2, coef, c_add):
     """:func:`posture_diag` for a model of hinges and slides only (``nq == nv``): the
     error ``e = q - target`` is computed here (what ``mj_differentiatePos`` gives)."""
@@ -468,7 +479,7 @@ def posture_diag_plain(q, target, e, d2, coef, c_add):
 ) = range(36)
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def assemble(
     ws, iw, lay, xmat, xpos, qpos, q_target, body_xmat, subtree_com, scale, mu_extra, post_lm
 ):
@@ -582,7 +593,7 @@ def assemble(
     return mu, cc, margin
 
 
-@njit(cache=True, nogil=True)
+@_kernel
 def check_solution(x, lb, ub, out, G, h):
     """A backend's solution checked in one pass: ``x`` clipped into ``[lb, ub]`` into
     ``out``; returns ``(|x - out|^2, max(G out - h), max of the finite |h|)`` (the first

@@ -1,17 +1,17 @@
 """Compiled kernels for the per-tick hot path (numba, compiled on first use and cached).
 
 A control tick is dominated by the fixed cost of each numpy call on small arrays, not by
-arithmetic. These kernels fuse the tick's array work into a few calls:
+arithmetic. :func:`assemble` builds a tick's whole QP in one call over the assembler's
+workspace: the rows of the frame tasks and the CoM task, the posture task on the Hessian's
+diagonal, ``H = W^T W`` and ``c``, the velocity box from joint position and velocity
+limits, and the floating base's linear-velocity rows. :func:`check_solution` checks a
+backend's answer in one pass. The smaller kernels serve the assembly paths that run in
+Python (a second frame kind, further posture tasks) and the tests.
 
-- :func:`frame_rows`: the weighted rows, residuals and LM term of a batch of frame
-  tasks. Its SE(3) arithmetic follows mink's native operations (``mink.lie._lie_ops_c``)
-  step by step, in the same order of operations: the orientation-error angle in
-  particular is computed exactly as mink computes it, since the SE(3) Jacobian is
-  sensitive to rounding there (tests compare each operation with mink's to 1e-12).
-- :func:`gram`: ``H = W^T W + diag(d)``, ``c = r W``.
-- :func:`box_bounds`: joint position and velocity limits as one velocity box, and the
-  smallest distance of a limited joint to its range.
-- :func:`bound_deviation`: clip a solution into its box and measure how far that moved it.
+The SE(3) arithmetic of the frame tasks follows mink's native operations
+(``mink.lie._lie_ops_c``) step by step, in the same order of operations: the
+orientation-error angle in particular is computed exactly as mink computes it, since the
+SE(3) Jacobian is sensitive to rounding there (tests compare each operation with mink's).
 
 Conventions as in mink: quaternions are (w, x, y, z), poses ``wxyz_xyz`` (7,), tangents
 ``[v; omega]`` (6,), matrices row-major.
@@ -333,21 +333,6 @@ def posture_diag(e, mask, d2, coef, c_add):
         c_add[i] = coef[i] * ei
         ss += d2[i] * (ei * ei)
     return ss
-
-
-@_kernel
-def gram(W, r, H, c, d_add, c_add, mu):
-    """``H = W^T W + diag(d_add + mu)`` and ``c = r W + c_add``; returns ``|c|^2``, which
-    carries any NaN or inf of the inputs."""
-    H[:, :] = W.T @ W
-    c[:] = r @ W
-    cc = 0.0
-    for i in range(H.shape[0]):
-        H[i, i] += d_add[i] + mu
-        ci = c[i] + c_add[i]
-        c[i] = ci
-        cc += ci * ci
-    return cc
 
 
 @_kernel

@@ -17,6 +17,13 @@ limits (``ConfigurationLimit``, ``VelocityLimit``, the angular part of
 ``FreeJointVelocityLimit``), which become variable bounds. Every other task goes through
 its own ``compute_qp_residual`` / ``compute_qp_objective`` and every other limit through
 its own ``compute_qp_inequalities``, so any mink task or limit works unchanged.
+
+All per-tick arrays live in one preallocated workspace. Each tick Python copies the
+tasks' targets and costs into it and lets MuJoCo write the Jacobians straight into it;
+one compiled kernel (:func:`qpik._kernels.assemble`) then computes the frame and CoM
+rows, the posture term, ``H``, ``c``, the velocity box and the floating-base rows. Only
+tasks and limits without a fast path (and a second frame kind or posture task) are
+computed in Python around it.
 """
 
 from __future__ import annotations

@@ -592,3 +592,52 @@ def check_solution(x, lb, ub, out, G, h):
         if a < np.inf:
             hmax = max(hmax, a)
     return dev, row_excess(G, h, out), hmax
+
+
+_WARM = [False]
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel for the argument types the assembler
+    and the controller use, once per process, so that no control tick pays for it (a cold
+    cache costs about 10 s once; a warm one about 0.2 s)."""
+    if _WARM[0]:
+        return
+    f = np.zeros
+    nv = 6  # >= 3: the floating-base rows address 3 dofs
+    lay = np.zeros(L_SIZE, dtype=np.intp)
+    lay[L_NV], lay[L_K], lay[L_NB], lay[L_NF] = nv, 9, nv + 6, 1
+    lay[L_NCOM], lay[L_COMROW], lay[L_MODE], lay[L_NFREE] = 1, 6, 1, 1
+    lay[L_QADR], lay[L_FB] = 1, 1 + nv
+    # Regions overlap (all at offset 0 but G): the values are irrelevant, only the types
+    # are; every index stays inside ws and iw.
+    ws = f(200)
+    lay[L_G] = 150
+    iw = np.zeros(3 + nv, dtype=np.intp)
+    xmat, xpos, q = f((1, 9)), f((1, 3)), f(nv)
+    xmat[0, ::4] = 1.0
+    ws[lay[L_VMAX] : lay[L_VMAX] + nv] = 1.0
+    assemble(ws, iw, lay, xmat, xpos, q, q, f((2, 9)), f((2, 3)), 100.0, 0.0, 0.0)
+    lay[L_MODE] = 2
+    assemble(ws, iw, lay, xmat, xpos, q, q, f((2, 9)), f((2, 3)), 100.0, 0.0, 0.0)
+    x, out = f(nv), f(nv)
+    check_solution(x, x - 1.0, x + 1.0, out, f((1, nv)), f(1))
+    bound_deviation(x, x - 1.0, x + 1.0, out)
+    row_excess(f((1, nv)), f(1), x)
+    frame_rows(
+        xmat,
+        xpos,
+        np.zeros(1, dtype=np.intp),
+        f((1, 7)) + 1.0,
+        f((1, 6, nv)),
+        f((1, 6)),
+        f((1, 2)),
+        1.0,
+        f((6, nv)),
+        f(6),
+        f((1, 6)),
+    )
+    scale_rows(f((3, nv)), f(3), f(3), f(3), 1.0)
+    posture_diag(x, x, x, x, out)
+    posture_diag_plain(x, x, out, x, x, x)
+    _WARM[0] = True

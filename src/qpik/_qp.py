@@ -615,6 +615,7 @@ class Assembler:
         limits: Sequence[Any],
         constraints: Sequence[Any],
     ) -> None:
+        _k.warm_up()  # compile or load the kernels now, not in the first tick
         model, data = configuration.model, configuration.data
         self._configuration = configuration
         self._model, self._data = model, data

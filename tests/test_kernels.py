@@ -120,7 +120,7 @@ def test_non_finite_configuration_is_seen_on_a_floating_base() -> None:
 
 
 def test_python_side_terms_match_mink() -> None:
-    """Frames of two kinds (only the first kind runs in the tick kernel), a CoM task, two
+    """Frames of two kinds (only one kind runs in the tick kernel), a CoM task, two
     posture tasks and a damping task (only the first posture's error is computed in the
     kernel) give mink's velocity."""
     robot = qpik.load_robot("humanoid")

@@ -636,7 +636,7 @@ class Assembler:
                 row_terms.append(term)
             else:
                 self._other_terms.append(term)
-        # Plain frame tasks are computed as one batch per frame kind: the first batch
+        # Plain frame tasks are computed as one batch per frame kind: the largest batch
         # inside the tick kernel (its rows first in W), others (mixed kinds) by their own
         # fill, as are all other row tasks.
         frames = [t for t in row_terms if type(t) is _FrameTerm]
@@ -645,6 +645,7 @@ class Assembler:
             for kind in _FRAME_OBJ
             if (group := [t for t in frames if t.task.frame_type == kind])
         ]
+        batches.sort(key=lambda b: -b.k)  # the largest batch in the kernel
         self._core_frames = batches[0] if batches else None
         postures = [t for t in row_terms if isinstance(t, _PostureTerm)]
         rest = [t for t in row_terms if t not in frames and t not in postures]

@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 from mink.tasks.task import BaseTask
 
+from . import _kernels
 from ._errors import QpikError, SpecError
 from ._limits import DEFAULT_FREE_JOINT_VELOCITY, joint_velocity_limits, robot_limit_facts
 from ._report import (
@@ -845,6 +846,11 @@ def run(
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
             raise SpecError(f"duration must be a positive number of seconds, got {duration!r}")
         spec = dataclasses.replace(spec, duration=float(duration))
+    console = Console(stderr=True)
+    if progress:
+        # Building the controller compiles qpik's kernels on first use (then cached).
+        with console.status("preparing qpik's compiled kernels (first use only: about 10 s)"):
+            _kernels.warm_up()
     exp = Experiment(spec, mode=mode, solver=solver)
     spec = exp.spec
     if exp.mode not in spec.modes:
@@ -856,7 +862,6 @@ def run(
         )
     out_dir = Path(out) if out is not None else Path("runs") / spec.name
     out_dir.mkdir(parents=True, exist_ok=True)
-    console = Console(stderr=True)
     n = exp.n_ticks()
     if abs(exp.dt - spec.dt) > 1e-9 * spec.dt:
         # Physics runs a whole number of simulation steps per control tick.

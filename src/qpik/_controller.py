@@ -609,7 +609,13 @@ class Controller:
                 self._cause = err
             if res is not None and res.found:
                 x = res.x
-                if type(x) is np.ndarray and x.shape == self._v_shape and x.dtype is _F64:
+                if (
+                    type(x) is np.ndarray
+                    and x.shape == self._v_shape
+                    and x.dtype is _F64
+                    and (fl := x.flags).c_contiguous
+                    and fl.writeable  # the kernels' compiled argument types
+                ):
                     xc = np.empty(self._v_shape)
                     G = qp.G
                     if G is None:
@@ -1110,7 +1116,7 @@ class Controller:
             return Status.SOLVER_ERROR, f"solution has shape {shape}, expected ({self.nv},)"
         # Clip into the bounds and measure how far that moved x; NaN and inf show up here.
         xc = np.empty(self.nv)
-        dev = _k.bound_deviation(np.ascontiguousarray(x, dtype=float), qp.lb, qp.ub, xc)
+        dev = _k.bound_deviation(np.array(x, dtype=float), qp.lb, qp.ub, xc)
         if not dev <= self._tol2:
             if not np.isfinite(x).all():
                 return Status.SOLVER_ERROR, "solution is not finite"

@@ -41,6 +41,7 @@ from mink.tasks import BaseTask
 from . import _kernels as _k
 from ._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
 
+_F64 = np.dtype(np.float64)
 _FRAME_OBJ = {
     "body": mujoco.mjtObj.mjOBJ_BODY,
     "geom": mujoco.mjtObj.mjOBJ_GEOM,
@@ -464,9 +465,12 @@ class _PostureDiag:
         target = task.target_q
         if target is None:
             raise InvalidTarget("PostureTask: target not set")
+        if not (target.dtype is _F64 and target.flags.c_contiguous and target.flags.writeable):
+            # The kernel is compiled for writable C-contiguous float64 arrays.
+            target = np.array(target, dtype=np.float64)
         if not term._plain:
             mujoco.mj_differentiatePos(term._model, error, 1.0, target, term._qpos)
-        return target, task.lm_damping * task.gain * task.gain
+        return target, float(task.lm_damping * task.gain * task.gain)
 
     def fill(self, scale: float) -> float:
         self._refresh(scale)

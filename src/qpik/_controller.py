@@ -418,6 +418,7 @@ class Controller:
         # The clamp needs the old configuration too.
         self._backup = self._need_backup or self._clamp_needed
         self._v_shape = (nv,)
+        self._no_rows, self._no_rhs = np.zeros((0, nv)), np.zeros(0)
         self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
         self._fail_count = 0
         self._latched = False
@@ -600,6 +601,7 @@ class Controller:
         # Fast path: the primary backend's answer, checked (finite, right shape, inside
         # the bounds and rows); anything else goes through the graded fallback.
         v = None
+        vv = -1.0  # |v|^2 when the fast path computed it
         extra = None  # (attempts, unmet constraints, message) of a recovered tick
         if not qp.limit_violation and qp.A is None:
             try:
@@ -617,14 +619,10 @@ class Controller:
                     and fl.writeable  # the kernels' compiled argument types
                 ):
                     xc = np.empty(self._v_shape)
-                    G = qp.G
-                    if G is None:
-                        ok = _k.bound_deviation(x, qp.lb, qp.ub, xc) <= self._tol2
-                    else:
-                        dev, excess, hmax = _k.check_solution(x, qp.lb, qp.ub, xc, G, qp.h)
-                        tol = self.bound_tol
-                        ok = dev <= self._tol2 and (excess <= tol or excess <= tol * (1.0 + hmax))
-                    if ok:
+                    G, h = (self._no_rows, self._no_rhs) if qp.G is None else (qp.G, qp.h)
+                    dev, vv, excess, hmax = _k.check_solution(x, qp.lb, qp.ub, xc, G, h)
+                    tol = self.bound_tol
+                    if dev <= self._tol2 and (excess <= tol or excess <= tol * (1.0 + hmax)):
                         v = xc
                         solve_time, iters, backend_name = (
                             res.solve_time,
@@ -634,6 +632,7 @@ class Controller:
         else:
             res = None
         if v is None:
+            vv = -1.0
             out = self._recover(qp, dt, t_start, overrun, status, res)
             if type(out) is StepResult:
                 return out  # held
@@ -672,7 +671,9 @@ class Controller:
             # Stall detection: the tasks (posture and damping rows excluded, they are
             # regularization) keep an error while the robot no longer moves.
             r = self._r_task
-            if v.dot(v) < self._stuck_v2 and r.dot(r) * dt * dt > self._stuck_e2:
+            if vv < 0.0:
+                vv = v.dot(v)
+            if vv < self._stuck_v2 and r.dot(r) * dt * dt > self._stuck_e2:
                 self._stuck_count += 1
                 if self._stuck_count >= self.stuck_ticks and status is Status.OK:
                     status = Status.STUCK

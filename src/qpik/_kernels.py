@@ -581,17 +581,21 @@ def assemble(
 @_kernel
 def check_solution(x, lb, ub, out, G, h):
     """A backend's solution checked in one pass: ``x`` clipped into ``[lb, ub]`` into
-    ``out``; returns ``(|x - out|^2, max(G out - h), max of the finite |h|)`` (the first
-    inf when ``x`` is not finite; the second -inf and the third 0 without rows)."""
+    ``out``; returns ``(|x - out|^2, |out|^2, max(G out - h), max of the finite |h|)``
+    (the first inf when ``x`` is not finite; the third -inf and the last 0 without rows:
+    ``G`` (0, n))."""
     dev = bound_deviation(x, lb, ub, out)
     if not dev < np.inf:
-        return dev, np.inf, 0.0
+        return dev, np.inf, np.inf, 0.0
+    vv = 0.0
+    for i in range(out.shape[0]):
+        vv += out[i] * out[i]
     hmax = 0.0
     for i in range(h.shape[0]):
         a = abs(h[i])
         if a < np.inf:
             hmax = max(hmax, a)
-    return dev, row_excess(G, h, out), hmax
+    return dev, vv, row_excess(G, h, out), hmax
 
 
 _WARM = [False]
@@ -622,6 +626,7 @@ def warm_up() -> None:
     assemble(ws, iw, lay, xmat, xpos, q, q, f((2, 9)), f((2, 3)), 100.0, 0.0, 0.0)
     x, out = f(nv), f(nv)
     check_solution(x, x - 1.0, x + 1.0, out, f((1, nv)), f(1))
+    check_solution(x, x - 1.0, x + 1.0, out, f((0, nv)), f(0))
     bound_deviation(x, x - 1.0, x + 1.0, out)
     row_excess(f((1, nv)), f(1), x)
     frame_rows(

@@ -445,6 +445,7 @@ class _PostureDiag:
         ``cost^2 gain / dt``: the tick kernel then computes this task."""
         self.d2, self._coef = d2, coef
         self._key = ()
+        self._target_ok: np.ndarray | None = None
 
     def _refresh(self, scale: float) -> None:
         task = self.task
@@ -465,9 +466,12 @@ class _PostureDiag:
         target = task.target_q
         if target is None:
             raise InvalidTarget("PostureTask: target not set")
-        if not (target.dtype is _F64 and target.flags.c_contiguous and target.flags.writeable):
-            # The kernel is compiled for writable C-contiguous float64 arrays.
-            target = np.array(target, dtype=np.float64)
+        if target is not self._target_ok:
+            fl = target.flags
+            if target.dtype is _F64 and fl.c_contiguous and fl.writeable:
+                self._target_ok = target  # checked once per target array
+            else:  # the kernel is compiled for writable C-contiguous float64 arrays
+                target = np.array(target, dtype=np.float64)
         if not term._plain:
             mujoco.mj_differentiatePos(term._model, error, 1.0, target, term._qpos)
         return target, float(task.lm_damping * task.gain * task.gain)

@@ -8,6 +8,8 @@ import mink
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mink.lie import _lie_ops_c as native
 
 import qpik
@@ -177,3 +179,56 @@ def test_task_errors_are_snapshots() -> None:
                 np.testing.assert_allclose(e, r, rtol=0, atol=1e-12)
             else:  # posture: mink's error has nv entries with the base zeroed, as ours
                 raise AssertionError((e.shape, r.shape))
+
+
+@pytest.fixture(scope="module")
+def humanoid_qp():
+    sc = SCENARIOS["humanoid"]()
+    cfg = mink.Configuration(sc.model, sc.q0)
+    qp = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=())
+    return sc, cfg, qp
+
+
+_costs = st.lists(st.sampled_from([0.0, 1e-3, 0.5, 1.0, 10.0, 250.0]), min_size=6, max_size=6)
+
+
+@settings(max_examples=60, deadline=None, database=None)
+@given(
+    frame_costs=st.lists(_costs, min_size=4, max_size=4),
+    gains=st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6),
+    lms=st.lists(st.sampled_from([0.0, 1e-3, 0.1, 1.0, 5.0]), min_size=6, max_size=6),
+    com_cost=st.sampled_from([0.0, 1.0, 10.0]),
+    posture_cost=st.sampled_from([0.0, 1e-2, 1.0]),
+    dq=st.lists(st.floats(-0.3, 0.3), min_size=35, max_size=35),
+    t=st.floats(0.0, 10.0),
+    dt=st.sampled_from([1e-3, 5e-3, 0.02, 0.1]),
+)
+def test_kernel_qp_matches_mink_for_any_costs(
+    humanoid_qp, frame_costs, gains, lms, com_cost, posture_cost, dq, t, dt
+) -> None:
+    """For any costs (zeros included), gains, LM dampings, period and configuration, the
+    kernel's H and c * dt equal mink.build_ik's on the humanoid (4 frames, CoM,
+    posture, floating base)."""
+    sc, cfg, qp = humanoid_qp
+    frames = [task for task in sc.tasks if isinstance(task, mink.FrameTask)]
+    com = next(task for task in sc.tasks if isinstance(task, mink.ComTask))
+    posture = next(task for task in sc.tasks if isinstance(task, mink.PostureTask))
+    for task, cost, gain, lm in zip(frames, frame_costs, gains, lms, strict=False):
+        task.set_position_cost(cost[:3])
+        task.set_orientation_cost(cost[3:])
+        task.gain, task.lm_damping = gain, lm
+    com.set_cost(com_cost)
+    com.gain, com.lm_damping = gains[4], lms[4]
+    posture.set_cost(posture_cost)
+    posture.gain, posture.lm_damping = gains[5], lms[5]
+    q = sc.q0.copy()
+    mujoco.mj_integratePos(sc.model, q, np.asarray(dq), 1.0)
+    lo, hi = sc.model.jnt_range[1:, 0], sc.model.jnt_range[1:, 1]
+    q[7:] = np.clip(q[7:], lo, hi)
+    cfg.update(q)
+    sc.move(t)
+    qp.assemble(dt, 1e-12)
+    prob = mink.build_ik(cfg, sc.tasks, dt, damping=1e-12, limits=sc.limits)
+    scale = max(1.0, float(np.abs(prob.P).max()))
+    np.testing.assert_allclose(qp.H, prob.P, rtol=0, atol=1e-11 * scale)
+    np.testing.assert_allclose(qp.c * dt, prob.q, rtol=0, atol=1e-11 * scale)

@@ -38,7 +38,6 @@ from ._status import Status
 
 _log = logging.getLogger("qpik")
 
-# The clip ufunc itself: np.clip's Python wrapper costs about 1 us per call.
 _OK_INFO = (Status.OK, "")
 _F64 = np.dtype(np.float64)
 _SolveOutcome = tuple[
@@ -788,12 +787,11 @@ class Controller:
 
     @staticmethod
     def _problem_finite(qp: Assembler) -> bool:
-        # |c|^2 carries any NaN/inf of the task errors, Jacobians and configuration, and
-        # the position margin any of the configuration (both computed in the assembly's
-        # kernels); H and c are checked again only when dense task terms add to them. Rows of
-        # general limits and equality constraints are checked on their own.
-        m = qp.position_margin
-        finite = math.isfinite(qp.c_norm2) and m == m
+        # The assembly's own flag covers the task errors, Jacobians and configuration (its
+        # kernel's |c|^2 and position margin carry any NaN/inf); H and c are checked again
+        # only when dense task terms add to them. Rows of general limits and equality
+        # constraints are checked on their own.
+        finite = qp.finite
         if finite and qp._other_terms:  # they add to H and c after the kernel
             Hf = qp.H.ravel()
             finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))

@@ -460,8 +460,9 @@ def posture_diag_plain(q, target, e, d2, coef, c_add):
     L_COMROW,
     L_CE,
     L_CIN,
+    L_CPOST,
     L_SIZE,
-) = range(36)
+) = range(37)
 
 
 @_kernel
@@ -477,7 +478,8 @@ def assemble(
     2. the posture task on the diagonal (mode 1: ``e = q - q_target`` computed here;
        mode 2: ``e`` already in ``PE`` from ``mj_differentiatePos``, masked here; 0: none);
     3. ``H = W^T W + diag(d_add + d2p + mu)``, ``c = r W + c_add + coef e`` (``d2p``,
-       ``coef``: the posture's ``cost^2`` and ``cost^2 gain / dt``), where ``mu`` sums
+       ``coef``: the posture's ``cost^2`` and ``cost^2 gain / dt``; ``coef e`` into
+       ``CPOST``), where ``mu`` sums
        ``mu_extra`` (damping and the LM terms of rows filled outside) and the LM terms
        computed here (``post_lm`` = the posture's ``lm gain^2``);
     4. the velocity box (:func:`box_bounds`) and the floating-base rows (:func:`free_rows`).
@@ -506,37 +508,24 @@ def assemble(
         o = lay[L_COMROW]
         cin = ws[lay[L_CIN] : lay[L_CIN] + 8]
         ce = ws[lay[L_CE] : lay[L_CE] + 3]
-        g = cin[6] * scale
-        ss = 0.0
         for i in range(3):
-            e = subtree_com[1, i] - cin[i]
-            ce[i] = e
-            ci = cin[3 + i]
-            for kk in range(nv):
-                W[o + i, kk] *= ci
-            ri = e * (ci * g)
-            r[o + i] = ri
-            ss += ri * ri
+            ce[i] = subtree_com[1, i] - cin[i]
+        ss = scale_rows(W[o : o + 3], r[o : o + 3], ce, cin[3:6], cin[6] * scale)
         mu += cin[7] * ss / (scale * scale)
     H = ws[lay[L_H] : lay[L_H] + nv * nv].reshape((nv, nv))
     c = ws[lay[L_C] : lay[L_C] + nv]
     d_add = ws[lay[L_DADD] : lay[L_DADD] + nv]
     c_add = ws[lay[L_CADD] : lay[L_CADD] + nv]
     mode = lay[L_MODE]
+    d2p = ws[lay[L_D2P] : lay[L_D2P] + nv]
+    c_post = ws[lay[L_CPOST] : lay[L_CPOST] + nv]
     if mode:
         pe = ws[lay[L_PE] : lay[L_PE] + nv]
         coef = ws[lay[L_COEF] : lay[L_COEF] + nv]
-        d2p = ws[lay[L_D2P] : lay[L_D2P] + nv]
         if mode == 1:
-            for i in range(nv):
-                pe[i] = qpos[i] - q_target[i]
+            ss = posture_diag_plain(qpos, q_target, pe, d2p, coef, c_post)
         else:
-            mask = ws[lay[L_MASK] : lay[L_MASK] + nv]
-            for i in range(nv):
-                pe[i] = pe[i] * mask[i]
-        ss = 0.0
-        for i in range(nv):
-            ss += d2p[i] * (pe[i] * pe[i])
+            ss = posture_diag(pe, ws[lay[L_MASK] : lay[L_MASK] + nv], d2p, coef, c_post)
         mu += post_lm * ss
     if k:
         H[:, :] = W.T @ W
@@ -549,7 +538,7 @@ def assemble(
         ci = c[i] + c_add[i]
         if mode:
             H[i, i] += d_add[i] + d2p[i] + mu
-            ci += coef[i] * pe[i]
+            ci += c_post[i]
         else:
             H[i, i] += d_add[i] + mu
         c[i] = ci

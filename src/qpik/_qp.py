@@ -714,8 +714,8 @@ class Assembler:
         self._vel_hi = np.full(nv, np.inf)  # |v| <= vel_hi  [rad/s]
         self._generic_limits: list[Any] = []
         self._ball_limits: list[tuple[Any, int]] = []
-        self._free_lin: list[tuple[int, slice]] = []  # (base body, linear dofs)
-        self._free_lin_max: list[tuple[np.ndarray, int]] = []
+        # Floating bases with a linear-velocity limit: (base body, first dof, limit [m/s]).
+        self._free_lin: list[tuple[int, int, np.ndarray]] = []
         for i, limit in enumerate(self.limits):
             label = f"limits[{i}] ({type(limit).__name__})"
             if not isinstance(limit, mink.Limit):
@@ -736,28 +736,27 @@ class Assembler:
                 if isinstance(lm, mujoco.MjModel) and (lm.nq != model.nq or lm.nv != nv):
                     raise ModelMismatch(f"{label} was built for another model")
                 self._generic_limits.append(limit)
-        self._neg_vel_hi = -self._vel_hi
-        # Full-length (2, nv) box [hi; lo], infinite on unlimited dofs (free joints,
-        # balls, unlimited hinges): one vector operation per step, no index scatter.
-        self._pos_box = np.vstack([np.full(nv, np.inf), np.full(nv, -np.inf)])
-        self._pos_box[0, self._pos_dofs] = self._pos_range[0]
-        self._pos_box[1, self._pos_dofs] = self._pos_range[1]
+        # Full-length box [lo, hi], infinite on unlimited dofs (free joints, balls,
+        # unlimited hinges), copied into the workspace by _layout_workspace.
+        self._pos_hi = np.full(nv, np.inf)
+        self._pos_lo = np.full(nv, -np.inf)
+        self._pos_hi[self._pos_dofs] = self._pos_range[0]
+        self._pos_lo[self._pos_dofs] = self._pos_range[1]
         gain_full = np.ones(nv)
         gain_full[self._pos_dofs] = self._pos_gain
         self._pos_gain = gain_full
         self._pos_qadr = qadr_of_dof
-        self._pos_hi = np.ascontiguousarray(self._pos_box[0])
-        self._pos_lo = np.ascontiguousarray(self._pos_box[1])
-        n_lin = 6 * len(self._free_lin)
-        self._free_bodies = np.array([b for b, _ in self._free_lin], dtype=np.intp)
-        self._free_dof0 = np.array([s.start for _, s in self._free_lin], dtype=np.intp)
-        self._G_fixed = np.zeros((n_lin, nv))
-        self._n_lin = n_lin
+        self._free_bodies = np.array([b for b, _, _ in self._free_lin], dtype=np.intp)
+        self._free_dof0 = np.array([d for _, d, _ in self._free_lin], dtype=np.intp)
+        self._n_lin = 6 * len(self._free_lin)
         self._layout_workspace()
-        for i, (lin, _) in enumerate(self._free_lin_max):
+        for i, (_, _, lin) in enumerate(self._free_lin):
             self._h_fixed[6 * i : 6 * i + 3] = lin
             self._h_fixed[6 * i + 3 : 6 * i + 6] = lin
         self._has_dynamic_rows = bool(self._generic_limits or self._ball_limits)
+        if self._n_lin and not self._has_dynamic_rows:
+            # The only rows: the same arrays every tick (the kernel rewrites G in place).
+            self.G, self.h = self._G_fixed, self._h_fixed
 
     def _layout_workspace(self) -> None:
         """Put every per-tick array in one float workspace (and the frame ids, dof
@@ -790,6 +789,7 @@ class Assembler:
             K.L_COEF: nv,
             K.L_MASK: nv,
             K.L_D2P: nv,
+            K.L_CPOST: nv,
             K.L_HI: nv,
             K.L_LOW: nv,
             K.L_PGAIN: nv,
@@ -957,8 +957,9 @@ class Assembler:
             ang = np.arange(dof0 + 3, dof0 + 6)
             self._vel_hi[ang] = np.minimum(self._vel_hi[ang], limit.angular_max)
         if limit.linear_max is not None:
-            self._free_lin.append((int(limit.base_body_id), slice(dof0, dof0 + 3)))
-            self._free_lin_max.append((np.asarray(limit.linear_max, dtype=float), dof0))
+            self._free_lin.append(
+                (int(limit.base_body_id), dof0, np.asarray(limit.linear_max, dtype=float))
+            )
 
     def assemble(self, dt: float, damping: float) -> float:
         """Build the tick's QP for the current state (velocity units): ``H``, ``c``,
@@ -1020,9 +1021,7 @@ class Assembler:
         self.limit_violation = margin < -1e-9
         if self.limit_violation:
             self._return_to_range()
-        if self._n_lin and not self._has_dynamic_rows:
-            self.G, self.h = self._G_fixed, self._h_fixed
-        elif self._has_dynamic_rows:
+        if self._has_dynamic_rows:
             self._general_rows(dt)
         return float(mu - damping)
 
@@ -1100,11 +1099,6 @@ class Assembler:
         return tuple(
             [t.error if s is None else s for t, s in zip(self._terms, self._err_spec, strict=True)]
         )
-
-    def task_errors(self) -> tuple[np.ndarray, ...]:
-        """Unweighted error of each task (task order) from the last assembly (copies)."""
-        snap = self._block.copy()
-        return tuple(snap[s] if type(s) is slice else s for s in self.error_spec())
 
     def constraint_errors(self) -> tuple[np.ndarray, ...]:
         """Unweighted error of each exact constraint from the last assembly."""

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik._backends import Backend, BackendOutcome, BackendResult, QPData
+from qpik.ik.backends.base import Backend, BackendOutcome, BackendResult, QPData
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -194,7 +194,7 @@ def faulty(monkeypatch: pytest.MonkeyPatch) -> Iterator[FaultPlan]:
 def replace_backend(monkeypatch: pytest.MonkeyPatch, name: str, plan: FaultPlan) -> None:
     """Make the built-in backend ``name`` a FaultyBackend around the real one (for code
     that only accepts built-in names, such as spec files), for this test only."""
-    from qpik import _backends
+    from qpik.ik.backends import base as _backends
 
     real = _backends._REGISTRY[name]
     plan.inner = f"real-{name}"

@@ -1,4 +1,4 @@
-"""Tests of the persistent, warm-started QP backend adapters (``qpik._backends``).
+"""Tests of the persistent, warm-started QP backend adapters (``qpik.ik.backends.base``).
 
 Every installed backend is checked against an exact reference: quadprog's active-set
 solution, certified by its KKT conditions (stationarity, feasibility, dual signs and
@@ -16,8 +16,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from qpik import BackendConfigError, BackendUnavailable, InvalidInput, SolverError, _backends
-from qpik._backends import (
+from qpik import BackendConfigError, BackendUnavailable, InvalidInput, SolverError
+from qpik.ik.backends import base as _backends
+from qpik.ik.backends.base import (
     Backend,
     BackendName,
     BackendOutcome,

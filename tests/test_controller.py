@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik._backends import available_backends
-from qpik._qp import Assembler
+from qpik.ik.backends.base import available_backends
+from qpik.ik.qp.assembler import Assembler
 from scenarios import MENAGERIE, all_scenarios
 
 BACKENDS = [b.value for b in available_backends()]

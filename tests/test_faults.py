@@ -1052,7 +1052,7 @@ def _f28(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         ):
             h.make(planar, tasks=tasks, solver="cvxopt")
     else:
-        from qpik import _backends
+        from qpik.ik.backends import base as _backends
 
         real = _backends._installed
         mp.setattr(_backends, "_installed", lambda e: e.module != "osqp" and real(e))
@@ -1659,7 +1659,7 @@ def test_every_checklist_id_has_a_case() -> None:
 
 def _shipped_specs() -> list[str]:
     try:
-        from qpik._spec import shipped_specs
+        from qpik.experiment.spec import shipped_specs
     except ImportError:
         return []
     return sorted(shipped_specs())
@@ -1677,9 +1677,9 @@ def test_shipped_spec_with_injected_faults(
     (raising, or returning NaN, garbage, a short vector, failure with an iterate, or
     infeasibility, in turn) completes; its metrics count every faulty tick; the robot
     never receives a non-finite or out-of-limit command."""
-    runner = pytest.importorskip("qpik._runner", reason="the runner is not on this branch")
     from conftest import replace_backend
-    from qpik._report import compute_metrics
+    from qpik.experiment import runner
+    from qpik.experiment.report import compute_metrics
 
     spec = qpik.load_spec(name)
     if mode not in {m.value for m in spec.modes}:

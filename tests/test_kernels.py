@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from mink.lie import _lie_ops_c as native
 
 import qpik
-from qpik import _kernels as K
-from qpik._qp import Assembler
+from qpik.ik.qp import kernels as K
+from qpik.ik.qp.assembler import Assembler
 from scenarios import all_scenarios
 
 SCENARIOS = all_scenarios()

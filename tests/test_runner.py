@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik._report import PLOTS, STATUS_NAMES, TimeSeries
-from qpik._runner import KinematicPlant, PhysicsPlant, run_loop
-from qpik._spec import Mode
+from qpik.experiment.report import PLOTS, STATUS_NAMES, TimeSeries
+from qpik.experiment.runner import KinematicPlant, PhysicsPlant, run_loop
+from qpik.experiment.spec import Mode
 
 ROOT = Path(__file__).resolve().parents[1]
 

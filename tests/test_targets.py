@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from qpik._targets import (
+from qpik.experiment.targets import (
     Circle,
     ComShift,
     Keyframe,

@@ -1,4 +1,4 @@
-"""The ``qpik`` command line.
+"""The ``qpik`` command line (one module: the registry, the subcommands, ``main``).
 
 Each subcommand lives in a small ``_cmd_<name>`` function registered in ``_COMMANDS``;
 ``main`` parses arguments, runs the command and maps qpik errors to exit code 2 with a
@@ -32,6 +32,187 @@ def command(
     return deco
 
 
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    """Left-aligned plain-text table (stable for pipes and tests, unlike a rich table)."""
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
+
+    rule = "  ".join("-" * w for w in widths)
+    return "\n".join([line(header), rule, *(line(r) for r in rows)])
+
+
+@command("models", "List the shipped robot models (dimensions, frames, feet, keyframes).")
+def _cmd_models(args: argparse.Namespace) -> int:
+    from .model.robot import load_robot, shipped_models
+
+    rows = []
+    for name in shipped_models():
+        robot = load_robot(name)
+        keys = [f"{k}*" if k == robot.default_keyframe else k for k in robot.keyframes]
+        rows.append(
+            [
+                name,
+                str(robot.nq),
+                str(robot.nv),
+                str(robot.nu),
+                ", ".join(robot.end_effectors) or "-",
+                ", ".join(robot.feet) or "-",
+                ", ".join(keys) or "-",
+                robot.metadata.description,
+            ]
+        )
+    header = ["model", "nq", "nv", "nu", "end effectors", "feet", "keyframes", "description"]
+    print(_table(header, rows))
+    print("\n* default keyframe. Load one with qpik.load_robot(name); frames are MuJoCo sites.")
+    return 0
+
+
+_Cmd = Callable[[argparse.Namespace], int]
+
+
+def _arguments(configure: Callable[[argparse.ArgumentParser], None]) -> Callable[[_Cmd], _Cmd]:
+    """Attach ``configure`` (adds the subcommand's arguments) before ``@command`` reads it."""
+
+    def deco(fn: _Cmd) -> _Cmd:
+        fn.configure = configure  # type: ignore[attr-defined]
+        return fn
+
+    return deco
+
+
+# ----------------------------------------------------------------------------------------
+# qpik run / validate / specs (experiment specs)
+# ----------------------------------------------------------------------------------------
+
+
+def _configure_run(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Run an experiment spec headless: tick the controller for the spec's duration, "
+        "write metrics.json, timeseries.npz and PNG plots into the run directory, print a "
+        "summary table, and exit with 1 when an acceptance criterion fails (2 for spec or "
+        "usage errors)."
+    )
+    p.add_argument(
+        "spec", metavar="SPEC", help="spec file (tasks/*.toml) or the name of a shipped spec"
+    )
+    p.add_argument(
+        "--out", metavar="DIR", default=None, help="run directory (default: runs/<spec name>)"
+    )
+    p.add_argument(
+        "--mode",
+        choices=("kinematic", "physics"),
+        default=None,
+        help="kinematic: pure IK; physics: MuJoCo simulation with position actuators, "
+        "closed loop on the measured state (default: the spec's mode)",
+    )
+    p.add_argument(
+        "--solver",
+        metavar="NAME",
+        default=None,
+        help="QP backend overriding the spec's: daqp, osqp, proxqp or quadprog",
+    )
+    p.add_argument(
+        "--duration",
+        metavar="S",
+        type=float,
+        default=None,
+        help="run length in seconds overriding the spec's",
+    )
+    p.add_argument(
+        "--video", action="store_true", help="also render video.mp4 offscreen (needs imageio)"
+    )
+    p.add_argument(
+        "--viewer", action="store_true", help="show the run in MuJoCo's viewer (needs a display)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+
+
+@command("run", help="run an experiment spec and check its acceptance criteria")
+@_arguments(_configure_run)
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .experiment.runner import run
+
+    result = run(
+        args.spec,
+        out=args.out,
+        mode=args.mode,
+        solver=args.solver,
+        duration=args.duration,
+        video=args.video,
+        progress=not args.quiet,
+        viewer=args.viewer,
+    )
+    if result.passed:
+        return 0
+    failed = ", ".join(
+        f"{c.name} = {c.value:.4g} > {c.limit:.4g}{' ' + c.unit if c.unit else ''}"
+        for c in result.failures
+    )
+    print(f"qpik run: acceptance failed: {failed}", file=sys.stderr)
+    return 1
+
+
+def _configure_validate(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Check spec files without running them: every key, type and range, the model and "
+        "its frames, joints and keyframes, the solver and its settings, and that the "
+        "controller (and the simulation, for physics mode) can be built. Prints one line "
+        "per spec; exits with 2 if any spec is invalid."
+    )
+    p.add_argument("specs", metavar="SPEC", nargs="+", help="spec files or shipped spec names")
+
+
+@command("validate", help="check spec files strictly without running them")
+@_arguments(_configure_validate)
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from ._errors import QpikError
+    from .experiment.runner import validate
+
+    status = 0
+    for path in args.specs:
+        try:
+            spec = validate(path)
+        except QpikError as err:
+            print(f"qpik validate: error: {err}", file=sys.stderr)
+            status = 2
+            continue
+        modes = ", ".join(m.value for m in spec.modes)
+        print(f"ok  {path}  ({len(spec.tasks)} tasks; modes: {modes})")
+    return status
+
+
+def _configure_specs(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "List the experiment specs shipped with qpik: name, one-line description, robot "
+        "model and the modes each supports. Run one with 'qpik run NAME', check one with "
+        "'qpik validate NAME'; copy a file from the list as a starting point for your own."
+    )
+
+
+@command("specs", help="list the shipped experiment specs")
+@_arguments(_configure_specs)
+def _cmd_specs(args: argparse.Namespace) -> int:
+    from ._errors import QpikError
+    from .experiment.spec import load_spec, shipped_specs
+
+    specs = shipped_specs()
+    if not specs:
+        print("no shipped specs found")
+        return 0
+    width = max(len(n) for n in specs)
+    for name, path in specs.items():
+        try:
+            spec = load_spec(path, check_model=False)
+            modes = "/".join(m.value for m in spec.modes)
+            line = f"{spec.description} [{spec.model}; {modes}]"
+        except QpikError as err:
+            line = f"(invalid: {err})"
+        print(f"{name:<{width}}  {line}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="qpik",
@@ -51,7 +232,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    _load_commands()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not args.command:
@@ -66,8 +246,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("qpik: interrupted", file=sys.stderr)
         return 130
-
-
-def _load_commands() -> None:
-    """Import the modules that register subcommands."""
-    from . import _cli_commands  # noqa: F401

@@ -19,9 +19,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ._errors import InvalidInput
-from ._spec import CHANNEL_UNITS, Criteria
-from ._status import Status
+from .._errors import InvalidInput
+from .._status import Status
+from .spec import CHANNEL_UNITS, Criteria
 
 STATUS_NAMES: tuple[str, ...] = tuple(s.value for s in Status)
 """Status names in the order of the integer codes stored in ``timeseries.npz``."""
@@ -104,7 +104,7 @@ class TimeSeries:
         velocity: Commanded velocity [rad/s] or [m/s], (N, nv).
         qvel: Measured velocity (physics mode; the command in kinematic mode), (N, nv).
         errors: Task errors at the start of each tick, (N, C), in the units of
-            :data:`qpik._spec.CHANNEL_UNITS`.
+            :data:`qpik.experiment.spec.CHANNEL_UNITS`.
         error_names: Channel names ``"<task>.<channel>"``, (C,).
         status: Status codes (indices into :data:`STATUS_NAMES`), (N,).
         solve_time: QP solve time [s], (N,).

@@ -19,9 +19,7 @@ import mujoco
 import numpy as np
 from mink.tasks import BaseTask
 
-from . import _kernels as _k
-from ._backends import Backend, BackendOutcome, BackendResult, make_backend
-from ._errors import (
+from .._errors import (
     InvalidInput,
     InvalidState,
     ModelError,
@@ -31,10 +29,12 @@ from ._errors import (
     SolverError,
     StepFailed,
 )
-from ._limits import default_limits, robot_limit_facts
-from ._models import model_fingerprint
-from ._qp import Assembler
-from ._status import Status
+from .._status import Status
+from ..model.robot import model_fingerprint
+from .backends.base import Backend, BackendOutcome, BackendResult, make_backend
+from .limits import default_limits, robot_limit_facts
+from .qp import kernels as _k
+from .qp.assembler import Assembler
 
 _log = logging.getLogger("qpik")
 

@@ -25,8 +25,8 @@ from typing import Any, Union
 import mujoco
 import numpy as np
 
-from ._errors import InvalidInput, ModelError, did_you_mean
-from ._resources import data_dir
+from .._errors import InvalidInput, ModelError, did_you_mean
+from .resources import data_dir
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -26,8 +26,8 @@ from typing import Any
 
 import mujoco
 
-from ._errors import QpikError, SpecError, did_you_mean
-from ._targets import (
+from .._errors import QpikError, SpecError, did_you_mean
+from .targets import (
     TARGET_TYPES,
     Circle,
     ComShift,
@@ -381,7 +381,7 @@ class Spec:
 
 def shipped_specs() -> dict[str, Path]:
     """Shipped spec files by name (stem), sorted by name."""
-    from ._resources import data_dir
+    from ..model.resources import data_dir
 
     try:
         folder = data_dir("tasks")
@@ -1165,7 +1165,7 @@ def _read_error_bounds(
 
 def load_spec_robot(spec: Spec) -> Any:
     """Load the robot a spec names; a missing model is a :class:`SpecError` on ``model``."""
-    from ._models import load_robot
+    from ..model.robot import load_robot
 
     model: str | Path = spec.model
     if spec.source is not None and (spec.model.endswith(".xml") or "/" in spec.model):

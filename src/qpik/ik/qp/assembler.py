@@ -20,7 +20,7 @@ its own ``compute_qp_inequalities``, so any mink task or limit works unchanged.
 
 All per-tick arrays live in one preallocated workspace. Each tick Python copies the
 tasks' targets and costs into it and lets MuJoCo write the Jacobians straight into it;
-one compiled kernel (:func:`qpik._kernels.assemble`) then computes the frame and CoM
+one compiled kernel (:func:`qpik.ik.qp.kernels.assemble`) then computes the frame and CoM
 rows, the posture term, ``H``, ``c``, the velocity box and the floating-base rows. Only
 tasks and limits without a fast path (and a second frame kind or posture task) are
 computed in Python around it.
@@ -38,8 +38,8 @@ import numpy as np
 from mink.lie import _lie_ops_c as _native
 from mink.tasks import BaseTask
 
-from . import _kernels as _k
-from ._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
+from ..._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
+from . import kernels as _k
 
 _F64 = np.dtype(np.float64)
 _FRAME_OBJ = {
@@ -182,7 +182,7 @@ class _FrameTerm(_RowTerm):
 class _FrameBatch(_RowTerm):
     """The ``mink.FrameTask`` rows of one frame kind (sites, bodies or geoms): MuJoCo
     writes each frame's world Jacobian, then one compiled kernel computes the errors,
-    weighted rows, residuals and LM term of all of them (:func:`qpik._kernels.frame_rows`,
+    weighted rows, residuals and LM term of all of them (:func:`qpik.ik.qp.kernels.frame_rows`,
     mink's SE(3) arithmetic). The assembler's first batch is computed inside its tick
     kernel (:meth:`adopt` puts its arrays in the workspace); others by :meth:`fill`.
     Each member's ``error`` is its row of ``errors`` (of the last evaluation)."""
@@ -761,7 +761,7 @@ class Assembler:
     def _layout_workspace(self) -> None:
         """Put every per-tick array in one float workspace (and the frame ids, dof
         addresses and floating bases in one int workspace) so that the tick kernel
-        (:func:`qpik._kernels.assemble`) takes a handful of arguments. Its first part is
+        (:func:`qpik.ik.qp.kernels.assemble`) takes a handful of arguments. Its first part is
         the telemetry block ``[W | r | upper | lower | E | CE | PE]``: the weighted task
         Jacobian, residuals, stacked bounds ``[ub; h]`` / ``[lb; -inf]``, and the errors of
         the kernel's frame, CoM and posture tasks; a tick's snapshot is one copy of it."""

@@ -30,7 +30,7 @@ import mink
 import mujoco
 import numpy as np
 
-from ._errors import InvalidInput
+from .._errors import InvalidInput
 
 Vec3 = tuple[float, float, float]
 

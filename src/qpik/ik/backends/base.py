@@ -37,7 +37,7 @@ from typing import Any, ClassVar, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ._errors import (
+from ..._errors import (
     BackendConfigError,
     BackendUnavailable,
     InvalidInput,

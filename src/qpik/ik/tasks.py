@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import FrameNotFound, InvalidInput, InvalidTarget
+from .._errors import FrameNotFound, InvalidInput, InvalidTarget
 
 _log = logging.getLogger("qpik")
 

@@ -31,10 +31,11 @@ import mujoco
 import numpy as np
 from mink.tasks.task import BaseTask
 
-from . import _kernels
-from ._errors import QpikError, SpecError
-from ._limits import DEFAULT_FREE_JOINT_VELOCITY, joint_velocity_limits, robot_limit_facts
-from ._report import (
+from .._errors import QpikError, SpecError
+from .._status import Status
+from ..ik.limits import DEFAULT_FREE_JOINT_VELOCITY, joint_velocity_limits, robot_limit_facts
+from ..ik.qp import kernels as _kernels
+from .report import (
     METRICS_FILE,
     TIMESERIES_FILE,
     JointTable,
@@ -45,7 +46,7 @@ from ._report import (
     write_metrics,
     write_plots,
 )
-from ._spec import (
+from .spec import (
     Mode,
     Spec,
     TaskSpec,
@@ -55,8 +56,7 @@ from ._spec import (
     load_spec_robot,
     spec_error,
 )
-from ._status import Status
-from ._targets import Static, Trajectory, ValueKind
+from .targets import Static, Trajectory, ValueKind
 
 _STATUS_CODE = {s: i for i, s in enumerate(Status)}
 
@@ -74,7 +74,7 @@ def _robot_scene(robot: Any) -> mujoco.MjModel:
     """A fresh simulation model of ``robot``: its ``scene.xml`` (robot plus floor) when the
     robot has one, else a fresh copy of its own MJCF (never the controller's instance,
     since physics settings are changed on it)."""
-    from ._models import load_model
+    from ..model.robot import load_model
 
     meta = getattr(robot, "metadata", None)
     path = getattr(robot, "path", None)
@@ -501,7 +501,7 @@ class Experiment:
         mode: Mode | str | None = None,
         solver: str | None = None,
     ) -> None:
-        from ._controller import Controller
+        from ..ik.controller import Controller
 
         if not isinstance(spec, Spec):
             spec = load_spec(spec)
@@ -692,7 +692,7 @@ def _mode(spec: Spec, mode: Mode | str | None) -> Mode:
     if isinstance(mode, str):
         names = [m.value for m in Mode]
         if mode not in names:
-            from ._errors import did_you_mean
+            from .._errors import did_you_mean
 
             raise SpecError(
                 f"unknown mode {mode!r}{did_you_mean(mode, names)} (choose from {', '.join(names)})"
@@ -702,10 +702,10 @@ def _mode(spec: Spec, mode: Mode | str | None) -> Mode:
 
 
 def _with_solver(spec: Spec, solver: str) -> Spec:
-    from ._spec import SOLVERS
+    from .spec import SOLVERS
 
     if solver not in SOLVERS:
-        from ._errors import did_you_mean
+        from .._errors import did_you_mean
 
         raise SpecError(
             f"unknown solver {solver!r}{did_you_mean(solver, SOLVERS)} "
@@ -818,7 +818,7 @@ def run(
     """Run a spec headless and write its outputs.
 
     Writes into ``out``: ``metrics.json``, ``timeseries.npz``, the PNG plots of
-    :data:`qpik._report.PLOTS`, a copy of the spec (``spec.toml``) and, with ``video``,
+    :data:`qpik.experiment.report.PLOTS`, a copy of the spec (``spec.toml``) and, with ``video``,
     ``video.mp4``.
 
     Args:
@@ -945,14 +945,14 @@ def _capture(
     hooks: list[Callable[[TickRecord], None]] = []
     finishers: list[Callable[[], Path | None]] = []
     if video:
-        from ._video import VideoWriter
+        from .media import VideoWriter
 
         writer = VideoWriter.open(exp, out / "video.mp4", console=console)
         if writer is not None:
             hooks.append(writer.on_tick)
             finishers.append(writer.close)
     if viewer:
-        from ._video import open_viewer
+        from .media import open_viewer
 
         view = open_viewer(exp, console=console)
         if view is not None:

@@ -16,7 +16,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ._gl import has_display
+from .._gl import has_display
 
 
 def _camera(model: mujoco.MjModel) -> mujoco.MjvCamera:

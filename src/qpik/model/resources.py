@@ -11,7 +11,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from ._errors import ModelError
+from .._errors import ModelError
 
 DataKind = Literal["models", "tasks"]
 
@@ -21,7 +21,7 @@ def data_dir(kind: DataKind) -> Path:
     packaged = resources.files("qpik") / "_data" / kind
     if packaged.is_dir():
         return Path(str(packaged))
-    checkout = Path(__file__).resolve().parents[2] / kind
+    checkout = Path(__file__).resolve().parents[3] / kind
     if checkout.is_dir():
         return checkout
     raise ModelError(f"qpik's shipped {kind}/ folder was not found (broken install?)")

@@ -27,6 +27,7 @@ from typing import Any
 import mujoco
 
 from .._errors import QpikError, SpecError, did_you_mean
+from ..model.frames import LOOKUP_ORDER, frame_names, kinds_named
 from .targets import (
     TARGET_TYPES,
     Circle,
@@ -127,7 +128,6 @@ _CHANNELS: dict[TaskType, tuple[str, ...]] = {
 CHANNEL_UNITS = {"position": "m", "orientation": "rad", "joints": "rad", "angle": "rad"}
 """Unit of each error channel."""
 
-FRAME_TYPES = ("site", "body", "geom")
 SOLVERS = ("daqp", "osqp", "proxqp", "quadprog")
 
 # ----------------------------------------------------------------------------------------
@@ -793,7 +793,7 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
             values[key] = t.string(key)
     for key in ("frame_type", "root_type"):
         if t.has(key):
-            values[key] = t.string(key, choices=FRAME_TYPES)
+            values[key] = t.string(key, choices=LOOKUP_ORDER)
     for key in ("position_cost", "orientation_cost"):
         if key in allowed:
             values[key] = t.cost(key, 1.0, sizes=(1, 3))
@@ -1182,29 +1182,20 @@ def _names_of(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str
     return [n for n in names if n]
 
 
-def _frame_names(model: mujoco.MjModel) -> dict[str, list[str]]:
-    return {
-        "site": _names_of(model, mujoco.mjtObj.mjOBJ_SITE, model.nsite),
-        "body": _names_of(model, mujoco.mjtObj.mjOBJ_BODY, model.nbody),
-        "geom": _names_of(model, mujoco.mjtObj.mjOBJ_GEOM, model.ngeom),
-    }
-
-
 def _resolve_frame(
     spec: Spec, model: mujoco.MjModel, path: str, name: str, frame_type: str | None
 ) -> str:
-    frames = _frame_names(model)
+    found = kinds_named(model, name)
     if frame_type is not None:
-        if name in frames[frame_type]:
+        if frame_type in found:
             return frame_type
-        hint = did_you_mean(name, frames[frame_type])
-        other = [k for k in FRAME_TYPES if name in frames[k]]
+        hint = did_you_mean(name, frame_names(model, frame_type))
+        other = found
         also = f" (it is a {other[0]}: set {path}_type = {other[0]!r})" if other else ""
         raise spec_error(spec, path, f"{frame_type} {name!r} not found in the model{hint}{also}")
-    for kind in FRAME_TYPES:
-        if name in frames[kind]:
-            return kind
-    every = frames["site"] + frames["body"]
+    if found:
+        return found[0]
+    every = frame_names(model, "site") + frame_names(model, "body")
     hint = did_you_mean(name, every)
     listing = ", ".join(every[:30]) + (" ..." if len(every) > 30 else "")
     raise spec_error(

@@ -31,7 +31,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from .._errors import FrameNotFound, InvalidInput, InvalidTarget
+from .._errors import InvalidInput, InvalidTarget
+from ..model.frames import kind_info
 
 _log = logging.getLogger("qpik")
 
@@ -47,7 +48,6 @@ is ``lm_damping * |weighted error|^2``: negligible while tracking (1e-7 at 1 mm)
 for a far or unreachable target, where an undamped stretched arm chatters at its velocity
 limit at the singularity instead of holding."""
 
-_FRAME_TYPES = ("body", "geom", "site")
 _POSE_LABELS = ("qw", "qx", "qy", "qz", "x", "y", "z")
 
 
@@ -67,11 +67,6 @@ def _as_float_array(label: str, value: Any, exc: type[InvalidInput]) -> np.ndarr
 def _first_non_finite(arr: np.ndarray) -> int | None:
     bad = np.flatnonzero(~np.isfinite(arr.ravel()))
     return int(bad[0]) if bad.size else None
-
-
-def _check_frame_type(owner: str, what: str, kind: Any) -> None:
-    if kind not in _FRAME_TYPES:
-        raise FrameNotFound(str(kind), "frame type", list(_FRAME_TYPES))
 
 
 def _check_frame_name(owner: str, what: str, name: Any) -> None:
@@ -332,7 +327,7 @@ class FrameTask(_PoseCosts, _Validated, mink.FrameTask):
         strict: bool = False,
     ) -> None:
         _check_frame_name(type(self).__name__, "frame_name", frame_name)
-        _check_frame_type(type(self).__name__, "frame_type", frame_type)
+        kind_info(frame_type)  # FrameNotFound for an unknown kind
         self._init_validation(gain, lm_damping, strict)
         super().__init__(frame_name, frame_type, position_cost, orientation_cost, gain, lm_damping)
 
@@ -402,8 +397,8 @@ class RelativeFrameTask(_PoseCosts, _Validated, mink.RelativeFrameTask):
         owner = type(self).__name__
         _check_frame_name(owner, "frame_name", frame_name)
         _check_frame_name(owner, "root_name", root_name)
-        _check_frame_type(owner, "frame_type", frame_type)
-        _check_frame_type(owner, "root_type", root_type)
+        kind_info(frame_type)  # FrameNotFound for an unknown kind
+        kind_info(root_type)  # FrameNotFound for an unknown kind
         self._init_validation(gain, lm_damping, strict)
         super().__init__(
             frame_name,

@@ -10,7 +10,6 @@ own MJCF loads without any metadata; metadata can be given explicitly (a path or
 
 from __future__ import annotations
 
-import enum
 import math
 import os
 import sys
@@ -26,6 +25,7 @@ import mujoco
 import numpy as np
 
 from .._errors import InvalidInput, ModelError, did_you_mean
+from .frames import FrameKind
 from .resources import data_dir
 
 if sys.version_info >= (3, 11):
@@ -43,21 +43,6 @@ _MJCF_SUFFIXES = (".xml", ".mjcf")
 
 PathLike = Union[str, "os.PathLike[str]"]
 MetadataSource = Union[PathLike, Mapping[str, Any], "RobotMetadata"]
-
-
-class FrameKind(str, enum.Enum):
-    """The kinds of MuJoCo objects a frame task can follow (mink's ``frame_type``)."""
-
-    BODY = "body"
-    GEOM = "geom"
-    SITE = "site"
-
-
-_FRAME_OBJ = {
-    FrameKind.BODY: (mujoco.mjtObj.mjOBJ_BODY, "nbody"),
-    FrameKind.GEOM: (mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
-    FrameKind.SITE: (mujoco.mjtObj.mjOBJ_SITE, "nsite"),
-}
 
 
 # --------------------------------------------------------------------------------------

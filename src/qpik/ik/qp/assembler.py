@@ -38,40 +38,11 @@ import numpy as np
 from mink.lie import _lie_ops_c as _native
 from mink.tasks import BaseTask
 
-from ..._errors import FrameNotFound, InvalidInput, InvalidTarget, ModelMismatch
+from ..._errors import InvalidInput, InvalidTarget, ModelMismatch
+from ...model.frames import FRAME_KINDS, kind_info, resolve_frame
 from . import kernels as _k
 
 _F64 = np.dtype(np.float64)
-_FRAME_OBJ = {
-    "body": mujoco.mjtObj.mjOBJ_BODY,
-    "geom": mujoco.mjtObj.mjOBJ_GEOM,
-    "site": mujoco.mjtObj.mjOBJ_SITE,
-}
-_FRAME_COUNT = {"body": "nbody", "geom": "ngeom", "site": "nsite"}
-_FRAME_JAC = {"body": mujoco.mj_jacBody, "geom": mujoco.mj_jacGeom, "site": mujoco.mj_jacSite}
-_FRAME_XPOS = {"body": "xpos", "geom": "geom_xpos", "site": "site_xpos"}
-_FRAME_XMAT = {"body": "xmat", "geom": "geom_xmat", "site": "site_xmat"}
-
-
-def frame_names(model: mujoco.MjModel, kind: str) -> list[str]:
-    """Names of all frames of ``kind`` ('body', 'geom' or 'site') in ``model``."""
-    obj = _FRAME_OBJ[kind]
-    count = getattr(model, _FRAME_COUNT[kind])
-    return [n for i in range(count) if (n := mujoco.mj_id2name(model, obj, i))]
-
-
-def resolve_frame(model: mujoco.MjModel, name: str | int, kind: str) -> int:
-    """Return the id of frame ``name`` of type ``kind``, or raise :class:`FrameNotFound`."""
-    if kind not in _FRAME_OBJ:
-        raise FrameNotFound(kind, "frame type", list(_FRAME_OBJ))
-    count = getattr(model, _FRAME_COUNT[kind])
-    if isinstance(name, str):
-        fid = mujoco.mj_name2id(model, _FRAME_OBJ[kind], name)
-    else:
-        fid = int(name) if 0 <= int(name) < count else -1
-    if fid < 0:
-        raise FrameNotFound(name, kind, frame_names(model, kind))
-    return int(fid)
 
 
 def _check_cost(task: Any, label: str) -> None:
@@ -129,10 +100,10 @@ class _FrameTerm(_RowTerm):
         self.task = task
         fid = resolve_frame(model, task.frame_name, task.frame_type)
         kind = task.frame_type
-        self._jacfn = _FRAME_JAC[kind]
+        self._jacfn = kind_info(kind).jacobian
         self._model, self._data, self._id = model, data, fid
-        self._xpos_all = getattr(data, _FRAME_XPOS[kind])
-        self._xmat_all = getattr(data, _FRAME_XMAT[kind])
+        self._xpos_all = getattr(data, kind_info(kind).xpos)
+        self._xmat_all = getattr(data, kind_info(kind).xmat)
         self._ids = np.array([fid], dtype=np.intp)
         self._jac1 = np.zeros((1, 6, model.nv))
         self._jac = self._jac1[0]
@@ -195,8 +166,8 @@ class _FrameBatch(_RowTerm):
         self.task = None
         self.error = np.zeros(0)
         self._data = terms[0]._data
-        self.xmat = getattr(self._data, _FRAME_XMAT[kind])
-        self.xpos = getattr(self._data, _FRAME_XPOS[kind])
+        self.xmat = getattr(self._data, kind_info(kind).xmat)
+        self.xpos = getattr(self._data, kind_info(kind).xpos)
         self.ids = np.array([t._id for t in terms], dtype=np.intp)
         self._seen: list[tuple[float, float] | None] = [None] * nf  # (gain, lm) in gain_lm
         for i, t in enumerate(terms):
@@ -287,10 +258,10 @@ class _RelativeFrameTerm(_RowTerm):
         fid = resolve_frame(model, name, kind)
         jac = np.zeros((6, model.nv))
         return (
-            _FRAME_JAC[kind],
+            kind_info(kind).jacobian,
             fid,
-            getattr(data, _FRAME_XPOS[kind])[fid],
-            getattr(data, _FRAME_XMAT[kind])[fid],
+            getattr(data, kind_info(kind).xpos)[fid],
+            getattr(data, kind_info(kind).xmat)[fid],
             jac,
             jac[:3],
             jac[3:],
@@ -650,7 +621,7 @@ class Assembler:
         frames = [t for t in row_terms if type(t) is _FrameTerm]
         batches = [
             _FrameBatch(group, nv)
-            for kind in _FRAME_OBJ
+            for kind in FRAME_KINDS
             if (group := [t for t in frames if t.task.frame_type == kind])
         ]
         batches.sort(key=lambda b: -b.k)  # the largest batch in the kernel

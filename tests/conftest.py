@@ -12,7 +12,6 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -20,9 +19,8 @@ import numpy as np
 import pytest
 
 import qpik
+from paths import REPO
 from qpik.ik.backends.base import Backend, BackendOutcome, BackendResult, QPData
-
-REPO = Path(__file__).resolve().parents[1]
 
 BACKENDS = [b.value for b in qpik.available_backends()]
 """The installed built-in backends (every backend-dependent case runs on each)."""
@@ -194,7 +192,7 @@ def faulty(monkeypatch: pytest.MonkeyPatch) -> Iterator[FaultPlan]:
 def replace_backend(monkeypatch: pytest.MonkeyPatch, name: str, plan: FaultPlan) -> None:
     """Make the built-in backend ``name`` a FaultyBackend around the real one (for code
     that only accepts built-in names, such as spec files), for this test only."""
-    from qpik.ik.backends import base as _backends
+    from qpik.ik.backends import registry as _backends
 
     real = _backends._REGISTRY[name]
     plan.inner = f"real-{name}"

@@ -8,16 +8,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import mink
 import mujoco
 import numpy as np
 
 import qpik
-
-REPO = Path(__file__).resolve().parents[1]
-MENAGERIE = REPO.parent / "shared" / "models" / "menagerie"
+from paths import MENAGERIE
 
 
 @dataclass

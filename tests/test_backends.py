@@ -10,20 +10,22 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from paths import MENAGERIE, require_menagerie
 from qpik import BackendConfigError, BackendUnavailable, InvalidInput, SolverError
-from qpik.ik.backends import base as _backends
+from qpik.ik.backends import registry as _backends
 from qpik.ik.backends.base import (
     Backend,
     BackendName,
     BackendOutcome,
     BackendResult,
     QPData,
+)
+from qpik.ik.backends.registry import (
     available_backends,
     make_backend,
     register_backend,
@@ -36,7 +38,6 @@ TOL = 1e-5
 """Agreement every backend must reach with the exact solution, in the QP's units [rad/s]."""
 
 BACKENDS = available_backends()
-MENAGERIE = Path(__file__).resolve().parents[2] / "shared" / "models" / "menagerie"
 
 QP = dict[str, Any]
 
@@ -646,8 +647,7 @@ def test_register_backend(registry: dict[str, Any]) -> None:
 
 @pytest.fixture(scope="module", params=["panda", "g1"])
 def mink_problems(request: pytest.FixtureRequest) -> tuple[str, list[QP]]:
-    if not MENAGERIE.is_dir():
-        pytest.skip(f"menagerie models not found at ../shared/models/menagerie ({MENAGERIE})")
+    require_menagerie()
     return request.param, mink_sequence(request.param, 300)
 
 

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik.backends.base import available_backends
+from paths import require_menagerie
+from qpik.ik.backends.registry import available_backends
 from qpik.ik.qp.assembler import Assembler
-from scenarios import MENAGERIE, all_scenarios
+from scenarios import all_scenarios
 
 BACKENDS = [b.value for b in available_backends()]
 SCENARIOS = all_scenarios()
@@ -19,8 +20,8 @@ TOL = {"daqp": 1e-6, "quadprog": 1e-6, "osqp": 1e-5, "proxqp": 1e-5}
 
 
 def _needs_menagerie(name: str) -> None:
-    if name.startswith("menagerie") and not MENAGERIE.is_dir():
-        pytest.skip(f"../shared/models/menagerie not present ({MENAGERIE})")
+    if name.startswith("menagerie"):
+        require_menagerie()
 
 
 def _closed_loop_against_mink(name: str, solver: str, ticks: int) -> tuple[float, int, int]:

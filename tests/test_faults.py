@@ -1052,7 +1052,7 @@ def _f28(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         ):
             h.make(planar, tasks=tasks, solver="cvxopt")
     else:
-        from qpik.ik.backends import base as _backends
+        from qpik.ik.backends import registry as _backends
 
         real = _backends._installed
         mp.setattr(_backends, "_installed", lambda e: e.module != "osqp" and real(e))

@@ -7,19 +7,16 @@ written out literally here (not read from the MJCF), and against hand-derived po
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
 import qpik
+from paths import MODELS, menagerie
 from qpik import InvalidInput, ModelError, Robot, load_model, load_robot, shipped_models
 from qpik.cli import main as cli_main
 
-REPO = Path(__file__).resolve().parents[1]
-MODELS = REPO / "models"
-MENAGERIE = REPO.parent / "shared" / "models" / "menagerie"
 EXPECTED_MODELS = ["humanoid", "panda", "planar_2link", "planar_3link", "ur5e"]
 
 
@@ -606,15 +603,8 @@ def test_shipped_metadata_files_are_strict_and_complete():
 # Third-party MJCF (MuJoCo Menagerie, mesh-free copies beside the repository)
 
 
-def _menagerie(file: str) -> Path:
-    path = MENAGERIE / file
-    if not path.is_file():
-        pytest.skip(f"{path} is absent (third-party models live beside the repository)")
-    return path
-
-
 def test_menagerie_g1(capfd):
-    robot = load_robot(_menagerie("g1_29dof.xml"))
+    robot = load_robot(menagerie("g1_29dof.xml"))
     (fj,) = robot.free_joints
     assert fj.name == "floating_base_joint"
     assert robot.model.body(fj.body_id).name == "pelvis"
@@ -633,7 +623,7 @@ def test_menagerie_g1(capfd):
 
 
 def test_menagerie_panda_agrees_with_shipped_panda():
-    other = load_robot(_menagerie("panda_nohand.xml"))
+    other = load_robot(menagerie("panda_nohand.xml"))
     assert "attachment_site" in other.sites
     assert [lj.name for lj in other.limited_joints] == [f"joint{i}" for i in range(1, 8)]
     assert len(other.joint_actuators) == 7

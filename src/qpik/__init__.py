@@ -34,10 +34,10 @@ from .ik.backends.base import BackendName as BackendName
 from .ik.backends.base import BackendOutcome as BackendOutcome
 from .ik.backends.base import BackendResult as BackendResult
 from .ik.backends.base import QPData as QPData
-from .ik.backends.base import available_backends as available_backends
-from .ik.backends.base import make_backend as make_backend
-from .ik.backends.base import register_backend as register_backend
-from .ik.backends.base import unregister_backend as unregister_backend
+from .ik.backends.registry import available_backends as available_backends
+from .ik.backends.registry import make_backend as make_backend
+from .ik.backends.registry import register_backend as register_backend
+from .ik.backends.registry import unregister_backend as unregister_backend
 from .ik.controller import Controller as Controller
 from .ik.controller import StepResult as StepResult
 from .ik.controller import solve_ik as solve_ik

@@ -31,7 +31,8 @@ from .._errors import (
 )
 from .._status import Status
 from ..model.robot import model_fingerprint
-from .backends.base import Backend, BackendOutcome, BackendResult, make_backend
+from .backends.base import Backend, BackendOutcome, BackendResult
+from .backends.registry import make_backend
 from .limits import default_limits, robot_limit_facts
 from .qp import kernels as _k
 from .qp.assembler import Assembler

@@ -1,0 +1,105 @@
+"""quadprog adapter: Goldfarb-Idnani dual active set, dense, no warm start."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .base import (
+    Backend,
+    BackendName,
+    BackendOutcome,
+    BackendResult,
+    FloatArray,
+    QPData,
+    _result,
+    _Rule,
+)
+
+_QUADPROG_INFEASIBLE = "constraints are inconsistent"
+
+
+class QuadprogBackend(Backend):
+    """quadprog (Goldfarb-Idnani), which is stateless.
+
+    Every solve starts from scratch: quadprog has no warm start and no workspace to
+    keep, so ``warm_start`` and :meth:`reset` have no effect. Bounds become rows
+    (``x >= lb``, ``-x >= -ub``, finite entries only; ``lb == ub`` becomes an equality,
+    since the two opposite inequalities are degenerate for its active-set method).
+    quadprog signals infeasibility by raising ``ValueError``; that is reported as
+    ``found=False`` with :attr:`BackendOutcome.INFEASIBLE`, and any other exception is wrapped.
+    """
+
+    name = BackendName.QUADPROG
+    package = "quadprog"
+    supports_warm_start = False
+
+    @classmethod
+    def _setting_rules(cls) -> Mapping[str, _Rule]:
+        return {}
+
+    def reset(self) -> None:
+        self._eye = np.eye(self.n)
+
+    def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
+        import quadprog
+
+        eye = self._eye
+        fixed = qp.lb == qp.ub
+        lo = np.isfinite(qp.lb)
+        hi = np.isfinite(qp.ub)
+        blocks: list[FloatArray] = []
+        rhs: list[Any] = []
+        # quadprog's constraints are C^T x >= b with the first meq rows as equalities.
+        if qp.A is not None:
+            blocks.append(qp.A)
+            rhs.append(qp.b)
+        if fixed.any():
+            lo &= ~fixed
+            hi &= ~fixed
+            blocks.append(eye[fixed])
+            rhs.append(qp.lb[fixed])
+        meq = sum(blk.shape[0] for blk in blocks)
+        if qp.G is not None:
+            blocks.append(-qp.G)
+            rhs.append(-qp.h)  # type: ignore[operator]
+        blocks += [eye[lo], -eye[hi]]
+        rhs += [qp.lb[lo], -qp.ub[hi]]
+        C = np.concatenate(blocks)
+        bvec = np.concatenate(rhs)
+        t1 = time.perf_counter()
+        try:
+            x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(qp.H, -qp.c, C.T, bvec, meq)
+        except ValueError as err:
+            if _QUADPROG_INFEASIBLE not in str(err):
+                raise
+            return _result(
+                None,
+                found=False,
+                status=str(err),
+                iterations=0,
+                solve_time=time.perf_counter() - t1,
+                outcome=BackendOutcome.INFEASIBLE,
+                update_time=0.0,
+                setup=True,
+                warm_started=False,
+            )
+        t2 = time.perf_counter()
+        return _result(
+            x,
+            found=True,
+            status="solved",
+            iterations=int(iterations[0]),
+            solve_time=t2 - t1,
+            outcome=BackendOutcome.SOLVED,
+            update_time=0.0,
+            setup=True,
+            warm_started=False,
+        )
+
+
+# --------------------------------------------------------------------------------------
+# Registry

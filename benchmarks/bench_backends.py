@@ -2,7 +2,7 @@
 
 Both solve the same velocity-unit QPs, recorded from mink control loops on the Panda
 arm (nv = 7) and the G1 humanoid (nv = 35) whose moving targets make joint and velocity
-limits bind (the sequences of ``tests/test_backends.py``). For each backend the table
+limits bind (the sequences of ``tests/ik/test_backends.py``). For each backend the table
 gives the wall-clock time of one tick (median and p95 over the sequence, each tick the
 fastest of a few repeats), the ratio of qpsolvers' time to the adapter's, and the
 largest distance of each answer to mink's own daqp answer. qpsolvers is called with the
@@ -45,7 +45,8 @@ REPO = HERE.parent
 
 def _load_test_module() -> Any:
     # The problem sequences live with the tests that check them; load that file by path.
-    path = REPO / "tests" / "test_backends.py"
+    path = REPO / "tests" / "ik" / "test_backends.py"
+    sys.path.insert(0, str(REPO / "tests"))  # its helpers (paths.py)
     spec = importlib.util.spec_from_file_location("_qpik_test_backends", path)
     if spec is None or spec.loader is None:
         raise ImportError(f"cannot load {path}")

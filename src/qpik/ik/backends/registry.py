@@ -16,6 +16,7 @@ from .base import Backend, BackendName
 from .daqp import DaqpBackend
 from .osqp import OsqpBackend
 from .proxqp import ProxqpBackend
+from .qpsolvers import PREFIX, QpsolversBackend, qpsolvers_solvers
 from .quadprog import QuadprogBackend
 
 BackendFactory = Callable[..., Backend]
@@ -66,6 +67,9 @@ def _registered_installed() -> list[str]:
 def backend_names(*, installed: bool = False) -> list[str]:
     """The registered backend names (built-ins first, in qpik's order of preference).
 
+    Any solver qpsolvers has installed is also available as ``"qpsolvers:NAME"``
+    (resolved on first use, so not listed here unless used).
+
     Args:
         installed: Only those whose package imports.
     """
@@ -86,6 +90,16 @@ def resolve_name(name: str | BackendName) -> str:
         raise TypeError(f"backend name must be a str or BackendName, got {type(name).__name__}")
     key = name.strip().lower()
     key = _ALIASES.get(key, key)
+    if key.startswith(PREFIX) and key not in _REGISTRY:
+        solver = key[len(PREFIX) :]
+        if solver in qpsolvers_solvers():
+            _REGISTRY[key] = _Entry(QpsolversBackend.for_solver(solver), "qpsolvers", "qpsolvers")
+        else:
+            raise BackendUnavailable(
+                f"qpsolvers has no installed solver {solver!r} (installed: "
+                f"{', '.join(qpsolvers_solvers()) or 'none'})"
+                f"{did_you_mean(solver, qpsolvers_solvers())}"
+            )
     if key not in _REGISTRY:
         installed = _registered_installed()
         raise BackendUnavailable(

@@ -12,9 +12,11 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
+import mink
 import numpy as np
 import pytest
 
+import qpik
 from paths import MENAGERIE, require_menagerie
 from qpik import BackendConfigError, BackendUnavailable, InvalidInput, SolverError
 from qpik.ik.backends import registry as _backends
@@ -25,6 +27,7 @@ from qpik.ik.backends.base import (
     BackendResult,
     QPData,
 )
+from qpik.ik.backends.qpsolvers import qpsolvers_solvers
 from qpik.ik.backends.registry import (
     available_backends,
     make_backend,
@@ -303,7 +306,7 @@ def test_control_loop_warm_equals_cold_equals_exact(
         assert rc.x is not None
         assert np.abs(rw.x - rc.x).max() <= TOL
         setups += bool(rw.info["setup"])
-        if k and warm.supports_warm_start:
+        if k and name is not BackendName.QUADPROG:  # quadprog has no warm start
             assert rw.info["warm_started"]
     # The persistent adapters set up once and update afterwards.
     assert setups == (120 if name is BackendName.QUADPROG else 1)
@@ -603,7 +606,6 @@ class _Double(Backend):
 
     name = "double"
     package = "none"
-    supports_warm_start = False
 
     @classmethod
     def _setting_rules(cls) -> dict[str, Any]:
@@ -670,3 +672,52 @@ def test_mink_problems_match_mink_daqp(
     backend = make_backend(name, seq[0]["H"].shape[0], warm_start=warm)
     worst = max(assert_close(solve(backend, qp), qp["v_mink"]) for qp in seq)
     print(f"{robot} {name.value} warm={warm}: max |v - mink daqp| = {worst:.1e} rad/s")
+
+
+# --------------------------------------------------------------------------------------
+# Any qpsolvers solver, as "qpsolvers:NAME"
+
+QPSOLVERS = qpsolvers_solvers()
+QPSOLVERS_TIGHT: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "polishing": True, "max_iter": 100_000},
+    "proxqp": {"eps_abs": 1e-11, "eps_rel": 0.0},
+}
+
+
+@pytest.mark.parametrize("solver", QPSOLVERS)
+def test_qpsolvers_adapter_matches_exact(solver: str) -> None:
+    """The generic adapter gives the exact solution of random QPs with bounds, rows and
+    equalities, through every installed qpsolvers solver."""
+    # The iterative solvers' defaults in qpsolvers are loose (1e-5); settings pass through.
+    settings = QPSOLVERS_TIGHT.get(solver)
+    backend = make_backend(f"qpsolvers:{solver}", 12, settings=settings)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        qp = random_qp(rng, 12, 4, 2)
+        assert_close(solve(backend, qp), exact_solution(qp))
+
+
+def test_qpsolvers_adapter_in_a_controller() -> None:
+    """A controller on ``qpsolvers:quadprog`` commands what it commands on quadprog."""
+    robot = qpik.load_robot("panda")
+    q0 = robot.keyframe("home")
+    out = []
+    for solver in ("quadprog", "qpsolvers:quadprog"):
+        task = qpik.FrameTask("tcp", "site", 1.0, 1.0)
+        ctrl = qpik.Controller(robot, tasks=[task], q0=q0, solver=solver)
+        task.set_target(
+            mink.SE3.from_translation(np.array([0.05, 0.0, 0.0]))
+            @ ctrl.configuration.get_transform_frame_to_world("tcp", "site")
+        )
+        res = ctrl.step(dt=0.01)
+        assert res.status is qpik.Status.OK, res.message
+        out.append(res.velocity)
+    assert ctrl.solver == "qpsolvers:quadprog"
+    np.testing.assert_allclose(out[1], out[0], atol=1e-9)
+
+
+def test_qpsolvers_unknown_solver_and_bad_setting() -> None:
+    with pytest.raises(BackendUnavailable, match=r"qpsolvers has no installed solver 'dapq'"):
+        make_backend("qpsolvers:dapq", 3)
+    with pytest.raises(BackendConfigError, match="rejected the settings"):
+        make_backend("qpsolvers:osqp", 3, settings={"no_such_setting": 1})

@@ -58,7 +58,7 @@ from .model.robot import load_robot as load_robot
 from .model.robot import model_fingerprint as model_fingerprint
 from .model.robot import shipped_models as shipped_models
 
-__version__ = "0.1.0"
+from ._version import __version__ as __version__
 
 __all__ = [
     "Backend",

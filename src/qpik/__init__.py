@@ -21,6 +21,7 @@ from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
 from ._status import Status as Status
+from ._version import __version__ as __version__
 from .experiment.report import RunResult as RunResult
 from .experiment.report import TimeSeries as TimeSeries
 from .experiment.runner import Experiment as Experiment
@@ -47,8 +48,8 @@ from .ik.tasks import DampingTask as DampingTask
 from .ik.tasks import FrameTask as FrameTask
 from .ik.tasks import PostureTask as PostureTask
 from .ik.tasks import RelativeFrameTask as RelativeFrameTask
+from .model.frames import FrameKind as FrameKind
 from .model.robot import FootInfo as FootInfo
-from .model.robot import FrameKind as FrameKind
 from .model.robot import FreeJoint as FreeJoint
 from .model.robot import LimitedJoint as LimitedJoint
 from .model.robot import Robot as Robot
@@ -57,8 +58,6 @@ from .model.robot import load_model as load_model
 from .model.robot import load_robot as load_robot
 from .model.robot import model_fingerprint as model_fingerprint
 from .model.robot import shipped_models as shipped_models
-
-from ._version import __version__ as __version__
 
 __all__ = [
     "Backend",

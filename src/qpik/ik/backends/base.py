@@ -276,6 +276,14 @@ class Backend(abc.ABC):
         """The effective settings (qpik's defaults merged with the user's), read-only."""
         return self._settings
 
+    qpik_settings: ClassVar[tuple[str, ...]] = ()
+    """Settings that qpik's adapter reads itself (for example ``refine``) and does not pass
+    to the backend."""
+
+    def _backend_settings(self) -> dict[str, object]:
+        """The settings to hand to the backend itself."""
+        return {k: v for k, v in self._settings.items() if k not in self.qpik_settings}
+
     def solve(
         self,
         H: FloatArray,

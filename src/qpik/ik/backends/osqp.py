@@ -22,6 +22,7 @@ from .base import (
     _result,
     _Rule,
 )
+from .refine import refine
 
 
 class _OsqpSolver(Protocol):
@@ -58,8 +59,10 @@ class OsqpBackend(Backend):
             "adaptive_rho": 1,
             "max_iter": 20000,
             "verbose": False,
+            "refine": True,
         }
     )
+    qpik_settings = ("refine",)
 
     @classmethod
     def _setting_rules(cls) -> Mapping[str, _Rule]:
@@ -98,6 +101,7 @@ class OsqpBackend(Backend):
                 "polish_refine_iter": _nonneg("int"),
                 "solver_type": _Rule("choice", choices=("direct", "indirect")),
                 "cg_preconditioner": _Rule("choice", choices=(None, "diagonal")),
+                "refine": _BOOL,
             }
         )
         # Set by qpik (see _managed_settings), and not settings of the C solver.
@@ -142,7 +146,9 @@ class OsqpBackend(Backend):
         )
         lo, up = self._bounds(qp, m, p)
         solver = osqp.OSQP()
-        solver.setup(P, qp.c, A_os, lo, up, warm_starting=self.warm_start, **self._settings)
+        solver.setup(
+            P, qp.c, A_os, lo, up, warm_starting=self.warm_start, **self._backend_settings()
+        )
         self._solver, self._shape = solver, (m, p)
 
     def _fill_ax(self, qp: QPData, m: int) -> None:
@@ -212,8 +218,14 @@ class OsqpBackend(Backend):
             -2: BackendOutcome.LIMIT_REACHED,
             -6: BackendOutcome.LIMIT_REACHED,
         }.get(int(info.status_val), BackendOutcome.FAILED)
+        x, refined = res.x, False
+        if outcome is BackendOutcome.SOLVED and self._settings.get("refine"):
+            exact = refine(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, np.asarray(x))
+            if exact is not None:
+                x, refined = exact, True
+        t3 = time.perf_counter()
         return _result(
-            res.x,
+            x,
             found=outcome is BackendOutcome.SOLVED,
             status=status,
             iterations=info.iter,
@@ -223,8 +235,10 @@ class OsqpBackend(Backend):
             setup=setup,
             warm_started=self.warm_start and (not setup or warm_start is not None),
             status_polish=int(info.status_polish),
-            prim_res=float(info.prim_res),
-            dual_res=float(info.dual_res),
+            primal_residual=float(info.prim_res),
+            dual_residual=float(info.dual_res),
+            refined=refined,
+            refine_time=t3 - t2,
         )
 
 

@@ -24,6 +24,7 @@ from .base import (
     _result,
     _Rule,
 )
+from .refine import refine
 
 
 class ProxqpBackend(Backend):
@@ -41,6 +42,11 @@ class ProxqpBackend(Backend):
     reproducible: proxsuite's vectorized kernels (its AVX2/AVX-512 build is chosen at
     import) round differently with the heap alignment of its own workspace, so answers
     can differ at the 1e-15 level from one instance to the next.
+
+    ``refine`` (default True) makes the answer exact: the solution is taken as a guess of
+    the active set and the KKT system of that set is solved and checked
+    (:func:`qpik.ik.backends.refine.refine`); the backend's own answer stands where that
+    cannot be confirmed (``info["refined"]`` says which).
     """
 
     name = BackendName.PROXQP
@@ -53,8 +59,16 @@ class ProxqpBackend(Backend):
     # infeasible, but then a really infeasible QP takes up to max_iter (over 100 ms) to
     # get its verdict. Measurements in docs/backends.md.
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType(
-        {"eps_abs": 1e-11, "eps_rel": 0.0, "max_iter": 500, "max_iter_in": 200, "verbose": False}
+        {
+            "eps_abs": 1e-11,
+            "eps_rel": 0.0,
+            "max_iter": 500,
+            "max_iter_in": 200,
+            "verbose": False,
+            "refine": True,
+        }
     )
+    qpik_settings = ("refine",)
 
     @classmethod
     def _setting_rules(cls) -> Mapping[str, _Rule]:
@@ -100,6 +114,7 @@ class ProxqpBackend(Backend):
                 "refactor_dual_feasibility_threshold": _pos(),
                 "refactor_rho_threshold": _pos(),
                 "default_H_eigenvalue_estimate": _ANY_FLOAT,
+                "refine": _BOOL,
             }
         )
         rules.pop("initial_guess", None)
@@ -134,7 +149,7 @@ class ProxqpBackend(Backend):
         setup = self._qp is None or self._shape != (m, p)
         if setup:
             solver = proxqp.dense.QP(self.n, p, m, True)
-            for key, value in self._settings.items():
+            for key, value in self._backend_settings().items():
                 setattr(solver.settings, key, value)
             solver.settings.initial_guess = (
                 proxqp.InitialGuess.COLD_START_WITH_PREVIOUS_RESULT
@@ -165,8 +180,14 @@ class ProxqpBackend(Backend):
             proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: BackendOutcome.LIMIT_REACHED,
             proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: BackendOutcome.INACCURATE,
         }.get(status, BackendOutcome.FAILED)
+        x, refined = results.x, False
+        if outcome is BackendOutcome.SOLVED and self._settings.get("refine"):
+            exact = refine(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, np.asarray(x))
+            if exact is not None:
+                x, refined = exact, True
+        t3 = time.perf_counter()
         return _result(
-            results.x,
+            x,
             found=outcome is BackendOutcome.SOLVED,
             status=str(status.name),
             iterations=results.info.iter,
@@ -175,8 +196,10 @@ class ProxqpBackend(Backend):
             update_time=t1 - t0,
             setup=setup,
             warm_started=self.warm_start and (not setup or warm_start is not None),
-            pri_res=float(results.info.pri_res),
-            dua_res=float(results.info.dua_res),
+            primal_residual=float(results.info.pri_res),
+            dual_residual=float(results.info.dua_res),
+            refined=refined,
+            refine_time=t3 - t2,
         )
 
 

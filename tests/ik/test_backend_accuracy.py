@@ -1,0 +1,163 @@
+"""Every backend within 1e-6 rad/s of daqp on robots no default was tuned on.
+
+Random serial arms from random DH tables (3 to 8 joints, revolute and prismatic, random
+limits, link lengths, task costs and targets; MJCF written by ``dh_arms``), each run as a
+closed loop where every backend solves the very same tick as daqp; and the exact
+refinement of the iterative backends on its own, against the exact solution.
+"""
+
+from __future__ import annotations
+
+import mink
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import qpik
+from dh_arms import dh_model, random_dh
+from qpik.ik.backends.refine import refine
+
+OTHERS = [b.value for b in qpik.available_backends() if b.value != "daqp"]
+TOL = 1e-6  # [rad/s]
+
+
+def _arm_loop(seed: int, ticks: int = 120) -> dict[str, float]:
+    """Largest |v_backend - v_daqp| [rad/s] per backend over a closed loop on a random arm."""
+    rng = np.random.default_rng(seed)
+    joints = random_dh(rng, int(rng.integers(3, 9)))
+    model = dh_model(joints)
+    velocity = {f"j{i + 1}": j.velocity for i, j in enumerate(joints)}
+    q0 = np.array([rng.uniform(0.5 * j.lower, 0.5 * j.upper) for j in joints])
+    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, velocity)]
+    frame = mink.FrameTask(
+        "tool",
+        "site",
+        position_cost=1.0,
+        orientation_cost=float(rng.choice([0.0, 0.1, 1.0])),
+        lm_damping=float(rng.choice([0.0, 1e-3, 1.0])),
+    )
+    posture = mink.PostureTask(model, cost=float(rng.choice([1e-3, 1e-2, 1e-1])))
+    cfg = mink.Configuration(model, q0)
+    frame.set_target_from_configuration(cfg)
+    posture.set_target_from_configuration(cfg)
+    T_world_target0 = frame.transform_target_to_world.copy()
+    amplitude = float(rng.uniform(0.05, 0.3))  # [m]; large ones drive joints to limits
+    tasks = [frame, posture]
+    ref = qpik.Controller(model, tasks=tasks, limits=limits, q0=q0, solver="daqp")
+    ctrls = {b: qpik.Controller(model, tasks=tasks, limits=limits, q0=q0, solver=b) for b in OTHERS}
+    worst = dict.fromkeys(OTHERS, 0.0)
+    for k in range(ticks):
+        t = 0.01 * k
+        offset = amplitude * np.array([np.cos(3 * t) - 1.0, np.sin(3 * t), 0.5 * np.sin(2 * t)])
+        frame.set_target(mink.SE3.from_translation(offset) @ T_world_target0)
+        q = np.array(ref.q)
+        for ctrl in ctrls.values():
+            ctrl.sync(q)
+        expected = ref.step(dt=0.01)
+        assert expected.status.moves, expected.message
+        for name, ctrl in ctrls.items():
+            got = ctrl.step(dt=0.01)
+            assert got.status.moves, (name, got.message)
+            worst[name] = max(worst[name], float(np.abs(got.velocity - expected.velocity).max()))
+    return worst
+
+
+@pytest.mark.parametrize("seed", [2, 3, 23, 27])
+def test_backends_match_daqp_on_random_arms(seed: int) -> None:
+    """Arms where, without the exact refinement (``settings={"refine": False}``), osqp
+    missed by 4.5e-4 (seed 2) and 2.1e-6 (23) and proxqp by 1.0e-5 (2), 9.7e-6 (3) and
+    1.5e-6 (27) rad/s over these 120 ticks."""
+    worst = _arm_loop(seed)
+    assert all(v <= TOL for v in worst.values()), worst
+
+
+@pytest.mark.slow
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_backends_match_daqp_on_random_arms_property(seed: int) -> None:
+    worst = _arm_loop(seed, ticks=60)
+    assert all(v <= TOL for v in worst.values()), (seed, worst)
+
+
+@pytest.mark.parametrize("name", ["planar_2link", "planar_3link", "panda", "ur5e", "humanoid"])
+def test_backends_match_daqp_on_shipped_robots(name: str) -> None:
+    from scenarios import all_scenarios
+
+    sc = all_scenarios()[name]()
+    ref = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    ctrls = {
+        b: qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, solver=b)
+        for b in OTHERS
+    }
+    worst = dict.fromkeys(OTHERS, 0.0)
+    for k in range(150):
+        sc.move(0.01 * k)
+        q = np.array(ref.q)
+        for ctrl in ctrls.values():
+            ctrl.sync(q)
+        expected = ref.step(dt=0.01)
+        for b, ctrl in ctrls.items():
+            got = ctrl.step(dt=0.01)
+            worst[b] = max(worst[b], float(np.abs(got.velocity - expected.velocity).max()))
+    assert all(v <= TOL for v in worst.values()), worst
+
+
+# ----------------------------------------------------------------------- refine() alone
+
+
+def _random_qp(rng: np.random.Generator, n: int, m: int, p: int) -> dict[str, np.ndarray]:
+    M = rng.standard_normal((n + 3, n))
+    H = M.T @ M + 1e-6 * np.eye(n)  # ill-conditioned on purpose (lambda_min ~ 1e-6)
+    c = rng.standard_normal(n)
+    lb, ub = -rng.uniform(0.05, 1.0, n), rng.uniform(0.05, 1.0, n)
+    qp: dict[str, np.ndarray] = {"H": H, "c": c, "lb": lb, "ub": ub}
+    if m:
+        qp["G"], qp["h"] = rng.standard_normal((m, n)), rng.uniform(0.0, 0.5, m)
+    if p:
+        qp["A"], qp["b"] = rng.standard_normal((p, n)), np.zeros(p)
+    return qp
+
+
+def _exact(qp: dict[str, np.ndarray]) -> np.ndarray:
+    backend = qpik.make_backend("quadprog", qp["c"].shape[0])
+    res = backend.solve(
+        qp["H"], qp["c"], qp["lb"], qp["ub"], qp.get("G"), qp.get("h"), qp.get("A"), qp.get("b")
+    )
+    assert res.found
+    assert res.x is not None
+    return res.x
+
+
+def _refine(qp: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray | None:
+    return refine(
+        qp["H"], qp["c"], qp["lb"], qp["ub"], qp.get("G"), qp.get("h"), qp.get("A"), qp.get("b"), x
+    )
+
+
+@pytest.mark.parametrize(("m", "p"), [(0, 0), (4, 0), (0, 2), (5, 2)])
+def test_refine_recovers_the_exact_solution_from_a_loose_one(m: int, p: int) -> None:
+    """From the exact solution perturbed by 1e-7 (a loose iterative answer), refine gives
+    the exact one; from a perturbation of 1e-3 (a wrong active-set guess) it either gives
+    the exact one or gives up, never a wrong answer."""
+    rng = np.random.default_rng(m * 10 + p)
+    confirmed = 0
+    for _ in range(60):
+        n = int(rng.integers(2, 20))
+        qp = _random_qp(rng, n, m, p)
+        x_star = _exact(qp)
+        x = _refine(qp, x_star + 1e-7 * rng.standard_normal(n))
+        assert x is not None
+        np.testing.assert_allclose(x, x_star, atol=1e-9)
+        x = _refine(qp, x_star + 1e-3 * rng.standard_normal(n))
+        if x is not None:
+            confirmed += 1
+            np.testing.assert_allclose(x, x_star, atol=1e-9)
+    assert confirmed >= 30  # the active-set corrections work, not just the first guess
+
+
+def test_refine_gives_up_on_non_finite_or_singular_input() -> None:
+    qp = _random_qp(np.random.default_rng(0), 4, 0, 0)
+    assert _refine(qp, np.full(4, np.nan)) is None
+    singular = dict(qp, H=np.zeros((4, 4)), c=np.zeros(4))
+    assert _refine(singular, np.zeros(4)) is None

@@ -152,3 +152,25 @@ def test_top_level_help_lists_the_commands(capsys: pytest.CaptureFixture[str]) -
     out, _ = capsys.readouterr()
     for command in ("run", "validate", "specs"):
         assert command in out
+
+
+def test_a_registered_backend_can_be_named_on_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import qpik
+
+    made: list[int] = []
+
+    def factory(n: int, **kwargs: object) -> qpik.Backend:
+        made.append(n)
+        return qpik.make_backend("daqp", n, **kwargs)  # type: ignore[arg-type]
+
+    qpik.register_backend("mine", factory)
+    try:
+        args = ["run", "planar_2link_reach", "--out", str(tmp_path), "--quiet"]
+        assert cli.main([*args, "--solver", "mine"]) == 0
+    finally:
+        qpik.unregister_backend("mine")
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["solver"] == "mine"
+    assert made == [2]

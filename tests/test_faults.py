@@ -1678,7 +1678,7 @@ def test_shipped_spec_with_injected_faults(
     infeasibility, in turn) completes; its metrics count every faulty tick; the robot
     never receives a non-finite or out-of-limit command."""
     from conftest import replace_backend
-    from qpik.experiment import runner
+    from qpik.experiment import loop as runner
     from qpik.experiment.report import compute_metrics
 
     spec = qpik.load_spec(name)

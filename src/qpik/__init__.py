@@ -21,11 +21,11 @@ from ._errors import SolverError as SolverError
 from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
 from ._status import Status as Status
+from .experiment.loop import Experiment as Experiment
+from .experiment.loop import run as run
+from .experiment.loop import validate as validate_spec
 from .experiment.report import RunResult as RunResult
 from .experiment.report import TimeSeries as TimeSeries
-from .experiment.runner import Experiment as Experiment
-from .experiment.runner import run as run
-from .experiment.runner import validate as validate_spec
 from .experiment.spec import Spec as Spec
 from .experiment.spec import load_spec as load_spec
 from .experiment.spec import loads_spec as loads_spec

@@ -100,9 +100,12 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", metavar="DIR", default=None, help="run directory (default: runs/<spec name>)"
     )
+    from .experiment.spec import Mode
+    from .ik.backends.registry import backend_names
+
     p.add_argument(
         "--mode",
-        choices=("kinematic", "physics"),
+        choices=[m.value for m in Mode],
         default=None,
         help="kinematic: pure IK; physics: MuJoCo simulation with position actuators, "
         "closed loop on the measured state (default: the spec's mode)",
@@ -111,7 +114,9 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         "--solver",
         metavar="NAME",
         default=None,
-        help="QP backend overriding the spec's: daqp, osqp, proxqp or quadprog",
+        help="QP backend overriding the spec's: one of "
+        + ", ".join(backend_names())
+        + " (or a name given to qpik.register_backend)",
     )
     p.add_argument(
         "--duration",
@@ -132,7 +137,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
 @command("run", help="run an experiment spec and check its acceptance criteria")
 @_arguments(_configure_run)
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .experiment.runner import run
+    from .experiment.loop import run
 
     result = run(
         args.spec,
@@ -168,7 +173,7 @@ def _configure_validate(p: argparse.ArgumentParser) -> None:
 @_arguments(_configure_validate)
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ._errors import QpikError
-    from .experiment.runner import validate
+    from .experiment.loop import validate
 
     status = 0
     for path in args.specs:

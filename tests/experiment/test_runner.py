@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 import qpik
+from paths import REPO as ROOT
+from qpik.experiment.loop import run_loop
+from qpik.experiment.plant import KinematicPlant, PhysicsPlant
 from qpik.experiment.report import PLOTS, STATUS_NAMES, TimeSeries
-from qpik.experiment.runner import KinematicPlant, PhysicsPlant, run_loop
 from qpik.experiment.spec import Mode
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _png(path: Path) -> bool:

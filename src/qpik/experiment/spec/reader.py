@@ -1,34 +1,30 @@
-"""Experiment specs: the schema of ``tasks/*.toml`` and its strict loader.
+"""The spec reader: TOML text -> :class:`~.schema.Spec`, strict.
 
-A spec names a model and its initial keyframe, the control rate and duration, the mode
-(``kinematic`` or ``physics``), the solver, the tasks with their targets, the limits and the
-acceptance criteria of the run. :func:`load_spec` checks every key before any tick: unknown
-keys, wrong types, out-of-range or non-finite values, and names the model lacks (frames,
-joints, keyframes) raise :class:`qpik.SpecError` with the file, the key path and, when a
+:func:`load_spec` checks every key before any tick: unknown keys, wrong types, out-of-range
+or non-finite values raise :class:`qpik.SpecError` with the file, the key path and, when a
 close name exists, a "did you mean" hint::
 
     tasks/panda_circle.toml: tasks[0].postion_cost: unknown key; did you mean 'position_cost'?
 
-The schema is written out in the ``_read_*`` functions below (one per table) and documented
-for users in ``tasks/README.md``.
+Names the model must have (frames, joints, keyframes) are checked by :mod:`.checks`. The
+schema is written out in the ``_read_*`` functions below (one per table) and documented for
+users in ``tasks/README.md``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 import sys
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import mujoco
-
-from .._errors import QpikError, SpecError, did_you_mean
-from ..model.frames import LOOKUP_ORDER, frame_names, kinds_named
-from .targets import (
+from ..._errors import BackendUnavailable, QpikError, SpecError, did_you_mean
+from ...ik.backends.registry import backend_names, resolve_name
+from ...model.frames import LOOKUP_ORDER
+from ...model.resources import data_dir
+from ..targets import (
     TARGET_TYPES,
     Circle,
     ComShift,
@@ -41,348 +37,32 @@ from .targets import (
     Waypoint,
     Waypoints,
 )
+from .checks import check_against_model
+from .schema import (
+    CollisionLimitSpec,
+    ConfigurationLimitSpec,
+    Cost,
+    Criteria,
+    FreeJointLimitSpec,
+    LimitsSpec,
+    Mode,
+    PhysicsSpec,
+    Spec,
+    TaskSpec,
+    TaskType,
+    VelocityLimitSpec,
+    VideoSpec,
+    one_line,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-Vec3 = tuple[float, float, float]
-Cost = float | tuple[float, ...]
-
-
-class Mode(enum.Enum):
-    """How the runner closes the loop."""
-
-    KINEMATIC = "kinematic"
-    """The controller integrates its own velocity (pure IK)."""
-    PHYSICS = "physics"
-    """A MuJoCo simulation with position actuators; the controller reads the measured state."""
-
-
-class TaskType(enum.Enum):
-    """Task types a spec can use (each one maps to a mink task)."""
-
-    FRAME = "frame"
-    """``mink.FrameTask``: position and orientation of a frame."""
-    POSITION = "position"
-    """``mink.FrameTask`` with ``orientation_cost = 0``."""
-    ORIENTATION = "orientation"
-    """``mink.FrameTask`` with ``position_cost = 0``."""
-    RELATIVE_FRAME = "relative_frame"
-    """``mink.RelativeFrameTask``: pose of a frame in another frame."""
-    COM = "com"
-    """``mink.ComTask``: the whole-body centre of mass."""
-    POSTURE = "posture"
-    """``mink.PostureTask``: a joint configuration (regularizer / null-space task)."""
-    DAMPING = "damping"
-    """``mink.DampingTask``: penalize joint velocity."""
-    KINETIC_ENERGY = "kinetic_energy"
-    """``mink.KineticEnergyRegularizationTask``: penalize kinetic energy."""
-    LOOK_AT = "look_at"
-    """``mink.LookAtTask``: point a frame axis at a world point."""
-    AXIS_ALIGN = "axis_align"
-    """``mink.AxisAlignTask``: align a frame axis with a world direction."""
-    EQUALITY = "equality"
-    """``mink.EqualityConstraintTask``: the model's equality constraints."""
-    DOF_FREEZING = "dof_freezing"
-    """``mink.DofFreezingTask``: hold some joints still (an exact constraint by default)."""
-
-    @property
-    def value_kind(self) -> ValueKind | None:
-        """What the task's target is, or None for tasks without a target."""
-        return _VALUE_KIND.get(self)
-
-    @property
-    def channels(self) -> tuple[str, ...]:
-        """Names of the scalar error channels the runner reports for this task type."""
-        return _CHANNELS[self]
-
-
-_VALUE_KIND = {
-    TaskType.FRAME: ValueKind.POSE,
-    TaskType.POSITION: ValueKind.POSE,
-    TaskType.ORIENTATION: ValueKind.POSE,
-    TaskType.RELATIVE_FRAME: ValueKind.POSE,
-    TaskType.COM: ValueKind.POINT,
-    TaskType.LOOK_AT: ValueKind.POINT,
-    TaskType.POSTURE: ValueKind.POSTURE,
-    TaskType.AXIS_ALIGN: ValueKind.DIRECTION,
-}
-
-_CHANNELS: dict[TaskType, tuple[str, ...]] = {
-    TaskType.FRAME: ("position", "orientation"),
-    TaskType.POSITION: ("position",),
-    TaskType.ORIENTATION: ("orientation",),
-    TaskType.RELATIVE_FRAME: ("position", "orientation"),
-    TaskType.COM: ("position",),
-    TaskType.POSTURE: ("joints",),
-    TaskType.LOOK_AT: ("angle",),
-    TaskType.AXIS_ALIGN: ("angle",),
-    TaskType.DAMPING: (),
-    TaskType.KINETIC_ENERGY: (),
-    TaskType.EQUALITY: (),
-    TaskType.DOF_FREEZING: (),
-}
-
-CHANNEL_UNITS = {"position": "m", "orientation": "rad", "joints": "rad", "angle": "rad"}
-"""Unit of each error channel."""
-
-SOLVERS = ("daqp", "osqp", "proxqp", "quadprog")
-
-# ----------------------------------------------------------------------------------------
-# The spec data model
-# ----------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class TaskSpec:
-    """One task of a spec.
-
-    Attributes:
-        name: Unique name, used for error channels and acceptance criteria.
-        type: The task type.
-        path: Key path in the spec file (``tasks[2]``), for messages.
-        frame: Frame name (frame-like tasks), else None.
-        frame_type: ``site``, ``body`` or ``geom`` (resolved against the model).
-        root: Root frame of a relative frame task, else None.
-        root_type: Type of ``root``.
-        position_cost: Position cost [cost]/[m], scalar or (3,).
-        orientation_cost: Orientation cost [cost]/[rad], scalar or (3,).
-        cost: Cost of the other task types: scalar, (3,) for CoM or (nv,) for posture and
-            damping.
-        gain: Task gain in [0, 1].
-        lm_damping: Levenberg-Marquardt damping (>= 0).
-        priority: Priority level; reserved: only 0 is accepted today.
-        constraint: Enforce the task exactly (passed to ``Controller(constraints=...)``).
-        axis: Frame axis of look-at and axis-align tasks, in the frame's coordinates.
-        joints: Joint names of a dof-freezing task.
-        equalities: Equality names of an equality task (None: all of the model's).
-        target: How the reference moves; None holds the start value.
-    """
-
-    name: str
-    type: TaskType
-    path: str
-    frame: str | None = None
-    frame_type: str | None = None
-    root: str | None = None
-    root_type: str | None = None
-    position_cost: Cost = 1.0
-    orientation_cost: Cost = 1.0
-    cost: Cost = 1.0
-    gain: float = 1.0
-    lm_damping: float = 0.0
-    priority: int = 0
-    constraint: bool = False
-    axis: Vec3 = (0.0, 0.0, 1.0)
-    joints: tuple[str, ...] = ()
-    equalities: tuple[str, ...] | None = None
-    target: Target | None = None
-
-    @property
-    def channels(self) -> tuple[str, ...]:
-        """Error channel names of this task, ``"<name>.<channel>"``."""
-        return tuple(f"{self.name}.{c}" for c in self.type.channels)
-
-
-@dataclass(frozen=True)
-class ConfigurationLimitSpec:
-    """``mink.ConfigurationLimit`` settings.
-
-    Attributes:
-        gain: Fraction of the distance to a limit a joint may close per tick, in (0, 1].
-        min_distance: Margin kept from the joint ranges [rad] or [m].
-    """
-
-    gain: float = 0.95
-    min_distance: float = 0.0
-
-
-@dataclass(frozen=True)
-class VelocityLimitSpec:
-    """Joint velocity limits.
-
-    Attributes:
-        scale: Factor on the robot's velocity limits (> 0).
-        joints: Joint name -> maximum speed [rad/s] or [m/s], overriding the robot's.
-    """
-
-    scale: float = 1.0
-    joints: Mapping[str, float] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class FreeJointLimitSpec:
-    """``mink.FreeJointVelocityLimit`` settings (None leaves a part free).
-
-    Attributes:
-        max_linear_velocity: Base linear speed [m/s].
-        max_angular_velocity: Base angular speed [rad/s].
-    """
-
-    max_linear_velocity: float | None = None
-    max_angular_velocity: float | None = None
-
-
-@dataclass(frozen=True)
-class CollisionLimitSpec:
-    """``mink.CollisionAvoidanceLimit`` settings.
-
-    Attributes:
-        pairs: Pairs of geom-name groups to keep apart.
-        min_distance: Minimum distance between geoms [m].
-        detection_distance: Distance at which the limit becomes active [m].
-        gain: Approach gain in (0, 1].
-    """
-
-    pairs: tuple[tuple[tuple[str, ...], tuple[str, ...]], ...] = ()
-    min_distance: float = 0.005
-    detection_distance: float = 0.01
-    gain: float = 0.85
-
-
-@dataclass(frozen=True)
-class LimitsSpec:
-    """The limits of a run. ``None`` turns a limit off; every default is on.
-
-    ``default`` is True when nothing was overridden, in which case the runner passes
-    ``limits=None`` to the controller (qpik's own safe default set).
-    """
-
-    configuration: ConfigurationLimitSpec | None = ConfigurationLimitSpec()
-    velocity: VelocityLimitSpec | None = VelocityLimitSpec()
-    free_joint: FreeJointLimitSpec | None = FreeJointLimitSpec()
-    collision: CollisionLimitSpec | None = None
-    default: bool = True
-
-
-@dataclass(frozen=True)
-class Criteria:
-    """Acceptance criteria of a run (None: not checked).
-
-    Attributes:
-        settling_time: Errors before this time [s] are ignored by the error criteria.
-        max_error: Error channel -> maximum error after settling [m] or [rad].
-        rms_error: Error channel -> maximum RMS error after settling.
-        final_error: Error channel -> maximum error at the last tick.
-        max_joint_limit_violations: Maximum number of (tick, joint) position violations.
-        max_velocity_limit_violations: Maximum number of (tick, joint) velocity violations.
-        max_non_ok_ticks: Maximum number of ticks whose status is not OK.
-    """
-
-    settling_time: float = 0.0
-    max_error: Mapping[str, float] = field(default_factory=dict)
-    rms_error: Mapping[str, float] = field(default_factory=dict)
-    final_error: Mapping[str, float] = field(default_factory=dict)
-    max_joint_limit_violations: int | None = None
-    max_velocity_limit_violations: int | None = None
-    max_non_ok_ticks: int | None = None
-
-
-@dataclass(frozen=True)
-class PhysicsSpec:
-    """Settings of physics mode.
-
-    Attributes:
-        timestep: Simulation time step [s]; None keeps the model's.
-        gravity_compensation: Add the gravity and Coriolis forces (``qfrc_bias``) of the
-            actuated joints as a feedforward joint force, as a real arm's joint controller
-            does.
-        velocity_feedforward: Lead each position command by ``(kv / kp) v`` (the
-            actuator's damping over stiffness times the commanded velocity), so the
-            position actuator's damping acts on the velocity *error* instead of braking
-            every motion. Without it a damped servo (time constant ``kv / kp``, 0.1 s on
-            the shipped arms) cannot follow a controller that re-reads the measured state
-            every tick.
-    """
-
-    timestep: float | None = None
-    gravity_compensation: bool = False
-    velocity_feedforward: bool = True
-
-
-@dataclass(frozen=True)
-class VideoSpec:
-    """Video settings: frame rate [Hz] and image size [px]."""
-
-    fps: float = 30.0
-    width: int = 640
-    height: int = 480
-
-
-@dataclass(frozen=True)
-class Spec:
-    """A validated experiment spec (see the module docstring and ``tasks/README.md``).
-
-    Attributes:
-        source: The file it was read from (None for specs built in code).
-        name: Short name (the file's stem).
-        description: One-line description.
-        model: Shipped robot name, or a path to an MJCF file.
-        keyframe: Initial keyframe name, or None for the model's ``qpos0``.
-        rate: Control rate [Hz].
-        duration: Run length [s].
-        mode: Default mode.
-        modes: Modes the spec supports (its acceptance criteria hold in each).
-        solver: QP backend name.
-        solver_settings: Backend settings merged over qpik's defaults.
-        damping: Global Levenberg-Marquardt damping of the controller.
-        tasks: The tasks, in order.
-        limits: The limits.
-        physics: Physics-mode settings.
-        acceptance: Criteria of every mode.
-        acceptance_by_mode: Per-mode criteria overriding ``acceptance``.
-        video: Video settings.
-    """
-
-    source: Path | None
-    name: str
-    description: str
-    model: str
-    keyframe: str | None
-    rate: float
-    duration: float
-    mode: Mode
-    modes: tuple[Mode, ...]
-    solver: str
-    solver_settings: Mapping[str, Any]
-    damping: float
-    tasks: tuple[TaskSpec, ...]
-    limits: LimitsSpec
-    physics: PhysicsSpec
-    acceptance: Criteria
-    acceptance_by_mode: Mapping[Mode, Criteria]
-    video: VideoSpec
-
-    @property
-    def dt(self) -> float:
-        """Control period [s]."""
-        return 1.0 / self.rate
-
-    @property
-    def channels(self) -> tuple[str, ...]:
-        """Every error channel of the spec's tasks, in task order."""
-        return tuple(c for t in self.tasks for c in t.channels)
-
-    def criteria(self, mode: Mode) -> Criteria:
-        """The acceptance criteria that apply in ``mode``."""
-        return self.acceptance_by_mode.get(mode, self.acceptance)
-
-    def display_name(self) -> str:
-        """The file as given by the user (for messages), or the spec's name."""
-        return str(self.source) if self.source is not None else self.name
-
-
-# ----------------------------------------------------------------------------------------
-# Loading
-# ----------------------------------------------------------------------------------------
-
 
 def shipped_specs() -> dict[str, Path]:
     """Shipped spec files by name (stem), sorted by name."""
-    from ..model.resources import data_dir
-
     try:
         folder = data_dir("tasks")
     except QpikError:
@@ -432,21 +112,31 @@ def loads_spec(text: str, *, source: str | Path | None = None, check_model: bool
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise SpecError(f"{ctx.file}: not valid TOML: {_one_line(str(err))}") from None
+        raise SpecError(f"{ctx.file}: not valid TOML: {one_line(str(err))}") from None
     spec = _read_spec(ctx, data, name=name, source=Path(source) if source is not None else None)
     if check_model:
         spec = check_against_model(spec)
     return spec
 
 
-def spec_error(spec: Spec, key: str, message: str) -> SpecError:
-    """A :class:`SpecError` about ``key`` of ``spec`` (``key`` may be empty)."""
-    where = f"{key}: " if key else ""
-    return SpecError(f"{spec.display_name()}: {where}{_one_line(message)}")
+def resolve_solver(name: str, *, error: Callable[[str], SpecError] = SpecError) -> str:
+    """The registry name of QP backend ``name`` (a spec's ``[solver] name``, ``--solver``).
 
+    Backend names are strings only here, at the spec and command-line boundary; they are
+    resolved once, through the backend registry, so a backend added with
+    :func:`qpik.register_backend` is accepted like a built-in one.
 
-def _one_line(message: str) -> str:
-    return " ".join(str(message).split())
+    Args:
+        name: The name as the user wrote it (case-insensitive; aliases accepted).
+        error: Builds the exception from the one-line message (adds file and key path).
+    """
+    try:
+        return resolve_name(name)
+    except BackendUnavailable:
+        names = backend_names()
+        raise error(
+            f"unknown solver {name!r}{did_you_mean(name, names)} (choose from {', '.join(names)})"
+        ) from None
 
 
 class _Ctx:
@@ -455,7 +145,7 @@ class _Ctx:
 
     def error(self, path: str, message: str) -> SpecError:
         where = f"{path}: " if path else ""
-        return SpecError(f"{self.file}: {where}{_one_line(message)}")
+        return SpecError(f"{self.file}: {where}{one_line(message)}")
 
 
 _MISSING: Any = object()
@@ -697,7 +387,7 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
 
 def _read_solver(ctx: _Ctx, data: Any) -> tuple[str, dict[str, Any], float]:
     t = _Table(ctx, "solver", data, ("name", "damping", "settings"))
-    name = t.string("name", "daqp", choices=SOLVERS)
+    name = resolve_solver(t.string("name", "daqp"), error=lambda m: ctx.error("solver.name", m))
     damping = t.number("damping", 1e-12, ge=0.0)
     raw = t.raw("settings", {})
     if not isinstance(raw, dict):
@@ -816,7 +506,7 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
     if t.has("equalities"):
         values["equalities"] = _names(ctx, t.at("equalities"), t.raw("equalities"))
     values["gain"] = t.number("gain", 1.0, ge=0.0, le=1.0)
-    values["lm_damping"] = t.number("lm_damping", 0.0, ge=0.0)
+    values["lm_damping"] = t.number("lm_damping", None, ge=0.0)
     values["priority"] = t.integer("priority", 0, ge=0)
     if values["priority"] != 0:
         # Reserved for hierarchical (strict-priority) solving; refuse rather than ignore.
@@ -1156,149 +846,3 @@ def _read_error_bounds(
                 + "}",
             )
     return bounds
-
-
-# ----------------------------------------------------------------------------------------
-# Checks against the model
-# ----------------------------------------------------------------------------------------
-
-
-def load_spec_robot(spec: Spec) -> Any:
-    """Load the robot a spec names; a missing model is a :class:`SpecError` on ``model``."""
-    from ..model.robot import load_robot
-
-    model: str | Path = spec.model
-    if spec.source is not None and (spec.model.endswith(".xml") or "/" in spec.model):
-        candidate = spec.source.parent / spec.model
-        model = candidate if candidate.exists() else Path(spec.model)
-    try:
-        return load_robot(model)
-    except QpikError as err:
-        raise spec_error(spec, "model", str(err)) from None
-
-
-def _names_of(model: mujoco.MjModel, obj: mujoco.mjtObj, count: int) -> list[str]:
-    names = (mujoco.mj_id2name(model, obj, i) for i in range(count))
-    return [n for n in names if n]
-
-
-def _resolve_frame(
-    spec: Spec, model: mujoco.MjModel, path: str, name: str, frame_type: str | None
-) -> str:
-    found = kinds_named(model, name)
-    if frame_type is not None:
-        if frame_type in found:
-            return frame_type
-        hint = did_you_mean(name, frame_names(model, frame_type))
-        other = found
-        also = f" (it is a {other[0]}: set {path}_type = {other[0]!r})" if other else ""
-        raise spec_error(spec, path, f"{frame_type} {name!r} not found in the model{hint}{also}")
-    if found:
-        return found[0]
-    every = frame_names(model, "site") + frame_names(model, "body")
-    hint = did_you_mean(name, every)
-    listing = ", ".join(every[:30]) + (" ..." if len(every) > 30 else "")
-    raise spec_error(
-        spec, path, f"no site, body or geom named {name!r} in the model{hint} (frames: {listing})"
-    )
-
-
-def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec:
-    """Check the names a spec uses against its model; resolve frame types.
-
-    Args:
-        spec: A structurally valid spec.
-        model: The model to check against; None loads the spec's robot.
-
-    Returns:
-        The spec with every ``frame_type`` / ``root_type`` filled in.
-    """
-    if model is None:
-        model = _model_of(load_spec_robot(spec))
-    keys = _names_of(model, mujoco.mjtObj.mjOBJ_KEY, model.nkey)
-    joints = _names_of(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)
-    if spec.keyframe is not None and spec.keyframe not in keys:
-        hint = did_you_mean(spec.keyframe, keys)
-        raise spec_error(
-            spec,
-            "keyframe",
-            f"keyframe {spec.keyframe!r} not found in the model{hint} "
-            f"(keyframes: {', '.join(keys) or 'none'})",
-        )
-    tasks = []
-    for task in spec.tasks:
-        changes: dict[str, Any] = {}
-        if task.frame is not None:
-            changes["frame_type"] = _resolve_frame(
-                spec, model, f"{task.path}.frame", task.frame, task.frame_type
-            )
-        if task.root is not None:
-            changes["root_type"] = _resolve_frame(
-                spec, model, f"{task.path}.root", task.root, task.root_type
-            )
-        if (
-            task.type in (TaskType.POSTURE, TaskType.DAMPING)
-            and isinstance(task.cost, tuple)
-            and len(task.cost) != model.nv
-        ):
-            raise spec_error(
-                spec,
-                f"{task.path}.cost",
-                f"expected a number or an array of length nv = {model.nv}, "
-                f"got an array of length {len(task.cost)}",
-            )
-        for i, j in enumerate(task.joints):
-            _check_joint(spec, f"{task.path}.joints[{i}]", j, joints)
-        if task.type is TaskType.EQUALITY:
-            eqs = _names_of(model, mujoco.mjtObj.mjOBJ_EQUALITY, model.neq)
-            if model.neq == 0:
-                raise spec_error(spec, task.path, "the model has no equality constraints")
-            for i, e in enumerate(task.equalities or ()):
-                if e not in eqs:
-                    raise spec_error(
-                        spec,
-                        f"{task.path}.equalities[{i}]",
-                        f"equality {e!r} not found{did_you_mean(e, eqs)}",
-                    )
-        target = task.target
-        tpath = f"{task.path}.target"
-        if isinstance(target, (Static, Offset)):
-            for j in target.joints:
-                _check_joint(spec, f"{tpath}.joints.{j}", j, joints)
-        if isinstance(target, Keyframe) and target.keyframe not in keys:
-            raise spec_error(
-                spec,
-                f"{tpath}.keyframe",
-                f"keyframe {target.keyframe!r} not found in the model"
-                f"{did_you_mean(target.keyframe, keys)} (keyframes: {', '.join(keys) or 'none'})",
-            )
-        tasks.append(dataclasses.replace(task, **changes) if changes else task)
-    lim = spec.limits
-    if lim.velocity is not None:
-        for j in lim.velocity.joints:
-            _check_joint(spec, f"limits.velocity.joints.{j}", j, joints)
-    if lim.collision is not None:
-        geoms = _names_of(model, mujoco.mjtObj.mjOBJ_GEOM, model.ngeom)
-        for i, pair in enumerate(lim.collision.pairs):
-            for side, group in enumerate(pair):
-                for k, g in enumerate(group):
-                    if g not in geoms:
-                        raise spec_error(
-                            spec,
-                            f"limits.collision.pairs[{i}][{side}][{k}]",
-                            f"geom {g!r} not found in the model{did_you_mean(g, geoms)}",
-                        )
-    return dataclasses.replace(spec, tasks=tuple(tasks))
-
-
-def _check_joint(spec: Spec, path: str, name: str, joints: list[str]) -> None:
-    if name not in joints:
-        hint = did_you_mean(name, joints)
-        raise spec_error(spec, path, f"joint {name!r} not found in the model{hint}")
-
-
-def _model_of(robot: Any) -> mujoco.MjModel:
-    """The ``MjModel`` of a :class:`qpik.Robot` (or an ``MjModel`` itself)."""
-    if isinstance(robot, mujoco.MjModel):
-        return robot
-    return robot.model

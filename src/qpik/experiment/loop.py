@@ -1,0 +1,528 @@
+"""The control loop: a spec becomes an :class:`Experiment`, which :func:`run` ticks.
+
+Both modes share one loop (:func:`run_loop`); only the *plant* differs (see
+:mod:`.plant`). Each tick: measure -> (sync) -> update the task targets for time ``t`` ->
+record the task errors of the measured state against those targets -> ``controller.step``
+-> command the plant.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import mink
+import mujoco
+import numpy as np
+from mink.tasks.task import BaseTask
+
+from .._errors import (
+    BackendConfigError,
+    BackendUnavailable,
+    QpikError,
+    SpecError,
+    did_you_mean,
+)
+from .._status import Status
+from ..ik.controller import Controller
+from ..ik.qp import kernels as _kernels
+from ..model.robot import Robot
+from .build import build_limits, build_tasks, velocity_limits
+from .plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
+from .report import (
+    METRICS_FILE,
+    TIMESERIES_FILE,
+    JointTable,
+    RunResult,
+    TimeSeries,
+    compute_metrics,
+    summary_table,
+    write_metrics,
+    write_plots,
+)
+from .spec import (
+    Mode,
+    Spec,
+    check_against_model,
+    load_spec,
+    load_spec_robot,
+    resolve_solver,
+    spec_error,
+)
+
+_STATUS_CODE = {s: i for i, s in enumerate(Status)}
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """What one tick of an :class:`Experiment` measured and did.
+
+    Attributes:
+        t: Time of the tick [s].
+        q: Configuration measured at the start of the tick, (nq,).
+        errors: Task errors at ``q`` against the targets of time ``t``, (C,).
+        result: The controller's :class:`qpik.StepResult`.
+        qvel: Measured velocity (physics) or None, (nv,).
+    """
+
+    t: float
+    q: np.ndarray
+    errors: np.ndarray
+    result: Any
+    qvel: np.ndarray | None
+
+
+class Experiment:
+    """A spec made live: robot, tasks with their trajectories, limits, controller and plant.
+
+    ``Experiment`` is what :func:`run` ticks; use it directly to step a spec by hand (for
+    example to perturb the simulation between ticks)::
+
+        exp = qpik.Experiment(qpik.load_spec("panda_circle"), mode="physics")
+        record = exp.tick()
+        exp.plant.data.qpos[0] += 0.05   # push the simulated arm
+        exp.tick()                       # the controller has synced to the pushed state
+
+    The robot's MJCF is compiled once: the checks of the spec against the model, the
+    tasks, the limits and the controller share that model. Physics mode compiles the
+    robot's scene (``scene.xml``: the robot plus a floor, another file) once more for the
+    simulation; kinematic mode compiles the scene only if something renders it.
+
+    Args:
+        spec: A spec (or a path or shipped name, read with :func:`load_spec`).
+        mode: ``"kinematic"`` or ``"physics"``; None uses the spec's mode.
+        solver: QP backend overriding the spec's (any registered backend name).
+        robot: The spec's robot, already loaded (to share one compiled model between
+            experiments); default: loaded from ``spec.model``.
+
+    Raises:
+        SpecError: When the spec cannot be built (missing frames, a solver setting the
+            backend rejects, a mode the spec does not allow...).
+    """
+
+    def __init__(
+        self,
+        spec: Spec | str | Path,
+        *,
+        mode: Mode | str | None = None,
+        solver: str | None = None,
+        robot: Robot | None = None,
+    ) -> None:
+        if not isinstance(spec, Spec):
+            # Checked against the model below, on the one compiled robot.
+            spec = load_spec(spec, check_model=False)
+        self.mode = _mode(spec, mode)
+        if solver is not None:
+            spec = _with_solver(spec, solver)
+        self.robot = robot if robot is not None else load_spec_robot(spec)
+        model = self.robot.model
+        self.model = model
+        self.spec = spec = check_against_model(spec, model)
+        q0 = np.array(model.key(spec.keyframe).qpos if spec.keyframe else model.qpos0, dtype=float)
+        self.q0 = q0
+        self.scene: mujoco.MjModel | None = None
+        if self.mode is Mode.PHYSICS:
+            self.scene = self._physics_scene()
+            self.dt = self.scene.opt.timestep * max(1, round(spec.dt / self.scene.opt.timestep))
+        else:
+            self.dt = spec.dt
+        self._config = mink.Configuration(model, q0)
+        self._bindings = build_tasks(spec, self._config, dt=self.dt)
+        objectives = [b.task for b in self._bindings if not b.spec.constraint]
+        constraints = [cast(mink.Task, b.task) for b in self._bindings if b.spec.constraint]
+        self.vmax = velocity_limits(spec, self.robot)
+        try:
+            self.controller = Controller(
+                self.robot,
+                tasks=objectives,
+                limits=build_limits(spec, self.robot, self.vmax),
+                constraints=constraints,
+                solver=spec.solver,
+                solver_settings=dict(spec.solver_settings) or None,
+                damping=spec.damping,
+                q0=q0,
+            )
+        except QpikError as err:
+            raise spec_error(spec, _error_key(err), str(err)) from None
+        self.joints = JointTable.from_model(model, self.vmax)
+        self.channels = spec.channels
+        if self.scene is not None:
+            self.plant: Plant = PhysicsPlant.from_robot(
+                self.robot,
+                q0,
+                dt=self.dt,
+                scene=self.scene,
+                gravity_compensation=spec.physics.gravity_compensation,
+                velocity_feedforward=spec.physics.velocity_feedforward,
+            )
+        else:
+            self.plant = KinematicPlant(self.controller, scene=self._render_scene)
+        self.tick_count = 0
+
+    @property
+    def time(self) -> float:
+        """Time of the next tick [s]."""
+        return self.tick_count * self.dt
+
+    @property
+    def tasks(self) -> list[BaseTask]:
+        """The tasks, in spec order (objectives and constraints)."""
+        return [b.task for b in self._bindings]
+
+    def n_ticks(self, duration: float | None = None) -> int:
+        """Ticks in ``duration`` [s] (default: the spec's)."""
+        d = self.spec.duration if duration is None else duration
+        return max(1, round(d / self.dt))
+
+    def tick(self) -> TickRecord:
+        """Run one control tick: measure, sync, set targets, record errors, step, command."""
+        t = self.time
+        q = self.plant.measure()
+        if self.plant.closed_loop:
+            self.controller.sync(q)
+        first = self.tick_count == 0
+        for b in self._bindings:
+            b.update(t, first=first)
+        self._config.update(q)
+        errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
+        result = self.controller.step(dt=self.dt)
+        self.plant.command(np.asarray(result.q), np.asarray(result.velocity))
+        self.tick_count += 1
+        return TickRecord(t, q, errors, result, self.plant.measured_velocity())
+
+    # -- construction helpers --------------------------------------------------------
+
+    def _render_scene(self) -> mujoco.MjModel | None:
+        """The robot's scene for rendering a kinematic run (None: render the robot)."""
+        try:
+            return robot_scene(self.robot)
+        except (QpikError, ValueError):
+            return None
+
+    def _physics_scene(self) -> mujoco.MjModel:
+        spec = self.spec
+        try:
+            scene = robot_scene(self.robot)
+        except (QpikError, ValueError) as err:
+            raise spec_error(spec, "model", f"cannot load the robot's scene: {err}") from None
+        if spec.physics.timestep is not None:
+            scene.opt.timestep = spec.physics.timestep
+        if spec.dt < scene.opt.timestep * 0.5:
+            raise spec_error(
+                spec,
+                "run.rate",
+                f"control period {spec.dt:g} s is shorter than the physics time step "
+                f"{scene.opt.timestep:g} s",
+            )
+        if not joint_actuators(self.robot, scene):
+            raise spec_error(
+                spec, "run.mode", "physics mode needs position actuators; the model has none"
+            )
+        return scene
+
+
+def _error_key(err: Exception) -> str:
+    """The spec key a controller construction error is about."""
+    if isinstance(err, BackendUnavailable):
+        return "solver.name"
+    if isinstance(err, BackendConfigError):
+        return "solver.settings"
+    return ""
+
+
+def _mode(spec: Spec, mode: Mode | str | None) -> Mode:
+    if mode is None:
+        return spec.mode
+    if isinstance(mode, str):
+        names = [m.value for m in Mode]
+        if mode not in names:
+            raise SpecError(
+                f"unknown mode {mode!r}{did_you_mean(mode, names)} (choose from {', '.join(names)})"
+            )
+        mode = Mode(mode)
+    return mode
+
+
+def _with_solver(spec: Spec, solver: str) -> Spec:
+    name = resolve_solver(solver)
+    if name != spec.solver:
+        # Settings belong to the spec's backend; another backend starts from its defaults.
+        spec = dataclasses.replace(spec, solver=name, solver_settings={})
+    return spec
+
+
+# ----------------------------------------------------------------------------------------
+# The loop and run()
+# ----------------------------------------------------------------------------------------
+
+
+class _Recorder:
+    """Preallocated per-tick arrays (no growth in the loop)."""
+
+    def __init__(self, exp: Experiment, n: int) -> None:
+        m = exp.model
+        self.n = 0
+        self.t = np.zeros(n)
+        self.q = np.zeros((n, m.nq))
+        self.velocity = np.zeros((n, m.nv))
+        self.qvel = np.zeros((n, m.nv))
+        self.errors = np.zeros((n, len(exp.channels)))
+        self.status = np.zeros(n, dtype=np.int8)
+        self.solve_time = np.zeros(n)
+        self.tick_time = np.zeros(n)
+        self.sigma_min = np.full(n, np.nan)
+        self.iterations = np.zeros(n, dtype=np.int32)
+
+    def add(self, rec: TickRecord) -> None:
+        i = self.n
+        r = rec.result
+        self.t[i] = rec.t
+        self.q[i] = rec.q
+        self.velocity[i] = r.velocity
+        self.qvel[i] = r.velocity if rec.qvel is None else rec.qvel
+        self.errors[i] = rec.errors
+        self.status[i] = _STATUS_CODE[r.status]
+        self.solve_time[i] = r.solve_time
+        self.tick_time[i] = r.tick_time
+        sigma = getattr(r, "sigma_min", None)
+        self.sigma_min[i] = np.nan if sigma is None else sigma
+        self.iterations[i] = getattr(r, "iterations", 0) or 0
+        self.n += 1
+
+    def series(self, exp: Experiment) -> TimeSeries:
+        n = self.n
+        return TimeSeries(
+            t=self.t[:n],
+            q=self.q[:n],
+            velocity=self.velocity[:n],
+            qvel=self.qvel[:n],
+            errors=self.errors[:n],
+            error_names=tuple(exp.channels),
+            status=self.status[:n],
+            solve_time=self.solve_time[:n],
+            tick_time=self.tick_time[:n],
+            sigma_min=self.sigma_min[:n],
+            iterations=self.iterations[:n],
+            joints=exp.joints,
+        )
+
+
+def run_loop(
+    exp: Experiment,
+    n_ticks: int,
+    *,
+    on_tick: Callable[[TickRecord], None] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> TimeSeries:
+    """Tick ``exp`` ``n_ticks`` times and return the recorded time series.
+
+    This is the one control loop of qpik (both modes; the plant makes the difference).
+
+    Args:
+        exp: The experiment to tick.
+        n_ticks: Number of control ticks.
+        on_tick: Called with every :class:`TickRecord` (video capture, custom logging).
+        progress: Called with the number of ticks done, every few ticks.
+    """
+    rec = _Recorder(exp, n_ticks)
+    every = max(1, n_ticks // 200)
+    for k in range(n_ticks):
+        record = exp.tick()
+        rec.add(record)
+        if on_tick is not None:
+            on_tick(record)
+        if progress is not None and (k + 1) % every == 0:
+            progress(k + 1)
+    if progress is not None:
+        progress(n_ticks)
+    return rec.series(exp)
+
+
+def run(
+    spec: Spec | str | Path,
+    *,
+    out: str | Path | None = None,
+    mode: Mode | str | None = None,
+    solver: str | None = None,
+    duration: float | None = None,
+    video: bool = False,
+    progress: bool = True,
+    viewer: bool = False,
+) -> RunResult:
+    """Run a spec headless and write its outputs.
+
+    Writes into ``out``: ``metrics.json``, ``timeseries.npz``, the PNG plots of
+    :data:`qpik.experiment.report.PLOTS`, a copy of the spec (``spec.toml``) and, with ``video``,
+    ``video.mp4``.
+
+    Args:
+        spec: A :class:`Spec`, a spec file, or the name of a shipped spec.
+        out: Run directory; default ``runs/<spec name>`` relative to the working directory.
+        mode: ``"kinematic"`` or ``"physics"``; default the spec's mode.
+        solver: QP backend overriding the spec's: a name of
+            :func:`qpik.ik.backends.registry.backend_names` (built-in or registered).
+        duration: Run length [s] overriding the spec's.
+        video: Also render an MP4 offscreen.
+        progress: Show a progress bar and the summary table (rich, on stderr).
+        viewer: Show the run in MuJoCo's passive viewer (needs a display).
+
+    Returns:
+        The :class:`RunResult` (metrics, time series, acceptance, files).
+
+    Raises:
+        SpecError: The spec is malformed or cannot be built.
+    """
+    from rich.console import Console
+
+    if not isinstance(spec, Spec):
+        spec = load_spec(spec)
+    if duration is not None:
+        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+            raise SpecError(f"duration must be a positive number of seconds, got {duration!r}")
+        spec = dataclasses.replace(spec, duration=float(duration))
+    console = Console(stderr=True)
+    if progress:
+        # Building the controller compiles qpik's kernels on first use (then cached).
+        with console.status("preparing qpik's compiled kernels (first use only: about 10 s)"):
+            _kernels.warm_up()
+    exp = Experiment(spec, mode=mode, solver=solver)
+    spec = exp.spec
+    if exp.mode not in spec.modes:
+        raise spec_error(
+            spec,
+            "run.modes",
+            f"this spec does not support {exp.mode.value!r} mode "
+            f"(supported: {', '.join(m.value for m in spec.modes)})",
+        )
+    out_dir = Path(out) if out is not None else Path("runs") / spec.name
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n = exp.n_ticks()
+    if abs(exp.dt - spec.dt) > 1e-9 * spec.dt:
+        # Physics runs a whole number of simulation steps per control tick.
+        console.print(
+            f"[yellow]{spec.name}: control rate {spec.rate:g} Hz is not a divisor of the "
+            f"physics rate; running at {1.0 / exp.dt:g} Hz[/yellow]"
+        )
+    on_tick, finish_video = _capture(exp, out_dir, video=video, viewer=viewer, console=console)
+    started = time.perf_counter()
+    if progress:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        with Progress(
+            TextColumn(f"[bold]{spec.name}[/bold] {exp.mode.value}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("ticks"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=console,
+        ) as bar:
+            job = bar.add_task("run", total=n)
+            ts = run_loop(exp, n, on_tick=on_tick, progress=lambda k: bar.update(job, completed=k))
+    else:
+        ts = run_loop(exp, n, on_tick=on_tick)
+    wall = time.perf_counter() - started
+    files: dict[str, Path] = {}
+    video_path = finish_video()
+    info = {
+        "spec": spec.name,
+        "source": str(spec.source) if spec.source else None,
+        "description": spec.description,
+        "model": spec.model,
+        "mode": exp.mode.value,
+        "solver": spec.solver,
+        "rate": 1.0 / exp.dt,
+        "requested_rate": spec.rate,
+        "dt": exp.dt,
+        "duration": spec.duration,
+        "wall_time": wall,
+        "real_time_factor": (n * exp.dt) / wall if wall > 0 else None,
+    }
+    if isinstance(exp.plant, PhysicsPlant):
+        info["physics"] = {
+            "timestep": exp.plant.model.opt.timestep,
+            "decimation": exp.plant.decimation,
+            "gravity_compensation": spec.physics.gravity_compensation,
+            "velocity_feedforward": spec.physics.velocity_feedforward,
+        }
+    metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
+    if video_path is not None:
+        metrics["video"] = video_path.name
+    ts.save(out_dir / TIMESERIES_FILE)
+    write_metrics(metrics, out_dir / METRICS_FILE)
+    files["metrics"] = out_dir / METRICS_FILE
+    files["timeseries"] = out_dir / TIMESERIES_FILE
+    files.update(write_plots(ts, out_dir, title=f"{spec.name} ({exp.mode.value})"))
+    if spec.source is not None and spec.source.is_file():
+        shutil.copyfile(spec.source, out_dir / "spec.toml")
+        files["spec"] = out_dir / "spec.toml"
+    if video_path is not None:
+        files["video"] = video_path
+    result = RunResult(out=out_dir, metrics=metrics, timeseries=ts, files=files, spec=spec)
+    if progress:
+        console.print(summary_table(result))
+        console.print(f"outputs in {out_dir}")
+    return result
+
+
+def _capture(
+    exp: Experiment, out: Path, *, video: bool, viewer: bool, console: Any
+) -> tuple[Callable[[TickRecord], None] | None, Callable[[], Path | None]]:
+    """Per-tick hooks for the video and the viewer, and a finisher returning the video."""
+    hooks: list[Callable[[TickRecord], None]] = []
+    finishers: list[Callable[[], Path | None]] = []
+    if video:
+        from .media import VideoWriter
+
+        writer = VideoWriter.open(exp, out / "video.mp4", console=console)
+        if writer is not None:
+            hooks.append(writer.on_tick)
+            finishers.append(writer.close)
+    if viewer:
+        from .media import open_viewer
+
+        view = open_viewer(exp, console=console)
+        if view is not None:
+            hooks.append(view.on_tick)
+            finishers.append(view.close)
+
+    def on_tick(rec: TickRecord) -> None:
+        for h in hooks:
+            h(rec)
+
+    def finish() -> Path | None:
+        path = None
+        for f in finishers:
+            p = f()
+            path = p if p is not None else path
+        return path
+
+    return (on_tick if hooks else None), finish
+
+
+def validate(spec: str | Path | Spec, *, modes: Sequence[Mode] | None = None) -> Spec:
+    """Check a spec completely without ticking: schema, model names, and that the
+    controller (and, for physics, the simulation) can be built in each of its modes.
+
+    Raises:
+        SpecError: The first problem, with the file and key path.
+    """
+    if not isinstance(spec, Spec):
+        spec = load_spec(spec)
+    checked = spec
+    for m in modes or spec.modes:
+        checked = Experiment(spec, mode=m).spec
+    return checked

@@ -1,9 +1,10 @@
 """Write your own control loop around qpik.Controller (closed loop on a MuJoCo simulation).
 
-qpik.run() already has this loop (see examples/physics_run.py); this script shows what it
-does, for when you need your own: every tick it reads the *measured* joint positions from
-the simulation, syncs the controller, moves the task target, steps the controller and
-sends the result to the arm's position actuators.
+qpik.run() already has this loop (see examples/physics_run.py); this script shows the
+pieces, for when you need your own: every tick it reads the *measured* joint positions
+from the simulated arm (qpik.PhysicsPlant, the same plant qpik.run() uses in physics
+mode), syncs the controller, moves the task target, steps the controller and sends the
+result to the arm's position actuators.
 
     python examples/closed_loop_arm.py --duration 2 --out runs/closed_loop_arm
 """
@@ -16,7 +17,6 @@ import math
 from pathlib import Path
 
 import mink
-import mujoco
 import numpy as np
 
 import qpik
@@ -30,31 +30,26 @@ def main() -> None:
 
     robot = qpik.load_robot("panda")
     q0 = robot.keyframes["home"]
-    tcp = mink.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
-    posture = mink.PostureTask(robot.model, cost=1e-2)
+    tcp = qpik.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
+    posture = qpik.PostureTask(robot.model, cost=1e-2)
     ctrl = qpik.Controller(robot, tasks=[tcp, posture], solver="daqp", q0=q0)
     tcp.set_target_from_configuration(ctrl.configuration)
     posture.set_target_from_configuration(ctrl.configuration)
     start = tcp.transform_target_to_world.copy()
 
-    # The simulated arm: the robot's scene (with a floor), a separate model and data.
-    sim = qpik.load_model("panda", scene=True)
-    data = mujoco.MjData(sim)
-    data.qpos[:] = q0
-    act = np.array([robot.joint_actuators[j] for j in robot.joint_names])
-    # Position actuators pull with kp (ctrl - q) - kv qdot. Leading the command by
-    # (kv / kp) v makes their damping act on the velocity error instead of on all motion.
-    lead = -sim.actuator_biasprm[act, 2] / sim.actuator_gainprm[act, 0]
-    data.ctrl[act] = q0
-    mujoco.mj_forward(sim, data)
-
-    rate = 250.0  # control rate [Hz]
-    steps = round(1.0 / (rate * sim.opt.timestep))  # physics steps per tick
-    dt = steps * sim.opt.timestep
+    # The simulated arm: the robot's scene (with a floor), a separate model and data,
+    # driven through its position actuators. Gravity compensation on the actuated joints,
+    # as the real arm's joint controller does; the velocity feedforward makes the
+    # actuators' damping act on the velocity error instead of braking all motion.
+    rate = 250.0  # requested control rate [Hz]
+    plant = qpik.PhysicsPlant.from_robot(
+        robot, q0, dt=1.0 / rate, gravity_compensation=True, velocity_feedforward=True
+    )
+    dt = plant.decimation * plant.model.opt.timestep  # a whole number of physics steps
     errors, tick_times = [], []
     for k in range(round(args.duration / dt)):
         t = k * dt
-        ctrl.sync(data.qpos)  # closed loop: the controller starts from the measured state
+        ctrl.sync(plant.measure())  # closed loop: the controller starts from the measurement
         # Target: bob the tool point up and down by 5 cm (period 2 s).
         offset = np.array([0.0, 0.0, 0.05 * math.sin(math.pi * t)])
         target = mink.SE3.from_rotation_and_translation(
@@ -73,10 +68,7 @@ def main() -> None:
         if not result.status.moves:
             print(f"t = {t:.3f} s: {result.status.name}: {result.message}")
         tick_times.append(result.tick_time)
-        data.ctrl[act] = result.q + lead * result.velocity
-        data.qfrc_applied[:] = data.qfrc_bias  # gravity compensation, as the real arm does
-        for _ in range(steps):
-            mujoco.mj_step(sim, data)
+        plant.command(result.q, result.velocity)  # position commands, then the physics steps
 
     summary = {
         "ticks": len(errors),

@@ -24,6 +24,8 @@ from ._status import Status as Status
 from .experiment.loop import Experiment as Experiment
 from .experiment.loop import run as run
 from .experiment.loop import validate as validate_spec
+from .experiment.plant import KinematicPlant as KinematicPlant
+from .experiment.plant import PhysicsPlant as PhysicsPlant
 from .experiment.report import RunResult as RunResult
 from .experiment.report import TimeSeries as TimeSeries
 from .experiment.spec import Spec as Spec
@@ -80,10 +82,12 @@ __all__ = [
     "InvalidInput",
     "InvalidState",
     "InvalidTarget",
+    "KinematicPlant",
     "LimitedJoint",
     "ModelError",
     "ModelMismatch",
     "NotWithinLimits",
+    "PhysicsPlant",
     "PostureTask",
     "QPData",
     "QpikError",

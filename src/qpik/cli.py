@@ -1,6 +1,6 @@
 """The ``qpik`` command line (one module: the registry, the subcommands, ``main``).
 
-Each subcommand lives in a small ``_cmd_<name>`` function registered in ``_COMMANDS``;
+Each subcommand is a small ``_cmd_<name>`` function registered with ``@command``;
 ``main`` parses arguments, runs the command and maps qpik errors to exit code 2 with a
 one-line message (never a traceback).
 """
@@ -10,23 +10,32 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 from ._errors import QpikError
 
-# name -> (help, configure(parser), run(args) -> exit code)
-_COMMANDS: dict[
-    str, tuple[str, Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]
-] = {}
+_Run = Callable[[argparse.Namespace], int]
+_Configure = Callable[[argparse.ArgumentParser], None]
 
 
-def command(
-    name: str, help: str
-) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
-    """Register ``fn`` as subcommand ``name``; ``fn.configure`` (optional) adds arguments."""
+@dataclass(frozen=True)
+class _Command:
+    """One subcommand: its help line, what adds its arguments, and what runs it."""
 
-    def deco(fn: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
-        configure = getattr(fn, "configure", lambda p: None)
-        _COMMANDS[name] = (help, configure, fn)
+    help: str
+    configure: _Configure
+    run: _Run
+
+
+_COMMANDS: dict[str, _Command] = {}
+
+
+def command(name: str, help: str, *, configure: _Configure | None = None) -> Callable[[_Run], _Run]:
+    """Register the decorated ``run(args) -> exit code`` as subcommand ``name``;
+    ``configure(parser)`` adds its arguments."""
+
+    def deco(fn: _Run) -> _Run:
+        _COMMANDS[name] = _Command(help, configure or (lambda p: None), fn)
         return fn
 
     return deco
@@ -67,19 +76,6 @@ def _cmd_models(args: argparse.Namespace) -> int:
     print(_table(header, rows))
     print("\n* default keyframe. Load one with qpik.load_robot(name); frames are MuJoCo sites.")
     return 0
-
-
-_Cmd = Callable[[argparse.Namespace], int]
-
-
-def _arguments(configure: Callable[[argparse.ArgumentParser], None]) -> Callable[[_Cmd], _Cmd]:
-    """Attach ``configure`` (adds the subcommand's arguments) before ``@command`` reads it."""
-
-    def deco(fn: _Cmd) -> _Cmd:
-        fn.configure = configure  # type: ignore[attr-defined]
-        return fn
-
-    return deco
 
 
 # ----------------------------------------------------------------------------------------
@@ -134,8 +130,9 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
 
 
-@command("run", help="run an experiment spec and check its acceptance criteria")
-@_arguments(_configure_run)
+@command(
+    "run", help="run an experiment spec and check its acceptance criteria", configure=_configure_run
+)
 def _cmd_run(args: argparse.Namespace) -> int:
     from .experiment.loop import run
 
@@ -169,10 +166,10 @@ def _configure_validate(p: argparse.ArgumentParser) -> None:
     p.add_argument("specs", metavar="SPEC", nargs="+", help="spec files or shipped spec names")
 
 
-@command("validate", help="check spec files strictly without running them")
-@_arguments(_configure_validate)
+@command(
+    "validate", help="check spec files strictly without running them", configure=_configure_validate
+)
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from ._errors import QpikError
     from .experiment.loop import validate
 
     status = 0
@@ -196,10 +193,8 @@ def _configure_specs(p: argparse.ArgumentParser) -> None:
     )
 
 
-@command("specs", help="list the shipped experiment specs")
-@_arguments(_configure_specs)
+@command("specs", help="list the shipped experiment specs", configure=_configure_specs)
 def _cmd_specs(args: argparse.Namespace) -> int:
-    from ._errors import QpikError
     from .experiment.spec import load_spec, shipped_specs
 
     specs = shipped_specs()
@@ -230,9 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser.add_argument("--version", action="version", version=f"qpik {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, (help_text, configure, _) in _COMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        configure(p)
+    for name, cmd in _COMMANDS.items():
+        p = sub.add_parser(name, help=cmd.help, description=cmd.help)
+        cmd.configure(p)
     return parser
 
 
@@ -242,9 +237,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return 0
-    _, _, run = _COMMANDS[args.command]
     try:
-        return run(args)
+        return _COMMANDS[args.command].run(args)
     except QpikError as err:
         print(f"qpik {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -412,31 +412,57 @@ def run(
     on_tick, finish_video = _capture(exp, out_dir, video=video, viewer=viewer, console=console)
     started = time.perf_counter()
     if progress:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
-        with Progress(
-            TextColumn(f"[bold]{spec.name}[/bold] {exp.mode.value}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("ticks"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=console,
-        ) as bar:
-            job = bar.add_task("run", total=n)
-            ts = run_loop(exp, n, on_tick=on_tick, progress=lambda k: bar.update(job, completed=k))
+        ts = _run_with_progress_bar(exp, n, on_tick=on_tick, console=console)
     else:
         ts = run_loop(exp, n, on_tick=on_tick)
     wall = time.perf_counter() - started
-    files: dict[str, Path] = {}
-    video_path = finish_video()
+    result = _write_outputs(exp, ts, out_dir, wall=wall, video=finish_video())
+    if progress:
+        console.print(summary_table(result))
+        console.print(f"outputs in {out_dir}")
+    return result
+
+
+def _run_with_progress_bar(
+    exp: Experiment, n: int, *, on_tick: Callable[[TickRecord], None] | None, console: Any
+) -> TimeSeries:
+    """:func:`run_loop` under a rich progress bar (on ``console``)."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(
+        TextColumn(f"[bold]{exp.spec.name}[/bold] {exp.mode.value}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("ticks"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+    ) as bar:
+        job = bar.add_task("run", total=n)
+        return run_loop(exp, n, on_tick=on_tick, progress=lambda k: bar.update(job, completed=k))
+
+
+def _write_outputs(
+    exp: Experiment, ts: TimeSeries, out_dir: Path, *, wall: float, video: Path | None
+) -> RunResult:
+    """Compute the metrics of a finished run and write every output file into ``out_dir``.
+
+    Args:
+        exp: The experiment that ran.
+        ts: Its time series.
+        out_dir: The run directory (exists).
+        wall: Wall-clock time of the loop [s].
+        video: The video file written during the run, or None.
+    """
+    spec = exp.spec
+    n = len(ts.t)
     info = {
         "spec": spec.name,
         "source": str(spec.source) if spec.source else None,
@@ -459,8 +485,9 @@ def run(
             "velocity_feedforward": spec.physics.velocity_feedforward,
         }
     metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
-    if video_path is not None:
-        metrics["video"] = video_path.name
+    if video is not None:
+        metrics["video"] = video.name
+    files: dict[str, Path] = {}
     ts.save(out_dir / TIMESERIES_FILE)
     write_metrics(metrics, out_dir / METRICS_FILE)
     files["metrics"] = out_dir / METRICS_FILE
@@ -469,13 +496,9 @@ def run(
     if spec.source is not None and spec.source.is_file():
         shutil.copyfile(spec.source, out_dir / "spec.toml")
         files["spec"] = out_dir / "spec.toml"
-    if video_path is not None:
-        files["video"] = video_path
-    result = RunResult(out=out_dir, metrics=metrics, timeseries=ts, files=files, spec=spec)
-    if progress:
-        console.print(summary_table(result))
-        console.print(f"outputs in {out_dir}")
-    return result
+    if video is not None:
+        files["video"] = video
+    return RunResult(out=out_dir, metrics=metrics, timeseries=ts, files=files, spec=spec)
 
 
 def _capture(

@@ -1,0 +1,305 @@
+"""Metrics of a run (errors, limit violations, timing) and its acceptance criteria;
+:class:`RunResult`, the outputs of a run, and ``metrics.json``."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..._errors import InvalidInput
+from ..._status import Status
+from ..spec import CHANNEL_UNITS, Criteria
+from .series import (
+    METRICS_FILE,
+    POSITION_TOLERANCE,
+    STATUS_NAMES,
+    TIMESERIES_FILE,
+    VELOCITY_TOLERANCE,
+    TimeSeries,
+)
+
+# ----------------------------------------------------------------------------------------
+# Metrics and acceptance
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CriterionResult:
+    """The outcome of one acceptance criterion.
+
+    Attributes:
+        name: What was checked, e.g. ``"max_error[ee.position]"``.
+        value: The measured value.
+        limit: The bound it must not exceed.
+        passed: ``value <= limit``.
+        unit: Unit of ``value`` and ``limit`` ("" for counts).
+    """
+
+    name: str
+    value: float
+    limit: float
+    passed: bool
+    unit: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "value": _finite_or_none(self.value),
+            "limit": self.limit,
+            "passed": self.passed,
+            "unit": self.unit,
+        }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _stats(x: np.ndarray) -> dict[str, float | None]:
+    if x.size == 0:
+        return {"rms": None, "max": None, "final": None}
+    return {
+        "rms": float(np.sqrt(np.mean(x**2))),
+        "max": float(np.max(x)),
+        "final": float(x[-1]),
+    }
+
+
+def _percentiles(x: np.ndarray) -> dict[str, float | None]:
+    if x.size == 0:
+        return {"median": None, "p99": None, "max": None, "mean": None}
+    return {
+        "median": float(np.median(x)),
+        "p99": float(np.percentile(x, 99)),
+        "max": float(np.max(x)),
+        "mean": float(np.mean(x)),
+    }
+
+
+def joint_limit_stats(ts: TimeSeries) -> dict[str, Any]:
+    """Minimum margin to the joint ranges and the count/size of range violations."""
+    j = ts.joints
+    limited = np.isfinite(j.lower) | np.isfinite(j.upper)
+    out: dict[str, Any] = {
+        "min_margin": None,
+        "min_margin_joint": None,
+        "violations": 0,
+        "max_violation": 0.0,
+        "violating_joints": [],
+        "tolerance": POSITION_TOLERANCE,
+        "unit": "rad or m",
+    }
+    if not limited.any() or len(ts) == 0:
+        return out
+    idx = np.flatnonzero(limited)
+    q = ts.q[:, j.qadr[idx]]
+    margin = np.minimum(q - j.lower[idx], j.upper[idx] - q)  # (N, J); < 0 outside
+    k = np.unravel_index(int(np.argmin(margin)), margin.shape)
+    out["min_margin"] = float(margin[k])
+    out["min_margin_joint"] = j.names[idx[k[1]]]
+    bad = margin < -POSITION_TOLERANCE
+    out["violations"] = int(bad.sum())
+    out["max_violation"] = float(max(0.0, -float(margin.min())))
+    out["violating_joints"] = sorted({j.names[idx[c]] for c in np.flatnonzero(bad.any(axis=0))})
+    return out
+
+
+def velocity_limit_stats(ts: TimeSeries, velocity: np.ndarray) -> dict[str, Any]:
+    """Count and size of joint velocity limit violations of ``velocity`` (N, nv)."""
+    j = ts.joints
+    has = np.isfinite(j.vmax)
+    out: dict[str, Any] = {
+        "violations": 0,
+        "max_violation": 0.0,
+        "max_ratio": None,
+        "violating_joints": [],
+        "unit": "rad/s or m/s",
+    }
+    if not has.any() or len(ts) == 0:
+        return out
+    idx = np.flatnonzero(has)
+    v = np.abs(velocity[:, j.vadr[idx]])
+    vmax = j.vmax[idx]
+    excess = v - vmax
+    bad = v > vmax * (1.0 + VELOCITY_TOLERANCE) + 1e-9
+    out["violations"] = int(bad.sum())
+    out["max_violation"] = float(max(0.0, float(excess.max())))
+    out["max_ratio"] = float((v / vmax).max())
+    out["violating_joints"] = sorted({j.names[idx[c]] for c in np.flatnonzero(bad.any(axis=0))})
+    return out
+
+
+def compute_metrics(
+    ts: TimeSeries, criteria: Criteria, *, info: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """Every figure of ``metrics.json`` from a time series, with acceptance results.
+
+    Args:
+        ts: The run's time series.
+        criteria: The acceptance criteria of the run's mode.
+        info: Extra run facts copied to the top of the metrics (spec, mode, solver...).
+    """
+    settle = ts.t >= criteria.settling_time - 1e-12
+    errors: dict[str, Any] = {}
+    for c, name in enumerate(ts.error_names):
+        e = ts.errors[:, c]
+        unit = CHANNEL_UNITS.get(name.rsplit(".", 1)[-1], "")
+        after = _stats(e[settle])
+        errors[name] = {
+            "unit": unit,
+            **_stats(e),
+            "max_after_settling": after["max"],
+            "rms_after_settling": after["rms"],
+        }
+    codes, counts = np.unique(ts.status, return_counts=True)
+    status_counts = {STATUS_NAMES[int(c)]: int(n) for c, n in zip(codes, counts, strict=True)}
+    non_ok = len(ts) - status_counts.get(Status.OK.value, 0)
+    finite_sigma = ts.sigma_min[np.isfinite(ts.sigma_min)]
+    sigma: dict[str, Any] = {"min": None, "at_time": None, "final": None}
+    if finite_sigma.size:
+        i = int(np.nanargmin(np.where(np.isfinite(ts.sigma_min), ts.sigma_min, np.inf)))
+        sigma = {
+            "min": float(ts.sigma_min[i]),
+            "at_time": float(ts.t[i]),
+            "final": float(ts.sigma_min[-1]),
+        }
+    metrics: dict[str, Any] = dict(info or {})
+    metrics.update(
+        {
+            "ticks": len(ts),
+            "errors": errors,
+            "settling_time": criteria.settling_time,
+            "tick_time": {"unit": "s", **_percentiles(ts.tick_time)},
+            "solve_time": {"unit": "s", **_percentiles(ts.solve_time)},
+            "status_counts": status_counts,
+            "non_ok_ticks": int(non_ok),
+            "joint_limits": joint_limit_stats(ts),
+            "velocity_limits": velocity_limit_stats(ts, ts.velocity),
+            "measured_velocity_limits": velocity_limit_stats(ts, ts.qvel),
+            "sigma_min": sigma,
+        }
+    )
+    results = evaluate(metrics, criteria)
+    metrics["acceptance"] = {
+        "passed": all(r.passed for r in results),
+        "criteria": [r.as_dict() for r in results],
+    }
+    return metrics
+
+
+def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionResult]:
+    """Check ``criteria`` against computed ``metrics`` (see :func:`compute_metrics`)."""
+    out: list[CriterionResult] = []
+    errors = metrics["errors"]
+    for key, field_name in (
+        ("max_error", "max_after_settling"),
+        ("rms_error", "rms_after_settling"),
+        ("final_error", "final"),
+    ):
+        for channel, limit in getattr(criteria, key).items():
+            value = errors[channel][field_name]
+            value = math.inf if value is None else float(value)
+            out.append(
+                CriterionResult(
+                    f"{key}[{channel}]", value, limit, value <= limit, errors[channel]["unit"]
+                )
+            )
+    counts = (
+        ("max_joint_limit_violations", metrics["joint_limits"]["violations"]),
+        ("max_velocity_limit_violations", metrics["velocity_limits"]["violations"]),
+        ("max_non_ok_ticks", metrics["non_ok_ticks"]),
+    )
+    for key, value in counts:
+        limit = getattr(criteria, key)
+        if limit is not None:
+            out.append(CriterionResult(key, float(value), float(limit), value <= limit))
+    return out
+
+
+# ----------------------------------------------------------------------------------------
+# Results on disk
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass
+class RunResult:
+    """The outcome of :func:`qpik.run` (or of a finished run read back with :meth:`load`).
+
+    Attributes:
+        out: The run directory.
+        metrics: The content of ``metrics.json``.
+        timeseries: The per-tick log.
+        files: Output name -> path (``metrics``, ``timeseries``, plots, ``video``).
+        spec: The spec that was run (None when loaded from disk).
+    """
+
+    out: Path
+    metrics: dict[str, Any]
+    timeseries: TimeSeries
+    files: dict[str, Path] = field(default_factory=dict)
+    spec: Any = None
+
+    @property
+    def passed(self) -> bool:
+        """True when every acceptance criterion passed."""
+        return bool(self.metrics["acceptance"]["passed"])
+
+    @property
+    def criteria(self) -> list[CriterionResult]:
+        """The acceptance results, one per criterion."""
+        return [
+            CriterionResult(
+                c["name"],
+                math.inf if c["value"] is None else c["value"],
+                c["limit"],
+                c["passed"],
+                c.get("unit", ""),
+            )
+            for c in self.metrics["acceptance"]["criteria"]
+        ]
+
+    @property
+    def failures(self) -> list[CriterionResult]:
+        """The criteria that failed."""
+        return [c for c in self.criteria if not c.passed]
+
+    @classmethod
+    def load(cls, out: str | Path) -> RunResult:
+        """Read a finished run from its directory."""
+        out = Path(out)
+        metrics_path = out / METRICS_FILE
+        ts_path = out / TIMESERIES_FILE
+        for p in (metrics_path, ts_path):
+            if not p.is_file():
+                raise InvalidInput(f"{out}: not a qpik run directory ({p.name} is missing)")
+        metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+        files = {p.stem: p for p in sorted(out.glob("*.png"))}
+        files.update(metrics=metrics_path, timeseries=ts_path)
+        if (out / "video.mp4").exists():
+            files["video"] = out / "video.mp4"
+        return cls(out=out, metrics=metrics, timeseries=TimeSeries.load(ts_path), files=files)
+
+
+def write_metrics(metrics: Mapping[str, Any], path: Path) -> None:
+    """Write ``metrics.json`` (NaN and inf become null, so any JSON reader accepts it)."""
+    path.write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n", "utf-8")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    return x

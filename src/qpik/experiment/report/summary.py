@@ -1,0 +1,87 @@
+"""The summary table of a run (rich), printed by ``qpik run``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .metrics import RunResult
+
+# ----------------------------------------------------------------------------------------
+# Console summary
+# ----------------------------------------------------------------------------------------
+
+
+def _fmt(x: float | None, unit: str = "") -> str:
+    if x is None:
+        return "-"
+    if unit == "s":
+        return f"{x * 1e6:.1f} µs"
+    return f"{x:.3g}" + (f" {unit}" if unit else "")
+
+
+def _limit_cells(check: Any, unit: str = "") -> tuple[str, str]:
+    """The "limit" and "ok" cells of a summary row for an acceptance check (or none)."""
+    if not check:
+        return "", ""
+    return _fmt(check.limit, unit), "✓" if check.passed else "✗"
+
+
+def summary_table(result: RunResult) -> Any:
+    """A :class:`rich.table.Table` summarizing a run (errors, timing, limits, acceptance)."""
+    from rich.table import Table
+
+    m = result.metrics
+    title = f"{m.get('spec', '')} ({m.get('mode', '')}, {m.get('solver', '')})"
+    table = Table(title=title, show_lines=False)
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_column("limit", justify="right")
+    table.add_column("ok", justify="center")
+    checks = {c.name: c for c in result.criteria}
+    for name, e in m["errors"].items():
+        c = checks.get(f"max_error[{name}]")
+        table.add_row(
+            f"{name} max error after {m['settling_time']:g} s",
+            _fmt(e["max_after_settling"], e["unit"]),
+            *_limit_cells(c, e["unit"]),
+        )
+        for key, label, field_name in (
+            ("rms_error", "RMS", "rms_after_settling"),
+            ("final_error", "final", "final"),
+        ):
+            c = checks.get(f"{key}[{name}]")
+            if c:
+                table.add_row(
+                    f"{name} {label} error",
+                    _fmt(e[field_name], e["unit"]),
+                    _fmt(c.limit, e["unit"]),
+                    "✓" if c.passed else "✗",
+                )
+    tt = m["tick_time"]
+    table.add_row(
+        "tick time median / p99 / max",
+        f"{_fmt(tt['median'], 's')} / {_fmt(tt['p99'], 's')} / {_fmt(tt['max'], 's')}",
+        "",
+        "",
+    )
+    status = ", ".join(f"{k} {v}" for k, v in m["status_counts"].items())
+    c = checks.get("max_non_ok_ticks")
+    table.add_row("status counts", status, *_limit_cells(c))
+    jl = m["joint_limits"]
+    c = checks.get("max_joint_limit_violations")
+    table.add_row(
+        "joint-limit violations (min margin)",
+        f"{jl['violations']} ({_fmt(jl['min_margin'])})",
+        *_limit_cells(c),
+    )
+    vl = m["velocity_limits"]
+    c = checks.get("max_velocity_limit_violations")
+    table.add_row(
+        "velocity-limit violations (max |v|/vmax)",
+        f"{vl['violations']} ({_fmt(vl['max_ratio'])})",
+        *_limit_cells(c),
+    )
+    table.add_row("σ_min (smallest seen)", _fmt(m["sigma_min"]["min"]), "", "")
+    verdict = "[green]PASS[/green]" if result.passed else "[red]FAIL[/red]"
+    table.add_row("acceptance", verdict, "", "")
+    return table

@@ -221,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
             "Run experiment specs (tasks/*.toml) headless, validate them, list shipped robots."
         ),
     )
-    from . import __version__
+    from ._version import __version__
 
     parser.add_argument("--version", action="version", version=f"qpik {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

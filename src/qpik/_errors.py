@@ -104,3 +104,9 @@ class NotWithinLimits(StepFailed):
 
 class SpecError(QpikError, ValueError):
     """An experiment spec file is malformed. The message names the file and key path."""
+
+
+class NativeExtensionError(QpikError, ImportError):
+    """qpik's compiled extension (``qpik._native``) cannot be used: it was built for another
+    MuJoCo than the one the ``mujoco`` package loaded, or that library cannot be found.
+    The message names both versions."""

@@ -1,0 +1,29 @@
+// The MuJoCo C functions qpik._native calls, bound at import to the libmujoco that the
+// `mujoco` Python package has already loaded (never a second copy of the library).
+#pragma once
+
+#include <string>
+
+#include <mujoco/mujoco.h>
+
+namespace qpik {
+
+struct MjApi {
+  int (*version)(void) = nullptr;
+  const char* (*version_string)(void) = nullptr;
+  void (*kinematics)(const mjModel*, mjData*) = nullptr;
+  void (*com_pos)(const mjModel*, mjData*) = nullptr;
+  void (*jac_site)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
+  void (*jac_body)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
+  void (*jac_geom)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
+  std::string library_path;
+};
+
+// The bound functions (valid after a successful bind_mujoco).
+const MjApi& mj();
+
+// Bind to the library at `path` (already loaded by the mujoco package). Returns "" on
+// success, else a one-line reason.
+std::string bind_mujoco(const std::string& path);
+
+}  // namespace qpik

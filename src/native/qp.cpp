@@ -1,0 +1,366 @@
+#include "qp.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace qpik {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kEps = std::numeric_limits<double>::epsilon();
+
+inline bool finite_all(const double* v, std::size_t len) {
+  for (std::size_t i = 0; i < len; ++i) {
+    if (!std::isfinite(v[i])) return false;
+  }
+  return true;
+}
+}  // namespace
+
+const char* status_name(QPStatus s) {
+  switch (s) {
+    case QPStatus::kSolved: return "solved";
+    case QPStatus::kInfeasible: return "infeasible";
+    case QPStatus::kIterationLimit: return "iteration limit";
+    case QPStatus::kNonFinite: return "non-finite input";
+    case QPStatus::kNotConvex: return "H not positive definite";
+    case QPStatus::kDegenerate: return "dependent constraints";
+  }
+  return "unknown";
+}
+
+DenseQP::DenseQP(int n) : n_(n) {
+  const std::size_t nn = static_cast<std::size_t>(n) * n;
+  L_.assign(nn, 0.0);
+  J_.assign(nn, 0.0);
+  R_.assign(nn, 0.0);
+  d_.assign(n, 0.0);
+  z_.assign(n, 0.0);
+  r_.assign(n + 1, 0.0);
+  u_.assign(n + 1, 0.0);
+  active_.assign(n + 1, -1);
+  reserve(0, 0);
+}
+
+void DenseQP::reserve(int m, int p) {
+  const int need = 2 * n_ + std::max(m, 0) + std::max(p, 0);
+  if (need > cap_) {
+    cons_.resize(need);
+    is_active_.resize(need);
+    cap_ = need;
+  }
+}
+
+double DenseQP::normal_dot(const Con& k, const double* v) const {
+  if (!k.row) return k.sign * v[k.var];
+  double acc = 0.0;
+  for (int i = 0; i < n_; ++i) acc += k.row[i] * v[i];
+  return k.sign * acc;
+}
+
+// d = J' n_k (J column-major: column i is contiguous).
+void DenseQP::compute_d(const Con& k) {
+  const int n = n_;
+  const double* J = J_.data();
+  if (!k.row) {
+    for (int i = 0; i < n; ++i) d_[i] = k.sign * J[i * n + k.var];
+    return;
+  }
+  for (int i = 0; i < n; ++i) {
+    const double* col = J + static_cast<std::size_t>(i) * n;
+    double acc = 0.0;
+    for (int r = 0; r < n; ++r) acc += col[r] * k.row[r];
+    d_[i] = k.sign * acc;
+  }
+}
+
+// z = J2 d2: the primal step direction (columns iq.. of J).
+void DenseQP::update_z() {
+  const int n = n_;
+  std::fill(z_.begin(), z_.end(), 0.0);
+  for (int c = iq_; c < n; ++c) {
+    const double dc = d_[c];
+    const double* col = J_.data() + static_cast<std::size_t>(c) * n;
+    for (int r = 0; r < n; ++r) z_[r] += dc * col[r];
+  }
+}
+
+// r = R^-1 d1: the change of the active multipliers (back substitution).
+void DenseQP::update_r() {
+  const int n = n_;
+  for (int i = iq_ - 1; i >= 0; --i) {
+    double acc = d_[i];
+    for (int j = i + 1; j < iq_; ++j) acc -= R_[static_cast<std::size_t>(j) * n + i] * r_[j];
+    r_[i] = acc / R_[static_cast<std::size_t>(i) * n + i];
+  }
+}
+
+// Givens rotations zero d[iq+1..n) into d[iq], rotating J alike; d[0..iq] becomes R's new
+// column. False when the new normal is (numerically) dependent on the active ones.
+bool DenseQP::add_constraint(double& r_norm) {
+  const int n = n_;
+  double* J = J_.data();
+  for (int j = n - 1; j >= iq_ + 1; --j) {
+    double cc = d_[j - 1];
+    double ss = d_[j];
+    const double h = std::hypot(cc, ss);
+    if (h == 0.0) continue;
+    d_[j] = 0.0;
+    ss /= h;
+    cc /= h;
+    if (cc < 0.0) {
+      cc = -cc;
+      ss = -ss;
+      d_[j - 1] = -h;
+    } else {
+      d_[j - 1] = h;
+    }
+    const double xny = ss / (1.0 + cc);
+    double* a = J + static_cast<std::size_t>(j - 1) * n;
+    double* b = J + static_cast<std::size_t>(j) * n;
+    for (int k = 0; k < n; ++k) {
+      const double t1 = a[k];
+      const double t2 = b[k];
+      a[k] = t1 * cc + t2 * ss;
+      b[k] = xny * (t1 + a[k]) - t2;
+    }
+  }
+  ++iq_;
+  double* rc = R_.data() + static_cast<std::size_t>(iq_ - 1) * n;
+  for (int i = 0; i < iq_; ++i) rc[i] = d_[i];
+  const double diag = std::abs(d_[iq_ - 1]);
+  if (diag <= kEps * r_norm) return false;
+  r_norm = std::max(r_norm, diag);
+  return true;
+}
+
+// Remove the active constraint at position l (the pending one at iq_ shifts down too) and
+// restore R's triangular form with Givens rotations (applied to J's columns as well).
+void DenseQP::delete_constraint(int l) {
+  const int n = n_;
+  double* R = R_.data();
+  double* J = J_.data();
+  is_active_[active_[l]] = 0;
+  for (int i = l; i < iq_ - 1; ++i) {
+    active_[i] = active_[i + 1];
+    u_[i] = u_[i + 1];
+    std::copy(R + static_cast<std::size_t>(i + 1) * n, R + static_cast<std::size_t>(i + 2) * n,
+              R + static_cast<std::size_t>(i) * n);
+  }
+  active_[iq_ - 1] = active_[iq_];
+  u_[iq_ - 1] = u_[iq_];
+  active_[iq_] = -1;
+  u_[iq_] = 0.0;
+  for (int j = 0; j < n; ++j) R[static_cast<std::size_t>(iq_ - 1) * n + j] = 0.0;
+  --iq_;
+  if (iq_ == 0) return;
+  auto Rij = [R, n](int i, int j) -> double& { return R[static_cast<std::size_t>(j) * n + i]; };
+  for (int j = l; j < iq_; ++j) {
+    double cc = Rij(j, j);
+    double ss = Rij(j + 1, j);
+    const double h = std::hypot(cc, ss);
+    if (h == 0.0) continue;
+    cc /= h;
+    ss /= h;
+    Rij(j + 1, j) = 0.0;
+    if (cc < 0.0) {
+      Rij(j, j) = -h;
+      cc = -cc;
+      ss = -ss;
+    } else {
+      Rij(j, j) = h;
+    }
+    const double xny = ss / (1.0 + cc);
+    for (int k = j + 1; k < iq_; ++k) {
+      const double t1 = Rij(j, k);
+      const double t2 = Rij(j + 1, k);
+      Rij(j, k) = t1 * cc + t2 * ss;
+      Rij(j + 1, k) = xny * (t1 + Rij(j, k)) - t2;
+    }
+    double* a = J + static_cast<std::size_t>(j) * n;
+    double* b = J + static_cast<std::size_t>(j + 1) * n;
+    for (int k = 0; k < n; ++k) {
+      const double t1 = a[k];
+      const double t2 = b[k];
+      a[k] = t1 * cc + t2 * ss;
+      b[k] = xny * (a[k] + t1) - t2;
+    }
+  }
+}
+
+QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, const double* ub,
+                        const double* G, const double* h, int m, const double* A,
+                        const double* b, int p, double* x) {
+  const int n = n_;
+  iterations_ = 0;
+  iq_ = 0;
+  if (m < 0 || p < 0) return QPStatus::kNonFinite;
+  reserve(m, p);  // no-op once the adapter has reserved its row counts
+
+  // --- inputs: NaN anywhere, inf where it has no meaning -----------------------------
+  const std::size_t nn = static_cast<std::size_t>(n) * n;
+  if (!finite_all(H, nn) || !finite_all(c, n)) return QPStatus::kNonFinite;
+  if (m && !finite_all(G, static_cast<std::size_t>(m) * n)) return QPStatus::kNonFinite;
+  if (p && (!finite_all(A, static_cast<std::size_t>(p) * n) || !finite_all(b, p)))
+    return QPStatus::kNonFinite;
+  for (int i = 0; i < n; ++i) {
+    if (std::isnan(lb[i]) || std::isnan(ub[i])) return QPStatus::kNonFinite;
+  }
+  for (int i = 0; i < m; ++i) {
+    if (std::isnan(h[i])) return QPStatus::kNonFinite;
+  }
+  for (int i = 0; i < n; ++i) {
+    if (lb[i] > ub[i] || lb[i] == kInf || ub[i] == -kInf) return QPStatus::kInfeasible;
+  }
+  for (int i = 0; i < m; ++i) {
+    if (h[i] == -kInf) return QPStatus::kInfeasible;
+  }
+
+  // --- H = L L' (lower, column-major), J = L^-T, unconstrained minimum -------------
+  double* L = L_.data();
+  double* J = J_.data();
+  auto Lij = [L, n](int i, int j) -> double& { return L[static_cast<std::size_t>(j) * n + i]; };
+  for (int j = 0; j < n; ++j) {
+    double diag = H[static_cast<std::size_t>(j) * n + j];
+    for (int k = 0; k < j; ++k) diag -= Lij(j, k) * Lij(j, k);
+    if (!(diag > 0.0)) return QPStatus::kNotConvex;
+    const double ljj = std::sqrt(diag);
+    Lij(j, j) = ljj;
+    for (int i = j + 1; i < n; ++i) {
+      double acc = H[static_cast<std::size_t>(i) * n + j];  // lower triangle, row-major H
+      for (int k = 0; k < j; ++k) acc -= Lij(i, k) * Lij(j, k);
+      Lij(i, j) = acc / ljj;
+    }
+  }
+  // J = (L^-1)': column k of L^-1 by forward substitution, stored as row k of J.
+  std::fill(J_.begin(), J_.end(), 0.0);
+  for (int k = 0; k < n; ++k) {
+    // y = L^-1 e_k (y_i = 0 for i < k); J(k, i) = y_i, i.e. J[i * n + k].
+    for (int i = k; i < n; ++i) {
+      double acc = (i == k) ? 1.0 : 0.0;
+      for (int j = k; j < i; ++j) acc -= Lij(i, j) * J[static_cast<std::size_t>(j) * n + k];
+      J[static_cast<std::size_t>(i) * n + k] = acc / Lij(i, i);
+    }
+  }
+  // x = -H^-1 c = -J J' c.
+  for (int i = 0; i < n; ++i) {
+    const double* col = J + static_cast<std::size_t>(i) * n;
+    double acc = 0.0;
+    for (int r = 0; r < n; ++r) acc += col[r] * c[r];
+    d_[i] = acc;
+  }
+  for (int r = 0; r < n; ++r) x[r] = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double* col = J + static_cast<std::size_t>(i) * n;
+    for (int r = 0; r < n; ++r) x[r] -= col[r] * d_[i];
+  }
+  std::fill(R_.begin(), R_.end(), 0.0);
+
+  // --- constraints: equalities first, then inequalities (normal' x >= rhs) ----------
+  int nc = 0;
+  for (int i = 0; i < p; ++i) cons_[nc++] = Con{A + static_cast<std::size_t>(i) * n, 0, 1.0, b[i]};
+  for (int i = 0; i < n; ++i) {
+    if (lb[i] == ub[i]) cons_[nc++] = Con{nullptr, i, 1.0, lb[i]};
+  }
+  const int neq = nc;
+  for (int i = 0; i < n; ++i) {
+    if (lb[i] == ub[i]) continue;
+    if (lb[i] > -kInf) cons_[nc++] = Con{nullptr, i, 1.0, lb[i]};
+    if (ub[i] < kInf) cons_[nc++] = Con{nullptr, i, -1.0, -ub[i]};
+  }
+  for (int i = 0; i < m; ++i) {
+    if (h[i] < kInf) cons_[nc++] = Con{G + static_cast<std::size_t>(i) * n, 0, -1.0, -h[i]};
+  }
+  std::fill(is_active_.begin(), is_active_.begin() + nc, std::uint8_t{0});
+  const int limit = iter_limit > 0 ? iter_limit : 10 * (n + nc) + 100;
+  double r_norm = 1.0;
+
+  // --- equalities: each a full step onto its hyperplane -----------------------------
+  if (neq > n) return QPStatus::kDegenerate;
+  for (int k = 0; k < neq; ++k) {
+    const Con& con = cons_[k];
+    compute_d(con);
+    update_z();
+    update_r();
+    double dd2 = 0.0;
+    for (int i = iq_; i < n; ++i) dd2 += d_[i] * d_[i];
+    const double t2 = dd2 > 0.0 ? (con.rhs - normal_dot(con, x)) / dd2 : 0.0;
+    for (int i = 0; i < n; ++i) x[i] += t2 * z_[i];
+    u_[iq_] = t2;
+    for (int i = 0; i < iq_; ++i) u_[i] -= t2 * r_[i];
+    active_[iq_] = k;
+    is_active_[k] = 1;
+    if (!add_constraint(r_norm)) return QPStatus::kDegenerate;
+  }
+
+  // --- inequalities: add the most violated one until none is --------------------------
+  for (;;) {
+    if (++iterations_ > limit) return QPStatus::kIterationLimit;
+    int ip = -1;
+    double worst = 0.0;
+    for (int k = neq; k < nc; ++k) {
+      if (is_active_[k]) continue;
+      const Con& con = cons_[k];
+      const double s = normal_dot(con, x) - con.rhs;
+      if (s < -feas_tol * (1.0 + std::abs(con.rhs)) && s < worst) {
+        worst = s;
+        ip = k;
+      }
+    }
+    if (ip < 0) return QPStatus::kSolved;
+    const Con& con = cons_[ip];
+    double sp = worst;
+    u_[iq_] = 0.0;
+    active_[iq_] = ip;
+    for (;;) {
+      if (++iterations_ > limit) return QPStatus::kIterationLimit;
+      compute_d(con);
+      update_z();
+      update_r();
+      // Dual step length: the first active inequality whose multiplier reaches zero.
+      double t1 = kInf;
+      int l = -1;
+      for (int i = neq; i < iq_; ++i) {
+        if (r_[i] > 0.0) {
+          const double v = u_[i] / r_[i];
+          if (v < t1) {
+            t1 = v;
+            l = i;
+          }
+        }
+      }
+      // Primal step length: onto the violated constraint, unless n_ip is in the span of
+      // the active normals (|d2| ~ roundoff relative to |d|).
+      double dd = 0.0;
+      double dd2 = 0.0;
+      for (int i = 0; i < n; ++i) dd += d_[i] * d_[i];
+      for (int i = iq_; i < n; ++i) dd2 += d_[i] * d_[i];
+      const double t2 = dd2 > 1e-20 * dd ? -sp / dd2 : kInf;
+      const double t = std::min(t1, t2);
+      if (t == kInf) return QPStatus::kInfeasible;
+      if (t2 == kInf) {  // dual step only: drop the blocking constraint
+        for (int i = 0; i < iq_; ++i) u_[i] -= t * r_[i];
+        u_[iq_] += t;
+        delete_constraint(l);
+        continue;
+      }
+      for (int i = 0; i < n; ++i) x[i] += t * z_[i];
+      for (int i = 0; i < iq_; ++i) u_[i] -= t * r_[i];
+      u_[iq_] += t;
+      if (t == t2) {  // full step: ip becomes active
+        if (!add_constraint(r_norm)) return QPStatus::kDegenerate;
+        is_active_[ip] = 1;
+        break;
+      }
+      delete_constraint(l);  // partial step: drop the blocking constraint, retry ip
+      sp = normal_dot(con, x) - con.rhs;
+      if (sp >= 0.0) {  // satisfied by the partial step after all (roundoff)
+        active_[iq_] = -1;
+        break;
+      }
+    }
+  }
+}
+
+}  // namespace qpik

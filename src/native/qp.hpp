@@ -1,0 +1,77 @@
+// A dense, exact QP solver: Goldfarb and Idnani's dual active-set method (Math.
+// Programming 27, 1983), in the formulation of quadprog / eiquadprog (Cholesky factor,
+// J = L^-T updated with Givens rotations, R upper triangular).
+//
+//   minimize    0.5 x'Hx + c'x
+//   subject to  lb <= x <= ub,  G x <= h,  A x = b
+//
+// H symmetric positive definite (its lower triangle is read). Bounds are kept as bounds
+// (a unit normal costs O(n), not a dense row); lb == ub is an equality. The workspace is
+// sized at construction (and grown by reserve()); solve() does not allocate.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace qpik {
+
+enum class QPStatus : int {
+  kSolved = 0,
+  kInfeasible = 1,      // no x satisfies the constraints (also lb > ub, h = -inf)
+  kIterationLimit = 2,  // iteration limit reached first
+  kNonFinite = 3,       // NaN in any input, inf in H, c, G, A or b
+  kNotConvex = 4,       // H is not positive definite (Cholesky failed)
+  kDegenerate = 5,      // linearly dependent equalities, or a numerically dependent row
+};
+
+class DenseQP {
+ public:
+  explicit DenseQP(int n);
+
+  // Make room for m inequality rows and p equality rows (allocates only when growing).
+  void reserve(int m, int p);
+
+  // Solve; x (n,) receives the solution when the status is kSolved (else the last
+  // iterate). G (m, n), A (p, n) row-major; pointers may be null when m or p is 0.
+  QPStatus solve(const double* H, const double* c, const double* lb, const double* ub,
+                 const double* G, const double* h, int m, const double* A, const double* b,
+                 int p, double* x);
+
+  int n() const { return n_; }
+  int iterations() const { return iterations_; }
+  int active() const { return iq_; }
+
+  // A constraint counts as violated when n'x - rhs < -feas_tol (1 + |rhs|).
+  double feas_tol = 1e-12;
+  // 0: automatic (10 (n + rows) + 100).
+  int iter_limit = 0;
+
+ private:
+  struct Con {
+    const double* row;  // dense normal (row of G or A), or null for a bound
+    int var;            // the bounded variable when row is null
+    double sign;        // the normal is sign * row (or sign * e_var)
+    double rhs;         // normal' x >= rhs (inequality) or == rhs (equality)
+  };
+
+  double normal_dot(const Con& k, const double* v) const;
+  void compute_d(const Con& k);
+  void update_z();
+  void update_r();
+  bool add_constraint(double& r_norm);
+  void delete_constraint(int l);
+
+  int n_;
+  int cap_ = 0;  // capacity of the constraint arrays
+  int iterations_ = 0;
+  int iq_ = 0;  // size of the active set
+  std::vector<double> L_, J_, R_;  // n x n, column-major
+  std::vector<double> d_, z_, r_, u_;
+  std::vector<Con> cons_;
+  std::vector<int> active_;          // active set: constraint indices, position -> k
+  std::vector<std::uint8_t> is_active_;
+};
+
+const char* status_name(QPStatus s);
+
+}  // namespace qpik

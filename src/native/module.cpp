@@ -293,7 +293,7 @@ NB_MODULE(_native, mod) {
           "frame (kinds[f] an mjtObj: body, geom or site; ids[f] its id) into jac[f] "
           "(nf, 6, nv): translation rows first.");
 
-  nb::enum_<qpik::QPStatus>(mod, "QPStatus")
+  nb::enum_<qpik::QPStatus>(mod, "QPStatus", nb::is_arithmetic())
       .value("SOLVED", qpik::QPStatus::kSolved)
       .value("INFEASIBLE", qpik::QPStatus::kInfeasible)
       .value("ITERATION_LIMIT", qpik::QPStatus::kIterationLimit)

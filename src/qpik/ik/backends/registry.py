@@ -14,6 +14,8 @@ from collections.abc import Callable, Mapping
 from ..._errors import BackendUnavailable, InvalidInput, did_you_mean
 from .base import Backend, BackendName
 from .daqp import DaqpBackend
+from .native import NAME as NATIVE
+from .native import NativeBackend
 from .osqp import OsqpBackend
 from .proxqp import ProxqpBackend
 from .qpsolvers import PREFIX, QpsolversBackend, qpsolvers_solvers
@@ -36,6 +38,9 @@ _REGISTRY: dict[str, _Entry] = {
     BackendName.OSQP.value: _Entry(OsqpBackend, "osqp", "osqp"),
     BackendName.PROXQP.value: _Entry(ProxqpBackend, "proxsuite", "proxsuite"),
     BackendName.QUADPROG.value: _Entry(QuadprogBackend, "quadprog", "quadprog"),
+    # qpik's compiled solver: available when the extension imports (a source checkout
+    # without a build, or a MuJoCo version mismatch, leaves it out).
+    NATIVE: _Entry(NativeBackend, "qpik._native", "qpik"),
 }
 
 _ALIASES = {"proxsuite": BackendName.PROXQP.value}

@@ -1,0 +1,59 @@
+"""Types of qpik's compiled extension (C++ in src/native/, built by scikit-build-core)."""
+
+import enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+_F = NDArray[np.float64]
+_I = NDArray[np.int64]
+
+MUJOCO_VERSION: str
+"""The MuJoCo version the extension was built for (and checked against at import)."""
+mujoco_library: str
+"""Path of the libmujoco the extension is bound to (the mujoco package's)."""
+
+def kinematics(model: object, data: object, kinds: _I, ids: _I, jac: _F) -> None: ...
+
+class QPStatus(enum.IntEnum):
+    SOLVED = 0
+    INFEASIBLE = 1
+    ITERATION_LIMIT = 2
+    NON_FINITE = 3
+    NOT_CONVEX = 4
+    DEGENERATE = 5
+
+class DenseQP:
+    feas_tol: float
+    iter_limit: int
+    def __init__(self, n: int, m: int = 0, p: int = 0) -> None: ...
+    @property
+    def n(self) -> int: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def active(self) -> int: ...
+    def reserve(self, m: int, p: int) -> None: ...
+    def solve(self, H: _F, c: _F, lb: _F, ub: _F, G: _F, h: _F, A: _F, b: _F, x: _F) -> int: ...
+
+def status_name(status: int) -> str: ...
+def frame_rows(
+    xmat: _F,
+    xpos: _F,
+    ids: _I,
+    targets: _F,
+    jac: _F,
+    cost: _F,
+    gain_lm: _F,
+    scale: float,
+    W: _F,
+    r: _F,
+    E: _F,
+) -> float: ...
+def se3_ops(xmat: _F, xpos: _F, target: _F, pose: _F, err: _F, jl: _F) -> None: ...
+def se3_log(T: _F, out: _F) -> None: ...
+def se3_jlog(T: _F, out: _F) -> None: ...
+def se3_inverse_multiply(a: _F, b: _F, out: _F) -> None: ...
+def mat_to_quat(R: _F, out: _F) -> None: ...
+def so3_ljacinv(omega: _F, out: _F) -> None: ...
+def se3_q_matrix(c: _F, out: _F) -> None: ...

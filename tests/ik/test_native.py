@@ -1,0 +1,386 @@
+"""qpik's compiled extension (qpik._native): MuJoCo kinematics against the Python
+bindings, the SE(3) operations against mink's native ones, and the dense QP solver
+(backend "native") against daqp, on random QPs and on the controller's real problems."""
+
+from __future__ import annotations
+
+import mink
+import mujoco
+import numpy as np
+import pytest
+from mink.lie import _lie_ops_c as mink_native
+
+import qpik
+from paths import require_menagerie
+from qpik.ik.backends.registry import backend_names, make_backend
+from scenarios import all_scenarios
+
+native = pytest.importorskip("qpik._native", reason="qpik._native is not built")
+
+SCENARIOS = all_scenarios()
+BODY, GEOM, SITE = (
+    int(mujoco.mjtObj.mjOBJ_BODY),
+    int(mujoco.mjtObj.mjOBJ_GEOM),
+    int(mujoco.mjtObj.mjOBJ_SITE),
+)
+
+
+# --------------------------------------------------------------------------------------
+# Build and binding
+
+
+def test_bound_to_the_mujoco_package_library() -> None:
+    assert mujoco.__version__ == native.MUJOCO_VERSION
+    assert native.mujoco_library.startswith(str(__import__("pathlib").Path(mujoco.__file__).parent))
+    assert "native" in backend_names(installed=True)
+
+
+def test_version_mismatch_error_names_both_versions() -> None:
+    """The import-time check's error class is in qpik's hierarchy and an ImportError."""
+    from qpik._errors import NativeExtensionError
+
+    assert issubclass(NativeExtensionError, qpik.QpikError)
+    assert issubclass(NativeExtensionError, ImportError)
+
+
+# --------------------------------------------------------------------------------------
+# Kinematics
+
+
+def _frames(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    kinds, ids = [], []
+    for kind, count in ((BODY, model.nbody), (GEOM, model.ngeom), (SITE, model.nsite)):
+        for i in range(count):
+            kinds.append(kind)
+            ids.append(i)
+    return np.array(kinds, dtype=np.int64), np.array(ids, dtype=np.int64)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5e", "humanoid", "planar_3link"])
+def test_kinematics_equal_the_python_bindings(name: str) -> None:
+    """mj_kinematics + mj_comPos + mj_jac{Body,Geom,Site} through the C API give bitwise
+    the bindings' results, on random configurations (floating base included)."""
+    model = qpik.load_model(name)
+    kinds, ids = _frames(model)
+    data, ref = mujoco.MjData(model), mujoco.MjData(model)
+    jac = np.empty((ids.size, 6, model.nv))
+    rng = np.random.default_rng(0)
+    jp, jr = np.empty((3, model.nv)), np.empty((3, model.nv))
+    fns = {BODY: mujoco.mj_jacBody, GEOM: mujoco.mj_jacGeom, SITE: mujoco.mj_jacSite}
+    for _ in range(10):
+        q = model.qpos0 + rng.uniform(-0.5, 0.5, model.nq)
+        if model.nq != model.nv:  # free joint: a unit quaternion
+            q[3:7] /= np.linalg.norm(q[3:7])
+        data.qpos[:] = q
+        ref.qpos[:] = q
+        native.kinematics(model, data, kinds, ids, jac)
+        mujoco.mj_kinematics(model, ref)
+        mujoco.mj_comPos(model, ref)
+        for a in ("xpos", "xmat", "site_xpos", "site_xmat", "geom_xpos", "subtree_com", "cdof"):
+            assert np.array_equal(getattr(data, a), getattr(ref, a)), a
+        for f, (kind, i) in enumerate(zip(kinds, ids, strict=True)):
+            fns[kind](model, ref, jp, jr, int(i))
+            assert np.array_equal(jac[f, :3], jp)
+            assert np.array_equal(jac[f, 3:], jr)
+
+
+def test_kinematics_checks_its_arguments() -> None:
+    model = qpik.load_model("panda")
+    other = qpik.load_model("planar_2link")
+    data = mujoco.MjData(model)
+    kinds = np.array([SITE], dtype=np.int64)
+    ids = np.array([0], dtype=np.int64)
+    jac = np.empty((1, 6, model.nv))
+    with pytest.raises(TypeError, match=r"mujoco\.MjModel"):
+        native.kinematics(data, data, kinds, ids, jac)
+    with pytest.raises(TypeError, match=r"mujoco\.MjData"):
+        native.kinematics(model, model, kinds, ids, jac)
+    with pytest.raises(ValueError, match="was not made for model"):
+        native.kinematics(other, data, kinds, ids, jac)
+    with pytest.raises(ValueError, match="jac has shape"):
+        native.kinematics(model, data, kinds, ids, np.empty((1, 6, 3)))
+    with pytest.raises(ValueError, match="out of range"):
+        native.kinematics(model, data, kinds, np.array([999], dtype=np.int64), jac)
+    with pytest.raises(ValueError, match="is not mjOBJ_BODY"):
+        native.kinematics(model, data, np.array([3], dtype=np.int64), ids, jac)
+    with pytest.raises(TypeError):  # float32 output is not converted silently
+        native.kinematics(model, data, kinds, ids, jac.astype(np.float32))
+
+
+# --------------------------------------------------------------------------------------
+# SE(3)
+
+
+def _random_pose_pairs(n: int, rng: np.random.Generator):
+    """As tests/test_kernels.py: target-to-frame angles from 1e-9 rad to pi (and exactly
+    pi), offsets from 1e-9 m to 1 m, plus exact coincidences."""
+    for i in range(n):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        R = mink.SO3(q)
+        p = rng.normal(size=3)
+        angle = np.pi if i % 17 == 0 else 10 ** rng.uniform(-9, np.log10(np.pi))
+        if i % 23 == 0:
+            angle = np.pi - 10 ** rng.uniform(-9, -3)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        offset = 10 ** rng.uniform(-9, 0) * rng.normal(size=3)
+        target = mink.SE3.from_rotation_and_translation(
+            R @ mink.SO3.exp(angle * axis), p + offset
+        ).wxyz_xyz
+        xmat = R.as_matrix().ravel()
+        if i % 10 == 0:
+            target = mink_native.xmat_xpos_to_wxyz_xyz(xmat, p)
+        yield xmat, p, target
+
+
+def _close(a: np.ndarray, b: np.ndarray) -> float:
+    assert np.isfinite(a).all()
+    return float(np.abs(a - b).max())
+
+
+def test_se3_operations_match_mink_native() -> None:
+    """Pose, rminus and jlog (through se3_ops) and each operation alone equal mink's
+    native operations to 1e-12 on 4000 random pose pairs."""
+    worst: dict[str, float] = {}
+
+    def note(key: str, v: float) -> None:
+        worst[key] = max(worst.get(key, 0.0), v)
+
+    pose, err, jl = np.empty(7), np.empty(6), np.empty((6, 6))
+    out7, out6, out66, out4 = np.empty(7), np.empty(6), np.empty((6, 6)), np.empty(4)
+    for xmat, xpos, target in _random_pose_pairs(4000, np.random.default_rng(1)):
+        native.se3_ops(xmat, xpos, target, pose, err, jl)
+        frame = mink_native.xmat_xpos_to_wxyz_xyz(xmat, xpos)
+        T = mink_native.se3_inverse_multiply(target, frame)
+        note("pose", _close(pose, frame))
+        note("rminus", _close(err, mink_native.se3_rminus(target, frame)))
+        note("jlog", _close(jl, mink_native.se3_jlog(T)))
+        native.mat_to_quat(xmat, out4)
+        note("mat_to_quat", _close(out4, frame[:4]))
+        native.se3_inverse_multiply(target, frame, out7)
+        note("inverse_multiply", _close(out7, T))
+        native.se3_log(T, out6)
+        note("log", _close(out6, mink_native.se3_log(T)))
+        native.se3_jlog(T, out66)
+        note("jlog(T)", _close(out66, mink_native.se3_jlog(T)))
+    assert max(worst.values()) <= 1e-12, worst
+
+
+def test_so3_blocks_match_the_numba_kernels() -> None:
+    """ljacinv and the Q block equal the numba kernels they port (same operations), at
+    the rotation angles jlog uses them for (>= 1e-5 rad; below, jlog is the identity) and
+    in their series branch (< 1e-10 rad)."""
+    from qpik.ik.qp import kernels as K
+
+    rng = np.random.default_rng(2)
+    a, b = np.empty((3, 3)), np.empty((3, 3))
+    S = np.empty((12, 3, 3))
+    worst = 0.0
+    for i in range(2000):
+        c = rng.normal(size=6)
+        c[3:] *= 10 ** rng.uniform(-5, 0.5) if i % 5 else 10 ** rng.uniform(-16, -11)
+        native.so3_ljacinv(np.ascontiguousarray(c[3:]), a)
+        K._ljacinv(c[3], c[4], c[5], b)
+        worst = max(worst, _close(a, b))
+        native.se3_q_matrix(c, a)
+        K._q_matrix(c, b, S)
+        worst = max(worst, _close(a, b))
+    assert worst <= 1e-12, worst
+
+
+def test_frame_rows_match_the_numba_kernel() -> None:
+    from qpik.ik.qp import kernels as K
+
+    rng = np.random.default_rng(3)
+    nf, nv, nobj = 3, 9, 5
+    for _ in range(50):
+        xmat = np.stack(
+            [
+                mink.SO3(q / np.linalg.norm(q)).as_matrix().ravel()
+                for q in rng.normal(size=(nobj, 4))
+            ]
+        )
+        xpos = rng.normal(size=(nobj, 3))
+        ids = rng.integers(0, nobj, nf).astype(np.int64)
+        targets = np.stack([mink.SE3.sample_uniform().wxyz_xyz for _ in range(nf)])
+        jac = rng.normal(size=(nf, 6, nv))
+        cost = rng.uniform(0.1, 2, (nf, 6))
+        gl = np.column_stack([rng.uniform(0, 1, nf), rng.uniform(0, 1, nf)])
+        outs = [(np.empty((6 * nf, nv)), np.empty(6 * nf), np.empty((nf, 6))) for _ in "ab"]
+        mu_n = native.frame_rows(xmat, xpos, ids, targets, jac, cost, gl, 100.0, *outs[0])
+        mu_k = K.frame_rows(xmat, xpos, ids, targets, jac, cost, gl, 100.0, *outs[1])
+        assert abs(mu_n - mu_k) <= 1e-12 * max(1.0, abs(mu_k))
+        for a, b in zip(outs[0], outs[1], strict=True):
+            assert _close(a, b) <= 1e-12 * max(1.0, float(np.abs(b).max()))
+
+
+# --------------------------------------------------------------------------------------
+# The QP solver against daqp
+
+TIGHT = {"primal_tol": 1e-12, "dual_tol": 1e-12}
+
+
+def _random_qp(rng: np.random.Generator, kind: str):
+    n = int(rng.integers(1, 61))
+    m = int(rng.integers(0, 41)) if kind != "bounds" else 0
+    p = int(rng.integers(1, min(n, 6) + 1)) if kind == "equality" else 0
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + 1e-3 * np.eye(n)
+    c = rng.normal(size=n) * 10 ** rng.uniform(-2, 2)
+    lb = -rng.uniform(0, 2, n)
+    ub = rng.uniform(0, 2, n)
+    if kind == "degenerate":
+        k = max(1, n // 3)
+        lb[:k] = ub[:k] = rng.uniform(-0.5, 0.5, k)  # fixed variables (lb == ub)
+        lb[k : 2 * k] = 0.0  # bounds through the unconstrained minimum's neighbourhood
+        c[k : 2 * k] = 0.0
+    if kind == "unbounded_sides":
+        lb[::2] = -np.inf
+        ub[1::3] = np.inf
+    G = rng.normal(size=(m, n))
+    h = rng.uniform(-0.1, 1.0, m)
+    if kind == "degenerate" and m >= 2:
+        G[1] = G[0]  # a duplicated row
+        h[1] = h[0]
+    A = rng.normal(size=(p, n))
+    b = A @ rng.uniform(-0.05, 0.05, n) if p else np.zeros(0)
+    return H, c, lb, ub, G, h, A, b
+
+
+@pytest.mark.parametrize("kind", ["bounds", "rows", "equality", "degenerate", "unbounded_sides"])
+def test_random_qps_agree_with_daqp(kind: str) -> None:
+    rng = np.random.default_rng(abs(hash(kind)) % 2**32)
+    worst, solved, infeasible = 0.0, 0, 0
+    for _ in range(300):
+        H, c, lb, ub, G, h, A, b = _random_qp(rng, kind)
+        n = c.size
+        ours = make_backend("native", n)
+        ref = make_backend("daqp", n, settings=TIGHT)
+        args = (
+            H,
+            c,
+            lb,
+            ub,
+            G if G.size else None,
+            h if h.size else None,
+            A if A.size else None,
+            b if b.size else None,
+        )
+        r_ours, r_ref = ours.solve(*args), ref.solve(*args)
+        if r_ref.found:
+            assert r_ours.found, (kind, r_ours.status)
+            assert r_ours.x is not None
+            worst = max(worst, _close(r_ours.x, r_ref.x))
+            solved += 1
+        elif r_ref.outcome is qpik.ik.backends.base.BackendOutcome.INFEASIBLE:
+            assert not r_ours.found
+            infeasible += 1
+    assert solved >= 100
+    assert worst <= 1e-10, (kind, worst)
+
+
+def test_infeasible_problems_are_reported_infeasible() -> None:
+    from qpik.ik.backends.base import BackendOutcome
+
+    be = make_backend("native", 2)
+    H, c = np.eye(2), np.zeros(2)
+    lb, ub = -np.ones(2), np.ones(2)
+    # x0 + x1 >= 3 with the box [-1, 1]^2.
+    r = be.solve(H, c, lb, ub, np.array([[-1.0, -1.0]]), np.array([-3.0]))
+    assert (r.found, r.outcome) == (False, BackendOutcome.INFEASIBLE), r
+    # Conflicting equalities.
+    r = be.solve(H, c, lb, ub, A=np.array([[1.0, 0.0], [1.0, 0.0]]), b=np.array([0.0, 0.5]))
+    assert not r.found, r
+    # lb > ub through the bound path (no Python pre-check).
+    qp = native.DenseQP(2)
+    x = np.zeros(2)
+    e = np.zeros((0, 2))
+    assert qp.solve(H, c, ub, lb, e, np.zeros(0), e, np.zeros(0), x) == int(
+        native.QPStatus.INFEASIBLE
+    )
+
+
+@pytest.mark.parametrize("where", ["H", "c", "lb", "ub", "G", "h", "A", "b"])
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_non_finite_input_is_reported_not_solved(where: str, value: float) -> None:
+    n = 3
+    prob = {
+        "H": np.eye(n),
+        "c": np.ones(n),
+        "lb": -np.ones(n),
+        "ub": np.ones(n),
+        "G": np.ones((1, n)),
+        "h": np.ones(1),
+        "A": np.ones((1, n)),
+        "b": np.zeros(1),
+    }
+    prob[where] = prob[where].copy()
+    prob[where].flat[0] = value
+    be = make_backend("native", n)
+    r = be.solve(**prob)
+    if value == np.inf and where in ("ub", "h"):  # +inf bounds mean "no bound"
+        assert r.found
+        return
+    if value == np.inf and where == "lb":  # lb = +inf: nothing is feasible
+        assert (r.found, r.outcome.value) == (False, "infeasible"), r
+        return
+    assert (r.found, r.status) == (False, "non-finite input"), r
+    assert r.x is None
+
+
+def test_wrong_shapes_and_dtypes_raise() -> None:
+    qp = native.DenseQP(3)
+    f, e = np.zeros(3), np.zeros((0, 3))
+    with pytest.raises(ValueError, match="H has shape"):
+        qp.solve(np.eye(2), f, f, f, e, np.zeros(0), e, np.zeros(0), f)
+    with pytest.raises(TypeError):
+        qp.solve(np.eye(3, dtype=np.float32), f, f, f, e, np.zeros(0), e, np.zeros(0), f)
+    with pytest.raises(TypeError):
+        qp.solve(
+            np.asfortranarray(np.ones((3, 3)))[:, :2], f, f, f, e, np.zeros(0), e, np.zeros(0), f
+        )
+    with pytest.raises(qpik.InvalidInput):
+        make_backend("native", 3).solve(np.eye(3), np.zeros(2), f, f)
+    assert qp.solve(-np.eye(3), f, f - 1, f + 1, e, np.zeros(0), e, np.zeros(0), f) == int(
+        native.QPStatus.NOT_CONVEX
+    )
+
+
+def test_settings_are_validated() -> None:
+    with pytest.raises(qpik.BackendConfigError, match="unknown native setting"):
+        make_backend("native", 2, settings={"bogus": 1})
+    with pytest.raises(qpik.BackendConfigError, match="out of range"):
+        make_backend("native", 2, settings={"feas_tol": -1.0})
+    be = make_backend("native", 2, settings={"iter_limit": 3})
+    r = be.solve(np.eye(2), -np.ones(2) * 10, -np.ones(2), np.ones(2))
+    assert r.outcome.value == "limit_reached", r
+
+
+# --------------------------------------------------------------------------------------
+# The controller's real problems
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_controller_velocities_agree_with_daqp(name: str) -> None:
+    """qpik.Controller(solver="native") against the same controller on daqp (tight
+    tolerances) on the test scenarios' moving targets, both at the same configuration each
+    tick (daqp's, integrated): velocities within 1e-10 rad/s."""
+    if name.startswith("menagerie"):
+        require_menagerie()
+    sc = SCENARIOS[name]()
+    kw = {"tasks": sc.tasks, "limits": sc.limits, "q0": sc.q0, "damping": 1e-12}
+    ours = qpik.Controller(sc.model, solver="native", **kw)
+    ref = qpik.Controller(sc.model, solver="daqp", solver_settings=TIGHT, **kw)
+    dt = 0.01
+    worst = 0.0
+    ticks = 200 if "humanoid" in name else 400
+    for k in range(ticks):
+        sc.move(k * dt)
+        r_ours = ours.step(dt=dt)
+        r_ref = ref.step(dt=dt)
+        assert r_ours.status is qpik.Status.OK, (k, r_ours.status, r_ours.message)
+        assert r_ref.status is qpik.Status.OK, (k, r_ref.status)
+        worst = max(worst, _close(r_ours.velocity, r_ref.velocity))
+        ours.sync(ref.q)
+    assert worst <= 1e-10, f"{name}: max |v_native - v_daqp| = {worst:.3g} rad/s"

@@ -2,16 +2,20 @@
 cmake_minimum_required(VERSION 3.18...3.31)
 
 # A missing C++ compiler is the most common build failure: say so in one line, before
-# project() prints CMake's generic compiler-detection wall.
+# project() prints CMake's generic compiler-detection wall. NOTICE is printed unwrapped.
+function(qpik_no_compiler why)
+  message(NOTICE "qpik: ${why}; building qpik's native extension needs a C++17 compiler (install g++ or clang++, or set CXX)")
+  message(FATAL_ERROR "qpik: no C++ compiler")
+endfunction()
 if(DEFINED ENV{CXX} AND NOT "$ENV{CXX}" STREQUAL "")
   find_program(QPIK_CXX "$ENV{CXX}")
   if(NOT QPIK_CXX)
-    message(FATAL_ERROR "qpik: the C++ compiler CXX=$ENV{CXX} was not found; qpik's native extension needs a C++17 compiler (install g++ or clang++, or fix CXX)")
+    qpik_no_compiler("the C++ compiler CXX=$ENV{CXX} was not found")
   endif()
 elseif(NOT DEFINED CMAKE_CXX_COMPILER)
   find_program(QPIK_CXX NAMES c++ g++ clang++)
   if(NOT QPIK_CXX)
-    message(FATAL_ERROR "qpik: no C++ compiler found (c++, g++, clang++); qpik's native extension needs a C++17 compiler (install g++ or clang++, or set CXX)")
+    qpik_no_compiler("no C++ compiler (c++, g++, clang++) was found")
   endif()
 endif()
 

@@ -40,7 +40,7 @@ _REGISTRY: dict[str, _Entry] = {
     BackendName.QUADPROG.value: _Entry(QuadprogBackend, "quadprog", "quadprog"),
     # qpik's compiled solver: available when the extension imports (a source checkout
     # without a build, or a MuJoCo version mismatch, leaves it out).
-    NATIVE: _Entry(NativeBackend, "qpik._native", "qpik"),
+    NATIVE: _Entry(NativeBackend, "qpik._native", "qpik (or build it in place: docs/native.md)"),
 }
 
 _ALIASES = {"proxsuite": BackendName.PROXQP.value}

@@ -67,7 +67,8 @@ def record(name: str, ticks: int) -> list[QPData]:
             ctrl.step(dt=0.01)
     finally:
         unregister_backend("recorder")
-    return problems
+    nv = problems[-1].c.size  # drop the 1-variable settings probe
+    return [p for p in problems if p.c.size == nv]
 
 
 def replay(backend: str, problems: list[QPData], repeats: int, settings: Any = None):

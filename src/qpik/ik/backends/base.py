@@ -56,6 +56,9 @@ class BackendName(str, enum.Enum):
     """proxsuite's dense proximal augmented-Lagrangian solver, with native box bounds."""
     QUADPROG = "quadprog"
     """Goldfarb-Idnani dual active-set solver (exact; stateless, no warm start)."""
+    NATIVE = "native"
+    """qpik's own compiled Goldfarb-Idnani solver (exact; persistent workspace, no warm
+    start); needs the compiled extension ``qpik._native``."""
 
 
 class BackendOutcome(enum.Enum):
@@ -215,7 +218,6 @@ class Backend(abc.ABC):
     name: ClassVar[str]
     package: ClassVar[str]
     """The PyPI package that provides the backend (for install hints)."""
-    supports_warm_start: ClassVar[bool] = True
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType({})
     """qpik's default settings, merged under the user's."""
 

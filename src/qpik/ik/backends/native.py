@@ -18,6 +18,7 @@ import numpy as np
 
 from .base import (
     Backend,
+    BackendName,
     BackendOutcome,
     BackendResult,
     FloatArray,
@@ -27,7 +28,7 @@ from .base import (
     _Rule,
 )
 
-NAME = "native"
+NAME = BackendName.NATIVE.value
 """Registry name of this backend (qpik ships it; not a third-party package)."""
 
 _STATUS: dict[int, tuple[str, BackendOutcome]] = {
@@ -54,9 +55,8 @@ class NativeBackend(Backend):
     |rhs|)``, default 1e-12) and ``iter_limit`` (default ``10 (n + rows) + 100``).
     """
 
-    name: ClassVar[str] = NAME
+    name = BackendName.NATIVE
     package = "qpik"
-    supports_warm_start = False
     defaults: ClassVar[Mapping[str, object]] = MappingProxyType({})
 
     @classmethod

@@ -35,7 +35,6 @@ class QuadprogBackend(Backend):
 
     name = BackendName.QUADPROG
     package = "quadprog"
-    supports_warm_start = False
 
     @classmethod
     def _setting_rules(cls) -> Mapping[str, _Rule]:

@@ -14,7 +14,6 @@ from collections.abc import Callable, Mapping
 from ..._errors import BackendUnavailable, InvalidInput, did_you_mean
 from .base import Backend, BackendName
 from .daqp import DaqpBackend
-from .native import NAME as NATIVE
 from .native import NativeBackend
 from .osqp import OsqpBackend
 from .proxqp import ProxqpBackend
@@ -40,7 +39,9 @@ _REGISTRY: dict[str, _Entry] = {
     BackendName.QUADPROG.value: _Entry(QuadprogBackend, "quadprog", "quadprog"),
     # qpik's compiled solver: available when the extension imports (a source checkout
     # without a build, or a MuJoCo version mismatch, leaves it out).
-    NATIVE: _Entry(NativeBackend, "qpik._native", "qpik (or build it in place: docs/native.md)"),
+    BackendName.NATIVE.value: _Entry(
+        NativeBackend, "qpik._native", "qpik (or build it in place: docs/native.md)"
+    ),
 }
 
 _ALIASES = {"proxsuite": BackendName.PROXQP.value}

@@ -8,6 +8,7 @@ cold), and on real mink problems (Panda arm, G1 humanoid) against ``mink.solve_i
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Iterator
 from typing import Any
@@ -41,6 +42,11 @@ TOL = 1e-5
 """Agreement every backend must reach with the exact solution, in the QP's units [rad/s]."""
 
 BACKENDS = available_backends()
+NO_WARM_START = {BackendName.QUADPROG, BackendName.NATIVE}
+"""Backends without a warm start (dual active-set methods start from the unconstrained
+minimum)."""
+STATELESS = {BackendName.QUADPROG, BackendName.NATIVE}
+"""Backends that solve each QP from scratch (every solve is a setup)."""
 
 QP = dict[str, Any]
 
@@ -306,10 +312,10 @@ def test_control_loop_warm_equals_cold_equals_exact(
         assert rc.x is not None
         assert np.abs(rw.x - rc.x).max() <= TOL
         setups += bool(rw.info["setup"])
-        if k and name is not BackendName.QUADPROG:  # quadprog has no warm start
+        if k and name not in NO_WARM_START:
             assert rw.info["warm_started"]
     # The persistent adapters set up once and update afterwards.
-    assert setups == (120 if name is BackendName.QUADPROG else 1)
+    assert setups == (120 if name in STATELESS else 1)
 
 
 @pytest.mark.parametrize("name", BACKENDS, ids=_ids)
@@ -321,7 +327,7 @@ def test_row_count_changes_set_up_anew(name: BackendName) -> None:
         rows = 0 if qp.get("G") is None else qp["G"].shape[0]
         result = solve(backend, qp)
         assert_close(result, exact_solution(qp))
-        if name is not BackendName.QUADPROG:
+        if name not in STATELESS:
             assert result.info["setup"] == (rows != previous_rows)
         previous_rows = rows
 
@@ -509,6 +515,11 @@ SETTINGS_CASES = {
         "probe_fails": {"max_iter": 1},
     },
     BackendName.QUADPROG: {"typo": ("eps_abs", None), "bad": [], "good": {}},
+    BackendName.NATIVE: {
+        "typo": ("feas_tl", "feas_tol"),
+        "bad": [("feas_tol", -1.0), ("feas_tol", 0.0), ("iter_limit", 0), ("iter_limit", 2.5)],
+        "good": {"feas_tol": 1e-10, "iter_limit": 500},
+    },
 }
 
 
@@ -595,7 +606,7 @@ def test_backend_not_installed(
     # A None entry in sys.modules makes the import fail as if the package were absent.
     monkeypatch.setitem(sys.modules, entry.module, None)
     assert name not in available_backends()
-    with pytest.raises(BackendUnavailable, match=f"pip install {entry.package}") as info:
+    with pytest.raises(BackendUnavailable, match=re.escape(f"pip install {entry.package}")) as info:
         make_backend(name, 3)
     assert f"QP backend {name.value!r} is not installed" in str(info.value)
     assert name.value not in str(info.value).split("Installed backends: ")[1]

@@ -103,7 +103,7 @@ class NativeBackend(Backend):
             solve_time=elapsed,
             outcome=outcome,
             update_time=0.0,
-            setup=False,
+            setup=True,  # every solve starts from the unconstrained minimum
             warm_started=False,
             active=self._qp.active,
         )

@@ -1276,7 +1276,8 @@ def _f34(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     if variant == "osqp-loose":
         if "osqp" not in BACKENDS:
             pytest.skip("osqp is not installed")
-        settings = {"eps_abs": 1e-1, "eps_rel": 1e-1, "polishing": False}
+        # Without the exact refinement, which would make the loose answer exact.
+        settings = {"eps_abs": 1e-1, "eps_rel": 1e-1, "polishing": False, "refine": False}
         ctrl, (ft,) = arm(h, planar, "osqp", solver_settings=settings, posture=None)
         ft.set_target(position=[2.0, 1.0, 0.0])
         seen = set()

@@ -181,15 +181,21 @@ class ProxqpBackend(Backend):
             proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: BackendOutcome.INACCURATE,
         }.get(status, BackendOutcome.FAILED)
         x, refined = results.x, False
-        if outcome is BackendOutcome.SOLVED and self._settings.get("refine"):
+        # A verdict of infeasibility is checked too: proxsuite calls some thin but
+        # feasible QPs infeasible (eps_primal_inf, see docs/backends.md); a KKT point found
+        # from its last iterate proves the QP feasible and is its optimum.
+        retry = outcome in (BackendOutcome.SOLVED, BackendOutcome.INFEASIBLE)
+        if retry and self._settings.get("refine"):
             exact = refine(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, np.asarray(x))
             if exact is not None:
                 x, refined = exact, True
+                if outcome is BackendOutcome.INFEASIBLE:
+                    outcome, status = BackendOutcome.SOLVED, "PROXQP_SOLVED"
         t3 = time.perf_counter()
         return _result(
             x,
             found=outcome is BackendOutcome.SOLVED,
-            status=str(status.name),
+            status=str(getattr(status, "name", status)),
             iterations=results.info.iter,
             solve_time=t2 - t1,
             outcome=outcome,

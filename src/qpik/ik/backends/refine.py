@@ -53,7 +53,7 @@ def refine(
     h_ = np.zeros(0) if G is None or h is None else h
     A_ = np.zeros((0, n)) if A is None or b is None else A
     b_ = np.zeros(0) if A is None or b is None else b
-    m, p = G_.shape[0], A_.shape[0]
+    m = G_.shape[0]
     if not np.isfinite(x).all():
         return None
     fixed = lb == ub
@@ -63,58 +63,31 @@ def refine(
     if m:
         rows = G_ @ x >= h_ - GUESS_TOL * (1.0 + np.abs(h_))
     dual_tol = DUAL_TOL * (1.0 + float(np.abs(c).max(initial=0.0)))
+    tried_without_rows = False
     for _ in range(max_changes + 1):
-        bound = at_lo | at_hi | fixed
-        free = ~bound
-        xb = np.where(at_hi, ub, lb)
-        xb = np.where(bound, xb, 0.0)
-        blocks = []
-        rhs = []
-        if m and rows.any():
-            blocks.append(G_[rows])
-            rhs.append(h_[rows])
-        if p:
-            blocks.append(A_)
-            rhs.append(b_)
-        M = np.concatenate(blocks) if blocks else np.zeros((0, n))
-        r = np.concatenate(rhs) if rhs else np.zeros(0)
-        nf, k = int(free.sum()), M.shape[0]
-        K = np.zeros((nf + k, nf + k))
-        K[:nf, :nf] = H[np.ix_(free, free)]
-        K[:nf, nf:] = M[:, free].T
-        K[nf:, :nf] = M[:, free]
-        top = -(c[free] + H[np.ix_(free, bound)] @ xb[bound])
-        bottom = r - M[:, bound] @ xb[bound]
-        try:
-            sol = np.linalg.solve(K, np.concatenate((top, bottom)))
-        except np.linalg.LinAlgError:
-            return None
-        if not np.isfinite(sol).all():
-            return None
-        xr = xb.copy()
-        xr[free] = sol[:nf]
-        lam = sol[nf:]
-        # Primal feasibility of what is not in the working set.
-        viol_lo = np.where(free, lb - xr, -np.inf)
-        viol_hi = np.where(free, xr - ub, -np.inf)
-        scale_lo = FEAS_TOL * (1.0 + np.abs(np.where(np.isfinite(lb), lb, 0.0)))
-        scale_hi = FEAS_TOL * (1.0 + np.abs(np.where(np.isfinite(ub), ub, 0.0)))
-        worst = 0.0
-        add: tuple[str, int] | None = None
-        i = int(np.argmax(viol_lo - scale_lo))
-        if viol_lo[i] > scale_lo[i]:
-            worst, add = float(viol_lo[i]), ("lo", i)
-        i = int(np.argmax(viol_hi - scale_hi))
-        if viol_hi[i] > scale_hi[i] and viol_hi[i] > worst:
-            worst, add = float(viol_hi[i]), ("hi", i)
-        if m:
-            excess = np.where(rows, -np.inf, G_ @ xr - h_)
-            tol_rows = FEAS_TOL * (1.0 + np.abs(h_))
-            j = int(np.argmax(excess - tol_rows))
-            if excess[j] > tol_rows[j] and excess[j] > worst:
-                add = ("row", j)
+        step = _kkt(H, c, lb, ub, G_, h_, A_, b_, at_lo, at_hi, fixed, rows)
+        if step is None:
+            # A guess with dependent constraints (more active than the free variables
+            # allow): start again from its bounds alone; rows join one by one below.
+            if tried_without_rows or not rows.any():
+                return None
+            tried_without_rows = True
+            rows[:] = False
+            continue
+        xr, mult, row_mult = step
+        add = _most_violated(xr, lb, ub, G_, h_, at_lo | at_hi | fixed, rows)
         if add is not None:
             kind, i = add
+            normal = _normal(kind, i, n, G_)
+            leave = _dependent_leaver(normal, at_lo, at_hi, fixed, rows, G_, A_, mult, row_mult)
+            if leave == "none":
+                return None
+            if isinstance(leave, tuple):
+                lk, li = leave
+                if lk == "row":
+                    rows[li] = False
+                else:
+                    at_lo[li] = at_hi[li] = False
             if kind == "lo":
                 at_lo[i] = True
             elif kind == "hi":
@@ -122,14 +95,6 @@ def refine(
             else:
                 rows[i] = True
             continue
-        # Multipliers: stationarity H x + c + M' lam + mu = 0 on the bounds.
-        g = H @ xr + c + M.T @ lam
-        mult = np.full(n, np.inf)
-        mult[at_hi] = -g[at_hi]  # x <= ub: mu = -g >= 0
-        mult[at_lo] = g[at_lo]  # x >= lb: nu = g >= 0
-        row_mult = np.full(m, np.inf)
-        if m and rows.any():
-            row_mult[rows] = lam[: int(rows.sum())]
         i = int(np.argmin(mult))
         j = int(np.argmin(row_mult)) if m else -1
         worst_bound = float(mult[i])
@@ -141,3 +106,137 @@ def refine(
         else:
             rows[j] = False
     return None
+
+
+def _kkt(
+    H: FloatArray,
+    c: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+    G: FloatArray,
+    h: FloatArray,
+    A: FloatArray,
+    b: FloatArray,
+    at_lo: NDArray[np.bool_],
+    at_hi: NDArray[np.bool_],
+    fixed: NDArray[np.bool_],
+    rows: NDArray[np.bool_],
+) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """Solve the KKT system of a working set: the point and the multipliers of its bounds
+    (``inf`` off the set) and rows (``inf`` off the set). None when it is singular."""
+    n, m = c.shape[0], G.shape[0]
+    bound = at_lo | at_hi | fixed
+    free = ~bound
+    xb = np.where(bound, np.where(at_hi, ub, lb), 0.0)
+    M = np.concatenate((G[rows], A))
+    r = np.concatenate((h[rows], b))
+    nf, k = int(free.sum()), M.shape[0]
+    K = np.zeros((nf + k, nf + k))
+    K[:nf, :nf] = H[np.ix_(free, free)]
+    K[:nf, nf:] = M[:, free].T
+    K[nf:, :nf] = M[:, free]
+    top = -(c[free] + H[np.ix_(free, bound)] @ xb[bound])
+    bottom = r - M[:, bound] @ xb[bound]
+    try:
+        sol = np.linalg.solve(K, np.concatenate((top, bottom)))
+    except np.linalg.LinAlgError:
+        return None
+    if not np.isfinite(sol).all() or (k > nf and k > 0):
+        return None
+    xr = xb.copy()
+    xr[free] = sol[:nf]
+    lam = sol[nf:]
+    # Stationarity H x + c + M' lam + mu = 0 on the bounds.
+    g = H @ xr + c + M.T @ lam
+    mult = np.full(n, np.inf)
+    mult[at_hi] = -g[at_hi]  # x <= ub: mu = -g >= 0
+    mult[at_lo] = g[at_lo]  # x >= lb: nu = g >= 0
+    row_mult = np.full(m, np.inf)
+    row_mult[rows] = lam[: int(rows.sum())]
+    return xr, mult, row_mult
+
+
+def _most_violated(
+    x: FloatArray,
+    lb: FloatArray,
+    ub: FloatArray,
+    G: FloatArray,
+    h: FloatArray,
+    bound: NDArray[np.bool_],
+    rows: NDArray[np.bool_],
+) -> tuple[str, int] | None:
+    """The constraint outside the working set that ``x`` violates most, if any."""
+    free = ~bound
+    viol_lo = np.where(free, lb - x, -np.inf)
+    viol_hi = np.where(free, x - ub, -np.inf)
+    tol_lo = FEAS_TOL * (1.0 + np.abs(np.where(np.isfinite(lb), lb, 0.0)))
+    tol_hi = FEAS_TOL * (1.0 + np.abs(np.where(np.isfinite(ub), ub, 0.0)))
+    worst, add = 0.0, None
+    i = int(np.argmax(viol_lo - tol_lo))
+    if viol_lo[i] > tol_lo[i]:
+        worst, add = float(viol_lo[i]), ("lo", i)
+    i = int(np.argmax(viol_hi - tol_hi))
+    if viol_hi[i] > tol_hi[i] and viol_hi[i] > worst:
+        worst, add = float(viol_hi[i]), ("hi", i)
+    if G.shape[0]:
+        excess = np.where(rows, -np.inf, G @ x - h)
+        tol_rows = FEAS_TOL * (1.0 + np.abs(h))
+        j = int(np.argmax(excess - tol_rows))
+        if excess[j] > tol_rows[j] and excess[j] > worst:
+            add = ("row", j)
+    return add
+
+
+def _normal(kind: str, i: int, n: int, G: FloatArray) -> FloatArray:
+    """Outward normal of a constraint written as ``a' x <= r``."""
+    if kind == "row":
+        return G[i]
+    a = np.zeros(n)
+    a[i] = 1.0 if kind == "hi" else -1.0
+    return a
+
+
+def _dependent_leaver(
+    normal: FloatArray,
+    at_lo: NDArray[np.bool_],
+    at_hi: NDArray[np.bool_],
+    fixed: NDArray[np.bool_],
+    rows: NDArray[np.bool_],
+    G: FloatArray,
+    A: FloatArray,
+    mult: FloatArray,
+    row_mult: FloatArray,
+) -> tuple[str, int] | str | None:
+    """When ``normal`` depends on the working set's normals, the constraint that must
+    leave for it (the dual ratio test: least multiplier per unit of dependence), or
+    ``"none"`` when none can; None when it is independent."""
+    n = normal.shape[0]
+    labels: list[tuple[str, int]] = []
+    vecs = []
+    for i in np.flatnonzero(at_lo | at_hi | fixed):
+        a = np.zeros(n)
+        a[i] = -1.0 if at_lo[i] or fixed[i] else 1.0
+        vecs.append(a)
+        labels.append(("fixed" if fixed[i] else "bound", int(i)))
+    for j in np.flatnonzero(rows):
+        vecs.append(G[j])
+        labels.append(("row", int(j)))
+    for row in A:
+        vecs.append(row)
+        labels.append(("eq", -1))
+    if not vecs:
+        return None
+    N = np.array(vecs)
+    alpha, *_ = np.linalg.lstsq(N.T, normal, rcond=None)
+    if np.linalg.norm(N.T @ alpha - normal) > 1e-9 * (1.0 + np.linalg.norm(normal)):
+        return None  # independent: it can join as it is
+    best = np.inf
+    leave_at: tuple[str, int] | None = None
+    for (kind, k), a_i in zip(labels, alpha, strict=True):
+        if kind in ("fixed", "eq") or a_i <= 1e-12:
+            continue
+        lam = row_mult[k] if kind == "row" else mult[k]
+        ratio = max(float(lam), 0.0) / a_i
+        if ratio < best:
+            best, leave_at = ratio, (kind, k)
+    return "none" if leave_at is None else leave_at

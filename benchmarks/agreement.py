@@ -22,9 +22,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "tests" / "ik"))
+
+from test_controller import BACKENDS, SCENARIOS, _closed_loop_against_mink  # noqa: E402
 
 from scenarios import MENAGERIE  # noqa: E402
-from test_controller import BACKENDS, SCENARIOS, _closed_loop_against_mink  # noqa: E402
 
 
 @contextlib.contextmanager

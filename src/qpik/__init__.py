@@ -39,9 +39,9 @@ from .ik.backends.registry import make_backend as make_backend
 from .ik.backends.registry import register_backend as register_backend
 from .ik.backends.registry import unregister_backend as unregister_backend
 from .ik.controller import Controller as Controller
-from .ik.controller import StepResult as StepResult
 from .ik.controller import solve_ik as solve_ik
 from .ik.limits import default_limits as default_limits
+from .ik.result import StepResult as StepResult
 from .ik.tasks import ComTask as ComTask
 from .ik.tasks import DampingTask as DampingTask
 from .ik.tasks import FrameTask as FrameTask

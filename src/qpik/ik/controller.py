@@ -25,228 +25,25 @@ from .._errors import (
     ModelError,
     ModelMismatch,
     NotWithinLimits,
-    QpikError,
-    SolverError,
     StepFailed,
 )
 from .._status import Status
 from ..model.robot import model_fingerprint
-from .backends.base import Backend, BackendOutcome, BackendResult
+from .backends.base import Backend, BackendResult
 from .backends.registry import make_backend
 from .limits import default_limits, robot_limit_facts
 from .qp import kernels as _k
 from .qp.assembler import Assembler
+from .recovery import Recovered, Recovery
+from .result import StepResult
+
+__all__ = ["Controller", "StepResult", "solve_ik"]
 
 _log = logging.getLogger("qpik")
 
-_OK_INFO = (Status.OK, "")
 _F64 = np.dtype(np.float64)
-_SolveOutcome = tuple[
-    "np.ndarray | None",
-    "tuple[Status, str]",
-    float,
-    int,
-    str,
-    "tuple[tuple[str, Status, str], ...]",
-]
-"""(velocity or None, (status, message) of the last failure, solve time [s], iterations,
-backend name, failed attempts) of a solve through the backend chain."""
 _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
-
-
-class StepResult:
-    """Outcome of one control tick.
-
-    Attributes:
-        status: What happened (:class:`qpik.Status`).
-        velocity: Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick holds.
-        q: Configuration (nq,) after the tick (unchanged when the tick holds). Treat it as
-            read-only: the controller keeps it to restore a corrupted configuration.
-        dt: Period actually integrated [s] (clamped to ``max_dt``).
-        solve_time: Wall time of the backend call(s) [s].
-        tick_time: Wall time of the whole step [s].
-        iterations: Backend iterations (active-set changes or ADMM iterations).
-        backend: Name of the backend that produced the command ("" when none did).
-        task_errors: Unweighted error vector of each task, in task order, at the start of
-            the tick (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]).
-        constraint_errors: Error vector of each exact constraint at the start of the tick.
-        active_bounds: Indices of dofs whose velocity sits on a bound (within 1e-9).
-        sigma_min: Smallest singular value of the stacked weighted task Jacobian.
-        progress: Fraction of the requested task correction the command achieves
-            (1 = all of it; near 0 = no progress, as at a singular or unreachable target).
-        limit_margin: Smallest distance [rad or m] of a limited joint to its range in ``q``
-            (negative: outside).
-        overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
-        message: Human-readable detail for non-OK statuses.
-        unmet_constraints: Exact constraints the command does not meet (RELAXED: those
-            whose residual exceeds ``bound_tol``; INFEASIBLE: those the diagnostic solve
-            could not meet), as ``"constraints[i] (TaskType)"``.
-        attempts: The fallback chain's failures on this tick, in order, as
-            ``(backend, status, message)``; empty when the first backend succeeded.
-    """
-
-    __slots__ = (
-        "_active",
-        "_block",
-        "_errors",
-        "_layout",
-        "_margin",
-        "_ranges",
-        "_sigma_min",
-        "_snap",
-        "_task_errors",
-        "attempts",
-        "backend",
-        "constraint_errors",
-        "dt",
-        "iterations",
-        "message",
-        "overrun",
-        "q",
-        "solve_time",
-        "status",
-        "tick_time",
-        "unmet_constraints",
-        "velocity",
-    )
-
-    def __init__(
-        self,
-        status: Status,
-        velocity: np.ndarray,
-        q: np.ndarray,
-        dt: float,
-        solve_time: float,
-        tick_time: float,
-        iterations: int,
-        backend: str,
-        errors: tuple[slice | np.ndarray, ...],
-        constraint_errors: tuple[np.ndarray, ...],
-        overrun: bool,
-        message: str,
-        unmet_constraints: tuple[str, ...],
-        snap: np.ndarray,
-        moved: bool,
-        layout: tuple[int, int, int, int],
-        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-        attempts: tuple[tuple[str, Status, str], ...] = (),
-    ) -> None:
-        self.status = status
-        self.velocity = velocity
-        self.q = q
-        self.dt = dt
-        self.solve_time = solve_time
-        self.tick_time = tick_time
-        self.iterations = iterations
-        self.backend = backend
-        self._errors = errors
-        self._snap = snap
-        self._task_errors: tuple[np.ndarray, ...] | None = None
-        self.constraint_errors = constraint_errors
-        self.overrun = overrun
-        self.message = message
-        self.unmet_constraints = unmet_constraints
-        self._block = snap if moved else None
-        self._layout = layout
-        self._ranges = ranges
-        self.attempts = attempts
-        self._active: np.ndarray | None = None
-        self._sigma_min: float | None = None
-        self._margin: float | None = None
-
-    @property
-    def progress(self) -> float:
-        """Fraction of the requested task correction this tick's command achieves:
-        ``-(r . W v) / (r . r)`` over the task rows (posture and damping excluded), with
-        ``W`` the weighted task Jacobian and ``r`` the weighted error per second. 1 is
-        all of it; about 0 no progress (singular or unreachable target); negative when
-        other objectives (posture) pull against the tasks. 1.0 when the tasks are met or
-        the tick held. Computed lazily."""
-        if self._block is None:
-            return 1.0
-        k, nv, _, task_rows = self._layout
-        W = self._block[: task_rows * nv].reshape(task_rows, nv)
-        r = self._block[k * nv : k * nv + task_rows]
-        e2 = float(r.dot(r))
-        if e2 * self.dt * self.dt <= 1e-16:
-            return 1.0
-        return -float(r.dot(W @ self.velocity)) / e2
-
-    @property
-    def limit_margin(self) -> float:
-        """Smallest distance [rad or m] of a limited hinge/slide joint to its range in
-        ``q`` (negative: outside; ``inf`` when no joint is limited). Computed lazily."""
-        if self._margin is None:
-            r = self._ranges
-            if r is None or not len(r[0]):
-                self._margin = math.inf
-            else:
-                qa = self.q[r[0]]
-                self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
-        return self._margin
-
-    @property
-    def ok(self) -> bool:
-        """True when ``status`` is ``Status.OK``."""
-        return self.status is Status.OK
-
-    @property
-    def sigma_min(self) -> float:
-        """Smallest singular value of the stacked cost-weighted task Jacobian (rows of the
-        frame, relative-frame, CoM and other residual tasks with non-zero cost; posture
-        and damping excluded).
-        Computed on first access. ``nan`` when there are no such rows."""
-        if self._sigma_min is None:
-            W = None
-            if self._block is not None:
-                _, nv, _, task_rows = self._layout
-                W = self._block[: task_rows * nv].reshape(task_rows, nv)
-                # Rows of zero cost (a position-only frame task's orientation) are not
-                # part of the task: they would make every sigma_min zero.
-                W = W[np.abs(W).max(axis=1) > 0.0]
-            if W is None or W.shape[0] == 0:
-                self._sigma_min = math.nan
-            else:
-                self._sigma_min = float(np.linalg.svd(W, compute_uv=False)[-1])
-        return self._sigma_min
-
-    @property
-    def active_bounds(self) -> np.ndarray:
-        """Indices of dofs whose velocity sits on a bound (within 1e-9) [computed lazily]."""
-        if self._active is None:
-            if self._block is None:
-                self._active = np.zeros(0, dtype=np.intp)
-            else:
-                k, nv, nb, _ = self._layout
-                ub = self._block[k * nv + k : k * nv + k + nv]
-                lb = self._block[k * nv + k + nb : k * nv + k + nb + nv]
-                v = self.velocity
-                self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
-        return self._active
-
-    @property
-    def task_errors(self) -> tuple[np.ndarray, ...]:
-        """Unweighted error vector of each task, in task order, at the start of the tick
-        (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]). Read-only views."""
-        if self._task_errors is None:
-            snap = self._snap
-            errs = tuple(snap[e] if type(e) is slice else e for e in self._errors)
-            for e in errs:
-                e.flags.writeable = False
-            self._task_errors = errs
-        return self._task_errors
-
-    @property
-    def task_error_norms(self) -> tuple[float, ...]:
-        """Euclidean norm of each task error."""
-        return tuple(float(np.linalg.norm(e)) for e in self.task_errors)
-
-    def __repr__(self) -> str:
-        return (
-            f"StepResult(status={self.status.name}, |v|={np.linalg.norm(self.velocity):.3g}, "
-            f"tick={self.tick_time * 1e6:.1f}us, backend={self.backend!r})"
-        )
 
 
 def _check_dt(dt: Any) -> float:
@@ -361,14 +158,23 @@ class Controller:
         self._qp = Assembler(
             self._configuration, tasks=self.tasks, limits=self.limits, constraints=self.constraints
         )
-        self._relaxed_qp: Assembler | None = None
 
         names = [solver, *fallback]
-        self._backends: list[Backend] = [
+        backends: list[Backend] = [
             make_backend(n, nv, settings=solver_settings if i == 0 else None)
             for i, n in enumerate(names)
         ]
-        self.solver = _bname(self._backends[0])
+        self._recovery = Recovery(
+            backends,
+            configuration=self._configuration,
+            tasks=self.tasks,
+            limits=self.limits,
+            bound_tol=self.bound_tol,
+            relax=self.relax,
+            relax_cost=self.relax_cost,
+            damping=self.damping,
+        )
+        self.solver = self._recovery.primary
         if self.damping == 0.0 and self.solver == "quadprog" and not self._hessian_is_pd():
             raise InvalidInput(
                 "quadprog needs a positive-definite Hessian: these tasks give a singular one "
@@ -389,7 +195,8 @@ class Controller:
         )
         lim = mink.ConfigurationLimit(mj_model)
         self._lim_dofs = np.asarray(lim.indices, dtype=np.intp)
-        qadr = self._qp._qadr_of_dof[self._lim_dofs] if len(self._lim_dofs) else np.zeros(0, int)
+        qp = self._qp
+        qadr = qp.qpos_address[self._lim_dofs] if len(self._lim_dofs) else np.zeros(0, int)
         self._lim_qadr = np.asarray(qadr, dtype=np.intp)
         self._lim_lo = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 0].copy()
         self._lim_hi = mj_model.jnt_range[mj_model.dof_jntid[self._lim_dofs], 1].copy()
@@ -399,22 +206,20 @@ class Controller:
         # Position limits in the QP keep integrated joints in range by construction
         # (dq <= gain * (q_max - q)); clamp explicitly only when some limited joint is
         # not covered by the QP's position box.
-        covered = set(self._qp._pos_dofs.tolist())
+        covered = set(qp.position_box_dofs.tolist())
         self._clamp_needed = not set(self._lim_dofs.tolist()) <= covered
         self._neq = int(mj_model.neq)
-        self._tol2 = self.bound_tol**2 * nv
+        self._tol2 = self.bound_tol**2 * nv  # on |x - clip(x)|^2
         self._stuck_e2 = self.stuck_error**2
         self._stuck_v2 = self.stuck_speed**2
         self._zero_v = np.zeros(nv)
-        self._bindings: dict[int, list[Any]] = {}
-        self._primary = self._bound(self._qp)[0]
-        self._layout = (*self._qp.layout, self._qp.task_rows)
-        self._r_task = self._qp.r[: self._qp.task_rows]
-        self._need_backup = not bool(np.isfinite(self._qp._vel_hi).all())
-        # Without dense task terms, general limit rows or equality rows, the kernel's own
-        # finiteness flag covers the whole QP.
-        qp0 = self._qp
-        self._plain_checks = not (qp0._other_terms or qp0._has_dynamic_rows or qp0.A is not None)
+        self._v_prev = self._zero_v  # the last command (zero after a hold)
+        self._copy_v_prev = qp.uses_previous_command
+        self._primary = backends[0].bind(qp)
+        self._telemetry = qp.telemetry
+        self._r_task = qp.r[: qp.task_rows]
+        # With every dof's velocity bounded, a checked command cannot make q non-finite.
+        self._need_backup = not qp.every_velocity_bounded
         # The clamp needs the old configuration too.
         self._backup = self._need_backup or self._clamp_needed
         self._v_shape = (nv,)
@@ -427,7 +232,6 @@ class Controller:
         self._overruns = 0
         self._last_overrun = False
         self._t_prev: float | None = None
-        self._cause: BaseException | None = None  # exception behind the last failure
         self._q_good = mj_model.qpos0.copy()  # last committed or synced q
 
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
@@ -519,8 +323,8 @@ class Controller:
         self._fail_count = 0
         self._stuck_count = 0
         self._last_status = None
-        for backend in self._backends:
-            backend.reset()
+        self._v_prev = self._zero_v
+        self._recovery.reset()
 
     def _hessian_is_pd(self) -> bool:
         try:
@@ -536,7 +340,7 @@ class Controller:
     # ------------------------------------------------------------------ step
 
     def step(self, *, dt: float | None = None, t: float | None = None) -> StepResult:
-        """Run one tick: assemble, solve, check, integrate, commit.
+        """Run one tick: validate, assemble, solve, check, integrate, report.
 
         Args:
             dt: Control period in [s] (clamped to ``max_dt``). May be omitted when ``t``
@@ -557,6 +361,7 @@ class Controller:
                 commits nothing).
         """
         t_start = time.perf_counter()
+        # Validate.
         if t is not None:
             dt = self._dt_from_timestamp(t, dt)
         if not (type(dt) is float and 0.0 < dt <= self.max_dt):  # fast path for the usual
@@ -565,82 +370,91 @@ class Controller:
         if overrun:
             dt = self.max_dt
         if self._latched:
-            return self._finish(
-                Status.FAULT_LATCHED,
-                None,
-                dt,
-                t_start,
-                0.0,
-                0,
-                "",
-                overrun,
-                "controller latched after repeated failures; call reset()",
-            )
+            message = "controller latched after repeated failures; call reset()"
+            return self._report(Status.FAULT_LATCHED, None, dt, t_start, overrun, message)
+        # Assemble.
         qp = self._qp
+        self._assemble(qp, dt)
+        if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
+            return self._hold_non_finite(qp, dt, t_start, overrun)
+        # Solve and check: the primary backend's answer on the fast path (no joint out of
+        # range, no exact constraints); anything else goes through the graded fallback.
+        status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
+        fast = not qp.limit_violation and qp.A is None
+        v, res, v_norm2 = self._solve_fast() if fast else (None, None, -1.0)
+        recovered = None
+        if v is not None and res is not None:
+            solve_time, iters, backend = res.solve_time, res.iterations, self.solver
+        else:
+            recovered = self._recovery.recover(qp, dt, status, res, fast=fast, v_prev=self._v_prev)
+            v = recovered.velocity
+            if v is None:
+                return self._fail(
+                    recovered.status, dt, t_start, overrun, recovered.message, recovered
+                )
+            status, solve_time = recovered.status, recovered.solve_time
+            iters, backend = recovered.iterations, recovered.backend
+        # Integrate, commit and report.
+        return self._commit(
+            qp, v, v_norm2, status, dt, t_start, overrun, solve_time, iters, backend, recovered
+        )
+
+    def _assemble(self, qp: Assembler, dt: float) -> None:
+        """The tick's QP from the current state (and the previous command)."""
         try:
-            qp.assemble(dt, self.damping)
+            qp.assemble(dt, self.damping, self._v_prev)
             if qp.A is not None:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
             raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
-        if not (qp.finite if self._plain_checks else self._problem_finite(qp)):
-            source = self._non_finite_source(qp)
-            if not math.isfinite(self._data.qpos.dot(self._data.qpos)):
-                self._restore_good_q()
-                source += "; restored the last valid configuration (use sync() to set q)"
-            return self._fail(
-                Status.INVALID_STATE,
-                dt,
-                t_start,
-                0.0,
-                0,
-                overrun,
-                f"the QP has non-finite entries: {source}",
-            )
-        status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
-        # Fast path: the primary backend's answer, checked (finite, right shape, inside
-        # the bounds and rows); anything else goes through the graded fallback.
-        v = None
-        vv = -1.0  # |v|^2 when the fast path computed it
-        extra = None  # (attempts, unmet constraints, message) of a recovered tick
-        if not qp.limit_violation and qp.A is None:
-            try:
-                res = self._primary()
-            except Exception as err:  # the graded fallback below reports it
-                res = None
-                self._cause = err
-            if res is not None and res.found:
-                x = res.x
-                if (
-                    type(x) is np.ndarray
-                    and x.shape == self._v_shape
-                    and x.dtype is _F64
-                    and (fl := x.flags).c_contiguous
-                    and fl.writeable  # the kernels' compiled argument types
-                ):
-                    xc = np.empty(self._v_shape)
-                    G, h = (self._no_rows, self._no_rhs) if qp.G is None else (qp.G, qp.h)
-                    dev, vv, excess, hmax = _k.check_solution(x, qp.lb, qp.ub, xc, G, h)
-                    tol = self.bound_tol
-                    if dev <= self._tol2 and (excess <= tol or excess <= tol * (1.0 + hmax)):
-                        v = xc
-                        solve_time, iters, backend_name = (
-                            res.solve_time,
-                            res.iterations,
-                            self.solver,
-                        )
-        else:
-            res = None
-        if v is None:
-            vv = -1.0
-            out = self._recover(qp, dt, t_start, overrun, status, res)
-            if type(out) is StepResult:
-                return out  # held
-            v, status, solve_time, iters, backend_name, extra = out
 
-        # Integrate on the manifold in place. The commit either completes (new q and its
-        # kinematics) or, on any exception (KeyboardInterrupt included), is rolled back to
-        # the configuration the tick started from (``_q_good``, kept without a copy).
+    def _solve_fast(self) -> tuple[np.ndarray | None, BackendResult | None, float]:
+        """The primary backend's bound solve and the one-pass check of its answer: (the
+        answer clipped into the bounds or None, the backend's result or None when it
+        raised, |v|^2 or -1)."""
+        try:
+            res = self._primary()
+        except Exception as err:  # the graded fallback reports it
+            self._recovery.cause = err
+            return None, None, -1.0
+        if not res.found:
+            return None, res, -1.0
+        x = res.x
+        if not (
+            type(x) is np.ndarray
+            and x.shape == self._v_shape
+            and x.dtype is _F64
+            and (flags := x.flags).c_contiguous
+            and flags.writeable  # the kernels' compiled argument types
+        ):
+            return None, res, -1.0
+        qp = self._qp
+        clipped = np.empty(self._v_shape)
+        G, h = (self._no_rows, self._no_rhs) if qp.G is None else (qp.G, qp.h)
+        moved2, v_norm2, excess, h_max = _k.check_solution(x, qp.lb, qp.ub, clipped, G, h)
+        tol = self.bound_tol
+        if moved2 <= self._tol2 and (excess <= tol or excess <= tol * (1.0 + h_max)):
+            return clipped, res, v_norm2
+        return None, res, -1.0
+
+    def _commit(
+        self,
+        qp: Assembler,
+        v: np.ndarray,
+        v_norm2: float,
+        status: Status,
+        dt: float,
+        t_start: float,
+        overrun: bool,
+        solve_time: float,
+        iters: int,
+        backend: str,
+        recovered: Recovered | None,
+    ) -> StepResult:
+        """Integrate ``v`` on the manifold in place, detect a stall, update the
+        kinematics and report. The commit either completes (new q and its kinematics) or,
+        on any exception (KeyboardInterrupt included), is rolled back to the configuration
+        the tick started from (``_q_good``, kept without a copy)."""
         qpos = self._data.qpos
         q_old = qpos.copy() if self._backup or qp.limit_violation else qpos
         q_prev = self._q_good
@@ -658,22 +472,22 @@ class Controller:
                     Status.INVALID_STATE if bad_q else Status.SOLVER_ERROR,
                     dt,
                     t_start,
-                    solve_time,
-                    iters,
                     overrun,
                     "the configuration was not finite (written directly into the "
                     "configuration's data?); restored the last valid one (use sync())"
                     if bad_q
                     else "integration produced a non-finite configuration",
-                    extra=extra,
+                    recovered,
+                    solve_time,
+                    iters,
                 )
 
             # Stall detection: the tasks (posture and damping rows excluded, they are
             # regularization) keep an error while the robot no longer moves.
             r = self._r_task
-            if vv < 0.0:
-                vv = v.dot(v)
-            if vv < self._stuck_v2 and r.dot(r) * dt * dt > self._stuck_e2:
+            if v_norm2 < 0.0:
+                v_norm2 = v.dot(v)
+            if v_norm2 < self._stuck_v2 and r.dot(r) * dt * dt > self._stuck_e2:
                 self._stuck_count += 1
                 if self._stuck_count >= self.stuck_ticks and status is Status.OK:
                     status = Status.STUCK
@@ -689,51 +503,9 @@ class Controller:
             if self._neq:
                 mujoco.mj_makeConstraint(self.model, self._data)
             self._fail_count = 0
-            if (
-                status is Status.OK
-                and self._last_status is Status.OK
-                and extra is None
-                and qp.A is None
-                and not overrun
-                and not self._last_overrun
-            ):
-                # The usual tick: what _finish does, without the branches it cannot take.
-                tick_time = time.perf_counter() - t_start
-                if self.period is None or tick_time <= self.period:
-                    q = qpos.copy()
-                    self._q_good = q
-                    return StepResult(
-                        status,
-                        v,
-                        q,
-                        dt,
-                        solve_time,
-                        tick_time,
-                        iters,
-                        backend_name,
-                        errors,
-                        (),
-                        False,
-                        "",
-                        (),
-                        qp.telemetry(),
-                        True,
-                        self._layout,
-                        self._ranges,
-                    )
             # Inside the try: a strict controller that raises here commits nothing.
-            return self._finish(
-                status,
-                v,
-                dt,
-                t_start,
-                solve_time,
-                iters,
-                backend_name,
-                overrun,
-                "",
-                errors=errors,
-                extra=extra,
+            return self._report(
+                status, v, dt, t_start, overrun, "", recovered, solve_time, iters, backend, errors
             )
         except BaseException:
             self._rollback(q_prev)
@@ -784,388 +556,36 @@ class Controller:
         lo = np.minimum(self._lim_lo, old)
         qpos[adr] = np.minimum(np.maximum(qa, lo), hi)
 
-    # ------------------------------------------------------------------ internals
+    # ------------------------------------------------------------------ holds, report
 
-    @staticmethod
-    def _problem_finite(qp: Assembler) -> bool:
-        # The assembly's own flag covers the task errors, Jacobians and configuration (its
-        # kernel's |c|^2 and position margin carry any NaN/inf); H and c are checked again
-        # only when dense task terms add to them. Rows of general limits and equality
-        # constraints are checked on their own.
-        finite = qp.finite
-        if finite and qp._other_terms:  # they add to H and c after the kernel
-            Hf = qp.H.ravel()
-            finite = math.isfinite(Hf.dot(Hf)) and math.isfinite(qp.c.dot(qp.c))
-        if finite and qp._has_dynamic_rows and qp.G is not None and qp.h is not None:
-            finite = bool(np.isfinite(qp.G).all()) and not bool(np.isnan(qp.h).any())
-        if finite and qp.A is not None and qp.b is not None:
-            finite = bool(np.isfinite(qp.A).all() and np.isfinite(qp.b).all())
-        return finite
-
-    def _non_finite_source(self, qp: Assembler) -> str:
-        """Name what made the assembled QP non-finite (fault path only)."""
-        q = self._data.qpos
-        bad = np.flatnonzero(~np.isfinite(q))
-        if bad.size:
-            return f"q[{int(bad[0])}] = {q[bad[0]]} (the configuration)"
-        found = []
-        for i, (task, term) in enumerate(zip(self.tasks, qp._terms, strict=True)):
-            cost = np.asarray(getattr(task, "cost", 0.0), dtype=float)
-            err = np.asarray(getattr(term, "error", ()), dtype=float)
-            what = type(task).__name__
-            if not np.isfinite(cost).all():
-                found.append(f"tasks[{i}] ({what}) cost")
-            elif not np.isfinite(err).all():
-                found.append(f"tasks[{i}] ({what}) error (its target?)")
-        for i, (term, _) in enumerate(qp._eq_terms):
-            if not np.isfinite(np.asarray(term.error, dtype=float)).all():
-                found.append(f"constraints[{i}] ({type(term.task).__name__}) error")
-        if (
-            qp.G is not None
-            and qp.h is not None
-            and not (np.isfinite(qp.G).all() and not np.isnan(qp.h).any())
-        ):
-            found.append("inequality rows of the limits (G, h)")
-        if not found and not (np.isfinite(qp.H).all() and np.isfinite(qp.c).all()):
-            found.append("the objective (H, c)")
-        return ", ".join(found) or "unknown source"
-
-    def _recover(
-        self,
-        qp: Assembler,
-        dt: float,
-        t_start: float,
-        overrun: bool,
-        status: Status,
-        res: BackendResult | None,
-    ) -> Any:
-        """The graded fallback (fault path only): a cold retry of the primary after a
-        failed fast path, the rest of the chain, relaxation of the exact constraints, and
-        finally a hold. Returns the held tick's StepResult, or (v, status, solve time,
-        iterations, backend, (attempts, unmet, message)) to integrate."""
-        attempts: tuple[tuple[str, Status, str], ...] = ()
-        skip = 0
-        fast = not qp.limit_violation and qp.A is None
-        if fast:
-            attempts, skip = self._fast_failure(qp, res, self._cause)
-        v, info, solve_time, iters, backend_name, more = self._solve(qp, skip=skip, retry=fast)
-        if not more and attempts:  # nothing left to try after the fast path's failure
-            info = (attempts[-1][1], attempts[-1][2])
-        attempts += more
-        unmet: tuple[str, ...] = ()
-        message = ""
-        if v is None:
-            v, status, info, unmet, attempts, solve_time, iters, backend_name = self._degrade(
-                dt, status, info, attempts, solve_time, iters
-            )
-            if v is not None:
-                message = info[1]
-        elif attempts and status is Status.OK:
-            status = Status.FALLBACK
-        if v is None:
-            return self._fail(
-                info[0],
-                dt,
-                t_start,
-                solve_time,
-                iters,
-                overrun,
-                info[1],
-                extra=(attempts, unmet, ""),
-            )
-        if not message and attempts:
-            message = "; ".join(m for _, _, m in attempts)
-        return v, status, solve_time, iters, backend_name, (attempts, unmet, message)
-
-    def _fast_failure(
-        self, qp: Assembler, res: BackendResult | None, err: BaseException | None
-    ) -> tuple[tuple[tuple[str, Status, str], ...], int]:
-        """Record why the primary's fast-path answer was not used (fault path only) and
-        make its retry in the chain a cold one. Returns (attempts, backends to skip)."""
-        name = self.solver
-        primary = self._backends[0]
-        primary.reset()
-        if err is not None or res is None:
-            text = f"{name}: {err}" if isinstance(err, SolverError) else f"{name} raised {err!r}"
-            return ((name, Status.SOLVER_ERROR, text),), 0
-        checked = self._check_solution(qp, res)
-        if isinstance(checked, np.ndarray):  # cannot happen: the fast check is the same
-            checked = (Status.INACCURATE, "rejected by the fast-path check")
-        # A second run would only double an iteration or time limit.
-        skip = 1 if res.outcome is BackendOutcome.LIMIT_REACHED else 0
-        return ((name, checked[0], f"{name}: {checked[1]}"),), skip
-
-    def _solve(self, qp: Assembler, *, skip: int = 0, retry: bool = False) -> _SolveOutcome:
-        """Try the backends of the chain in turn (after the first ``skip``; ``retry``: the
-        primary already failed this tick and runs again from cold). Returns (v or None,
-        (status, message) of the last failure, time, iterations, backend name, failed
-        attempts)."""
-        if not retry:
-            self._cause = None
-        if qp.limit_violation and (qp.lb > qp.ub + self.bound_tol).any():
-            bad = np.flatnonzero(qp.lb > qp.ub + self.bound_tol)
-            msg = f"empty bounds on {self._dof_names(bad)}"
-            return None, (Status.INFEASIBLE, msg), 0.0, 0, "", ()
-        solve_time = 0.0
-        iters = 0
-        attempts: tuple[tuple[str, Status, str], ...] = ()
-        for i, backend in enumerate(self._backends):
-            if i < skip:
-                continue
-            name = _bname(backend)
-            retried = retry and i == 0
-            x, attempt, res, st, it = self._attempt(
-                backend, f"{name} (cold retry)" if retried else name, qp, cold=False
-            )
-            solve_time += st
-            iters += it
-            if x is not None:
-                return x, _OK_INFO, solve_time, iters, name, attempts
-            attempts += (attempt,)
-            limit = res is not None and res.outcome is BackendOutcome.LIMIT_REACHED
-            warm = res is not None and bool(res.info.get("warm_started"))
-            if not retried and not limit and (i == 0 or warm):
-                # First step of the fallback: retry the configured backend once from
-                # cold (a warm start misleads proxqp into spurious infeasibility; a
-                # transient fault passes), and any warm-started fallback the same way.
-                # Not after an iteration or time limit, which a retry would only double.
-                x, attempt, res, st, it = self._attempt(
-                    backend, f"{name} (cold retry)", qp, cold=True
-                )
-                solve_time += st
-                iters += it
-                if x is not None:
-                    return x, _OK_INFO, solve_time, iters, name, attempts
-                attempts += (attempt,)
-        last = attempts[-1] if attempts else ("", Status.SOLVER_ERROR, "no backend ran")
-        return None, (last[1], last[2]), solve_time, iters, "", attempts
-
-    def _attempt(
-        self, backend: Backend, label: str, qp: Assembler, *, cold: bool
-    ) -> tuple[np.ndarray | None, tuple[str, Status, str], BackendResult | None, float, int]:
-        """One checked solve. Returns (v or None, the attempt's record, the backend's
-        result or None when it raised, solve time, iterations)."""
-        if cold:
-            backend.reset()
-        try:
-            res = backend.solve(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, check=False)
-        except SolverError as err:
-            self._cause = err
-            return None, (label, Status.SOLVER_ERROR, f"{label}: {err}"), None, 0.0, 0
-        except QpikError:
-            raise
-        except Exception as err:  # a backend bug must not escape as a foreign type
-            backend.reset()
-            self._cause = err
-            return None, (label, Status.SOLVER_ERROR, f"{label} raised {err!r}"), None, 0.0, 0
-        checked = self._check_solution(qp, res)
-        if isinstance(checked, np.ndarray):
-            return checked, (label, Status.OK, ""), res, res.solve_time, res.iterations
-        if res.found:
-            # The backend believes it succeeded: forget its warm start, which may hold
-            # the rejected (non-finite or infeasible) iterate.
-            backend.reset()
-        attempt = (label, checked[0], f"{label}: {checked[1]}")
-        return None, attempt, res, res.solve_time, res.iterations
-
-    def _dof_names(self, dofs: np.ndarray) -> str:
-        m = self.model
-        out = []
-        for d in dofs.tolist():
-            j = int(m.dof_jntid[d])
-            out.append(f"dof {d} (joint {m.joint(j).name!r})")
-        return ", ".join(out)
-
-    def _degrade(
-        self,
-        dt: float,
-        status: Status,
-        info: tuple[Status, str],
-        attempts: tuple[tuple[str, Status, str], ...],
-        solve_time: float,
-        iters: int,
-    ) -> tuple[
-        np.ndarray | None,
-        Status,
-        tuple[Status, str],
-        tuple[str, ...],
-        tuple[tuple[str, Status, str], ...],
-        float,
-        int,
-        str,
-    ]:
-        """Last steps of the fallback (fault path only): the whole chain failed. With
-        exact constraints, solve again with them relaxed into objectives and report the
-        constraints that cannot be met; otherwise hold, with a diagnosis. Returns v (None:
-        hold) and the tick's facts."""
-        qp = self._qp
-        if info[0] is Status.INFEASIBLE and self._hold_feasible(qp):
-            # v = 0 satisfies every bound, row and equality: the QP is feasible (and
-            # strictly convex), so the backends' claim is wrong.
-            info = (
-                Status.SOLVER_ERROR,
-                f"{info[1]}; but holding still satisfies every limit and constraint, so the "
-                "QP is feasible: the backend failed",
-            )
-        if qp.A is None:
-            if info[0] is Status.INFEASIBLE:
-                info = (info[0], f"{info[1]}; {self._infeasibility_detail(qp, dt)}")
-            return None, status, info, (), attempts, solve_time, iters, ""
-        cause = self._cause
-        v, _, st2, it2, name, att2 = self._solve_relaxed(dt)
-        self._cause = cause
-        solve_time += st2
-        iters += it2
-        attempts = attempts + tuple((f"{a} (relaxed)", s, m) for a, s, m in att2)
-        if v is None:
-            return None, status, info, (), attempts, solve_time, iters, ""
-        unmet, detail = self._unmet_constraints(v)
-        if self.relax:
-            if status is Status.OK:
-                status = Status.RELAXED
-            note = f"unmet: {detail}" if detail else "all met within tolerance"
-            info = (Status.RELAXED, f"{info[1]}; exact constraints relaxed into objectives, {note}")
-            return v, status, info, unmet, attempts, solve_time, iters, name
-        # Relaxation disabled: hold, but say which constraints conflict.
-        if unmet:
-            info = (info[0], f"{info[1]}; cannot be met together: {detail}")
-        return None, status, info, unmet, attempts, solve_time, iters, ""
-
-    def _hold_feasible(self, qp: Assembler) -> bool:
-        tol = self.bound_tol
-        if (qp.lb > tol).any() or (qp.ub < -tol).any():
-            return False
-        if qp.G is not None and qp.h is not None and (qp.h < -tol).any():
-            return False
-        return not (qp.b is not None and (np.abs(qp.b) > tol).any())
-
-    def _unmet_constraints(self, v: np.ndarray) -> tuple[tuple[str, ...], str]:
-        qp = self._qp
-        A, b = qp.A, qp.b
-        if A is None or b is None:
-            return (), ""
-        names: list[str] = []
-        parts: list[str] = []
-        for i, (term, sl) in enumerate(qp._eq_terms):
-            res = float(np.max(np.abs(A[sl] @ v - b[sl])))
-            if res > self.bound_tol * (1.0 + float(np.max(np.abs(b[sl])))):
-                name = f"constraints[{i}] ({type(term.task).__name__})"
-                names.append(name)
-                parts.append(f"{name} residual {res:.3g}")
-        return tuple(names), ", ".join(parts)
-
-    def _infeasibility_detail(self, qp: Assembler, dt: float) -> str:
-        """Which limits exclude holding still (fault path only; Drake's
-        GetInfeasibleConstraintNames in spirit)."""
-        out = []
-        bad = np.flatnonzero(qp.lb > qp.ub + self.bound_tol)
-        if bad.size:
-            out.append(f"empty velocity bounds on {self._dof_names(bad)}")
-        cfg = self._configuration
-        for i, limit in enumerate(self.limits):
-            try:
-                con = limit.compute_qp_inequalities(cfg, dt)
-            except Exception:  # diagnostics must not raise
-                continue
-            if con.G is None or con.h is None or not len(con.h):
-                continue
-            worst = float(np.min(con.h))
-            if worst < -self.bound_tol * dt:
-                out.append(
-                    f"limits[{i}] ({type(limit).__name__}) excludes v = 0 "
-                    f"(row needs {worst / dt:.3g} from a zero command)"
-                )
-        return "; ".join(out) or "no single limit excludes holding still (a combination does)"
-
-    def _row_violation(
-        self, M: np.ndarray | None, rhs: np.ndarray | None, x: np.ndarray, *, equality: bool
-    ) -> float | None:
-        """The largest violation of ``M x <= rhs`` (``== rhs`` with ``equality``) when it
-        exceeds ``bound_tol`` (absolute, or relative to the largest finite ``|rhs|``); else
-        None."""
-        if M is None or rhs is None:
-            return None
-        if equality:
-            res = M @ x
-            res -= rhs
-            viol = float(np.abs(res).max())
-        else:
-            viol = _k.row_excess(M, rhs, x)
-        tol = self.bound_tol
-        if viol <= tol:
-            return None
-        finite = np.abs(rhs[np.isfinite(rhs)])
-        if viol <= tol * (1.0 + float(finite.max(initial=0.0))):
-            return None
-        return viol
-
-    def _bound(self, qp: Assembler) -> list[Any]:
-        """Per-backend solve functions bound to ``qp``'s persistent arrays."""
-        fns = self._bindings.get(id(qp))
-        if fns is None:
-            fns = [backend.bind(qp) for backend in self._backends]
-            self._bindings[id(qp)] = fns
-        return fns
-
-    def _check_solution(self, qp: Assembler, res: BackendResult) -> np.ndarray | tuple[Status, str]:
-        if not res.found:
-            return Status.INFEASIBLE, f"no solution ({res.status})"
-        x = res.x
-        if type(x) is not np.ndarray or x.shape != (self.nv,):
-            shape = None if x is None else getattr(x, "shape", type(x).__name__)
-            return Status.SOLVER_ERROR, f"solution has shape {shape}, expected ({self.nv},)"
-        # Clip into the bounds and measure how far that moved x; NaN and inf show up here.
-        xc = np.empty(self.nv)
-        dev = _k.bound_deviation(np.array(x, dtype=float), qp.lb, qp.ub, xc)
-        if not dev <= self._tol2:
-            if not np.isfinite(x).all():
-                return Status.SOLVER_ERROR, "solution is not finite"
-            return Status.INACCURATE, f"solution violates its bounds by {math.sqrt(dev):.3g}"
-        viol = self._row_violation(qp.G, qp.h, xc, equality=False)
-        if viol is not None:
-            return Status.INACCURATE, f"solution violates an inequality by {viol:.3g}"
-        viol = self._row_violation(qp.A, qp.b, xc, equality=True)
-        if viol is not None:
-            return Status.INACCURATE, f"solution violates an equality by {viol:.3g}"
-        return xc
-
-    def _solve_relaxed(self, dt: float) -> _SolveOutcome:
-        """Re-solve with the exact constraints as heavily weighted objectives."""
-        if self._relaxed_qp is None:
-            self._relaxed_qp = Assembler(
-                self._configuration,
-                tasks=self.tasks,
-                limits=self.limits,
-                constraints=(),
-            )
-        rq = self._relaxed_qp
-        rq.assemble(dt, self.damping)
-        qp = self._qp
-        if qp.A is not None and qp.b is not None:
-            w2 = self.relax_cost**2
-            rq.H += w2 * (qp.A.T @ qp.A)
-            rq.c -= w2 * (qp.b @ qp.A)
-        if not self._problem_finite(rq):
-            return None, (Status.INVALID_STATE, "non-finite relaxed problem"), 0.0, 0, "", ()
-        return self._solve(rq, retry=True)
+    def _hold_non_finite(
+        self, qp: Assembler, dt: float, t_start: float, overrun: bool
+    ) -> StepResult:
+        """Hold on a non-finite QP; restore a corrupted configuration."""
+        source = qp.describe_non_finite()
+        if not math.isfinite(self._data.qpos.dot(self._data.qpos)):
+            self._restore_good_q()
+            source += "; restored the last valid configuration (use sync() to set q)"
+        message = f"the QP has non-finite entries: {source}"
+        return self._fail(Status.INVALID_STATE, dt, t_start, overrun, message)
 
     def _fail(
         self,
         status: Status,
         dt: float,
         t_start: float,
-        solve_time: float,
-        iters: int,
         overrun: bool,
         message: str,
-        *,
-        extra: tuple[tuple[tuple[str, Status, str], ...], tuple[str, ...], str] | None = None,
+        recovered: Recovered | None = None,
+        solve_time: float | None = None,
+        iters: int | None = None,
     ) -> StepResult:
+        """Hold: zero velocity, q unchanged; count the failure (and latch)."""
         qpos = self._data.qpos
         if not math.isfinite(qpos.dot(qpos)):
             # q was corrupted past sync() (its NaN reached only the bounds): hold at the
             # last valid configuration, never report a non-finite one.
-            source = self._non_finite_source(self._qp)
+            source = self._qp.describe_non_finite()
             self._restore_good_q()
             status = Status.INVALID_STATE
             message = (
@@ -1176,25 +596,29 @@ class Controller:
         if self._fail_count >= self.latch_after:
             self._latched = True
             message += f" (latched after {self._fail_count} consecutive failures)"
-        return self._finish(
-            status, None, dt, t_start, solve_time, iters, "", overrun, message, extra=extra
+        if recovered is not None:
+            solve_time = recovered.solve_time if solve_time is None else solve_time
+            iters = recovered.iterations if iters is None else iters
+        return self._report(
+            status, None, dt, t_start, overrun, message, recovered, solve_time or 0.0, iters or 0
         )
 
-    def _finish(
+    def _report(
         self,
         status: Status,
         v: np.ndarray | None,
         dt: float,
         t_start: float,
-        solve_time: float,
-        iters: int,
-        backend: str,
         overrun: bool,
         message: str,
-        *,
+        recovered: Recovered | None = None,
+        solve_time: float = 0.0,
+        iters: int = 0,
+        backend: str = "",
         errors: tuple[slice | np.ndarray, ...] | None = None,
-        extra: tuple[tuple[tuple[str, Status, str], ...], tuple[str, ...], str] | None = None,
     ) -> StepResult:
+        """The tick's StepResult (``v`` None: the tick held); the overrun, status-change
+        log and strict-mode bookkeeping."""
         qp = self._qp
         moved = v is not None
         if errors is None:
@@ -1215,35 +639,37 @@ class Controller:
                 self._last_overrun = True
         elif self._last_overrun:
             self._last_overrun = False
-        if extra is None:
-            attempts: tuple[tuple[str, Status, str], ...] = ()
-            unmet: tuple[str, ...] = ()
-        else:
-            attempts, unmet, note = extra
-            message = message or note
+        attempts: tuple[Any, ...] = ()
+        unmet: tuple[str, ...] = ()
+        if recovered is not None:
+            attempts, unmet = recovered.attempts, recovered.unmet
+            message = message or recovered.message
         q = self._data.qpos.copy()
         q_start = self._q_good
-        if moved:
+        if v is not None:
             self._q_good = q  # also the restore point, should q be corrupted
+            self._v_prev = v.copy() if self._copy_v_prev else v
+        else:
+            self._v_prev = self._zero_v
         result = StepResult(
-            status,
-            v if v is not None else self._zero_v.copy(),
-            q,
-            dt,
-            solve_time,
-            tick_time,
-            iters,
-            backend,
-            errors,
-            qp.constraint_errors() if qp.A is not None else (),
-            overrun,
-            message,
-            unmet,
-            qp.telemetry(),
-            moved,
-            self._layout,
-            self._ranges,
-            attempts,
+            status=status,
+            velocity=v if v is not None else self._zero_v.copy(),
+            q=q,
+            dt=dt,
+            solve_time=solve_time,
+            tick_time=tick_time,
+            iterations=iters,
+            backend=backend,
+            errors=errors,
+            telemetry=self._telemetry,
+            snapshot=self._telemetry.snapshot(),
+            moved=moved,
+            ranges=self._ranges,
+            constraint_errors=qp.constraint_errors() if qp.A is not None else (),
+            overrun=overrun,
+            message=message,
+            unmet_constraints=unmet,
+            attempts=attempts,
         )
         if status is not self._last_status:
             level = logging.DEBUG if status is Status.OK else logging.WARNING
@@ -1254,7 +680,7 @@ class Controller:
             detail = message
             if status is Status.LIMIT_VIOLATION:
                 detail = self._violation_detail(q_start)
-            cause = self._cause if not moved else None
+            cause = self._recovery.cause if not moved else None
             raise exc(f"tick returned {status.name}: {detail}", result=result, problem=qp) from (
                 cause
             )
@@ -1327,11 +753,6 @@ def _log_construction_facts(
             max(costs),
             _COST_RATIO_WARN,
         )
-
-
-def _bname(backend: Backend) -> str:
-    name = backend.name
-    return str(getattr(name, "value", name))
 
 
 def _nonneg(name: str, value: float) -> float:

@@ -4,6 +4,10 @@ qpik uses mink's limits unchanged (``mink.ConfigurationLimit``, ``mink.VelocityL
 ``mink.FreeJointVelocityLimit``, ``mink.CollisionAvoidanceLimit``, or any user
 ``mink.Limit``). The QP assembly recognises the box-shaped ones and passes them to the
 backend as variable bounds; every other limit becomes inequality rows.
+
+A limit may instead bound the velocity from the previous tick's command (an acceleration
+limit, for example): it implements :class:`CommandBoundLimit`, and the assembly then
+intersects the velocity box with its bounds each tick (no shipped limit does yet).
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import mink
 import mujoco
@@ -20,6 +24,25 @@ import numpy as np
 from .._errors import InvalidInput
 
 _log = logging.getLogger("qpik")
+
+
+@runtime_checkable
+class CommandBoundLimit(Protocol):
+    """A limit that bounds ``v`` from the previous command.
+
+    ``command_bounds(v_prev, dt)`` returns ``(lower, upper)`` (nv,) velocity bounds
+    [rad/s or m/s] for this tick given the previous tick's command ``v_prev`` (nv,) and
+    the period ``dt`` [s]; ``-inf`` / ``inf`` where a dof is not bounded."""
+
+    def command_bounds(self, v_prev: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) velocity bounds (nv,) for this tick."""
+        ...
+
+
+def command_bounds_of(limit: Any) -> Any:
+    """``limit.command_bounds`` when ``limit`` is a :class:`CommandBoundLimit`, else None."""
+    return limit.command_bounds if isinstance(limit, CommandBoundLimit) else None
+
 
 DEFAULT_HINGE_VELOCITY = math.pi
 """Velocity limit [rad/s] used for a hinge joint whose robot has no metadata."""

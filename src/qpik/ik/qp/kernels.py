@@ -25,6 +25,50 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from .workspace import (
+    L_C,
+    L_CADD,
+    L_CE,
+    L_CIN,
+    L_COEF,
+    L_COMROW,
+    L_COST,
+    L_CPOST,
+    L_D2P,
+    L_DADD,
+    L_E,
+    L_FB,
+    L_G,
+    L_GL,
+    L_H,
+    L_HI,
+    L_IDS,
+    L_JAC,
+    L_K,
+    L_LO,
+    L_LOW,
+    L_MASK,
+    L_MODE,
+    L_NB,
+    L_NCOM,
+    L_NF,
+    L_NFREE,
+    L_NV,
+    L_PE,
+    L_PGAIN,
+    L_QADR,
+    L_R,
+    L_SIZE,
+    L_TGT,
+    L_UP,
+    L_VMAX,
+    L_W,
+    POSTURE_GIVEN,
+    POSTURE_PLAIN,
+    SLOTS,
+    Workspace,
+)
+
 _EPS = 1e-10
 
 
@@ -368,7 +412,7 @@ def box_bounds(q, qadr, hi, lo, pgain, vmax, scale, ub, lb):
 def bound_deviation(x, lb, ub, out):
     """Clip ``x`` into ``[lb, ub]`` into ``out``; return ``|x - out|^2`` (inf when ``x``
     is not finite)."""
-    dev = 0.0
+    moved2 = 0.0  # |x - clip(x)|^2
     for i in range(x.shape[0]):
         xi = x[i]
         if not math.isfinite(xi):
@@ -376,8 +420,8 @@ def bound_deviation(x, lb, ub, out):
         ci = min(max(xi, lb[i]), ub[i])
         out[i] = ci
         d = xi - ci
-        dev += d * d
-    return dev
+        moved2 += d * d
+    return moved2
 
 
 @_kernel
@@ -423,54 +467,12 @@ def posture_diag_plain(q, target, e, d2, coef, c_add):
     return ss
 
 
-# Offsets into the assembler's workspace (``lay``), see :func:`assemble`.
-(
-    L_NV,
-    L_K,
-    L_NB,
-    L_NF,
-    L_W,
-    L_R,
-    L_UP,
-    L_LO,
-    L_E,
-    L_PE,
-    L_H,
-    L_C,
-    L_DADD,
-    L_CADD,
-    L_COEF,
-    L_MASK,
-    L_D2P,
-    L_HI,
-    L_LOW,
-    L_PGAIN,
-    L_VMAX,
-    L_TGT,
-    L_COST,
-    L_GL,
-    L_JAC,
-    L_G,
-    L_MODE,
-    L_IDS,
-    L_QADR,
-    L_FB,
-    L_NFREE,
-    L_NCOM,
-    L_COMROW,
-    L_CE,
-    L_CIN,
-    L_CPOST,
-    L_SIZE,
-) = range(37)
-
-
 @_kernel
 def assemble(
     ws, iw, lay, xmat, xpos, qpos, q_target, body_xmat, subtree_com, scale, mu_extra, post_lm
 ):
     """One tick's QP in the assembler's workspace ``ws`` (float) / ``iw`` (int), laid
-    out by ``lay`` (offsets ``L_*``):
+    out by ``lay`` (slots ``L_*``, defined by :class:`qpik.ik.qp.workspace.Workspace`):
 
     1. the rows of the batched frame tasks (as :func:`frame_rows`, errors into ``E``) and
        of the CoM task (Jacobian already in its rows of ``W`` from ``mj_jacSubtreeCom``,
@@ -522,7 +524,7 @@ def assemble(
     if mode:
         pe = ws[lay[L_PE] : lay[L_PE] + nv]
         coef = ws[lay[L_COEF] : lay[L_COEF] + nv]
-        if mode == 1:
+        if mode == POSTURE_PLAIN:
             ss = posture_diag_plain(qpos, q_target, pe, d2p, coef, c_post)
         else:
             ss = posture_diag(pe, ws[lay[L_MASK] : lay[L_MASK] + nv], d2p, coef, c_post)
@@ -533,7 +535,7 @@ def assemble(
     else:
         H[:, :] = 0.0
         c[:] = 0.0
-    cc = 0.0
+    c_norm2 = 0.0
     for i in range(nv):
         ci = c[i] + c_add[i]
         if mode:
@@ -542,7 +544,7 @@ def assemble(
         else:
             H[i, i] += d_add[i] + mu
         c[i] = ci
-        cc += ci * ci
+        c_norm2 += ci * ci
     upper = ws[lay[L_UP] : lay[L_UP] + nb]
     lower = ws[lay[L_LO] : lay[L_LO] + nb]
     margin = box_bounds(
@@ -564,7 +566,7 @@ def assemble(
             iw[lay[L_FB] + nfree : lay[L_FB] + 2 * nfree],
             ws[lay[L_G] : lay[L_G] + 6 * nfree * nv].reshape((6 * nfree, nv)),
         )
-    return mu, cc, margin
+    return mu, c_norm2, margin
 
 
 @_kernel
@@ -573,46 +575,69 @@ def check_solution(x, lb, ub, out, G, h):
     ``out``; returns ``(|x - out|^2, |out|^2, max(G out - h), max of the finite |h|)``
     (the first inf when ``x`` is not finite; the third -inf and the last 0 without rows:
     ``G`` (0, n))."""
-    dev = bound_deviation(x, lb, ub, out)
-    if not dev < np.inf:
-        return dev, np.inf, np.inf, 0.0
-    vv = 0.0
+    moved2 = bound_deviation(x, lb, ub, out)  # |x - clip(x)|^2
+    if not moved2 < np.inf:
+        return moved2, np.inf, np.inf, 0.0
+    norm2 = 0.0  # |clip(x)|^2
     for i in range(out.shape[0]):
-        vv += out[i] * out[i]
-    hmax = 0.0
+        norm2 += out[i] * out[i]
+    h_max = 0.0  # largest finite |h|
     for i in range(h.shape[0]):
         a = abs(h[i])
         if a < np.inf:
-            hmax = max(hmax, a)
-    return dev, vv, row_excess(G, h, out), hmax
+            h_max = max(h_max, a)
+    return moved2, norm2, row_excess(G, h, out), h_max
 
 
 _WARM = [False]
 
 
+@_kernel
+def _compiled_slots():
+    """The layout slots as this compilation (perhaps a cached one) froze them."""
+    return (
+        L_NV, L_K, L_NB, L_NF, L_W, L_R, L_UP, L_LO, L_E, L_PE, L_H, L_C, L_DADD, L_CADD,
+        L_COEF, L_MASK, L_D2P, L_HI, L_LOW, L_PGAIN, L_VMAX, L_TGT, L_COST, L_GL, L_JAC,
+        L_G, L_MODE, L_IDS, L_QADR, L_FB, L_NFREE, L_NCOM, L_COMROW, L_CE, L_CIN, L_CPOST,
+        L_SIZE,
+    )  # fmt: skip
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel for the argument types the assembler
     and the controller use, once per process, so that no control tick pays for it (a cold
-    cache costs about 10 s once; a warm one about 0.2 s)."""
+    cache costs about 10 s once; a warm one about 0.2 s).
+
+    The layout slots live in :mod:`qpik.ik.qp.workspace`; numba's cache is keyed on this
+    file only, so a cached :func:`assemble` compiled with other slot values is compiled
+    again here."""
     if _WARM[0]:
         return
+    if tuple(_compiled_slots()) != SLOTS:
+        _compiled_slots.recompile()
+        assemble.recompile()
     f = np.zeros
     nv = 6  # >= 3: the floating-base rows address 3 dofs
-    lay = np.zeros(L_SIZE, dtype=np.intp)
-    lay[L_NV], lay[L_K], lay[L_NB], lay[L_NF] = nv, 9, nv + 6, 1
-    lay[L_NCOM], lay[L_COMROW], lay[L_MODE], lay[L_NFREE] = 1, 6, 1, 1
-    lay[L_QADR], lay[L_FB] = 1, 1 + nv
-    # Regions overlap (all at offset 0 but G): the values are irrelevant, only the types
-    # are; every index stays inside ws and iw.
-    ws = f(200)
-    lay[L_G] = 150
-    iw = np.zeros(3 + nv, dtype=np.intp)
-    xmat, xpos, q = f((1, 9)), f((1, 3)), f(nv)
-    xmat[0, ::4] = 1.0
-    ws[lay[L_VMAX] : lay[L_VMAX] + nv] = 1.0
-    assemble(ws, iw, lay, xmat, xpos, q, q, f((2, 9)), f((2, 3)), 100.0, 0.0, 0.0)
-    lay[L_MODE] = 2
-    assemble(ws, iw, lay, xmat, xpos, q, q, f((2, 9)), f((2, 3)), 100.0, 0.0, 0.0)
+    ids = np.zeros(1, dtype=np.intp)
+    for mode in (POSTURE_PLAIN, POSTURE_GIVEN):
+        w = Workspace(
+            nv=nv,
+            k=9,
+            task_rows=9,
+            n_fixed_rows=6,
+            n_frames=1,
+            com_row=6,
+            posture_mode=mode,
+            frame_ids=ids,
+            qpos_adr=np.arange(nv),
+            free_bodies=np.ones(1, dtype=np.intp),
+            free_dof0=ids,
+        )
+        w.vel_max[:] = 1.0
+        w.frame_targets[:, 0] = 1.0
+        xmat, xpos, q = f((1, 9)), f((1, 3)), f(nv)
+        xmat[0, ::4] = 1.0
+        assemble(w.ws, w.iw, w.lay, xmat, xpos, q, q, f((2, 9)), f((2, 3)), 100.0, 0.0, 0.0)
     x, out = f(nv), f(nv)
     check_solution(x, x - 1.0, x + 1.0, out, f((1, nv)), f(1))
     check_solution(x, x - 1.0, x + 1.0, out, f((0, nv)), f(0))

@@ -1,0 +1,205 @@
+"""The outcome of one control tick (:class:`StepResult`)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .._status import Status
+from .qp.workspace import Telemetry
+
+
+class StepResult:
+    """Outcome of one control tick.
+
+    Attributes:
+        status: What happened (:class:`qpik.Status`).
+        velocity: Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick holds.
+        q: Configuration (nq,) after the tick (unchanged when the tick holds). Treat it as
+            read-only: the controller keeps it to restore a corrupted configuration.
+        dt: Period actually integrated [s] (clamped to ``max_dt``).
+        solve_time: Wall time of the backend call(s) [s].
+        tick_time: Wall time of the whole step [s].
+        iterations: Backend iterations (active-set changes or ADMM iterations).
+        backend: Name of the backend that produced the command ("" when none did).
+        task_errors: Unweighted error vector of each task, in task order, at the start of
+            the tick (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]).
+        constraint_errors: Error vector of each exact constraint at the start of the tick.
+        active_bounds: Indices of dofs whose velocity sits on a bound (within 1e-9).
+        sigma_min: Smallest singular value of the stacked weighted task Jacobian.
+        progress: Fraction of the requested task correction the command achieves
+            (1 = all of it; near 0 = no progress, as at a singular or unreachable target).
+        limit_margin: Smallest distance [rad or m] of a limited joint to its range in ``q``
+            (negative: outside).
+        overrun: True when ``dt`` exceeded ``max_dt`` or the tick exceeded ``period``.
+        message: Human-readable detail for non-OK statuses.
+        unmet_constraints: Exact constraints the command does not meet (RELAXED: those
+            whose residual exceeds ``bound_tol``; INFEASIBLE: those the diagnostic solve
+            could not meet), as ``"constraints[i] (TaskType)"``.
+        attempts: The fallback chain's failures on this tick, in order, as
+            ``(backend, status, message)``; empty when the first backend succeeded.
+
+    Built by the controller with keywords: ``errors`` says where each task's error is
+    (a slice of the ``snapshot`` or an array), ``telemetry`` reads the ``snapshot`` (a
+    copy of the QP workspace's telemetry block), ``moved`` tells whether the tick
+    commanded a velocity (the snapshot's rows then describe it), ``ranges`` are the
+    limited joints' (qpos addresses, lower, upper) for ``limit_margin``.
+    """
+
+    __slots__ = (
+        "_active",
+        "_errors",
+        "_margin",
+        "_moved",
+        "_ranges",
+        "_sigma_min",
+        "_snap",
+        "_task_errors",
+        "_telemetry",
+        "attempts",
+        "backend",
+        "constraint_errors",
+        "dt",
+        "iterations",
+        "message",
+        "overrun",
+        "q",
+        "solve_time",
+        "status",
+        "tick_time",
+        "unmet_constraints",
+        "velocity",
+    )
+
+    def __init__(
+        self,
+        *,
+        status: Status,
+        velocity: np.ndarray,
+        q: np.ndarray,
+        dt: float,
+        solve_time: float,
+        tick_time: float,
+        iterations: int,
+        backend: str,
+        errors: tuple[slice | np.ndarray, ...],
+        telemetry: Telemetry,
+        snapshot: np.ndarray,
+        moved: bool,
+        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        constraint_errors: tuple[np.ndarray, ...] = (),
+        overrun: bool = False,
+        message: str = "",
+        unmet_constraints: tuple[str, ...] = (),
+        attempts: tuple[Any, ...] = (),
+    ) -> None:
+        self.status = status
+        self.velocity = velocity
+        self.q = q
+        self.dt = dt
+        self.solve_time = solve_time
+        self.tick_time = tick_time
+        self.iterations = iterations
+        self.backend = backend
+        self._errors = errors
+        self._telemetry = telemetry
+        self._snap = snapshot
+        self._moved = moved
+        self._ranges = ranges
+        self.constraint_errors = constraint_errors
+        self.overrun = overrun
+        self.message = message
+        self.unmet_constraints = unmet_constraints
+        self.attempts = attempts
+        self._task_errors: tuple[np.ndarray, ...] | None = None
+        self._active: np.ndarray | None = None
+        self._sigma_min: float | None = None
+        self._margin: float | None = None
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the requested task correction this tick's command achieves:
+        ``-(r . W v) / (r . r)`` over the task rows (posture and damping excluded), with
+        ``W`` the weighted task Jacobian and ``r`` the weighted error per second. 1 is
+        all of it; about 0 no progress (singular or unreachable target); negative when
+        other objectives (posture) pull against the tasks. 1.0 when the tasks are met or
+        the tick held. Computed lazily."""
+        if not self._moved:
+            return 1.0
+        tel, snap = self._telemetry, self._snap
+        W = tel.task_jacobian(snap)
+        r = tel.task_residual(snap)
+        e2 = float(r.dot(r))
+        if e2 * self.dt * self.dt <= 1e-16:
+            return 1.0
+        return -float(r.dot(W @ self.velocity)) / e2
+
+    @property
+    def limit_margin(self) -> float:
+        """Smallest distance [rad or m] of a limited hinge/slide joint to its range in
+        ``q`` (negative: outside; ``inf`` when no joint is limited). Computed lazily."""
+        if self._margin is None:
+            r = self._ranges
+            if r is None or not len(r[0]):
+                self._margin = math.inf
+            else:
+                qa = self.q[r[0]]
+                self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
+        return self._margin
+
+    @property
+    def ok(self) -> bool:
+        """True when ``status`` is ``Status.OK``."""
+        return self.status is Status.OK
+
+    @property
+    def sigma_min(self) -> float:
+        """Smallest singular value of the stacked cost-weighted task Jacobian (rows of the
+        frame, relative-frame, CoM and other residual tasks with non-zero cost; posture
+        and damping excluded).
+        Computed on first access. ``nan`` when there are no such rows."""
+        if self._sigma_min is None:
+            W = None
+            if self._moved:
+                W = self._telemetry.task_jacobian(self._snap)
+                # Rows of zero cost (a position-only frame task's orientation) are not
+                # part of the task: they would make every sigma_min zero.
+                W = W[np.abs(W).max(axis=1) > 0.0]
+            if W is None or W.shape[0] == 0:
+                self._sigma_min = math.nan
+            else:
+                self._sigma_min = float(np.linalg.svd(W, compute_uv=False)[-1])
+        return self._sigma_min
+
+    @property
+    def active_bounds(self) -> np.ndarray:
+        """Indices of dofs whose velocity sits on a bound (within 1e-9) [computed lazily]."""
+        if self._active is None:
+            if not self._moved:
+                self._active = np.zeros(0, dtype=np.intp)
+            else:
+                tel, snap = self._telemetry, self._snap
+                ub, lb = tel.upper_bounds(snap), tel.lower_bounds(snap)
+                v = self.velocity
+                self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
+        return self._active
+
+    @property
+    def task_errors(self) -> tuple[np.ndarray, ...]:
+        """Unweighted error vector of each task, in task order, at the start of the tick
+        (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]). Read-only views."""
+        if self._task_errors is None:
+            snap = self._snap
+            errs = tuple(snap[e] if type(e) is slice else e for e in self._errors)
+            for e in errs:
+                e.flags.writeable = False
+            self._task_errors = errs
+        return self._task_errors
+
+    def __repr__(self) -> str:
+        return (
+            f"StepResult(status={self.status.name}, |v|={np.linalg.norm(self.velocity):.3g}, "
+            f"tick={self.tick_time * 1e6:.1f}us, backend={self.backend!r})"
+        )

@@ -1,6 +1,7 @@
 """The controller: one QP per tick from mink tasks and limits.
 
-``Controller.step`` runs validate -> assemble -> solve -> check -> integrate -> commit.
+``Controller.step`` runs validate -> assemble -> solve -> check -> integrate -> report; the
+graded fallback (:mod:`qpik.ik.recovery`) takes over when the fast path fails.
 Runtime faults (infeasible QP, backend failure, non-finite or out-of-bounds solution)
 are returned as a :class:`~qpik.Status` with a zero velocity and the configuration left
 unchanged; programming errors raise at construction or in the setter.

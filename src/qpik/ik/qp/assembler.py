@@ -18,12 +18,20 @@ limits (``ConfigurationLimit``, ``VelocityLimit``, the angular part of
 its own ``compute_qp_residual`` / ``compute_qp_objective`` and every other limit through
 its own ``compute_qp_inequalities``, so any mink task or limit works unchanged.
 
-All per-tick arrays live in one preallocated workspace. Each tick Python copies the
-tasks' targets and costs into it and lets MuJoCo write the Jacobians straight into it;
-one compiled kernel (:func:`qpik.ik.qp.kernels.assemble`) then computes the frame and CoM
-rows, the posture term, ``H``, ``c``, the velocity box and the floating-base rows. Only
-tasks and limits without a fast path (and a second frame kind or posture task) are
-computed in Python around it.
+All per-tick arrays live in one preallocated :class:`~qpik.ik.qp.workspace.Workspace`
+(which owns their layout). Each tick Python copies the tasks' targets and costs into it
+and lets MuJoCo write the Jacobians straight into it; one compiled kernel
+(:func:`qpik.ik.qp.kernels.assemble`) then computes the frame and CoM rows, the posture
+term, ``H``, ``c``, the velocity box and the floating-base rows. Only tasks and limits
+without a fast path (and a second frame kind or posture task) are computed in Python
+around it; the task terms are in :mod:`qpik.ik.qp.terms`.
+
+Ready for what comes next, without changing today's numbers: inequality rows are blocks
+``l <= C v <= u`` converted once per assembly to the backends' ``G v <= h``
+(:mod:`qpik.ik.qp.rows`); tasks may carry a priority level, and
+:meth:`Assembler.level_objective` gives each level's ``(H_k, c_k)`` from the one
+workspace; a limit may bound ``v`` from the previous command
+(:class:`qpik.ik.limits.CommandBoundLimit`, ``assemble``'s ``v_prev``).
 """
 
 from __future__ import annotations

@@ -335,7 +335,7 @@ def frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E):
                     jb[o + i, k] = R[i] * J[o, k] + R[3 + i] * J[o + 1, k] + R[6 + i] * J[o + 2, k]
         g = gain_lm[f, 0] * scale
         lm = gain_lm[f, 1]
-        ss = 0.0
+        ss = 0.0  # |r|^2 of this frame's rows (for its LM term)
         for i in range(6):
             row = 6 * f + i
             ci = cost[f, i]

@@ -373,9 +373,14 @@ class Controller:
         if self._latched:
             message = "controller latched after repeated failures; call reset()"
             return self._report(Status.FAULT_LATCHED, None, dt, t_start, overrun, message)
-        # Assemble.
+        # Assemble (and the equality rows of exact constraints).
         qp = self._qp
-        self._assemble(qp, dt)
+        try:
+            qp.assemble(dt, self.damping, self._v_prev)
+            if qp.A is not None:
+                qp.assemble_equalities(dt)
+        except mink.MinkError as err:
+            raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, dt, t_start, overrun)
         # Solve and check: the primary backend's answer on the fast path (no joint out of
@@ -399,15 +404,6 @@ class Controller:
         return self._commit(
             qp, v, v_norm2, status, dt, t_start, overrun, solve_time, iters, backend, recovered
         )
-
-    def _assemble(self, qp: Assembler, dt: float) -> None:
-        """The tick's QP from the current state (and the previous command)."""
-        try:
-            qp.assemble(dt, self.damping, self._v_prev)
-            if qp.A is not None:
-                qp.assemble_equalities(dt)
-        except mink.MinkError as err:
-            raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
 
     def _solve_fast(self) -> tuple[np.ndarray | None, BackendResult | None, float]:
         """The primary backend's bound solve and the one-pass check of its answer: (the
@@ -666,12 +662,14 @@ class Controller:
             snapshot=self._telemetry.snapshot(),
             moved=moved,
             ranges=self._ranges,
-            constraint_errors=qp.constraint_errors() if qp.A is not None else (),
-            overrun=overrun,
-            message=message,
-            unmet_constraints=unmet,
-            attempts=attempts,
         )
+        # The usual tick leaves the rest at their defaults (fewer keywords: faster).
+        if overrun or message or recovered is not None or qp.A is not None:
+            result.overrun = overrun
+            result.message = message
+            result.unmet_constraints = unmet
+            result.attempts = attempts
+            result.constraint_errors = qp.constraint_errors() if qp.A is not None else ()
         if status is not self._last_status:
             level = logging.DEBUG if status is Status.OK else logging.WARNING
             _log.log(level, "qpik status %s%s", status.name, f": {message}" if message else "")

@@ -1,4 +1,5 @@
-"""The fault checklist F01-F46 of ``../shared/RELIABILITY.md``, one case per ID.
+"""The fault checklist F01-F46 of ``../shared/RELIABILITY.md``, one case per ID, and the
+hostile-input cases F47-F54 of ``docs/reliability.md``.
 
 Every case is a function registered with :func:`fault` and run by the single
 parametrized :func:`test_fault`; test ids are ``F31-daqp-nan`` (ID, backend when the case
@@ -1635,6 +1636,239 @@ def _f46(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         loads(text, source="tasks/x.toml")
 
 
+# ============================================ G'. Hostile spec and CLI input (issue 19)
+# F47-F54: cases found by a hostile user (mutated specs, CLI misuse); see
+# docs/reliability.md. Each exits through SpecError/InvalidInput with one short line.
+
+
+def _cli(request: Any, *argv: str) -> tuple[int, str]:
+    """``qpik argv`` in-process: (exit code, stderr); asserts the one-line contract."""
+    from qpik import cli
+
+    capsys = request.getfixturevalue("capsys")
+    capsys.readouterr()
+    code = cli.main(list(argv))
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    if code != 0:
+        assert err.count("\n") == 1, err
+        assert len(err) <= 330, len(err)
+    return code, err
+
+
+def _spec_file(request: Any, text: str, name: str = "x.toml") -> str:
+    path = request.getfixturevalue("tmp_path") / name
+    path.write_text(text)
+    return str(path)
+
+
+def _shipped_text(name: str) -> str:
+    from qpik.experiment.spec import shipped_specs
+
+    return shipped_specs()[name].read_text()
+
+
+@fault("F47", "validate", "bind")
+def _f47(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """A posture task with an 'offset' target and no 'joints': SpecError on the missing
+    key (was a numpy broadcast ValueError (7,) (3,)); the target itself refuses a
+    3-vector offset on a posture instead of broadcasting it."""
+    if variant == "validate":
+        text = _shipped_text("panda_circle").replace(
+            "cost = 1e-2", 'cost = 1e-2\n[tasks.target]\ntype = "offset"'
+        )
+        code, err = _cli(request, "validate", _spec_file(request, text))
+        assert code == 2
+        assert re.search(r"x\.toml: tasks\[1\]\.target\.joints: missing required key", err), err
+    else:
+        from qpik.experiment.targets import Offset
+
+        with pytest.raises(qpik.InvalidInput, match=r"takes 'joints'"):
+            Offset(position=(0.1, 0.0, 0.0)).bind(np.zeros(2), model=planar.model)
+        # A zero offset holds the posture.
+        traj = Offset().bind(np.array([0.3, -0.2]), model=planar.model)
+        assert np.array_equal(traj.at(5.0), [0.3, -0.2])
+
+
+@fault("F48", "long-integer", "deep-nesting")
+def _f48(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """TOML that makes the parser itself fail outside TOMLDecodeError (an integer literal
+    of 5000 digits: ValueError; 5000 nested arrays: RecursionError): SpecError."""
+    loads = _spec_loader()
+    if variant == "long-integer":
+        text = _SPEC.replace("duration = 1.0", "duration = " + "7" * 5000)
+        match = r"^tasks/x\.toml: not valid TOML: an integer literal has too many digits"
+    else:
+        text = _SPEC + "\nnested = " + "[" * 5000 + "]" * 5000 + "\n"
+        match = r"^tasks/x\.toml: not valid TOML: arrays or tables nested too deeply"
+    with pytest.raises(qpik.SpecError, match=match) as info:
+        loads(text, source="tasks/x.toml")
+    assert len(str(info.value)) <= 300
+
+
+@fault("F49", "spec", "override", "ticks", "recorder")
+def _f49(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """An absurd duration (1e300 s, or 1e5 s, or more than MAX_TICKS ticks) is refused
+    before any tick (was a numpy 'Maximum allowed dimension exceeded' in the recorder, or
+    6 GB reserved up front); the recorder grows in chunks, whatever the duration."""
+    from qpik.experiment.spec.schema import DAY, MAX_TICKS
+
+    loads = _spec_loader()
+    if variant == "spec":
+        with pytest.raises(qpik.SpecError, match=r"run\.duration: must be <= 86400 s"):
+            loads(_SPEC.replace("duration = 1.0", "duration = 1e300"), source="tasks/x.toml")
+    elif variant == "override":
+        out = str(request.getfixturevalue("tmp_path") / "run")
+        for value in ("1e300", "1e5"):
+            code, err = _cli(request, "run", "planar_2link_reach", "--quiet", "--out", out,
+                             "--duration", value)  # fmt: skip
+            assert code == 2
+            assert "run.duration: the override must be <= 86400 s" in err, err
+    elif variant == "ticks":
+        text = _SPEC.replace("rate = 100.0", "rate = 10000.0").replace(
+            "duration = 1.0", f"duration = {DAY:g}"
+        )
+        with pytest.raises(qpik.SpecError, match=rf"at most {MAX_TICKS:,} ticks"):
+            loads(text, source="tasks/x.toml")
+    else:
+        from qpik.experiment import loop
+
+        exp = qpik.Experiment(loads(_SPEC, source="tasks/x.toml"))
+        rec = loop._Recorder(exp, MAX_TICKS)
+        assert rec.capacity == loop._Recorder.CHUNK
+        ts = loop.run_loop(exp, 3)
+        assert len(ts.t) == 3
+        small = loop._Recorder(exp, 2)
+        for _ in range(5):  # more ticks than asked for still fit (growth)
+            small.add(exp.tick())
+        assert small.n == 5
+        assert np.array_equal(small.series(exp).t, np.arange(3, 8) * exp.dt)
+
+
+@fault("F50", "existing-file", "under-a-file", "empty")
+def _f50(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """``--out`` naming an existing file, a path that cannot be created, or nothing:
+    InvalidInput, exit 2, one line, before any tick (was FileExistsError/FileNotFoundError)."""
+    tmp = request.getfixturevalue("tmp_path")
+    afile = tmp / "afile"
+    afile.write_text("")
+    out, match = {
+        "existing-file": (afile, r"run directory .*afile: exists and is not a directory"),
+        "under-a-file": (afile / "sub", r"run directory .*afile/sub: cannot create it"),
+        "empty": ("", r"run directory must not be empty"),
+    }[variant]
+    code, err = _cli(request, "run", "planar_2link_reach", "--quiet", "--duration", "0.05",
+                     "--out", str(out))  # fmt: skip
+    assert code == 2
+    assert re.search(match, err), err
+    assert afile.read_text() == ""
+
+
+@fault("F51", "tiny-timestep", "substeps", "model-timestep")
+def _f51(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """``[physics] timestep = 1e-300`` (about 10^300 physics steps per tick: a run that
+    never ends) and any time step giving more than MAX_SUBSTEPS steps per tick are refused
+    at validation, also when the time step is the model's own."""
+    import dataclasses
+
+    from qpik.experiment.spec.schema import MAX_SUBSTEPS, PhysicsSpec
+
+    loads = _spec_loader()
+    panda = _shipped_text("panda_circle")
+
+    def text_with(timestep: str) -> str:
+        return panda.replace("[physics]\n", f"[physics]\ntimestep = {timestep}\n")
+
+    if variant == "tiny-timestep":
+        with pytest.raises(qpik.SpecError, match=r"physics\.timestep: must be >= 1e-06 s"):
+            loads(text_with("1e-300"), source="tasks/x.toml")
+    elif variant == "substeps":
+        with pytest.raises(
+            qpik.SpecError, match=rf"physics\.timestep: .* at most {MAX_SUBSTEPS:,}"
+        ):
+            loads(text_with("1e-6"), source="tasks/x.toml")
+    else:
+        from qpik.experiment import loop
+
+        spec = loads(_shipped_text("panda_circle"), source="tasks/x.toml")
+        spec = dataclasses.replace(spec, rate=1.0, physics=PhysicsSpec(timestep=None))
+        scene = loop.robot_scene(qpik.load_robot("panda"))
+        scene.opt.timestep = 1e-5  # the model's own: not from the spec's keys
+
+        def tiny_scene(robot: Any) -> Any:
+            return scene
+
+        request.getfixturevalue("monkeypatch").setattr(loop, "robot_scene", tiny_scene)
+        with pytest.raises(qpik.SpecError, match=r"run\.rate: .*physics steps per tick"):
+            qpik.Experiment(spec, mode="physics")
+
+
+@fault("F52", "spec", "override")
+def _f52(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """A run that ends before ``settling_time``: a spec whose own duration leaves no
+    sample after settling is refused (SpecError on acceptance.settling_time); a shorter
+    ``--duration`` run fails the criterion with the reason "not evaluable: no sample after
+    settling" (exit 1), never ``max_error = inf``."""
+    if variant == "spec":
+        loads = _spec_loader()
+        text = _SPEC + "\n[acceptance]\nsettling_time = 1.0\nmax_error = { ee = 1e-3 }\n"
+        with pytest.raises(qpik.SpecError, match=r"acceptance\.settling_time: 1 s is after"):
+            loads(text, source="tasks/x.toml")
+        # The last tick is at 0.99 s: settling at it still leaves one sample.
+        loads(text.replace("settling_time = 1.0", "settling_time = 0.99"), source="tasks/x.toml")
+        return
+    out = str(request.getfixturevalue("tmp_path") / "run")
+    code, err = _cli(request, "run", "planar_2link_reach", "--quiet", "--duration", "0.05",
+                     "--out", out)  # fmt: skip
+    assert code == 1
+    assert "max_error[ee.position]: not evaluable: no sample after settling_time = 1.2 s" in err
+    assert "inf" not in err
+    from qpik.experiment.report import RunResult
+
+    result = RunResult.load(out)
+    (c,) = result.failures
+    assert (c.passed, c.reason.startswith("not evaluable"), math.isnan(c.value)) == (
+        False,
+        True,
+        True,
+    )
+
+
+@fault("F53", "long-value", "long-key", "frame-listing")
+def _f53(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """Messages are capped at about 300 characters: a 100 000-character value or key is
+    shown shortened, with its length; an unknown frame on the humanoid lists a few frame
+    names and "... (N more)" (was all 626 characters)."""
+    loads = _spec_loader()
+    long = "x" * 100_000
+    if variant == "long-value":
+        text, match = _SPEC.replace('frame = "ee"', f'frame = "{long}"'), r"\(100000 characters\)"
+    elif variant == "long-key":
+        text, match = _SPEC.replace("position_cost = 1.0", f"{long} = 1"), r"unknown key"
+    else:
+        humanoid = _shipped_text("humanoid_reach")
+        text = re.sub(r'^frame = "[^"]+"', 'frame = "no_such_frame"', humanoid, count=1, flags=re.M)
+        match = r"no site, body or geom named 'no_such_frame'.*\.\.\. \(\d+ more\)\)$"
+    with pytest.raises(qpik.SpecError, match=match) as info:
+        loads(text, source="tasks/x.toml")
+    assert len(str(info.value)) <= 300, len(str(info.value))
+
+
+@fault("F54", "empty", "blank", "too-long", "nul")
+def _f54(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """``qpik validate ""`` (was ": not a file"), a blank name, a name longer than the OS
+    allows, a NUL byte: one line naming the problem, exit 2."""
+    arg, match = {
+        "empty": ("", r"empty spec path '': give a spec file or the name of a shipped spec"),
+        "blank": ("  ", r"empty spec path '\s+'"),
+        "too-long": ("y" * 5000, r"y…: (cannot read: File name too long|no such spec file)"),
+        "nul": ("a\0b.toml", r"no such spec file|cannot read"),
+    }[variant]
+    code, err = _cli(request, "validate", arg)
+    assert code == 2
+    assert re.search(match, err), err
+
+
 # ------------------------------------------------------------------- the one test
 # (defined last: the table above must be complete when it is parametrized)
 
@@ -1652,7 +1886,7 @@ def test_fault(
 
 
 def test_every_checklist_id_has_a_case() -> None:
-    assert sorted(CASES) == [f"F{i:02d}" for i in range(1, 47)]
+    assert sorted(CASES) == [f"F{i:02d}" for i in range(1, 55)]
 
 
 # ------------------------------------------- every shipped spec, with injected faults

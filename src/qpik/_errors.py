@@ -18,10 +18,46 @@ from typing import Any
 
 def did_you_mean(name: str, choices: Iterable[str], *, n: int = 1) -> str:
     """Return ``"; did you mean 'x'?"`` for the closest choice, or ``""``."""
-    matches = difflib.get_close_matches(str(name), [str(c) for c in choices], n=n, cutoff=0.6)
+    name = str(name)
+    if len(name) > 200:  # no name is that long; spare difflib a quadratic comparison
+        return ""
+    matches = difflib.get_close_matches(name, [str(c) for c in choices], n=n, cutoff=0.6)
     if not matches:
         return ""
     return "; did you mean " + " or ".join(repr(m) for m in matches) + "?"
+
+
+MESSAGE_LIMIT = 300
+"""Longest error message qpik composes [characters]: values, names and listings beyond it
+are shortened (:func:`shown`, :func:`listing`, :func:`shorten`)."""
+
+
+def shorten(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """``text`` on one line, cut to at most ``limit`` characters (``…`` marks the cut)."""
+    text = " ".join(str(text).split())
+    if len(text) <= limit:
+        return text
+    return text[: limit - 1] + "…"
+
+
+def shown(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` for a message, with long strings and huge numbers shortened."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**15:
+        digits = len(str(abs(value))) if abs(value) < 10**4000 else "over 4000"
+        return f"{'-' if value < 0 else ''}<an integer of {digits} digits>"
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    size = f" ({len(value)} characters)" if isinstance(value, str) else ""
+    return text[: limit - 1] + "…" + size
+
+
+def listing(names: Iterable[Any], n: int = 8) -> str:
+    """``"a, b, c, ... (N more)"``: the first ``n`` names (each shortened) of ``names``."""
+    names = [str(x) for x in names]
+    head = ", ".join(x if len(x) <= 40 else x[:39] + "…" for x in names[:n])
+    more = f", ... ({len(names) - n} more)" if len(names) > n else ""
+    return (head or "none") + more
 
 
 class QpikError(Exception):
@@ -103,7 +139,11 @@ class NotWithinLimits(StepFailed):
 
 
 class SpecError(QpikError, ValueError):
-    """An experiment spec file is malformed. The message names the file and key path."""
+    """An experiment spec file is malformed. The message names the file and key path; it
+    is one line of at most :data:`MESSAGE_LIMIT` characters."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(shorten(message))
 
 
 class NativeExtensionError(QpikError, ImportError):

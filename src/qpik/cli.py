@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from ._errors import QpikError
+from ._errors import QpikError, shorten
 
 _Run = Callable[[argparse.Namespace], int]
 _Configure = Callable[[argparse.ArgumentParser], None]
@@ -148,11 +148,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     if result.passed:
         return 0
-    failed = ", ".join(
-        f"{c.name} = {c.value:.4g} > {c.limit:.4g}{' ' + c.unit if c.unit else ''}"
-        for c in result.failures
-    )
-    print(f"qpik run: acceptance failed: {failed}", file=sys.stderr)
+    failed = "; ".join(c.describe() for c in result.failures)
+    print(shorten(f"qpik run: acceptance failed: {failed}"), file=sys.stderr)
     return 1
 
 
@@ -177,11 +174,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         try:
             spec = validate(path)
         except QpikError as err:
-            print(f"qpik validate: error: {err}", file=sys.stderr)
+            print(f"qpik validate: error: {shorten(str(err))}", file=sys.stderr)
             status = 2
             continue
         modes = ", ".join(m.value for m in spec.modes)
-        print(f"ok  {path}  ({len(spec.tasks)} tasks; modes: {modes})")
+        print(f"ok  {shorten(path, 120)}  ({len(spec.tasks)} tasks; modes: {modes})")
     return status
 
 
@@ -240,7 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _COMMANDS[args.command].run(args)
     except QpikError as err:
-        print(f"qpik {args.command}: error: {err}", file=sys.stderr)
+        print(f"qpik {args.command}: error: {shorten(str(err))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("qpik: interrupted", file=sys.stderr)

@@ -63,7 +63,7 @@ MALFORMED = [
     ("typo-top-key", 'model = "panda"', 'modle = "panda"', "modle", "did you mean 'model'?"),
     ("missing-model", 'model = "panda"\n', "", "model", "missing required key"),
     ("rate-wrong-type", "rate = 250.0", 'rate = "fast"', "run.rate", "expected a number"),
-    ("rate-zero", "rate = 250.0", "rate = 0", "run.rate", "must be > 0"),
+    ("rate-zero", "rate = 250.0", "rate = 0", "run.rate", "must be >= 1 Hz"),
     ("rate-bool", "rate = 250.0", "rate = true", "run.rate", "expected a number, got a boolean"),
     ("duration-negative", "duration = 0.2", "duration = -1.0", "run.duration", "must be > 0"),
     ("duration-zero", "duration = 0.2", "duration = 0", "run.duration", "must be > 0"),
@@ -309,7 +309,7 @@ def test_validate_reports_every_bad_file(
     assert cli.main(["validate", str(good), str(bad)]) == 2
     out, err = capsys.readouterr()
     assert f"ok  {good}" in out
-    assert f"{bad}: run.rate: must be > 0" in err
+    assert f"{bad}: run.rate: must be >= 1 Hz" in err
 
 
 def test_waypoints_and_limits_parse(tmp_path: Path) -> None:

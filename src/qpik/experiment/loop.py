@@ -25,9 +25,12 @@ from mink.tasks.task import BaseTask
 from .._errors import (
     BackendConfigError,
     BackendUnavailable,
+    InvalidInput,
     QpikError,
     SpecError,
     did_you_mean,
+    shorten,
+    shown,
 )
 from .._status import Status
 from ..ik.controller import Controller
@@ -55,6 +58,7 @@ from .spec import (
     resolve_solver,
     spec_error,
 )
+from .spec.schema import run_length_problem, substeps_problem
 
 _STATUS_CODE = {s: i for i, s in enumerate(Status)}
 
@@ -213,6 +217,11 @@ class Experiment:
             raise spec_error(spec, "model", f"cannot load the robot's scene: {err}") from None
         if spec.physics.timestep is not None:
             scene.opt.timestep = spec.physics.timestep
+        problem = substeps_problem(spec.dt, scene.opt.timestep)
+        if problem is not None:
+            if spec.physics.timestep is not None:
+                raise spec_error(spec, "physics.timestep", problem)
+            raise spec_error(spec, "run.rate", f"{problem} (the model's own time step)")
         if spec.dt < scene.opt.timestep * 0.5:
             raise spec_error(
                 spec,
@@ -263,23 +272,60 @@ def _with_solver(spec: Spec, solver: str) -> Spec:
 
 
 class _Recorder:
-    """Preallocated per-tick arrays (no growth in the loop)."""
+    """Per-tick arrays, allocated in chunks: memory follows the ticks actually run, not the
+    requested duration (a run asked for a day of ticks and interrupted after a second holds
+    a second of samples). Growth doubles the capacity, so it is amortized O(1) per tick
+    and happens at most about 12 times in a 10^7-tick run."""
+
+    CHUNK = 4096
+    """Ticks allocated up front (at most)."""
+
+    _FIELDS = (
+        "t",
+        "q",
+        "velocity",
+        "qvel",
+        "errors",
+        "status",
+        "solve_time",
+        "tick_time",
+        "sigma_min",
+        "iterations",
+    )
 
     def __init__(self, exp: Experiment, n: int) -> None:
         m = exp.model
         self.n = 0
-        self.t = np.zeros(n)
-        self.q = np.zeros((n, m.nq))
-        self.velocity = np.zeros((n, m.nv))
-        self.qvel = np.zeros((n, m.nv))
-        self.errors = np.zeros((n, len(exp.channels)))
-        self.status = np.zeros(n, dtype=np.int8)
-        self.solve_time = np.zeros(n)
-        self.tick_time = np.zeros(n)
-        self.sigma_min = np.full(n, np.nan)
-        self.iterations = np.zeros(n, dtype=np.int32)
+        self.limit = n
+        c = min(n, self.CHUNK)
+        self.t = np.zeros(c)
+        self.q = np.zeros((c, m.nq))
+        self.velocity = np.zeros((c, m.nv))
+        self.qvel = np.zeros((c, m.nv))
+        self.errors = np.zeros((c, len(exp.channels)))
+        self.status = np.zeros(c, dtype=np.int8)
+        self.solve_time = np.zeros(c)
+        self.tick_time = np.zeros(c)
+        self.sigma_min = np.full(c, np.nan)
+        self.iterations = np.zeros(c, dtype=np.int32)
+
+    @property
+    def capacity(self) -> int:
+        """Ticks the arrays hold now."""
+        return len(self.t)
+
+    def _grow(self) -> None:
+        new = min(max(2 * self.capacity, 1), max(self.limit, self.n + 1))
+        for name in self._FIELDS:
+            old = getattr(self, name)
+            fill = np.nan if name == "sigma_min" else 0
+            grown = np.full((new, *old.shape[1:]), fill, dtype=old.dtype)
+            grown[: self.n] = old[: self.n]
+            setattr(self, name, grown)
 
     def add(self, rec: TickRecord) -> None:
+        if self.n == self.capacity:
+            self._grow()
         i = self.n
         r = rec.result
         self.t[i] = rec.t
@@ -383,9 +429,7 @@ def run(
     if not isinstance(spec, Spec):
         spec = load_spec(spec)
     if duration is not None:
-        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-            raise SpecError(f"duration must be a positive number of seconds, got {duration!r}")
-        spec = dataclasses.replace(spec, duration=float(duration))
+        spec = _with_duration(spec, duration)
     console = Console(stderr=True)
     if progress:
         # Building the controller compiles qpik's kernels on first use (then cached).
@@ -400,8 +444,9 @@ def run(
             f"this spec does not support {exp.mode.value!r} mode "
             f"(supported: {', '.join(m.value for m in spec.modes)})",
         )
-    out_dir = Path(out) if out is not None else Path("runs") / spec.name
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out is not None and not str(out).strip():
+        raise InvalidInput("run directory must not be empty (omit --out for runs/<spec name>)")
+    out_dir = _make_run_dir(Path(out) if out is not None else Path("runs") / spec.name)
     n = exp.n_ticks()
     if abs(exp.dt - spec.dt) > 1e-9 * spec.dt:
         # Physics runs a whole number of simulation steps per control tick.
@@ -416,11 +461,54 @@ def run(
     else:
         ts = run_loop(exp, n, on_tick=on_tick)
     wall = time.perf_counter() - started
-    result = _write_outputs(exp, ts, out_dir, wall=wall, video=finish_video())
+    try:
+        result = _write_outputs(exp, ts, out_dir, wall=wall, video=finish_video())
+    except OSError as err:
+        raise InvalidInput(
+            f"run directory {shorten(str(out_dir), 120)}: cannot write the outputs: "
+            f"{err.strerror or err}"
+        ) from None
     if progress:
         console.print(summary_table(result))
         console.print(f"outputs in {out_dir}")
     return result
+
+
+def _with_duration(spec: Spec, duration: Any) -> Spec:
+    """``spec`` with a ``duration`` override (``--duration``), checked like the spec's own."""
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, (int, float))
+        or not math.isfinite(duration)
+        or duration <= 0
+    ):
+        raise spec_error(
+            spec,
+            "run.duration",
+            f"duration must be a positive number of seconds, got {shown(duration)}",
+        )
+    problem = run_length_problem(spec.rate, duration)
+    if problem is not None:
+        raise spec_error(spec, "run.duration", f"the override {problem}")
+    return dataclasses.replace(spec, duration=float(duration))
+
+
+def _make_run_dir(out_dir: Path) -> Path:
+    """Create the run directory ``out_dir`` (and its parents); an unusable path is an
+    :class:`InvalidInput` naming it, before any tick."""
+    shown_dir = shorten(str(out_dir), 120)
+    try:
+        in_the_way = out_dir.exists() and not out_dir.is_dir()
+        if not in_the_way:
+            out_dir.mkdir(parents=True, exist_ok=True)
+    except (OSError, ValueError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        if isinstance(err, FileExistsError):
+            reason = "a file is in the way (a parent is not a directory)"
+        raise InvalidInput(f"run directory {shown_dir}: cannot create it: {reason}") from None
+    if in_the_way:
+        raise InvalidInput(f"run directory {shown_dir}: exists and is not a directory")
+    return out_dir
 
 
 def _run_with_progress_bar(

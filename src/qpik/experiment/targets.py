@@ -208,8 +208,14 @@ class Offset(Target):
         if self.joints:
             for name, dq in self.joints.items():
                 v1[_qpos_adr(model, name)] += dq
-        else:
+        elif v0.shape == (3,):  # a point (CoM)
             v1 += np.asarray(self.position, float)
+        elif any(self.position):
+            # A posture is offset joint by joint; a 3-vector does not apply to it.
+            raise InvalidInput(
+                f"an offset target on a posture of shape {v0.shape} takes 'joints', "
+                f"not a position offset {tuple(self.position)}"
+            )
         return _VectorSegments(
             [0.0, self.start_time, self.start_time + self.duration], [v0, v0, v1]
         )

@@ -37,8 +37,11 @@ class CriterionResult:
         name: What was checked, e.g. ``"max_error[ee.position]"``.
         value: The measured value.
         limit: The bound it must not exceed.
-        passed: ``value <= limit``.
+        passed: ``value <= limit``; False when the criterion is not evaluable.
         unit: Unit of ``value`` and ``limit`` ("" for counts).
+        reason: Why the criterion could not be evaluated ("" when it was): an error
+            criterion after settling of a run that ended before ``settling_time`` has no
+            sample; it fails with this reason and ``value`` NaN (never a made-up inf).
     """
 
     name: str
@@ -46,15 +49,27 @@ class CriterionResult:
     limit: float
     passed: bool
     unit: str = ""
+    reason: str = ""
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "name": self.name,
             "value": _finite_or_none(self.value),
             "limit": self.limit,
             "passed": self.passed,
             "unit": self.unit,
         }
+        if self.reason:
+            out["reason"] = self.reason
+        return out
+
+    def describe(self) -> str:
+        """One line: ``max_error[ee.position] = 0.002 > 0.001 m`` or the reason."""
+        if self.reason:
+            return f"{self.name}: {self.reason}"
+        unit = f" {self.unit}" if self.unit else ""
+        op = "<=" if self.passed else ">"
+        return f"{self.name} = {self.value:.4g} {op} {self.limit:.4g}{unit}"
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -175,6 +190,7 @@ def compute_metrics(
             "ticks": len(ts),
             "errors": errors,
             "settling_time": criteria.settling_time,
+            "end_time": float(ts.t[-1]) if len(ts) else None,
             "tick_time": {"unit": "s", **_percentiles(ts.tick_time)},
             "solve_time": {"unit": "s", **_percentiles(ts.solve_time)},
             "status_counts": status_counts,
@@ -204,12 +220,21 @@ def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionRe
     ):
         for channel, limit in getattr(criteria, key).items():
             value = errors[channel][field_name]
-            value = math.inf if value is None else float(value)
-            out.append(
-                CriterionResult(
-                    f"{key}[{channel}]", value, limit, value <= limit, errors[channel]["unit"]
+            unit = errors[channel]["unit"]
+            name = f"{key}[{channel}]"
+            if value is None:
+                end = metrics.get("end_time")
+                ends = "there is no sample" if end is None else f"the last sample is at {end:g} s"
+                reason = (
+                    f"not evaluable: no sample after settling_time = "
+                    f"{metrics['settling_time']:g} s ({ends})"
                 )
-            )
+                if field_name == "final":
+                    reason = "not evaluable: the run has no sample"
+                out.append(CriterionResult(name, math.nan, limit, False, unit, reason))
+                continue
+            value = float(value)
+            out.append(CriterionResult(name, value, limit, value <= limit, unit))
     counts = (
         ("max_joint_limit_violations", metrics["joint_limits"]["violations"]),
         ("max_velocity_limit_violations", metrics["velocity_limits"]["violations"]),
@@ -256,10 +281,11 @@ class RunResult:
         return [
             CriterionResult(
                 c["name"],
-                math.inf if c["value"] is None else c["value"],
+                (math.nan if c.get("reason") else math.inf) if c["value"] is None else c["value"],
                 c["limit"],
                 c["passed"],
                 c.get("unit", ""),
+                c.get("reason", ""),
             )
             for c in self.metrics["acceptance"]["criteria"]
         ]

@@ -9,7 +9,7 @@ from typing import Any
 
 import mujoco
 
-from ..._errors import QpikError, did_you_mean
+from ..._errors import QpikError, did_you_mean, listing, shown
 from ...model.frames import frame_names, kinds_named
 from ...model.robot import Robot, load_robot
 from ..targets import Keyframe, Offset, Static
@@ -43,14 +43,17 @@ def _resolve_frame(
         hint = did_you_mean(name, frame_names(model, frame_type))
         other = found
         also = f" (it is a {other[0]}: set {path}_type = {other[0]!r})" if other else ""
-        raise spec_error(spec, path, f"{frame_type} {name!r} not found in the model{hint}{also}")
+        raise spec_error(
+            spec, path, f"{frame_type} {shown(name)} not found in the model{hint}{also}"
+        )
     if found:
         return found[0]
     every = frame_names(model, "site") + frame_names(model, "body")
     hint = did_you_mean(name, every)
-    listing = ", ".join(every[:30]) + (" ..." if len(every) > 30 else "")
     raise spec_error(
-        spec, path, f"no site, body or geom named {name!r} in the model{hint} (frames: {listing})"
+        spec,
+        path,
+        f"no site, body or geom named {shown(name)} in the model{hint} (frames: {listing(every)})",
     )
 
 
@@ -73,8 +76,8 @@ def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec
         raise spec_error(
             spec,
             "keyframe",
-            f"keyframe {spec.keyframe!r} not found in the model{hint} "
-            f"(keyframes: {', '.join(keys) or 'none'})",
+            f"keyframe {shown(spec.keyframe)} not found in the model{hint} "
+            f"(keyframes: {listing(keys)})",
         )
     tasks = []
     for task in spec.tasks:
@@ -109,7 +112,7 @@ def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec
                     raise spec_error(
                         spec,
                         f"{task.path}.equalities[{i}]",
-                        f"equality {e!r} not found{did_you_mean(e, eqs)}",
+                        f"equality {shown(e)} not found{did_you_mean(e, eqs)}",
                     )
         target = task.target
         tpath = f"{task.path}.target"
@@ -120,8 +123,8 @@ def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec
             raise spec_error(
                 spec,
                 f"{tpath}.keyframe",
-                f"keyframe {target.keyframe!r} not found in the model"
-                f"{did_you_mean(target.keyframe, keys)} (keyframes: {', '.join(keys) or 'none'})",
+                f"keyframe {shown(target.keyframe)} not found in the model"
+                f"{did_you_mean(target.keyframe, keys)} (keyframes: {listing(keys)})",
             )
         tasks.append(dataclasses.replace(task, **changes) if changes else task)
     lim = spec.limits
@@ -137,7 +140,7 @@ def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec
                         raise spec_error(
                             spec,
                             f"limits.collision.pairs[{i}][{side}][{k}]",
-                            f"geom {g!r} not found in the model{did_you_mean(g, geoms)}",
+                            f"geom {shown(g)} not found in the model{did_you_mean(g, geoms)}",
                         )
     return dataclasses.replace(spec, tasks=tuple(tasks))
 
@@ -145,4 +148,4 @@ def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec
 def _check_joint(spec: Spec, path: str, name: str, joints: list[str]) -> None:
     if name not in joints:
         hint = did_you_mean(name, joints)
-        raise spec_error(spec, path, f"joint {name!r} not found in the model{hint}")
+        raise spec_error(spec, path, f"joint {shown(name)} not found in the model{hint}")

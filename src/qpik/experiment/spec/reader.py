@@ -14,13 +14,20 @@ users in ``tasks/README.md``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..._errors import BackendUnavailable, QpikError, SpecError, did_you_mean
+from ..._errors import (
+    BackendUnavailable,
+    QpikError,
+    SpecError,
+    did_you_mean,
+    listing,
+    shorten,
+    shown,
+)
 from ...ik.backends.registry import backend_names, resolve_name
 from ...model.frames import LOOKUP_ORDER
 from ...model.resources import data_dir
@@ -52,7 +59,11 @@ from .schema import (
     TaskType,
     VelocityLimitSpec,
     VideoSpec,
+    check_number,
+    describe,
     one_line,
+    run_length_problem,
+    substeps_problem,
 )
 
 if sys.version_info >= (3, 11):
@@ -72,17 +83,28 @@ def shipped_specs() -> dict[str, Path]:
 
 def resolve_spec_path(spec: str | Path) -> Path:
     """Return the file of ``spec``: an existing path, or the name of a shipped spec."""
-    path = Path(spec)
-    if path.is_file():
-        return path
     shipped = shipped_specs()
+    if not str(spec).strip():
+        raise SpecError(
+            f"empty spec path {str(spec)!r}: give a spec file or the name of a shipped spec "
+            f"({listing(shipped)})"
+        )
+    path = Path(spec)
+    try:
+        if path.is_file():
+            return path
+        exists = path.exists()
+    except (OSError, ValueError) as err:  # name too long, embedded NUL byte...
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        raise SpecError(f"{shorten(str(spec), 120)}: cannot read: {reason}") from None
     if path.suffix == "" and str(spec) in shipped:
         return shipped[str(spec)]
-    if path.exists():
-        raise SpecError(f"{spec}: not a file")
+    if exists:
+        raise SpecError(f"{shorten(str(spec), 120)}: not a file")
     hint = did_you_mean(str(spec), list(shipped))
     raise SpecError(
-        f"{spec}: no such spec file{hint or ''} (shipped specs: {', '.join(shipped) or 'none'})"
+        f"{shorten(str(spec), 120)}: no such spec file{hint or ''} "
+        f"(shipped specs: {listing(shipped)})"
     )
 
 
@@ -97,12 +119,12 @@ def load_spec(spec: str | Path, *, check_model: bool = True) -> Spec:
         SpecError: With ``"<file>: <key path>: <problem>"`` for the first problem found.
     """
     path = resolve_spec_path(spec)
-    shown = str(spec) if Path(spec).is_file() else str(path)
+    display = str(spec) if Path(spec).is_file() else str(path)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
-        raise SpecError(f"{shown}: cannot read: {err}") from err
-    return loads_spec(text, source=Path(shown), check_model=check_model)
+        raise SpecError(f"{display}: cannot read: {err}") from err
+    return loads_spec(text, source=Path(display), check_model=check_model)
 
 
 def loads_spec(text: str, *, source: str | Path | None = None, check_model: bool = True) -> Spec:
@@ -113,6 +135,15 @@ def loads_spec(text: str, *, source: str | Path | None = None, check_model: bool
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SpecError(f"{ctx.file}: not valid TOML: {one_line(str(err))}") from None
+    except ValueError:
+        # tomllib lets int()'s own error out: an integer literal over Python's limit of
+        # digits for a string conversion (4300 by default).
+        raise SpecError(
+            f"{ctx.file}: not valid TOML: an integer literal has too many digits "
+            f"(at most {sys.get_int_max_str_digits() or 'unlimited'})"
+        ) from None
+    except RecursionError:
+        raise SpecError(f"{ctx.file}: not valid TOML: arrays or tables nested too deeply") from None
     spec = _read_spec(ctx, data, name=name, source=Path(source) if source is not None else None)
     if check_model:
         spec = check_against_model(spec)
@@ -135,7 +166,8 @@ def resolve_solver(name: str, *, error: Callable[[str], SpecError] = SpecError) 
     except BackendUnavailable:
         names = backend_names()
         raise error(
-            f"unknown solver {name!r}{did_you_mean(name, names)} (choose from {', '.join(names)})"
+            f"unknown solver {shown(name)}{did_you_mean(name, names)} "
+            f"(choose from {listing(names)})"
         ) from None
 
 
@@ -154,21 +186,11 @@ _MISSING: Any = object()
 def _join(path: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{path}[{key}]"
+    key = key if len(key) <= 40 else key[:39] + f"…({len(key)} characters)"
     return f"{path}.{key}" if path else key
 
 
-def _describe(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"a boolean ({str(value).lower()})"
-    if isinstance(value, (int, float)):
-        return f"a number ({value})"
-    if isinstance(value, str):
-        return f"a string ({value!r})"
-    if isinstance(value, list):
-        return f"an array of length {len(value)}"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__
+_describe = describe
 
 
 class _Table:
@@ -193,7 +215,7 @@ class _Table:
         for key in data:
             if key not in allowed:
                 hint = did_you_mean(key, allowed)
-                extra = hint or f" ({what or 'allowed keys'}: {', '.join(allowed)})"
+                extra = hint or f" ({what or 'allowed keys'}: {listing(allowed, 12)})"
                 raise ctx.error(_join(path, key), f"unknown key{extra}")
         for key in required:
             if key not in data:
@@ -218,20 +240,19 @@ class _Table:
             return value
         return _string(self.ctx, self.at(key), value, choices=choices)
 
-    def number(self, key: str, default: Any = _MISSING, **bounds: float) -> Any:
+    def number(self, key: str, default: Any, entry: str) -> Any:
+        """The number at ``key``, checked against ``RANGES[entry]``."""
         value = self.raw(key, default)
         if key not in self.data:
             return value
-        return _number(self.ctx, self.at(key), value, **bounds)
+        return _number(self.ctx, self.at(key), value, entry)
 
-    def integer(self, key: str, default: Any = _MISSING, *, ge: int | None = None) -> Any:
+    def integer(self, key: str, default: Any, entry: str) -> Any:
+        """The integer at ``key``, checked against ``RANGES[entry]`` (an integer range)."""
         value = self.raw(key, default)
         if key not in self.data:
             return value
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.ctx.error(self.at(key), f"expected an integer, got {_describe(value)}")
-        if ge is not None and value < ge:
-            raise self.ctx.error(self.at(key), f"must be >= {ge}, got {value}")
+        _check(self.ctx, self.at(key), value, entry)
         return value
 
     def boolean(self, key: str, default: Any = _MISSING) -> Any:
@@ -244,11 +265,11 @@ class _Table:
             )
         return value
 
-    def vector(self, key: str, default: Any = _MISSING, *, n: int = 3, **bounds: float) -> Any:
+    def vector(self, key: str, default: Any, entry: str, *, n: int = 3) -> Any:
         value = self.raw(key, default)
         if key not in self.data:
             return value
-        return _vector(self.ctx, self.at(key), value, n=n, **bounds)
+        return _vector(self.ctx, self.at(key), value, entry, n=n)
 
     def cost(self, key: str, default: Any, *, sizes: Sequence[int] | None) -> Cost:
         """A non-negative scalar or a vector of one of ``sizes`` (None: any length)."""
@@ -263,8 +284,10 @@ class _Table:
                     f"expected a number or an array of length {shapes}, "
                     f"got an array of length {len(value)}",
                 )
-            return _vector(self.ctx, self.at(key), value, n=len(value), ge=0.0)
-        return float(_number(self.ctx, self.at(key), value, ge=0.0))
+            if not value:
+                raise self.ctx.error(self.at(key), "expected a number or a non-empty array")
+            return _vector(self.ctx, self.at(key), value, "task.cost", n=len(value))
+        return float(_number(self.ctx, self.at(key), value, "task.cost"))
 
 
 def _string(ctx: _Ctx, path: str, value: Any, *, choices: Sequence[str] = ()) -> str:
@@ -273,43 +296,29 @@ def _string(ctx: _Ctx, path: str, value: Any, *, choices: Sequence[str] = ()) ->
     if choices and value not in choices:
         hint = did_you_mean(value, choices)
         raise ctx.error(
-            path, f"unknown value {value!r}{hint or ''} (choose from {', '.join(choices)})"
+            path, f"unknown value {shown(value)}{hint or ''} (choose from {listing(choices)})"
         )
     return value
 
 
-def _number(
-    ctx: _Ctx,
-    path: str,
-    value: Any,
-    *,
-    gt: float | None = None,
-    ge: float | None = None,
-    le: float | None = None,
-    lt: float | None = None,
-) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ctx.error(path, f"expected a number, got {_describe(value)}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ctx.error(path, f"must be finite, got {x}")
-    if gt is not None and not x > gt:
-        raise ctx.error(path, f"must be > {gt:g}, got {x:g}")
-    if ge is not None and not x >= ge:
-        raise ctx.error(path, f"must be >= {ge:g}, got {x:g}")
-    if le is not None and not x <= le:
-        raise ctx.error(path, f"must be <= {le:g}, got {x:g}")
-    if lt is not None and not x < lt:
-        raise ctx.error(path, f"must be < {lt:g}, got {x:g}")
-    return x
+def _check(ctx: _Ctx, path: str, value: Any, entry: str) -> None:
+    problem = check_number(entry, value)
+    if problem is not None:
+        raise ctx.error(path, problem)
 
 
-def _vector(ctx: _Ctx, path: str, value: Any, *, n: int, **bounds: float) -> tuple[float, ...]:
+def _number(ctx: _Ctx, path: str, value: Any, entry: str) -> float:
+    """``value`` as a float, checked against the schema's range ``RANGES[entry]``."""
+    _check(ctx, path, value, entry)
+    return float(value)
+
+
+def _vector(ctx: _Ctx, path: str, value: Any, entry: str, *, n: int) -> tuple[float, ...]:
     if not isinstance(value, list):
         raise ctx.error(path, f"expected an array of {n} numbers, got {_describe(value)}")
     if len(value) != n:
         raise ctx.error(path, f"expected an array of {n} numbers, got {len(value)}")
-    return tuple(_number(ctx, _join(path, i), v, **bounds) for i, v in enumerate(value))
+    return tuple(_number(ctx, _join(path, i), v, entry) for i, v in enumerate(value))
 
 
 def _names(ctx: _Ctx, path: str, value: Any) -> tuple[str, ...]:
@@ -340,8 +349,11 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
     run = _Table(
         ctx, "run", top.raw("run"), ("rate", "duration", "mode", "modes"), required=("duration",)
     )
-    rate = run.number("rate", 100.0, gt=0.0, le=100_000.0)
-    duration = run.number("duration", gt=0.0)
+    rate = run.number("rate", 100.0, "run.rate")
+    duration = run.number("duration", _MISSING, "run.duration")
+    problem = run_length_problem(rate, duration)
+    if problem is not None:
+        raise ctx.error("run.duration", problem)
     mode_names = [m.value for m in Mode]
     mode = Mode(run.string("mode", "kinematic", choices=mode_names))
     if run.has("modes"):
@@ -361,8 +373,16 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
     tasks = _read_tasks(ctx, top.raw("tasks"))
     limits = _read_limits(ctx, top.raw("limits", {}))
     physics = _read_physics(ctx, top.raw("physics", {}))
+    if physics.timestep is not None:
+        problem = substeps_problem(1.0 / rate, physics.timestep)
+        if problem is not None:
+            raise ctx.error("physics.timestep", problem)
     video = _read_video(ctx, top.raw("video", {}))
     acceptance, by_mode = _read_acceptance(ctx, top.raw("acceptance", {}), tasks)
+    for path, criteria in [("acceptance", acceptance)] + [
+        (f"acceptance.{m.value}", c) for m, c in by_mode.items()
+    ]:
+        _check_settling(ctx, path, criteria, rate=rate, duration=duration)
     return Spec(
         source=source,
         name=name,
@@ -385,10 +405,25 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
     )
 
 
+def _check_settling(
+    ctx: _Ctx, path: str, criteria: Criteria, *, rate: float, duration: float
+) -> None:
+    """Error criteria after settling need a tick at or after ``settling_time``."""
+    if not (criteria.max_error or criteria.rms_error):
+        return
+    last = (max(1, round(duration * rate)) - 1) / rate  # time of the last tick [s]
+    if criteria.settling_time > last + 1e-12:
+        raise ctx.error(
+            f"{path}.settling_time",
+            f"{criteria.settling_time:g} s is after the last tick ({last:g} s of a "
+            f"{duration:g} s run): no sample would lie after settling for max_error/rms_error",
+        )
+
+
 def _read_solver(ctx: _Ctx, data: Any) -> tuple[str, dict[str, Any], float]:
     t = _Table(ctx, "solver", data, ("name", "damping", "settings"))
     name = resolve_solver(t.string("name", "daqp"), error=lambda m: ctx.error("solver.name", m))
-    damping = t.number("damping", 1e-12, ge=0.0)
+    damping = t.number("damping", 1e-12, "solver.damping")
     raw = t.raw("settings", {})
     if not isinstance(raw, dict):
         raise ctx.error("solver.settings", f"expected a table, got {_describe(raw)}")
@@ -397,8 +432,11 @@ def _read_solver(ctx: _Ctx, data: Any) -> tuple[str, dict[str, Any], float]:
         path = f"solver.settings.{key}"
         if isinstance(value, (bool, str)):
             settings[key] = value
-        elif isinstance(value, (int, float)):
-            settings[key] = value if isinstance(value, int) else _number(ctx, path, value)
+        elif isinstance(value, int):
+            _check(ctx, path, value, "solver.settings.int")
+            settings[key] = value
+        elif isinstance(value, float):
+            settings[key] = _number(ctx, path, value, "solver.settings.float")
         else:
             raise ctx.error(path, f"expected a number, boolean or string, got {_describe(value)}")
     return name, settings, damping
@@ -496,7 +534,7 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
         # (nv,)-sized costs are checked against the model later; accept any length here.
         values["cost"] = t.cost("cost", 1.0, sizes=None if 0 in sizes else sizes)
     if "axis" in allowed:
-        values["axis"] = t.vector("axis", (0.0, 0.0, 1.0))
+        values["axis"] = t.vector("axis", (0.0, 0.0, 1.0), "task.axis")
         if sum(a * a for a in values["axis"]) < 1e-18:
             raise ctx.error(t.at("axis"), "must be a non-zero vector")
     if t.has("joints"):
@@ -505,9 +543,9 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
             raise ctx.error(t.at("joints"), "must name at least one joint")
     if t.has("equalities"):
         values["equalities"] = _names(ctx, t.at("equalities"), t.raw("equalities"))
-    values["gain"] = t.number("gain", 1.0, ge=0.0, le=1.0)
-    values["lm_damping"] = t.number("lm_damping", None, ge=0.0)
-    values["priority"] = t.integer("priority", 0, ge=0)
+    values["gain"] = t.number("gain", 1.0, "task.gain")
+    values["lm_damping"] = t.number("lm_damping", None, "task.lm_damping")
+    values["priority"] = t.integer("priority", 0, "task.priority")
     if values["priority"] != 0:
         # Reserved for hierarchical (strict-priority) solving; refuse rather than ignore.
         raise ctx.error(
@@ -576,18 +614,18 @@ def _read_target(ctx: _Ctx, path: str, data: Any, task: TaskType) -> Target:
     if kind == "static":
         if t.has("wxyz") and t.has("rpy_deg"):
             raise ctx.error(t.at("rpy_deg"), "give either 'wxyz' or 'rpy_deg', not both")
-        wxyz = t.vector("wxyz", None, n=4)
+        wxyz = t.vector("wxyz", None, "target.wxyz", n=4)
         if wxyz is not None and sum(a * a for a in wxyz) < 1e-12:
             raise ctx.error(t.at("wxyz"), "quaternion must be non-zero")
-        direction = t.vector("direction", None)
+        direction = t.vector("direction", None, "target.direction")
         if direction is not None and sum(a * a for a in direction) < 1e-18:
             raise ctx.error(t.at("direction"), "must be a non-zero vector")
         if vk is ValueKind.POINT and task is TaskType.LOOK_AT and not t.has("position"):
             raise ctx.error(t.at("position"), "missing required key")
         return Static(
-            position=t.vector("position", None),
+            position=t.vector("position", None, "target.position"),
             wxyz=wxyz,
-            rpy_deg=t.vector("rpy_deg", None),
+            rpy_deg=t.vector("rpy_deg", None, "target.rpy_deg"),
             joints=_joint_table(ctx, t, "joints"),
             direction=direction,
         )
@@ -595,30 +633,37 @@ def _read_target(ctx: _Ctx, path: str, data: Any, task: TaskType) -> Target:
         # A look-at task starts with no target point to offset from.
         raise ctx.error(f"{path}.type", "a 'look_at' task takes a 'static' target")
     if kind in ("offset", "com_shift"):
+        if vk is ValueKind.POSTURE and not t.has("joints"):
+            raise ctx.error(
+                t.at("joints"),
+                "missing required key: an 'offset' target on a posture task offsets joints "
+                "(joints = { <joint name> = <offset [rad] or [m]>, ... })",
+            )
         cls = ComShift if kind == "com_shift" else Offset
         pos_key = "offset" if kind == "com_shift" else "position"
         if kind == "com_shift" and not t.has("offset"):
             raise ctx.error(t.at("offset"), "missing required key")
         return cls(
-            position=t.vector(pos_key, (0.0, 0.0, 0.0)),
-            rpy_deg=t.vector("rpy_deg", (0.0, 0.0, 0.0)),
+            position=t.vector(pos_key, (0.0, 0.0, 0.0), f"target.{pos_key}"),
+            rpy_deg=t.vector("rpy_deg", (0.0, 0.0, 0.0), "target.rpy_deg"),
             joints=_joint_table(ctx, t, "joints"),
-            duration=t.number("duration", 0.0, ge=0.0),
-            start_time=t.number("start_time", 0.0, ge=0.0),
+            duration=t.number("duration", 0.0, "target.duration"),
+            start_time=t.number("start_time", 0.0, "target.start_time"),
         )
     if kind == "circle":
-        normal = t.vector("normal", (0.0, 0.0, 1.0))
+        normal = t.vector("normal", (0.0, 0.0, 1.0), "target.normal")
         if sum(a * a for a in normal) < 1e-18:
             raise ctx.error(t.at("normal"), "must be a non-zero vector")
         return Circle(
-            radius=t.number("radius", 0.1, gt=0.0),
-            period=t.number("period", 4.0, gt=0.0),
+            radius=t.number("radius", 0.1, "target.radius"),
+            period=t.number("period", 4.0, "target.period"),
             normal=normal,
-            ramp=t.number("ramp", 0.0, ge=0.0),
+            ramp=t.number("ramp", 0.0, "target.ramp"),
         )
     if kind == "line":
         return Line(
-            offset=t.vector("offset", (0.1, 0.0, 0.0)), period=t.number("period", 2.0, gt=0.0)
+            offset=t.vector("offset", (0.1, 0.0, 0.0), "target.offset"),
+            period=t.number("period", 2.0, "target.period"),
         )
     if kind == "waypoints":
         return _read_waypoints(ctx, t, vk)
@@ -627,12 +672,12 @@ def _read_target(ctx: _Ctx, path: str, data: Any, task: TaskType) -> Target:
         raise ctx.error(t.at("keyframe"), "missing required key")
     return Keyframe(
         keyframe=keyframe,
-        duration=t.number("duration", 0.0, ge=0.0),
-        start_time=t.number("start_time", 0.0, ge=0.0),
+        duration=t.number("duration", 0.0, "target.duration"),
+        start_time=t.number("start_time", 0.0, "target.start_time"),
     )
 
 
-def _joint_table(ctx: _Ctx, t: _Table, key: str) -> dict[str, float]:
+def _joint_table(ctx: _Ctx, t: _Table, key: str, entry: str = "target.joints") -> dict[str, float]:
     if not t.has(key):
         return {}
     raw = t.raw(key)
@@ -640,7 +685,7 @@ def _joint_table(ctx: _Ctx, t: _Table, key: str) -> dict[str, float]:
         raise ctx.error(t.at(key), f"expected a table of joint name = value, got {_describe(raw)}")
     if not raw:
         raise ctx.error(t.at(key), "must name at least one joint")
-    return {str(k): _number(ctx, _join(t.at(key), k), v) for k, v in raw.items()}
+    return {str(k): _number(ctx, _join(t.at(key), k), v, entry) for k, v in raw.items()}
 
 
 def _read_waypoints(ctx: _Ctx, t: _Table, vk: ValueKind) -> Waypoints:
@@ -655,7 +700,7 @@ def _read_waypoints(ctx: _Ctx, t: _Table, vk: ValueKind) -> Waypoints:
     for i, item in enumerate(raw):
         path = f"{t.at('points')}[{i}]"
         w = _Table(ctx, path, item, keys, required=("time",), what="keys of a waypoint")
-        time = w.number("time", gt=0.0)
+        time = w.number("time", _MISSING, "waypoint.time")
         if time <= last:
             raise ctx.error(
                 w.at("time"), f"waypoint times must increase strictly, got {time:g} after {last:g}"
@@ -665,7 +710,9 @@ def _read_waypoints(ctx: _Ctx, t: _Table, vk: ValueKind) -> Waypoints:
             raise ctx.error(path, "a waypoint needs 'position' or 'rpy_deg'")
         points.append(
             Waypoint(
-                time=time, position=w.vector("position", None), rpy_deg=w.vector("rpy_deg", None)
+                time=time,
+                position=w.vector("position", None, "target.position"),
+                rpy_deg=w.vector("rpy_deg", None, "target.rpy_deg"),
             )
         )
     return Waypoints(points=tuple(points), relative=t.boolean("relative", True))
@@ -688,27 +735,27 @@ def _read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
     configuration = None
     if on:
         configuration = ConfigurationLimitSpec(
-            gain=sub.number("gain", 0.95, gt=0.0, le=1.0) if sub else 0.95,
-            min_distance=sub.number("min_distance", 0.0) if sub else 0.0,
+            gain=sub.number("gain", 0.95, "limits.configuration.gain") if sub else 0.95,
+            min_distance=(
+                sub.number("min_distance", 0.0, "limits.configuration.min_distance") if sub else 0.0
+            ),
         )
     on, sub = toggle("velocity")
     velocity = None
     if on:
         joints: dict[str, float] = {}
         if sub and sub.has("joints"):
-            joints = _joint_table(ctx, sub, "joints")
-            for k, v in joints.items():
-                if not v > 0:
-                    raise ctx.error(f"limits.velocity.joints.{k}", f"must be > 0, got {v:g}")
+            joints = _joint_table(ctx, sub, "joints", "limits.velocity.joints")
         velocity = VelocityLimitSpec(
-            scale=sub.number("scale", 1.0, gt=0.0) if sub else 1.0, joints=joints
+            scale=sub.number("scale", 1.0, "limits.velocity.scale") if sub else 1.0, joints=joints
         )
     on, sub = toggle("free_joint")
     free_joint = None
     if on:
+        lin, ang = "max_linear_velocity", "max_angular_velocity"
         free_joint = FreeJointLimitSpec(
-            max_linear_velocity=sub.number("max_linear_velocity", None, gt=0.0) if sub else None,
-            max_angular_velocity=sub.number("max_angular_velocity", None, gt=0.0) if sub else None,
+            max_linear_velocity=sub.number(lin, None, f"limits.free_joint.{lin}") if sub else None,
+            max_angular_velocity=sub.number(ang, None, f"limits.free_joint.{ang}") if sub else None,
         )
     on, sub = toggle("collision")
     collision = None
@@ -717,9 +764,11 @@ def _read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
             raise ctx.error("limits.collision.pairs", "missing required key")
         collision = CollisionLimitSpec(
             pairs=_read_pairs(ctx, "limits.collision.pairs", sub.raw("pairs")),
-            min_distance=sub.number("min_distance", 0.005),
-            detection_distance=sub.number("detection_distance", 0.01, gt=0.0),
-            gain=sub.number("gain", 0.85, gt=0.0, le=1.0),
+            min_distance=sub.number("min_distance", 0.005, "limits.collision.min_distance"),
+            detection_distance=sub.number(
+                "detection_distance", 0.01, "limits.collision.detection_distance"
+            ),
+            gain=sub.number("gain", 0.85, "limits.collision.gain"),
         )
     default = (
         configuration == ConfigurationLimitSpec()
@@ -757,7 +806,7 @@ def _read_pairs(
 def _read_physics(ctx: _Ctx, data: Any) -> PhysicsSpec:
     t = _Table(ctx, "physics", data, ("timestep", "gravity_compensation", "velocity_feedforward"))
     return PhysicsSpec(
-        timestep=t.number("timestep", None, gt=0.0, le=0.1),
+        timestep=t.number("timestep", None, "physics.timestep"),
         gravity_compensation=t.boolean("gravity_compensation", False),
         velocity_feedforward=t.boolean("velocity_feedforward", True),
     )
@@ -765,11 +814,9 @@ def _read_physics(ctx: _Ctx, data: Any) -> PhysicsSpec:
 
 def _read_video(ctx: _Ctx, data: Any) -> VideoSpec:
     t = _Table(ctx, "video", data, ("fps", "width", "height"))
-    width = t.integer("width", 640, ge=16)
-    height = t.integer("height", 480, ge=16)
-    if width > 4096 or height > 4096:
-        raise ctx.error("video", "width and height must be <= 4096")
-    return VideoSpec(fps=t.number("fps", 30.0, gt=0.0, le=240.0), width=width, height=height)
+    width = t.integer("width", 640, "video.size")
+    height = t.integer("height", 480, "video.size")
+    return VideoSpec(fps=t.number("fps", 30.0, "video.fps"), width=width, height=height)
 
 
 _CRITERIA_KEYS = (
@@ -802,7 +849,7 @@ def _read_criteria(
 ) -> Criteria:
     values: dict[str, Any] = {}
     if t.has("settling_time"):
-        values["settling_time"] = t.number("settling_time", ge=0.0)
+        values["settling_time"] = t.number("settling_time", _MISSING, "acceptance.settling_time")
     for key in ("max_error", "rms_error", "final_error"):
         if t.has(key):
             merged = dict(getattr(base, key)) if base else {}
@@ -810,7 +857,7 @@ def _read_criteria(
             values[key] = merged
     for key in ("max_joint_limit_violations", "max_velocity_limit_violations", "max_non_ok_ticks"):
         if t.has(key):
-            values[key] = t.integer(key, ge=0)
+            values[key] = t.integer(key, _MISSING, "acceptance.count")
     return dataclasses.replace(base or Criteria(), **values)
 
 
@@ -827,16 +874,15 @@ def _read_error_bounds(
             hint = did_you_mean(name, list(by_name))
             raise ctx.error(
                 p,
-                f"no task named {name!r} with an error{hint or ''} "
-                f"(tasks: {', '.join(by_name) or 'none'})",
+                f"no task named {name!r} with an error{hint or ''} (tasks: {listing(by_name)})",
             )
         channels = by_name[name].type.channels
         if isinstance(value, dict):
             sub = _Table(ctx, p, value, channels, what=f"error channels of task {name!r}")
             for ch in value:
-                bounds[f"{name}.{ch}"] = sub.number(ch, gt=0.0)
+                bounds[f"{name}.{ch}"] = sub.number(ch, _MISSING, "acceptance.error")
         elif len(channels) == 1:
-            bounds[f"{name}.{channels[0]}"] = _number(ctx, p, value, gt=0.0)
+            bounds[f"{name}.{channels[0]}"] = _number(ctx, p, value, "acceptance.error")
         else:
             raise ctx.error(
                 p,

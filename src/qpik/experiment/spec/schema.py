@@ -8,12 +8,13 @@ them against a model. Users read the same schema in ``tasks/README.md``.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..._errors import SpecError
+from ..._errors import SpecError, shorten, shown
 from ..targets import Target, ValueKind
 
 Vec3 = tuple[float, float, float]
@@ -346,10 +347,181 @@ class Spec:
 
 def spec_error(spec: Spec, key: str, message: str) -> SpecError:
     """A one-line :class:`SpecError` about ``key`` of ``spec`` (``key`` may be empty)."""
-    where = f"{key}: " if key else ""
-    return SpecError(f"{spec.display_name()}: {where}{one_line(message)}")
+    where = f"{shorten(key, 120)}: " if key else ""
+    return SpecError(f"{shorten(spec.display_name(), 120)}: {where}{one_line(message)}")
 
 
 def one_line(message: str) -> str:
     """``message`` with every run of whitespace (newlines included) made one space."""
     return " ".join(str(message).split())
+
+
+# ----------------------------------------------------------------------------------------
+# Numeric ranges: the one check of every number a spec holds
+# ----------------------------------------------------------------------------------------
+
+DAY = 86_400.0
+"""Longest run, trajectory time or settling time a spec may ask for: one day [s] of
+simulated time."""
+
+MAX_TICKS = 10_000_000
+"""Most control ticks one run may take (``duration * rate``): a day at about 115 Hz. The
+recorder grows in chunks, so memory follows the ticks actually run, not this bound."""
+
+MAX_SUBSTEPS = 1_000
+"""Most physics steps per control tick (control period / physics time step)."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of one numeric spec key: finite, within ``[lo, hi]`` (ends open
+    when ``lo_open`` / ``hi_open``), integral when ``integer``.
+
+    Attributes:
+        lo: Lower bound.
+        hi: Upper bound.
+        unit: Unit, for messages (``"s"``, ``"Hz"``...).
+        lo_open: Exclude ``lo``.
+        hi_open: Exclude ``hi``.
+        integer: Only integers are accepted.
+        why: What the bound means, for messages (``"1 day of simulated time"``).
+    """
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+    hi_open: bool = False
+    integer: bool = False
+    why: str = ""
+
+    def problem(self, value: Any) -> str | None:
+        """What is wrong with ``value`` (one line), or None when it is allowed."""
+        if self.integer:
+            if isinstance(value, bool) or not isinstance(value, int):
+                return f"expected an integer, got {describe(value)}"
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"expected a number, got {describe(value)}"
+        # Python compares ints and floats exactly: no float() of a 4000-digit integer.
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"must be finite, got {value}"
+        unit = f" {self.unit}" if self.unit else ""
+        why = f" ({self.why})" if self.why else ""
+        got = _num(value) if abs(value) < 1e300 else shown(value)
+        if (value <= self.lo) if self.lo_open else (value < self.lo):
+            op = ">" if self.lo_open else ">="
+            return f"must be {op} {self.lo:g}{unit}{why}, got {got}"
+        if (value >= self.hi) if self.hi_open else (value > self.hi):
+            op = "<" if self.hi_open else "<="
+            return f"must be {op} {self.hi:g}{unit}{why}, got {got}"
+        return None
+
+
+def _num(value: float) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def describe(value: Any) -> str:
+    """A short description of a TOML value for messages (``a string ('x')``)."""
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if isinstance(value, (int, float)):
+        return f"a number ({shown(value)})"
+    if isinstance(value, str):
+        return f"a string ({shown(value)})"
+    if isinstance(value, list):
+        return f"an array of length {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+_INT32 = 2**31 - 1
+_POSITION = Range(-1e3, 1e3, "m")
+_ANGLE_DEG = Range(-1e4, 1e4, "deg")
+_JOINT = Range(-1e3, 1e3, "rad or m")
+_DIRECTION = Range(-1e3, 1e3)
+_TIME = Range(0.0, DAY, "s", why="1 day of simulated time")
+_PERIOD = Range(1e-3, DAY, "s", why="1 day of simulated time")
+_COST = Range(0.0, 1e9)
+_GAIN = Range(0.0, 1.0, lo_open=True)
+_ERROR_BOUND = Range(0.0, 1e3, "m or rad", lo_open=True)
+_COUNT = Range(0, _INT32, integer=True)
+_DAMPING = Range(0.0, 1e6)
+_SPEED = Range(0.0, 1e4, "rad/s or m/s", lo_open=True)
+
+RANGES: dict[str, Range] = {
+    "run.rate": Range(1.0, 10_000.0, "Hz"),
+    "run.duration": Range(0.0, DAY, "s", lo_open=True, why="1 day of simulated time"),
+    "solver.damping": _DAMPING,
+    "solver.settings.float": Range(-1e12, 1e12),
+    "solver.settings.int": Range(-_INT32, _INT32, integer=True),
+    "task.cost": _COST,
+    "task.gain": Range(0.0, 1.0),
+    "task.lm_damping": _DAMPING,
+    "task.priority": _COUNT,
+    "task.axis": _DIRECTION,
+    "target.position": _POSITION,
+    "target.wxyz": Range(-1e3, 1e3),
+    "target.rpy_deg": _ANGLE_DEG,
+    "target.joints": _JOINT,
+    "target.direction": _DIRECTION,
+    "target.duration": _TIME,
+    "target.start_time": _TIME,
+    "target.radius": Range(0.0, 1e3, "m", lo_open=True),
+    "target.period": _PERIOD,
+    "target.normal": _DIRECTION,
+    "target.ramp": _TIME,
+    "target.offset": _POSITION,
+    "waypoint.time": Range(0.0, DAY, "s", lo_open=True, why="1 day of simulated time"),
+    "limits.configuration.gain": _GAIN,
+    "limits.configuration.min_distance": Range(0.0, 10.0, "rad or m"),
+    "limits.velocity.scale": Range(0.0, 1e3, lo_open=True),
+    "limits.velocity.joints": _SPEED,
+    "limits.free_joint.max_linear_velocity": Range(0.0, 1e3, "m/s", lo_open=True),
+    "limits.free_joint.max_angular_velocity": Range(0.0, 1e4, "rad/s", lo_open=True),
+    "limits.collision.min_distance": Range(0.0, 10.0, "m"),
+    "limits.collision.detection_distance": Range(0.0, 10.0, "m", lo_open=True),
+    "limits.collision.gain": _GAIN,
+    "physics.timestep": Range(1e-6, 0.1, "s"),
+    "video.fps": Range(0.0, 240.0, "Hz", lo_open=True),
+    "video.size": Range(16, 4096, "px", integer=True),
+    "acceptance.settling_time": _TIME,
+    "acceptance.error": _ERROR_BOUND,
+    "acceptance.count": _COUNT,
+}
+"""Every numeric key of a spec -> its :class:`Range` (the reader names the entry of each
+key it reads; ``tasks/README.md`` and ``docs/reliability.md`` list them for users)."""
+
+
+def check_number(entry: str, value: Any) -> str | None:
+    """The one range check of a spec number: what is wrong with ``value`` for the key
+    ``entry`` of :data:`RANGES`, or None when it is allowed."""
+    return RANGES[entry].problem(value)
+
+
+def run_length_problem(rate: float, duration: float) -> str | None:
+    """What is wrong with a run of ``duration`` [s] at ``rate`` [Hz], or None."""
+    problem = check_number("run.duration", duration)
+    if problem is not None:
+        return problem
+    ticks = duration * rate
+    if ticks > MAX_TICKS:
+        return (
+            f"{duration:g} s at {rate:g} Hz is {ticks:.3g} ticks; at most {MAX_TICKS:,} ticks "
+            "per run"
+        )
+    return None
+
+
+def substeps_problem(dt: float, timestep: float) -> str | None:
+    """What is wrong with a control period ``dt`` [s] over a physics ``timestep`` [s]."""
+    if not (math.isfinite(timestep) and timestep > 0):
+        return f"physics time step must be a positive number, got {timestep!r}"
+    steps = dt / timestep
+    if steps > MAX_SUBSTEPS:
+        return (
+            f"control period {dt:g} s over physics time step {timestep:g} s is {steps:.3g} "
+            f"physics steps per tick; at most {MAX_SUBSTEPS:,}"
+        )
+    return None

@@ -1652,7 +1652,7 @@ def _cli(request: Any, *argv: str) -> tuple[int, str]:
     assert "Traceback" not in err
     if code != 0:
         assert err.count("\n") == 1, err
-        assert len(err) <= 330, len(err)
+        assert len(err) <= 301, len(err)
     return code, err
 
 

@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NoReturn
 
 from ._errors import QpikError, shorten
 
@@ -174,7 +175,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         try:
             spec = validate(path)
         except QpikError as err:
-            print(f"qpik validate: error: {shorten(str(err))}", file=sys.stderr)
+            print(shorten(f"qpik validate: error: {err}"), file=sys.stderr)
             status = 2
             continue
         modes = ", ".join(m.value for m in spec.modes)
@@ -210,8 +211,15 @@ def _cmd_specs(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (exit 2), like qpik's own."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, shorten(f"{self.prog}: error: {message} (see '{self.prog} --help')") + "\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="qpik",
         description=(
             "QP-based differential inverse kinematics on MuJoCo models. "
@@ -237,7 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _COMMANDS[args.command].run(args)
     except QpikError as err:
-        print(f"qpik {args.command}: error: {shorten(str(err))}", file=sys.stderr)
+        print(shorten(f"qpik {args.command}: error: {err}"), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("qpik: interrupted", file=sys.stderr)

@@ -122,6 +122,13 @@ def qpik_main(category: str, argv: list[str], *, names: str | None = None) -> tu
     return code, text
 
 
+@pytest.fixture(autouse=True)
+def _elsewhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Run every case from a scratch directory: a fuzzed command line that names a
+    relative run directory (``--out .``) must not write into the checkout."""
+    monkeypatch.chdir(tmp_path)
+
+
 @pytest.fixture(scope="module", autouse=True)
 def report(request: pytest.FixtureRequest) -> Iterator[None]:
     """Print the inputs tried per category and the outcomes by exit code."""

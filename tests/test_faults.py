@@ -1,5 +1,5 @@
 """The fault checklist F01-F46 of ``../shared/RELIABILITY.md``, one case per ID, and the
-hostile-input cases F47-F54 of ``docs/reliability.md``.
+hostile-input cases F47-F60 of ``docs/reliability.md``.
 
 Every case is a function registered with :func:`fault` and run by the single
 parametrized :func:`test_fault`; test ids are ``F31-daqp-nan`` (ID, backend when the case
@@ -1873,6 +1873,155 @@ def _f54(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
 # (defined last: the table above must be complete when it is parametrized)
 
 
+# --------------------------------------------------- hostile input: the Python API
+
+
+@fault("F55", "str", "bytes", "object", "strings", "datetime", "complex", "bool")
+def _f55(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """A configuration that is not a real array (q0 or sync): InvalidInput naming q, the
+    state unchanged (was numpy's ValueError, or a silent conversion: a datetime64 array
+    gave q = 18261 rad, a complex one lost its imaginary part)."""
+    bad = {
+        "str": "ab",
+        "bytes": b"ab",
+        "object": np.array([0.1, "x"], dtype=object),
+        "strings": ["0.1", "0.2"],
+        "datetime": np.array(["2020-01-01", "2020-01-02"], dtype="datetime64[D]"),
+        "complex": np.array([0.1 + 1j, 0.2]),
+        "bool": np.array([True, False]),
+    }[variant]
+    with pytest.raises(qpik.InvalidInput, match=r"q must"):
+        h.make(planar, tasks=[qpik.PostureTask(planar.model, cost=1.0)], q0=bad)
+    ctrl, _ = arm(h, planar)
+    before = h.snapshot(ctrl)
+    with pytest.raises(qpik.InvalidInput, match=r"q must"):
+        ctrl.sync(bad)
+    h.survived(ctrl, before, None, None)
+
+
+@fault("F56", "str", "bytes", "bool", "huge-int", "subnormal", "t-str", "t-bool")
+def _f56(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """A period or timestamp of the wrong kind: InvalidInput naming it, nothing committed
+    (was: strings and bytes parsed, True taken as 1 s, OverflowError for 10**400, and
+    dt = 5e-324 reported as a non-finite QP blaming the state)."""
+    ctrl, _ = arm(h, planar)
+    before = h.snapshot(ctrl)
+    kwargs: dict[str, Any] = {
+        "str": {"dt": "0.01"},
+        "bytes": {"dt": b"0.01"},
+        "bool": {"dt": True},
+        "huge-int": {"dt": 10**400},
+        "subnormal": {"dt": 5e-324},
+        "t-str": {"t": "1.0", "dt": DT},
+        "t-bool": {"t": True, "dt": DT},
+    }[variant]
+    name = "t" if "t" in kwargs else "dt"
+    with pytest.raises(qpik.InvalidInput, match=rf"^{name} must"):
+        ctrl.step(**kwargs)
+    h.survived(ctrl, before, None, None)
+
+
+@fault("F57", "free-1e200", "ball-1e200", "free-1e-300")
+def _f57(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """A quaternion of huge norm (a sensor glitch) is normalized to its direction, not
+    divided by an infinite norm into [0, 0, 0, 0] (silently no rotation); one too small
+    to be a rotation is INVALID_STATE as in F14."""
+    if variant == "ball-1e200":
+        model = request.getfixturevalue("ball_arm")
+        ctrl = h.make(model, tasks=[qpik.PostureTask(model, cost=1.0)])
+        q = np.array([1e200, 1e199, 0.0, 0.0])
+        adr = 0
+    else:
+        model = request.getfixturevalue("free_body")
+        ctrl = h.make(model, tasks=[qpik.PostureTask(model, cost=1.0)])
+        q = ctrl.q.copy()
+        adr = 3
+        q[3:7] = [1e200, 0.0, 1e200, 0.0] if variant == "free-1e200" else [1e-300, 0, 0, 0]
+    ctrl.tasks[0].set_target_from_configuration(ctrl.configuration)
+    if variant == "free-1e-300":
+        before = h.snapshot(ctrl)
+        with pytest.raises(qpik.InvalidState, match=r"has norm .* < 1e-9"):
+            ctrl.sync(q)
+        h.survived(ctrl, before, None, None)
+        return
+    ctrl.sync(q)
+    quat = q[adr : adr + 4] / np.linalg.norm(q[adr : adr + 4] / 1e200) / 1e200
+    np.testing.assert_allclose(ctrl.q[adr : adr + 4], quat, rtol=0, atol=1e-15)
+    assert abs(np.linalg.norm(ctrl.q[adr : adr + 4]) - 1.0) < 1e-15
+    before = h.snapshot(ctrl)
+    h.survived(ctrl, before, h.step(ctrl), Status.OK)
+
+
+@fault("F58")
+def _f58(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """StepResult.q is read-only: it is the configuration the controller restores after a
+    corrupted state, so a caller writing into it could have it restore values outside the
+    joint ranges."""
+    ctrl, _ = arm(h, planar)
+    res = h.step(ctrl)
+    assert res.status is Status.OK
+    with pytest.raises(ValueError, match="read-only"):
+        res.q[0] = 100.0
+    # Corrupt the configuration behind the controller's back: it restores the last good q.
+    good = res.q.copy()
+    ctrl.configuration.data.qpos[0] = np.nan
+    bad = ctrl.step(dt=DT)
+    assert bad.status is Status.INVALID_STATE
+    np.testing.assert_array_equal(ctrl.q, good)
+
+
+@fault("F59", "latch-bool", "stuck-bool", "latch-float", "damping-huge")
+def _f59(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """Parameters of the wrong kind or magnitude at construction: InvalidInput naming
+    them (was: latch_after=True taken as 1)."""
+    kwargs, name = {
+        "latch-bool": ({"latch_after": True}, "latch_after"),
+        "stuck-bool": ({"stuck_ticks": True}, "stuck_ticks"),
+        "latch-float": ({"latch_after": 2.5}, "latch_after"),
+        "damping-huge": ({"damping": 1e300}, "damping"),
+    }[variant]
+    with pytest.raises(qpik.InvalidInput, match=rf"^{name} must"):
+        h.make(planar, tasks=[qpik.PostureTask(planar.model, cost=1.0)], **kwargs)
+
+
+TENDON_EQUALITY_XML = """
+<mujoco>
+  <worldbody>
+    <body><joint name="a" axis="0 0 1"/><geom type="capsule" size="0.05" fromto="0 0 0 0.3 0 0"/>
+      <body pos="0.3 0 0"><joint name="b" axis="0 0 1"/><geom size="0.1"/></body>
+    </body>
+  </worldbody>
+  <tendon><fixed name="t"><joint joint="a" coef="1"/><joint joint="b" coef="-1"/></fixed></tendon>
+  <equality><tendon tendon1="t"/></equality>
+</mujoco>
+"""
+
+
+@fault("F60")
+def _f60(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """A mink task that cannot evaluate on the model (mink's EqualityConstraintTask on a
+    tendon equality raises numpy's ValueError inside mink): a qpik InvalidInput naming the
+    failure, raised from step, nothing committed."""
+    model = mujoco.MjModel.from_xml_string(TENDON_EQUALITY_XML)
+    posture = qpik.PostureTask(model, cost=1.0)
+    try:
+        task = mink.EqualityConstraintTask(model, cost=1.0)
+    except Exception as err:  # a mink that refuses it at construction is fine too
+        pytest.skip(f"this mink refuses the task at construction: {err!r}")
+    ctrl = h.make(model, tasks=[posture, task])
+    posture.set_target_from_configuration(ctrl.configuration)
+    q = ctrl.q.copy()
+    try:
+        task.compute_error(ctrl.configuration)
+        task.compute_jacobian(ctrl.configuration)
+    except ValueError:
+        with pytest.raises(qpik.InvalidInput, match="failed to evaluate"):
+            ctrl.step(dt=DT)
+        assert ctrl.q.tobytes() == q.tobytes()
+    else:  # a mink that handles tendon equalities: then the tick must be sound
+        check_outputs(ctrl.step(dt=DT))
+
+
 @pytest.mark.parametrize(("case", "backend", "variant"), list(_params()))
 def test_fault(
     case: Case,
@@ -1886,7 +2035,7 @@ def test_fault(
 
 
 def test_every_checklist_id_has_a_case() -> None:
-    assert sorted(CASES) == [f"F{i:02d}" for i in range(1, 55)]
+    assert sorted(CASES) == [f"F{i:02d}" for i in range(1, 61)]
 
 
 # ------------------------------------------- every shipped spec, with injected faults

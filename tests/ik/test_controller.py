@@ -16,7 +16,7 @@ from scenarios import all_scenarios
 
 BACKENDS = [b.value for b in available_backends()]
 SCENARIOS = all_scenarios()
-TOL = {"daqp": 1e-6, "quadprog": 1e-6, "osqp": 1e-5, "proxqp": 1e-5}
+TOL = {"daqp": 1e-6, "quadprog": 1e-6, "osqp": 1e-5, "proxqp": 1e-5, "native": 1e-6}
 
 
 def _needs_menagerie(name: str) -> None:

@@ -22,7 +22,6 @@ from mink.tasks import BaseTask
 
 from .._errors import (
     InvalidInput,
-    InvalidState,
     ModelError,
     ModelMismatch,
     NotWithinLimits,
@@ -30,6 +29,7 @@ from .._errors import (
 )
 from .._status import Status
 from ..model.robot import model_fingerprint
+from . import inputs
 from .backends.base import Backend, BackendResult
 from .backends.registry import make_backend
 from .limits import default_limits, robot_limit_facts
@@ -47,14 +47,7 @@ _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
 
 
-def _check_dt(dt: Any) -> float:
-    try:
-        value = float(dt)
-    except (TypeError, ValueError):
-        raise InvalidInput(f"dt must be a number in [s], got {dt!r}") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise InvalidInput(f"dt must be positive and finite in [s], got {value}")
-    return value
+_check_dt = inputs.period
 
 
 class Controller:
@@ -139,11 +132,8 @@ class Controller:
         self.bound_tol = _nonneg("bound_tol", bound_tol)
         self.stuck_speed = _nonneg("stuck_speed", stuck_speed)
         self.stuck_error = _nonneg("stuck_error", stuck_error)
-        for name, val in (("latch_after", latch_after), ("stuck_ticks", stuck_ticks)):
-            if not isinstance(val, int) or val < 1:
-                raise InvalidInput(f"{name} must be an int >= 1, got {val!r}")
-        self.latch_after = latch_after
-        self.stuck_ticks = stuck_ticks
+        self.latch_after = inputs.count("latch_after", latch_after)
+        self.stuck_ticks = inputs.count("stuck_ticks", stuck_ticks)
         self.strict = bool(strict)
         self.relax = bool(relax_constraints)
 
@@ -273,23 +263,7 @@ class Controller:
     # ------------------------------------------------------------------ state
 
     def _validated_q(self, q: Any) -> np.ndarray:
-        arr = np.asarray(q, dtype=float)
-        if arr.shape != (self.nq,):
-            hint = ""
-            if arr.shape == (self.nv,) and self.nq != self.nv:
-                hint = f" (this looks like a velocity: the model's nq = {self.nq}, nv = {self.nv})"
-            raise InvalidInput(f"q has shape {arr.shape}, expected (nq={self.nq},){hint}")
-        if not np.all(np.isfinite(arr)):
-            idx = int(np.flatnonzero(~np.isfinite(arr))[0])
-            raise InvalidState(f"q[{idx}] = {arr[idx]} is not finite")
-        arr = arr.copy()
-        for a in self._quat_adr:
-            quat = arr[a : a + 4]
-            norm = float(np.linalg.norm(quat))
-            if norm < 1e-9:
-                raise InvalidState(f"quaternion q[{a}:{a + 4}] has norm {norm:.3g} < 1e-9")
-            quat /= norm
-        return arr
+        return inputs.configuration(q, self.nq, self.nv, self._quat_adr.tolist())
 
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
@@ -365,7 +339,7 @@ class Controller:
         # Validate.
         if t is not None:
             dt = self._dt_from_timestamp(t, dt)
-        if not (type(dt) is float and 0.0 < dt <= self.max_dt):  # fast path for the usual
+        if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= self.max_dt):  # the usual
             dt = _check_dt(dt)
         overrun = dt > self.max_dt
         if overrun:
@@ -381,6 +355,12 @@ class Controller:
                 qp.assemble_equalities(dt)
         except mink.MinkError as err:
             raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
+        except (ValueError, TypeError, IndexError) as err:
+            # A task or limit that cannot evaluate on this model (mink's equality task on
+            # a tendon equality, say): a programming error, named, not a foreign type.
+            raise InvalidInput(
+                f"a task or limit failed to evaluate on this model: {type(err).__name__}: {err}"
+            ) from err
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, dt, t_start, overrun)
         # Solve and check: the primary backend's answer on the fast path (no joint out of
@@ -509,12 +489,7 @@ class Controller:
             raise
 
     def _dt_from_timestamp(self, t: Any, dt: Any) -> Any:
-        try:
-            now = float(t)
-        except (TypeError, ValueError):
-            raise InvalidInput(f"t must be a timestamp in [s], got {t!r}") from None
-        if not math.isfinite(now):
-            raise InvalidInput(f"t must be finite, got {now}")
+        now = inputs.timestamp(t)
         prev = self._t_prev
         if prev is not None and not now > prev:
             raise InvalidInput(
@@ -642,6 +617,7 @@ class Controller:
             attempts, unmet = recovered.attempts, recovered.unmet
             message = message or recovered.message
         q = self._data.qpos.copy()
+        q.flags.writeable = False  # also the restore point: nobody may write into it
         q_start = self._q_good
         if v is not None:
             self._q_good = q  # also the restore point, should q be corrupted
@@ -754,14 +730,7 @@ def _log_construction_facts(
         )
 
 
-def _nonneg(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInput(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise InvalidInput(f"{name} must be finite and >= 0, got {v}")
-    return v
+_nonneg = inputs.nonnegative
 
 
 def solve_ik(

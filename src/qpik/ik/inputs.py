@@ -1,0 +1,146 @@
+"""Converting what a caller passes (configurations, velocities, periods, timestamps,
+parameters) into what the controller computes with: one function per kind, used by every
+entry point (``Controller(...)``, ``sync``, ``reset``, ``step``, ``solve_ik``).
+
+Each one accepts exactly the values it documents and raises :class:`~qpik.InvalidInput`
+(or :class:`~qpik.InvalidState` for a configuration that is the right kind of thing but
+not a valid state) with a message naming the argument; never numpy's or Python's own
+``ValueError``/``TypeError``/``OverflowError``. Strings, bytes, booleans, complex numbers,
+dates and object arrays are refused, not converted. Returned arrays are fresh copies.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .._errors import InvalidInput, InvalidState
+
+QUAT_MIN_NORM = 1e-9
+"""A free- or ball-joint quaternion with a smaller norm encodes no rotation: refused."""
+MIN_PERIOD = 1e-9
+"""Smallest accepted control period [s] (1 ns: below it ``1/dt`` scales the QP past any
+meaningful precision, and at 5e-324 it overflows)."""
+MAX_PERIOD = 3600.0
+"""Largest accepted control period [s] (an hour; ``max_dt`` clamps far below this)."""
+MAX_PARAMETER = 1e12
+"""Largest accepted value of a non-negative controller parameter (damping, tolerances)."""
+_MESSAGE_VALUE = 60
+"""Characters of a refused value shown in a message."""
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    if len(text) > _MESSAGE_VALUE:
+        text = f"{text[: _MESSAGE_VALUE - 10]}... ({len(text)} characters)"
+    return text
+
+
+def _real(name: str, value: Any, unit: str) -> float:
+    """A real scalar (Python or numpy), never a bool, str, bytes or complex."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise InvalidInput(f"{name} must be a real number{unit}, got {_show(value)}")
+    try:
+        return float(value)
+    except (OverflowError, ValueError, TypeError):
+        raise InvalidInput(f"{name} must be a real number{unit}, got {_show(value)}") from None
+
+
+def period(value: Any, *, name: str = "dt") -> float:
+    """A control period [s] in ``[MIN_PERIOD, MAX_PERIOD]``."""
+    v = _real(name, value, " in [s]")
+    if not (math.isfinite(v) and MIN_PERIOD <= v <= MAX_PERIOD):
+        raise InvalidInput(
+            f"{name} must be positive and finite in [s] (a period in "
+            f"[{MIN_PERIOD:g}, {MAX_PERIOD:g}] s), got {v!r}"
+        )
+    return v
+
+
+def timestamp(value: Any, *, name: str = "t") -> float:
+    """A finite timestamp [s]."""
+    v = _real(name, value, " in [s]")
+    if not math.isfinite(v):
+        raise InvalidInput(f"{name} must be finite, got {v!r}")
+    return v
+
+
+def nonnegative(name: str, value: Any, *, upper: float = MAX_PARAMETER) -> float:
+    """A finite parameter in ``[0, upper]``."""
+    v = _real(name, value, "")
+    if not (math.isfinite(v) and v >= 0.0):
+        raise InvalidInput(f"{name} must be finite and >= 0, got {v!r}")
+    if v > upper:
+        raise InvalidInput(f"{name} must be at most {upper:g}, got {v!r}")
+    return v
+
+
+def count(name: str, value: Any, *, low: int = 1) -> int:
+    """An ``int`` (not a bool) of at least ``low``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise InvalidInput(f"{name} must be an int >= {low}, got {_show(value)}")
+    if int(value) < low:
+        raise InvalidInput(f"{name} must be an int >= {low}, got {int(value)}")
+    return int(value)
+
+
+def real_vector(name: str, value: Any, n: int, *, hint: str = "", size: str = "") -> np.ndarray:
+    """A float64 copy of a real vector of shape ``(n,)`` (entries may be non-finite; the
+    caller decides what that means). ``size`` names ``n`` in messages (``"nq="``)."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidInput(f"{name} must be a numeric array of shape ({n},), got {_show(value)}")
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise InvalidInput(f"{name} must be a numeric array of shape ({n},)") from None
+    if raw.dtype.kind not in "iuf":  # bool, complex, str, object, dates...
+        raise InvalidInput(
+            f"{name} must hold real numbers, got an array of dtype {raw.dtype} ({_show(value)})"
+        )
+    if raw.shape != (n,):
+        raise InvalidInput(f"{name} has shape {raw.shape}, expected ({size}{n},){hint}")
+    return np.array(raw, dtype=np.float64)
+
+
+def configuration(
+    value: Any, nq: int, nv: int, quaternions: Sequence[int], *, name: str = "q"
+) -> np.ndarray:
+    """A configuration (nq,): real, finite, every free/ball quaternion normalized.
+
+    Args:
+        value: What the caller passed.
+        nq: The model's ``nq``.
+        nv: The model's ``nv`` (for the hint when a velocity is passed by mistake).
+        quaternions: ``qpos`` addresses of the free/ball-joint quaternions.
+        name: Argument name for messages.
+
+    Raises:
+        InvalidInput: Not a real array of shape (nq,).
+        InvalidState: A non-finite entry, or a quaternion whose norm is below
+            :data:`QUAT_MIN_NORM` or not representable; the caller's state is unchanged.
+    """
+    hint = ""
+    if nq != nv and np.shape(value) == (nv,):
+        hint = f" (this looks like a velocity: the model's nq = {nq}, nv = {nv})"
+    q = real_vector(name, value, nq, hint=hint, size="nq=")
+    bad = np.flatnonzero(~np.isfinite(q))
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidState(f"{name}[{i}] = {q[i]} is not finite")
+    for a in quaternions:
+        quat = q[a : a + 4]
+        # Scale first: the norm of [1e200, 0, 0, 0] overflows to inf, which would turn
+        # the quaternion into [0, 0, 0, 0] (and so into no rotation at all).
+        peak = float(np.abs(quat).max())
+        norm = peak * float(np.linalg.norm(quat / peak)) if peak > 0.0 else 0.0
+        if not (norm >= QUAT_MIN_NORM and math.isfinite(norm)):
+            raise InvalidState(
+                f"quaternion {name}[{a}:{a + 4}] has norm {norm:.3g} < 1e-9"
+            )
+        quat /= peak
+        quat /= float(np.linalg.norm(quat))
+    return q

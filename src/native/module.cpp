@@ -17,50 +17,22 @@
 #include <string>
 #include <vector>
 
+#include "args.hpp"
+#include "kernels.hpp"
 #include "mj.hpp"
 #include "qp.hpp"
 #include "se3.hpp"
+#include "tick.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 
 namespace {
 
-using Arr = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
-using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-using CIdx = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-
-std::string shape_of(const nb::ndarray<>& a) {
-  std::string s = "(";
-  for (size_t i = 0; i < a.ndim(); ++i) {
-    s += std::to_string(a.shape(i));
-    if (a.ndim() == 1 || i + 1 < a.ndim()) s += i + 1 < a.ndim() ? ", " : ",";
-  }
-  return s + ")";
-}
-
-template <typename A>
-void expect(const A& a, const char* name, std::initializer_list<int64_t> shape) {
-  bool ok = a.ndim() == shape.size();
-  size_t i = 0;
-  for (int64_t s : shape) {
-    if (!ok) break;
-    ok = s < 0 || static_cast<int64_t>(a.shape(i)) == s;
-    ++i;
-  }
-  if (!ok) {
-    std::string want = "(";
-    i = 0;
-    for (int64_t s : shape) {
-      want += s < 0 ? std::string("*") : std::to_string(s);
-      want += (++i < shape.size()) ? ", " : (shape.size() == 1 ? "," : "");
-    }
-    want += ")";
-    nb::ndarray<> any(a);
-    throw nb::value_error((std::string(name) + " has shape " + shape_of(any) + ", expected " +
-                           want).c_str());
-  }
-}
+using qpik::args::Arr;
+using qpik::args::CArr;
+using qpik::args::CIdx;
+using qpik::args::expect;
 
 nb::handle g_model_type, g_data_type;
 
@@ -165,60 +137,10 @@ double frame_rows(CArr xmat, CArr xpos, CIdx ids, CArr targets, CArr jac, CArr c
   const int64_t nf = static_cast<int64_t>(ids.shape(0));
   const int64_t nv = jac.ndim() == 3 ? static_cast<int64_t>(jac.shape(2)) : -1;
   frame_rows_check(nf, nv, xmat, xpos, ids, targets, jac, cost, gain_lm, W, r, E);
-  const size_t nvs = static_cast<size_t>(nv);
-  double pose[7], tmp[7], jl[36];
-  double mu = 0.0;
-  // jb = Ad(frame^-1) J_world: 6 x nv scratch on the stack for small nv, else heap once.
-  std::vector<double> jb_heap;
-  double jb_stack[6 * 64];
-  double* jb = jb_stack;
-  if (nv > 64) {
-    jb_heap.resize(6 * nvs);
-    jb = jb_heap.data();
-  }
-  for (int64_t f = 0; f < nf; ++f) {
-    const int64_t fid = ids.data()[f];
-    const double* R = xmat.data() + 9 * fid;
-    qpik::se3::mat_to_quat(R, pose);
-    const double* p = xpos.data() + 3 * fid;
-    pose[4] = p[0];
-    pose[5] = p[1];
-    pose[6] = p[2];
-    const double* tw = targets.data() + 7 * f;
-    // Error: rminus(target, frame) = log(frame^-1 target).
-    qpik::se3::inverse_multiply(pose, tw, tmp);
-    double* e = E.data() + 6 * f;
-    qpik::se3::log(tmp, e);
-    // Jacobian: -jlog(target^-1 frame) (Ad(frame^-1) J_world), Ad = blockdiag(R', R').
-    qpik::se3::inverse_multiply(tw, pose, tmp);
-    qpik::se3::jlog(tmp, jl);
-    const double* J = jac.data() + static_cast<size_t>(f) * 6 * nvs;
-    for (int blk = 0; blk < 2; ++blk) {
-      const int o = 3 * blk;
-      for (int i = 0; i < 3; ++i)
-        for (size_t k = 0; k < nvs; ++k)
-          jb[(o + i) * nvs + k] = R[i] * J[o * nvs + k] + R[3 + i] * J[(o + 1) * nvs + k] +
-                                  R[6 + i] * J[(o + 2) * nvs + k];
-    }
-    const double g = gain_lm.data()[2 * f] * scale;
-    const double lm = gain_lm.data()[2 * f + 1];
-    double ss = 0.0;
-    for (int i = 0; i < 6; ++i) {
-      const size_t row = 6 * static_cast<size_t>(f) + i;
-      const double ci = cost.data()[6 * f + i];
-      double* Wrow = W.data() + row * nvs;
-      for (size_t k = 0; k < nvs; ++k) {
-        double acc = 0.0;
-        for (int mm = 0; mm < 6; ++mm) acc += jl[i * 6 + mm] * jb[mm * nvs + k];
-        Wrow[k] = -ci * acc;
-      }
-      const double ri = e[i] * (ci * g);
-      r.data()[row] = ri;
-      ss += ri * ri;
-    }
-    mu += lm * ss;
-  }
-  return mu / (scale * scale);
+  std::vector<double> jb(6 * static_cast<size_t>(nv > 0 ? nv : 1));
+  return qpik::kern::frame_rows(xmat.data(), xpos.data(), ids.data(), nf, targets.data(),
+                                jac.data(), cost.data(), gain_lm.data(), scale, W.data(),
+                                r.data(), E.data(), nv, jb.data());
 }
 
 void se3_ops(CArr xmat, CArr xpos, CArr target, Arr pose, Arr err, Arr jl) {
@@ -323,6 +245,8 @@ NB_MODULE(_native, mod) {
            "Solve min 0.5 x'Hx + c'x s.t. lb <= x <= ub, Gx <= h, Ax = b into x; returns "
            "the QPStatus value (int).");
   mod.def("status_name", [](int s) { return qpik::status_name(static_cast<qpik::QPStatus>(s)); });
+
+  qpik::bind_tick(mod);
 
   mod.def("frame_rows", &frame_rows, "xmat"_a.noconvert(), "xpos"_a.noconvert(),
           "ids"_a.noconvert(), "targets"_a.noconvert(), "jac"_a.noconvert(),

@@ -216,6 +216,217 @@ def test_frame_rows_match_the_numba_kernel() -> None:
 
 
 # --------------------------------------------------------------------------------------
+# The tick's kernels against the numba kernels they port (tests/ik/numba_kernels.py)
+
+
+def _numba_reference():
+    pytest.importorskip("numba", reason="the numba reference kernels need numba")
+    import numba_kernels
+
+    return numba_kernels
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray):
+        return bool(np.array_equal(a, b, equal_nan=True))
+    return bool(a == b or (a != a and b != b))
+
+
+def test_small_kernels_equal_the_numba_kernels_bitwise() -> None:
+    """Every small kernel gives bitwise the numba kernel's outputs and return value, on
+    random inputs with unlimited dofs, NaN and inf among them."""
+    K = _numba_reference()
+    rng = np.random.default_rng(4)
+    for trial in range(200):
+        n, m = int(rng.integers(1, 12)), int(rng.integers(0, 6))
+        x = rng.normal(size=n) * 2
+        lb, ub = -rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+        if trial % 7 == 0:
+            x[rng.integers(n)] = [np.nan, np.inf, -np.inf][trial % 3]
+        G, h = rng.normal(size=(m, n)), rng.normal(size=m)
+        if trial % 5 == 0 and m:
+            h[0] = np.inf
+        if trial % 11 == 0 and m:
+            G[0, 0] = np.nan
+        outs = [np.full(n, -7.0), np.full(n, -7.0)]
+        a = native.check_solution(x, lb, ub, outs[0], G, h)
+        b = K.check_solution(x, lb, ub, outs[1], G, h)
+        assert all(map(_same, a, b)), (trial, a, b)
+        assert _same(*outs), trial
+        assert _same(
+            native.bound_deviation(x, lb, ub, outs[0]), K.bound_deviation(x, lb, ub, outs[1])
+        )
+        assert _same(*outs)
+        xf = np.nan_to_num(x)
+        assert _same(native.row_excess(G, h, xf), K.row_excess(G, h, xf))
+        # scale_rows
+        W = rng.normal(size=(n, m + 1))
+        Ws, rs = [W.copy(), W.copy()], [np.empty(n), np.empty(n)]
+        e, cost = rng.normal(size=n), rng.uniform(0, 2, n)
+        a = native.scale_rows(Ws[0], rs[0], e, cost, 37.0)
+        b = K.scale_rows(Ws[1], rs[1], e, cost, 37.0)
+        assert _same(a, b)
+        assert _same(*Ws)
+        assert _same(*rs)
+        # posture kernels
+        q, tgt = rng.normal(size=n), rng.normal(size=n)
+        mask = (rng.uniform(size=n) > 0.3).astype(float)
+        d2, coef = rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+        es, cs = [e.copy(), e.copy()], [np.empty(n), np.empty(n)]
+        a = native.posture_diag(es[0], mask, d2, coef, cs[0])
+        b = K.posture_diag(es[1], mask, d2, coef, cs[1])
+        assert _same(a, b)
+        assert _same(*es)
+        assert _same(*cs)
+        a = native.posture_diag_plain(q, tgt, es[0], d2, coef, cs[0])
+        b = K.posture_diag_plain(q, tgt, es[1], d2, coef, cs[1])
+        assert _same(a, b)
+        assert _same(*es)
+        assert _same(*cs)
+        # box_bounds: some dofs without position limits; a non-finite q
+        nq = n + 2
+        qq = rng.normal(size=nq)
+        if trial % 9 == 0:
+            qq[rng.integers(nq)] = np.nan
+        qadr = rng.integers(0, nq, n).astype(np.intp)
+        hi, lo = rng.uniform(0, 2, n), -rng.uniform(0, 2, n)
+        free = rng.uniform(size=n) < 0.3
+        hi[free], lo[free] = np.inf, -np.inf
+        pg, vmax = rng.uniform(0.1, 1, n), rng.uniform(0.5, 3, n)
+        us, ls = [np.empty(n), np.empty(n)], [np.empty(n), np.empty(n)]
+        a = native.box_bounds(qq, qadr, hi, lo, pg, vmax, 100.0, us[0], ls[0])
+        b = K.box_bounds(qq, qadr, hi, lo, pg, vmax, 100.0, us[1], ls[1])
+        assert _same(a, b), trial
+        assert _same(*us), trial
+        assert _same(*ls), trial
+        # free_rows
+        nb_, nv = 3, 6 + n
+        xm = rng.normal(size=(nb_, 9))
+        bodies = rng.integers(0, nb_, 2).astype(np.intp)
+        dof0 = rng.integers(0, nv - 2, 2).astype(np.intp)
+        Gs = [np.zeros((12, nv)), np.zeros((12, nv))]
+        native.free_rows(xm, bodies, dof0, Gs[0])
+        K.free_rows(xm, bodies, dof0, Gs[1])
+        assert _same(*Gs)
+
+
+def test_se3_ops_and_frame_blocks_equal_the_numba_kernels() -> None:
+    K = _numba_reference()
+    pose, err, jl = np.empty(7), np.empty(6), np.empty((6, 6))
+    for xmat, xpos, target in _random_pose_pairs(500, np.random.default_rng(5)):
+        native.se3_ops(xmat, xpos, target, pose, err, jl)
+        ref = K.se3_ops(xmat, xpos, target)
+        for a, b in zip((pose, err, jl), ref, strict=True):
+            assert _close(a, b) <= 1e-12
+
+
+@pytest.mark.parametrize("name", [n for n in SCENARIOS if not n.startswith("menagerie")])
+def test_assemble_equals_the_numba_kernel(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The native assemble on the controller's real workspaces, ticking along a scenario:
+    every region of the workspace bitwise the numba kernel's but H = W'W and c = r W (the
+    numba kernel computes them with BLAS, in another order: 1e-12 relative), and the same
+    (mu, |c|^2, margin)."""
+    K = _numba_reference()
+    from qpik.ik.qp import kernels as qk
+    from qpik.ik.qp import workspace as wsp
+
+    worst = [0.0]
+    seen = [0]
+    real = qk.assemble
+
+    def both(ws, iw, lay, *args):
+        ref_ws = ws.copy()
+        out = real(ws, iw, lay, *args)
+        ref = K.assemble(ref_ws, iw, lay, *args)
+        h0, _c0, c1 = int(lay[wsp.L_H]), int(lay[wsp.L_C]), int(lay[wsp.L_C]) + int(lay[wsp.L_NV])
+        hc = slice(h0, c1)
+        scale = max(1.0, float(np.abs(ref_ws[hc]).max()))
+        worst[0] = max(worst[0], float(np.abs(ws[hc] - ref_ws[hc]).max()) / scale)
+        ws_rest, ref_rest = ws.copy(), ref_ws.copy()
+        ws_rest[hc] = ref_rest[hc] = 0.0
+        assert np.array_equal(ws_rest, ref_rest, equal_nan=True)
+        assert out[0] == ref[0]
+        assert _same(out[2], ref[2])
+        assert abs(out[1] - ref[1]) <= 1e-12 * max(1.0, ref[1])
+        seen[0] += 1
+        return out
+
+    monkeypatch.setattr(qk, "assemble", both)
+    sc = SCENARIOS[name]()
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    for k in range(30):
+        sc.move(k * 0.01)
+        assert ctrl.step(dt=0.01).status is qpik.Status.OK
+    assert seen[0] >= 30
+    assert worst[0] <= 1e-12, worst[0]
+
+
+def test_tick_kernels_reject_bad_arguments() -> None:
+    """Wrong dtypes and layouts are TypeErrors, wrong shapes, indices and workspace
+    layouts ValueErrors, before anything is read or written: never a crash."""
+    from qpik.ik.qp import workspace as wsp
+
+    f = np.zeros(3)
+    with pytest.raises(TypeError):
+        native.bound_deviation(f.astype(np.float32), f, f, f)
+    with pytest.raises(TypeError):
+        native.bound_deviation(np.zeros(6)[::2], f, f, f)
+    with pytest.raises(ValueError, match="lb has shape"):
+        native.bound_deviation(f, np.zeros(2), f, f)
+    with pytest.raises(ValueError, match="G has shape"):
+        native.check_solution(f, f, f, f, np.zeros((1, 2)), np.zeros(1))
+    with pytest.raises(ValueError, match="h has shape"):
+        native.row_excess(np.zeros((2, 3)), np.zeros(1), f)
+    with pytest.raises(ValueError, match="out of range"):
+        native.box_bounds(f, np.array([0, 1, 5]), f + 1, f - 1, f, f, 1.0, f.copy(), f.copy())
+    with pytest.raises(ValueError, match="out of range"):
+        native.free_rows(np.zeros((2, 9)), np.array([2]), np.array([0]), np.zeros((6, 3)))
+    with pytest.raises(ValueError, match="dof0"):
+        native.free_rows(np.zeros((2, 9)), np.array([1]), np.array([1]), np.zeros((6, 3)))
+    with pytest.raises(TypeError):
+        native.free_rows(
+            np.zeros((2, 9)), np.array([1], dtype=np.int32), np.array([0]), np.zeros((6, 3))
+        )
+
+    nv = 4
+    w = wsp.Workspace(
+        nv=nv, k=9, task_rows=9, n_fixed_rows=6, n_frames=1, com_row=6,
+        posture_mode=wsp.POSTURE_PLAIN, frame_ids=np.zeros(1, dtype=np.intp),
+        qpos_adr=np.arange(nv), free_bodies=np.ones(1, dtype=np.intp),
+        free_dof0=np.zeros(1, dtype=np.intp),
+    )  # fmt: skip
+    w.frame_targets[:, 0] = 1.0
+    w.pos_hi[:], w.pos_lo[:] = np.inf, -np.inf
+    xmat, xpos, q = np.zeros((1, 9)), np.zeros((1, 3)), np.zeros(nv)
+    xmat[0, ::4] = 1.0
+    args = (xmat, xpos, q, q, np.tile(xmat, (2, 1)), np.zeros((2, 3)), 100.0, 0.0, 0.0)
+    mu, c2, margin = native.assemble(w.ws, w.iw, w.lay, *args)
+    assert np.isfinite([mu, c2]).all()
+    assert margin == np.inf
+    q_nan = q.copy()
+    q_nan[0] = np.nan
+    _, _, margin = native.assemble(w.ws, w.iw, w.lay, *args[:2], q_nan, *args[3:])
+    assert margin != margin  # NaN reported, not a crash
+    with pytest.raises(ValueError, match="slots"):
+        native.assemble(w.ws, w.iw, w.lay[:-1].copy(), *args)
+    with pytest.raises(ValueError, match="outside ws"):
+        native.assemble(w.ws[:-1].copy(), w.iw, w.lay, *args)
+    with pytest.raises(ValueError, match="frame ids"):
+        native.assemble(w.ws, w.iw, w.lay, np.zeros((0, 9)), np.zeros((0, 3)), *args[2:])
+    with pytest.raises(ValueError, match="floating-base bodies"):
+        native.assemble(w.ws, w.iw, w.lay, *args[:4], xmat, *args[5:])
+    with pytest.raises(ValueError, match="q_target"):
+        native.assemble(w.ws, w.iw, w.lay, *args[:3], np.zeros(1), *args[4:])
+    bad_lay = w.lay.copy()
+    bad_lay[wsp.L_W] = 10**9
+    with pytest.raises(ValueError, match="outside ws"):
+        native.assemble(w.ws, w.iw, bad_lay, *args)
+    with pytest.raises(TypeError):
+        native.assemble(w.ws, w.iw.astype(np.int32), w.lay, *args)
+    assert native.compiled_slots() == wsp.SLOTS
+
+
+# --------------------------------------------------------------------------------------
 # The QP solver against daqp
 
 TIGHT = {"primal_tol": 1e-12, "dual_tol": 1e-12}

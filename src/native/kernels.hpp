@@ -1,0 +1,239 @@
+// The tick's kernels on raw arrays, ported from the numba kernels qpik used before
+// (qpik/ik/qp/kernels.py up to 0.1; their reference copy is tests/ik/numba_kernels.py):
+// same arguments, same loops, same order of floating-point operations. Compiled with
+// -ffp-contract=off (no fused multiply-add). Arrays are row-major and contiguous; every
+// shape and index is checked by the bindings (tick.cpp) before these run, so nothing here
+// reads or writes out of bounds. NaN and inf go through the arithmetic (and are reported
+// by the return values), never crash.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "se3.hpp"
+
+namespace qpik::kern {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Python's min/max on two floats (numba's): min(a, b) = b if b < a else a.
+inline double pymin(double a, double b) { return b < a ? b : a; }
+inline double pymax(double a, double b) { return b > a ? b : a; }
+
+// Rows of nf frame tasks (mink's FrameTask) in velocity units: W (6 nf, nv), r (6 nf),
+// E (nf, 6); returns mink's LM term in displacement units. `jb` is (6, nv) scratch.
+inline double frame_rows(const double* xmat, const double* xpos, const int64_t* ids,
+                         int64_t nf, const double* targets, const double* jac,
+                         const double* cost, const double* gain_lm, double scale, double* W,
+                         double* r, double* E, int64_t nv, double* jb) {
+  const size_t nvs = static_cast<size_t>(nv);
+  double pose[7], tmp[7], jl[36];
+  double mu = 0.0;
+  for (int64_t f = 0; f < nf; ++f) {
+    const int64_t fid = ids[f];
+    const double* R = xmat + 9 * fid;
+    se3::mat_to_quat(R, pose);
+    const double* p = xpos + 3 * fid;
+    pose[4] = p[0];
+    pose[5] = p[1];
+    pose[6] = p[2];
+    const double* tw = targets + 7 * f;
+    // Error: rminus(target, frame) = log(frame^-1 target).
+    se3::inverse_multiply(pose, tw, tmp);
+    double* e = E + 6 * f;
+    se3::log(tmp, e);
+    // Jacobian: -jlog(target^-1 frame) (Ad(frame^-1) J_world), Ad = blockdiag(R', R').
+    se3::inverse_multiply(tw, pose, tmp);
+    se3::jlog(tmp, jl);
+    const double* J = jac + static_cast<size_t>(f) * 6 * nvs;
+    for (int blk = 0; blk < 2; ++blk) {
+      const int o = 3 * blk;
+      for (int i = 0; i < 3; ++i)
+        for (size_t k = 0; k < nvs; ++k)
+          jb[(o + i) * nvs + k] = R[i] * J[o * nvs + k] + R[3 + i] * J[(o + 1) * nvs + k] +
+                                  R[6 + i] * J[(o + 2) * nvs + k];
+    }
+    const double g = gain_lm[2 * f] * scale;
+    const double lm = gain_lm[2 * f + 1];
+    double ss = 0.0;
+    for (int i = 0; i < 6; ++i) {
+      const size_t row = 6 * static_cast<size_t>(f) + i;
+      const double ci = cost[6 * f + i];
+      double* Wrow = W + row * nvs;
+      for (size_t k = 0; k < nvs; ++k) {
+        double acc = 0.0;
+        for (int mm = 0; mm < 6; ++mm) acc += jl[i * 6 + mm] * jb[mm * nvs + k];
+        Wrow[k] = -ci * acc;
+      }
+      const double ri = e[i] * (ci * g);
+      r[row] = ri;
+      ss += ri * ri;
+    }
+    mu += lm * ss;
+  }
+  return mu / (scale * scale);
+}
+
+// W[i] *= cost[i], r[i] = e[i] (cost[i] g) for W (n, m); returns |r|^2.
+inline double scale_rows(double* W, double* r, const double* e, const double* cost, double g,
+                         int64_t n, int64_t m) {
+  double ss = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double ci = cost[i];
+    double* Wi = W + i * m;
+    for (int64_t k = 0; k < m; ++k) Wi[k] *= ci;
+    const double ri = e[i] * (ci * g);
+    r[i] = ri;
+    ss += ri * ri;
+  }
+  return ss;
+}
+
+// e *= mask in place, c_add = coef e; returns sum d2 e^2.
+inline double posture_diag(double* e, const double* mask, const double* d2, const double* coef,
+                           double* c_add, int64_t n) {
+  double ss = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double ei = e[i] * mask[i];
+    e[i] = ei;
+    c_add[i] = coef[i] * ei;
+    ss += d2[i] * (ei * ei);
+  }
+  return ss;
+}
+
+// e = q - target, c_add = coef e; returns sum d2 e^2.
+inline double posture_diag_plain(const double* q, const double* target, double* e,
+                                 const double* d2, const double* coef, double* c_add,
+                                 int64_t n) {
+  double ss = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double ei = q[i] - target[i];
+    e[i] = ei;
+    c_add[i] = coef[i] * ei;
+    ss += d2[i] * (ei * ei);
+  }
+  return ss;
+}
+
+// The velocity box from position and velocity limits; returns the position margin (NaN
+// with ub = lb = NaN when q is not finite).
+inline double box_bounds(const double* q, int64_t nq, const int64_t* qadr, const double* hi,
+                         const double* lo, const double* pgain, const double* vmax,
+                         double scale, double* ub, double* lb, int64_t nv) {
+  for (int64_t j = 0; j < nq; ++j) {
+    if (!std::isfinite(q[j])) {
+      for (int64_t i = 0; i < nv; ++i) ub[i] = kNaN;
+      for (int64_t i = 0; i < nv; ++i) lb[i] = kNaN;
+      return kNaN;
+    }
+  }
+  double margin = kInf;
+  for (int64_t i = 0; i < nv; ++i) {
+    const double h = hi[i], lw = lo[i], v = vmax[i];
+    if (h == kInf && lw == -kInf) {
+      ub[i] = v;
+      lb[i] = -v;
+      continue;
+    }
+    const double qi = q[qadr[i]];
+    const double s = pgain[i] * scale;
+    const double du = h - qi, dl = lw - qi;
+    ub[i] = pymin(v, s * du);
+    lb[i] = pymax(-v, s * dl);
+    margin = pymin(pymin(margin, du), -dl);
+  }
+  return margin;
+}
+
+// out = clip(x, lb, ub); returns |x - out|^2 (inf when x is not finite).
+inline double bound_deviation(const double* x, const double* lb, const double* ub, double* out,
+                              int64_t n) {
+  double moved2 = 0.0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double xi = x[i];
+    if (!std::isfinite(xi)) return kInf;
+    const double ci = pymin(pymax(xi, lb[i]), ub[i]);
+    out[i] = ci;
+    const double d = xi - ci;
+    moved2 += d * d;
+  }
+  return moved2;
+}
+
+// [R'; -R'] on the linear dofs of each floating base into G (6 n, nv).
+inline void free_rows(const double* xmat, const int64_t* bodies, const int64_t* dof0, int64_t n,
+                      double* G, int64_t nv) {
+  for (int64_t i = 0; i < n; ++i) {
+    const double* R = xmat + 9 * bodies[i];
+    const int64_t d = dof0[i];
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) {
+        const double v = R[3 * b + a];
+        G[(6 * i + a) * nv + d + b] = v;
+        G[(6 * i + 3 + a) * nv + d + b] = -v;
+      }
+  }
+}
+
+// max(G x - h) over the m rows of G (m, n): -inf without rows, NaN when a row gives NaN.
+inline double row_excess(const double* G, const double* h, const double* x, int64_t m,
+                         int64_t n) {
+  double worst = -kInf;
+  for (int64_t i = 0; i < m; ++i) {
+    double acc = 0.0;
+    const double* Gi = G + i * n;
+    for (int64_t k = 0; k < n; ++k) acc += Gi[k] * x[k];
+    const double d = acc - h[i];
+    if (d != d) return kNaN;
+    worst = pymax(worst, d);
+  }
+  return worst;
+}
+
+struct Check {
+  double moved2, norm2, excess, h_max;
+};
+
+inline Check check_solution(const double* x, const double* lb, const double* ub, double* out,
+                            const double* G, const double* h, int64_t n, int64_t m) {
+  const double moved2 = bound_deviation(x, lb, ub, out, n);
+  if (!(moved2 < kInf)) return {moved2, kInf, kInf, 0.0};
+  double norm2 = 0.0;
+  for (int64_t i = 0; i < n; ++i) norm2 += out[i] * out[i];
+  double h_max = 0.0;
+  for (int64_t i = 0; i < m; ++i) {
+    const double a = std::fabs(h[i]);
+    if (a < kInf) h_max = pymax(h_max, a);
+  }
+  return {moved2, norm2, row_excess(G, h, out, m, n), h_max};
+}
+
+// H = W'W (nv, nv) and c = r W (nv,) for W (k, nv): sums over the rows in row order, the
+// upper triangle mirrored (H exactly symmetric). Zero entries of W are skipped (a tree's
+// Jacobians are mostly zeros): a non-finite entry still reaches H's diagonal and c.
+inline void gram(const double* W, const double* r, int64_t k, int64_t nv, double* H, double* c) {
+  const size_t n = static_cast<size_t>(nv);
+  std::fill(H, H + n * n, 0.0);
+  std::fill(c, c + n, 0.0);
+  for (int64_t row = 0; row < k; ++row) {
+    const double* w = W + static_cast<size_t>(row) * n;
+    const double rr = r[row];
+    for (size_t i = 0; i < n; ++i) {
+      const double a = w[i];
+      c[i] += rr * a;
+      if (a == 0.0) continue;
+      double* Hi = H + i * n;
+      for (size_t j = i; j < n; ++j) Hi[j] += a * w[j];
+    }
+  }
+  for (size_t i = 0; i < n; ++i)
+    for (size_t j = i + 1; j < n; ++j) H[j * n + i] = H[i * n + j];
+}
+
+}  // namespace qpik::kern

@@ -47,3 +47,27 @@ def test_se3_operations_match_mink_native() -> None:
         for i, (a, b) in enumerate(zip((pose, err, jl), ref, strict=True)):
             worst[i] = max(worst[i], float(np.abs(a - b).max()))
     assert (worst <= 1e-12).all(), worst
+
+
+def test_without_the_extension_qpik_imports_and_a_controller_says_how_to_build() -> None:
+    """No JIT fallback: without qpik._native, ``import qpik`` works and building a
+    Controller raises one NativeExtensionError naming docs/native.md."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['qpik._native'] = None\n"
+        "import qpik\n"
+        "from qpik._errors import NativeExtensionError\n"
+        "r = qpik.load_robot('panda')\n"
+        "try:\n"
+        "    qpik.Controller(r.model, tasks=[qpik.FrameTask('tcp', 'site', 1, 1)])\n"
+        "except NativeExtensionError as e:\n"
+        "    print('ERR', e)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    ).stdout
+    assert out.startswith("ERR "), out
+    assert "docs/native.md" in out
+    assert "qpik._native" in out

@@ -171,7 +171,7 @@ def test_so3_blocks_match_the_numba_kernels() -> None:
     """ljacinv and the Q block equal the numba kernels they port (same operations), at
     the rotation angles jlog uses them for (>= 1e-5 rad; below, jlog is the identity) and
     in their series branch (< 1e-10 rad)."""
-    from qpik.ik.qp import kernels as K
+    K = _numba_reference()
 
     rng = np.random.default_rng(2)
     a, b = np.empty((3, 3)), np.empty((3, 3))
@@ -190,7 +190,7 @@ def test_so3_blocks_match_the_numba_kernels() -> None:
 
 
 def test_frame_rows_match_the_numba_kernel() -> None:
-    from qpik.ik.qp import kernels as K
+    K = _numba_reference()
 
     rng = np.random.default_rng(3)
     nf, nv, nobj = 3, 9, 5

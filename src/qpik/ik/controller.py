@@ -427,7 +427,7 @@ class Controller:
             return None, res, -1.0
         qp = self._qp
         clipped = np.empty(self._v_shape)
-        G, h = (self._no_rows, self._no_rhs) if qp.G is None else (qp.G, qp.h)
+        G, h = (self._no_rows, self._no_rhs) if qp.G is None or qp.h is None else (qp.G, qp.h)
         moved2, v_norm2, excess, h_max = _k.check_solution(x, qp.lb, qp.ub, clipped, G, h)
         tol = self.bound_tol
         if moved2 <= self._tol2 and (excess <= tol or excess <= tol * (1.0 + h_max)):

@@ -29,7 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 # Slots of ``lay``: counts, modes and the offset of each region. The kernels import
-# these (numba freezes them at compilation: see kernels.warm_up's check).
+# these; the extension numbers them the same way (src/native/tick.hpp, checked by
+# kernels.warm_up).
 (
     L_NV,  # number of dofs
     L_K,  # rows of W

@@ -37,7 +37,8 @@ std::string bind_mujoco(const std::string& path) {
       !sym(handle, "mj_comPos", api.com_pos, err) ||
       !sym(handle, "mj_jacSite", api.jac_site, err) ||
       !sym(handle, "mj_jacBody", api.jac_body, err) ||
-      !sym(handle, "mj_jacGeom", api.jac_geom, err)) {
+      !sym(handle, "mj_jacGeom", api.jac_geom, err) ||
+      !sym(handle, "mj_jacSubtreeCom", api.jac_subtree_com, err)) {
     return err;
   }
   api.library_path = path;

@@ -16,6 +16,7 @@ struct MjApi {
   void (*jac_site)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
   void (*jac_body)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
   void (*jac_geom)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
+  void (*jac_subtree_com)(const mjModel*, mjData*, mjtNum*, int) = nullptr;
   std::string library_path;
 };
 

@@ -12,6 +12,7 @@
 
 #include "args.hpp"
 #include "kernels.hpp"
+#include "mj.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -96,10 +97,10 @@ Layout check_layout(const Arr& ws, const CIdx& iw, const CIdx& lay) {
   return o;
 }
 
-nb::tuple assemble(Arr ws, CIdx iw, CIdx lay, CArr xmat, CArr xpos, CArr qpos, CArr q_target,
-                   CArr body_xmat, CArr subtree_com, double scale, double mu_extra,
-                   double post_lm) {
-  const Layout o = check_layout(ws, iw, lay);
+nb::tuple assemble_checked(const Layout& o, Arr& ws, const CIdx& iw, const CArr& xmat,
+                           const CArr& xpos, const CArr& qpos, const CArr& q_target,
+                           const CArr& body_xmat, const CArr& subtree_com, double scale,
+                           double mu_extra, double post_lm) {
   const int64_t nv = o.nv, nf = o.nf, nfree = o.nfree;
   const int64_t* L = o.lay;
   const int64_t* I = iw.data();
@@ -141,6 +142,98 @@ nb::tuple assemble(Arr ws, CIdx iw, CIdx lay, CArr xmat, CArr xpos, CArr qpos, C
   }
   return nb::make_tuple(mu, c_norm2, margin);
 }
+
+nb::tuple assemble(Arr ws, CIdx iw, CIdx lay, CArr xmat, CArr xpos, CArr qpos, CArr q_target,
+                   CArr body_xmat, CArr subtree_com, double scale, double mu_extra,
+                   double post_lm) {
+  return assemble_checked(check_layout(ws, iw, lay), ws, iw, xmat, xpos, qpos, q_target,
+                          body_xmat, subtree_com, scale, mu_extra, post_lm);
+}
+
+// The usual tick in one call: the world Jacobians of the core frame batch (into the
+// workspace's frame Jacobians) and of the CoM task (into its rows of W), through MuJoCo's
+// C API on the model/data given once, then the assembly. Holds references to the mujoco
+// objects, so their addresses stay valid.
+class Tick {
+ public:
+  Tick(nb::handle model, nb::handle data, int64_t kind, CIdx ids, bool com) {
+    nb::module_ mujoco = nb::module_::import_("mujoco");
+    if (!nb::isinstance(model, mujoco.attr("MjModel")))
+      throw nb::type_error("model must be a mujoco.MjModel");
+    if (!nb::isinstance(data, mujoco.attr("MjData")))
+      throw nb::type_error("data must be a mujoco.MjData");
+    m_ = reinterpret_cast<const mjModel*>(nb::cast<uintptr_t>(model.attr("_address")));
+    d_ = reinterpret_cast<mjData*>(nb::cast<uintptr_t>(data.attr("_address")));
+    const size_t dnq = nb::len(nb::object(data.attr("qpos")));
+    const size_t dnv = nb::len(nb::object(data.attr("qvel")));
+    if (dnq != static_cast<size_t>(m_->nq) || dnv != static_cast<size_t>(m_->nv))
+      bad("data was not made for model");
+    int64_t count = 0;
+    switch (kind) {
+      case mjOBJ_BODY: count = m_->nbody; break;
+      case mjOBJ_GEOM: count = m_->ngeom; break;
+      case mjOBJ_SITE: count = m_->nsite; break;
+      default: bad("kind " + std::to_string(kind) + " is not mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE");
+    }
+    const int64_t nf = static_cast<int64_t>(ids.shape(0));
+    check_indices(ids.data(), nf, 0, count, "ids");
+    if (com && m_->nbody < 2) bad("a CoM task needs a model with at least one body");
+    ids_.assign(ids.data(), ids.data() + nf);
+    kind_ = kind;
+    com_ = com;
+    model_ = nb::borrow(model);
+    data_ = nb::borrow(data);
+  }
+
+  // The Jacobians into ws (layout checked against this tick's frames, CoM and nv).
+  void jacobians(Arr& ws, const int64_t* L) {
+    const auto& api = mj();
+    const int64_t nv = L[L_NV];
+    const size_t nvs = static_cast<size_t>(nv);
+    double* jac = ws.data() + L[L_JAC];
+    for (size_t f = 0; f < ids_.size(); ++f) {
+      double* jp = jac + f * 6 * nvs;
+      double* jr = jp + 3 * nvs;
+      const int id = static_cast<int>(ids_[f]);
+      switch (kind_) {
+        case mjOBJ_BODY: api.jac_body(m_, d_, jp, jr, id); break;
+        case mjOBJ_GEOM: api.jac_geom(m_, d_, jp, jr, id); break;
+        default: api.jac_site(m_, d_, jp, jr, id); break;
+      }
+    }
+    if (com_) api.jac_subtree_com(m_, d_, ws.data() + L[L_W] + L[L_COMROW] * nv, 1);
+  }
+
+  void check(const Layout& o) const {
+    if (o.nv != m_->nv) bad("lay: nv differs from the model's");
+    if (o.nf != static_cast<int64_t>(ids_.size())) bad("lay: frame count differs from the tick's");
+    if (o.ncom != (com_ ? 1 : 0)) bad("lay: CoM task differs from the tick's");
+  }
+
+  void jacobians_py(Arr ws, CIdx iw, CIdx lay) {
+    const Layout o = check_layout(ws, iw, lay);
+    check(o);
+    jacobians(ws, o.lay);
+  }
+
+  nb::tuple assemble(Arr ws, CIdx iw, CIdx lay, CArr xmat, CArr xpos, CArr qpos, CArr q_target,
+                     CArr body_xmat, CArr subtree_com, double scale, double mu_extra,
+                     double post_lm) {
+    const Layout o = check_layout(ws, iw, lay);
+    check(o);
+    jacobians(ws, o.lay);
+    return assemble_checked(o, ws, iw, xmat, xpos, qpos, q_target, body_xmat,
+                                  subtree_com, scale, mu_extra, post_lm);
+  }
+
+ private:
+  const mjModel* m_ = nullptr;
+  mjData* d_ = nullptr;
+  std::vector<int64_t> ids_;
+  int64_t kind_ = mjOBJ_SITE;
+  bool com_ = false;
+  nb::object model_, data_;
+};
 
 }  // namespace
 
@@ -220,6 +313,19 @@ void bind_tick(nb::module_& m) {
         "scale"_a, "mu_extra"_a, "post_lm"_a,
         "One tick's QP in the workspace (see qpik.ik.qp.kernels.assemble); returns (mu, "
         "|c|^2, position margin).");
+
+  nb::class_<Tick>(m, "Tick")
+      .def(nb::init<nb::handle, nb::handle, int64_t, CIdx, bool>(), "model"_a, "data"_a,
+           "kind"_a, "ids"_a.noconvert(), "com"_a)
+      .def("jacobians", &Tick::jacobians_py, "ws"_a.noconvert(), "iw"_a.noconvert(),
+           "lay"_a.noconvert(),
+           "Only the Jacobians (core frames, CoM) into the workspace (for tests).")
+      .def("assemble", &Tick::assemble, "ws"_a.noconvert(), "iw"_a.noconvert(),
+           "lay"_a.noconvert(), "xmat"_a.noconvert(), "xpos"_a.noconvert(),
+           "qpos"_a.noconvert(), "q_target"_a.noconvert(), "body_xmat"_a.noconvert(),
+           "subtree_com"_a.noconvert(), "scale"_a, "mu_extra"_a, "post_lm"_a,
+           "The Jacobians of the core frames and the CoM into the workspace, then "
+           "assemble(): the usual tick's assembly in one call.");
 
   m.def(
       "scale_rows",

@@ -86,3 +86,22 @@ def box_bounds(
 def bound_deviation(x: _F, lb: _F, ub: _F, out: _F) -> float: ...
 def free_rows(xmat: _F, bodies: _I, dof0: _I, G: _F) -> None: ...
 def row_excess(G: _F, h: _F, x: _F) -> float: ...
+
+class Tick:
+    def __init__(self, model: object, data: object, kind: int, ids: _I, com: bool) -> None: ...
+    def jacobians(self, ws: _F, iw: _I, lay: _I) -> None: ...
+    def assemble(
+        self,
+        ws: _F,
+        iw: _I,
+        lay: _I,
+        xmat: _F,
+        xpos: _F,
+        qpos: _F,
+        q_target: _F,
+        body_xmat: _F,
+        subtree_com: _F,
+        scale: float,
+        mu_extra: float,
+        post_lm: float,
+    ) -> tuple[float, float, float]: ...

@@ -321,22 +321,22 @@ def test_se3_ops_and_frame_blocks_equal_the_numba_kernels() -> None:
 
 
 @pytest.mark.parametrize("name", [n for n in SCENARIOS if not n.startswith("menagerie")])
-def test_assemble_equals_the_numba_kernel(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The native assemble on the controller's real workspaces, ticking along a scenario:
+def test_assemble_equals_the_numba_kernel(name: str) -> None:
+    """The native tick (Jacobians through MuJoCo's C API, then assemble) on the
+    controller's real workspaces, ticking along a scenario:
     every region of the workspace bitwise the numba kernel's but H = W'W and c = r W (the
     numba kernel computes them with BLAS, in another order: 1e-12 relative), and the same
     (mu, |c|^2, margin)."""
     K = _numba_reference()
-    from qpik.ik.qp import kernels as qk
     from qpik.ik.qp import workspace as wsp
 
     worst = [0.0]
     seen = [0]
-    real = qk.assemble
 
-    def both(ws, iw, lay, *args):
+    def both(real, ws, iw, lay, *args):
         ref_ws = ws.copy()
-        out = real(ws, iw, lay, *args)
+        real.jacobians(ref_ws, iw, lay)  # what the tick computes before assembling
+        out = real.assemble(ws, iw, lay, *args)
         ref = K.assemble(ref_ws, iw, lay, *args)
         h0, _c0, c1 = int(lay[wsp.L_H]), int(lay[wsp.L_C]), int(lay[wsp.L_C]) + int(lay[wsp.L_NV])
         hc = slice(h0, c1)
@@ -351,9 +351,16 @@ def test_assemble_equals_the_numba_kernel(name: str, monkeypatch: pytest.MonkeyP
         seen[0] += 1
         return out
 
-    monkeypatch.setattr(qk, "assemble", both)
+    class Both:
+        def __init__(self, real):
+            self.real = real
+
+        def assemble(self, *args):
+            return both(self.real, *args)
+
     sc = SCENARIOS[name]()
     ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    ctrl._qp._tick = Both(ctrl._qp._tick)
     for k in range(30):
         sc.move(k * 0.01)
         assert ctrl.step(dt=0.01).status is qpik.Status.OK

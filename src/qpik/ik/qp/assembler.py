@@ -46,7 +46,7 @@ import mujoco
 import numpy as np
 
 from ..._errors import InvalidInput, ModelMismatch
-from ...model.frames import FRAME_KINDS
+from ...model.frames import FRAME_KINDS, kind_info
 from ..limits import command_bounds_of
 from . import kernels as _k
 from .rows import RangeRows, one_sided
@@ -310,6 +310,15 @@ class Assembler:
             posture.adopt(w.posture_d2, w.posture_coef)
             posture.term.error = w.posture_error
         self._no_target = np.zeros(self._model.nq)
+        # The usual tick in one native call: the core frames' and the CoM's Jacobians
+        # through MuJoCo's C API, then the assembly (kernels.Tick).
+        self._tick = _k.Tick(
+            self._model,
+            self._data,
+            int(kind_info(core.terms[0].task.frame_type).obj) if core is not None else 6,
+            core.ids if core is not None else np.zeros(0, dtype=np.intp),
+            com is not None,
+        )
         # Row tasks filled in Python (all but the kernel's frames and CoM), into W's rows;
         # and the rows of each row task (for the levels).
         self._row_fill: list[tuple[Any, np.ndarray, np.ndarray]] = []
@@ -487,16 +496,16 @@ class Assembler:
                 c_add += dterm.c_add
         core = self._core_frames
         if core is not None:
-            core.gather()
+            core.gather(False)
         if self._core_com is not None:
-            self._core_com.gather()
+            self._core_com.gather(False)
         posture = self._core_posture
         q_target = self._no_target
         post_lm = 0.0
         if posture is not None:
             q_target, post_lm = posture.prepare(scale, self.workspace.posture_error)
         w = self.workspace
-        mu, self.c_norm2, margin = _k.assemble(
+        mu, self.c_norm2, margin = self._tick.assemble(
             w.ws,
             w.iw,
             w.lay,

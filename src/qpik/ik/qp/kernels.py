@@ -81,6 +81,7 @@ def _missing(name: str) -> Any:
 
 if _IMPORT_ERROR is None:
     assemble = _native.assemble
+    Tick = _native.Tick
     check_solution = _native.check_solution
     frame_rows = _native.frame_rows
     scale_rows = _native.scale_rows
@@ -92,6 +93,7 @@ if _IMPORT_ERROR is None:
     _row_excess = _native.row_excess
 else:
     assemble = _missing("assemble")
+    Tick = _missing("Tick")
     check_solution = _missing("check_solution")
     frame_rows = _missing("frame_rows")
     scale_rows = _missing("scale_rows")
@@ -114,6 +116,10 @@ else:
 #     ``PE``, masked here; 0: none); ``H = W^T W + diag(d_add + d2p + mu)``,
 #     ``c = r W + c_add + coef e``; the velocity box (box_bounds) and the floating-base
 #     rows (free_rows). The last two results carry any NaN of the inputs.
+# Tick(model, data, kind, ids, com).assemble(<assemble's arguments>): the usual tick in one
+#     call: the world Jacobians of the core frames (``ids`` of one ``kind``, an mjtObj)
+#     into the workspace's frame Jacobians and of the CoM (``com``: mj_jacSubtreeCom of
+#     body 1) into its rows of ``W``, through MuJoCo's C API, then ``assemble``.
 # check_solution(x, lb, ub, out, G, h) -> (|x - out|^2, |out|^2, max(G out - h), max
 #     finite |h|), ``out = clip(x, lb, ub)``; the first inf when x is not finite.
 # frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E) -> LM term

@@ -175,9 +175,10 @@ class _FrameBatch(_RowTerm):
             for i, t in enumerate(self.terms)
         ]
 
-    def gather(self) -> None:
+    def gather(self, jacobians: bool = True) -> None:
         """Copy the tasks' targets, costs, gains and LM dampings into the input arrays
-        and let MuJoCo write the frames' Jacobians."""
+        and (unless the native tick computes them) let MuJoCo write the frames'
+        Jacobians."""
         targets, cost, gain_lm, seen = self.targets, self.cost, self.gain_lm, self._seen
         for task, jacfn, m, d, jp, jr, fid, i in self._inputs:
             target = task.transform_target_to_world
@@ -188,7 +189,8 @@ class _FrameBatch(_RowTerm):
             gl = (task.gain, task.lm_damping)
             if gl != seen[i]:
                 gain_lm[i] = seen[i] = gl
-            jacfn(m, d, jp, jr, fid)
+            if jacobians:
+                jacfn(m, d, jp, jr, fid)
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
         self.gather()
@@ -292,9 +294,9 @@ class _ComTerm(_RowTerm):
         self._seen: tuple[float, float] | None = None
         self.error = error
 
-    def gather(self) -> None:
+    def gather(self, jacobians: bool = True) -> None:
         """Copy the task's target, cost, gain and LM damping into the kernel's inputs and
-        let MuJoCo write the Jacobian into W."""
+        (unless the native tick computes it) let MuJoCo write the Jacobian into W."""
         task = self.task
         target = task.target_com
         if target is None:
@@ -304,7 +306,8 @@ class _ComTerm(_RowTerm):
         gl = (task.gain, task.lm_damping)
         if gl != self._seen:
             self._gl[:] = self._seen = gl
-        mujoco.mj_jacSubtreeCom(self._model, self._data, self._W, 1)
+        if jacobians:
+            mujoco.mj_jacSubtreeCom(self._model, self._data, self._W, 1)
 
     def fill(self, W: np.ndarray, r: np.ndarray, scale: float) -> float:
         task = self.task

@@ -138,9 +138,7 @@ def configuration(
         peak = float(np.abs(quat).max())
         norm = peak * float(np.linalg.norm(quat / peak)) if peak > 0.0 else 0.0
         if not (norm >= QUAT_MIN_NORM and math.isfinite(norm)):
-            raise InvalidState(
-                f"quaternion {name}[{a}:{a + 4}] has norm {norm:.3g} < 1e-9"
-            )
+            raise InvalidState(f"quaternion {name}[{a}:{a + 4}] has norm {norm:.3g} < 1e-9")
         quat /= peak
         quat /= float(np.linalg.norm(quat))
     return q

@@ -161,3 +161,27 @@ def test_refine_gives_up_on_non_finite_or_singular_input() -> None:
     assert _refine(qp, np.full(4, np.nan)) is None
     singular = dict(qp, H=np.zeros((4, 4)), c=np.zeros(4))
     assert _refine(singular, np.zeros(4)) is None
+
+
+@pytest.mark.parametrize("solver", [b.value for b in qpik.available_backends()])
+def test_step_result_reports_the_backends_residuals(solver: str) -> None:
+    """osqp and proxqp report their own primal and dual residuals (and whether the answer
+    was refined); the active-set backends have none to report."""
+    robot = qpik.load_robot("panda")
+    task = qpik.FrameTask("tcp", "site", 1.0, 1.0)
+    posture = qpik.PostureTask(robot.model, cost=1e-2)
+    ctrl = qpik.Controller(robot, tasks=[task, posture], q0=robot.keyframe("home"), solver=solver)
+    posture.set_target_from_configuration(ctrl.configuration)
+    T = ctrl.configuration.get_transform_frame_to_world("tcp", "site")
+    task.set_target(mink.SE3.from_translation(np.array([0.05, 0.02, -0.03])) @ T)
+    res = ctrl.step(dt=0.01)
+    assert res.status is qpik.Status.OK
+    if solver in ("osqp", "proxqp"):
+        assert res.primal_residual is not None
+        assert res.dual_residual is not None
+        assert 0.0 <= res.primal_residual < 1e-6
+        assert 0.0 <= res.dual_residual < 1e-6
+        assert res.backend_info["refined"] is True
+    else:
+        assert res.primal_residual is None
+        assert res.dual_residual is None

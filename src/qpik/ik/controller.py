@@ -36,7 +36,7 @@ from .limits import default_limits, robot_limit_facts
 from .qp import kernels as _k
 from .qp.assembler import Assembler
 from .recovery import Recovered, Recovery
-from .result import StepResult
+from .result import _NO_INFO, StepResult
 
 __all__ = ["Controller", "StepResult", "solve_ik"]
 
@@ -204,6 +204,7 @@ class Controller:
         self._stuck_e2 = self.stuck_error**2
         self._stuck_v2 = self.stuck_speed**2
         self._zero_v = np.zeros(nv)
+        self._info: Mapping[str, Any] = _NO_INFO  # the last fast-path solve's backend info
         self._v_prev = self._zero_v  # the last command (zero after a hold)
         self._copy_v_prev = qp.uses_previous_command
         self._primary = backends[0].bind(qp)
@@ -371,6 +372,7 @@ class Controller:
         recovered = None
         if v is not None and res is not None:
             solve_time, iters, backend = res.solve_time, res.iterations, self.solver
+            self._info = res.info
         else:
             recovered = self._recovery.recover(qp, dt, status, res, fast=fast, v_prev=self._v_prev)
             v = recovered.velocity
@@ -638,6 +640,7 @@ class Controller:
             snapshot=self._telemetry.snapshot(),
             moved=moved,
             ranges=self._ranges,
+            backend_info=self._info if recovered is None and moved else _NO_INFO,
         )
         # The usual tick leaves the rest at their defaults (fewer keywords: faster).
         if overrun or message or recovered is not None or qp.A is not None:

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from .._status import Status
 from .qp.workspace import Telemetry
+
+_NO_INFO: Mapping[str, Any] = MappingProxyType({})
 
 
 class StepResult:
@@ -40,6 +44,12 @@ class StepResult:
             could not meet), as ``"constraints[i] (TaskType)"``.
         attempts: The fallback chain's failures on this tick, in order, as
             ``(backend, status, message)``; empty when the first backend succeeded.
+        backend_info: What the backend reported beyond the solution on the usual tick
+            (``BackendResult.info``: ``primal_residual``, ``dual_residual``, ``refined``,
+            ...); empty on ticks the fallback answered.
+        primal_residual: The backend's own primal residual of this tick's solve [rad/s],
+            where it has one (osqp, proxqp); None otherwise.
+        dual_residual: The backend's own dual residual, where it has one; None otherwise.
 
     Built by the controller with keywords: ``errors`` says where each task's error is
     (a slice of the ``snapshot`` or an array), ``telemetry`` reads the ``snapshot`` (a
@@ -60,6 +70,7 @@ class StepResult:
         "_telemetry",
         "attempts",
         "backend",
+        "backend_info",
         "constraint_errors",
         "dt",
         "iterations",
@@ -94,6 +105,7 @@ class StepResult:
         message: str = "",
         unmet_constraints: tuple[str, ...] = (),
         attempts: tuple[Any, ...] = (),
+        backend_info: Mapping[str, Any] = _NO_INFO,
     ) -> None:
         self.status = status
         self.velocity = velocity
@@ -113,6 +125,7 @@ class StepResult:
         self.message = message
         self.unmet_constraints = unmet_constraints
         self.attempts = attempts
+        self.backend_info = backend_info
         self._task_errors: tuple[np.ndarray, ...] | None = None
         self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
@@ -148,6 +161,18 @@ class StepResult:
                 qa = self.q[r[0]]
                 self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
         return self._margin
+
+    @property
+    def primal_residual(self) -> float | None:
+        """The backend's own primal residual of the tick's solve, where it has one."""
+        value = self.backend_info.get("primal_residual")
+        return None if value is None else float(value)
+
+    @property
+    def dual_residual(self) -> float | None:
+        """The backend's own dual residual of the tick's solve, where it has one."""
+        value = self.backend_info.get("dual_residual")
+        return None if value is None else float(value)
 
     @property
     def ok(self) -> bool:

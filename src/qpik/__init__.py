@@ -11,6 +11,7 @@ from ._errors import BackendError as BackendError
 from ._errors import BackendUnavailable as BackendUnavailable
 from ._errors import FrameNotFound as FrameNotFound
 from ._errors import InvalidInput as InvalidInput
+from ._errors import InvalidLimit as InvalidLimit
 from ._errors import InvalidState as InvalidState
 from ._errors import InvalidTarget as InvalidTarget
 from ._errors import ModelError as ModelError
@@ -42,8 +43,8 @@ from .ik.backends.registry import make_backend as make_backend
 from .ik.backends.registry import register_backend as register_backend
 from .ik.backends.registry import unregister_backend as unregister_backend
 from .ik.controller import Controller as Controller
-from .ik.controller import solve_ik as solve_ik
 from .ik.limits import default_limits as default_limits
+from .ik.oneshot import solve_ik as solve_ik
 from .ik.result import StepResult as StepResult
 from .ik.tasks import ComTask as ComTask
 from .ik.tasks import DampingTask as DampingTask
@@ -79,6 +80,7 @@ __all__ = [
     "FrameTask",
     "FreeJoint",
     "InvalidInput",
+    "InvalidLimit",
     "InvalidState",
     "InvalidTarget",
     "KinematicPlant",

@@ -7,6 +7,14 @@ catches builtin categories keeps working. Messages are composed inside the excep
 Programming errors (wrong shapes, unknown names, invalid parameters, missing backends)
 raise; runtime faults of a control tick are reported as a :class:`qpik.Status` instead,
 unless the controller was built with ``strict=True``.
+
+Where mink has an exception of the same meaning, qpik's also derives from it, so code
+written for mink (``except mink.NoSolutionFound``) keeps catching qpik's failures:
+:class:`StepFailed` is a ``mink.exceptions.NoSolutionFound``, :class:`NotWithinLimits` a
+``NotWithinConfigurationLimits``, :class:`InvalidTarget` mink's ``InvalidTarget``,
+:class:`FrameNotFound` an ``InvalidFrame`` and :class:`InvalidLimit` a
+``LimitDefinitionError``. mink's exception constructors take mink's arguments; qpik's
+take a message (their ``__init__`` never calls mink's).
 """
 
 from __future__ import annotations
@@ -14,6 +22,8 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 from typing import Any
+
+from mink import exceptions as _mink
 
 
 def did_you_mean(name: str, choices: Iterable[str], *, n: int = 1) -> str:
@@ -32,8 +42,10 @@ class InvalidInput(QpikError, ValueError):
     """An argument has the wrong shape, range or value."""
 
 
-class InvalidTarget(InvalidInput):
-    """A task target is non-finite, of the wrong shape, or not a valid rotation."""
+class InvalidTarget(InvalidInput, _mink.InvalidTarget):
+    """A task target is non-finite, of the wrong shape, or not a valid rotation.
+
+    Also a ``mink.exceptions.InvalidTarget``."""
 
 
 class InvalidState(InvalidInput):
@@ -41,8 +53,10 @@ class InvalidState(InvalidInput):
     configuration manifold (for example a zero quaternion)."""
 
 
-class FrameNotFound(InvalidInput, LookupError):
-    """A task names a frame the model lacks."""
+class FrameNotFound(InvalidInput, LookupError, _mink.InvalidFrame):
+    """A task or limit names a frame (site, body, geom) the model lacks.
+
+    Also a ``mink.exceptions.InvalidFrame``."""
 
     def __init__(self, name: str | int, kind: str, available: list[str]) -> None:
         self.name = name
@@ -50,10 +64,17 @@ class FrameNotFound(InvalidInput, LookupError):
         self.available = available
         shown = ", ".join(repr(a) for a in available[:40])
         more = f" (+{len(available) - 40} more)" if len(available) > 40 else ""
-        super().__init__(
+        # Exception.__init__ directly: mink's InvalidFrame.__init__ wants a model.
+        Exception.__init__(
+            self,
             f"{kind} {name!r} not found in the model{did_you_mean(str(name), available)} "
-            f"Available {kind}s: {shown or '(none)'}{more}"
+            f"Available {kind}s: {shown or '(none)'}{more}",
         )
+
+
+class InvalidLimit(InvalidInput, _mink.LimitDefinitionError):
+    """A limit's parameters are out of range (for example a collision limit's minimum
+    distance). Also a ``mink.exceptions.LimitDefinitionError``."""
 
 
 class ModelError(QpikError, ValueError):
@@ -84,8 +105,11 @@ class SolverError(BackendError, RuntimeError):
         self.problem = problem
 
 
-class StepFailed(QpikError, RuntimeError):
-    """Raised by a ``strict=True`` controller when a tick does not return OK.
+class StepFailed(QpikError, RuntimeError, _mink.NoSolutionFound):
+    """Raised by a ``strict=True`` controller when a tick does not return OK, and by
+    :func:`qpik.solve_ik` when the QP has no usable solution.
+
+    Also a ``mink.exceptions.NoSolutionFound``.
 
     Attributes:
         result: The :class:`qpik.StepResult` of the failed tick.
@@ -93,13 +117,18 @@ class StepFailed(QpikError, RuntimeError):
     """
 
     def __init__(self, message: str, *, result: Any = None, problem: Any = None) -> None:
-        super().__init__(message)
+        # Exception.__init__ directly: mink's NoSolutionFound.__init__ wants a solver name.
+        Exception.__init__(self, message)
         self.result = result
         self.problem = problem
 
 
-class NotWithinLimits(StepFailed):
-    """Raised by a strict controller whose configuration is outside its joint ranges."""
+class NotWithinLimits(StepFailed, _mink.NotWithinConfigurationLimits):
+    """Raised by a strict controller whose configuration is outside its joint ranges, and
+    by :func:`qpik.solve_ik` with ``safety_break=True``.
+
+    Also a ``mink.exceptions.NotWithinConfigurationLimits`` (and, as a
+    :class:`StepFailed`, a ``NoSolutionFound``)."""
 
 
 class SpecError(QpikError, ValueError):

@@ -38,7 +38,7 @@ from .qp.assembler import Assembler
 from .recovery import Recovered, Recovery
 from .result import StepResult
 
-__all__ = ["Controller", "StepResult", "solve_ik"]
+__all__ = ["Controller", "StepResult"]
 
 _log = logging.getLogger("qpik")
 
@@ -61,8 +61,10 @@ class Controller:
     """Differential IK controller: one quadratic program per tick.
 
     Args:
-        model: A ``qpik.Robot`` (its metadata supplies velocity limits) or a
-            ``mujoco.MjModel``.
+        model: A ``qpik.Robot`` (its metadata supplies velocity limits), a
+            ``mujoco.MjModel``, or a ``mink.Configuration`` (its model, and its ``q`` as
+            the initial configuration unless ``q0`` is given; the controller keeps its
+            own configuration and never writes the one given).
         tasks: Objectives: any ``mink.Task`` / ``BaseTask``.
         limits: ``mink.Limit`` objects. ``None`` selects qpik's safe default set (joint
             position limits, joint velocity limits, floating-base velocity limit).
@@ -77,7 +79,8 @@ class Controller:
         damping: Global Levenberg-Marquardt damping added to the Hessian diagonal
             (same meaning as ``mink.solve_ik``'s ``damping``); must be >= 0 (> 0 with
             quadprog when the tasks do not make H positive definite).
-        q0: Initial configuration (nq,). Default: the model's ``qpos0``.
+        q0: Initial configuration (nq,). Default: ``configuration.q`` when ``model`` is a
+            ``mink.Configuration``, else the model's ``qpos0``. A ``q0`` given wins.
         strict: Raise :class:`qpik.StepFailed` instead of returning a non-OK status.
         max_dt: Largest period integrated in one tick [s]; longer ``dt`` are clamped and
             flagged as overrun.
@@ -116,10 +119,16 @@ class Controller:
         stuck_error: float = 1e-4,
         bound_tol: float = 1e-6,
     ) -> None:
+        if isinstance(model, mink.Configuration):
+            # The configuration's q is where the user's robot is: start there.
+            if q0 is None:
+                q0 = model.q.copy()
+            model = model.model
         mj_model = getattr(model, "model", model)
         if not isinstance(mj_model, mujoco.MjModel):
             raise InvalidInput(
-                f"model must be a qpik.Robot or mujoco.MjModel, got {type(model).__name__}"
+                "model must be a qpik.Robot, mujoco.MjModel or mink.Configuration, got "
+                f"{type(model).__name__}"
             )
         if mj_model.nv == 0:
             raise ModelError("the model has no degrees of freedom: nothing to control")
@@ -762,51 +771,3 @@ def _nonneg(name: str, value: float) -> float:
     if not (math.isfinite(v) and v >= 0.0):
         raise InvalidInput(f"{name} must be finite and >= 0, got {v}")
     return v
-
-
-def solve_ik(
-    configuration: mink.Configuration,
-    tasks: Sequence[BaseTask],
-    dt: float,
-    *,
-    solver: str = "daqp",
-    damping: float = 1e-12,
-    limits: Sequence[mink.Limit] | None = None,
-    constraints: Sequence[mink.Task] = (),
-    solver_settings: Mapping[str, Any] | None = None,
-) -> np.ndarray:
-    """One-shot differential IK with mink's meaning: returns the velocity (nv,).
-
-    Unlike ``mink.solve_ik``, ``limits=None`` means qpik's safe default set, limits are
-    passed to the backend as bounds, and a failure raises :class:`qpik.StepFailed`
-    carrying the problem. For a control loop, build a :class:`Controller` once instead.
-
-    Args:
-        configuration: mink configuration (read, not modified).
-        tasks: mink tasks.
-        dt: Integration period in [s].
-        solver: Backend name.
-        damping: Global Levenberg-Marquardt damping.
-        limits: mink limits (None: safe defaults; []: none).
-        constraints: mink tasks enforced exactly.
-        solver_settings: Backend settings.
-
-    Returns:
-        The velocity (nv,) in [rad/s] / [m/s].
-    """
-    ctrl = Controller(
-        configuration.model,
-        tasks=tasks,
-        limits=limits,
-        constraints=constraints,
-        solver=solver,
-        solver_settings=solver_settings,
-        damping=damping,
-        q0=configuration.q,
-    )
-    result = ctrl.step(dt=dt)
-    if not result.status.moves:
-        raise StepFailed(
-            f"solve_ik: {result.status.name}: {result.message}", result=result, problem=ctrl._qp
-        )
-    return result.velocity

@@ -28,7 +28,8 @@ class QuadprogBackend(Backend):
     Every solve starts from scratch: quadprog has no warm start and no workspace to
     keep, so ``warm_start`` and :meth:`reset` have no effect. Bounds become rows
     (``x >= lb``, ``-x >= -ub``, finite entries only; ``lb == ub`` becomes an equality,
-    since the two opposite inequalities are degenerate for its active-set method).
+    since the two opposite inequalities are degenerate for its active-set method). A QP
+    without any constraint is given one that always holds (quadprog fails on none).
     quadprog signals infeasibility by raising ``ValueError``; that is reported as
     ``found=False`` with :attr:`BackendOutcome.INFEASIBLE`, and any other exception is wrapped.
     """
@@ -42,6 +43,7 @@ class QuadprogBackend(Backend):
 
     def reset(self) -> None:
         self._eye = np.eye(self.n)
+        self._no_rows = (np.zeros((1, self.n)), np.full(1, -1.0))
 
     def _solve(self, qp: QPData, warm_start: FloatArray | None) -> BackendResult:
         import quadprog
@@ -69,6 +71,11 @@ class QuadprogBackend(Backend):
         rhs += [qp.lb[lo], -qp.ub[hi]]
         C = np.concatenate(blocks)
         bvec = np.concatenate(rhs)
+        if not C.shape[0]:
+            # No constraint at all: quadprog indexes its first constraint column even
+            # when there is none (IndexError). One row that always holds, 0 x >= -1,
+            # never enters the active set, so the answer is the unconstrained optimum.
+            C, bvec = self._no_rows
         t1 = time.perf_counter()
         try:
             x, _f, _xu, iterations, _lagr, _iact = quadprog.solve_qp(qp.H, -qp.c, C.T, bvec, meq)

@@ -47,6 +47,7 @@ import numpy as np
 
 from ..._errors import InvalidInput, ModelMismatch
 from ...model.frames import FRAME_KINDS
+from ..collision import fast_rows
 from ..limits import command_bounds_of
 from . import kernels as _k
 from .rows import RangeRows, one_sided
@@ -233,7 +234,9 @@ class Assembler:
                 lm = getattr(limit, "model", None)
                 if isinstance(lm, mujoco.MjModel) and (lm.nq != model.nq or lm.nv != nv):
                     raise ModelMismatch(f"{label} was built for another model")
-                self._generic_limits.append(limit)
+                # Hook: limits qpik evaluates itself (collision avoidance) are swapped
+                # for an equivalent with the same compute_qp_inequalities (general rows).
+                self._generic_limits.append(fast_rows(limit, model))
         self.uses_previous_command = bool(self._command_limits)
         """Some limit bounds ``v`` from the previous command (``assemble``'s ``v_prev``)."""
         self.position_box_dofs = self._pos_dofs

@@ -42,6 +42,7 @@ from .ik.backends.registry import available_backends as available_backends
 from .ik.backends.registry import make_backend as make_backend
 from .ik.backends.registry import register_backend as register_backend
 from .ik.backends.registry import unregister_backend as unregister_backend
+from .ik.collision import CollisionAvoidanceLimit as CollisionAvoidanceLimit
 from .ik.controller import Controller as Controller
 from .ik.limits import default_limits as default_limits
 from .ik.oneshot import solve_ik as solve_ik
@@ -70,6 +71,7 @@ __all__ = [
     "BackendOutcome",
     "BackendResult",
     "BackendUnavailable",
+    "CollisionAvoidanceLimit",
     "ComTask",
     "Controller",
     "DampingTask",

@@ -1,0 +1,317 @@
+"""One-shot benchmark: qpik.solve_ik against mink.solve_ik, and collision avoidance.
+
+Run from the repository root:
+
+    python benchmarks/bench_oneshot.py            # full run, writes benchmarks/RESULTS.md
+    python benchmarks/bench_oneshot.py --quick    # short run, prints only
+
+1. One-shot calls (``oneshot`` section): the usual mink loop, ``v = solve_ik(cfg, tasks,
+   dt, "daqp", limits=limits); cfg.integrate_inplace(v, dt)``, run with
+   ``qpik.solve_ik`` and with ``mink.solve_ik`` on two identical scenarios (own tasks,
+   targets and configuration) from ``tests/scenarios.py``: the Panda and the humanoid.
+   Reported: the call alone and the whole tick (call + integration, the same for both).
+2. Collision avoidance (``collision`` section): a closed loop with a
+   ``mink.CollisionAvoidanceLimit`` (an arm between a floor and a box; two arms reaching
+   into each other), ``qpik.Controller.step`` against ``mink.solve_ik`` +
+   ``integrate_inplace``.
+
+The two sides alternate in blocks of ticks so that the noise of a shared machine hits
+both alike; the ratio is taken per block (paired) and its median reported, with the
+largest velocity difference seen.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import mink
+import mujoco
+import numpy as np
+
+import qpik
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
+
+DT = 0.005
+
+ARM = """
+<mujoco>
+  <compiler angle="radian"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="2 2 0.1"/>
+    <geom name="box" type="box" pos="0.35 0 0.5" size="0.05 0.05 0.05"/>
+    <body name="l1" pos="0 0 0.1">
+      <joint name="j1" axis="0 0 1" range="-3 3"/>
+      <geom name="g1" type="capsule" fromto="0 0 0 0 0 0.3" size="0.04"/>
+      <body name="l2" pos="0 0 0.3">
+        <joint name="j2" axis="0 1 0" range="-2 2"/>
+        <geom name="g2" type="capsule" fromto="0 0 0 0.3 0 0" size="0.035"/>
+        <body name="l3" pos="0.3 0 0">
+          <joint name="j3" axis="0 1 0" range="-2.5 2.5"/>
+          <geom name="g3" type="box" pos="0.12 0 0" size="0.12 0.03 0.03"/>
+          <site name="tip" pos="0.25 0 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>"""
+
+
+def _arm_body(prefix: str, x: float, yaw: float) -> str:
+    return f"""
+    <body name="{prefix}base" pos="{x} 0 0.05" euler="0 0 {yaw}">
+      <joint name="{prefix}j1" axis="0 0 1" range="-3 3"/>
+      <geom name="{prefix}g1" type="cylinder" size="0.05 0.05"/>
+      <body name="{prefix}l2" pos="0 0 0.05">
+        <joint name="{prefix}j2" axis="0 1 0" range="-2 2"/>
+        <geom name="{prefix}g2" type="capsule" fromto="0 0 0 0.3 0 0.1" size="0.03"/>
+        <body name="{prefix}l3" pos="0.3 0 0.1">
+          <joint name="{prefix}j3" axis="0 1 0" range="-2.5 2.5"/>
+          <geom name="{prefix}g3" type="capsule" fromto="0 0 0 0.25 0 0" size="0.03"/>
+          <body name="{prefix}l4" pos="0.25 0 0">
+            <joint name="{prefix}j4" axis="1 0 0" range="-3 3"/>
+            <geom name="{prefix}g4" type="box" pos="0.04 0 0" size="0.04 0.03 0.02"/>
+            <site name="{prefix}tip" pos="0.08 0 0"/>
+          </body>
+        </body>
+      </body>
+    </body>"""
+
+
+TWO_ARMS = f"""
+<mujoco>
+  <compiler angle="radian"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="2 2 0.1"/>
+    {_arm_body("a_", -0.4, 0)}
+    {_arm_body("b_", 0.4, 180)}
+  </worldbody>
+</mujoco>"""
+
+
+def _collision_scene(name: str) -> Scenario:
+    """A collision scene as a Scenario: a tip task circling through the obstacles."""
+    if name == "arm-floor-box":
+        model = mujoco.MjModel.from_xml_string(ARM)
+        pairs = [(["g2", "g3"], ["floor", "box"])]
+        site, centre = "tip", np.array([0.35, 0.0, 0.3])
+        kw = {"collision_detection_distance": 0.1}
+    else:
+        model = mujoco.MjModel.from_xml_string(TWO_ARMS)
+        a = ["a_g2", "a_g3", "a_g4"]
+        b = ["b_g2", "b_g3", "b_g4"]
+        pairs = [(a, b), (a + b, ["floor"])]
+        site, centre = "a_tip", np.array([0.3, 0.0, 0.2])
+        kw = {"collision_detection_distance": 0.1}
+    q0 = np.zeros(model.nq)
+    q0[1] = -0.3
+    cfg = mink.Configuration(model, q0)
+    task = mink.FrameTask(site, "site", position_cost=1.0, orientation_cost=0.0)
+    posture = mink.PostureTask(model, cost=1e-2)
+    posture.set_target_from_configuration(cfg)
+    limits = [
+        mink.ConfigurationLimit(model),
+        mink.VelocityLimit(model, {model.joint(j).name: 2.0 for j in range(model.njnt)}),
+        mink.CollisionAvoidanceLimit(model, pairs, **kw),
+    ]
+
+    def move(t: float) -> None:
+        w = 2.0 * np.pi * 0.3
+        off = np.array([0.2 * np.cos(w * t), 0.2 * np.sin(w * t), 0.25 * np.sin(0.5 * w * t)])
+        task.set_target(mink.SE3.from_translation(centre + off))
+
+    move(0.0)
+    return Scenario(name, model, q0, [task, posture], limits, move)
+
+
+def run_oneshot(make: Callable[[], Scenario], *, blocks: int, block: int) -> dict:
+    sc_q, sc_m = make(), make()
+    cfg_q = mink.Configuration(sc_q.model, sc_q.q0)
+    cfg_m = mink.Configuration(sc_m.model, sc_m.q0)
+    pc = time.perf_counter
+    call_r, tick_r, tq, tm = [], [], [], []
+    max_dv = 0.0
+    k_q = k_m = 0
+    for b in range(blocks + 1):  # block 0 warms up
+        cq, cm, wq, wm = [], [], [], []
+        for _ in range(block):
+            sc_q.move(k_q * DT)
+            t0 = pc()
+            v = qpik.solve_ik(cfg_q, sc_q.tasks, DT, "daqp", limits=sc_q.limits)
+            t1 = pc()
+            cfg_q.integrate_inplace(v, DT)
+            t2 = pc()
+            cq.append(t1 - t0)
+            wq.append(t2 - t0)
+            k_q += 1
+        for _ in range(block):
+            sc_m.move(k_m * DT)
+            t0 = pc()
+            vm = mink.solve_ik(cfg_m, sc_m.tasks, DT, "daqp", limits=sc_m.limits)
+            t1 = pc()
+            cfg_m.integrate_inplace(vm, DT)
+            t2 = pc()
+            cm.append(t1 - t0)
+            wm.append(t2 - t0)
+            k_m += 1
+        max_dv = max(max_dv, float(np.abs(v - vm).max()))
+        if b == 0:
+            continue
+        call_r.append(statistics.median(cq) / statistics.median(cm))
+        tick_r.append(statistics.median(wq) / statistics.median(wm))
+        tq += cq
+        tm += cm
+    return {
+        "name": sc_q.name,
+        "nv": sc_q.model.nv,
+        "qpik": statistics.median(tq),
+        "mink": statistics.median(tm),
+        "call": statistics.median(call_r),
+        "call_min": min(call_r),
+        "call_max": max(call_r),
+        "tick": statistics.median(tick_r),
+        "max_dv": max_dv,
+    }
+
+
+def run_collision(name: str, *, blocks: int, block: int) -> dict:
+    sc_q, sc_m = _collision_scene(name), _collision_scene(name)
+    cfg_m = mink.Configuration(sc_m.model, sc_m.q0)
+    ctrl = qpik.Controller(sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, q0=sc_q.q0)
+    pc = time.perf_counter
+    ratios, tq, tm = [], [], []
+    max_dv = 0.0
+    active = 0
+    k_q = k_m = 0
+    for b in range(blocks + 1):
+        bq, bm = [], []
+        for _ in range(block):
+            sc_q.move(k_q * DT)
+            t0 = pc()
+            res = ctrl.step(dt=DT)
+            bq.append(pc() - t0)
+            k_q += 1
+            if not res.status.moves:
+                raise RuntimeError(f"qpik tick failed: {res.status} {res.message}")
+        for _ in range(block):
+            sc_m.move(k_m * DT)
+            t0 = pc()
+            v = mink.solve_ik(cfg_m, sc_m.tasks, DT, "daqp", limits=sc_m.limits)
+            cfg_m.integrate_inplace(v, DT)
+            bm.append(pc() - t0)
+            k_m += 1
+            con = sc_m.limits[2].compute_qp_inequalities(cfg_m, DT)
+            active += int(np.isfinite(con.h).sum())
+        max_dv = max(max_dv, float(np.abs(res.velocity - v).max()))
+        if b == 0:
+            continue
+        ratios.append(statistics.median(bq) / statistics.median(bm))
+        tq += bq
+        tm += bm
+    return {
+        "name": name,
+        "nv": sc_q.model.nv,
+        "pairs": len(sc_q.limits[2].geom_id_pairs),
+        "active": active / max(1, k_m),
+        "qpik": statistics.median(tq),
+        "mink": statistics.median(tm),
+        "ratio": statistics.median(ratios),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+        "max_dv": max_dv,
+    }
+
+
+def _oneshot_table(rows: list[dict]) -> str:
+    lines = [
+        "| scenario | nv | qpik.solve_ik median [us] | mink.solve_ik median [us] | "
+        "call qpik/mink (paired median; min-max) | tick incl. integrate_inplace qpik/mink | "
+        "max abs(v_qpik - v_mink) [rad/s] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['name']} (daqp) | {r['nv']} | {r['qpik'] * 1e6:.1f} | {r['mink'] * 1e6:.1f} "
+            f"| **{r['call']:.3f}** ({r['call_min']:.3f}-{r['call_max']:.3f}) | "
+            f"{r['tick']:.3f} | {r['max_dv']:.1e} |"
+        )
+    return "\n".join(lines)
+
+
+def _collision_table(rows: list[dict]) -> str:
+    lines = [
+        "| scene | nv | geom pairs | active pairs per tick | qpik step median [us] | "
+        "mink tick median [us] | qpik/mink (paired median; min-max) | "
+        "max abs(v_qpik - v_mink) [rad/s] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['name']} (daqp) | {r['nv']} | {r['pairs']} | {r['active']:.1f} | "
+            f"{r['qpik'] * 1e6:.1f} | {r['mink'] * 1e6:.1f} | **{r['ratio']:.3f}** "
+            f"({r['ratio_min']:.3f}-{r['ratio_max']:.3f}) | {r['max_dv']:.1e} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="short run; do not write results")
+    parser.add_argument("--blocks", type=int, default=10)
+    parser.add_argument("--block", type=int, default=300)
+    args = parser.parse_args(argv)
+    blocks, block = (3, 100) if args.quick else (args.blocks, args.block)
+    one = [
+        run_oneshot(make, blocks=blocks, block=block)
+        for make in (lambda: shipped_arm("panda", amplitude=0.1), shipped_humanoid)
+    ]
+    col = [
+        run_collision(name, blocks=blocks, block=block) for name in ("arm-floor-box", "two-arms")
+    ]
+    t1, t2 = _oneshot_table(one), _collision_table(col)
+    print(t1)
+    print()
+    print(t2)
+    if not args.quick:
+        from importlib.metadata import version
+
+        machine = (
+            f"Machine: {platform.machine()}, {platform.processor() or 'cpu'}; Python "
+            f"{platform.python_version()}; mink {version('mink')}, mujoco {mujoco.__version__}, "
+            f"numpy {np.__version__}, daqp {version('daqp')}, qpik {qpik.__version__}\n\n"
+        )
+        cmd = f"`python benchmarks/bench_oneshot.py --blocks {blocks} --block {block}`"
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from _results import write_section
+
+        write_section(
+            "oneshot",
+            "## One-shot calls: qpik.solve_ik vs mink.solve_ik\n\n"
+            f"Command: {cmd} ({blocks} paired blocks of {block} ticks, dt = 5 ms)\n\n"
+            + machine
+            + "Goal: call qpik/mink <= 0.35 on the Panda and the humanoid.\n\n"
+            + t1
+            + "\n",
+        )
+        write_section(
+            "collision",
+            "## Collision avoidance: qpik.Controller.step vs mink.solve_ik\n\n"
+            f"Command: {cmd}\n\n"
+            + machine
+            + "Goal: qpik/mink <= 0.35 with a mink.CollisionAvoidanceLimit in the problem.\n\n"
+            + t2
+            + "\n",
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

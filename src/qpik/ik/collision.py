@@ -244,10 +244,32 @@ class CollisionRows:
     def compute_qp_inequalities(self, configuration: Any, dt: float) -> Constraint:
         """mink's ``Constraint(G, h)`` of the limit in the configuration's state (the
         arrays are this object's, rewritten by the next call)."""
-        model, data = self.model, configuration.data
+        self._fill(configuration.data, self._G, self._h, self._G_rows, dt, 1.0)
+        return Constraint(G=self._G, h=self._h)
+
+    def adopt(self, G: np.ndarray, h: np.ndarray) -> None:
+        """Write :meth:`fill_velocity`'s rows into ``G`` (m, nv) and ``h`` (m,) (views of
+        the assembler's inequality block)."""
+        self._Gv, self._hv = G, h
+        self._Gv_rows = [G[i] for i in range(self.m)]
+
+    def fill_velocity(self, data: mujoco.MjData, dt: float) -> None:
+        """The rows in velocity units (``h / dt``) into the adopted block."""
+        self._fill(data, self._Gv, self._hv, self._Gv_rows, dt, 1.0 / dt)
+
+    def _fill(
+        self,
+        data: mujoco.MjData,
+        G: np.ndarray,
+        h: np.ndarray,
+        G_rows: list[np.ndarray],
+        dt: float,
+        scale: float,
+    ) -> None:
+        """mink's rows into ``G``, ``h`` (times ``scale``)."""
+        model = self.model
         if data is not self._bound_data:
             self._bind(data)
-        G, h = self._G, self._h
         distmax, min_dist = self.distmax, self.min_dist
         gain_dt, relaxation = self.gain / dt, self.relaxation
         geom_distance, dist3 = mujoco.mj_geomDistance, mujoco.mju_dist3
@@ -286,12 +308,12 @@ class CollisionRows:
             jac(model, data, jac2, None, p2, self._b2l[i])
             jac(model, data, jac1, None, p1, self._b1l[i])
             sub_from(jac2_flat, jac1_flat)
-            row = self._G_rows[i]
+            row = G_rows[i]
             mul_t(row, jac2, n)  # n^T (J_p2 - J_p1)
             if d >= 0.0:
                 scl(row, row, -1.0)
-            h[i] = gain_dt * (d - min_dist) + relaxation if d > min_dist else relaxation
-        return Constraint(G=G, h=h)
+            bound = gain_dt * (d - min_dist) + relaxation if d > min_dist else relaxation
+            h[i] = bound * scale
 
     def _bind(self, data: mujoco.MjData) -> None:
         """Per-pair views of ``data`` (the geoms' positions) for the per-pair filter."""

@@ -47,7 +47,7 @@ import numpy as np
 
 from ..._errors import InvalidInput, ModelMismatch
 from ...model.frames import FRAME_KINDS
-from ..collision import fast_rows
+from ..collision import CollisionRows, fast_rows
 from ..limits import command_bounds_of
 from . import kernels as _k
 from .rows import RangeRows, one_sided
@@ -266,6 +266,19 @@ class Assembler:
             assert stacked is not None
             w.h_fixed[6 * i : 6 * i + 6] = stacked[1]
         self._has_dynamic_rows = bool(self._generic_limits or self._ball_limits)
+        # Hook: when qpik computes every general row itself (collision avoidance), they are
+        # written in place into one block of fixed shape (no stacking, no new row count).
+        self._direct_rows: list[CollisionRows] = []
+        generic = self._generic_limits
+        direct = all(isinstance(g, CollisionRows) for g in generic)
+        if generic and direct and not (self._ball_limits or self._free_lin):
+            m = sum(g.m for g in generic)
+            self._direct_G, self._direct_h = np.zeros((m, nv)), np.full(m, np.inf)
+            row = 0
+            for g in generic:
+                g.adopt(self._direct_G[row : row + g.m], self._direct_h[row : row + g.m])
+                row += g.m
+            self._direct_rows = generic
         if self._free_lin and not self._has_dynamic_rows:
             # The only rows: the same arrays every tick (the kernel rewrites G in place).
             self.G, self.h = w.G_fixed, w.h_fixed
@@ -557,6 +570,11 @@ class Assembler:
     def _general_rows(self, dt: float) -> None:
         """``G``, ``h``: the floating-base rows and the rows of general limits, each a
         block of :class:`~qpik.ik.qp.rows.RangeRows` stacked into one-sided form."""
+        if self._direct_rows:
+            for rows in self._direct_rows:
+                rows.fill_velocity(self._data, dt)
+            self.G, self.h = self._direct_G, self._direct_h
+            return
         w = self.workspace
         G_fixed = w.G_fixed
         blocks: list[RangeRows] = []

@@ -27,6 +27,10 @@ MIN_PERIOD = 1e-9
 meaningful precision, and at 5e-324 it overflows)."""
 MAX_PERIOD = 3600.0
 """Largest accepted control period [s] (an hour; ``max_dt`` clamps far below this)."""
+MAX_COORDINATE = 1e9
+"""Largest accepted magnitude of a configuration coordinate [m or rad] (quaternion entries
+excepted, which are normalized): beyond it no robot is, and squares of the coordinates
+would overflow the finiteness checks."""
 MAX_PARAMETER = 1e12
 """Largest accepted value of a non-negative controller parameter (damping, tolerances)."""
 _MESSAGE_VALUE = 60
@@ -84,7 +88,7 @@ def count(name: str, value: Any, *, low: int = 1) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         raise InvalidInput(f"{name} must be an int >= {low}, got {_show(value)}")
     if int(value) < low:
-        raise InvalidInput(f"{name} must be an int >= {low}, got {int(value)}")
+        raise InvalidInput(f"{name} must be an int >= {low}, got {_show(int(value))}")
     return int(value)
 
 
@@ -120,17 +124,32 @@ def configuration(
 
     Raises:
         InvalidInput: Not a real array of shape (nq,).
-        InvalidState: A non-finite entry, or a quaternion whose norm is below
-            :data:`QUAT_MIN_NORM` or not representable; the caller's state is unchanged.
+        InvalidState: A non-finite entry, a coordinate beyond :data:`MAX_COORDINATE`, or
+            a quaternion whose norm is below :data:`QUAT_MIN_NORM`; the caller's state is
+            unchanged.
     """
     hint = ""
-    if nq != nv and np.shape(value) == (nv,):
+    try:
+        shape = np.shape(value)
+    except (TypeError, ValueError):  # ragged nested lists
+        shape = None
+    if nq != nv and shape == (nv,):
         hint = f" (this looks like a velocity: the model's nq = {nq}, nv = {nv})"
     q = real_vector(name, value, nq, hint=hint, size="nq=")
     bad = np.flatnonzero(~np.isfinite(q))
     if bad.size:
         i = int(bad[0])
         raise InvalidState(f"{name}[{i}] = {q[i]} is not finite")
+    coordinates = np.ones(nq, dtype=bool)
+    for a in quaternions:
+        coordinates[a : a + 4] = False
+    big = np.flatnonzero(coordinates & (np.abs(q) > MAX_COORDINATE))
+    if big.size:
+        i = int(big[0])
+        raise InvalidState(
+            f"{name}[{i}] = {q[i]:.3g} is beyond {MAX_COORDINATE:g} [m or rad]: not a "
+            "configuration of a robot"
+        )
     for a in quaternions:
         quat = q[a : a + 4]
         # Scale first: the norm of [1e200, 0, 0, 0] overflows to inf, which would turn

@@ -29,43 +29,11 @@ import qpik
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "tests" / "ik"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from _results import write_section  # noqa: E402
 
+from dh_arms import random_arm  # noqa: E402
 from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
-
-
-def _arm(seed: int) -> Scenario:
-    import mink
-
-    from dh_arms import dh_model, random_dh
-
-    rng = np.random.default_rng(seed)
-    joints = random_dh(rng, int(rng.integers(3, 9)))
-    model = dh_model(joints)
-    vel = {f"j{i + 1}": j.velocity for i, j in enumerate(joints)}
-    q0 = np.array([rng.uniform(0.5 * j.lower, 0.5 * j.upper) for j in joints])
-    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, vel)]
-    frame = mink.FrameTask(
-        "tool",
-        "site",
-        position_cost=1.0,
-        orientation_cost=float(rng.choice([0.0, 0.1, 1.0])),
-        lm_damping=float(rng.choice([0.0, 1e-3, 1.0])),
-    )
-    posture = mink.PostureTask(model, cost=float(rng.choice([1e-3, 1e-2, 1e-1])))
-    cfg = mink.Configuration(model, q0)
-    frame.set_target_from_configuration(cfg)
-    posture.set_target_from_configuration(cfg)
-    T0 = frame.transform_target_to_world.copy()
-    amp = float(rng.uniform(0.05, 0.3))
-
-    def move(t: float) -> None:
-        off = amp * np.array([np.cos(3 * t) - 1.0, np.sin(3 * t), 0.5 * np.sin(2 * t)])
-        frame.set_target(mink.SE3.from_translation(off) @ T0)
-
-    return Scenario(f"dh_arm_{seed} (nv={model.nv})", model, q0, [frame, posture], limits, move)
 
 
 def _run(sc: Scenario, backend: str, blocks: int, block: int) -> dict[str, float]:
@@ -117,8 +85,8 @@ def main() -> None:
     scenarios = [
         lambda: shipped_arm("panda", amplitude=0.1),
         shipped_humanoid,
-        lambda: _arm(2),
-        lambda: _arm(3),
+        lambda: random_arm(2),
+        lambda: random_arm(3),
     ]
     rows = []
     for make in scenarios:

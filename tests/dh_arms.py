@@ -11,8 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mink
 import mujoco
 import numpy as np
+
+from scenarios import Scenario
 
 
 @dataclass(frozen=True)
@@ -87,3 +90,35 @@ def dh_mjcf(joints: list[DHJoint], *, name: str = "dh_arm") -> str:
 
 def dh_model(joints: list[DHJoint]) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(dh_mjcf(joints))
+
+
+def random_arm(seed: int) -> Scenario:
+    """A random arm (3 to 8 joints) with a frame task on ``tool`` tracking a moving target
+    (amplitude 5-30 cm: large ones drive joints to their limits), a posture task of random
+    cost, and position and velocity limits; everything drawn from ``seed``."""
+    rng = np.random.default_rng(seed)
+    joints = random_dh(rng, int(rng.integers(3, 9)))
+    model = dh_model(joints)
+    velocity = {f"j{i + 1}": j.velocity for i, j in enumerate(joints)}
+    q0 = np.array([rng.uniform(0.5 * j.lower, 0.5 * j.upper) for j in joints])
+    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, velocity)]
+    frame = mink.FrameTask(
+        "tool",
+        "site",
+        position_cost=1.0,
+        orientation_cost=float(rng.choice([0.0, 0.1, 1.0])),
+        lm_damping=float(rng.choice([0.0, 1e-3, 1.0])),
+    )
+    posture = mink.PostureTask(model, cost=float(rng.choice([1e-3, 1e-2, 1e-1])))
+    cfg = mink.Configuration(model, q0)
+    frame.set_target_from_configuration(cfg)
+    posture.set_target_from_configuration(cfg)
+    T_world_target0 = frame.transform_target_to_world.copy()
+    amplitude = float(rng.uniform(0.05, 0.3))  # [m]
+
+    def move(t: float) -> None:
+        offset = amplitude * np.array([np.cos(3 * t) - 1.0, np.sin(3 * t), 0.5 * np.sin(2 * t)])
+        frame.set_target(mink.SE3.from_translation(offset) @ T_world_target0)
+
+    name = f"dh_arm_{seed} (nv={model.nv})"
+    return Scenario(name, model, q0, [frame, posture], limits, move)

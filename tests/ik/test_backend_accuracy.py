@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import qpik
-from dh_arms import dh_model, random_dh
+from dh_arms import random_arm
 from qpik.ik.backends.refine import refine
 
 OTHERS = [b.value for b in qpik.available_backends() if b.value != "daqp"]
@@ -24,33 +24,13 @@ TOL = 1e-6  # [rad/s]
 
 def _arm_loop(seed: int, ticks: int = 120) -> dict[str, float]:
     """Largest |v_backend - v_daqp| [rad/s] per backend over a closed loop on a random arm."""
-    rng = np.random.default_rng(seed)
-    joints = random_dh(rng, int(rng.integers(3, 9)))
-    model = dh_model(joints)
-    velocity = {f"j{i + 1}": j.velocity for i, j in enumerate(joints)}
-    q0 = np.array([rng.uniform(0.5 * j.lower, 0.5 * j.upper) for j in joints])
-    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, velocity)]
-    frame = mink.FrameTask(
-        "tool",
-        "site",
-        position_cost=1.0,
-        orientation_cost=float(rng.choice([0.0, 0.1, 1.0])),
-        lm_damping=float(rng.choice([0.0, 1e-3, 1.0])),
-    )
-    posture = mink.PostureTask(model, cost=float(rng.choice([1e-3, 1e-2, 1e-1])))
-    cfg = mink.Configuration(model, q0)
-    frame.set_target_from_configuration(cfg)
-    posture.set_target_from_configuration(cfg)
-    T_world_target0 = frame.transform_target_to_world.copy()
-    amplitude = float(rng.uniform(0.05, 0.3))  # [m]; large ones drive joints to limits
-    tasks = [frame, posture]
-    ref = qpik.Controller(model, tasks=tasks, limits=limits, q0=q0, solver="daqp")
-    ctrls = {b: qpik.Controller(model, tasks=tasks, limits=limits, q0=q0, solver=b) for b in OTHERS}
+    sc = random_arm(seed)
+    kw = {"tasks": sc.tasks, "limits": sc.limits, "q0": sc.q0}
+    ref = qpik.Controller(sc.model, solver="daqp", **kw)
+    ctrls = {b: qpik.Controller(sc.model, solver=b, **kw) for b in OTHERS}
     worst = dict.fromkeys(OTHERS, 0.0)
     for k in range(ticks):
-        t = 0.01 * k
-        offset = amplitude * np.array([np.cos(3 * t) - 1.0, np.sin(3 * t), 0.5 * np.sin(2 * t)])
-        frame.set_target(mink.SE3.from_translation(offset) @ T_world_target0)
+        sc.move(0.01 * k)
         q = np.array(ref.q)
         for ctrl in ctrls.values():
             ctrl.sync(q)

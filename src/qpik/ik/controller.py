@@ -47,9 +47,6 @@ _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
 
 
-_check_dt = inputs.period
-
-
 class Controller:
     """Differential IK controller: one quadratic program per tick.
 
@@ -134,13 +131,13 @@ class Controller:
             raise InvalidInput("tasks must be a sequence of mink tasks")
         if not tasks:
             raise InvalidInput("tasks is empty: give at least one task")
-        self.damping = _nonneg("damping", damping)
-        self.relax_cost = _nonneg("relax_cost", relax_cost)
-        self.max_dt = _check_dt(max_dt)
-        self.period = None if period is None else _check_dt(period)
-        self.bound_tol = _nonneg("bound_tol", bound_tol)
-        self.stuck_speed = _nonneg("stuck_speed", stuck_speed)
-        self.stuck_error = _nonneg("stuck_error", stuck_error)
+        self.damping = inputs.nonnegative("damping", damping)
+        self.relax_cost = inputs.nonnegative("relax_cost", relax_cost)
+        self.max_dt = inputs.period(max_dt)
+        self.period = None if period is None else inputs.period(period)
+        self.bound_tol = inputs.nonnegative("bound_tol", bound_tol)
+        self.stuck_speed = inputs.nonnegative("stuck_speed", stuck_speed)
+        self.stuck_error = inputs.nonnegative("stuck_error", stuck_error)
         self.latch_after = inputs.count("latch_after", latch_after)
         self.stuck_ticks = inputs.count("stuck_ticks", stuck_ticks)
         self.strict = bool(strict)
@@ -350,7 +347,7 @@ class Controller:
         if t is not None:
             dt = self._dt_from_timestamp(t, dt)
         if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= self.max_dt):  # the usual
-            dt = _check_dt(dt)
+            dt = inputs.period(dt)
         overrun = dt > self.max_dt
         if overrun:
             dt = self.max_dt
@@ -740,6 +737,3 @@ def _log_construction_facts(
             max(costs),
             _COST_RATIO_WARN,
         )
-
-
-_nonneg = inputs.nonnegative

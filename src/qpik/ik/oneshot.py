@@ -28,7 +28,6 @@ proxqp start cold on every call, so the velocity is the one of a fresh solve.
 from __future__ import annotations
 
 import copy
-import math
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
@@ -40,6 +39,7 @@ import numpy as np
 from mink.tasks import BaseTask
 
 from .._errors import InvalidInput, NotWithinLimits, SolverError, StepFailed
+from . import inputs
 from .backends.base import Backend, BackendName, BackendResult
 from .backends.registry import make_backend, resolve_name
 from .qp.assembler import Assembler
@@ -138,7 +138,7 @@ def solve_ik(
     """
     if safety_break:
         _check_limits(configuration)
-    dt = _check_positive("dt", dt)
+    dt = inputs.period(dt)
     problem = _problem(configuration, tasks, solver, damping, limits, constraints, kwargs)
     qp = problem.qp
     qp.assemble(dt, problem.damping)
@@ -181,10 +181,8 @@ def _problem(
         raise InvalidInput("tasks must be a sequence of mink tasks")
     data = getattr(configuration, "data", None)
     model = getattr(configuration, "model", None)
-    if type(damping) is not float:
-        damping = _check_nonneg("damping", damping)
-    elif not (0.0 <= damping < math.inf):
-        _check_nonneg("damping", damping)
+    if not (type(damping) is float and 0.0 <= damping <= inputs.MAX_PARAMETER):
+        damping = inputs.nonnegative("damping", damping)
     key = (
         id(model),
         id(data),
@@ -286,23 +284,3 @@ def _check_limits(configuration: Any) -> None:
         configuration.check_limits(safety_break=True)
     except mink.NotWithinConfigurationLimits as err:
         raise NotWithinLimits(f"solve_ik(safety_break=True): {err}") from err
-
-
-def _check_positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInput(f"{name} must be a number in [s], got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise InvalidInput(f"{name} must be positive and finite in [s], got {v}")
-    return v
-
-
-def _check_nonneg(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInput(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise InvalidInput(f"{name} must be finite and >= 0, got {v}")
-    return v

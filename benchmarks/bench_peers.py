@@ -31,8 +31,8 @@ both hands) after the tick, against the target of that tick.
 Differences between the problems (as close as each API allows):
 
 - mink / qpik: the reference problem (qpik solves mink's QP; bench_tick checks the
-  velocities agree to ~1e-12). daqp through qpsolvers for mink, daqp for qpik;
-  mink ``damping=1e-12``.
+  velocities agree to ~1e-12). daqp through qpsolvers for mink; qpik's default
+  solver (its own, "native": the whole tick in one native call); mink ``damping=1e-12``.
 - pink: same formulation as mink (mink is a port of pink): same tasks, costs and
   lm_damping; ConfigurationLimit with gain 0.95 (mink's default), VelocityLimit from the
   URDF velocity limits; daqp through qpsolvers; ``damping=1e-12``. Pink has no
@@ -287,9 +287,7 @@ class _Qpik(_Runner):
     def __init__(self, make: Callable[[], Scenario]) -> None:
         super().__init__(make)
         sc = self.sc
-        self.ctrl = qpik.Controller(
-            sc.model, tasks=sc.tasks, limits=sc.limits, solver="daqp", q0=sc.q0
-        )
+        self.ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
         self.ids = [sc.model.site(n).id for n in self.moving]
 
     def tick(self) -> None:

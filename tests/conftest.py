@@ -9,6 +9,7 @@ the test.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -17,10 +18,20 @@ from typing import Any
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import settings
 
 import qpik
 from paths import REPO
 from qpik.ik.backends.base import Backend, BackendOutcome, BackendResult, QPData
+
+# The property tests of the default run draw the same examples on every machine, so a
+# red CI names a change, not a lucky draw; `QPIK_HYPOTHESIS=explore pytest ...` draws new
+# ones (the spec fuzzer's fuzz level always does). Seeds found so become fixed cases.
+settings.register_profile("default-run", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(
+    "explore" if os.environ.get("QPIK_HYPOTHESIS") == "explore" else "default-run"
+)
 
 BACKENDS = [b.value for b in qpik.available_backends()]
 """The installed built-in backends (every backend-dependent case runs on each)."""

@@ -34,6 +34,8 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
   const size_t nvs = static_cast<size_t>(nv);
   double pose[7], tmp[7], jl[36];
   double mu = 0.0;
+  thread_local std::vector<size_t> cols;
+  cols.resize(nvs);
   for (int64_t f = 0; f < nf; ++f) {
     const int64_t fid = ids[f];
     const double* R = xmat + 9 * fid;
@@ -51,12 +53,26 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
     se3::inverse_multiply(tw, pose, tmp);
     se3::jlog(tmp, jl);
     const double* J = jac + static_cast<size_t>(f) * 6 * nvs;
+    // The dofs that move the frame (a column of J with a non-zero or NaN entry): in a
+    // tree most columns are zero, and so are W's entries there (written as 0; the dense
+    // products give +-0, equal as numbers).
+    size_t cnt = 0;
+    for (size_t k = 0; k < nvs; ++k) {
+      bool moves = false;
+      for (int rr = 0; rr < 6; ++rr) {
+        const double v = J[rr * nvs + k];
+        moves = moves || v != 0.0 || v != v;
+      }
+      if (moves) cols[cnt++] = k;
+    }
     for (int blk = 0; blk < 2; ++blk) {
       const int o = 3 * blk;
       for (int i = 0; i < 3; ++i)
-        for (size_t k = 0; k < nvs; ++k)
+        for (size_t p = 0; p < cnt; ++p) {
+          const size_t k = cols[p];
           jb[(o + i) * nvs + k] = R[i] * J[o * nvs + k] + R[3 + i] * J[(o + 1) * nvs + k] +
                                   R[6 + i] * J[(o + 2) * nvs + k];
+        }
     }
     const double g = gain_lm[2 * f] * scale;
     const double lm = gain_lm[2 * f + 1];
@@ -65,7 +81,9 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
       const size_t row = 6 * static_cast<size_t>(f) + i;
       const double ci = cost[6 * f + i];
       double* Wrow = W + row * nvs;
-      for (size_t k = 0; k < nvs; ++k) {
+      std::fill(Wrow, Wrow + nvs, 0.0);
+      for (size_t p = 0; p < cnt; ++p) {
+        const size_t k = cols[p];
         double acc = 0.0;
         for (int mm = 0; mm < 6; ++mm) acc += jl[i * 6 + mm] * jb[mm * nvs + k];
         Wrow[k] = -ci * acc;
@@ -221,15 +239,25 @@ inline void gram(const double* W, const double* r, int64_t k, int64_t nv, double
   const size_t n = static_cast<size_t>(nv);
   std::fill(H, H + n * n, 0.0);
   std::fill(c, c + n, 0.0);
+  // H's update visits only the row's non-zero entries (NaN counts as non-zero): each H
+  // entry receives the same products in the same row order as the dense loop, whose
+  // extra terms are exact zeros. c stays dense, so a non-finite r or W entry reaches it.
+  thread_local std::vector<size_t> nz;
+  nz.resize(n);
   for (int64_t row = 0; row < k; ++row) {
     const double* w = W + static_cast<size_t>(row) * n;
     const double rr = r[row];
+    size_t cnt = 0;
     for (size_t i = 0; i < n; ++i) {
       const double a = w[i];
       c[i] += rr * a;
-      if (a == 0.0) continue;
+      if (a != 0.0 || a != a) nz[cnt++] = i;
+    }
+    for (size_t p = 0; p < cnt; ++p) {
+      const size_t i = nz[p];
+      const double a = w[i];
       double* Hi = H + i * n;
-      for (size_t j = i; j < n; ++j) Hi[j] += a * w[j];
+      for (size_t q = p; q < cnt; ++q) Hi[nz[q]] += a * w[nz[q]];
     }
   }
   for (size_t i = 0; i < n; ++i)

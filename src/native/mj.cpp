@@ -38,7 +38,8 @@ std::string bind_mujoco(const std::string& path) {
       !sym(handle, "mj_jacSite", api.jac_site, err) ||
       !sym(handle, "mj_jacBody", api.jac_body, err) ||
       !sym(handle, "mj_jacGeom", api.jac_geom, err) ||
-      !sym(handle, "mj_jacSubtreeCom", api.jac_subtree_com, err)) {
+      !sym(handle, "mj_jacSubtreeCom", api.jac_subtree_com, err) ||
+      !sym(handle, "mj_integratePos", api.integrate_pos, err)) {
     return err;
   }
   api.library_path = path;

@@ -17,6 +17,7 @@ struct MjApi {
   void (*jac_body)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
   void (*jac_geom)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
   void (*jac_subtree_com)(const mjModel*, mjData*, mjtNum*, int) = nullptr;
+  void (*integrate_pos)(const mjModel*, mjtNum*, const mjtNum*, mjtNum) = nullptr;
   std::string library_path;
 };
 

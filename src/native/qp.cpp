@@ -10,11 +10,34 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 
-inline bool finite_all(const double* v, std::size_t len) {
-  for (std::size_t i = 0; i < len; ++i) {
-    if (!std::isfinite(v[i])) return false;
+// A contiguous dot product with four partial sums (independent add chains; the rounding
+// differs from a left-to-right sum by a few ulps, deterministic for a given n).
+inline double dot(const double* a, const double* b, int n) {
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    s0 += a[i] * b[i];
+    s1 += a[i + 1] * b[i + 1];
+    s2 += a[i + 2] * b[i + 2];
+    s3 += a[i + 3] * b[i + 3];
   }
-  return true;
+  for (; i < n; ++i) s0 += a[i] * b[i];
+  return (s0 + s1) + (s2 + s3);
+}
+
+// v * 0 is 0 for every finite v and NaN for inf or NaN: four independent sums, no branch.
+inline bool finite_all(const double* v, std::size_t len) {
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  std::size_t i = 0;
+  for (; i + 4 <= len; i += 4) {
+    s0 += v[i] * 0.0;
+    s1 += v[i + 1] * 0.0;
+    s2 += v[i + 2] * 0.0;
+    s3 += v[i + 3] * 0.0;
+  }
+  for (; i < len; ++i) s0 += v[i] * 0.0;
+  const double s = (s0 + s1) + (s2 + s3);
+  return s == s;
 }
 }  // namespace
 
@@ -33,6 +56,7 @@ const char* status_name(QPStatus s) {
 DenseQP::DenseQP(int n) : n_(n) {
   const std::size_t nn = static_cast<std::size_t>(n) * n;
   L_.assign(nn, 0.0);
+  dinv_.assign(n, 0.0);
   J_.assign(nn, 0.0);
   R_.assign(nn, 0.0);
   d_.assign(n, 0.0);
@@ -54,9 +78,7 @@ void DenseQP::reserve(int m, int p) {
 
 double DenseQP::normal_dot(const Con& k, const double* v) const {
   if (!k.row) return k.sign * v[k.var];
-  double acc = 0.0;
-  for (int i = 0; i < n_; ++i) acc += k.row[i] * v[i];
-  return k.sign * acc;
+  return k.sign * dot(k.row, v, n_);
 }
 
 // d = J' n_k (J column-major: column i is contiguous).
@@ -67,12 +89,34 @@ void DenseQP::compute_d(const Con& k) {
     for (int i = 0; i < n; ++i) d_[i] = k.sign * J[i * n + k.var];
     return;
   }
+  for (int i = 0; i < n; ++i) d_[i] = k.sign * dot(J + static_cast<std::size_t>(i) * n, k.row, n);
+}
+
+// J = L^-T, needed only once a constraint enters the active set: M = L^-1 column by
+// column (column k of M in M_'s row k, contiguous), then J(r, i) = M(i, r) (J
+// column-major: J[i * n + r]). R starts empty.
+void DenseQP::make_j() {
+  const int n = n_;
+  const double* L = L_.data();
+  const double* dinv = dinv_.data();
+  double* J = J_.data();
+  // Row i of M = L^-1 is (e_i - sum_{j<i} L(i,j) M_j) / L(i,i): axpys over the rows
+  // already formed, written straight into J's column i (J(r, i) = M(i, r)).
   for (int i = 0; i < n; ++i) {
-    const double* col = J + static_cast<std::size_t>(i) * n;
-    double acc = 0.0;
-    for (int r = 0; r < n; ++r) acc += col[r] * k.row[r];
-    d_[i] = k.sign * acc;
+    double* Ji = J + static_cast<std::size_t>(i) * n;
+    const double* Li = L + static_cast<std::size_t>(i) * n;
+    std::fill(Ji, Ji + n, 0.0);
+    Ji[i] = 1.0;
+    for (int j = 0; j < i; ++j) {
+      const double a = Li[j];
+      if (a == 0.0) continue;
+      const double* Jj = J + static_cast<std::size_t>(j) * n;
+      for (int r = 0; r <= j; ++r) Ji[r] -= a * Jj[r];
+    }
+    for (int r = 0; r <= i; ++r) Ji[r] *= dinv[i];
   }
+  std::fill(R_.begin(), R_.end(), 0.0);
+  have_j_ = true;
 }
 
 // z = J2 d2: the primal step direction (columns iq.. of J).
@@ -217,45 +261,39 @@ QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, cons
     if (h[i] == -kInf) return QPStatus::kInfeasible;
   }
 
-  // --- H = L L' (lower, column-major), J = L^-T, unconstrained minimum -------------
+  // --- H = L L' (L lower, row-major), the unconstrained minimum x = -H^-1 c ----------
+  // Column by column (Crout): column j's entries below the diagonal are independent
+  // contiguous dot products of finished rows, so they overlap in the pipeline instead of
+  // each waiting for the previous one's division.
   double* L = L_.data();
-  double* J = J_.data();
-  auto Lij = [L, n](int i, int j) -> double& { return L[static_cast<std::size_t>(j) * n + i]; };
+  double* dinv = dinv_.data();
   for (int j = 0; j < n; ++j) {
-    double diag = H[static_cast<std::size_t>(j) * n + j];
-    for (int k = 0; k < j; ++k) diag -= Lij(j, k) * Lij(j, k);
+    double* Lj = L + static_cast<std::size_t>(j) * n;
+    const double diag = H[static_cast<std::size_t>(j) * n + j] - dot(Lj, Lj, j);
     if (!(diag > 0.0)) return QPStatus::kNotConvex;
     const double ljj = std::sqrt(diag);
-    Lij(j, j) = ljj;
+    Lj[j] = ljj;
+    const double inv = 1.0 / ljj;
+    dinv[j] = inv;
     for (int i = j + 1; i < n; ++i) {
-      double acc = H[static_cast<std::size_t>(i) * n + j];  // lower triangle, row-major H
-      for (int k = 0; k < j; ++k) acc -= Lij(i, k) * Lij(j, k);
-      Lij(i, j) = acc / ljj;
+      double* Li = L + static_cast<std::size_t>(i) * n;
+      // H's lower triangle, row-major.
+      Li[j] = (H[static_cast<std::size_t>(i) * n + j] - dot(Li, Lj, j)) * inv;
     }
   }
-  // J = (L^-1)': column k of L^-1 by forward substitution, stored as row k of J.
-  std::fill(J_.begin(), J_.end(), 0.0);
-  for (int k = 0; k < n; ++k) {
-    // y = L^-1 e_k (y_i = 0 for i < k); J(k, i) = y_i, i.e. J[i * n + k].
-    for (int i = k; i < n; ++i) {
-      double acc = (i == k) ? 1.0 : 0.0;
-      for (int j = k; j < i; ++j) acc -= Lij(i, j) * J[static_cast<std::size_t>(j) * n + k];
-      J[static_cast<std::size_t>(i) * n + k] = acc / Lij(i, i);
-    }
-  }
-  // x = -H^-1 c = -J J' c.
+  // L y = -c (forward), L' x = y (backward, as sweeps over L's rows).
+  double* y = z_.data();
   for (int i = 0; i < n; ++i) {
-    const double* col = J + static_cast<std::size_t>(i) * n;
-    double acc = 0.0;
-    for (int r = 0; r < n; ++r) acc += col[r] * c[r];
-    d_[i] = acc;
+    const double* Li = L + static_cast<std::size_t>(i) * n;
+    y[i] = (-c[i] - dot(Li, y, i)) * dinv[i];
   }
-  for (int r = 0; r < n; ++r) x[r] = 0.0;
-  for (int i = 0; i < n; ++i) {
-    const double* col = J + static_cast<std::size_t>(i) * n;
-    for (int r = 0; r < n; ++r) x[r] -= col[r] * d_[i];
+  for (int i = n - 1; i >= 0; --i) {
+    const double* Li = L + static_cast<std::size_t>(i) * n;
+    const double xi = y[i] * dinv[i];
+    x[i] = xi;
+    for (int k = 0; k < i; ++k) y[k] -= xi * Li[k];
   }
-  std::fill(R_.begin(), R_.end(), 0.0);
+  have_j_ = false;
 
   // --- constraints: equalities first, then inequalities (normal' x >= rhs) ----------
   int nc = 0;
@@ -278,6 +316,7 @@ QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, cons
 
   // --- equalities: each a full step onto its hyperplane -----------------------------
   if (neq > n) return QPStatus::kDegenerate;
+  if (neq) make_j();
   for (int k = 0; k < neq; ++k) {
     const Con& con = cons_[k];
     compute_d(con);
@@ -309,6 +348,7 @@ QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, cons
       }
     }
     if (ip < 0) return QPStatus::kSolved;
+    if (!have_j_) make_j();
     const Con& con = cons_[ip];
     double sp = worst;
     u_[iq_] = 0.0;

@@ -1,6 +1,8 @@
 // A dense, exact QP solver: Goldfarb and Idnani's dual active-set method (Math.
 // Programming 27, 1983), in the formulation of quadprog / eiquadprog (Cholesky factor,
-// J = L^-T updated with Givens rotations, R upper triangular).
+// J = L^-T updated with Givens rotations, R upper triangular). J is formed only when a
+// constraint becomes active: the usual tick, whose unconstrained minimum is feasible, costs
+// one Cholesky factorization and two triangular solves.
 //
 //   minimize    0.5 x'Hx + c'x
 //   subject to  lb <= x <= ub,  G x <= h,  A x = b
@@ -60,12 +62,16 @@ class DenseQP {
   void update_r();
   bool add_constraint(double& r_norm);
   void delete_constraint(int l);
+  void make_j();
 
   int n_;
   int cap_ = 0;  // capacity of the constraint arrays
   int iterations_ = 0;
   int iq_ = 0;  // size of the active set
-  std::vector<double> L_, J_, R_;  // n x n, column-major
+  std::vector<double> L_;      // n x n, row-major: the Cholesky factor (lower)
+  std::vector<double> dinv_;   // 1 / L(i, i)
+  std::vector<double> J_, R_;  // n x n, column-major
+  bool have_j_ = false;
   std::vector<double> d_, z_, r_, u_;
   std::vector<Con> cons_;
   std::vector<int> active_;          // active set: constraint indices, position -> k

@@ -6,13 +6,16 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
+#include <chrono>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <vector>
 
 #include "args.hpp"
 #include "kernels.hpp"
 #include "mj.hpp"
+#include "qp.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -186,11 +189,13 @@ class Tick {
   }
 
   // The Jacobians into ws (layout checked against this tick's frames, CoM and nv).
-  void jacobians(Arr& ws, const int64_t* L) {
+  void jacobians(Arr& ws, const int64_t* L) { jacobians(ws.data(), L); }
+
+  void jacobians(double* ws, const int64_t* L) {
     const auto& api = mj();
     const int64_t nv = L[L_NV];
     const size_t nvs = static_cast<size_t>(nv);
-    double* jac = ws.data() + L[L_JAC];
+    double* jac = ws + L[L_JAC];
     for (size_t f = 0; f < ids_.size(); ++f) {
       double* jp = jac + f * 6 * nvs;
       double* jr = jp + 3 * nvs;
@@ -201,7 +206,7 @@ class Tick {
         default: api.jac_site(m_, d_, jp, jr, id); break;
       }
     }
-    if (com_) api.jac_subtree_com(m_, d_, ws.data() + L[L_W] + L[L_COMROW] * nv, 1);
+    if (com_) api.jac_subtree_com(m_, d_, ws + L[L_W] + L[L_COMROW] * nv, 1);
   }
 
   void check(const Layout& o) const {
@@ -226,6 +231,117 @@ class Tick {
                                   subtree_com, scale, mu_extra, post_lm);
   }
 
+  // --- the whole usual tick in one call --------------------------------------------
+  //
+  // bind() fixes the workspace and the solver once (their layout and indices checked
+  // then); step() runs Jacobians -> assembly -> solve -> check -> integration -> the next
+  // tick's kinematics, all on the mjData the Tick was built with, and stops at the first
+  // stage that needs Python (returning which):
+  //   0 committed: q integrated, kinematics updated, v in `out`
+  //   1 the QP is not finite or a joint is outside its range (nothing solved)
+  //   2 the solver did not solve it (status in the result)
+  //   3 the solution failed the check (bounds or rows)
+  //   4 the integrated configuration was not finite (the old one is restored)
+  // On 1-4 the configuration is untouched and the workspace holds the assembled QP.
+  void bind(Arr ws, CIdx iw, CIdx lay, DenseQP* qp) {
+    if (qp == nullptr) throw nb::type_error("qp must be a DenseQP");
+    const Layout o = check_layout(ws, iw, lay);
+    check(o);
+    if (qp->n() != o.nv) bad("qp was made for n = " + std::to_string(qp->n()) + ", not nv");
+    const int64_t* L = o.lay;
+    const int64_t* I = iw.data();
+    const int64_t nobj = kind_ == mjOBJ_BODY ? m_->nbody : kind_ == mjOBJ_GEOM ? m_->ngeom
+                                                                                : m_->nsite;
+    check_indices(I + L[L_IDS], o.nf, 0, nobj, "frame ids");
+    const double* hi = ws.data() + L[L_HI];
+    const double* lo = ws.data() + L[L_LOW];
+    for (int64_t i = 0; i < o.nv; ++i)
+      if (!(hi[i] == kern::kInf && lo[i] == -kern::kInf) &&
+          (I[L[L_QADR] + i] < 0 || I[L[L_QADR] + i] >= m_->nq))
+        bad("qpos address of dof " + std::to_string(i) + " out of range");
+    check_indices(I + L[L_FB], o.nfree, 0, m_->nbody, "floating-base bodies");
+    check_indices(I + L[L_FB] + o.nfree, o.nfree, 0, o.nv - 2, "floating-base first dofs");
+    qp->reserve(static_cast<int>(o.nb - o.nv), 0);
+    ws_ = ws;
+    iw_ = iw;
+    lay_ = lay;
+    o_ = o;
+    qp_ = qp;
+    x_.assign(static_cast<size_t>(o.nv), 0.0);
+    q_old_.assign(static_cast<size_t>(m_->nq), 0.0);
+    bound_ = true;
+  }
+
+  nb::tuple step(Arr out, CArr q_target, double scale, double mu_extra, double post_lm,
+                 double dt, double tol2, double bound_tol) {
+    if (!bound_) throw nb::value_error("Tick.step before Tick.bind");
+    const Layout& o = o_;
+    const int64_t nv = o.nv;
+    expect(out, "out", {nv});
+    if (o.mode == POSTURE_PLAIN) {
+      expect(q_target, "q_target", {-1});
+      if (len(q_target) < nv) bad("q_target is shorter than nv");
+    }
+    const int64_t* L = o.lay;
+    const int64_t* I = iw_.data();
+    double* ws = ws_.data();
+    const double* xmat = kind_ == mjOBJ_BODY ? d_->xmat : kind_ == mjOBJ_GEOM ? d_->geom_xmat
+                                                                               : d_->site_xmat;
+    const double* xpos = kind_ == mjOBJ_BODY ? d_->xpos : kind_ == mjOBJ_GEOM ? d_->geom_xpos
+                                                                               : d_->site_xpos;
+    double mu = 0.0, c_norm2 = 0.0, margin = 0.0, solve_time = 0.0, norm2 = 0.0;
+    int code = 0, qp_status = 0;
+    {
+      nb::gil_scoped_release nogil;
+      jacobians(ws, L);
+      Scratch scratch;
+      assemble_core(ws, I, L, xmat, xpos, d_->qpos, m_->nq, q_target.data(), d_->xmat,
+                    d_->subtree_com, scale, mu_extra, post_lm, scratch.get(nv), &mu, &c_norm2,
+                    &margin);
+      if (!(c_norm2 < kern::kInf) || margin != margin || margin < -1e-9) {
+        code = 1;
+      } else {
+        const int m = static_cast<int>(o.nb - nv);
+        const double* upper = ws + L[L_UP];
+        const double* lower = ws + L[L_LO];
+        const double* G = ws + L[L_G];
+        const auto t0 = std::chrono::steady_clock::now();
+        qp_status = static_cast<int>(qp_->solve(ws + L[L_H], ws + L[L_C], lower, upper, G,
+                                                upper + nv, m, nullptr, nullptr, 0, x_.data()));
+        solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        if (qp_status != 0) {
+          code = 2;
+        } else {
+          const kern::Check r = kern::check_solution(x_.data(), lower, upper, out.data(), G,
+                                                     upper + nv, nv, m);
+          norm2 = r.norm2;
+          if (!(r.moved2 <= tol2 &&
+                (r.excess <= bound_tol || r.excess <= bound_tol * (1.0 + r.h_max)))) {
+            code = 3;
+          } else {
+            // A checked command is finite, but an unbounded dof's could still carry q
+            // past the largest double: keep the old q and restore it then.
+            const auto& api = mj();
+            const size_t nq = static_cast<size_t>(m_->nq);
+            std::memcpy(q_old_.data(), d_->qpos, nq * sizeof(double));
+            api.integrate_pos(m_, d_->qpos, out.data(), dt);
+            double qq = 0.0;
+            for (size_t i = 0; i < nq; ++i) qq += d_->qpos[i] * d_->qpos[i];
+            if (!(qq < kern::kInf)) {
+              std::memcpy(d_->qpos, q_old_.data(), nq * sizeof(double));
+              code = 4;
+            } else {
+              api.kinematics(m_, d_);
+              api.com_pos(m_, d_);
+            }
+          }
+        }
+      }
+    }
+    return nb::make_tuple(code, mu, c_norm2, margin, qp_->iterations(), solve_time, norm2,
+                          qp_->active());
+  }
+
  private:
   const mjModel* m_ = nullptr;
   mjData* d_ = nullptr;
@@ -233,6 +349,13 @@ class Tick {
   int64_t kind_ = mjOBJ_SITE;
   bool com_ = false;
   nb::object model_, data_;
+  // bind()'s state
+  bool bound_ = false;
+  Arr ws_;
+  CIdx iw_, lay_;
+  Layout o_{};
+  DenseQP* qp_ = nullptr;
+  std::vector<double> x_, q_old_;
 };
 
 }  // namespace
@@ -325,7 +448,17 @@ void bind_tick(nb::module_& m) {
            "qpos"_a.noconvert(), "q_target"_a.noconvert(), "body_xmat"_a.noconvert(),
            "subtree_com"_a.noconvert(), "scale"_a, "mu_extra"_a, "post_lm"_a,
            "The Jacobians of the core frames and the CoM into the workspace, then "
-           "assemble(): the usual tick's assembly in one call.");
+           "assemble(): the usual tick's assembly in one call.")
+      .def("bind", &Tick::bind, "ws"_a.noconvert(), "iw"_a.noconvert(), "lay"_a.noconvert(),
+           "qp"_a, nb::keep_alive<1, 5>(),
+           "Fix the workspace and the DenseQP step() uses (checked here, once).")
+      .def("step", &Tick::step, "out"_a.noconvert(), "q_target"_a.noconvert(), "scale"_a,
+           "mu_extra"_a, "post_lm"_a, "dt"_a, "tol2"_a, "bound_tol"_a,
+           "The usual tick in one call: Jacobians, assembly, solve, check, integration of "
+           "the data's qpos and its kinematics (mj_kinematics, mj_comPos). Returns (code, "
+           "mu, |c|^2, position margin, iterations, solve time [s], |v|^2, active set size); "
+           "code 0: committed, 1: not finite or outside the range, 2: not solved, 3: "
+           "check failed, 4: non-finite integration (1-4 leave qpos untouched).");
 
   m.def(
       "scale_rows",

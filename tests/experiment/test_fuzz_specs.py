@@ -153,6 +153,7 @@ def run_settings(category: str, level: int) -> Callable[[Any], Any]:
         max_examples=EXAMPLES[category][level],
         deadline=None,
         database=None,
+        derandomize=level == 0,  # the default run's draws are fixed; the fuzz run's new
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     )
 

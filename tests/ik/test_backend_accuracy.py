@@ -43,11 +43,13 @@ def _arm_loop(seed: int, ticks: int = 120) -> dict[str, float]:
     return worst
 
 
-@pytest.mark.parametrize("seed", [2, 3, 23, 27])
+@pytest.mark.parametrize("seed", [2, 3, 23, 27, 6101])
 def test_backends_match_daqp_on_random_arms(seed: int) -> None:
     """Arms where, without the exact refinement (``settings={"refine": False}``), osqp
     missed by 4.5e-4 (seed 2) and 2.1e-6 (23) and proxqp by 1.0e-5 (2), 9.7e-6 (3) and
-    1.5e-6 (27) rad/s over these 120 ticks."""
+    1.5e-6 (27) rad/s over these 120 ticks; and where osqp stops at its iteration limit
+    (6101, cond(H) 2e6), which qpik read as a failure until its status values were mapped
+    by name (osqp 1.0 renumbered them) and the refinement ran on the last iterate."""
     worst = _arm_loop(seed)
     assert all(v <= TOL for v in worst.values()), worst
 

@@ -505,7 +505,8 @@ SETTINGS_CASES = {
         "bad": [("eps_abs", -1.0), ("alpha", 3.0), ("max_iter", 1.5), ("polishing", "yes")],
         "good": {"eps_abs": 1e-6, "eps_rel": 1e-6, "rho": 0.2},
         "managed": "warm_starting",
-        "probe_fails": {"max_iter": 1},
+        # Without the refinement: from one ADMM iteration it confirms the probe's optimum.
+        "probe_fails": {"max_iter": 1, "refine": False},
     },
     BackendName.PROXQP: {
         "typo": ("eps_abss", "eps_abs"),
@@ -732,3 +733,32 @@ def test_qpsolvers_unknown_solver_and_bad_setting() -> None:
         make_backend("qpsolvers:dapq", 3)
     with pytest.raises(BackendConfigError, match="rejected the settings"):
         make_backend("qpsolvers:osqp", 3, settings={"no_such_setting": 1})
+
+
+def test_osqp_iteration_limit_is_recognised_and_refined() -> None:
+    """osqp >= 1.0 numbers its statuses anew (the iteration limit is 7, not -2): on an
+    ill-conditioned tick (a random arm, cond(H) 2e6) where ADMM stops at its 20000
+    iterations, the outcome is LIMIT_REACHED, and the exact refinement turns the last
+    iterate into the optimum (daqp's to 1e-10)."""
+    pytest.importorskip("osqp")
+    from dh_arms import random_arm
+    from qpik.ik.backends.base import BackendOutcome
+
+    sc = random_arm(6101)
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, solver="daqp")
+    for k in range(14):
+        sc.move(0.01 * k)
+        assert ctrl.step(dt=0.01).status is qpik.Status.OK
+    sc.move(0.14)
+    qp = ctrl._qp
+    qp.assemble(0.01, ctrl.damping)
+    args = (qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h)
+    n = sc.model.nv
+    raw = make_backend("osqp", n, settings={"refine": False}).solve(*args)
+    assert raw.outcome is BackendOutcome.LIMIT_REACHED, raw.status
+    assert not raw.found
+    ref = make_backend("daqp", n).solve(*args)
+    fixed = make_backend("osqp", n).solve(*args)
+    assert fixed.found, fixed.status
+    assert fixed.info["refined"]
+    np.testing.assert_allclose(fixed.x, ref.x, atol=1e-10)

@@ -6,6 +6,9 @@ The contract (``docs/reliability.md``): a bad input raises a qpik error (``Inval
 or its subclass ``InvalidState``) and changes nothing; an accepted one leaves a finite,
 in-range configuration; never another exception type, never a non-finite or out-of-range
 state. A few hundred inputs in the default run; thousands under the ``fuzz`` marker.
+
+The default run draws fixed examples (tests/conftest.py); the fuzz run draws new
+ones with ``QPIK_HYPOTHESIS=explore``.
 """
 
 from __future__ import annotations

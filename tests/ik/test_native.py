@@ -359,7 +359,9 @@ def test_assemble_equals_the_numba_kernel(name: str) -> None:
             return both(self.real, *args)
 
     sc = SCENARIOS[name]()
-    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    # daqp: the general path, which assembles through Tick.assemble (the one-call tick
+    # runs the same assembly inside Tick.step; test_one_call_* compare the two paths).
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, solver="daqp")
     ctrl._qp._tick = Both(ctrl._qp._tick)
     for k in range(30):
         sc.move(k * 0.01)
@@ -590,6 +592,8 @@ def test_controller_velocities_agree_with_daqp(name: str) -> None:
     kw = {"tasks": sc.tasks, "limits": sc.limits, "q0": sc.q0, "damping": 1e-12}
     ours = qpik.Controller(sc.model, solver="native", **kw)
     ref = qpik.Controller(sc.model, solver="daqp", solver_settings=TIGHT, **kw)
+    assert ours.one_call
+    assert not ref.one_call
     dt = 0.01
     worst = 0.0
     ticks = 200 if "humanoid" in name else 400
@@ -602,3 +606,159 @@ def test_controller_velocities_agree_with_daqp(name: str) -> None:
         worst = max(worst, _close(r_ours.velocity, r_ref.velocity))
         ours.sync(ref.q)
     assert worst <= 1e-10, f"{name}: max |v_native - v_daqp| = {worst:.3g} rad/s"
+
+
+# --------------------------------------------------------------------------------------
+# The one-call tick: where it hands back to the general path
+
+
+def _panda_controller(**kw):
+    sc = SCENARIOS["panda"]()
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, **kw)
+    return sc, ctrl
+
+
+def test_one_call_is_the_default_tick() -> None:
+    sc, ctrl = _panda_controller()
+    assert ctrl.solver == "native"
+    assert ctrl.one_call
+    r = ctrl.step(dt=0.01)
+    assert r.status is qpik.Status.OK
+    assert r.backend == "native"
+    assert r.backend_info["active"] == 0
+    # The committed q's kinematics are the ones MuJoCo computes for it.
+    d = mujoco.MjData(sc.model)
+    d.qpos[:] = ctrl.q
+    mujoco.mj_kinematics(sc.model, d)
+    mujoco.mj_comPos(sc.model, d)
+    np.testing.assert_array_equal(d.site_xpos, ctrl.configuration.data.site_xpos)
+    np.testing.assert_array_equal(d.subtree_com, ctrl.configuration.data.subtree_com)
+
+
+def test_one_call_hands_back_outside_the_range() -> None:
+    """Code 1: a joint outside its range is returned by the general path exactly as a
+    controller without the one-call tick does (daqp)."""
+    sc, ours = _panda_controller()
+    _, ref = _panda_controller(solver="daqp")
+    _lo, hi = sc.model.jnt_range[0]
+    q = sc.q0.copy()
+    q[0] = hi + 0.2
+    for ctrl in (ours, ref):
+        ctrl.sync(q)
+    for _ in range(5):
+        r_ours, r_ref = ours.step(dt=0.01), ref.step(dt=0.01)
+        assert r_ours.status is r_ref.status is qpik.Status.LIMIT_VIOLATION
+        assert _close(r_ours.velocity, r_ref.velocity) <= 1e-10
+        ref.sync(ours.q)
+    assert ours.q[0] < q[0]
+
+
+def test_one_call_hands_back_a_failed_solve_to_the_fallback() -> None:
+    """Code 2: the native solver stops at its iteration limit; the chain answers."""
+    sc, ctrl = _panda_controller(solver_settings={"iter_limit": 3}, fallback=("daqp",))
+    assert ctrl.one_call
+    # A target far away: the velocity box becomes active (more than one iteration).
+    task = sc.tasks[0]
+    task.set_target(
+        mink.SE3.from_translation(np.array([0.5, 0.0, 0.3])) @ task.transform_target_to_world
+    )
+    r = ctrl.step(dt=0.01)
+    assert r.status is qpik.Status.FALLBACK, (r.status, r.message)
+    assert r.attempts[0][0] == "native"
+    assert r.backend != "native"
+    assert np.isfinite(r.velocity).all()
+    assert np.abs(r.velocity).max() > 0.0
+
+
+def test_one_call_hands_back_a_rejected_answer() -> None:
+    """Code 3: a solver that accepts bound violations (feas_tol = 0.5) gives an answer the
+    check rejects; the fallback answers within the bounds."""
+    sc, ctrl = _panda_controller(solver_settings={"feas_tol": 0.5}, fallback=("daqp",))
+    task = sc.tasks[0]
+    task.set_target(
+        mink.SE3.from_translation(np.array([0.5, 0.0, 0.3])) @ task.transform_target_to_world
+    )
+    r = ctrl.step(dt=0.01)
+    assert r.status is qpik.Status.FALLBACK, (r.status, r.message)
+    assert "native" in r.message
+    ub, lb = r._telemetry.upper_bounds(r._snap), r._telemetry.lower_bounds(r._snap)
+    assert np.all(r.velocity <= ub + 1e-9)
+    assert np.all(r.velocity >= lb - 1e-9)
+
+
+def test_one_call_holds_on_a_non_finite_target() -> None:
+    sc, ctrl = _panda_controller()
+    q = ctrl.q.copy()
+    target = sc.tasks[0].transform_target_to_world
+    bad = target.wxyz_xyz.copy()
+    bad[4] = np.nan
+    sc.tasks[0].set_target(mink.SE3(bad))
+    r = ctrl.step(dt=0.01)
+    assert not r.status.moves
+    assert np.array_equal(ctrl.q, q)
+    assert np.all(r.velocity == 0.0)
+
+
+def test_one_call_with_python_row_tasks_and_general_limits() -> None:
+    """Row tasks filled in Python (a relative frame task) still run in the one call and
+    agree with the general path; a limit of the user's own (general rows) takes the
+    general path."""
+    sc = SCENARIOS["panda"]()
+    extra = mink.RelativeFrameTask(
+        "tcp", "site", "link0", "body", position_cost=0.1, orientation_cost=0.0
+    )
+    extra.set_target(mink.SE3.from_translation(np.array([0.4, 0.1, 0.5])))
+    kw = {"tasks": [*sc.tasks, extra], "limits": sc.limits, "q0": sc.q0}
+    ours = qpik.Controller(sc.model, **kw)
+    ref = qpik.Controller(sc.model, solver="daqp", solver_settings=TIGHT, **kw)
+    assert ours.one_call
+    for k in range(50):
+        sc.move(k * 0.01)
+        r_ours, r_ref = ours.step(dt=0.01), ref.step(dt=0.01)
+        assert r_ours.status is r_ref.status is qpik.Status.OK
+        assert _close(r_ours.velocity, r_ref.velocity) <= 1e-10
+        ours.sync(ref.q)
+
+    class JointZeroBelow(mink.Limit):
+        """v_0 <= 0.1 rad/s as a general row."""
+
+        def compute_qp_inequalities(self, configuration, dt):
+            G = np.zeros((1, configuration.model.nv))
+            G[0, 0] = 1.0
+            return mink.Constraint(G=G, h=np.array([0.1 * dt]))
+
+    ctrl = qpik.Controller(
+        sc.model, tasks=sc.tasks, limits=[*sc.limits, JointZeroBelow()], q0=sc.q0
+    )
+    assert not ctrl.one_call
+    r = ctrl.step(dt=0.01)
+    assert r.status is qpik.Status.OK
+    assert r.velocity[0] <= 0.1 + 1e-9
+
+
+def test_tick_step_checks_its_arguments() -> None:
+    sc, ctrl = _panda_controller()
+    qp = ctrl._qp
+    w = qp.workspace
+    nv = sc.model.nv
+    fresh = native.Tick(
+        sc.model, ctrl.configuration.data, int(mujoco.mjtObj.mjOBJ_SITE), qp._core_frames.ids, False
+    )
+    q_t = np.zeros(sc.model.nq)
+    with pytest.raises(ValueError, match=r"before Tick\.bind"):
+        fresh.step(np.zeros(nv), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)
+    with pytest.raises(ValueError, match="n = 3"):
+        fresh.bind(w.ws, w.iw, w.lay, native.DenseQP(3))
+    with pytest.raises(TypeError):
+        fresh.bind(w.ws, w.iw, w.lay, None)
+    bad_lay = w.lay.copy()
+    bad_lay[0] = nv + 1
+    with pytest.raises(ValueError):
+        fresh.bind(w.ws, w.iw, bad_lay, native.DenseQP(nv))
+    fresh.bind(w.ws, w.iw, w.lay, native.DenseQP(nv))
+    with pytest.raises(TypeError):
+        fresh.step(np.zeros(nv, dtype=np.float32), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)
+    with pytest.raises(ValueError):
+        fresh.step(np.zeros(nv + 1), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)
+    with pytest.raises(ValueError, match="q_target"):
+        fresh.step(np.zeros(nv), np.zeros(2), 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)

@@ -13,6 +13,7 @@ import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 import mink
@@ -31,6 +32,7 @@ from .._status import Status
 from ..model.robot import model_fingerprint
 from . import inputs
 from .backends.base import Backend, BackendResult
+from .backends.native import NativeBackend
 from .backends.registry import make_backend
 from .limits import default_limits, robot_limit_facts
 from .qp import kernels as _k
@@ -93,7 +95,7 @@ class Controller:
         tasks: Sequence[BaseTask],
         limits: Sequence[mink.Limit] | None = None,
         constraints: Sequence[mink.Task] = (),
-        solver: str = "daqp",
+        solver: str = "native",
         solver_settings: Mapping[str, Any] | None = None,
         fallback: Sequence[str] = (),
         relax_constraints: bool = True,
@@ -220,6 +222,17 @@ class Controller:
         self._need_backup = not qp.every_velocity_bounded
         # The clamp needs the old configuration too.
         self._backup = self._need_backup or self._clamp_needed
+        # The whole usual tick in one native call: the primary is qpik's own solver, every
+        # task and limit is assembled natively, and a committed q needs neither the clamp
+        # nor the model's equality constraints (mj_makeConstraint) after the kinematics.
+        self._one_call = (
+            isinstance(backends[0], NativeBackend)
+            and qp.one_call
+            and not self._clamp_needed
+            and not self._neq
+        )
+        if self._one_call and isinstance(backends[0], NativeBackend):
+            qp.bind_native(backends[0].make_solver())
         self._v_shape = (nv,)
         self._no_rows, self._no_rhs = np.zeros((0, nv)), np.zeros(0)
         self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
@@ -256,6 +269,17 @@ class Controller:
     def robot(self) -> Any:
         """The ``qpik.Robot`` the controller was built from, or None."""
         return self._robot
+
+    @property
+    def one_call(self) -> bool:
+        """True when the usual tick runs whole in one native call (assembly, qpik's own
+        solver, the check, the integration and the next tick's kinematics): the solver is
+        ``"native"``, every task and limit is one the native tick assembles (frame, CoM and
+        posture tasks; position, velocity and free-joint velocity limits) and the model has
+        no equality constraints. Otherwise, and on ticks the call hands back (a joint
+        outside its range, a non-finite QP, a failed solve or check), the tick runs the
+        general path with the same results."""
+        return self._one_call
 
     @property
     def latched(self) -> bool:
@@ -354,12 +378,21 @@ class Controller:
         if self._latched:
             message = "controller latched after repeated failures; call reset()"
             return self._report(Status.FAULT_LATCHED, None, dt, t_start, overrun, message)
-        # Assemble (and the equality rows of exact constraints).
+        # Assemble (and the equality rows of exact constraints). The usual tick runs
+        # whole in one native call (assemble, solve, check, integrate, kinematics) and
+        # stops at the first stage that needs the general path below.
         qp = self._qp
+        code = -1
         try:
-            qp.assemble(dt, self.damping, self._v_prev)
-            if qp.A is not None:
-                qp.assemble_equalities(dt)
+            if self._one_call:
+                v_one = np.empty(self._v_shape)
+                code, iters, solve_time, v_norm2, active = qp.step_native(
+                    dt, self.damping, v_one, self._tol2, self.bound_tol
+                )
+            else:
+                qp.assemble(dt, self.damping, self._v_prev)
+                if qp.A is not None:
+                    qp.assemble_equalities(dt)
         except mink.MinkError as err:
             raise InvalidInput(f"a mink task or limit failed to evaluate: {err}") from err
         except (ValueError, TypeError, IndexError) as err:
@@ -368,6 +401,28 @@ class Controller:
             raise InvalidInput(
                 f"a task or limit failed to evaluate on this model: {type(err).__name__}: {err}"
             ) from err
+        if code == 0:  # committed in the native call: q and its kinematics are the new ones
+            self._info = MappingProxyType({"active": active})
+            return self._advanced(
+                qp,
+                v_one,
+                v_norm2,
+                Status.OK,
+                dt,
+                t_start,
+                overrun,
+                solve_time,
+                iters,
+                self.solver,
+                None,
+                self._q_good,
+            )
+        if code == 4:
+            message = "integration produced a non-finite configuration"
+            return self._fail(
+                Status.SOLVER_ERROR, dt, t_start, overrun, message, None, solve_time, iters
+            )
+        # Codes 1-3 (and the general path): the assembled QP is in place.
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, dt, t_start, overrun)
         # Solve and check: the primary backend's answer on the fast path (no joint out of
@@ -467,6 +522,50 @@ class Controller:
                     iters,
                 )
 
+            # Commit: kinematics of the new configuration for the next tick and the
+            # tasks. A configuration that started in range stays in range (position box,
+            # clip); one that started outside is checked again next tick.
+            mujoco.mj_kinematics(self.model, self._data)
+            mujoco.mj_comPos(self.model, self._data)
+            if self._neq:
+                mujoco.mj_makeConstraint(self.model, self._data)
+        except BaseException:
+            self._rollback(q_prev)
+            raise
+        return self._advanced(
+            qp,
+            v,
+            v_norm2,
+            status,
+            dt,
+            t_start,
+            overrun,
+            solve_time,
+            iters,
+            backend,
+            recovered,
+            q_prev,
+        )
+
+    def _advanced(
+        self,
+        qp: Assembler,
+        v: np.ndarray,
+        v_norm2: float,
+        status: Status,
+        dt: float,
+        t_start: float,
+        overrun: bool,
+        solve_time: float,
+        iters: int,
+        backend: str,
+        recovered: Recovered | None,
+        q_prev: np.ndarray,
+    ) -> StepResult:
+        """After the configuration advanced (q and its kinematics are the new ones): stall
+        detection and the report; rolled back to ``q_prev`` on any exception (a strict
+        controller that raises here commits nothing)."""
+        try:
             # Stall detection: the tasks (posture and damping rows excluded, they are
             # regularization) keep an error while the robot no longer moves.
             r = self._r_task
@@ -478,19 +577,19 @@ class Controller:
                     status = Status.STUCK
             else:
                 self._stuck_count = 0
-
-            # Commit: kinematics of the new configuration for the next tick and the
-            # tasks. A configuration that started in range stays in range (position box,
-            # clip); one that started outside is checked again next tick.
-            errors = qp.error_spec()
-            mujoco.mj_kinematics(self.model, self._data)
-            mujoco.mj_comPos(self.model, self._data)
-            if self._neq:
-                mujoco.mj_makeConstraint(self.model, self._data)
             self._fail_count = 0
-            # Inside the try: a strict controller that raises here commits nothing.
             return self._report(
-                status, v, dt, t_start, overrun, "", recovered, solve_time, iters, backend, errors
+                status,
+                v,
+                dt,
+                t_start,
+                overrun,
+                "",
+                recovered,
+                solve_time,
+                iters,
+                backend,
+                qp.error_spec(),
             )
         except BaseException:
             self._rollback(q_prev)

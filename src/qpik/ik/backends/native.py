@@ -63,14 +63,18 @@ class NativeBackend(Backend):
     def _setting_rules(cls) -> Mapping[str, _Rule]:
         return {"feas_tol": _pos(), "iter_limit": _pos("int")}
 
-    def reset(self) -> None:
-        native = _module()
-        qp = native.DenseQP(self.n)
+    def make_solver(self) -> Any:
+        """A new ``qpik._native.DenseQP`` of this size with this backend's settings (the
+        controller's one-call tick owns one)."""
+        qp = _module().DenseQP(self.n)
         if "feas_tol" in self._settings:
             qp.feas_tol = float(self._settings["feas_tol"])  # type: ignore[arg-type]
         if "iter_limit" in self._settings:
             qp.iter_limit = int(self._settings["iter_limit"])  # type: ignore[call-overload]
-        self._qp = qp
+        return qp
+
+    def reset(self) -> None:
+        self._qp = self.make_solver()
         self._x = np.zeros(self.n)
         self._no_rows = np.zeros((0, self.n))
         self._no_rhs = np.zeros(0)

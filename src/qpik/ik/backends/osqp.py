@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping
 from types import MappingProxyType
@@ -210,19 +211,22 @@ class OsqpBackend(Backend):
         t2 = time.perf_counter()
         info = res.info
         status = str(info.status)
-        outcome = {
-            1: BackendOutcome.SOLVED,
-            2: BackendOutcome.INACCURATE,
-            3: BackendOutcome.INFEASIBLE,
-            4: BackendOutcome.INFEASIBLE,
-            -2: BackendOutcome.LIMIT_REACHED,
-            -6: BackendOutcome.LIMIT_REACHED,
-        }.get(int(info.status_val), BackendOutcome.FAILED)
+        outcome = _outcomes().get(int(info.status_val), BackendOutcome.FAILED)
         x, refined = res.x, False
-        if outcome is BackendOutcome.SOLVED and self._settings.get("refine"):
+        # The refinement confirms an exact optimum itself (KKT conditions), so one found
+        # from the last iterate is the answer also when osqp stopped at its iteration
+        # limit or called it inaccurate (ill-conditioned QPs, where ADMM stalls).
+        retry = outcome in (
+            BackendOutcome.SOLVED,
+            BackendOutcome.INACCURATE,
+            BackendOutcome.LIMIT_REACHED,
+        )
+        if retry and self._settings.get("refine"):
             exact = refine(qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h, qp.A, qp.b, np.asarray(x))
             if exact is not None:
                 x, refined = exact, True
+                if outcome is not BackendOutcome.SOLVED:
+                    outcome, status = BackendOutcome.SOLVED, f"{status} (refined: exact)"
         t3 = time.perf_counter()
         return _result(
             x,
@@ -244,3 +248,24 @@ class OsqpBackend(Backend):
 
 # --------------------------------------------------------------------------------------
 # ProxQP (proxsuite, dense)
+
+
+@functools.cache
+def _outcomes() -> dict[int, BackendOutcome]:
+    """osqp's status values (``info.status_val``) by their names in osqp >= 1.0's enum
+    (1.0 renumbered them: the iteration limit is 7, no longer -2)."""
+    from osqp.ext_builtin import osqp_status_type as status
+
+    def value(name: str) -> int:
+        member = getattr(status, name)
+        return int(getattr(member, "value", member))
+
+    names = {
+        "OSQP_SOLVED": BackendOutcome.SOLVED,
+        "OSQP_SOLVED_INACCURATE": BackendOutcome.INACCURATE,
+        "OSQP_PRIMAL_INFEASIBLE": BackendOutcome.INFEASIBLE,
+        "OSQP_PRIMAL_INFEASIBLE_INACCURATE": BackendOutcome.INFEASIBLE,
+        "OSQP_MAX_ITER_REACHED": BackendOutcome.LIMIT_REACHED,
+        "OSQP_TIME_LIMIT_REACHED": BackendOutcome.LIMIT_REACHED,
+    }
+    return {value(n): o for n, o in names.items() if hasattr(status, n)}

@@ -496,6 +496,35 @@ class Assembler:
         Returns:
             mink's summed Levenberg-Marquardt term mu (displacement units).
         """
+        q_target, post_lm, mu, scale = self._prepare(dt, damping)
+        w = self.workspace
+        mu, c_norm2, margin = self._tick.assemble(
+            w.ws,
+            w.iw,
+            w.lay,
+            self._xmat_core,
+            self._xpos_core,
+            self._data.qpos,
+            q_target,
+            self._data.xmat,
+            self._data.subtree_com,
+            scale,
+            mu,
+            post_lm,
+        )
+        if self._other_terms:
+            mu_other = 0.0
+            for term in self._other_terms:
+                mu_other += term.fill(self.H, self.c, scale)
+            w.H_diag += mu_other
+            mu += mu_other
+        return self._finish(mu, c_norm2, margin, dt, damping, v_prev)
+
+    def _prepare(self, dt: float, damping: float) -> tuple[np.ndarray, float, float, float]:
+        """The Python part of an assembly before the kernel: the row tasks filled in
+        Python, the posture tasks on the diagonal outside the kernel, and the kernel's
+        inputs (frame targets, CoM, posture). Returns (posture target, its LM factor, mu
+        so far, 1 / dt)."""
         scale = 1.0 / dt
         self._scale = scale
         mu = damping
@@ -520,30 +549,23 @@ class Assembler:
         post_lm = 0.0
         if posture is not None:
             q_target, post_lm = posture.prepare(scale, self.workspace.posture_error)
-        w = self.workspace
-        mu, self.c_norm2, margin = self._tick.assemble(
-            w.ws,
-            w.iw,
-            w.lay,
-            self._xmat_core,
-            self._xpos_core,
-            self._data.qpos,
-            q_target,
-            self._data.xmat,
-            self._data.subtree_com,
-            scale,
-            mu,
-            post_lm,
-        )
-        if self._other_terms:
-            mu_other = 0.0
-            for term in self._other_terms:
-                mu_other += term.fill(self.H, self.c, scale)
-            w.H_diag += mu_other
-            mu += mu_other
+        return q_target, post_lm, mu, scale
+
+    def _finish(
+        self,
+        mu: float,
+        c_norm2: float,
+        margin: float,
+        dt: float,
+        damping: float,
+        v_prev: np.ndarray | None,
+    ) -> float:
+        """The bookkeeping after the kernel: flags, the return into range, the bounds
+        from the previous command and the general rows."""
+        self.c_norm2 = c_norm2
         self.regularization = mu
         self.position_margin = margin
-        self.finite = self.c_norm2 < math.inf and margin == margin  # NaN != NaN
+        self.finite = c_norm2 < math.inf and margin == margin  # NaN != NaN
         self.limit_violation = margin < -1e-9
         if self.limit_violation:
             self._return_to_range()
@@ -552,6 +574,50 @@ class Assembler:
         if self._has_dynamic_rows:
             self._general_rows(dt)
         return float(mu - damping)
+
+    @property
+    def one_call(self) -> bool:
+        """The whole tick fits one native call (:meth:`step_native`): every task and
+        limit is one the kernel assembles (no Python-side dense terms, general rows,
+        previous-command bounds or equality rows)."""
+        return not (
+            self._other_terms
+            or self._command_limits
+            or self._has_dynamic_rows
+            or self.A is not None
+        )
+
+    def bind_native(self, qp: Any) -> None:
+        """Give :meth:`step_native` its solver (a ``qpik._native.DenseQP`` of size nv)."""
+        w = self.workspace
+        self._tick.bind(w.ws, w.iw, w.lay, qp)
+
+    def step_native(
+        self, dt: float, damping: float, out: np.ndarray, tol2: float, bound_tol: float
+    ) -> tuple[int, int, float, float, int]:
+        """Assemble, solve, check and, when all of that succeeds, integrate the data's
+        configuration by ``out * dt`` and update its kinematics, in one native call
+        (only when :attr:`one_call`; after :meth:`bind_native`).
+
+        Args:
+            dt: Control period in [s].
+            damping: Tikhonov damping added to the Hessian's diagonal.
+            out: Receives the checked command (nv,) [rad/s or m/s] (clipped into the box).
+            tol2: Largest accepted ``|x - clip(x)|^2`` of the solver's answer.
+            bound_tol: Largest accepted row excess (absolute, or relative to ``max |h|``).
+
+        Returns:
+            ``(code, iterations, solve time [s], |out|^2, active constraints)``; code 0: the
+            configuration advanced; 1: the QP is not finite or a joint is outside its range;
+            2: the solver failed; 3: its answer failed the check. On 1-3 the configuration
+            is unchanged and the assembled QP is in place, as after :meth:`assemble`.
+        """
+        q_target, post_lm, mu, scale = self._prepare(dt, damping)
+        code, mu, c_norm2, margin, iters, solve_time, norm2, active = self._tick.step(
+            out, q_target, scale, mu, post_lm, dt, tol2, bound_tol
+        )
+        self._finish(mu, c_norm2, margin, dt, damping, None)
+        return code, iters, solve_time, norm2, active
 
     def _command_bounds(self, dt: float, v_prev: np.ndarray | None) -> None:
         """Intersect the velocity box with the bounds of the limits that read the

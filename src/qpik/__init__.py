@@ -46,6 +46,10 @@ from .ik.collision import CollisionAvoidanceLimit as CollisionAvoidanceLimit
 from .ik.controller import Controller as Controller
 from .ik.limits import default_limits as default_limits
 from .ik.oneshot import solve_ik as solve_ik
+from .ik.pose import Method as IKMethod
+from .ik.pose import PoseResult as PoseResult
+from .ik.pose import solve_pose as solve_pose
+from .ik.pose import solve_poses as solve_poses
 from .ik.result import StepResult as StepResult
 from .ik.tasks import ComTask as ComTask
 from .ik.tasks import DampingTask as DampingTask
@@ -81,6 +85,7 @@ __all__ = [
     "FrameNotFound",
     "FrameTask",
     "FreeJoint",
+    "IKMethod",
     "InvalidInput",
     "InvalidLimit",
     "InvalidState",
@@ -91,6 +96,7 @@ __all__ = [
     "ModelMismatch",
     "NotWithinLimits",
     "PhysicsPlant",
+    "PoseResult",
     "PostureTask",
     "QPData",
     "QpikError",
@@ -118,6 +124,8 @@ __all__ = [
     "run",
     "shipped_models",
     "solve_ik",
+    "solve_pose",
+    "solve_poses",
     "unregister_backend",
     "validate_spec",
 ]

@@ -211,6 +211,92 @@ def _cmd_specs(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------------------
+# qpik ik (one pose, to convergence)
+# ----------------------------------------------------------------------------------------
+
+
+def _configure_ik(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Solve inverse kinematics for one pose to convergence (qpik.solve_pose): joint "
+        "limits are hard bounds, random restarts when a search stalls. Prints the result "
+        "and q; exits with 1 when the pose is not reached within the tolerances (the best "
+        "configuration found is printed all the same), 2 for usage errors."
+    )
+    p.add_argument("model", metavar="MODEL", help="a shipped model name or an MJCF path")
+    p.add_argument(
+        "--frame", required=True, metavar="F", help="site, body or geom to place (by name)"
+    )
+    p.add_argument(
+        "--pose",
+        required=True,
+        metavar="x,y,z[,qw,qx,qy,qz]",
+        help="world position [m], optionally with a unit quaternion (w first); three "
+        "numbers: position only",
+    )
+    from .ik.pose import Method
+
+    p.add_argument(
+        "--method",
+        choices=[m.value for m in Method],
+        default=Method.LM.value,
+        help="lm: Levenberg-Marquardt (default), dls: damped least squares, nr: Newton-Raphson",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the random restarts")
+    p.add_argument(
+        "--time-limit", metavar="S", type=float, default=1.0, help="time budget [s] (default 1)"
+    )
+
+
+def _parse_pose(text: str) -> list[float]:
+    from ._errors import InvalidInput
+
+    parts = [t.strip() for t in text.split(",")]
+    try:
+        values = [float(t) for t in parts]
+    except ValueError:
+        raise InvalidInput(f"--pose: expected numbers separated by commas, got {text!r}") from None
+    if len(values) not in (3, 7):
+        raise InvalidInput(
+            f"--pose: expected 3 or 7 numbers (x,y,z[,qw,qx,qy,qz]), got {len(values)}"
+        )
+    return values
+
+
+@command("ik", help="solve inverse kinematics for one frame pose", configure=_configure_ik)
+def _cmd_ik(args: argparse.Namespace) -> int:
+    import mink
+    import numpy as np
+
+    from .ik.pose import solve_pose
+    from .model.robot import load_model
+
+    values = _parse_pose(args.pose)
+    model = load_model(args.model)
+    if len(values) == 3:
+        target: object = np.array(values)
+    else:
+        # wxyz_xyz: the quaternion's norm is checked (a zero one is an error) in solve_pose.
+        target = mink.SE3(np.array(values[3:] + values[:3]))
+    result = solve_pose(
+        model,
+        {args.frame: target},
+        method=args.method,
+        seed=args.seed,
+        time_limit=args.time_limit,
+    )
+    print(
+        f"success: {result.success}\n"
+        f"position error: {result.position_error:.3g} m\n"
+        f"orientation error: {result.orientation_error:.3g} rad\n"
+        f"iterations: {result.iterations}  restarts: {result.restarts}  "
+        f"time: {result.time * 1e3:.2f} ms\n"
+        f"message: {result.message}"
+    )
+    print("q: " + " ".join(f"{x:.6f}" for x in result.q))
+    return 0 if result.success else 1
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (exit 2), like qpik's own."""
 
@@ -223,7 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="qpik",
         description=(
             "QP-based differential inverse kinematics on MuJoCo models. "
-            "Run experiment specs (tasks/*.toml) headless, validate them, list shipped robots."
+            "Run experiment specs (tasks/*.toml) headless, validate them, list shipped robots, "
+            "solve one pose."
         ),
     )
     from ._version import __version__

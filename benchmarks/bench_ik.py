@@ -24,7 +24,10 @@ Solvers, interleaved pose by pose so that the machine's noise hits all of them a
   restarts (``np.random.seed(seed)`` first);
 - a loop of ``mink.solve_ik`` (daqp) to convergence, as users write it: one FrameTask
   (``lm_damping=0.1``) and a ``ConfigurationLimit``, ``dt = 1``, at most 200 iterations
-  from the keyframe, no restarts.
+  from the keyframe, no restarts;
+- the same loop on a ``qpik.Controller`` (``step(dt=1)``, ``max_dt=1``): the other way to
+  build solve_pose on qpik's QP, measured to choose between them (its per-iteration time
+  against solve_pose's).
 
 Times are wall clock per solve around the call. Ratio: median time / ``ik_LM``'s median
 time on the same poses in the same run.
@@ -84,6 +87,7 @@ class Tally:
             "p95": float(np.percentile(self.times, 95)),
             "restarts": float(np.mean(self.restarts)),
             "iterations": float(np.mean(self.iterations)),
+            "per_iteration": sum(self.times) / max(1, sum(self.iterations)),
         }
 
 
@@ -137,6 +141,36 @@ class MujocoArm:
             res = qpik.solve_pose(self.model, {self.frame: T}, method=method, seed=rng)
             dt = time.perf_counter() - t0
             return dt, res.q, res.restarts, res.iterations
+
+        return solve
+
+    def controller_solver(self) -> Callable[[tuple[np.ndarray, np.ndarray]], tuple[Any, ...]]:
+        """qpik.Controller stepped with dt = 1 to convergence: the other way to build IK on
+        qpik's QP (measured here to choose: it pays a control tick's checks per iteration)."""
+        task = qpik.FrameTask(self.frame, "site", 1.0, 1.0, gain=1.0, lm_damping=0.1)
+        ctrl = qpik.Controller(
+            self.model,
+            tasks=[task],
+            limits=[mink.ConfigurationLimit(self.model)],
+            q0=self.q_home,
+            max_dt=1.0,
+        )
+
+        def solve(target: tuple[np.ndarray, np.ndarray]) -> tuple[Any, ...]:
+            T = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target[1]), target[0])
+            t0 = time.perf_counter()
+            ctrl.reset(q=self.q_home)
+            task.set_target(T)
+            k = 0
+            for k in range(MINK_ITERATIONS + 1):
+                err = task.compute_error(ctrl.configuration)
+                if np.linalg.norm(err[:3]) <= POS_TOL and np.linalg.norm(err[3:]) <= ROT_TOL:
+                    break
+                if k == MINK_ITERATIONS:
+                    break
+                ctrl.step(dt=1.0)
+            dt = time.perf_counter() - t0
+            return dt, ctrl.q.copy(), 0, k
 
         return solve
 
@@ -225,6 +259,7 @@ def run_robot(
         tb_targets = [tb.fk(q) for q in configs]
         solvers.append((Tally("rtb ik_LM (C++)"), tb.solve, tb, tb_targets))
     if with_mink:
+        solvers.append((Tally("qpik.Controller loop"), arm.controller_solver(), arm, targets))
         solvers.append((Tally("mink.solve_ik loop"), arm.mink_solver(), arm, targets))
     # Warm up every solver (caches, first-call imports) on a pose outside the sample.
     for _, solve, _, tg in solvers:
@@ -244,15 +279,16 @@ def table(rows: list[dict[str, Any]]) -> str:
     ref_panda = ref.get("panda")
     lines = [
         "| robot | solver | poses | success [%] | out of limits | median [µs] | p95 [µs] "
-        "| mean restarts | mean iterations | median / ik_LM median (Panda) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| mean restarts | mean iterations | µs per iteration | median / ik_LM median (Panda) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         ratio = f"{r['median'] / ref_panda:.2f}" if ref_panda else "-"
         lines.append(
             f"| {r['robot']} | {r['label']} | {r['n']} | {100 * r['success']:.1f} "
             f"| {r['out_of_limits']} | {r['median'] * 1e6:.0f} | {r['p95'] * 1e6:.0f} "
-            f"| {r['restarts']:.2f} | {r['iterations']:.1f} | {ratio} |"
+            f"| {r['restarts']:.2f} | {r['iterations']:.1f} | {r['per_iteration'] * 1e6:.0f} "
+            f"| {ratio} |"
         )
     return "\n".join(lines)
 

@@ -327,3 +327,17 @@ def test_cli_ik_failures(capsys: pytest.CaptureFixture[str]) -> None:
     assert "quaternion norm 0" in capsys.readouterr().err
     assert cli.main(["ik", "panda", "--frame", "tcp", "--pose", "0.5,0"]) == 2
     assert "expected 3 or 7 numbers" in capsys.readouterr().err
+
+
+def test_docs_example_runs() -> None:
+    import re
+
+    from paths import REPO
+
+    text = (REPO / "docs" / "solve_pose.md").read_text()
+    block = re.findall(r"```python\n(.*?)```", text, re.S)[0]
+    scope: dict[str, object] = {}
+    exec(compile(block, "docs/solve_pose.md", "exec"), scope)
+    res = scope["res"]
+    assert isinstance(res, qpik.PoseResult)
+    assert res.success

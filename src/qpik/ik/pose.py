@@ -25,8 +25,8 @@ the QP's solution (computed with one ``(m, m)`` solve); otherwise the bounded QP
 qpik backend (:func:`qpik.make_backend`, daqp by default). The joint limits therefore
 hold after every iteration, not only at the end. (A :class:`qpik.Controller` stepped with
 ``dt = 1`` solves the same QP but also assembles the velocity limits and the safety
-checks of a control tick; measured on the Panda it costs several times more per
-iteration, see ``docs/solve_pose.md``.)
+checks of a control tick; its time per iteration is measured against this loop's by
+``benchmarks/bench_ik.py``, see ``docs/solve_pose.md``.)
 
 A search that has not converged within ``max_iterations``, or stalls (its error shrank by
 less than ``stall_ratio`` over ``stall_window`` iterations), restarts from a configuration

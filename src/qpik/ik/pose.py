@@ -569,6 +569,15 @@ class _Errors:
         self.J = np.zeros((rows, nv))
         self.A = np.zeros((rows, rows))  # J J^T + lambda I, factorized in place
         self.y = np.zeros(rows)
+        self.A_flat = self.A.reshape(-1)  # a view, for MuJoCo's vector routines
+        self.eye_flat = np.eye(rows).reshape(-1)
+        self.dq = np.zeros(nv)
+        self.H = np.zeros((nv, nv))  # the bounded QP's cost J^T J + lambda I
+        self.H_flat = self.H.reshape(-1)
+        self.eye_nv = np.eye(nv).reshape(-1)
+        self.c = np.zeros(nv)  # and -J^T e
+        self.qn = np.zeros(nv)
+        self.norm2 = 0.0  # |e|^2
         self.positions = np.zeros((len(frames), 3))
         self.quats = np.zeros((len(frames), 4))
         self.pos = 0.0
@@ -609,7 +618,7 @@ class _Errors:
         mujoco.mj_kinematics(model, data)
         if jacobian:
             mujoco.mj_comPos(model, data)
-        pos = rot = 0.0
+        pos = rot = norm2 = 0.0
         quat, neg, dq = self._quat, self._neg, self._dq
         norm3 = mujoco.mju_norm3
         for jac, fid, xpos, xmat, p_t, q_t, e_p, e_r, J_p, J_r in self._items:
@@ -617,14 +626,18 @@ class _Errors:
                 jac(model, data, J_p, J_r, fid)
             if e_p is not None:
                 np.subtract(p_t, xpos, out=e_p)
-                pos = max(pos, norm3(e_p))
+                n = norm3(e_p)
+                norm2 += n * n
+                pos = max(pos, n)
             if e_r is not None:
                 mujoco.mju_mat2Quat(quat, xmat)
                 mujoco.mju_negQuat(neg, quat)
                 mujoco.mju_mulQuat(dq, q_t, neg)
                 mujoco.mju_quat2Vel(e_r, dq, 1.0)
-                rot = max(rot, norm3(e_r))
-        self.pos, self.rot = pos, rot
+                n = norm3(e_r)
+                norm2 += n * n
+                rot = max(rot, n)
+        self.pos, self.rot, self.norm2 = pos, rot, norm2
 
 
 def _clip(p: _Problem, q: FloatArray) -> None:
@@ -635,58 +648,69 @@ def _clip(p: _Problem, q: FloatArray) -> None:
         q[p.adr] = np.minimum(np.maximum(q[p.adr], p.lower), p.upper)
 
 
-def _step(p: _Problem, err: _Errors, q: FloatArray, lam: float) -> FloatArray | None:
-    """The iteration's QP solution ``dq`` (nv,), or None when the backend fails."""
+def _advance(p: _Problem, err: _Errors, q: FloatArray, lam: float) -> bool:
+    """Solve the iteration's QP and apply its step to ``q`` in place (within the limits).
+
+    Returns False when the backend fails (``q`` is then unchanged)."""
     J, e = err.J, err.e
     m, nv = J.shape
     if m <= nv:
         # The unconstrained minimizer in its dual form J^T (J J^T + lambda I)^-1 e: one
-        # (m, m) Cholesky solve (MuJoCo's: a fraction of numpy.linalg.solve's overhead).
+        # (m, m) Cholesky solve, with MuJoCo's routines (a fraction of numpy's per-call
+        # overhead on arrays this small).
         A = err.A
-        np.matmul(J, J.T, out=A)
-        A.flat[:: m + 1] += lam
+        mujoco.mju_mulMatMatT(A, J, J)
+        mujoco.mju_addToScl(err.A_flat, err.eye_flat, lam)
         mujoco.mju_cholFactor(A, 0.0)
         mujoco.mju_cholSolve(err.y, A, e)
-        dq = J.T @ err.y
+        dq = err.dq
+        mujoco.mju_mulMatTVec(dq, J, err.y)
     else:
         H = J.T @ J
         H.flat[:: nv + 1] += lam
         dq = np.linalg.solve(H, J.T @ e)
     if p.simple:
-        lo = p.lower - q
-        hi = p.upper - q
-        if (dq >= lo).all() and (dq <= hi).all():
-            return dq  # inside the bounds: the bounded QP's solution too
+        qn = err.qn
+        np.add(q, dq, out=qn)
+        if (qn >= p.lower).all() and (qn <= p.upper).all():
+            q[:] = qn  # inside the bounds: the bounded QP's solution too
+            return True
         lb, ub = p.lb, p.ub
-        np.minimum(lo, 0.0, out=lb)  # q is inside its limits, so 0 is feasible
-        np.maximum(hi, 0.0, out=ub)
+        np.subtract(p.lower, q, out=lb)
+        np.subtract(p.upper, q, out=ub)
+        np.minimum(lb, 0.0, out=lb)  # q is inside its limits, so 0 is feasible
+        np.maximum(ub, 0.0, out=ub)
     else:
-        if not p.adr.size:
-            return dq
-        qa = q[p.adr]
-        lo = p.lower - qa
-        hi = p.upper - qa
-        d = dq[p.dof]
-        if (d >= lo).all() and (d <= hi).all():
-            return dq
+        if p.adr.size:
+            qa = q[p.adr]
+            lo = p.lower - qa
+            hi = p.upper - qa
+            d = dq[p.dof]
+            inside = bool((d >= lo).all() and (d <= hi).all())
+        else:
+            inside = True
+        if inside:
+            mujoco.mj_integratePos(p.model, q, dq, 1.0)
+            _clip(p, q)
+            return True
         lb, ub = p.lb, p.ub
         lb[p.dof] = np.minimum(lo, 0.0)
         ub[p.dof] = np.maximum(hi, 0.0)
-    H = J.T @ J
-    H.flat[:: nv + 1] += max(lam, 1e-9)
-    c = -(J.T @ e)
+    H, c = err.H, err.c
+    mujoco.mju_mulMatTMat(H, J, J)
+    mujoco.mju_addToScl(err.H_flat, err.eye_nv, max(lam, 1e-9))
+    mujoco.mju_mulMatTVec(c, J, e)
+    np.negative(c, out=c)
     res = p.backend.solve(H, c, lb, ub, check=False)
     if not res.found or res.x is None or not np.isfinite(res.x).all():
-        return None
-    return np.minimum(np.maximum(res.x, lb), ub)
-
-
-def _integrate(p: _Problem, q: FloatArray, dq: FloatArray) -> None:
+        return False
+    step = np.minimum(np.maximum(res.x, lb), ub)
     if p.simple:
-        q += dq
+        q += step
     else:
-        mujoco.mj_integratePos(p.model, q, dq, 1.0)
-    _clip(p, q)
+        mujoco.mj_integratePos(p.model, q, step, 1.0)
+    _clip(p, q)  # rounding: q + (upper - q) can exceed upper by an ulp
+    return True
 
 
 def _solve(
@@ -751,7 +775,7 @@ def _solve(
             if perf() > deadline:
                 out_of_time = True
                 break
-            norm2 = float(err.e.dot(err.e))
+            norm2 = err.norm2
             if k >= window and norm2 > ratio2 * history[k - window]:
                 break  # stalled: restart
             history.append(norm2)
@@ -761,12 +785,10 @@ def _solve(
                 lam = damping
             else:
                 lam = _NR_DAMPING
-            dq = _step(p, err, q, lam)
             iterations += 1
-            if dq is None:
+            if not _advance(p, err, q, lam):
                 message = "the QP backend failed on an iteration; "
                 break
-            _integrate(p, q, dq)
         if out_of_time:
             break
     why = (

@@ -10,9 +10,9 @@ length 1 m; every joint limited to +-2.5 rad), N = 7, 15, 30, 60, 120. The probl
 usual one: one ``qpik.FrameTask`` on the tip site (position and orientation, tracking a
 5 cm circle), a ``qpik.PostureTask``, and qpik's default limits (joint position and
 velocity limits, 3 rad/s). Each backend ticks its own controller from the same start
-along the same trajectory; the tick time is ``Controller.step`` wall clock, median and
-p95 over the measured ticks (after 10 warm-up ticks). Ratio: the backend's median over
-the fastest backend's median at that N.
+along the same trajectory, interleaved tick by tick; the tick time is
+``Controller.step`` wall clock, median and p95 over the measured ticks (after 10 warm-up
+ticks). Ratio: the backend's median over the fastest backend's median at that N.
 """
 
 from __future__ import annotations
@@ -72,28 +72,32 @@ def run_size(n: int, backends: list[str], ticks: int) -> dict[str, Any]:
     R0 = mink.SO3.from_matrix(data.site_xmat[sid].reshape(3, 3))
     vel = {f"j{i}": 3.0 for i in range(n)}
     out: dict[str, Any] = {"n": n, "backends": {}}
+    runs = []
     for name in backends:
         frame = qpik.FrameTask("tip", "site", position_cost=1.0, orientation_cost=0.1)
         posture = qpik.PostureTask(model, cost=1e-3)
         posture.set_target(q0)
         limits = qpik.default_limits(model, velocity_limits=vel)
         ctrl = qpik.Controller(model, tasks=[frame, posture], limits=limits, solver=name, q0=q0)
-        times: list[float] = []
-        bad = 0
-        for k in range(WARMUP + ticks):
-            a = 2 * np.pi * k * DT
-            target = p0 + 0.05 * np.array([np.cos(a) - 1.0, np.sin(a), 0.0])
-            frame.set_target(mink.SE3.from_rotation_and_translation(R0, target))
+        runs.append((name, frame, ctrl, [], [0]))
+    # Interleaved tick by tick, so the machine's noise hits every backend alike.
+    for k in range(WARMUP + ticks):
+        a = 2 * np.pi * k * DT
+        target = p0 + 0.05 * np.array([np.cos(a) - 1.0, np.sin(a), 0.0])
+        T = mink.SE3.from_rotation_and_translation(R0, target)
+        for _, frame, ctrl, times, bad in runs:
+            frame.set_target(T)
             t0 = time.perf_counter()
             res = ctrl.step(dt=DT)
             dt = time.perf_counter() - t0
             if k >= WARMUP:
                 times.append(dt)
-                bad += res.status is not qpik.Status.OK
+                bad[0] += res.status is not qpik.Status.OK
+    for name, _, _, times, bad in runs:
         out["backends"][name] = {
             "median": statistics.median(times),
             "p95": float(np.percentile(times, 95)),
-            "non_ok": bad,
+            "non_ok": bad[0],
         }
     return out
 

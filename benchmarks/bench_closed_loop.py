@@ -82,7 +82,7 @@ def run(*, ticks: int | None, specs: list[str] | None = None) -> list[dict[str, 
 def table(rows: list[dict[str, Any]]) -> str:
     kin = {r["spec"]: r["tick_med"] for r in rows if r["mode"] == "kinematic"}
     lines = [
-        "| spec | mode | nv | ticks | max position error [m] | max orientation error [rad] "
+        "| spec | mode | nv | ticks | max position / CoM error [m] | max orientation error [rad] "
         "| limit violations (max [rad]) | non-OK ticks | tick median [µs] | tick p99 [µs] "
         "| tick / kinematic tick | acceptance |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
@@ -91,13 +91,17 @@ def table(rows: list[dict[str, Any]]) -> str:
         ratio = r["tick_med"] / kin[r["spec"]] if r["spec"] in kin else math.nan
         statuses = ", ".join(f"{k} {v}" for k, v in r["statuses"].items())
         lines.append(
-            f"| {r['spec']} | {r['mode']} | {r['nv']} | {r['ticks']} | {r['pos']:.2e} "
-            f"| {r['rot']:.2e} | {r['violations']} ({r['max_violation']:.1e}) "
+            f"| {r['spec']} | {r['mode']} | {r['nv']} | {r['ticks']} | {_num(r['pos'])} "
+            f"| {_num(r['rot'])} | {r['violations']} ({r['max_violation']:.1e}) "
             f"| {r['non_ok']}{f' ({statuses})' if statuses else ''} "
             f"| {r['tick_med'] * 1e6:.0f} | {r['tick_p99'] * 1e6:.0f} | {ratio:.2f} "
             f"| {'pass' if r['passed'] else 'FAIL'} |"
         )
     return "\n".join(lines)
+
+
+def _num(x: float) -> str:
+    return "-" if math.isnan(x) else f"{x:.2e}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
             f"varies); Python {platform.python_version()}; qpik {qpik.__version__}, "
             f"mujoco {mujoco.__version__}, numpy {np.__version__}, "
             f"mink {_ver('mink')}, daqp {_ver('daqp')}\n\n"
-            "Errors are the largest frame errors after each spec's settling time; a limit "
+            "Errors are the largest frame (and CoM) errors after each spec's settling time; "
+            "- : no such task. A limit "
             "violation is a sample beyond a joint range by more than 1e-8; the last column "
             "is the spec's own acceptance (`qpik run`'s verdict). Tick ratio: this mode's "
             "median tick / the kinematic median tick of the same spec.\n\n"

@@ -713,6 +713,64 @@ def _advance(p: _Problem, err: _Errors, q: FloatArray, lam: float) -> bool:
     return True
 
 
+class _Stop(enum.Enum):
+    """Why one search ended."""
+
+    CONVERGED = "converged"
+    EXHAUSTED = "iteration limit"
+    STALLED = "stalled"
+    TIME = "time limit"
+    BACKEND = "backend failure"
+
+
+@dataclass
+class _Best:
+    """The best configuration seen over the searches of one solve, and the counters."""
+
+    q: FloatArray
+    cost: float = math.inf  # max(position error / tolerance, orientation error / tolerance)
+    pos: float = math.inf
+    rot: float = math.inf
+    iterations: int = 0
+
+
+def _search(p: _Problem, s: _Settings, best: _Best, deadline: float) -> _Stop:
+    """Iterate from ``p.data.qpos`` (in place) until convergence, a stall, the iteration
+    or time limit; record the best configuration in ``best``."""
+    err, q = p.errors, p.data.qpos
+    ptol, rtol = s.position_tolerance, s.orientation_tolerance
+    window, ratio2 = s.stall_window, s.stall_ratio**2
+    method, damping, gain = s.method, s.damping, s.lm_gain
+    max_k = s.max_iterations
+    perf = time.perf_counter
+    history: list[float] = []
+    for k in range(max_k + 1):
+        err.update(p, k < max_k)
+        cost = max(err.pos / ptol, err.rot / rtol)  # 1: at tolerance
+        if cost < best.cost:
+            best.cost, best.pos, best.rot, best.q = cost, err.pos, err.rot, q.copy()
+            if cost <= 1.0:
+                return _Stop.CONVERGED
+        if k == max_k:
+            return _Stop.EXHAUSTED
+        if perf() > deadline:
+            return _Stop.TIME
+        norm2 = err.norm2
+        if k >= window and norm2 > ratio2 * history[k - window]:
+            return _Stop.STALLED
+        history.append(norm2)
+        if method is Method.LM:
+            lam = gain * norm2 + damping
+        elif method is Method.DLS:
+            lam = damping
+        else:
+            lam = _NR_DAMPING
+        best.iterations += 1
+        if not _advance(p, err, q, lam):
+            return _Stop.BACKEND
+    return _Stop.EXHAUSTED  # not reached: the loop returns at k == max_k
+
+
 def _solve(
     p: _Problem,
     targets: Sequence[_Target],
@@ -729,19 +787,14 @@ def _solve(
             err.quats[i] = t.quat
     # The iterate lives in the problem's MjData: no copy in and out per iteration.
     q = p.data.qpos
-    ptol, rtol = s.position_tolerance, s.orientation_tolerance
+    q[:] = q_init
+    _clip(p, q)
+    best = _Best(q.copy())
     deadline = start + s.time_limit
-    window, ratio2 = s.stall_window, s.stall_ratio**2
-    method, damping, gain = s.method, s.damping, s.lm_gain
-    max_k = s.max_iterations
-    best_q = q_init.copy()
-    _clip(p, best_q)
-    best_cost = best_pos = best_rot = math.inf
-    iterations = restarts = 0
-    message = ""
-    out_of_time = False
     rng: np.random.Generator | None = None
-    perf = time.perf_counter
+    restarts = 0
+    backend_failed = False
+    stop = _Stop.EXHAUSTED
     for attempt in range(s.max_restarts + 1):
         if attempt:
             restarts = attempt
@@ -749,84 +802,34 @@ def _solve(
                 rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
             q[:] = q_init
             q[p.sample_adr] = rng.uniform(p.sample_lo, p.sample_hi)
-        else:
-            q[:] = best_q
-        history: list[float] = []
-        for k in range(max_k + 1):
-            err.update(p, k < max_k)
-            # The cost that ranks configurations: 1 is "at tolerance".
-            cost = max(err.pos / ptol, err.rot / rtol)
-            if cost < best_cost:
-                best_cost, best_pos, best_rot = cost, err.pos, err.rot
-                best_q = q.copy()
-                if cost <= 1.0:
-                    return _result(
-                        True,
-                        best_q,
-                        iterations,
-                        restarts,
-                        best_pos,
-                        best_rot,
-                        start,
-                        f"converged after {iterations} iterations and {restarts} restarts",
-                    )
-            if k == max_k:
-                break
-            if perf() > deadline:
-                out_of_time = True
-                break
-            norm2 = err.norm2
-            if k >= window and norm2 > ratio2 * history[k - window]:
-                break  # stalled: restart
-            history.append(norm2)
-            if method is Method.LM:
-                lam = gain * norm2 + damping
-            elif method is Method.DLS:
-                lam = damping
-            else:
-                lam = _NR_DAMPING
-            iterations += 1
-            if not _advance(p, err, q, lam):
-                message = "the QP backend failed on an iteration; "
-                break
-        if out_of_time:
+        stop = _search(p, s, best, deadline)
+        if stop is _Stop.CONVERGED:
+            message = f"converged after {best.iterations} iterations and {restarts} restarts"
+            return _result(True, best, restarts, start, message)
+        if stop is _Stop.TIME:
             break
+        backend_failed |= stop is _Stop.BACKEND
     why = (
         f"time limit {s.time_limit:g} s reached after {restarts} restarts"
-        if out_of_time
-        else f"no convergence in {s.max_restarts + 1} searches of at most {max_k} iterations"
+        if stop is _Stop.TIME
+        else f"no convergence in {s.max_restarts + 1} searches of at most "
+        f"{s.max_iterations} iterations"
     )
-    return _result(
-        False,
-        best_q,
-        iterations,
-        restarts,
-        best_pos,
-        best_rot,
-        start,
-        f"{message}{why}; best errors {best_pos:.3g} m, {best_rot:.3g} rad",
-    )
+    failed = "the QP backend failed in a search; " if backend_failed else ""
+    message = f"{failed}{why}; best errors {best.pos:.3g} m, {best.rot:.3g} rad"
+    return _result(False, best, restarts, start, message)
 
 
-def _result(
-    success: bool,
-    q: FloatArray,
-    iterations: int,
-    restarts: int,
-    pos: float,
-    rot: float,
-    start: float,
-    message: str,
-) -> PoseResult:
-    q = q.copy()
+def _result(success: bool, best: _Best, restarts: int, start: float, message: str) -> PoseResult:
+    q = best.q.copy()
     q.flags.writeable = False
     return PoseResult(
         success=success,
         q=q,
-        iterations=iterations,
+        iterations=best.iterations,
         restarts=restarts,
-        position_error=pos,
-        orientation_error=rot,
+        position_error=best.pos,
+        orientation_error=best.rot,
         time=time.perf_counter() - start,
         message=message,
     )

@@ -249,7 +249,7 @@ def test_bad_targets_raise(target: object, error: type, match: str) -> None:
 
 def test_unknown_frame_lists_the_frames() -> None:
     model = qpik.load_model("panda")
-    with pytest.raises(qpik.FrameNotFound, match=r"did you mean 'tcp'\?.*frames: flange, tcp"):
+    with pytest.raises(qpik.FrameNotFound, match=r"did you mean 'tcp'\?.*frames: 'flange', 'tcp'"):
         qpik.solve_pose(model, {"tcpp": np.zeros(3)})
     with pytest.raises(LookupError):  # also the builtin category
         qpik.solve_pose(model, {"nope": np.zeros(3)})
@@ -322,7 +322,7 @@ def test_cli_ik_failures(capsys: pytest.CaptureFixture[str]) -> None:
     assert "success: False" in out
     assert "q: " in out
     assert cli.main(["ik", "panda", "--frame", "nope", "--pose", "0.5,0,0.4"]) == 2
-    assert "no site, body or geom named 'nope'" in capsys.readouterr().err
+    assert "frame 'nope' not found in the model" in capsys.readouterr().err
     assert cli.main(["ik", "panda", "--frame", "tcp", "--pose", "0.5,0,0.4,0,0,0,0"]) == 2
     assert "quaternion norm 0" in capsys.readouterr().err
     assert cli.main(["ik", "panda", "--frame", "tcp", "--pose", "0.5,0"]) == 2

@@ -34,8 +34,10 @@ drawn uniformly within the joint limits, up to ``max_restarts`` times and within
 ``time_limit``. The best configuration seen is returned, so an unreachable target gives
 ``success=False`` with the closest configuration found and its error.
 
-The built problem (a private ``MjData``, frame ids, the limit table, the backend) is cached
-per model, frames and method, weakly keyed by the model.
+The built problem (a private ``MjData``, frame ids, the limit table, preallocated arrays,
+the backend) is cached per model, frames (with their kinds of target) and backend, weakly
+keyed by the model. Because the problem owns that ``MjData``, calls on the same model
+must not run concurrently (use one model per thread).
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from .._errors import InvalidInput, InvalidState, InvalidTarget, did_you_mean, listing
+from .._errors import FrameNotFound, InvalidInput, InvalidState, InvalidTarget, did_you_mean
 from ..model.frames import KINDS, frame_names, kinds_named, resolve_frame
 from .backends.base import Backend
 from .backends.registry import make_backend, resolve_name
@@ -177,20 +179,13 @@ def _split_target(name: str, target: Any, orientation_only: bool) -> tuple[Any, 
 
 
 def _frame_kind(model: mujoco.MjModel, name: Any) -> str:
+    """The kind of the frame called ``name``: site, else body, else geom (as in specs)."""
     if not isinstance(name, str):
         raise InvalidInput(f"frame names must be strings, got {type(name).__name__}")
     found = kinds_named(model, name)
-    if found:
-        return found[0]
-    every = frame_names(model, "site") + frame_names(model, "body")
-    from .._errors import FrameNotFound
-
-    err = FrameNotFound(name, "frame", every)
-    err.args = (
-        f"no site, body or geom named {name!r} in the model{did_you_mean(name, every)} "
-        f"(frames: {listing(every)})",
-    )
-    raise err
+    if not found:
+        raise FrameNotFound(name, "frame", frame_names(model, "site") + frame_names(model, "body"))
+    return found[0]
 
 
 # --------------------------------------------------------------------------------------
@@ -457,10 +452,11 @@ def solve_poses(
         progress = len(items) >= 100 and sys.stderr.isatty()
     if not progress:
         return [solve_pose(model, {frame: t}, q0=q0, seed=rng, **options) for t in items]
+    from rich.console import Console
     from rich.progress import Progress
 
     results: list[PoseResult] = []
-    with Progress(transient=True) as bar:
+    with Progress(console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(f"solve_poses {frame}", total=len(items))
         for t in items:
             results.append(solve_pose(model, {frame: t}, q0=q0, seed=rng, **options))

@@ -19,3 +19,29 @@ def write_section(key: str, text: str) -> None:
     else:
         body = body.rstrip("\n") + "\n\n" + block
     RESULTS.write_text(body)
+
+
+def version(package: str) -> str:
+    """The installed version of ``package``, or ``"not installed"``."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
+
+    try:
+        return _version(package)
+    except PackageNotFoundError:
+        return "not installed"
+
+
+def versions(*packages: str) -> str:
+    """``"Python 3.x; qpik v, mujoco v, numpy v, <package> v, ..."`` for a results header."""
+    import platform
+
+    import mujoco
+    import numpy as np
+
+    import qpik
+
+    base = [f"qpik {qpik.__version__}", f"mujoco {mujoco.__version__}", f"numpy {np.__version__}"]
+    return f"Python {platform.python_version()}; " + ", ".join(
+        base + [f"{p} {version(p)}" for p in packages]
+    )

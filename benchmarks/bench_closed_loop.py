@@ -23,15 +23,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import mujoco
-import numpy as np
-
-import qpik
 from qpik.experiment.loop import Experiment, run_loop
 from qpik.experiment.report.metrics import compute_metrics
 from qpik.experiment.spec import load_spec, shipped_specs
 
 ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+from _results import versions, write_section  # noqa: E402
 
 
 def run_one(name: str, mode: str, *, ticks: int | None) -> dict[str, Any]:
@@ -114,9 +112,6 @@ def main(argv: list[str] | None = None) -> int:
     text = table(rows)
     print(text)
     if not args.no_write:
-        sys.path.insert(0, str(ROOT))
-        from _results import write_section
-
         cmd = "python benchmarks/bench_closed_loop.py" + (
             f" --ticks {args.ticks}" if args.ticks else ""
         )
@@ -124,9 +119,7 @@ def main(argv: list[str] | None = None) -> int:
             "## Closed loop: every shipped spec in each mode\n\n"
             f"Command: `{cmd}` (the specs' full durations; one run each)\n\n"
             f"Machine: 2-core shared CPU ({platform.machine()}, load from other work "
-            f"varies); Python {platform.python_version()}; qpik {qpik.__version__}, "
-            f"mujoco {mujoco.__version__}, numpy {np.__version__}, "
-            f"mink {_ver('mink')}, daqp {_ver('daqp')}\n\n"
+            f"varies); {versions('mink', 'daqp')}\n\n"
             "Errors are the largest frame (and CoM) errors after each spec's settling time; "
             "- : no such task. A limit "
             "violation is a sample beyond a joint range by more than 1e-8; the last column "
@@ -135,15 +128,6 @@ def main(argv: list[str] | None = None) -> int:
         )
         write_section("closed_loop", header + text + "\n")
     return 0
-
-
-def _ver(pkg: str) -> str:
-    from importlib.metadata import version
-
-    try:
-        return version(pkg)
-    except Exception:
-        return "?"
 
 
 if __name__ == "__main__":

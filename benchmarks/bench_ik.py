@@ -52,6 +52,9 @@ import numpy as np
 import qpik
 
 ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+from _results import versions  # noqa: E402
+
 ROBOTS = {"panda": "tcp", "ur5e": "tool"}
 POS_TOL, ROT_TOL = 1e-5, 1e-4
 MINK_ITERATIONS = 200
@@ -354,10 +357,8 @@ def main(argv: list[str] | None = None) -> int:
             f"({args.poses} random reachable poses per robot; whole run {wall:.0f} s)\n\n"
             f"Machine: 2-core shared CPU ({platform.machine()}; other work ran at the same "
             f"time, load average at the end {load}: absolute times are noisy, the ratios of "
-            f"solvers interleaved pose by pose less so); Python {platform.python_version()}; "
-            f"qpik {qpik.__version__}, mujoco {mujoco.__version__}, numpy {np.__version__}, "
-            f"mink {_ver('mink')}, daqp {_ver('daqp')}, roboticstoolbox-python "
-            f"{_ver('roboticstoolbox-python') if rtb else 'not installed'}\n\n"
+            f"solvers interleaved pose by pose less so); "
+            f"{versions('mink', 'daqp', 'roboticstoolbox-python')}\n\n"
             "Success: in the joint limits and within 1e-5 m / 1e-4 rad by forward kinematics "
             "of the returned configuration. ik_LM runs on the toolbox's own Panda for the same "
             "joint configurations (no UR5e row: the comparison the issue asks for is the "
@@ -365,15 +366,6 @@ def main(argv: list[str] | None = None) -> int:
         )
         write_section("ik", header + text + "\n")
     return 0
-
-
-def _ver(pkg: str) -> str:
-    from importlib.metadata import version
-
-    try:
-        return version(pkg)
-    except Exception:
-        return "?"
 
 
 if __name__ == "__main__":

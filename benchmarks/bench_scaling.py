@@ -32,6 +32,9 @@ import numpy as np
 import qpik
 
 ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+from _results import versions, write_section  # noqa: E402
+
 SIZES = (7, 15, 30, 60, 120)
 WARMUP = 10
 DT = 0.005  # [s]
@@ -145,34 +148,19 @@ def main(argv: list[str] | None = None) -> int:
     text = table(rows, backends)
     print(text)
     if not args.no_write:
-        sys.path.insert(0, str(ROOT))
-        from _results import write_section
-
-        versions = ", ".join(f"{p} {_ver(p)}" for p in ("daqp", "osqp", "proxsuite", "quadprog"))
         header = (
             "## Scaling: tick time vs number of joints, per backend\n\n"
             f"Command: `python benchmarks/bench_scaling.py --ticks {args.ticks}` "
             f"(N = {', '.join(map(str, args.sizes))}; {args.ticks} measured ticks per "
             "backend and size, dt = 5 ms)\n\n"
             f"Machine: 2-core shared CPU ({platform.machine()}; other work ran at the same "
-            f"time); Python {platform.python_version()}; qpik {qpik.__version__}, "
-            f"mujoco {mujoco.__version__}, numpy {np.__version__}, mink {_ver('mink')}, "
-            f"{versions}\n\n"
+            f"time); {versions('mink', 'daqp', 'osqp', 'proxsuite', 'quadprog')}\n\n"
             "A chain of N hinges, one FrameTask on the tip (circle) + PostureTask + default "
             "limits (position and velocity). Each cell: median `Controller.step` time and, "
             "in brackets, its ratio to the fastest backend at that N (bold).\n\n"
         )
         write_section("scaling", header + text + "\n")
     return 0
-
-
-def _ver(pkg: str) -> str:
-    from importlib.metadata import version
-
-    try:
-        return version(pkg)
-    except Exception:
-        return "?"
 
 
 if __name__ == "__main__":

@@ -341,3 +341,28 @@ def test_docs_example_runs() -> None:
     res = scope["res"]
     assert isinstance(res, qpik.PoseResult)
     assert res.success
+
+
+def test_start_outside_the_limits_is_clipped_in() -> None:
+    model = qpik.load_model("panda")
+    q0 = model.key_qpos[0].copy()
+    q0[3] = 0.5  # joint4's range is [-3.07, -0.07]
+    res = qpik.solve_pose(model, {"tcp": np.array([0.4, 0.2, 0.5])}, q0=q0)
+    assert res.success, res.message
+    assert _within_limits(model, res.q)
+
+
+@pytest.mark.parametrize("solver", [b.value for b in qpik.available_backends()])
+def test_every_backend_solves_the_bounded_steps(solver: str) -> None:
+    model = qpik.load_model("panda")
+    targets = _random_targets(model, "tcp", 5, seed=21)
+    for T in targets:
+        res = qpik.solve_pose(model, {"tcp": T}, solver=solver)
+        assert res.success, (solver, res.message)
+        assert _within_limits(model, res.q)
+
+
+def test_unknown_backend_raises() -> None:
+    model = qpik.load_model("panda")
+    with pytest.raises(qpik.BackendUnavailable, match="unknown QP backend 'daqpp'"):
+        qpik.solve_pose(model, {"tcp": np.array([0.4, 0.2, 0.5])}, solver="daqpp")

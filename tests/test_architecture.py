@@ -1,6 +1,8 @@
 """The package's layers, checked from its source (docs/architecture.md describes them).
 
-Imports point one way, base <- model <- ik <- experiment <- cli, with no cycle; the
+Imports point one way, base <- model <- kinematics <- ik <- experiment <- cli, with no
+cycle (kinematics may use the model layer's frame lookup; ik may use kinematics, never the
+reverse); the
 concepts the architecture gives one owner are defined once.
 """
 
@@ -16,7 +18,15 @@ from paths import REPO
 
 SRC = REPO / "src" / "qpik"
 
-LAYERS = {"base": 0, "model": 1, "ik": 2, "experiment": 3, "cli": 4, "facade": 5}
+LAYERS = {
+    "base": 0,
+    "model": 1,
+    "kinematics": 2,
+    "ik": 3,
+    "experiment": 4,
+    "cli": 5,
+    "facade": 6,
+}
 """Rank of each layer: a module may import only from layers of lower or equal rank."""
 
 
@@ -32,7 +42,7 @@ def _layer(module: str) -> str:
     if len(parts) == 1 or parts[1] in ("__main__",):
         return "facade"
     top = parts[1]
-    if top in ("model", "ik", "experiment", "cli"):
+    if top in ("model", "kinematics", "ik", "experiment", "cli"):
         return top
     return "base"  # _errors, _status, _gl: imported by every layer
 
@@ -70,7 +80,7 @@ def _graph() -> dict[str, set[str]]:
 
 
 def test_layers_are_folders() -> None:
-    for layer in ("model", "ik", "experiment"):
+    for layer in ("model", "kinematics", "ik", "experiment"):
         assert (SRC / layer / "__init__.py").is_file(), layer
     assert (SRC / "cli.py").is_file()
 

@@ -52,6 +52,13 @@ from .ik.tasks import DampingTask as DampingTask
 from .ik.tasks import FrameTask as FrameTask
 from .ik.tasks import PostureTask as PostureTask
 from .ik.tasks import RelativeFrameTask as RelativeFrameTask
+from .kinematics import DHLink as DHLink
+from .kinematics import DHTable as DHTable
+from .kinematics import JacobianAnalysis as JacobianAnalysis
+from .kinematics import analyze_frame as analyze_frame
+from .kinematics import analyze_jacobian as analyze_jacobian
+from .kinematics import dh_model as dh_model
+from .kinematics import load_dh_table as load_dh_table
 from .model.frames import FrameKind as FrameKind
 from .model.robot import FootInfo as FootInfo
 from .model.robot import FreeJoint as FreeJoint
@@ -74,6 +81,8 @@ __all__ = [
     "CollisionAvoidanceLimit",
     "ComTask",
     "Controller",
+    "DHLink",
+    "DHTable",
     "DampingTask",
     "Experiment",
     "FootInfo",
@@ -85,6 +94,7 @@ __all__ = [
     "InvalidLimit",
     "InvalidState",
     "InvalidTarget",
+    "JacobianAnalysis",
     "KinematicPlant",
     "LimitedJoint",
     "ModelError",
@@ -106,8 +116,12 @@ __all__ = [
     "StepResult",
     "TimeSeries",
     "__version__",
+    "analyze_frame",
+    "analyze_jacobian",
     "available_backends",
     "default_limits",
+    "dh_model",
+    "load_dh_table",
     "load_model",
     "load_robot",
     "load_spec",

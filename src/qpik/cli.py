@@ -11,9 +11,9 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NoReturn
+from typing import Any, NoReturn
 
-from ._errors import QpikError, shorten
+from ._errors import InvalidInput, QpikError, shorten
 
 _Run = Callable[[argparse.Namespace], int]
 _Configure = Callable[[argparse.ArgumentParser], None]
@@ -211,6 +211,181 @@ def _cmd_specs(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------------------
+# qpik dh / workspace (kinematics)
+# ----------------------------------------------------------------------------------------
+
+
+def _configure_dh(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Write the MJCF model of a DH table (TOML, layout in docs/kinematics.md): a body and "
+        "joint per row with its limits, a site per DH frame (frame0..frameN) and a tool "
+        "site, capsule links with inertias from their geometry, a position actuator per "
+        "joint. The model compiles and qpik.Controller drives it directly."
+    )
+    p.add_argument("table", metavar="TABLE", help="DH table file (.toml)")
+    p.add_argument("--out", metavar="FILE", required=True, help="MJCF file to write")
+
+
+@command("dh", help="write the MJCF model of a DH table", configure=_configure_dh)
+def _cmd_dh(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .kinematics import dh_model, dh_to_mjcf, load_dh_table
+
+    table = load_dh_table(args.table)
+    xml = dh_to_mjcf(table)
+    model = dh_model(table)  # compiles: what is written is a valid model
+    out = Path(args.out)
+    if out.is_dir():
+        raise InvalidInput(f"--out {str(out)!r} is a directory, expected a file name")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(xml)
+    kinds = "".join("R" if link.revolute else "P" for link in table.links)
+    print(
+        f"wrote {out}: {table.name}, {table.n} joints ({kinds}), {table.convention.value} DH; "
+        f"sites frame0..frame{table.n} and tool; nq = {model.nq}"
+    )
+    return 0
+
+
+def _configure_workspace(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Monte-Carlo workspace analysis: sample joint space uniformly within the joint "
+        "limits, then estimate the reachable area (planar arms, m^2) or volume (m^3) on a "
+        "voxel grid, the dexterous part (orientation coverage per voxel) and the "
+        "manipulability over the workspace. Writes workspace.json, manipulability.png and "
+        "dexterity.png into DIR."
+    )
+    p.add_argument(
+        "model",
+        metavar="MODEL",
+        help="shipped model name, MJCF path, or a DH table (.toml, sampled vectorised)",
+    )
+    p.add_argument(
+        "--frame",
+        metavar="F",
+        default=None,
+        help="frame to sample (default: the model's first end effector; 'tool' for a table)",
+    )
+    from .model.frames import FRAME_KINDS, FrameKind
+
+    p.add_argument(
+        "--kind", choices=FRAME_KINDS, default=FrameKind.SITE.value, help="frame kind (MJCF)"
+    )
+    p.add_argument("--samples", metavar="N", type=int, default=100_000, help="joint samples")
+    p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed")
+    p.add_argument(
+        "--full-range",
+        action="store_true",
+        help="sample revolute joints over [-pi, pi] instead of their limits",
+    )
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--no-plots", action="store_true", help="write workspace.json only")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+@command(
+    "workspace", help="estimate a model's workspace by sampling", configure=_configure_workspace
+)
+def _cmd_workspace(args: argparse.Namespace) -> int:
+    import math
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    from .kinematics import (
+        estimate_workspace,
+        load_dh_table,
+        sample_dh_workspace,
+        sample_model_workspace,
+        write_workspace,
+    )
+    from .model.robot import load_robot
+
+    if args.samples < 10:
+        raise InvalidInput(f"--samples must be at least 10, got {args.samples}")
+    console = Console(stderr=True)
+    with Progress(
+        BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console, disable=args.quiet
+    ) as bar:
+        job = bar.add_task("samples", total=args.samples)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(job, completed=done)
+
+        if str(args.model).lower().endswith(".toml"):
+            table = load_dh_table(args.model)
+            full = [
+                (-math.pi, math.pi) if lk.revolute else (lk.lower, lk.upper) for lk in table.links
+            ]
+            samples = sample_dh_workspace(
+                table,
+                samples=args.samples,
+                frame=args.frame or "tool",
+                ranges=table.limits() if not args.full_range else full,
+                seed=args.seed,
+                progress=progress,
+            )
+        else:
+            robot = load_robot(args.model)
+            frame = args.frame or (robot.end_effectors[0] if robot.end_effectors else None)
+            if frame is None:
+                raise InvalidInput(
+                    f"{robot.name} names no end effector; give --frame (sites: "
+                    f"{', '.join(robot.sites) or 'none'})"
+                )
+            ranges = None
+            if args.full_range:
+                from .model.frames import resolve_frame
+
+                resolve_frame(robot.model, frame, args.kind)
+                ranges = _full_ranges(robot.model)
+            samples = sample_model_workspace(
+                robot.model,
+                frame,
+                samples=args.samples,
+                kind=args.kind,
+                ranges=ranges,
+                seed=args.seed,
+                progress=progress,
+                name=robot.name,
+            )
+    est = estimate_workspace(samples)
+    files = write_workspace(args.out, samples, est, plots=not args.no_plots)
+    what = "area" if est.planar else "volume"
+    w = est.manipulability
+    print(
+        f"{samples.source} {samples.frame}: {len(samples.points)} samples in "
+        f"{samples.seconds:.2f} s\n"
+        f"{what} {est.measure:.6g} {est.unit} (voxel {est.voxel_size:.4g} m; "
+        f"{est.voxels} voxels, raw {est.measure_raw:.6g} {est.unit})\n"
+        f"dexterous {what} {est.dexterous_measure:.6g} {est.unit} "
+        f"(coverage >= {est.dexterity_threshold:g} of {est.orientation_bins} orientation bins)\n"
+        f"manipulability min {w.min():.4g}, mean {w.mean():.4g}, max {w.max():.4g}\n"
+        f"wrote {', '.join(str(f) for f in files.values())}"
+    )
+    return 0
+
+
+def _full_ranges(model: Any) -> Any:
+    """(n, 2) sampling ranges of the hinge and slide joints: [-pi, pi] for hinges, the
+    range for slides (in :func:`qpik.kinematics.sample_model_workspace`'s joint order)."""
+    import math
+
+    import mujoco
+    import numpy as np
+
+    rows = []
+    for j in range(model.njnt):
+        kind = int(model.jnt_type[j])
+        if kind == int(mujoco.mjtJoint.mjJNT_HINGE):
+            rows.append((-math.pi, math.pi))
+        elif kind == int(mujoco.mjtJoint.mjJNT_SLIDE):
+            rows.append(tuple(model.jnt_range[j]))
+    return np.array(rows)
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (exit 2), like qpik's own."""
 
@@ -223,7 +398,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="qpik",
         description=(
             "QP-based differential inverse kinematics on MuJoCo models. "
-            "Run experiment specs (tasks/*.toml) headless, validate them, list shipped robots."
+            "Run experiment specs (tasks/*.toml) headless, validate them, list shipped robots; "
+            "DH tables to MJCF and workspace analysis."
         ),
     )
     from ._version import __version__

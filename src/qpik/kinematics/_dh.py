@@ -59,9 +59,8 @@ def parse_enum(cls: type[enum.Enum], value: Any, what: str) -> Any:
     names = [str(m.value) for m in cls]
     if isinstance(value, str) and value in names:
         return cls(value)
-    raise InvalidInput(
-        f"unknown {what} {shown(value)}{did_you_mean(str(value), names)} Valid: {', '.join(names)}"
-    )
+    hint = did_you_mean(str(value), names) or "."
+    raise InvalidInput(f"unknown {what} {shown(value)}{hint} Valid: {', '.join(names)}")
 
 
 # ------------------------------------------------------------------------------------------

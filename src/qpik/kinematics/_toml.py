@@ -101,7 +101,7 @@ def dh_table_from_dict(data: Mapping[str, Any], *, source: str = "<DH table>") -
         raise r.fail("angle_unit", f"{unit_name!r} is not one of {', '.join(_UNITS)}")
     unit = _UNITS[unit_name]
     try:
-        convention = parse_enum(Convention, data.get("convention", "standard"), "convention")
+        convention = parse_enum(Convention, data.get("convention", "standard"), "DH convention")
     except InvalidInput as err:
         raise r.fail("convention", str(err)) from None
 

@@ -7,6 +7,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from textbook_arms import pose, set_q
 
 import qpik
 from paths import MODELS
@@ -18,7 +19,6 @@ from qpik.kinematics import (
     planar_2link_ik,
     ur_ik,
 )
-from textbook_arms import pose, set_q
 
 L1, L2 = 0.5, 0.4  # planar_2link's links (read from the model in the workspace test)
 
@@ -41,7 +41,8 @@ def test_two_link_round_trip_over_the_whole_annulus() -> None:
         phi = rng.uniform(-math.pi, math.pi)
         target = r * np.array([math.cos(phi), math.sin(phi)])
         sols = planar_2link_ik(target, l1=L1, l2=L2)
-        assert len(sols) == 2 and sols.reason == ""
+        assert len(sols) == 2
+        assert sols.reason == ""
         assert sols.q[0, 1] == pytest.approx(-sols.q[1, 1])  # elbow one way and the other
         for q in sols:
             worst = max(worst, float(np.abs(fk2(q) - target).max()))
@@ -62,10 +63,12 @@ def test_two_link_boundary_is_one_solution(l1: float, l2: float) -> None:
 
 def test_two_link_unreachable_targets_give_a_reason() -> None:
     far = planar_2link_ik([1.0, 0.2], l1=L1, l2=L2)
-    assert not far and far.q.shape == (0, 2)
+    assert not far
+    assert far.q.shape == (0, 2)
     assert "beyond the reach 0.9 m" in far.reason
     near = planar_2link_ik([0.05, 0.0], l1=L1, l2=L2)
-    assert not near and "inside the inner radius 0.1 m" in near.reason
+    assert not near
+    assert "inside the inner radius 0.1 m" in near.reason
     with pytest.raises(qpik.InvalidInput, match="finite"):
         planar_2link_ik([math.nan, 0.0], l1=L1, l2=L2)
     with pytest.raises(qpik.InvalidInput, match="non-zero"):
@@ -142,7 +145,8 @@ def test_ur_ik_joint_limit_filter_and_references() -> None:
     assert len(kept) == 1
     np.testing.assert_allclose(kept.q[0], q, atol=1e-7)
     none = ur_ik(tight, base.fk(q + 0.5), within_limits=True)
-    assert not none and none.reason == "no solution within the joint limits"
+    assert not none
+    assert none.reason == "no solution within the joint limits"
 
 
 def test_ur_ik_with_base_tool_and_offsets() -> None:
@@ -173,12 +177,14 @@ def test_ur_ik_unreachable_and_wrong_tables() -> None:
     far = np.eye(4)
     far[:3, 3] = [3.0, 0.0, 0.0]
     sols = ur_ik(table, far)
-    assert not sols and sols.reason.startswith("unreachable: ")
+    assert not sols
+    assert sols.reason.startswith("unreachable: ")
     on_axis = np.eye(4)
     on_axis[:3, 3] = [0.0, 0.0, 0.5]
     on_axis[:3, :3] = np.diag([1.0, -1.0, -1.0])
     sols = ur_ik(table, on_axis)  # wrist centre on the base axis, closer than d4
-    assert not sols and "closer than d4" in sols.reason
+    assert not sols
+    assert "closer than d4" in sols.reason
     panda = load_dh_table(MODELS / "panda" / "dh.toml")
     with pytest.raises(qpik.InvalidInput, match="not a UR-family DH table: convention"):
         ur_ik(panda, np.eye(4))

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from textbook_arms import TABLES, random_q
 
 import qpik
 from paths import MODELS
@@ -19,7 +20,6 @@ from qpik.kinematics import (
     load_dh_table,
     loads_dh_table,
 )
-from textbook_arms import TABLES, random_q
 
 
 def literal_fk(table: DHTable, q: np.ndarray) -> list[np.ndarray]:
@@ -58,7 +58,8 @@ def test_conversion_between_conventions_keeps_the_tool_pose(name: str) -> None:
     q = random_q(table, np.random.default_rng(2), 500)
     np.testing.assert_allclose(modified.fk(q), table.fk(q), rtol=0, atol=1e-13)
     np.testing.assert_allclose(back.fk(q), table.fk(q), rtol=0, atol=1e-13)
-    assert table.to_standard() is table and modified.to_modified() is modified
+    assert table.to_standard() is table
+    assert modified.to_modified() is modified
 
 
 def test_revolute_and_prismatic_joint_variables() -> None:
@@ -68,7 +69,8 @@ def test_revolute_and_prismatic_joint_variables() -> None:
             DHLink(a=0.0, alpha=0.0, d=0.1, joint_type="prismatic", lower=0, upper=1),
         )
     )
-    assert t.links[1].joint_type is JointType.PRISMATIC and t.revolute.tolist() == [True, False]
+    assert t.links[1].joint_type is JointType.PRISMATIC
+    assert t.revolute.tolist() == [True, False]
     T = t.fk([math.pi / 2, 0.25])
     np.testing.assert_allclose(T[:3, 3], [0.0, 0.3, 0.35], atol=1e-15)
     assert t.joint_names == ("joint1", "joint2")
@@ -94,7 +96,8 @@ def test_bad_tables_raise_invalid_input(links: tuple, fragment: str) -> None:
     with pytest.raises(qpik.InvalidInput, match=None) as info:
         DHTable(links)
     assert fragment in str(info.value)
-    assert isinstance(info.value, qpik.QpikError) and isinstance(info.value, ValueError)
+    assert isinstance(info.value, qpik.QpikError)
+    assert isinstance(info.value, ValueError)
 
 
 def test_bad_transforms_and_configurations() -> None:
@@ -110,7 +113,7 @@ def test_bad_transforms_and_configurations() -> None:
         t.fk([0.0, 1.0])
     with pytest.raises(qpik.InvalidInput, match=r"q is not finite at index \[0\]"):
         t.fk([float("nan")])
-    with pytest.raises(qpik.InvalidInput, match="DH frame 2 out of range 0..1"):
+    with pytest.raises(qpik.InvalidInput, match=r"DH frame 2 out of range 0\.\.1"):
         t.fk([0.0], frame=2)
     with pytest.raises(qpik.InvalidInput, match="did you mean 'tool'"):
         t.fk([0.0], frame="tol")

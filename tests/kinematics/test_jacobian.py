@@ -6,6 +6,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+from textbook_arms import TABLES, random_q, set_q
 
 import qpik
 from paths import MODELS
@@ -17,7 +18,6 @@ from qpik.kinematics import (
     joint_torques,
     load_dh_table,
 )
-from textbook_arms import TABLES, random_q, set_q
 
 
 def mj_site_jacobian(model: mujoco.MjModel, data: mujoco.MjData, site: str) -> np.ndarray:
@@ -129,7 +129,7 @@ def test_velocity_and_force_mappings() -> None:
 def test_frame_not_in_the_model() -> None:
     model = qpik.load_model("panda")
     data = mujoco.MjData(model)
-    with pytest.raises(qpik.FrameNotFound, match="site 'tcpp' not found.*did you mean 'tcp'"):
+    with pytest.raises(qpik.FrameNotFound, match=r"site 'tcpp' not found.*did you mean 'tcp'"):
         frame_jacobian(model, data, "tcpp")
     with pytest.raises(qpik.FrameNotFound, match="frame type 'joint'"):
         frame_jacobian(model, data, "joint1", kind="joint")

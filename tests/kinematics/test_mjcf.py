@@ -7,10 +7,10 @@ import mink
 import mujoco
 import numpy as np
 import pytest
+from textbook_arms import TABLES, pose, random_q, set_q
 
 import qpik
 from qpik.kinematics import DHTable, dh_model, dh_to_mjcf
-from textbook_arms import TABLES, pose, random_q, set_q
 
 
 @pytest.mark.parametrize("name", sorted(TABLES))
@@ -49,7 +49,8 @@ def test_generated_model_structure(name: str) -> None:
         if link.limited:
             np.testing.assert_array_equal(j.range, [link.lower, link.upper])
         body = model.body(f"link{i + 1}")
-        assert body.mass[0] > 0.01 and (body.inertia > 0).all()
+        assert body.mass[0] > 0.01
+        assert (body.inertia > 0).all()
     # the body carrying joint i in the modified convention *is* DH frame i
     if table.convention.value == "modified":
         data = mujoco.MjData(model)
@@ -78,7 +79,9 @@ def test_the_controller_drives_a_generated_model() -> None:
     data = mujoco.MjData(model)
     set_q(model, data, ctrl.q)
     assert np.linalg.norm(data.site("tool").xpos - target[:3, 3]) < 1e-3
-    np.testing.assert_allclose(table.fk(ctrl.q), pose(data.site("tool").xpos, data.site("tool").xmat), atol=1e-12)
+    np.testing.assert_allclose(
+        table.fk(ctrl.q), pose(data.site("tool").xpos, data.site("tool").xmat), atol=1e-12
+    )
 
 
 def test_physics_holds_a_generated_model() -> None:

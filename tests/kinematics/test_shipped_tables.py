@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from textbook_arms import pose, random_q, set_q
 
 import qpik
 from paths import MODELS
 from qpik.kinematics import dh_model, load_dh_table, rot_z
-from textbook_arms import pose, random_q, set_q
 
 UR5E_BODIES = (
     "shoulder_link",

@@ -239,8 +239,11 @@ def _cmd_dh(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.is_dir():
         raise InvalidInput(f"--out {str(out)!r} is a directory, expected a file name")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(xml)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(xml)
+    except OSError as err:
+        raise InvalidInput(f"cannot write {str(out)!r}: {err.strerror or err}") from err
     kinds = "".join("R" if link.revolute else "P" for link in table.links)
     print(
         f"wrote {out}: {table.name}, {table.n} joints ({kinds}), {table.convention.value} DH; "

@@ -293,14 +293,22 @@ def _plane(points: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray]:
     return True, basis, origin
 
 
-def _occupied(coords: np.ndarray, h: float, low: np.ndarray) -> np.ndarray:
-    """Sorted unique linear voxel keys of (N, d) coordinates at voxel size h."""
-    idx = np.floor((coords - low) / h).astype(np.int64)
-    dims = idx.max(axis=0) + 1
-    key = idx[:, 0]
-    for i in range(1, coords.shape[1]):
-        key = key * dims[i] + idx[:, i]
-    return np.unique(key)
+def _linear(cells: np.ndarray, dims: np.ndarray) -> np.ndarray:
+    """Linear keys of (M, d) non-negative integer cells in a grid of ``dims`` cells."""
+    key = cells[:, 0].copy()
+    for i in range(1, cells.shape[1]):
+        key = key * int(dims[i]) + cells[:, i]
+    return key
+
+
+def _count(cells: np.ndarray) -> int:
+    """Number of distinct (M, d) integer cells."""
+    return len(np.unique(_linear(cells, cells.max(axis=0) + 1)))
+
+
+def _occupied(coords: np.ndarray, h: float, low: np.ndarray) -> int:
+    """Number of occupied voxels of (N, d) coordinates at voxel size h."""
+    return _count(np.floor((coords - low) / h).astype(np.int64))
 
 
 def _orientation_bins(
@@ -356,37 +364,32 @@ def estimate_workspace(
     N = len(coords)
     if voxel_size is None:
         h0 = (float(np.prod(extent)) * per_voxel / N) ** (1.0 / d)
-        occ0 = len(_occupied(coords, h0, low))
+        occ0 = _occupied(coords, h0, low)
         h = (occ0 * h0**d * per_voxel / N) ** (1.0 / d)
     else:
         h = float(voxel_size)
-    occ = len(_occupied(coords, h, low))
-    occ2 = len(_occupied(coords, 2 * h, low))
+    idx = np.floor((coords - low) / h).astype(np.int64)
+    dims = idx.max(axis=0) + 1
+    fine = np.stack(np.unravel_index(np.unique(_linear(idx, dims)), tuple(dims)), axis=1)
+    occ, occ2 = len(fine), _count(fine >> 1)  # the 2h grid, from the occupied h cells
     raw = occ * h**d
     measure = max(0.0, 2.0 * raw - occ2 * (2 * h) ** d)
 
+    # Dexterity voxels of 2^k h: the smallest k giving 3 samples per orientation bin.
     bins, nbins = _orientation_bins(samples, planar, basis)
-    hd = h
-    while N / len(_occupied(coords, hd, low)) < 10 * nbins and hd < float(extent.max()) / 4:
-        hd *= 2
-    idx = np.floor((coords - low) / hd).astype(np.int64)
-    dims = idx.max(axis=0) + 1
-    key = idx[:, 0]
-    for i in range(1, d):
-        key = key * dims[i] + idx[:, i]
-    voxel_keys, inverse = np.unique(key, return_inverse=True)
+    k = 0
+    while N / _count(fine >> k) < 3 * nbins and h * 2**k < float(extent.max()) / 4:
+        k += 1
+    hd = h * 2**k
+    cdims = ((dims - 1) >> k) + 1
+    voxel_keys, inverse = np.unique(_linear(idx >> k, cdims), return_inverse=True)
     pairs = np.unique(inverse.reshape(-1).astype(np.int64) * nbins + bins)
     coverage = np.bincount(pairs // nbins, minlength=len(voxel_keys)) / nbins
-    cells = np.stack(np.unravel_index(voxel_keys, tuple(int(x) for x in dims)), axis=1)
+    cells = np.stack(np.unravel_index(voxel_keys, tuple(cdims)), axis=1)
     centres = low + (cells + 0.5) * hd
     # The dexterous share of the occupied fine voxels, applied to the extrapolated measure
     # (so it never exceeds it, whatever the size of the coarser dexterity voxels).
-    fine = np.unique(np.floor((coords - low) / h).astype(np.int64), axis=0)
-    parent = np.floor((low + (fine + 0.5) * h - low) / hd).astype(np.int64)
-    parent_key = parent[:, 0]
-    for i in range(1, d):
-        parent_key = parent_key * dims[i] + parent[:, i]
-    good = np.isin(parent_key, voxel_keys[coverage >= dexterity_threshold])
+    good = np.isin(_linear(fine >> k, cdims), voxel_keys[coverage >= dexterity_threshold])
     dexterous = measure * float(good.mean())
 
     G = samples.gram if d == 3 else basis.T @ samples.gram @ basis
@@ -458,51 +461,74 @@ def write_workspace(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InvalidInput(f"output {str(out)!r} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
     files = {"workspace": out / "workspace.json"}
-    files["workspace"].write_text(json.dumps(workspace_report(samples, est), indent=2) + "\n")
-    if plots:
-        files.update(_plots(out, samples, est))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        files["workspace"].write_text(json.dumps(workspace_report(samples, est), indent=2) + "\n")
+        if plots:
+            files.update(_plots(out, samples, est))
+    except OSError as err:
+        raise InvalidInput(f"cannot write into {str(out)!r}: {err.strerror or err}") from err
     return files
 
 
+def _image(
+    xy: np.ndarray, values: np.ndarray, *, size: float, reduce: str
+) -> tuple[np.ndarray, list[float]]:
+    """An image of ``values`` binned by (M, 2) positions ``xy`` in pixels of ``size`` [m]
+    (a position at a pixel's centre when the positions are on a grid of that size): the
+    mean or the max per pixel (NaN where empty), and its extent for ``imshow``."""
+    lo = xy.min(axis=0) - size / 2
+    shape = np.floor((xy.max(axis=0) - lo) / size).astype(np.int64) + 1
+    ij = np.minimum(np.floor((xy - lo) / size).astype(np.int64), shape - 1)
+    key = ij[:, 1] * shape[0] + ij[:, 0]
+    img = np.full(int(shape[0] * shape[1]), np.nan)
+    if reduce == "mean":
+        count = np.bincount(key, minlength=img.size)
+        total = np.bincount(key, weights=values, minlength=img.size)
+        np.divide(total, count, out=img, where=count > 0)
+    else:  # max: in ascending order, so the last (largest) value of a pixel stays
+        order = np.argsort(values)
+        img[key[order]] = values[order]
+    hi = lo + shape * size
+    return img.reshape(int(shape[1]), int(shape[0])), [lo[0], hi[0], lo[1], hi[1]]
+
+
 def _plots(out: Path, samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict[str, Path]:
+    """Projections of the workspace as images: the mean manipulability of the samples per
+    pixel, and the best orientation coverage of the dexterity voxels per pixel."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
     coords = (samples.points - est.origin) @ est.basis if est.planar else samples.points
+    centres = est.dexterity_centres  # spatial: basis I and origin 0, world coordinates
     labels = ("u [m]", "v [m]") if est.planar else ("x [m]", "y [m]", "z [m]")
     views = [(0, 1)] if est.planar else [(0, 1), (0, 2), (1, 2)]
-    rng = np.random.default_rng(0)
-    pick = rng.permutation(len(coords))[:50000]
-    pick = pick[np.argsort(est.manipulability[pick])]
     files = {}
-    for name, xy, colour, clabel in (
-        ("manipulability", coords[pick], est.manipulability[pick], "manipulability w"),
-        ("dexterity", est.dexterity_centres, est.dexterity, "orientation coverage"),
+    # pixels no finer than the counting voxels (planar) or half of them (projections of a
+    # volume gather more samples per pixel), so few pixels inside the workspace are empty
+    fine = max(float(np.ptp(coords, axis=0).max()) / 200, est.voxel_size / (1 if est.planar else 2))
+    for name, xy, values, reduce, size, clabel in (
+        ("manipulability", coords, est.manipulability, "mean", fine, "mean manipulability w"),
+        ("dexterity", centres, est.dexterity, "max", est.dexterity_voxel_size, "best coverage"),
     ):
-        fig = Figure(figsize=(5 * len(views), 4.5))
+        fig = Figure(figsize=(6 * len(views), 4.8))
         for k, (i, j) in enumerate(views):
             ax = fig.add_subplot(1, len(views), k + 1)
-            sc = ax.scatter(
-                xy[:, i],
-                xy[:, j],
-                c=colour,
-                s=2 if name == "manipulability" else 12,
-                cmap="viridis",
-                linewidths=0,
+            img, extent = _image(xy[:, [i, j]], values, size=size, reduce=reduce)
+            im = ax.imshow(
+                img, origin="lower", extent=extent, cmap="viridis", interpolation="nearest"
             )
             ax.set_xlabel(labels[i])
             ax.set_ylabel(labels[j])
-            ax.set_aspect("equal", adjustable="datalim")
-            fig.colorbar(sc, ax=ax, label=clabel)
-        unit = est.unit
+            fig.colorbar(im, ax=ax, label=clabel)
         fig.suptitle(
             f"{samples.source} {samples.frame}: {name} "
-            f"({'area' if est.planar else 'volume'} {est.measure:.4g} {unit}, "
-            f"{len(samples.points)} samples)"
+            f"({'area' if est.planar else 'volume'} {est.measure:.4g} {est.unit}, "
+            f"{len(samples.points)} samples)",
+            fontsize=10,
         )
         fig.tight_layout()
         path = out / f"{name}.png"

@@ -474,7 +474,7 @@ def write_workspace(
 
 def _image(
     xy: np.ndarray, values: np.ndarray, *, size: float, reduce: str
-) -> tuple[np.ndarray, list[float]]:
+) -> tuple[np.ndarray, tuple[float, float, float, float]]:
     """An image of ``values`` binned by (M, 2) positions ``xy`` in pixels of ``size`` [m]
     (a position at a pixel's centre when the positions are on a grid of that size): the
     mean or the max per pixel (NaN where empty), and its extent for ``imshow``."""
@@ -491,7 +491,8 @@ def _image(
         order = np.argsort(values)
         img[key[order]] = values[order]
     hi = lo + shape * size
-    return img.reshape(int(shape[1]), int(shape[0])), [lo[0], hi[0], lo[1], hi[1]]
+    extent = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+    return img.reshape(int(shape[1]), int(shape[0])), extent
 
 
 def _plots(out: Path, samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict[str, Path]:

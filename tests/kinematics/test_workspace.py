@@ -77,7 +77,12 @@ def test_dh_and_mujoco_samplers_agree_on_the_panda() -> None:
 
 def test_outputs(tmp_path: Path) -> None:
     model = qpik.load_model("planar_2link")
-    samples = sample_model_workspace(model, "ee", samples=5000, seed=5, name="planar_2link")
+    calls: list[tuple[int, int]] = []
+    samples = sample_model_workspace(
+        model, "ee", samples=5000, seed=5, name="planar_2link", progress=lambda *a: calls.append(a)
+    )
+    assert calls[-1] == (5000, 5000)
+    assert [c[0] for c in calls] == sorted(c[0] for c in calls)
     est = estimate_workspace(samples)
     files = write_workspace(tmp_path / "ws", samples, est)
     assert sorted(files) == ["dexterity", "manipulability", "workspace"]

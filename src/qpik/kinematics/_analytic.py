@@ -31,7 +31,7 @@ from .._errors import InvalidInput
 from ._dh import Convention, DHTable, check_transform, rot_x, rot_z, translation
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class IKSolutions:
     """The solutions of a closed-form IK problem (empty with a reason when there are none)."""
 

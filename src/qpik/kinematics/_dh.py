@@ -205,7 +205,7 @@ def _eye() -> np.ndarray:
     return check_transform(np.eye(4), "identity")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DHTable:
     """A serial chain as a DH table, with its base and tool transforms.
 

@@ -53,7 +53,7 @@ class DirectionKind(str, enum.Enum):
     """A combination of both (its translational share is in ``translational_share``)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LostDirection:
     """One task-space direction the Jacobian cannot produce."""
 
@@ -65,7 +65,7 @@ class LostDirection:
     """``|v part|^2`` of ``vector`` in [0, 1] (1 for a LINEAR layout, 0 for ANGULAR)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class JacobianAnalysis:
     """The SVD facts of one task Jacobian (module doc). Arrays are read-only."""
 

@@ -45,7 +45,7 @@ CHUNK = 65536
 """Samples per vectorised chunk of a DH chain (bounded memory at any sample count)."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WorkspaceSamples:
     """The sampled frame poses (N samples) and what they came from."""
 
@@ -235,7 +235,7 @@ def sample_model_workspace(
 # Estimates
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class WorkspaceEstimate:
     """Area or volume, dexterity and manipulability of a sampled workspace."""
 

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, NoReturn
+from typing import NoReturn
 
 from ._errors import InvalidInput, QpikError, shorten
 
@@ -292,8 +292,6 @@ def _configure_workspace(p: argparse.ArgumentParser) -> None:
     "workspace", help="estimate a model's workspace by sampling", configure=_configure_workspace
 )
 def _cmd_workspace(args: argparse.Namespace) -> int:
-    import math
-
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
@@ -318,15 +316,11 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
             bar.update(job, completed=done)
 
         if str(args.model).lower().endswith(".toml"):
-            table = load_dh_table(args.model)
-            full = [
-                (-math.pi, math.pi) if lk.revolute else (lk.lower, lk.upper) for lk in table.links
-            ]
             samples = sample_dh_workspace(
-                table,
+                load_dh_table(args.model),
                 samples=args.samples,
                 frame=args.frame or "tool",
-                ranges=table.limits() if not args.full_range else full,
+                full_range=args.full_range,
                 seed=args.seed,
                 progress=progress,
             )
@@ -338,18 +332,12 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
                     f"{robot.name} names no end effector; give --frame (sites: "
                     f"{', '.join(robot.sites) or 'none'})"
                 )
-            ranges = None
-            if args.full_range:
-                from .model.frames import resolve_frame
-
-                resolve_frame(robot.model, frame, args.kind)
-                ranges = _full_ranges(robot.model)
             samples = sample_model_workspace(
                 robot.model,
                 frame,
                 samples=args.samples,
                 kind=args.kind,
-                ranges=ranges,
+                full_range=args.full_range,
                 seed=args.seed,
                 progress=progress,
                 name=robot.name,
@@ -369,24 +357,6 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
         f"wrote {', '.join(str(f) for f in files.values())}"
     )
     return 0
-
-
-def _full_ranges(model: Any) -> Any:
-    """(n, 2) sampling ranges of the hinge and slide joints: [-pi, pi] for hinges, the
-    range for slides (in :func:`qpik.kinematics.sample_model_workspace`'s joint order)."""
-    import math
-
-    import mujoco
-    import numpy as np
-
-    rows = []
-    for j in range(model.njnt):
-        kind = int(model.jnt_type[j])
-        if kind == int(mujoco.mjtJoint.mjJNT_HINGE):
-            rows.append((-math.pi, math.pi))
-        elif kind == int(mujoco.mjtJoint.mjJNT_SLIDE):
-            rows.append(tuple(model.jnt_range[j]))
-    return np.array(rows)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -33,7 +33,8 @@ def annulus(l1: float, l2: float) -> float:
 def test_planar_2link_area_matches_the_annulus_within_1_percent() -> None:
     l1, l2 = planar_2link_lengths()
     model = qpik.load_model("planar_2link")
-    samples = sample_model_workspace(model, "ee", samples=100_000, ranges=FULL, seed=1)
+    samples = sample_model_workspace(model, "ee", samples=100_000, full_range=True, seed=1)
+    np.testing.assert_array_equal(samples.ranges, FULL)
     est = estimate_workspace(samples)
     assert est.planar
     assert est.unit == "m^2"
@@ -118,6 +119,8 @@ def test_bad_input() -> None:
         sample_model_workspace(model, "tool", samples=10)
     with pytest.raises(qpik.InvalidInput, match="samples must be a positive integer"):
         sample_model_workspace(model, "ee", samples=0)
+    with pytest.raises(qpik.InvalidInput, match="give ranges or full_range=True, not both"):
+        sample_model_workspace(model, "ee", samples=10, ranges=FULL, full_range=True)
     with pytest.raises(qpik.InvalidInput, match=r"ranges must be finite .* shape \(2, 2\)"):
         sample_model_workspace(model, "ee", samples=10, ranges=[[0, 1]])
     slide = mujoco.MjModel.from_xml_string(

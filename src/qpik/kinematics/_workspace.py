@@ -70,8 +70,15 @@ class WorkspaceSamples:
     """Wall-clock time of the sampling [s]."""
 
 
-def _ranges(given: Any, default: np.ndarray) -> np.ndarray:
+def _ranges(given: Any, default: np.ndarray, revolute: np.ndarray, full_range: bool) -> np.ndarray:
+    """The (n, 2) ranges to sample: ``given``, or the limits (revolute joints over
+    [-pi, pi] with ``full_range``)."""
+    if given is not None and full_range:
+        raise InvalidInput("give ranges or full_range=True, not both")
     if given is None:
+        if full_range:
+            default = default.copy()
+            default[revolute] = (-math.pi, math.pi)
         return default
     arr = np.asarray(given, dtype=float)
     if arr.shape != default.shape or not np.isfinite(arr).all() or (arr[:, 0] >= arr[:, 1]).any():
@@ -98,6 +105,7 @@ def sample_dh_workspace(
     samples: int,
     frame: int | str = "tool",
     ranges: Any = None,
+    full_range: bool = False,
     seed: int = 0,
     progress: Progress | None = None,
 ) -> WorkspaceSamples:
@@ -109,6 +117,7 @@ def sample_dh_workspace(
         frame: DH frame number or ``"tool"``.
         ranges: (n, 2) joint ranges [rad] or [m] to sample instead of the table's limits
             (an unlimited revolute joint is sampled over [-pi, pi]).
+        full_range: Sample every revolute joint over [-pi, pi] instead of its limits.
         seed: Seed of the random generator.
         progress: Called as ``progress(done, total)`` after each chunk.
 
@@ -117,7 +126,7 @@ def sample_dh_workspace(
     """
     n = _check_samples(samples)
     k = table.frame_index(frame)
-    lim = _ranges(ranges, table.limits())
+    lim = _ranges(ranges, table.limits(), table.revolute, full_range)
     rng = np.random.default_rng(seed)
     points, xs, zs = (np.empty((n, 3)) for _ in range(3))
     grams = np.empty((n, 3, 3))
@@ -143,6 +152,7 @@ def sample_model_workspace(
     samples: int,
     kind: FrameKind | str = FrameKind.SITE,
     ranges: Any = None,
+    full_range: bool = False,
     seed: int = 0,
     progress: Progress | None = None,
     name: str = "",
@@ -158,6 +168,7 @@ def sample_model_workspace(
         samples: Number of samples N.
         kind: ``"site"``, ``"body"`` or ``"geom"``.
         ranges: (n, 2) ranges of the sampled joints (in joint order) instead of theirs.
+        full_range: Sample every hinge over [-pi, pi] instead of its range.
         seed: Seed of the random generator.
         progress: Called as ``progress(done, total)`` every few thousand samples.
         name: Model name for the result (default the model's own).
@@ -188,7 +199,8 @@ def sample_model_workspace(
             default[i] = (-math.pi, math.pi)
         else:
             raise InvalidInput(f"slide joint {jname!r} has no range to sample")
-    lim = _ranges(ranges, default)
+    hinge = np.array([int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE) for j in joints])
+    lim = _ranges(ranges, default, hinge, full_range)
     qadr = np.array([model.jnt_qposadr[j] for j in joints])
     dadr = np.array([model.jnt_dofadr[j] for j in joints])
     rng = np.random.default_rng(seed)

@@ -190,3 +190,40 @@ def test_ur_ik_unreachable_and_wrong_tables() -> None:
         ur_ik(panda, np.eye(4))
     with pytest.raises(qpik.InvalidInput, match="T_world_tool rotation is not a rotation"):
         ur_ik(table, np.ones((4, 4)))
+
+
+# Universal Robots, "DH parameters for calculations of kinematics and dynamics":
+# (d1, a2, a3, d4, d5, d6) [m]; the twists are the family's (pi/2, 0, 0, pi/2, -pi/2, 0).
+UR_FAMILY = {
+    "UR3": (0.1519, -0.24365, -0.21325, 0.11235, 0.08535, 0.0819),
+    "UR5": (0.089159, -0.425, -0.39225, 0.10915, 0.09465, 0.0823),
+    "UR10": (0.1273, -0.612, -0.5723, 0.163941, 0.1157, 0.0922),
+    "UR3e": (0.15185, -0.24355, -0.2132, 0.13105, 0.08535, 0.0921),
+    "UR10e": (0.1807, -0.6127, -0.57155, 0.17415, 0.11985, 0.11655),
+    "UR16e": (0.1807, -0.4784, -0.36, 0.17415, 0.11985, 0.11655),
+}
+
+
+@pytest.mark.parametrize("arm", sorted(UR_FAMILY))
+def test_ur_ik_on_the_whole_family(arm: str) -> None:
+    d1, a2, a3, d4, d5, d6 = UR_FAMILY[arm]
+    pi2 = math.pi / 2
+    rows = [
+        (d1, 0.0, pi2),
+        (0.0, a2, 0.0),
+        (0.0, a3, 0.0),
+        (d4, 0.0, pi2),
+        (d5, 0.0, -pi2),
+        (d6, 0.0, 0.0),
+    ]
+    table = DHTable(tuple(DHLink(a=a, alpha=al, d=d) for d, a, al in rows), name=arm)
+    rng = np.random.default_rng(23)
+    for _ in range(50):
+        q = rng.uniform(-math.pi, math.pi, 6)
+        T = table.fk(q)
+        sols = ur_ik(table, T)
+        assert _angle_diff(sols.q, q).max(axis=1).min() < 1e-7
+        for s in sols:
+            p, r = _pose_error(table.fk(s), T)
+            assert p < 1e-9
+            assert r < 1e-9

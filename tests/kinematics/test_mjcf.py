@@ -10,7 +10,9 @@ import pytest
 from textbook_arms import TABLES, pose, random_q, set_q
 
 import qpik
-from qpik.kinematics import DHTable, dh_model, dh_to_mjcf
+from dh_arms import dh_model as reference_model
+from dh_arms import random_dh
+from qpik.kinematics import DHLink, DHTable, dh_jacobian, dh_model, dh_to_mjcf
 
 
 @pytest.mark.parametrize("name", sorted(TABLES))
@@ -109,3 +111,43 @@ def test_unlimited_joints_write_no_range() -> None:
     table = DHTable(TABLES["puma560-modified"]().links)
     model = dh_model(table)
     assert not model.jnt_limited.any()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_tables_against_the_independent_writer_in_tests(seed: int) -> None:
+    """Random DH arms (tests/dh_arms.py, standard convention, ~1 prismatic joint in 5):
+    this table's FK and Jacobian equal MuJoCo's on tests/dh_arms.py's own MJCF writer (an
+    independent implementation) and on ours, in both conventions."""
+    rng = np.random.default_rng(seed)
+    joints = random_dh(rng, int(rng.integers(3, 9)))
+    table = DHTable(
+        tuple(
+            DHLink(
+                j.a,
+                j.alpha,
+                j.d,
+                j.theta,
+                "prismatic" if j.prismatic else "revolute",
+                lower=j.lower,
+                upper=j.upper,
+            )
+            for j in joints
+        )
+    )
+    models = [reference_model(joints), dh_model(table), dh_model(table.to_modified())]
+    datas = [mujoco.MjData(m) for m in models]
+    q = random_q(table, rng, 100)
+    T, J = table.fk(q), dh_jacobian(table, q)
+    worst = 0.0
+    for k in range(len(q)):
+        for m, d in zip(models, datas, strict=True):
+            set_q(m, d, q[k])
+            s = d.site("tool")
+            Jm = np.zeros((6, m.nv))
+            mujoco.mj_jacSite(m, d, Jm[:3], Jm[3:], s.id)
+            worst = max(
+                worst,
+                float(np.abs(pose(s.xpos, s.xmat) - T[k]).max()),
+                float(np.abs(Jm - J[k]).max()),
+            )
+    assert worst < 1e-12, worst

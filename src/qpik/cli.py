@@ -288,6 +288,10 @@ def _configure_workspace(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+_MAX_SAMPLES = 20_000_000
+"""Largest ``qpik workspace --samples`` (the samples are kept in memory)."""
+
+
 @command(
     "workspace", help="estimate a model's workspace by sampling", configure=_configure_workspace
 )
@@ -296,6 +300,7 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     from .kinematics import (
+        check_out_dir,
         estimate_workspace,
         load_dh_table,
         sample_dh_workspace,
@@ -304,8 +309,12 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     )
     from .model.robot import load_robot
 
-    if args.samples < 10:
-        raise InvalidInput(f"--samples must be at least 10, got {args.samples}")
+    if not 10 <= args.samples <= _MAX_SAMPLES:
+        raise InvalidInput(
+            f"--samples must be between 10 and {_MAX_SAMPLES} (about 150 bytes of memory "
+            f"each), got {args.samples}"
+        )
+    check_out_dir(args.out)
     console = Console(stderr=True)
     with Progress(
         BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console, disable=args.quiet

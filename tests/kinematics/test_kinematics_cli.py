@@ -112,7 +112,8 @@ def test_workspace_of_a_dh_table_and_an_mjcf_path(
     [
         (["panda", "--frame", "tcpp"], "site 'tcpp' not found in the model; did you mean 'tcp'?"),
         (["pandaa"], "unknown robot model 'pandaa'; did you mean 'panda'?"),
-        (["panda", "--samples", "3"], "--samples must be at least 10"),
+        (["panda", "--samples", "3"], "--samples must be between 10 and 20000000"),
+        (["panda", "--samples", "30000000"], "--samples must be between 10 and 20000000"),
         (
             [str(MODELS / "planar_2link" / "planar_2link.xml")],
             "names no end effector; give --frame",
@@ -135,3 +136,14 @@ def test_help_lists_the_new_commands(capsys: pytest.CaptureFixture[str]) -> None
     text, _ = capsys.readouterr()
     assert "dh" in text
     assert "workspace" in text
+
+
+def test_workspace_out_is_a_file_fails_before_sampling(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    file = tmp_path / "taken"
+    file.write_text("")
+    assert cli.main(["workspace", "panda", "--out", str(file), "--quiet"]) == 2
+    out, err = capsys.readouterr()
+    assert "exists and is not a directory" in err
+    assert out == ""  # no samples were taken

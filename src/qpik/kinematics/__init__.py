@@ -37,6 +37,7 @@ from ._toml import load_dh_table as load_dh_table
 from ._toml import loads_dh_table as loads_dh_table
 from ._workspace import WorkspaceEstimate as WorkspaceEstimate
 from ._workspace import WorkspaceSamples as WorkspaceSamples
+from ._workspace import check_out_dir as check_out_dir
 from ._workspace import estimate_workspace as estimate_workspace
 from ._workspace import sample_dh_workspace as sample_dh_workspace
 from ._workspace import sample_model_workspace as sample_model_workspace
@@ -58,6 +59,7 @@ __all__ = [
     "analyze_dh",
     "analyze_frame",
     "analyze_jacobian",
+    "check_out_dir",
     "check_ur_family",
     "dh_jacobian",
     "dh_model",

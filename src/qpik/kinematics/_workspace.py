@@ -465,14 +465,21 @@ def workspace_report(samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict[
     }
 
 
+def check_out_dir(out: str | Path) -> Path:
+    """``out`` as a Path; :class:`InvalidInput` if it exists and is not a directory (check
+    it before sampling, not after)."""
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise InvalidInput(f"output {str(path)!r} exists and is not a directory")
+    return path
+
+
 def write_workspace(
     out: str | Path, samples: WorkspaceSamples, est: WorkspaceEstimate, *, plots: bool = True
 ) -> dict[str, Path]:
     """Write ``workspace.json`` (and, with ``plots``, ``manipulability.png`` and
     ``dexterity.png``) into folder ``out`` (created); return the files by name."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InvalidInput(f"output {str(out)!r} exists and is not a directory")
+    out = check_out_dir(out)
     files = {"workspace": out / "workspace.json"}
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -23,6 +23,9 @@ from ._jacobian import frame_velocity as frame_velocity
 from ._jacobian import joint_torques as joint_torques
 from ._mjcf import dh_model as dh_model
 from ._mjcf import dh_to_mjcf as dh_to_mjcf
+from ._sampling import WorkspaceSamples as WorkspaceSamples
+from ._sampling import sample_dh_workspace as sample_dh_workspace
+from ._sampling import sample_model_workspace as sample_model_workspace
 from ._singularity import DirectionKind as DirectionKind
 from ._singularity import JacobianAnalysis as JacobianAnalysis
 from ._singularity import LostDirection as LostDirection
@@ -36,13 +39,10 @@ from ._toml import dh_table_from_dict as dh_table_from_dict
 from ._toml import load_dh_table as load_dh_table
 from ._toml import loads_dh_table as loads_dh_table
 from ._workspace import WorkspaceEstimate as WorkspaceEstimate
-from ._workspace import WorkspaceSamples as WorkspaceSamples
-from ._workspace import check_out_dir as check_out_dir
 from ._workspace import estimate_workspace as estimate_workspace
-from ._workspace import sample_dh_workspace as sample_dh_workspace
-from ._workspace import sample_model_workspace as sample_model_workspace
-from ._workspace import workspace_report as workspace_report
-from ._workspace import write_workspace as write_workspace
+from ._workspace_output import check_out_dir as check_out_dir
+from ._workspace_output import workspace_report as workspace_report
+from ._workspace_output import write_workspace as write_workspace
 
 __all__ = [
     "Convention",

@@ -7,6 +7,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from textbook_arms import planar_2link_lengths
 
 import qpik
 from paths import MODELS
@@ -23,14 +24,6 @@ from qpik.kinematics import (
     manipulability,
     singularity_damping,
 )
-
-
-def planar_2link_lengths() -> tuple[float, float]:
-    """l1, l2 [m] of the shipped planar_2link, read from its MJCF."""
-    model = qpik.load_model("planar_2link")
-    l1 = float(np.linalg.norm(model.body("link2").pos))
-    l2 = float(np.linalg.norm(model.site("ee").pos))
-    return l1, l2
 
 
 def planar_2link_table() -> DHTable:

@@ -9,7 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from test_singularity import planar_2link_lengths
+from textbook_arms import planar_2link_lengths
 
 import qpik
 from paths import MODELS

@@ -15,6 +15,7 @@ import math
 import mujoco
 import numpy as np
 
+import qpik
 from qpik.kinematics import DHLink, DHTable, JointType, transform_from_xyz_rpy
 
 PI = math.pi
@@ -102,3 +103,12 @@ def set_q(model: mujoco.MjModel, data: mujoco.MjData, q: np.ndarray) -> None:
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
+
+
+def planar_2link_lengths() -> tuple[float, float]:
+    """l1, l2 [m] of the shipped planar_2link, read from its MJCF (joint 2's body offset
+    and the ``ee`` site's offset in link 2)."""
+    model = qpik.load_model("planar_2link")
+    l1 = float(np.linalg.norm(model.body("link2").pos))
+    l2 = float(np.linalg.norm(model.site("ee").pos))
+    return l1, l2

@@ -213,7 +213,7 @@ class DHTable:
     parameter or limit, or an invalid transform raise :class:`qpik.InvalidInput`.
 
     Attributes are read-only; ``T_world_base`` and ``T_flange_tool`` are read-only
-    (4, 4) arrays.
+    (4, 4) arrays. Tables compare by identity.
     """
 
     links: tuple[DHLink, ...]

@@ -223,7 +223,11 @@ def _configure_dh(p: argparse.ArgumentParser) -> None:
         "site, capsule links with inertias from their geometry, a position actuator per "
         "joint. The model compiles and qpik.Controller drives it directly."
     )
-    p.add_argument("table", metavar="TABLE", help="DH table file (.toml)")
+    p.add_argument(
+        "table",
+        metavar="TABLE",
+        help="DH table file (.toml) or a shipped table's name (panda, ur5e)",
+    )
     p.add_argument("--out", metavar="FILE", required=True, help="MJCF file to write")
 
 

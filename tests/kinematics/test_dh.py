@@ -19,6 +19,7 @@ from qpik.kinematics import (
     dh_table_from_dict,
     load_dh_table,
     loads_dh_table,
+    shipped_dh_tables,
 )
 
 
@@ -185,6 +186,21 @@ def test_bad_toml_gives_a_clear_error(text: str, fragment: str) -> None:
         loads_dh_table(text, source="arm.toml")
     assert fragment in str(info.value)
     assert str(info.value).startswith("arm.toml")
+
+
+def test_shipped_tables_by_name() -> None:
+    assert shipped_dh_tables() == ["panda", "ur5e"]
+    assert load_dh_table("panda").n == 7
+    np.testing.assert_array_equal(
+        load_dh_table("ur5e").fk(np.zeros(6)),
+        load_dh_table(MODELS / "ur5e" / "dh.toml").fk(np.zeros(6)),
+    )
+    with pytest.raises(qpik.InvalidInput, match="no shipped DH table 'pand'; did you mean 'panda'"):
+        load_dh_table("pand")
+    with pytest.raises(
+        qpik.InvalidInput, match=r"no shipped DH table 'humanoid'\. Shipped tables: panda, ur5e"
+    ):
+        load_dh_table("humanoid")
 
 
 def test_missing_file_and_non_table() -> None:

@@ -38,6 +38,7 @@ from ._singularity import singularity_damping as singularity_damping
 from ._toml import dh_table_from_dict as dh_table_from_dict
 from ._toml import load_dh_table as load_dh_table
 from ._toml import loads_dh_table as loads_dh_table
+from ._toml import shipped_dh_tables as shipped_dh_tables
 from ._workspace import WorkspaceEstimate as WorkspaceEstimate
 from ._workspace import estimate_workspace as estimate_workspace
 from ._workspace_output import check_out_dir as check_out_dir
@@ -77,6 +78,7 @@ __all__ = [
     "rot_z",
     "sample_dh_workspace",
     "sample_model_workspace",
+    "shipped_dh_tables",
     "singularity_damping",
     "transform_from_xyz_rpy",
     "translation",

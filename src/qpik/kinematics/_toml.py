@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import InvalidInput, did_you_mean, shown
+from ..model.resources import data_dir
 from ._dh import Convention, DHLink, DHTable, JointType, parse_enum, transform_from_xyz_rpy
 
 if sys.version_info >= (3, 11):
@@ -153,14 +154,36 @@ def dh_table_from_dict(data: Mapping[str, Any], *, source: str = "<DH table>") -
         raise r.fail("", str(err)) from None
 
 
-def load_dh_table(path: str | os.PathLike[str]) -> DHTable:
-    """Read a DH table from a TOML file (layout: module doc, docs/kinematics.md).
+SHIPPED_TABLE = "dh.toml"
+"""File name of a shipped model's DH table (``models/<name>/dh.toml``)."""
+
+
+def shipped_dh_tables() -> list[str]:
+    """Names of the shipped models that have a DH table, sorted."""
+    root = data_dir("models")
+    return sorted(p.name for p in root.iterdir() if (p / SHIPPED_TABLE).is_file())
+
+
+def load_dh_table(name_or_path: str | os.PathLike[str]) -> DHTable:
+    """Read a DH table: a shipped one by model name (``"panda"``, ``"ur5e"``; see
+    :func:`shipped_dh_tables`) or any TOML file by path (layout: module doc,
+    docs/kinematics.md). Strings with a path separator or ending in ``.toml`` are paths.
 
     Raises:
         InvalidInput: The file is missing, not TOML, or invalid (the message names the file
-            and the key path).
+            and the key path), or no shipped model of that name has a table.
     """
-    path = Path(path)
+    text = os.fspath(name_or_path)
+    is_name = not isinstance(name_or_path, os.PathLike) and not text.lower().endswith(".toml")
+    if is_name and "/" not in text and os.sep not in text:
+        names = shipped_dh_tables()
+        if text not in names:
+            raise InvalidInput(
+                f"no shipped DH table {text!r}{did_you_mean(text, names) or '.'} "
+                f"Shipped tables: {', '.join(names)}; pass a path for your own"
+            )
+        name_or_path = data_dir("models") / text / SHIPPED_TABLE
+    path = Path(name_or_path)
     try:
         with path.open("rb") as f:
             data = tomllib.load(f)

@@ -133,3 +133,20 @@ def test_frame_not_in_the_model() -> None:
         frame_jacobian(model, data, "tcpp")
     with pytest.raises(qpik.FrameNotFound, match="frame type 'joint'"):
         frame_jacobian(model, data, "joint1", kind="joint")
+
+
+@pytest.mark.parametrize("name", ["puma560-modified", "stanford-modified"])
+def test_jacobian_equals_mj_jac_body_on_the_generated_model(name: str) -> None:
+    """In the modified convention body ``link<i>`` of the generated MJCF is DH frame i."""
+    table = TABLES[name]()
+    model = dh_model(table)
+    data = mujoco.MjData(model)
+    worst = 0.0
+    for q in random_q(table, np.random.default_rng(15), 100):
+        set_q(model, data, q)
+        for i in range(1, table.n + 1):
+            Jb = np.zeros((6, model.nv))
+            mujoco.mj_jacBody(model, data, Jb[:3], Jb[3:], model.body(f"link{i}").id)
+            J = dh_jacobian(table, q, frame=i)
+            worst = max(worst, float(np.abs(J - Jb).max()))
+    assert worst < 1e-12, worst

@@ -109,7 +109,11 @@ def test_bad_transforms_and_configurations() -> None:
         DHTable(link, T_flange_tool=np.diag([1.0, 1.0, -1.0, 1.0]))
     with pytest.raises(qpik.InvalidInput, match="unknown DH convention 'craig'"):
         DHTable(link, convention="craig")
+    with pytest.raises(qpik.InvalidInput, match="name must be a non-empty string"):
+        DHTable(link, name="")
     t = DHTable(link)
+    with pytest.raises(qpik.InvalidInput, match="q must be numeric, got 'abc'"):
+        t.fk("abc")
     with pytest.raises(qpik.InvalidInput, match=r"q has shape \(2,\), expected \(n=1,\)"):
         t.fk([0.0, 1.0])
     with pytest.raises(qpik.InvalidInput, match=r"q is not finite at index \[0\]"):

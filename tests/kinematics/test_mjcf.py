@@ -151,3 +151,10 @@ def test_random_tables_against_the_independent_writer_in_tests(seed: int) -> Non
                 float(np.abs(Jm - J[k]).max()),
             )
     assert worst < 1e-12, worst
+
+
+def test_names_are_escaped_in_the_xml() -> None:
+    links = (DHLink(0.1, 0.0, 0.0, name='a"<b>&'), DHLink(0.1, 0.0, 0.0, name="j2"))
+    model = dh_model(DHTable(links, name="my <arm>"))
+    assert model.joint(0).name == 'a"<b>&'
+    assert model.actuator(0).name == 'a"<b>&'

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import InvalidInput
-from ._dh import Convention, DHTable, check_transform, rot_x, rot_z, translation
+from ._dh import Convention, DHTable, as_floats, check_transform, rot_x, rot_z, translation
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,7 +107,7 @@ def planar_2link_ik(target: Any, *, l1: float, l2: float, tol: float = 1e-12) ->
         ``|l1 - l2| <= r <= l1 + l2``, one on its boundary, none (with the reason) outside.
         Angles [rad], ``q1`` in (-pi, pi], ``q2`` in [-pi, pi].
     """
-    t = np.asarray(target, dtype=float)
+    t = as_floats(target, "target")
     if t.shape != (2,) or not np.isfinite(t).all():
         raise InvalidInput(f"target must be a finite (2,) point, got {target!r}")
     _finite(l1, l2, tol)
@@ -231,7 +231,7 @@ def ur_ik(
 def _into_limits(table: DHTable, q: np.ndarray, q_ref: Any) -> np.ndarray:
     """Move each angle by multiples of 2 pi into its range (nearest to q_ref); drop rows
     that cannot be."""
-    ref = np.zeros(table.n) if q_ref is None else np.asarray(q_ref, dtype=float)
+    ref = np.zeros(table.n) if q_ref is None else as_floats(q_ref, "q_ref")
     if ref.shape != (table.n,) or not np.isfinite(ref).all():
         raise InvalidInput(f"q_ref must be a finite ({table.n},) array, got {q_ref!r}")
     lim = table.limits(unlimited_revolute=None) if all(lk.limited for lk in table.links) else None

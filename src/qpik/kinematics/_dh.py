@@ -63,6 +63,14 @@ def parse_enum(cls: type[enum.Enum], value: Any, what: str) -> Any:
     raise InvalidInput(f"unknown {what} {shown(value)}{hint} Valid: {', '.join(names)}")
 
 
+def as_floats(value: Any, what: str) -> np.ndarray:
+    """``value`` as a float array; :class:`InvalidInput` naming ``what`` if it is not numeric."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InvalidInput(f"{what} must be numeric, got {shown(value)}") from err
+
+
 # ------------------------------------------------------------------------------------------
 # Elementary transforms (4x4 homogeneous matrices)
 
@@ -111,7 +119,7 @@ def transform_from_xyz_rpy(xyz: Sequence[float], rpy: Sequence[float]) -> np.nda
 def check_transform(T: Any, what: str) -> np.ndarray:
     """``T`` as a read-only (4, 4) float array, checked: finite, rotation orthonormal with
     det +1 (to 1e-9), last row (0, 0, 0, 1)."""
-    arr = np.array(T, dtype=float)
+    arr = np.array(as_floats(T, what), dtype=float)
     if arr.shape != (4, 4):
         raise InvalidInput(f"{what} has shape {arr.shape}, expected (4, 4)")
     if not np.isfinite(arr).all():
@@ -241,6 +249,8 @@ class DHTable:
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise InvalidInput(f"joint names repeat in the DH table: {listing(dup)}")
+        if not isinstance(self.name, str) or not self.name:
+            raise InvalidInput(f"name must be a non-empty string, not {shown(self.name)}")
         set_ = object.__setattr__
         set_(self, "links", checked)
         set_(self, "convention", parse_enum(Convention, self.convention, "DH convention"))
@@ -319,7 +329,7 @@ class DHTable:
 
     def check_q(self, q: Any) -> np.ndarray:
         """``q`` as a float array of shape (n,) or (N, n), finite; else :class:`InvalidInput`."""
-        arr = np.asarray(q, dtype=float)
+        arr = as_floats(q, "q")
         if arr.ndim not in (1, 2) or arr.shape[-1] != self.n:
             raise InvalidInput(f"q has shape {arr.shape}, expected (n={self.n},) or (N, {self.n})")
         if not np.isfinite(arr).all():

@@ -22,7 +22,7 @@ import numpy as np
 
 from .._errors import InvalidInput
 from ..model.frames import FrameKind, kind_info, resolve_frame
-from ._dh import DHTable, walk
+from ._dh import DHTable, as_floats, walk
 
 
 def _to_local(J: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -139,7 +139,7 @@ def joint_torques(J: Any, wrench: Any) -> np.ndarray:
 
 
 def _pair(J: Any, x: Any, what: str, *, transpose: bool) -> tuple[np.ndarray, np.ndarray]:
-    Ja, xa = np.asarray(J, dtype=float), np.asarray(x, dtype=float)
+    Ja, xa = as_floats(J, "J"), as_floats(x, what)
     if Ja.ndim not in (2, 3):
         raise InvalidInput(f"J has shape {Ja.shape}, expected (m, n) or (N, m, n)")
     size = Ja.shape[-2] if transpose else Ja.shape[-1]

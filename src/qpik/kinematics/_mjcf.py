@@ -15,6 +15,7 @@ Every joint gets a position actuator (ctrl range = joint range where limited).
 from __future__ import annotations
 
 import itertools
+from xml.sax.saxutils import quoteattr
 
 import mujoco
 import numpy as np
@@ -101,7 +102,7 @@ def dh_to_mjcf(
         if link.lower is not None and link.upper is not None:
             rng = f' range="{_fmt(link.lower)} {_fmt(link.upper)}"'
         body = (
-            f'<joint name="{link.name}" type="{kind}" axis="0 0 1"{rng}/>'
+            f'<joint name={quoteattr(link.name)} type="{kind}" axis="0 0 1"{rng}/>'
             + "".join(_geoms(_link_points(table, i), link_radius))
             + (f'<site name="frame{i + 1}" {_pose_attrs(parts[i][1])}/>' if i + 1 < table.n else "")
             + inner
@@ -115,13 +116,13 @@ def dh_to_mjcf(
         f'pos="0 0 {-link_radius:g}" rgba="0.3 0.3 0.35 1"/>{inner}</body>'
     )
     actuators = "".join(
-        f'<position name="{lk.name}" joint="{lk.name}" kp="{kp:g}" kv="{kv:g}"'
+        f'<position name={quoteattr(lk.name)} joint={quoteattr(lk.name)} kp="{kp:g}" kv="{kv:g}"'
         + (' inheritrange="1"' if lk.limited else "")
         + "/>"
         for lk in table.links
     )
     return (
-        f'<mujoco model="{table.name}">\n'
+        f"<mujoco model={quoteattr(table.name)}>\n"
         '  <compiler angle="radian" autolimits="true"/>\n'
         '  <option timestep="0.002" integrator="implicitfast"/>\n'
         '  <default><geom contype="0" conaffinity="0" rgba="0.75 0.75 0.8 1"/>'

@@ -19,7 +19,7 @@ import numpy as np
 
 from .._errors import InvalidInput
 from ..model.frames import FrameKind, kind_info, resolve_frame
-from ._dh import DHTable
+from ._dh import DHTable, as_floats
 from ._jacobian import pose_and_jacobian
 
 Progress = Callable[[int, int], None]
@@ -64,7 +64,7 @@ def _ranges(given: Any, default: np.ndarray, revolute: np.ndarray, full_range: b
             default = default.copy()
             default[revolute] = (-math.pi, math.pi)
         return default
-    arr = np.asarray(given, dtype=float)
+    arr = as_floats(given, "ranges")
     if arr.shape != default.shape or not np.isfinite(arr).all() or (arr[:, 0] >= arr[:, 1]).any():
         raise InvalidInput(
             f"ranges must be finite (lower < upper) with shape {default.shape}, got {given!r}"

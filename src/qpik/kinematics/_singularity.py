@@ -27,7 +27,7 @@ import numpy as np
 
 from .._errors import InvalidInput
 from ..model.frames import FrameKind
-from ._dh import DHTable, parse_enum
+from ._dh import DHTable, as_floats, parse_enum
 from ._jacobian import dh_jacobian, frame_jacobian
 
 
@@ -162,7 +162,7 @@ def analyze_jacobian(
         InvalidInput: J is not a finite 2-D array with at least one row and column, or
             ``tol`` is negative or not finite.
     """
-    Ja = np.asarray(J, dtype=float)
+    Ja = as_floats(J, "J")
     if Ja.ndim != 2 or 0 in Ja.shape:
         raise InvalidInput(f"J has shape {Ja.shape}, expected (m, n) with m, n >= 1")
     if not np.isfinite(Ja).all():
@@ -246,7 +246,7 @@ def analyze_frame(
     Raises:
         FrameNotFound: No such frame. InvalidInput: q of the wrong shape or not finite.
     """
-    qa = np.asarray(q, dtype=float)
+    qa = as_floats(q, "q")
     if qa.shape != (model.nq,):
         raise InvalidInput(f"q has shape {qa.shape}, expected (nq={model.nq},)")
     if not np.isfinite(qa).all():
@@ -282,7 +282,7 @@ def manipulability(J: Any) -> np.ndarray:
     Returns:
         () or (N,) [units of J to the power m]; 0 where m > n.
     """
-    Ja = np.asarray(J, dtype=float)
+    Ja = as_floats(J, "J")
     if Ja.ndim not in (2, 3):
         raise InvalidInput(f"J has shape {Ja.shape}, expected (m, n) or (N, m, n)")
     m, n = Ja.shape[-2:]
@@ -317,7 +317,7 @@ def singularity_damping(sigma_min: Any, *, lambda_max: float, epsilon: float) ->
         raise InvalidInput(f"lambda_max must be finite and >= 0, got {lambda_max!r}")
     if not (math.isfinite(epsilon) and epsilon > 0):
         raise InvalidInput(f"epsilon must be finite and > 0, got {epsilon!r}")
-    s = np.asarray(sigma_min, dtype=float)
+    s = as_floats(sigma_min, "sigma_min")
     if not np.isfinite(s).all() or (s < 0).any():
         raise InvalidInput(f"sigma_min must be finite and >= 0, got {sigma_min!r}")
     lam2 = np.where(s < epsilon, lambda_max**2 * (1.0 - (s / epsilon) ** 2), 0.0)

@@ -175,6 +175,7 @@ def ur_ik(
         or none with the reason (out of reach, or no solution within the limits).
     """
     check_ur_family(table)
+    _finite(tol)
     T = check_transform(T_world_tool, "T_world_tool")
     T06 = np.linalg.inv(table.T_world_base) @ T @ np.linalg.inv(table.T_flange_tool)
     L = table.links

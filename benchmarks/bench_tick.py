@@ -120,7 +120,7 @@ def run(make: Callable[[], Scenario], *, blocks: int, block: int, solver: str, d
         for _ in range(block):
             sc_m.move(k_m * dt)
             t0 = pc()
-            v = mink.solve_ik(cfg_m, sc_m.tasks, dt, solver, damping=1e-12, limits=sc_m.limits)
+            v = mink.solve_ik(cfg_m, sc_m.tasks, dt, "daqp", damping=1e-12, limits=sc_m.limits)
             cfg_m.integrate_inplace(v, dt)
             bm.append(pc() - t0)
             k_m += 1
@@ -163,7 +163,7 @@ def _table(rows: list[dict], solver: str) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r['name']} ({solver}) | {r['nv']} | {r['qpik_med'] * 1e6:.1f} | "
+            f"| {r['name']} (qpik: {solver}) | {r['nv']} | {r['qpik_med'] * 1e6:.1f} | "
             f"{r['qpik_p95'] * 1e6:.1f} | {r['mink_med'] * 1e6:.1f} | {r['mink_p95'] * 1e6:.1f} "
             f"| {r['floor_med'] * 1e6:.1f} | **{r['ratio']:.3f}** ({r['ratio_min']:.3f}-"
             f"{r['ratio_max']:.3f}) | {r['max_dv']:.1e} |"
@@ -174,7 +174,7 @@ def _table(rows: list[dict], solver: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short run; do not write results")
-    parser.add_argument("--solver", default="daqp")
+    parser.add_argument("--solver", default="native", help="qpik's backend (mink: daqp)")
     parser.add_argument("--blocks", type=int, default=20)
     parser.add_argument("--block", type=int, default=250)
     args = parser.parse_args(argv)
@@ -197,7 +197,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{_ncpu()} cores; Python {platform.python_version()}; "
             f"mink {_ver('mink')}, mujoco {mujoco.__version__}, numpy {np.__version__}, "
             f"daqp {_ver('daqp')}, qpik {qpik.__version__}\n\n"
-            "Goal: qpik/mink <= 0.25 on the Panda and <= 0.35 on the humanoid (daqp).\n\n"
+            "Goal: qpik/mink <= 0.25 on the Panda and <= 0.35 on the humanoid. mink solves "
+            "with daqp; the floor is MuJoCo's kinematics and Jacobians plus one raw daqp "
+            "solve of the same QP, called from Python.\n\n"
         )
         sys.path.insert(0, str(ROOT / "benchmarks"))
         from _results import write_section

@@ -18,6 +18,14 @@ struct MjApi {
   void (*jac_geom)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
   void (*jac_subtree_com)(const mjModel*, mjData*, mjtNum*, int) = nullptr;
   void (*integrate_pos)(const mjModel*, mjtNum*, const mjtNum*, mjtNum) = nullptr;
+  mjtNum (*geom_distance)(const mjModel*, mjData*, int, int, mjtNum, mjtNum*) = nullptr;
+  void (*jac)(const mjModel*, const mjData*, mjtNum*, mjtNum*, const mjtNum*, int) = nullptr;
+  mjtNum (*dist3)(const mjtNum*, const mjtNum*) = nullptr;
+  void (*sub3)(mjtNum*, const mjtNum*, const mjtNum*) = nullptr;
+  mjtNum (*normalize3)(mjtNum*) = nullptr;
+  void (*sub_from)(mjtNum*, const mjtNum*, int) = nullptr;
+  void (*mul_mat_t_vec)(mjtNum*, const mjtNum*, const mjtNum*, int, int) = nullptr;
+  void (*scl)(mjtNum*, const mjtNum*, mjtNum, int) = nullptr;
   std::string library_path;
 };
 

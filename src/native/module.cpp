@@ -247,6 +247,7 @@ NB_MODULE(_native, mod) {
   mod.def("status_name", [](int s) { return qpik::status_name(static_cast<qpik::QPStatus>(s)); });
 
   qpik::bind_tick(mod);
+  qpik::bind_collision(mod);
 
   mod.def("frame_rows", &frame_rows, "xmat"_a.noconvert(), "xpos"_a.noconvert(),
           "ids"_a.noconvert(), "targets"_a.noconvert(), "jac"_a.noconvert(),

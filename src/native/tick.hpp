@@ -27,4 +27,7 @@ void assemble_core(double* ws, const int64_t* iw, const int64_t* lay, const doub
 
 void bind_tick(nanobind::module_& m);
 
+// qpik._native.CollisionKernel (collision.cpp).
+void bind_collision(nanobind::module_& m);
+
 }  // namespace qpik

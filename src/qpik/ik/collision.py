@@ -2,13 +2,13 @@
 
 mink's limit loops over its geom pairs in Python: per pair one ``mj_geomDistance``, two
 ``mj_jac`` calls and a few small numpy operations. :class:`CollisionRows` computes the
-same rows (mink's ``compute_qp_inequalities``, to rounding) with:
+same rows (mink's ``compute_qp_inequalities``, to rounding) in one native call
+(``qpik._native.CollisionKernel``, ``src/native/collision.cpp``), with:
 
-- a bounding-sphere test per pair (``mju_dist3``) before the narrow phase, and mink's
-  vectorized pre-filter first when there are many pairs; both only drop pairs farther
-  apart than the detection distance, whose rows are mink's ``G = 0, h = inf`` either way;
-- per remaining pair only MuJoCo calls on preallocated buffers and their views (no numpy
-  call: on 3-vectors one costs more than the MuJoCo call): ``mj_geomDistance``,
+- mink's pre-filter first when there are many pairs, then a bounding-sphere test per pair
+  before the narrow phase; both only drop pairs farther apart than the detection
+  distance, whose rows are mink's ``G = 0, h = inf`` either way;
+- per remaining pair MuJoCo's C functions on preallocated buffers: ``mj_geomDistance``,
   ``n = normalize(p2 - p1)`` (the witness points), ``mj_jac`` at both points and
   ``row = sign * n^T (J_p2 - J_p1)`` (``mju_subFrom``, ``mju_mulMatTVec``), with
   ``sign = -1`` when the geoms are apart and ``+1`` when they penetrate (``n`` then
@@ -30,10 +30,9 @@ import numpy as np
 from mink.limits.limit import Constraint
 
 from .._errors import FrameNotFound, InvalidLimit
+from .qp import kernels as _k
 
 __all__ = ["CollisionAvoidanceLimit", "CollisionRows", "fast_rows"]
-
-_MIN_NORM = mujoco.mjMINVAL  # mju_normalize3's threshold (below it: the x axis)
 
 
 def fast_rows(limit: Any, model: mujoco.MjModel) -> Any:
@@ -177,147 +176,63 @@ class CollisionRows:
         m, nv = len(pairs), model.nv
         self.m = m
         self._g1, self._g2 = pairs[:, 0].copy(), pairs[:, 1].copy()
-        self._g1l, self._g2l = self._g1.tolist(), self._g2.tolist()
-        self._b1 = model.geom_bodyid[self._g1]
-        self._b2 = model.geom_bodyid[self._g2]
-        self._b1l, self._b2l = self._b1.tolist(), self._b2.tolist()
-        # Preallocated buffers and their per-pair views: the per-pair work is MuJoCo
-        # calls on them (a numpy call costs more than a MuJoCo one on 3-vectors).
-        self._fromto = np.zeros((m, 6))
-        self._fromto_rows = [self._fromto[i] for i in range(m)]
-        self._p1 = [row[:3] for row in self._fromto_rows]
-        self._p2 = [row[3:] for row in self._fromto_rows]
-        self._n = np.zeros(3)
-        self._jac1 = np.zeros((3, nv))
-        self._jac2 = np.zeros((3, nv))
-        self._jac1_flat = self._jac1.reshape(-1)
-        self._jac2_flat = self._jac2.reshape(-1)
         self._G = np.zeros((m, nv))
         self._h = np.full(m, np.inf)
-        self._G_rows = [self._G[i] for i in range(m)]
-        self._all = list(range(m))
         broadphase = bool(getattr(limit, "broadphase", True))
         rbound = model.geom_rbound
         both = (rbound[self._g1] > 0.0) & (rbound[self._g2] > 0.0)
         # Bounding-sphere reach of each pair (0: not filtered per pair).
         reach = rbound[self._g1] + rbound[self._g2] + self.distmax
-        self._sphere_bound = np.where(both & broadphase, reach, 0.0).tolist()
-        # Many pairs: mink's vectorized pre-filter first (its threshold).
+        self._sphere_bound = np.where(both & broadphase, reach, 0.0)
+        # Many pairs: mink's pre-filter first (its threshold).
         threshold = int(getattr(limit, "broadphase_min_pairs", 16))
         self._vector_broadphase = broadphase and m >= threshold
         self._bound_data: Any = None
-        self._init_broadphase(model)
-
-    def _init_broadphase(self, model: mujoco.MjModel) -> None:
-        """mink's pre-filter (mj_filterSphere with the detection distance as margin)."""
-        g1, g2 = self._g1, self._g2
-        rbound = model.geom_rbound
-        is_plane = model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
-        both = (rbound[g1] > 0.0) & (rbound[g2] > 0.0)
-        plane1 = is_plane[g1] & (rbound[g2] > 0.0)
-        plane2 = is_plane[g2] & (rbound[g1] > 0.0)
-        plane_pair = (plane1 | plane2) & ~both
-        self._ss = np.flatnonzero(both)
-        self._ss_g1, self._ss_g2 = g1[self._ss], g2[self._ss]
-        self._ss_bound = rbound[g1[self._ss]] + rbound[g2[self._ss]] + self.distmax
-        self._ss_bound2 = self._ss_bound * self._ss_bound
-        pg = np.flatnonzero(plane_pair)
-        plane_is_g1 = plane1[pg]
-        self._pg = pg
-        self._pg_plane = np.where(plane_is_g1, g1[pg], g2[pg])
-        self._pg_other = np.where(plane_is_g1, g2[pg], g1[pg])
-        self._pg_bound = self.distmax + rbound[self._pg_other]
-        self._keep = np.flatnonzero(~both & ~plane_pair)
-
-    def _survivors(self, data: mujoco.MjData) -> list[int]:
-        xpos = data.geom_xpos
-        parts = [self._keep]
-        if self._ss.size:
-            diff = xpos[self._ss_g1] - xpos[self._ss_g2]
-            parts.append(self._ss[np.einsum("ij,ij->i", diff, diff) <= self._ss_bound2])
-        if self._pg.size:
-            normal = data.geom_xmat[self._pg_plane][:, [2, 5, 8]]
-            diff = xpos[self._pg_other] - xpos[self._pg_plane]
-            parts.append(self._pg[np.einsum("ij,ij->i", normal, diff) <= self._pg_bound])
-        return np.concatenate(parts).tolist()
+        self.finite = True
+        """Every entry of the last rows was finite (h's inf of inactive pairs aside)."""
+        self.active = 0
+        """Pairs within the detection distance at the last evaluation."""
 
     def compute_qp_inequalities(self, configuration: Any, dt: float) -> Constraint:
         """mink's ``Constraint(G, h)`` of the limit in the configuration's state (the
         arrays are this object's, rewritten by the next call)."""
-        self._fill(configuration.data, self._G, self._h, self._G_rows, dt, 1.0)
+        self._fill(configuration.data, self._G, self._h, dt, 1.0)
         return Constraint(G=self._G, h=self._h)
 
     def adopt(self, G: np.ndarray, h: np.ndarray) -> None:
         """Write :meth:`fill_velocity`'s rows into ``G`` (m, nv) and ``h`` (m,) (views of
         the assembler's inequality block)."""
         self._Gv, self._hv = G, h
-        self._Gv_rows = [G[i] for i in range(self.m)]
 
     def fill_velocity(self, data: mujoco.MjData, dt: float) -> None:
         """The rows in velocity units (``h / dt``) into the adopted block."""
-        self._fill(data, self._Gv, self._hv, self._Gv_rows, dt, 1.0 / dt)
+        self._fill(data, self._Gv, self._hv, dt, 1.0 / dt)
 
     def _fill(
         self,
         data: mujoco.MjData,
         G: np.ndarray,
         h: np.ndarray,
-        G_rows: list[np.ndarray],
         dt: float,
         scale: float,
     ) -> None:
-        """mink's rows into ``G``, ``h`` (times ``scale``)."""
-        model = self.model
+        """mink's rows into ``G``, ``h`` (times ``scale``), in one native call."""
         if data is not self._bound_data:
             self._bind(data)
-        distmax, min_dist = self.distmax, self.min_dist
-        gain_dt, relaxation = self.gain / dt, self.relaxation
-        geom_distance, dist3 = mujoco.mj_geomDistance, mujoco.mju_dist3
-        sub3, normalize3 = mujoco.mju_sub3, mujoco.mju_normalize3
-        jac, sub_from, mul_t, scl = (
-            mujoco.mj_jac,
-            mujoco.mju_subFrom,
-            mujoco.mju_mulMatTVec,
-            mujoco.mju_scl,
-        )
-        n, jac1, jac2, jac2_flat, jac1_flat = (
-            self._n,
-            self._jac1,
-            self._jac2,
-            self._jac2_flat,
-            self._jac1_flat,
-        )
-        G[:] = 0.0
-        h[:] = np.inf
-        survivors = self._survivors(data) if self._vector_broadphase else self._all
-        sphere = self._sphere_bound
-        xpos1, xpos2 = self._xpos1, self._xpos2
-        for i in survivors:
-            r = sphere[i]
-            # The pair's bounding spheres farther apart than the detection distance:
-            # mj_geomDistance would return distmax (mink's broadphase, per pair).
-            if r > 0.0 and dist3(xpos1[i], xpos2[i]) > r:
-                continue
-            ft = self._fromto_rows[i]
-            d = geom_distance(model, data, self._g1l[i], self._g2l[i], distmax, ft)
-            if abs(d - distmax) < 1e-12:
-                continue
-            p1, p2 = self._p1[i], self._p2[i]
-            sub3(n, p2, p1)
-            normalize3(n)
-            jac(model, data, jac2, None, p2, self._b2l[i])
-            jac(model, data, jac1, None, p1, self._b1l[i])
-            sub_from(jac2_flat, jac1_flat)
-            row = G_rows[i]
-            mul_t(row, jac2, n)  # n^T (J_p2 - J_p1)
-            if d >= 0.0:
-                scl(row, row, -1.0)
-            bound = gain_dt * (d - min_dist) + relaxation if d > min_dist else relaxation
-            h[i] = bound * scale
+        self.finite, self.active = self._kernel.fill(G, h, dt, scale)
 
     def _bind(self, data: mujoco.MjData) -> None:
-        """Per-pair views of ``data`` (the geoms' positions) for the per-pair filter."""
+        """The native kernel on ``data`` (``qpik._native.CollisionKernel``)."""
         self._bound_data = data
-        xpos = data.geom_xpos
-        self._xpos1 = [xpos[g] for g in self._g1l]
-        self._xpos2 = [xpos[g] for g in self._g2l]
+        self._kernel = _k.CollisionKernel(
+            self.model,
+            data,
+            self._g1.astype(np.int64),
+            self._g2.astype(np.int64),
+            self._sphere_bound,
+            self.gain,
+            self.min_dist,
+            self.distmax,
+            self.relaxation,
+            self._vector_broadphase,
+        )

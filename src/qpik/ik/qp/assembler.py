@@ -727,7 +727,9 @@ class Assembler:
         if finite and self._other_terms:  # they add to H and c after the kernel
             H_flat = self.H.ravel()
             finite = math.isfinite(H_flat.dot(H_flat)) and math.isfinite(self.c.dot(self.c))
-        if finite and self._has_dynamic_rows and self.G is not None and self.h is not None:
+        if finite and self._direct_rows:  # the collision kernel checked what it wrote
+            finite = all(rows.finite for rows in self._direct_rows)
+        elif finite and self._has_dynamic_rows and self.G is not None and self.h is not None:
             finite = bool(np.isfinite(self.G).all()) and not bool(np.isnan(self.h).any())
         if finite and self.A is not None and self.b is not None:
             finite = bool(np.isfinite(self.A).all() and np.isfinite(self.b).all())

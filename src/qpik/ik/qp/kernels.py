@@ -82,6 +82,7 @@ def _missing(name: str) -> Any:
 if _IMPORT_ERROR is None:
     assemble = _native.assemble
     Tick = _native.Tick
+    CollisionKernel = _native.CollisionKernel
     check_solution = _native.check_solution
     frame_rows = _native.frame_rows
     scale_rows = _native.scale_rows
@@ -94,6 +95,7 @@ if _IMPORT_ERROR is None:
 else:
     assemble = _missing("assemble")
     Tick = _missing("Tick")
+    CollisionKernel = _missing("CollisionKernel")
     check_solution = _missing("check_solution")
     frame_rows = _missing("frame_rows")
     scale_rows = _missing("scale_rows")
@@ -120,6 +122,9 @@ else:
 #     call: the world Jacobians of the core frames (``ids`` of one ``kind``, an mjtObj)
 #     into the workspace's frame Jacobians and of the CoM (``com``: mj_jacSubtreeCom of
 #     body 1) into its rows of ``W``, through MuJoCo's C API, then ``assemble``.
+# CollisionKernel(model, data, g1, g2, sphere, gain, min_dist, distmax, relaxation,
+#     prefilter).fill(G, h, dt, scale) -> (finite, active): mink.CollisionAvoidanceLimit's
+#     rows of the pairs (g1[i], g2[i]) into G, h (h times scale); see qpik.ik.collision.
 # check_solution(x, lb, ub, out, G, h) -> (|x - out|^2, |out|^2, max(G out - h), max
 #     finite |h|), ``out = clip(x, lb, ub)``; the first inf when x is not finite.
 # frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E) -> LM term

@@ -12,8 +12,13 @@ Run from the repository root:
    Reported: the call alone and the whole tick (call + integration, the same for both).
 2. Collision avoidance (``collision`` section): a closed loop with a
    ``mink.CollisionAvoidanceLimit`` (an arm between a floor and a box; two arms reaching
-   into each other), ``qpik.Controller.step`` against ``mink.solve_ik`` +
-   ``integrate_inplace``.
+   into each other), ``qpik.Controller.step`` (its default solver) against
+   ``mink.solve_ik`` (daqp) + ``integrate_inplace``. Accuracy on qpik's own states (every
+   10th tick, outside the timed calls): qpik's collision rows against mink's
+   ``compute_qp_inequalities`` (``G`` and the finite ``h``; the same pairs inactive), and
+   qpik's velocity against ``mink.solve_ik`` with daqp at tight tolerances
+   (``primal_tol = dual_tol = 1e-12``): at daqp's defaults mink's own answer is off by up
+   to 4e-3 rad/s on some two-arm ticks, so the closed loops drift apart.
 
 The two sides alternate in blocks of ticks so that the noise of a shared machine hits
 both alike; the ratio is taken per block (paired) and its median reported, with the
@@ -132,21 +137,36 @@ def run_collision(name: str, *, blocks: int, block: int) -> dict:
     sc_q, sc_m = _collision_scene(name), _collision_scene(name)
     cfg_m = mink.Configuration(sc_m.model, sc_m.q0)
     ctrl = qpik.Controller(sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, q0=sc_q.q0)
+    cfg_s = mink.Configuration(sc_q.model, sc_q.q0)  # qpik's state, for the accuracy checks
+    ours = qpik.ik.collision.CollisionRows(sc_q.limits[2], sc_q.model)
+    tight = {"primal_tol": 1e-12, "dual_tol": 1e-12}
     pc = time.perf_counter
     ratios, tq, tm = [], [], []
-    max_dv = 0.0
+    max_dv = max_dG = max_dh = 0.0
+    same_pattern = True
     active = 0
     k_q = k_m = 0
     for b in range(blocks + 1):
         bq, bm = [], []
-        for _ in range(block):
+        for i in range(block):
             sc_q.move(k_q * DT)
+            if i % 10 == 0:
+                cfg_s.update(np.array(ctrl.q))
+                v_ref = mink.solve_ik(cfg_s, sc_q.tasks, DT, "daqp", limits=sc_q.limits, **tight)
+                ref = sc_q.limits[2].compute_qp_inequalities(cfg_s, DT)
+                got = ours.compute_qp_inequalities(cfg_s, DT)
+                fin = np.isfinite(ref.h)
+                same_pattern &= bool(np.array_equal(fin, np.isfinite(got.h)))
+                max_dG = max(max_dG, float(np.abs(got.G - ref.G).max(initial=0.0)))
+                max_dh = max(max_dh, float(np.abs(got.h[fin] - ref.h[fin]).max(initial=0.0)))
             t0 = pc()
             res = ctrl.step(dt=DT)
             bq.append(pc() - t0)
             k_q += 1
             if not res.status.moves:
                 raise RuntimeError(f"qpik tick failed: {res.status} {res.message}")
+            if i % 10 == 0:
+                max_dv = max(max_dv, float(np.abs(res.velocity - v_ref).max()))
         for _ in range(block):
             sc_m.move(k_m * DT)
             t0 = pc()
@@ -156,7 +176,6 @@ def run_collision(name: str, *, blocks: int, block: int) -> dict:
             k_m += 1
             con = sc_m.limits[2].compute_qp_inequalities(cfg_m, DT)
             active += int(np.isfinite(con.h).sum())
-        max_dv = max(max_dv, float(np.abs(res.velocity - v).max()))
         if b == 0:
             continue
         ratios.append(statistics.median(bq) / statistics.median(bm))
@@ -164,6 +183,10 @@ def run_collision(name: str, *, blocks: int, block: int) -> dict:
         tm += bm
     return {
         "name": name,
+        "solver": ctrl.solver,
+        "max_dG": max_dG,
+        "max_dh": max_dh,
+        "same_pattern": same_pattern,
         "nv": sc_q.model.nv,
         "pairs": len(sc_q.limits[2].geom_id_pairs),
         "active": active / max(1, k_m),
@@ -196,14 +219,17 @@ def _collision_table(rows: list[dict]) -> str:
     lines = [
         "| scene | nv | geom pairs | active pairs per tick | qpik step median [us] | "
         "mink tick median [us] | qpik/mink (paired median; min-max) | "
-        "max abs(v_qpik - v_mink) [rad/s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "rows: max abs dG, dh (same inactive pairs) | "
+        "max abs(v_qpik - v_mink, daqp tight) [rad/s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        pattern = "yes" if r["same_pattern"] else "NO"
         lines.append(
-            f"| {r['name']} (daqp) | {r['nv']} | {r['pairs']} | {r['active']:.1f} | "
-            f"{r['qpik'] * 1e6:.1f} | {r['mink'] * 1e6:.1f} | **{r['ratio']:.3f}** "
-            f"({r['ratio_min']:.3f}-{r['ratio_max']:.3f}) | {r['max_dv']:.1e} |"
+            f"| {r['name']} (qpik: {r['solver']}; mink: daqp) | {r['nv']} | {r['pairs']} | "
+            f"{r['active']:.1f} | {r['qpik'] * 1e6:.1f} | {r['mink'] * 1e6:.1f} | "
+            f"**{r['ratio']:.3f}** ({r['ratio_min']:.3f}-{r['ratio_max']:.3f}) | "
+            f"{r['max_dG']:.1e}, {r['max_dh']:.1e} ({pattern}) | {r['max_dv']:.1e} |"
         )
     return "\n".join(lines)
 

@@ -59,3 +59,10 @@ def test_bench_closed_loop_tiny(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "| panda_circle | physics |" in out
     assert "| humanoid_reach | kinematic |" in out
+
+
+def test_bench_singularity_tiny(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _load("bench_singularity").main(["--duration", "0.3", "--no-write"]) == 0
+    out = capsys.readouterr().out
+    assert "| panda_singularity | off |" in out
+    assert "| ur5e_singularity | 0.2, 0.04 |" in out

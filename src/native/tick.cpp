@@ -86,6 +86,7 @@ Layout check_layout(const Arr& ws, const CIdx& iw, const CIdx& lay) {
       {L_MASK, nv},      {L_D2P, nv},         {L_CPOST, nv},       {L_HI, nv},
       {L_LOW, nv},       {L_PGAIN, nv},       {L_VMAX, nv},        {L_TGT, 7 * nf},
       {L_COST, 6 * nf},  {L_GL, 2 * nf},      {L_CIN, 8 * o.ncom}, {L_JAC, 6 * nf * nv},
+      {L_SRD, 4 * nf},
       {L_G, (o.nb - nv) * nv},
   };
   const int64_t size = static_cast<int64_t>(ws.shape(0));
@@ -370,9 +371,12 @@ void assemble_core(double* ws, const int64_t* I, const int64_t* L, const double*
   double* W = ws + L[L_W];
   double* r = ws + L[L_R];
   double mu = mu_extra;
-  if (nf)
+  if (nf) {
     mu += kern::frame_rows(xmat, xpos, I + L[L_IDS], nf, ws + L[L_TGT], ws + L[L_JAC],
                            ws + L[L_COST], ws + L[L_GL], scale, W, r, ws + L[L_E], nv, jb);
+    mu += kern::singular_damping(xmat, I + L[L_IDS], ws + L[L_JAC], ws + L[L_COST], nf, nv,
+                                 ws + L[L_SRD]);
+  }
   if (L[L_NCOM]) {
     const int64_t o = L[L_COMROW];
     const double* cin = ws + L[L_CIN];
@@ -459,6 +463,24 @@ void bind_tick(nb::module_& m) {
            "mu, |c|^2, position margin, iterations, solve time [s], |v|^2, active set size); "
            "code 0: committed, 1: not finite or outside the range, 2: not solved, 3: "
            "check failed, 4: non-finite integration (1-4 leave qpos untouched).");
+
+  m.def(
+      "singular_damping",
+      [](CArr xmat, CIdx ids, CArr jac, CArr cost, Arr srd) {
+        expect(srd, "srd", {-1, 4});
+        const int64_t nf = static_cast<int64_t>(srd.shape(0));
+        expect(ids, "ids", {nf});
+        expect(xmat, "xmat", {-1, 9});
+        expect(jac, "jac", {nf, 6, -1});
+        expect(cost, "cost", {nf, 6});
+        check_indices(ids.data(), nf, 0, static_cast<int64_t>(xmat.shape(0)), "ids");
+        return kern::singular_damping(xmat.data(), ids.data(), jac.data(), cost.data(), nf,
+                                      static_cast<int64_t>(jac.shape(2)), srd.data());
+      },
+      "xmat"_a.noconvert(), "ids"_a.noconvert(), "jac"_a.noconvert(), "cost"_a.noconvert(),
+      "srd"_a.noconvert(),
+      "Singularity-robust damping of nf frame tasks (see kernels.hpp): writes sigma_min "
+      "and lambda^2 into srd (nf, 4) and returns the term for H's diagonal.");
 
   m.def(
       "scale_rows",

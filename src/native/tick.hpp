@@ -12,7 +12,7 @@ namespace qpik {
 enum Slot : int {
   L_NV, L_K, L_NB, L_NF, L_W, L_R, L_UP, L_LO, L_E, L_PE, L_H, L_C, L_DADD, L_CADD, L_COEF,
   L_MASK, L_D2P, L_HI, L_LOW, L_PGAIN, L_VMAX, L_TGT, L_COST, L_GL, L_JAC, L_G, L_MODE, L_IDS,
-  L_QADR, L_FB, L_NFREE, L_NCOM, L_COMROW, L_CE, L_CIN, L_CPOST, L_SIZE,
+  L_QADR, L_FB, L_NFREE, L_NCOM, L_COMROW, L_CE, L_CIN, L_CPOST, L_SRD, L_SIZE,
 };
 
 enum PostureMode : int64_t { POSTURE_NONE = 0, POSTURE_PLAIN = 1, POSTURE_GIVEN = 2 };

@@ -28,6 +28,10 @@ def _cases() -> list[tuple[str, str]]:
     return cases
 
 
+OUT_OF_REACH = {"panda_singularity", "ur5e_singularity"}
+"""Specs that drive the tool past the workspace boundary (singularity traversal)."""
+
+
 def test_the_issue_s_specs_are_shipped() -> None:
     assert set(shipped_specs()) >= SHIPPED
     for name, path in shipped_specs().items():
@@ -39,7 +43,12 @@ def test_the_issue_s_specs_are_shipped() -> None:
             assert c.max_error, name
             assert c.max_joint_limit_violations == 0, name
             assert c.max_velocity_limit_violations == 0, name
-            assert c.max_non_ok_ticks == 0, name
+            if name in OUT_OF_REACH:
+                # The target leaves the workspace on purpose: STUCK is the right report
+                # there (the specs bound the count; the run's statuses are checked).
+                assert 0 < c.max_non_ok_ticks <= 400, name
+            else:
+                assert c.max_non_ok_ticks == 0, name
 
 
 @pytest.mark.parametrize(("name", "mode"), _cases())

@@ -344,6 +344,11 @@ def test_assemble_equals_the_numba_kernel(name: str) -> None:
         worst[0] = max(worst[0], float(np.abs(ws[hc] - ref_ws[hc]).max()) / scale)
         ws_rest, ref_rest = ws.copy(), ref_ws.copy()
         ws_rest[hc] = ref_rest[hc] = 0.0
+        # The singularity-robust damping's outputs (qpik's addition; checked against an
+        # SVD in test_singularity_damping_*): the numba kernel leaves the region as is.
+        s0 = int(lay[wsp.L_SRD])
+        srd = slice(s0, s0 + 4 * int(lay[wsp.L_NF]))
+        ws_rest[srd] = ref_rest[srd] = 0.0
         assert np.array_equal(ws_rest, ref_rest, equal_nan=True)
         assert out[0] == ref[0]
         assert _same(out[2], ref[2])

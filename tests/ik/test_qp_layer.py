@@ -37,8 +37,8 @@ def test_workspace_regions_tile_the_buffer() -> None:
         free_dof0=np.zeros(1, dtype=np.intp),
     )
     views = [
-        w.W, w.r, w.upper, w.lower, w.frame_errors, w.com_error, w.posture_error, w.H, w.c,
-        w.diag_add, w.c_add, w.posture_coef, w.posture_mask, w.posture_d2, w.posture_c,
+        w.W, w.r, w.upper, w.lower, w.frame_errors, w.com_error, w.posture_error, w.frame_srd,
+        w.H, w.c, w.diag_add, w.c_add, w.posture_coef, w.posture_mask, w.posture_d2, w.posture_c,
         w.pos_hi, w.pos_lo, w.pos_gain, w.vel_max, w.frame_targets, w.frame_cost,
         w.frame_gain_lm, w.com_inputs, w.frame_jac, w.G_fixed,
     ]  # fmt: skip

@@ -150,6 +150,7 @@ class Experiment:
                 solver=spec.solver,
                 solver_settings=dict(spec.solver_settings) or None,
                 damping=spec.damping,
+                singularity_damping=spec.singularity_damping,
                 q0=q0,
             )
         except QpikError as err:

@@ -45,6 +45,12 @@ __all__ = ["Controller", "StepResult"]
 _log = logging.getLogger("qpik")
 
 _F64 = np.dtype(np.float64)
+
+SINGULARITY_DAMPING = (0.2, 0.04)
+"""The default ``(lambda_max, epsilon)`` of the frame tasks' singularity-robust damping:
+below ``sigma_min = 0.04`` (a Panda's TCP about 4 cm from the stretched boundary, or its
+wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough to stop the
+tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
 _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
 
@@ -86,6 +92,13 @@ class Controller:
         stuck_error: Weighted task error norm [cost * (m or rad)] above which the tasks
             count as unmet.
         bound_tol: Tolerance on bound and constraint residuals of a solution [rad/s].
+        singularity_damping: ``(lambda_max, epsilon)``: singularity-robust damping of
+            each frame task. When the smallest singular value ``sigma`` of the task's
+            (unweighted) Jacobian falls below ``epsilon`` [m/rad, rad/rad], the task gets
+            damped least squares with ``lambda^2 = lambda_max^2 (1 - (sigma /
+            epsilon)^2)`` (Chiaverini's variable damping), added to the Hessian's diagonal
+            in the task's weighted units (times its largest row cost squared). Above
+            ``epsilon`` nothing changes (mink's QP exactly). ``None`` turns it off.
     """
 
     def __init__(
@@ -110,6 +123,7 @@ class Controller:
         stuck_speed: float = 1e-3,
         stuck_error: float = 1e-4,
         bound_tol: float = 1e-6,
+        singularity_damping: tuple[float, float] | None = SINGULARITY_DAMPING,
     ) -> None:
         if isinstance(model, mink.Configuration):
             # The configuration's q is where the user's robot is: start there.
@@ -144,6 +158,7 @@ class Controller:
         self.stuck_ticks = inputs.count("stuck_ticks", stuck_ticks)
         self.strict = bool(strict)
         self.relax = bool(relax_constraints)
+        self.singularity_damping = _singularity_damping(singularity_damping)
 
         self._configuration = mink.Configuration(mj_model)
         self._data = self._configuration.data
@@ -155,7 +170,11 @@ class Controller:
         self.constraints = tuple(constraints)
         _check_limit_models(mj_model, self.limits)
         self._qp = Assembler(
-            self._configuration, tasks=self.tasks, limits=self.limits, constraints=self.constraints
+            self._configuration,
+            tasks=self.tasks,
+            limits=self.limits,
+            constraints=self.constraints,
+            singularity_damping=self.singularity_damping,
         )
 
         names = [solver, *fallback]
@@ -836,3 +855,20 @@ def _log_construction_facts(
             max(costs),
             _COST_RATIO_WARN,
         )
+
+
+def _singularity_damping(value: Any) -> tuple[float, float] | None:
+    """Validate ``singularity_damping``: None, or (lambda_max >= 0, epsilon > 0)."""
+    if value is None:
+        return None
+    try:
+        lam, eps = value
+    except (TypeError, ValueError):
+        raise InvalidInput(
+            f"singularity_damping must be (lambda_max, epsilon) or None, got {value!r}"
+        ) from None
+    lam = inputs.nonnegative("singularity_damping lambda_max", lam)
+    eps = inputs.nonnegative("singularity_damping epsilon", eps)
+    if eps == 0.0:
+        raise InvalidInput("singularity_damping epsilon must be > 0 (None turns it off)")
+    return (lam, eps)

@@ -29,6 +29,7 @@ from ..._errors import (
     shown,
 )
 from ...ik.backends.registry import backend_names, resolve_name
+from ...ik.controller import SINGULARITY_DAMPING
 from ...model.frames import LOOKUP_ORDER
 from ...model.resources import data_dir
 from ..targets import (
@@ -221,7 +222,7 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
     else:
         modes = (mode,)
 
-    solver, settings, damping = _read_solver(ctx, top.raw("solver", {}))
+    solver, settings, damping, singular = _read_solver(ctx, top.raw("solver", {}))
     tasks = _read_tasks(ctx, top.raw("tasks"))
     limits = _read_limits(ctx, top.raw("limits", {}))
     physics = _read_physics(ctx, top.raw("physics", {}))
@@ -248,6 +249,7 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
         solver=solver,
         solver_settings=settings,
         damping=damping,
+        singularity_damping=singular,
         tasks=tasks,
         limits=limits,
         physics=physics,
@@ -272,10 +274,13 @@ def _check_settling(
         )
 
 
-def _read_solver(ctx: _Ctx, data: Any) -> tuple[str, dict[str, Any], float]:
-    t = _Table(ctx, "solver", data, ("name", "damping", "settings"))
-    name = resolve_solver(t.string("name", "daqp"), error=lambda m: ctx.error("solver.name", m))
+def _read_solver(
+    ctx: _Ctx, data: Any
+) -> tuple[str, dict[str, Any], float, tuple[float, float] | None]:
+    t = _Table(ctx, "solver", data, ("name", "damping", "settings", "singularity_damping"))
+    name = resolve_solver(t.string("name", "native"), error=lambda m: ctx.error("solver.name", m))
     damping = t.number("damping", 1e-12, "solver.damping")
+    singular = _read_singularity_damping(ctx, t.raw("singularity_damping", True))
     raw = t.raw("settings", {})
     if not isinstance(raw, dict):
         raise ctx.error("solver.settings", f"expected a table, got {_describe(raw)}")
@@ -291,7 +296,23 @@ def _read_solver(ctx: _Ctx, data: Any) -> tuple[str, dict[str, Any], float]:
             settings[key] = _number(ctx, path, value, "solver.settings.float")
         else:
             raise ctx.error(path, f"expected a number, boolean or string, got {_describe(value)}")
-    return name, settings, damping
+    return name, settings, damping, singular
+
+
+def _read_singularity_damping(ctx: _Ctx, data: Any) -> tuple[float, float] | None:
+    """``true`` (qpik's default), ``false`` (off) or ``{ lambda_max = ..., epsilon = ... }``."""
+    path = "solver.singularity_damping"
+    if isinstance(data, bool):
+        return SINGULARITY_DAMPING if data else None
+    if not isinstance(data, dict):
+        raise ctx.error(
+            path,
+            f"expected true, false or a table {{ lambda_max, epsilon }}, got {_describe(data)}",
+        )
+    t = _Table(ctx, path, data, ("lambda_max", "epsilon"))
+    lam = t.number("lambda_max", SINGULARITY_DAMPING[0], f"{path}.lambda_max")
+    eps = t.number("epsilon", SINGULARITY_DAMPING[1], f"{path}.epsilon")
+    return (float(lam), float(eps))
 
 
 _COMMON_TASK_KEYS = ("type", "name", "gain", "lm_damping", "priority", "constraint", "target")

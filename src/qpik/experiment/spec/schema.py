@@ -299,6 +299,8 @@ class Spec:
         solver: QP backend name.
         solver_settings: Backend settings merged over qpik's defaults.
         damping: Global Levenberg-Marquardt damping of the controller.
+        singularity_damping: The frame tasks' singularity-robust damping ``(lambda_max,
+            epsilon)`` (``qpik.Controller``'s argument), None when off.
         tasks: The tasks, in order.
         limits: The limits.
         physics: Physics-mode settings.
@@ -319,6 +321,7 @@ class Spec:
     solver: str
     solver_settings: Mapping[str, Any]
     damping: float
+    singularity_damping: tuple[float, float] | None
     tasks: tuple[TaskSpec, ...]
     limits: LimitsSpec
     physics: PhysicsSpec
@@ -454,6 +457,8 @@ RANGES: dict[str, Range] = {
     "run.rate": Range(1.0, 10_000.0, "Hz"),
     "run.duration": Range(0.0, DAY, "s", lo_open=True, why="1 day of simulated time"),
     "solver.damping": _DAMPING,
+    "solver.singularity_damping.lambda_max": Range(0.0, 1e3),
+    "solver.singularity_damping.epsilon": Range(0.0, 1e3, "m or rad", lo_open=True),
     "solver.settings.float": Range(-1e12, 1e12),
     "solver.settings.int": Range(-_INT32, _INT32, integer=True),
     "task.cost": _COST,

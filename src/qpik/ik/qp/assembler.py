@@ -98,6 +98,8 @@ class Assembler:
         priorities: Priority level of each task (0 first; default all 0). The QP is
             built from all of them together, as today; :meth:`level_objective` gives
             each level's part of the objective (for a lexicographic solver to come).
+        singularity_damping: ``(lambda_max, epsilon)`` of the frame tasks'
+            singularity-robust damping (see ``qpik.Controller``); None: off.
     """
 
     def __init__(
@@ -108,6 +110,7 @@ class Assembler:
         limits: Sequence[Any],
         constraints: Sequence[Any],
         priorities: Sequence[int] | None = None,
+        singularity_damping: tuple[float, float] | None = None,
     ) -> None:
         _k.warm_up()  # compile or load the kernels now, not in the first tick
         model, data = configuration.model, configuration.data
@@ -140,6 +143,7 @@ class Assembler:
             if (group := [t for t in frames if t.task.frame_type == kind])
         ]
         batches.sort(key=lambda b: -b.k)  # the largest batch in the kernel
+        self._frame_batches = batches
         self._core_frames = batches[0] if batches else None
         postures = [t for t in row_terms if isinstance(t, _PostureTerm)]
         rest = [t for t in row_terms if t not in frames and t not in postures]
@@ -191,6 +195,9 @@ class Assembler:
         """Without dense task terms, general limit rows or equality rows, the kernel's own
         finiteness flag (``finite``) covers the whole QP (see :meth:`is_finite`)."""
         self._levels = self._group_levels(priorities)
+        if singularity_damping is not None:
+            for batch in self._frame_batches:
+                batch.set_singularity_damping(*singularity_damping)
 
     # -- limits ---------------------------------------------------------------------
 
@@ -315,7 +322,14 @@ class Assembler:
         self.ub, self.lb = w.ub, w.lb
         self.H, self.c = w.H, w.c
         if core is not None:
-            core.adopt(w.frame_targets, w.frame_cost, w.frame_gain_lm, w.frame_jac, w.frame_errors)
+            core.adopt(
+                w.frame_targets,
+                w.frame_cost,
+                w.frame_gain_lm,
+                w.frame_jac,
+                w.frame_errors,
+                w.frame_srd,
+            )
         if com is not None:
             o = 6 * nf
             com.adopt(w.com_inputs, w.com_error, w.W[o : o + 3])

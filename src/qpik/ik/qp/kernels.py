@@ -85,6 +85,7 @@ if _IMPORT_ERROR is None:
     CollisionKernel = _native.CollisionKernel
     check_solution = _native.check_solution
     frame_rows = _native.frame_rows
+    singular_damping = _native.singular_damping
     scale_rows = _native.scale_rows
     posture_diag = _native.posture_diag
     posture_diag_plain = _native.posture_diag_plain
@@ -98,6 +99,7 @@ else:
     CollisionKernel = _missing("CollisionKernel")
     check_solution = _missing("check_solution")
     frame_rows = _missing("frame_rows")
+    singular_damping = _missing("singular_damping")
     scale_rows = _missing("scale_rows")
     posture_diag = _missing("posture_diag")
     posture_diag_plain = _missing("posture_diag_plain")
@@ -130,6 +132,11 @@ else:
 # frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E) -> LM term
 #     Rows of nf frame tasks (mink's FrameTask) in velocity units: W (6 nf, nv), r, and
 #     the errors E (nf, 6) = rminus(target, frame).
+# singular_damping(xmat, ids, jac, cost, srd) -> term for H's diagonal: per frame f
+#     (srd (nf, 4) = lambda_max, epsilon in; sigma_min, lambda^2 out), sigma_min of its
+#     geometric Jacobian in its own frame (rows of non-zero cost that some joint moves),
+#     lambda^2 = lambda_max^2 (1 - (sigma_min / epsilon)^2) below epsilon, else 0; returns
+#     sum_f lambda_f^2 c_f^2 with c_f the frame's largest row cost.
 # scale_rows(W, r, e, cost, g) -> |r|^2: ``W[i] *= cost[i]``, ``r[i] = e[i] cost[i] g``.
 # posture_diag(e, mask, d2, coef, c_add) -> sum d2 e^2 (e masked in place, c_add = coef e)
 # posture_diag_plain(q, target, e, d2, coef, c_add): the same with ``e = q - target``.

@@ -151,6 +151,7 @@ class _FrameBatch(_RowTerm):
             np.zeros((nf, 2)),
             np.zeros((nf, 6, nv)),
             np.zeros((nf, 6)),
+            np.zeros((nf, 4)),
         )
 
     def adopt(
@@ -160,14 +161,21 @@ class _FrameBatch(_RowTerm):
         gain_lm: np.ndarray,
         jac: np.ndarray,
         errors: np.ndarray,
+        srd: np.ndarray,
     ) -> None:
-        """Use these arrays (views of the assembler's workspace) for the inputs."""
-        self.targets, self.cost, self.gain_lm, self.jac, self.errors = (
+        """Use these arrays (views of the assembler's workspace) for the inputs; ``srd``
+        (nf, 4): the singularity-robust damping's parameters and outputs (the values of
+        the array used so far are kept)."""
+        old = getattr(self, "srd", None)
+        if old is not None:
+            srd[:] = old
+        self.targets, self.cost, self.gain_lm, self.jac, self.errors, self.srd = (
             targets,
             cost,
             gain_lm,
             jac,
             errors,
+            srd,
         )
         self._seen = [None] * len(self.terms)
         self._inputs = [
@@ -196,21 +204,26 @@ class _FrameBatch(_RowTerm):
         self.gather()
         E = np.empty_like(self.errors)
         self.errors = E
-        return float(
-            _k.frame_rows(
-                self.xmat,
-                self.xpos,
-                self.ids,
-                self.targets,
-                self.jac,
-                self.cost,
-                self.gain_lm,
-                scale,
-                W,
-                r,
-                E,
-            )
+        mu = _k.frame_rows(
+            self.xmat,
+            self.xpos,
+            self.ids,
+            self.targets,
+            self.jac,
+            self.cost,
+            self.gain_lm,
+            scale,
+            W,
+            r,
+            E,
         )
+        return float(mu + _k.singular_damping(self.xmat, self.ids, self.jac, self.cost, self.srd))
+
+    def set_singularity_damping(self, lambda_max: float, epsilon: float) -> None:
+        """Damping ``lambda^2 = lambda_max^2 (1 - (sigma_min / epsilon)^2)`` on each frame
+        whose task Jacobian's smallest singular value falls below ``epsilon`` (0: off)."""
+        self.srd[:, 0] = lambda_max
+        self.srd[:, 1] = epsilon
 
 
 class _RelativeFrameTerm(_RowTerm):

@@ -68,8 +68,9 @@ import numpy as np
     L_CE,
     L_CIN,
     L_CPOST,
+    L_SRD,  # the frames' singularity-robust damping: lambda_max, eps in; sigma, lambda^2 out
     L_SIZE,
-) = range(37)
+) = range(38)
 
 SLOTS = tuple(range(L_SIZE + 1))
 """The slot values above, as the kernels must have compiled them."""
@@ -159,6 +160,7 @@ class Workspace:
             (L_E, 6 * nf),
             (L_CE, 3 * ncom),
             (L_PE, n_pe),
+            (L_SRD, 4 * nf),
             (L_H, nv * nv),
             (L_C, nv),
             (L_DADD, nv),
@@ -239,6 +241,9 @@ class Workspace:
         self.frame_targets = view(L_TGT, nf, 7)
         self.frame_cost = view(L_COST, nf, 6)
         self.frame_gain_lm = view(L_GL, nf, 2)
+        self.frame_srd = view(L_SRD, nf, 4)
+        """Singularity-robust damping per frame: lambda_max, epsilon (inputs), sigma_min
+        of the task Jacobian and the lambda^2 applied (outputs of the last assembly)."""
         self.frame_jac = view(L_JAC, nf, 6, nv)
         self.frame_errors = view(L_E, nf, 6)
         self.com_inputs = view(L_CIN, 8 * ncom)

@@ -136,7 +136,12 @@ def run_oneshot(make: Callable[[], Scenario], *, blocks: int, block: int) -> dic
 def run_collision(name: str, *, blocks: int, block: int) -> dict:
     sc_q, sc_m = _collision_scene(name), _collision_scene(name)
     cfg_m = mink.Configuration(sc_m.model, sc_m.q0)
-    ctrl = qpik.Controller(sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, q0=sc_q.q0)
+    # mink's QP exactly: these small arms spend 28% (arm-floor-box) and 76% (two-arms) of
+    # their ticks below the default singularity-robust damping's epsilon, where qpik's
+    # default answer differs from mink's by design.
+    ctrl = qpik.Controller(
+        sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, q0=sc_q.q0, singularity_damping=None
+    )
     cfg_s = mink.Configuration(sc_q.model, sc_q.q0)  # qpik's state, for the accuracy checks
     ours = qpik.ik.collision.CollisionRows(sc_q.limits[2], sc_q.model)
     tight = {"primal_tol": 1e-12, "dual_tol": 1e-12}

@@ -745,7 +745,14 @@ def test_osqp_iteration_limit_is_recognised_and_refined() -> None:
     from qpik.ik.backends.base import BackendOutcome
 
     sc = random_arm(6101)
-    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, solver="daqp")
+    ctrl = qpik.Controller(
+        sc.model,
+        tasks=sc.tasks,
+        limits=sc.limits,
+        q0=sc.q0,
+        solver="daqp",
+        singularity_damping=None,  # the tick found with mink's QP
+    )
     for k in range(14):
         sc.move(0.01 * k)
         assert ctrl.step(dt=0.01).status is qpik.Status.OK

@@ -87,7 +87,11 @@ def test_closed_loop_matches_mink(case: str) -> None:
     # Drive the tip through the obstacle (the floor / the other arm).
     target = np.array([0.3, 0.0, -0.05]) if case.startswith("arm") else np.array([0.4, 0, 0.2])
     task.set_target(mink.SE3.from_translation(target))
-    ctrl = qpik.Controller(model, tasks=[task, posture], limits=limits, q0=q0)
+    # mink's QP exactly: the tip is driven into the obstacle and the arm stretches toward
+    # it, where qpik's default singularity-robust damping (not mink's) would act.
+    ctrl = qpik.Controller(
+        model, tasks=[task, posture], limits=limits, q0=q0, singularity_damping=None
+    )
     dt = 0.01
     fromto = np.zeros(6)
     pairs = limits[1].geom_id_pairs

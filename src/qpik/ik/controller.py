@@ -191,6 +191,7 @@ class Controller:
             relax=self.relax,
             relax_cost=self.relax_cost,
             damping=self.damping,
+            singularity_damping=self.singularity_damping,
         )
         self.solver = self._recovery.primary
         if self.damping == 0.0 and self.solver == "quadprog" and not self._hessian_is_pd():

@@ -104,6 +104,7 @@ class Recovery:
         relax: bool,
         relax_cost: float,
         damping: float,
+        singularity_damping: tuple[float, float] | None = None,
     ) -> None:
         self.backends = list(backends)
         self.primary = backend_name(self.backends[0])
@@ -115,6 +116,7 @@ class Recovery:
         self.relax = relax
         self.relax_cost = relax_cost
         self.damping = damping
+        self._singularity_damping = singularity_damping
         self._relaxed_qp: Assembler | None = None
         self.cause: BaseException | None = None
         """The exception behind the last failure (kept for ``raise ... from``)."""
@@ -367,7 +369,11 @@ class Recovery:
         """Re-solve with the exact constraints as heavily weighted objectives."""
         if self._relaxed_qp is None:
             self._relaxed_qp = Assembler(
-                self._configuration, tasks=self._tasks, limits=self._limits, constraints=()
+                self._configuration,
+                tasks=self._tasks,
+                limits=self._limits,
+                constraints=(),
+                singularity_damping=self._singularity_damping,
             )
         rq = self._relaxed_qp
         rq.assemble(dt, self.damping, v_prev)

@@ -33,6 +33,8 @@ from .experiment.report import TimeSeries as TimeSeries
 from .experiment.spec import Spec as Spec
 from .experiment.spec import load_spec as load_spec
 from .experiment.spec import loads_spec as loads_spec
+from .experiment.sweep import SweepResult as SweepResult
+from .experiment.sweep import sweep as sweep
 from .ik.backends.base import Backend as Backend
 from .ik.backends.base import BackendName as BackendName
 from .ik.backends.base import BackendOutcome as BackendOutcome
@@ -120,6 +122,7 @@ __all__ = [
     "Status",
     "StepFailed",
     "StepResult",
+    "SweepResult",
     "TimeSeries",
     "__version__",
     "analyze_frame",
@@ -140,6 +143,7 @@ __all__ = [
     "solve_ik",
     "solve_pose",
     "solve_poses",
+    "sweep",
     "unregister_backend",
     "validate_spec",
 ]

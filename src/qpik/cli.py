@@ -212,6 +212,103 @@ def _cmd_specs(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------
+# qpik sweep (specs x a parameter grid)
+# ----------------------------------------------------------------------------------------
+
+
+def _configure_sweep(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Run specs at every point of a parameter grid (the Cartesian product of the --grid "
+        "options), each point a normal run directory DIR/runs/<id> with its resolved "
+        "spec.toml, on a local process pool (default: one worker per core) or Ray. Writes "
+        "DIR/sweep.csv (and sweep.parquet with pyarrow): a row per run with the grid "
+        "values, every acceptance criterion, the headline metrics, wall time and host; "
+        "DIR/plots/<key>.png. Every point is checked like a spec file before anything "
+        "runs. The same command again resumes (finished runs are kept). Exit codes: 0 "
+        "every run passed, 1 a run failed acceptance, 3 a run raised (its row has the "
+        "message), 2 usage, spec or grid errors (nothing ran), 130 interrupted (the "
+        "finished rows are written). See docs/sweeps.md."
+    )
+    p.add_argument(
+        "specs", metavar="SPEC", nargs="+", help="spec files (tasks/*.toml) or shipped names"
+    )
+    p.add_argument(
+        "--grid",
+        metavar="KEY=V1,V2,...",
+        action="append",
+        default=[],
+        help="a grid dimension: a dotted key of the spec (run.rate, solver.name, "
+        "tasks.<name>.position_cost, limits.velocity.scale, ...) and its values as TOML "
+        "(a bare word is a string); repeat for more dimensions",
+    )
+    p.add_argument("--repeat", metavar="N", type=int, default=1, help="runs per grid point")
+    p.add_argument(
+        "--workers",
+        metavar="N",
+        type=int,
+        default=None,
+        help="local worker processes (default: the cores; 0: in this process); with "
+        "--ray local, the local cluster's CPUs",
+    )
+    p.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        nargs="?",
+        const="local",
+        default=None,
+        help="run on Ray (pip install 'qpik[ray]'): 'local' (the default when ADDRESS is "
+        "omitted) starts a local cluster; HOST:PORT, ray://HOST:PORT or 'auto' joins one",
+    )
+    from .experiment.spec import Mode
+
+    p.add_argument(
+        "--mode", choices=[m.value for m in Mode], default=None, help="mode of every run"
+    )
+    p.add_argument(
+        "--duration", metavar="S", type=float, default=None, help="run length [s] of every run"
+    )
+    p.add_argument("--out", metavar="DIR", required=True, help="sweep directory")
+    p.add_argument("--no-run-plots", action="store_true", help="no PNG plots per run (faster)")
+    p.add_argument("--fresh", action="store_true", help="run every point again (do not resume)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+
+
+@command(
+    "sweep",
+    help="run specs over a parameter grid on a process pool or Ray",
+    configure=_configure_sweep,
+)
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .experiment.sweep import sweep
+
+    result = sweep(
+        args.specs,
+        args.grid,
+        out=args.out,
+        repeat=args.repeat,
+        workers=args.workers,
+        ray=args.ray,
+        mode=args.mode,
+        duration=args.duration,
+        run_plots=not args.no_run_plots,
+        resume=not args.fresh,
+        progress=not args.quiet,
+    )
+    if result.exit_code:
+        bad = [r for r in result.rows if r.get("status") != "passed"]
+        first = bad[0]
+        why = first.get("error") or "acceptance failed"
+        print(
+            shorten(
+                f"qpik sweep: {len(bad)} of {len(result.rows)} runs did not pass; first: "
+                f"{first['run_id']}: {why}"
+            ),
+            file=sys.stderr,
+        )
+    return result.exit_code
+
+
+# ----------------------------------------------------------------------------------------
 # qpik ik (one pose, to convergence)
 # ----------------------------------------------------------------------------------------
 

@@ -400,6 +400,7 @@ def run(
     video: bool = False,
     progress: bool = True,
     viewer: bool = False,
+    plots: bool = True,
 ) -> RunResult:
     """Run a spec headless and write its outputs.
 
@@ -417,6 +418,8 @@ def run(
         video: Also render an MP4 offscreen.
         progress: Show a progress bar and the summary table (rich, on stderr).
         viewer: Show the run in MuJoCo's passive viewer (needs a display).
+        plots: Write the PNG plots (a sweep of many runs may leave them out: they are
+            most of a short run's time).
 
     Returns:
         The :class:`RunResult` (metrics, time series, acceptance, files).
@@ -462,7 +465,7 @@ def run(
         ts = run_loop(exp, n, on_tick=on_tick)
     wall = time.perf_counter() - started
     try:
-        result = _write_outputs(exp, ts, out_dir, wall=wall, video=finish_video())
+        result = _write_outputs(exp, ts, out_dir, wall=wall, video=finish_video(), plots=plots)
     except OSError as err:
         raise InvalidInput(
             f"run directory {shorten(str(out_dir), 120)}: cannot write the outputs: "
@@ -538,7 +541,13 @@ def _run_with_progress_bar(
 
 
 def _write_outputs(
-    exp: Experiment, ts: TimeSeries, out_dir: Path, *, wall: float, video: Path | None
+    exp: Experiment,
+    ts: TimeSeries,
+    out_dir: Path,
+    *,
+    wall: float,
+    video: Path | None,
+    plots: bool = True,
 ) -> RunResult:
     """Compute the metrics of a finished run and write every output file into ``out_dir``.
 
@@ -548,6 +557,7 @@ def _write_outputs(
         out_dir: The run directory (exists).
         wall: Wall-clock time of the loop [s].
         video: The video file written during the run, or None.
+        plots: Write the PNG plots.
     """
     spec = exp.spec
     n = len(ts.t)
@@ -580,7 +590,8 @@ def _write_outputs(
     write_metrics(metrics, out_dir / METRICS_FILE)
     files["metrics"] = out_dir / METRICS_FILE
     files["timeseries"] = out_dir / TIMESERIES_FILE
-    files.update(write_plots(ts, out_dir, title=f"{spec.name} ({exp.mode.value})"))
+    if plots:
+        files.update(write_plots(ts, out_dir, title=f"{spec.name} ({exp.mode.value})"))
     if spec.source is not None and spec.source.is_file():
         shutil.copyfile(spec.source, out_dir / "spec.toml")
         files["spec"] = out_dir / "spec.toml"

@@ -297,7 +297,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if result.exit_code:
         bad = [r for r in result.rows if r.get("status") != "passed"]
         first = bad[0]
-        why = first.get("error") or "acceptance failed"
+        failed = [k[5:] for k, v in first.items() if k.startswith("pass:") and v is False]
+        why = first.get("error") or "acceptance failed: " + ", ".join(failed)
         print(
             shorten(
                 f"qpik sweep: {len(bad)} of {len(result.rows)} runs did not pass; first: "

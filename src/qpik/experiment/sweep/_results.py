@@ -114,6 +114,10 @@ def headline_metrics(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return [k for k in keys if any(_number(r.get(k)) is not None for r in rows)]
 
 
+def _all_zero(rows: Sequence[Mapping[str, Any]], metric: str) -> bool:
+    return all(_number(r.get(metric)) in (None, 0.0) for r in rows)
+
+
 _UNITS = {"tick_median": "[s]", "tick_p99": "[s]", "wall_time": "[s]"}
 
 
@@ -135,6 +139,10 @@ def write_sweep_plots(
     from matplotlib.figure import Figure
 
     metrics = headline_metrics(rows)
+    # A count that is zero in every run is said in the title, not drawn (drawing text is
+    # most of a figure's time).
+    zero = [m for m in metrics if _all_zero(rows, m)]
+    metrics = [m for m in metrics if m not in zero]
     if not rows or not metrics or not grid_keys:
         return {}
     folder = out / PLOTS_DIR
@@ -143,6 +151,8 @@ def write_sweep_plots(
     files: dict[str, Path] = {}
     for key in grid_keys:
         labels = _axis_labels([r.get(key) for r in rows])
+        if len(labels) < 2:
+            continue  # one value: nothing varies along this key
         n = len(metrics)
         ncols = min(3, n)
         nrows = math.ceil(n / ncols)
@@ -159,16 +169,21 @@ def write_sweep_plots(
                         pts.append((labels.index(value_text(r.get(key))), y, r))
                 if not pts:
                     continue
-                for x, y, r in pts:
-                    failed = r.get("status") != RunStatus.PASSED.value
-                    ax.scatter(
-                        [x],
-                        [y],
-                        s=18,
-                        color=color,
-                        facecolors="none" if failed else color,
-                        zorder=3,
-                    )
+                for hollow in (False, True):
+                    sel = [
+                        (x, y)
+                        for x, y, r in pts
+                        if (r.get("status") != RunStatus.PASSED.value) == hollow
+                    ]
+                    if sel:
+                        ax.scatter(
+                            [x for x, _ in sel],
+                            [y for _, y in sel],
+                            s=18,
+                            edgecolors=color,
+                            facecolors="none" if hollow else color,
+                            zorder=3,
+                        )
                 means: dict[int, list[float]] = {}
                 for x, y, _ in pts:
                     means.setdefault(x, []).append(y)
@@ -181,14 +196,20 @@ def write_sweep_plots(
                     label=spec if len(specs) > 1 else None,
                 )
             ax.set_xticks(range(len(labels)))
+            ax.set_xlim(-0.5, len(labels) - 0.5)
+            ax.ticklabel_format(axis="y", useOffset=False)
             ax.set_xticklabels(labels, rotation=30 if len(labels) > 4 else 0, fontsize=7)
             ax.set_title(f"{metric} {_UNITS.get(metric, '')}".strip(), fontsize=8)
             ax.tick_params(labelsize=7)
+            ax.locator_params(axis="y", nbins=4)
             ax.grid(alpha=0.3)
             if len(specs) > 1 and i == 0:
                 ax.legend(fontsize=6)
-        fig.suptitle(f"sweep: metrics against {key} (hollow: failed acceptance)", fontsize=9)
-        fig.tight_layout()
+        title = f"sweep: metrics against {key} (hollow: failed acceptance)"
+        if zero:
+            title += "\nzero in every run: " + ", ".join(zero)
+        fig.suptitle(title, fontsize=9)
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.86, wspace=0.3, hspace=0.6)
         path = folder / f"{_file_name(key)}.png"
         fig.savefig(path, dpi=90)
         files[key] = path

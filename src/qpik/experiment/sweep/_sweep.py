@@ -129,8 +129,11 @@ def sweep(
         fixed["run.mode"] = str(getattr(mode, "value", mode))
     if duration is not None:
         fixed["run.duration"] = duration
-    out_dir = _sweep_dir(out)
+    if not str(out).strip():
+        raise InvalidInput("--out: the sweep directory must not be empty")
+    out_dir = Path(out).absolute()
     plan = plan_sweep(spec_list, axes, out=out_dir, repeat=repeat, fixed=fixed, plots=run_plots)
+    _make_dir(out_dir, shown_as=str(out))  # only once every point is valid
     keys = [a.key for a in plan.axes]
     done = _finished_rows(plan.points) if resume else {}
     todo = [p for p in plan.points if p.run_id not in done]
@@ -204,17 +207,13 @@ def _toml_value(key: str, value: Any) -> Any:
     )
 
 
-def _sweep_dir(out: str | Path) -> Path:
-    if not str(out).strip():
-        raise InvalidInput("--out: the sweep directory must not be empty")
-    path = Path(out).absolute()
+def _make_dir(path: Path, *, shown_as: str) -> None:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise InvalidInput(
-            f"sweep directory {shorten(str(out), 120)}: cannot create it: {err.strerror or err}"
+            f"sweep directory {shorten(shown_as, 120)}: cannot create it: {err.strerror or err}"
         ) from None
-    return path
 
 
 def _finished_rows(points: Sequence[RunPoint]) -> dict[str, dict[str, Any]]:

@@ -22,12 +22,13 @@ from _results import versions, write_section
 import qpik
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=8, help="grid points (a multiple of 2)")
     parser.add_argument("--duration", type=float, default=1.0, help="run length [s]")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    args = parser.parse_args()
+    parser.add_argument("--no-write", action="store_true", help="print only")
+    args = parser.parse_args(argv)
     costs = [round(0.25 * (k + 1), 2) for k in range(args.points // 2)]
     grid = {"tasks.tcp.position_cost": costs, "solver.name": ["daqp", "native"]}
     rows = []
@@ -65,7 +66,8 @@ def main() -> None:
             f"({round(args.duration * 250)} ticks), grid tasks.tcp.position_cost x "
             "solver.name (daqp, native), no per-run plots, fresh sweep directory each time. "
             "Time: the whole qpik.sweep call (worker start-up, spec checks, runs, table, "
-            "plots).",
+            "plots). The lowest position costs fail max_error[tcp.position] (2 mm): the "
+            "posture task pulls harder than the tool's; a result of the grid, not a fault.",
             f"{platform.machine()}, {os.cpu_count()} cores, load average {load:.1f} at the "
             f"end (a shared machine: other processes ran). {versions()}.",
             "",
@@ -74,8 +76,10 @@ def main() -> None:
             *rows,
         ]
     )
-    write_section("bench_sweep", text)
+    if not args.no_write:
+        write_section("bench_sweep", text)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

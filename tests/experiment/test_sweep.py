@@ -268,6 +268,27 @@ def test_cli_exit_codes_and_messages(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert not (tmp_path / "x").exists()
 
 
+def test_ctrl_c_keeps_the_finished_rows_and_exits_130(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real_run = loop.run
+
+    def run(spec: Any, **kwargs: Any) -> Any:
+        if spec.tasks[0].position_cost == 2.0:
+            raise KeyboardInterrupt
+        return real_run(spec, **kwargs)
+
+    monkeypatch.setattr(loop, "run", run)
+    args = ["sweep", SPEC, "--grid", "tasks.ee.position_cost=1.0,2.0", "--workers", "0"]
+    args += ["--duration", str(DURATION), "--no-run-plots", "--out", str(tmp_path)]
+    assert cli.main(args) == 130
+    err = capsys.readouterr().err
+    assert "interrupted: 1 of 2 runs finished" in err
+    assert "the same command resumes" in err
+    rows = _csv(tmp_path / CSV_FILE)
+    assert [(r["tasks.ee.position_cost"], r["status"]) for r in rows] == [("1.0", "passed")]
+
+
 def test_cli_help_lists_the_options(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
         cli.main(["sweep", "--help"])
@@ -331,6 +352,23 @@ def test_ray_local_cluster_gives_the_pool_metrics(pool_sweep: Path, tmp_path: Pa
         a = json.loads((Path(r["out"]) / "metrics.json").read_text())["errors"]
         b = json.loads((Path(pool[run_id]["out"]) / "metrics.json").read_text())["errors"]
         assert a == b
+
+
+def test_bench_sweep_tiny(capsys: pytest.CaptureFixture[str]) -> None:
+    bench = importlib.util.spec_from_file_location(
+        "_bench_sweep", ROOT / "benchmarks" / "bench_sweep.py"
+    )
+    assert bench is not None
+    assert bench.loader is not None
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        module = importlib.util.module_from_spec(bench)
+        bench.loader.exec_module(module)
+        args = ["--points", "2", "--duration", "0.4", "--workers", "0", "--no-write"]
+        assert module.main(args) == 0
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    assert "| 0 | 2 |" in capsys.readouterr().out
 
 
 def test_docs_and_extra_exist() -> None:

@@ -166,10 +166,14 @@ def sweep(
                 run_pool(todo, on_row_shown, workers=n)
     except KeyboardInterrupt:
         result.interrupted = True
+        # Runs a worker finished while the parent was stopping: their rows are on disk.
+        have = {r["run_id"] for r in rows}
+        rows.extend(_finished_rows([p for p in todo if p.run_id not in have]).values())
         _finish(result, keys, console, progress)
         console.print(
             f"[yellow]interrupted: {len(rows)} of {len(plan.points)} runs finished "
-            f"(rows in {result.files.get('csv')}); the same command resumes[/yellow]"
+            f"(rows in {result.files.get('csv')}); the same command resumes[/yellow]",
+            soft_wrap=True,
         )
         raise
     _finish(result, keys, console, progress)
@@ -247,7 +251,8 @@ def _finish(result: SweepResult, keys: list[str], console: Any, progress: bool) 
         resumed = f" ({result.resumed} from an earlier sweep)" if result.resumed else ""
         console.print(
             f"{len(result.rows)}/{result.planned} runs{resumed}: {passed} passed, "
-            f"{failed} failed acceptance, {errors} errors; table in {result.files['csv']}"
+            f"{failed} failed acceptance, {errors} errors; table in {result.files['csv']}",
+            soft_wrap=True,
         )
 
 

@@ -279,7 +279,7 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
     configure=_configure_sweep,
 )
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .experiment.sweep import sweep
+    from .experiment.sweep import RunStatus, sweep
 
     result = sweep(
         args.specs,
@@ -295,7 +295,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     if result.exit_code:
-        bad = [r for r in result.rows if r.get("status") != "passed"]
+        bad = [r for r in result.rows if r.get("status") != RunStatus.PASSED.value]
         first = bad[0]
         failed = [k[5:] for k, v in first.items() if k.startswith("pass:") and v is False]
         why = first.get("error") or "acceptance failed: " + ", ".join(failed)

@@ -33,6 +33,8 @@ from .experiment.report import TimeSeries as TimeSeries
 from .experiment.spec import Spec as Spec
 from .experiment.spec import load_spec as load_spec
 from .experiment.spec import loads_spec as loads_spec
+from .ik.acceleration import AccelerationLimit as AccelerationLimit
+from .ik.acceleration import AccelerationTask as AccelerationTask
 from .ik.backends.base import Backend as Backend
 from .ik.backends.base import BackendName as BackendName
 from .ik.backends.base import BackendOutcome as BackendOutcome
@@ -75,6 +77,8 @@ from .model.robot import model_fingerprint as model_fingerprint
 from .model.robot import shipped_models as shipped_models
 
 __all__ = [
+    "AccelerationLimit",
+    "AccelerationTask",
     "Backend",
     "BackendConfigError",
     "BackendError",

@@ -23,6 +23,7 @@ from mink.tasks import BaseTask
 
 from .._errors import (
     InvalidInput,
+    InvalidState,
     ModelError,
     ModelMismatch,
     NotWithinLimits,
@@ -305,17 +306,24 @@ class Controller:
         """Put back the last committed (or synced) configuration and its kinematics."""
         self._rollback(self._q_good)
 
-    def sync(self, q: Any) -> None:
+    def sync(self, q: Any, *, v: Any = None) -> None:
         """Set the measured configuration (closed loop) before a step.
 
         Args:
             q: Measured configuration (nq,). Quaternions are normalized.
+            v: Measured velocity (nv,) [rad/s or m/s], optional: the next tick's limits
+                and tasks that read the previous command (``qpik.AccelerationLimit``,
+                ``qpik.AccelerationTask``) start from it instead of the last command.
 
         Raises:
-            InvalidInput: Wrong shape.
+            InvalidInput: Wrong shape of ``q`` or ``v``.
             InvalidState: Non-finite entries or a zero quaternion; the state is unchanged.
         """
-        self._set_q(self._validated_q(q))
+        q_ok = self._validated_q(q)
+        v_ok = None if v is None else _measured_velocity(v, self.nv)
+        self._set_q(q_ok)
+        if v_ok is not None:
+            self._v_prev = v_ok
 
     def reset(self, q: Any = None) -> None:
         """Clear the latched fault, the failure counters and warm starts.
@@ -428,6 +436,8 @@ class Controller:
         # Solve and check: the primary backend's answer on the fast path (no joint out of
         # range, no exact constraints); anything else goes through the graded fallback.
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
+        if qp.command_relaxed and status is Status.OK:
+            status = Status.RELAXED  # a bound from the previous command gave way
         fast = not qp.limit_violation and qp.A is None
         v, res, v_norm2 = self._solve_fast() if fast else (None, None, -1.0)
         recovered = None
@@ -584,7 +594,7 @@ class Controller:
                 dt,
                 t_start,
                 overrun,
-                "",
+                qp.command_message,
                 recovered,
                 solve_time,
                 iters,
@@ -777,6 +787,16 @@ class Controller:
             if val < lo - 1e-9 or val > hi + 1e-9:
                 out.append(f"joint {name!r} = {val:.4g} outside [{lo:.4g}, {hi:.4g}]")
         return "; ".join(out) or "configuration outside its joint ranges"
+
+
+def _measured_velocity(v: Any, nv: int) -> np.ndarray:
+    """A measured velocity (nv,): real and finite (``sync(q, v=...)``)."""
+    arr = inputs.real_vector("v", v, nv, size="nv=")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidState(f"v[{i}] = {arr[i]} is not finite")
+    return arr
 
 
 def _check_model_ranges(model: mujoco.MjModel) -> None:

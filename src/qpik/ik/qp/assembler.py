@@ -47,11 +47,13 @@ import numpy as np
 
 from ..._errors import InvalidInput, ModelMismatch
 from ...model.frames import FRAME_KINDS, kind_info
+from ..acceleration import braking_speed
 from ..collision import CollisionRows, fast_rows
 from ..limits import command_bounds_of
 from . import kernels as _k
 from .rows import RangeRows, one_sided
 from .terms import (
+    _AccelerationTerm,
     _compile_task,
     _ComTerm,
     _FrameBatch,
@@ -62,6 +64,9 @@ from .terms import (
     _RowTerm,
 )
 from .workspace import POSTURE_GIVEN, POSTURE_NONE, POSTURE_PLAIN, Workspace
+
+_GIVE_TOL = 1e-9
+"""A bound from the previous command counts as giving way beyond this [rad/s or m/s]."""
 
 
 @dataclass(frozen=True)
@@ -237,7 +242,14 @@ class Assembler:
                 # Hook: limits qpik evaluates itself (collision avoidance) are swapped
                 # for an equivalent with the same compute_qp_inequalities (general rows).
                 self._generic_limits.append(fast_rows(limit, model))
-        self.uses_previous_command = bool(self._command_limits)
+        # Task terms that read the previous command (qpik.AccelerationTask).
+        self._prev_terms = [t for t in self._other_terms if isinstance(t, _AccelerationTerm)]
+        self.command_relaxed: tuple[int, ...] = ()
+        """The dofs on which a bound from the previous command gave way at the last
+        assembly (``docs/acceleration.md``); empty when every bound held."""
+        self.command_message = ""
+        """What gave way at the last assembly, for the tick's message ("" when nothing)."""
+        self.uses_previous_command = bool(self._command_limits or self._prev_terms)
         """Some limit bounds ``v`` from the previous command (``assemble``'s ``v_prev``)."""
         self.position_box_dofs = self._pos_dofs
         """The dofs whose position range the velocity box enforces."""
@@ -513,6 +525,8 @@ class Assembler:
             post_lm,
         )
         if self._other_terms:
+            for pterm in self._prev_terms:
+                pterm.v_prev = v_prev
             mu_other = 0.0
             for term in self._other_terms:
                 mu_other += term.fill(self.H, self.c, scale)
@@ -569,6 +583,8 @@ class Assembler:
         self.limit_violation = margin < -1e-9
         if self.limit_violation:
             self._return_to_range()
+        if self.command_relaxed or self.command_message:
+            self.command_relaxed, self.command_message = (), ""
         if self._command_limits:
             self._command_bounds(dt, v_prev)
         if self._has_dynamic_rows:
@@ -621,14 +637,51 @@ class Assembler:
 
     def _command_bounds(self, dt: float, v_prev: np.ndarray | None) -> None:
         """Intersect the velocity box with the bounds of the limits that read the
-        previous command."""
+        previous command, and their braking bounds near the position limits. Where they
+        conflict, they give way in a fixed order (``docs/acceleration.md``): the bound
+        from the previous command first, then the braking bound, never the position or
+        velocity box; the dof is then pinned at the nearest value the rest allows."""
         if v_prev is None:
             v_prev = np.zeros(self.nv)
         lb, ub = self.lb, self.ub
-        for _, bounds in self._command_limits:
+        relaxed = np.zeros(self.nv, dtype=bool)
+        for limit, bounds in self._command_limits:
+            brake = getattr(limit, "braking_acceleration", None)
+            if brake is not None and len(self._pos_dofs):
+                self._braking_bounds(np.asarray(brake, dtype=float), dt)
             lo, hi = bounds(v_prev, dt)
-            np.maximum(lb, lo, out=lb)
-            np.minimum(ub, hi, out=ub)
+            # The bound from the previous command gives way to the box (and braking).
+            over = lo > ub + _GIVE_TOL
+            under = hi < lb - _GIVE_TOL
+            relaxed |= over | under
+            np.maximum(lb, np.minimum(lo, ub), out=lb)
+            np.minimum(ub, np.maximum(hi, lb), out=ub)
+        if relaxed.any():
+            dofs = np.flatnonzero(relaxed)
+            self.command_relaxed = tuple(int(d) for d in dofs)
+            m = self._model
+            names = [m.joint(int(m.dof_jntid[d])).name or f"dof {d}" for d in dofs[:5]]
+            more = " ..." if len(dofs) > 5 else ""
+            self.command_message = (
+                "the acceleration bound gave way to the position/velocity limits on "
+                f"{', '.join(names)}{more} (pinned at the nearest allowed velocity)"
+            )
+
+    def _braking_bounds(self, decel: np.ndarray, dt: float) -> None:
+        """Toward each position limit, ``|v| <= braking_speed(distance, a, dt)``; it gives
+        way to the box (a joint beyond its range returns as the box says)."""
+        dofs = self._pos_dofs
+        a = decel[dofs]
+        if not np.isfinite(a).any():
+            return
+        w = self.workspace
+        q = self._data.qpos[self.qpos_address[dofs]]
+        gain = self._pos_gain
+        up = braking_speed(w.pos_hi[dofs] - q, a, dt, gain)
+        down = braking_speed(q - w.pos_lo[dofs], a, dt, gain)
+        lb, ub = self.lb, self.ub
+        ub[dofs] = np.minimum(ub[dofs], np.maximum(up, lb[dofs]))
+        lb[dofs] = np.maximum(lb[dofs], np.minimum(-down, ub[dofs]))
 
     def _return_to_range(self) -> None:
         """Outside the range the position bound can demand more than the velocity limit

@@ -20,6 +20,7 @@ from mink.tasks import BaseTask
 
 from ..._errors import InvalidInput, InvalidTarget, ModelMismatch
 from ...model.frames import kind_info, resolve_frame
+from ..acceleration import AccelerationTask
 from . import kernels as _k
 
 _F64 = np.dtype(np.float64)
@@ -520,6 +521,8 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
     if isinstance(task, mink.Task):
         _check_cost(task, label)
     kind = type(task)
+    if isinstance(task, AccelerationTask):
+        return _AccelerationTerm(task, model.nv)
     if _same_math(kind, mink.FrameTask) and isinstance(task, mink.FrameTask):
         return _FrameTerm(task, model, data)
     if _same_math(kind, mink.RelativeFrameTask) and isinstance(task, mink.RelativeFrameTask):
@@ -540,3 +543,23 @@ def _compile_task(task: Any, configuration: mink.Configuration, label: str) -> A
             return _GenericRowTerm(task, configuration)
         return _ResidualTerm(task, configuration)
     return _DenseTerm(task, configuration)
+
+
+class _AccelerationTerm:
+    """:class:`qpik.AccelerationTask`: ``1/2 |cost (v - v_prev)|^2`` on the Hessian's
+    diagonal, in velocity units (``H += cost^2``, ``c -= cost^2 v_prev``). The assembler
+    sets ``v_prev`` (the previous command, None: zero) before each :meth:`fill`."""
+
+    def __init__(self, task: AccelerationTask, nv: int) -> None:
+        self.task = task
+        self.nv = nv
+        task.costs_for(nv)  # the size, checked at construction
+        self.v_prev: np.ndarray | None = None
+        self.error = np.zeros(0)
+
+    def fill(self, H: np.ndarray, c: np.ndarray, scale: float) -> float:
+        d2 = self.task.costs_for(self.nv) ** 2
+        H.reshape(-1)[:: self.nv + 1] += d2
+        if self.v_prev is not None:
+            c -= d2 * self.v_prev
+        return 0.0

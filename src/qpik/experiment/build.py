@@ -23,6 +23,7 @@ import numpy as np
 from mink.tasks.task import BaseTask
 
 from .._errors import QpikError
+from ..ik.acceleration import AccelerationLimit, AccelerationTask
 from ..ik.limits import (
     DEFAULT_FREE_JOINT_VELOCITY,
     default_limits,
@@ -127,6 +128,10 @@ def _dof_freezing_task(spec: TaskSpec, model: mujoco.MjModel, dt: float) -> Base
     return mink.DofFreezingTask(model, dof_indices=dofs, gain=spec.gain)
 
 
+def _low_acceleration_task(spec: TaskSpec, model: mujoco.MjModel, dt: float) -> BaseTask:
+    return AccelerationTask(cost=_cost(spec.cost))
+
+
 TASK_BUILDERS: Mapping[TaskType, TaskBuilder] = {
     TaskType.FRAME: _frame_task,
     TaskType.POSITION: _frame_task,  # orientation_cost = 0 (set by the reader)
@@ -140,6 +145,7 @@ TASK_BUILDERS: Mapping[TaskType, TaskBuilder] = {
     TaskType.AXIS_ALIGN: _axis_task(mink.AxisAlignTask),
     TaskType.EQUALITY: _equality_task,
     TaskType.DOF_FREEZING: _dof_freezing_task,
+    TaskType.LOW_ACCELERATION: _low_acceleration_task,
 }
 """Task type -> the builder of its task: the one dispatch from a spec to a task."""
 
@@ -335,6 +341,9 @@ def build_limits(spec: Spec, robot: Robot, velocity: Mapping[str, float]) -> lis
         elif isinstance(limit, mink.FreeJointVelocityLimit) and lim.free_joint is None:
             continue
         out.append(limit)
+    acc = acceleration_limit(spec, robot)
+    if acc is not None:
+        out.append(acc)
     if lim.collision is not None:
         c = lim.collision
         out.append(
@@ -347,3 +356,40 @@ def build_limits(spec: Spec, robot: Robot, velocity: Mapping[str, float]) -> lis
             )
         )
     return out
+
+
+def acceleration_limit(spec: Spec, robot: Robot) -> AccelerationLimit | None:
+    """The ``qpik.AccelerationLimit`` of ``[limits] acceleration`` (None when off):
+    ``max`` for every hinge and slide joint, else the robot's metadata, with ``joints``
+    overriding.
+
+    Raises:
+        SpecError: Neither ``max`` nor metadata limits, or a bound the limit refuses (on
+            key ``limits.acceleration``).
+    """
+    acc = spec.limits.acceleration
+    if acc is None:
+        return None
+    model = robot.model
+    if acc.max is not None:
+        base: dict[str, float] = {
+            model.joint(j).name: acc.max
+            for j in range(model.njnt)
+            if int(model.jnt_type[j])
+            in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+            and model.joint(j).name
+        }
+    else:
+        base = dict(robot.metadata.acceleration_limits)
+        if not base and not acc.joints:
+            raise spec_error(
+                spec,
+                "limits.acceleration",
+                f"the robot {spec.model!r} has no acceleration_limits in its metadata; give "
+                "max = ... [rad/s^2] (or joints = { name = value })",
+            )
+    base.update(acc.joints)
+    try:
+        return AccelerationLimit(model, base)
+    except QpikError as err:
+        raise spec_error(spec, "limits.acceleration", str(err)) from None

@@ -33,6 +33,7 @@ from .._errors import (
     shown,
 )
 from .._status import Status
+from ..ik.acceleration import AccelerationLimit
 from ..ik.controller import Controller
 from ..ik.qp import kernels as _kernels
 from ..model.robot import Robot
@@ -154,7 +155,8 @@ class Experiment:
             )
         except QpikError as err:
             raise spec_error(spec, _error_key(err), str(err)) from None
-        self.joints = JointTable.from_model(model, self.vmax)
+        acc = [lim for lim in self.controller.limits if isinstance(lim, AccelerationLimit)]
+        self.joints = JointTable.from_model(model, self.vmax, amax=acc[0].joints if acc else None)
         self.channels = spec.channels
         if self.scene is not None:
             self.plant: Plant = PhysicsPlant.from_robot(

@@ -75,6 +75,9 @@ class RobotMetadata:
     """Joint name -> maximum absolute velocity in [rad/s] (hinge) or [m/s] (slide)."""
     free_joint_velocity_limit: tuple[float, float] | None = None
     """(linear [m/s], angular [rad/s]) bound on every free joint's twist, or None."""
+    acceleration_limits: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
+    """Joint name -> maximum absolute acceleration in [rad/s^2] (hinge) or [m/s^2] (slide),
+    the default of ``qpik.AccelerationLimit(robot)``."""
     frames: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: MappingProxyType({}))
     """Role (one of :data:`FRAME_ROLES`) -> site names."""
     feet: Mapping[str, FootInfo] = field(default_factory=lambda: MappingProxyType({}))
@@ -128,6 +131,7 @@ class RobotMetadata:
                 "free_joint_velocity_limit",
                 "frames",
                 "feet",
+                "acceleration_limits",
             ),
         )
         description = p.string(data.get("description", ""), "description")
@@ -139,6 +143,11 @@ class RobotMetadata:
         vel = p.table(data.get("velocity_limits", {}), "velocity_limits")
         for joint, value in vel.items():
             velocity_limits[joint] = p.positive(value, f"velocity_limits.{joint}")
+
+        acceleration_limits: dict[str, float] = {}
+        acc = p.table(data.get("acceleration_limits", {}), "acceleration_limits")
+        for joint, value in acc.items():
+            acceleration_limits[joint] = p.positive(value, f"acceleration_limits.{joint}")
 
         free_limit: tuple[float, float] | None = None
         if "free_joint_velocity_limit" in data:
@@ -185,6 +194,7 @@ class RobotMetadata:
             default_keyframe=default_keyframe,
             velocity_limits=MappingProxyType(velocity_limits),
             free_joint_velocity_limit=free_limit,
+            acceleration_limits=MappingProxyType(acceleration_limits),
             frames=MappingProxyType(frames),
             feet=MappingProxyType(feet),
             source=source,
@@ -630,6 +640,12 @@ class Robot:
                     f"{src}: velocity_limits.{joint}: only hinge and slide joints take a "
                     f"scalar velocity limit ({joint!r} is {jtype.name}); use "
                     "free_joint_velocity_limit for free joints"
+                )
+        for joint in meta.acceleration_limits:
+            if joint not in joint_set:
+                raise ModelError(
+                    f"{src}: acceleration_limits.{joint}: no joint {joint!r} in the model"
+                    f"{did_you_mean(joint, joint_names)}"
                 )
         site_set = set(sites)
         for role, role_sites in meta.frames.items():

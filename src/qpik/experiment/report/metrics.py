@@ -150,6 +150,98 @@ def velocity_limit_stats(ts: TimeSeries, velocity: np.ndarray) -> dict[str, Any]
     return out
 
 
+SIGN_DEADBAND = 1e-3
+"""A joint velocity below this [rad/s or m/s] has no sign (for the chatter count)."""
+ACCELERATION_TOLERANCE = 1e-6
+"""A command change counts as over the acceleration limit beyond this relative excess
+(plus 1e-6 rad/s^2)."""
+
+
+def command_derivatives(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Acceleration ``(v_k - v_{k-1}) / dt`` and jerk ``(a_k - a_{k-1}) / dt`` (N, n) of a
+    velocity series ``v`` (N, n) at times ``t`` (N,), from rest (``v_{-1} = a_{-1} = 0``:
+    the first tick's change from standing still counts). ``dt`` of the first tick is that
+    of the second (a single sample has no period: zeros)."""
+    n = len(t)
+    if n < 2:
+        return np.zeros_like(v), np.zeros_like(v)
+    dt = np.diff(t)
+    dt = np.concatenate([dt[:1], dt])[:, None]
+    v_prev = np.concatenate([np.zeros_like(v[:1]), v[:-1]])
+    acc = (v - v_prev) / dt
+    a_prev = np.concatenate([np.zeros_like(acc[:1]), acc[:-1]])
+    return acc, (acc - a_prev) / dt
+
+
+def sign_changes(v: np.ndarray, deadband: float = SIGN_DEADBAND) -> np.ndarray:
+    """Number of sign reversals per column of ``v`` (N, n): ``|v| < deadband`` counts as
+    no sign, so a joint passing through rest once reverses once."""
+    s = np.where(v > deadband, 1, np.where(v < -deadband, -1, 0))
+    out = np.zeros(v.shape[1], dtype=int)
+    for c in range(v.shape[1]):
+        nz = s[:, c][s[:, c] != 0]
+        out[c] = int(np.count_nonzero(nz[1:] != nz[:-1])) if nz.size else 0
+    return out
+
+
+def smoothness_stats(ts: TimeSeries, velocity: np.ndarray) -> dict[str, Any]:
+    """Peak acceleration and jerk per joint, and velocity sign changes per joint per
+    second (chatter), of ``velocity`` (N, nv) (the command or the measured velocity)."""
+    j = ts.joints
+    names = list(j.names)
+    out: dict[str, Any] = {
+        "unit": {"acceleration": "rad/s^2 or m/s^2", "jerk": "rad/s^3 or m/s^3"},
+        "peak_acceleration": {},
+        "peak_jerk": {},
+        "sign_changes_per_s": {},
+        "max_peak_acceleration": None,
+        "max_peak_acceleration_joint": None,
+        "max_peak_jerk": None,
+        "max_sign_changes_per_s": None,
+    }
+    if not names or len(ts) == 0:
+        return out
+    v = velocity[:, j.vadr]
+    acc, jerk = command_derivatives(ts.t, v)
+    peak_a = np.abs(acc).max(axis=0)
+    peak_j = np.abs(jerk).max(axis=0)
+    dt = float(ts.t[1] - ts.t[0]) if len(ts) > 1 else 0.0
+    span = float(ts.t[-1] - ts.t[0]) + dt
+    rate = sign_changes(v) / span if span > 0 else np.zeros(len(names))
+    out["peak_acceleration"] = dict(zip(names, peak_a.tolist(), strict=True))
+    out["peak_jerk"] = dict(zip(names, peak_j.tolist(), strict=True))
+    out["sign_changes_per_s"] = dict(zip(names, rate.tolist(), strict=True))
+    k = int(np.argmax(peak_a))
+    out["max_peak_acceleration"] = float(peak_a[k])
+    out["max_peak_acceleration_joint"] = names[k]
+    out["max_peak_jerk"] = float(peak_j.max())
+    out["max_sign_changes_per_s"] = float(rate.max())
+    return out
+
+
+def acceleration_limit_stats(ts: TimeSeries) -> dict[str, Any]:
+    """Count of (tick, joint) commands whose change exceeds the acceleration limit."""
+    j = ts.joints
+    out: dict[str, Any] = {
+        "violations": 0,
+        "max_ratio": None,
+        "violating_joints": [],
+        "unit": "rad/s^2 or m/s^2",
+    }
+    amax = j.amax
+    if amax is None or not np.isfinite(amax).any() or len(ts) == 0:
+        return out
+    idx = np.flatnonzero(np.isfinite(amax))
+    acc, _ = command_derivatives(ts.t, ts.velocity[:, j.vadr[idx]])
+    a = np.abs(acc)
+    lim = amax[idx]
+    bad = a > lim * (1.0 + ACCELERATION_TOLERANCE) + 1e-6
+    out["violations"] = int(bad.sum())
+    out["max_ratio"] = float((a / lim).max())
+    out["violating_joints"] = sorted({j.names[idx[c]] for c in np.flatnonzero(bad.any(axis=0))})
+    return out
+
+
 def compute_metrics(
     ts: TimeSeries, criteria: Criteria, *, info: Mapping[str, Any] | None = None
 ) -> dict[str, Any]:
@@ -199,6 +291,13 @@ def compute_metrics(
             "velocity_limits": velocity_limit_stats(ts, ts.velocity),
             "measured_velocity_limits": velocity_limit_stats(ts, ts.qvel),
             "sigma_min": sigma,
+            "smoothness": {
+                "command": smoothness_stats(ts, ts.velocity),
+                "measured": (
+                    None if np.array_equal(ts.qvel, ts.velocity) else smoothness_stats(ts, ts.qvel)
+                ),
+            },
+            "acceleration_limits": acceleration_limit_stats(ts),
         }
     )
     results = evaluate(metrics, criteria)
@@ -239,6 +338,10 @@ def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionRe
         ("max_joint_limit_violations", metrics["joint_limits"]["violations"]),
         ("max_velocity_limit_violations", metrics["velocity_limits"]["violations"]),
         ("max_non_ok_ticks", metrics["non_ok_ticks"]),
+        (
+            "max_acceleration_limit_violations",
+            metrics.get("acceleration_limits", {}).get("violations", 0),
+        ),
     )
     for key, value in counts:
         limit = getattr(criteria, key)

@@ -15,7 +15,7 @@ from .series import TimeSeries
 # Plots
 # ----------------------------------------------------------------------------------------
 
-PLOTS = ("errors", "joints", "velocities", "tick_time", "sigma_min")
+PLOTS = ("errors", "joints", "velocities", "accelerations", "tick_time", "sigma_min")
 """The PNG plots every run writes (``<name>.png``)."""
 
 
@@ -85,6 +85,8 @@ def write_plots(ts: TimeSeries, out: Path, *, title: str = "") -> dict[str, Path
         # tight_layout on dozens of axes costs seconds; the grid sets its own spacing.
         save(fig, name, tight=False)
 
+    save(_accelerations(ts, stride), "accelerations", tight=False)
+
     fig = Figure(figsize=(6, 3.5))
     ax = fig.add_subplot(1, 1, 1)
     tick_us = ts.tick_time * 1e6
@@ -112,6 +114,23 @@ def write_plots(ts: TimeSeries, out: Path, *, title: str = "") -> dict[str, Path
         ax.set_yscale("log")
     save(fig, "sigma_min")
     return files
+
+
+def _accelerations(ts: TimeSeries, stride: int) -> Any:
+    """Command (and measured) acceleration per joint, with the acceleration limits."""
+    from .metrics import command_derivatives
+
+    j = ts.joints
+    if not len(j.names):
+        return _joint_grid(stride, ts.t, None, j.vmax, j.vmax, j.names, "")
+    acc, _ = command_derivatives(ts.t, ts.velocity[:, j.vadr])
+    measured = None
+    if not np.array_equal(ts.qvel, ts.velocity):
+        measured, _ = command_derivatives(ts.t, ts.qvel[:, j.vadr])
+    amax = j.amax if j.amax is not None else np.full(len(j.names), np.inf)
+    if len(j.names) > _GRID_MAX:
+        return _joint_bands(stride, ts.t, acc, -amax, amax, j.names, "accelerations")
+    return _joint_grid(stride, ts.t, acc, -amax, amax, j.names, "a [rad/s²]", measured=measured)
 
 
 _GRID_MAX = 12

@@ -37,6 +37,8 @@ class JointTable:
         lower: Lower position limit [rad] or [m] (-inf when unlimited), (J,).
         upper: Upper position limit (+inf when unlimited), (J,).
         vmax: Velocity limit [rad/s] or [m/s] (inf when none), (J,).
+        amax: Acceleration limit [rad/s^2] or [m/s^2] (inf when none), (J,), or None
+            when the run had no acceleration limit.
     """
 
     names: tuple[str, ...]
@@ -45,16 +47,21 @@ class JointTable:
     lower: np.ndarray
     upper: np.ndarray
     vmax: np.ndarray
+    amax: np.ndarray | None = None
 
     @classmethod
     def from_model(
-        cls, model: mujoco.MjModel, vmax: Mapping[str, float] | None = None
+        cls,
+        model: mujoco.MjModel,
+        vmax: Mapping[str, float] | None = None,
+        amax: Mapping[str, float] | None = None,
     ) -> JointTable:
         """Collect the hinge and slide joints of ``model``.
 
         Args:
             model: The model.
             vmax: Joint name -> velocity limit; joints left out have none.
+            amax: Joint name -> acceleration limit; None: the run has none.
         """
         names, qadr, vadr, lo, hi, vm = [], [], [], [], [], []
         vmax = vmax or {}
@@ -82,6 +89,9 @@ class JointTable:
             np.asarray(lo, dtype=float),
             np.asarray(hi, dtype=float),
             np.asarray(vm, dtype=float),
+            None
+            if amax is None
+            else np.asarray([float(amax.get(n, math.inf)) for n in names], dtype=float),
         )
 
 
@@ -157,6 +167,7 @@ class TimeSeries:
             joint_lower=j.lower,
             joint_upper=j.upper,
             joint_vmax=j.vmax,
+            **({} if j.amax is None else {"joint_amax": j.amax}),
         )
 
     @classmethod
@@ -186,5 +197,6 @@ class TimeSeries:
                     z["joint_lower"],
                     z["joint_upper"],
                     z["joint_vmax"],
+                    z["joint_amax"] if "joint_amax" in z.files else None,
                 ),
             )

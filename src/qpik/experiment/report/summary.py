@@ -81,6 +81,32 @@ def summary_table(result: RunResult) -> Any:
         f"{vl['violations']} ({_fmt(vl['max_ratio'])})",
         *_limit_cells(c),
     )
+    smooth = m.get("smoothness") or {}
+    for label in ("command", "measured"):
+        sm = smooth.get(label)
+        if not sm or sm.get("max_peak_acceleration") is None:
+            continue
+        table.add_row(
+            f"{label} peak acceleration (joint)",
+            f"{_fmt(sm['max_peak_acceleration'], 'rad/s²')} ({sm['max_peak_acceleration_joint']})",
+            "",
+            "",
+        )
+        table.add_row(f"{label} peak jerk", _fmt(sm["max_peak_jerk"], "rad/s³"), "", "")
+        table.add_row(
+            f"{label} velocity sign changes (max joint)",
+            _fmt(sm["max_sign_changes_per_s"], "/s"),
+            "",
+            "",
+        )
+    al = m.get("acceleration_limits") or {}
+    c = checks.get("max_acceleration_limit_violations")
+    if al.get("max_ratio") is not None or c:
+        table.add_row(
+            "acceleration-limit violations (max |Δv/dt|/amax)",
+            f"{al.get('violations', 0)} ({_fmt(al.get('max_ratio'))})",
+            *_limit_cells(c),
+        )
     table.add_row("σ_min (smallest seen)", _fmt(m["sigma_min"]["min"]), "", "")
     verdict = "[green]PASS[/green]" if result.passed else "[red]FAIL[/red]"
     table.add_row("acceptance", verdict, "", "")

@@ -15,6 +15,7 @@ from .reader import resolve_solver as resolve_solver
 from .reader import resolve_spec_path as resolve_spec_path
 from .reader import shipped_specs as shipped_specs
 from .schema import CHANNEL_UNITS as CHANNEL_UNITS
+from .schema import AccelerationLimitSpec as AccelerationLimitSpec
 from .schema import CollisionLimitSpec as CollisionLimitSpec
 from .schema import ConfigurationLimitSpec as ConfigurationLimitSpec
 from .schema import Cost as Cost
@@ -32,6 +33,7 @@ from .schema import spec_error as spec_error
 
 __all__ = [
     "CHANNEL_UNITS",
+    "AccelerationLimitSpec",
     "CollisionLimitSpec",
     "ConfigurationLimitSpec",
     "Cost",

@@ -91,7 +91,7 @@ def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec
                 spec, model, f"{task.path}.root", task.root, task.root_type
             )
         if (
-            task.type in (TaskType.POSTURE, TaskType.DAMPING)
+            task.type in (TaskType.POSTURE, TaskType.DAMPING, TaskType.LOW_ACCELERATION)
             and isinstance(task.cost, tuple)
             and len(task.cost) != model.nv
         ):
@@ -131,6 +131,9 @@ def check_against_model(spec: Spec, model: mujoco.MjModel | None = None) -> Spec
     if lim.velocity is not None:
         for j in lim.velocity.joints:
             _check_joint(spec, f"limits.velocity.joints.{j}", j, joints)
+    if lim.acceleration is not None:
+        for j in lim.acceleration.joints:
+            _check_joint(spec, f"limits.acceleration.joints.{j}", j, joints)
     if lim.collision is not None:
         geoms = _names_of(model, mujoco.mjtObj.mjOBJ_GEOM, model.ngeom)
         for i, pair in enumerate(lim.collision.pairs):

@@ -46,6 +46,7 @@ from ..targets import (
 )
 from .checks import check_against_model
 from .schema import (
+    AccelerationLimitSpec,
     CollisionLimitSpec,
     ConfigurationLimitSpec,
     Criteria,
@@ -315,6 +316,7 @@ _TASK_KEYS: dict[TaskType, tuple[str, ...]] = {
     TaskType.AXIS_ALIGN: (*_FRAME_KEYS, "axis", "cost"),
     TaskType.EQUALITY: ("cost", "equalities"),
     TaskType.DOF_FREEZING: ("joints",),
+    TaskType.LOW_ACCELERATION: ("cost",),
 }
 # Tasks whose targets have no natural "hold the start" default.
 _TARGET_REQUIRED = {TaskType.LOOK_AT}
@@ -327,6 +329,7 @@ _COST_SIZES: dict[TaskType, tuple[int, ...]] = {
     TaskType.LOOK_AT: (1,),
     TaskType.AXIS_ALIGN: (1,),
     TaskType.EQUALITY: (1,),
+    TaskType.LOW_ACCELERATION: (1, 0),
 }
 
 
@@ -571,12 +574,17 @@ def _read_waypoints(ctx: _Ctx, t: _Table, vk: ValueKind) -> Waypoints:
 
 
 def _read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
-    t = _Table(ctx, "limits", data, ("configuration", "velocity", "free_joint", "collision"))
+    t = _Table(
+        ctx,
+        "limits",
+        data,
+        ("configuration", "velocity", "free_joint", "collision", "acceleration"),
+    )
     if not data:
         return LimitsSpec()
 
     def toggle(key: str) -> tuple[bool, _Table | None]:
-        raw = t.raw(key, key != "collision")
+        raw = t.raw(key, key not in ("collision", "acceleration"))
         if isinstance(raw, bool):
             return raw, None
         if isinstance(raw, dict):
@@ -622,13 +630,26 @@ def _read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
             ),
             gain=sub.number("gain", 0.85, "limits.collision.gain"),
         )
+    on, sub = toggle("acceleration")
+    acceleration = None
+    if on:
+        acc_joints: dict[str, float] = {}
+        if sub and sub.has("joints"):
+            acc_joints = _joint_table(ctx, sub, "joints", "limits.acceleration")
+        acceleration = AccelerationLimitSpec(
+            max=sub.number("max", None, "limits.acceleration") if sub else None,
+            joints=acc_joints,
+        )
     default = (
         configuration == ConfigurationLimitSpec()
         and velocity == VelocityLimitSpec()
         and free_joint == FreeJointLimitSpec()
         and collision is None
+        and acceleration is None
     )
-    return LimitsSpec(configuration, velocity, free_joint, collision, default=default)
+    return LimitsSpec(
+        configuration, velocity, free_joint, collision, default=default, acceleration=acceleration
+    )
 
 
 _LIMIT_KEYS = {
@@ -636,6 +657,7 @@ _LIMIT_KEYS = {
     "velocity": ("scale", "joints"),
     "free_joint": ("max_linear_velocity", "max_angular_velocity"),
     "collision": ("pairs", "min_distance", "detection_distance", "gain"),
+    "acceleration": ("max", "joints"),
 }
 
 
@@ -679,6 +701,7 @@ _CRITERIA_KEYS = (
     "max_joint_limit_violations",
     "max_velocity_limit_violations",
     "max_non_ok_ticks",
+    "max_acceleration_limit_violations",
 )
 
 
@@ -707,7 +730,12 @@ def _read_criteria(
             merged = dict(getattr(base, key)) if base else {}
             merged.update(_read_error_bounds(ctx, t.at(key), t.raw(key), tasks))
             values[key] = merged
-    for key in ("max_joint_limit_violations", "max_velocity_limit_violations", "max_non_ok_ticks"):
+    for key in (
+        "max_joint_limit_violations",
+        "max_velocity_limit_violations",
+        "max_non_ok_ticks",
+        "max_acceleration_limit_violations",
+    ):
         if t.has(key):
             values[key] = t.integer(key, _MISSING, "acceptance.count")
     return dataclasses.replace(base or Criteria(), **values)

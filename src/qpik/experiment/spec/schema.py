@@ -58,6 +58,8 @@ class TaskType(enum.Enum):
     """``mink.EqualityConstraintTask``: the model's equality constraints."""
     DOF_FREEZING = "dof_freezing"
     """``mink.DofFreezingTask``: hold some joints still (an exact constraint by default)."""
+    LOW_ACCELERATION = "low_acceleration"
+    """``qpik.AccelerationTask``: penalize the change of command ``v - v_prev``."""
 
     @property
     def value_kind(self) -> ValueKind | None:
@@ -94,6 +96,7 @@ _CHANNELS: dict[TaskType, tuple[str, ...]] = {
     TaskType.KINETIC_ENERGY: (),
     TaskType.EQUALITY: (),
     TaskType.DOF_FREEZING: (),
+    TaskType.LOW_ACCELERATION: (),
 }
 
 CHANNEL_UNITS = {"position": "m", "orientation": "rad", "joints": "rad", "angle": "rad"}
@@ -214,6 +217,20 @@ class CollisionLimitSpec:
 
 
 @dataclass(frozen=True)
+class AccelerationLimitSpec:
+    """``qpik.AccelerationLimit`` settings (``[limits] acceleration``).
+
+    Attributes:
+        max: Bound of every hinge and slide joint [rad/s^2 or m/s^2]; None: the robot's
+            metadata (``acceleration_limits``).
+        joints: Joint name -> bound, overriding ``max`` (or the metadata).
+    """
+
+    max: float | None = None
+    joints: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class LimitsSpec:
     """The limits of a run. ``None`` turns a limit off; every default is on.
 
@@ -226,6 +243,7 @@ class LimitsSpec:
     free_joint: FreeJointLimitSpec | None = FreeJointLimitSpec()
     collision: CollisionLimitSpec | None = None
     default: bool = True
+    acceleration: AccelerationLimitSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -240,6 +258,9 @@ class Criteria:
         max_joint_limit_violations: Maximum number of (tick, joint) position violations.
         max_velocity_limit_violations: Maximum number of (tick, joint) velocity violations.
         max_non_ok_ticks: Maximum number of ticks whose status is not OK.
+        max_acceleration_limit_violations: Maximum number of (tick, joint) commands whose
+            change ``|v - v_prev| / dt`` exceeds the acceleration limit (the first tick
+            from rest included).
     """
 
     settling_time: float = 0.0
@@ -249,6 +270,7 @@ class Criteria:
     max_joint_limit_violations: int | None = None
     max_velocity_limit_violations: int | None = None
     max_non_ok_ticks: int | None = None
+    max_acceleration_limit_violations: int | None = None
 
 
 @dataclass(frozen=True)
@@ -483,6 +505,7 @@ RANGES: dict[str, Range] = {
     "limits.collision.min_distance": Range(0.0, 10.0, "m"),
     "limits.collision.detection_distance": Range(0.0, 10.0, "m", lo_open=True),
     "limits.collision.gain": _GAIN,
+    "limits.acceleration": Range(0.0, 1e6, "rad/s^2 or m/s^2", lo_open=True),
     "physics.timestep": Range(1e-6, 0.1, "s"),
     "video.fps": Range(0.0, 240.0, "Hz", lo_open=True),
     "video.size": Range(16, 4096, "px", integer=True),

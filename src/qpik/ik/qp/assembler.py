@@ -47,7 +47,6 @@ import numpy as np
 
 from ..._errors import InvalidInput, ModelMismatch
 from ...model.frames import FRAME_KINDS, kind_info
-from ..acceleration import braking_speed
 from ..collision import CollisionRows, fast_rows
 from ..limits import command_bounds_of
 from . import kernels as _k
@@ -249,6 +248,7 @@ class Assembler:
         assembly (``docs/acceleration.md``); empty when every bound held."""
         self.command_message = ""
         """What gave way at the last assembly, for the tick's message ("" when nothing)."""
+        self._brake_cache: tuple[Any, ...] | None = None
         self.uses_previous_command = bool(self._command_limits or self._prev_terms)
         """Some limit bounds ``v`` from the previous command (``assemble``'s ``v_prev``)."""
         self.position_box_dofs = self._pos_dofs
@@ -651,9 +651,8 @@ class Assembler:
                 self._braking_bounds(np.asarray(brake, dtype=float), dt)
             lo, hi = bounds(v_prev, dt)
             # The bound from the previous command gives way to the box (and braking).
-            over = lo > ub + _GIVE_TOL
-            under = hi < lb - _GIVE_TOL
-            relaxed |= over | under
+            if (lo > ub + _GIVE_TOL).any() or (hi < lb - _GIVE_TOL).any():
+                relaxed |= (lo > ub + _GIVE_TOL) | (hi < lb - _GIVE_TOL)
             np.maximum(lb, np.minimum(lo, ub), out=lb)
             np.minimum(ub, np.maximum(hi, lb), out=ub)
         if relaxed.any():
@@ -668,20 +667,47 @@ class Assembler:
             )
 
     def _braking_bounds(self, decel: np.ndarray, dt: float) -> None:
-        """Toward each position limit, ``|v| <= braking_speed(distance, a, dt)``; it gives
-        way to the box (a joint beyond its range returns as the box says)."""
-        dofs = self._pos_dofs
-        a = decel[dofs]
-        if not np.isfinite(a).any():
+        """Toward each position limit, ``|v| <= braking_speed(distance, a, dt)``
+        (the numbers of :func:`qpik.ik.acceleration.braking_speed`, its per-dof factors
+        cached); it gives way to the box (a joint beyond its range returns as the box
+        says)."""
+        key = (id(decel), dt)
+        cache = self._brake_cache
+        if cache is None or cache[0] != key:
+            a_all = decel[self._pos_dofs]
+            sel = np.flatnonzero(np.isfinite(a_all))
+            a, g = a_all[sel], self._pos_gain[sel]
+            dofs = self._pos_dofs[sel]
+            margin = np.tile(np.maximum(1.0 - g, 0.0) / g * a * dt * dt, 2)  # both sides
+            cache = (
+                key,
+                dofs,
+                self.qpos_address[dofs],
+                self.workspace.pos_hi[dofs].copy(),
+                self.workspace.pos_lo[dofs].copy(),
+                margin,
+                np.tile(2.0 * a, 2),
+                np.tile(0.5 * a * dt, 2),
+                np.empty(2 * len(dofs)),
+            )
+            self._brake_cache = cache
+        _, dofs, qadr, hi, lo, margin, two_a, half, D = cache
+        n = len(dofs)
+        if not n:
             return
-        w = self.workspace
-        q = self._data.qpos[self.qpos_address[dofs]]
-        gain = self._pos_gain
-        up = braking_speed(w.pos_hi[dofs] - q, a, dt, gain)
-        down = braking_speed(q - w.pos_lo[dofs], a, dt, gain)
+        q = self._data.qpos[qadr]
+        np.subtract(hi, q, out=D[:n])
+        np.subtract(q, lo, out=D[n:])
+        D -= margin
+        np.maximum(D, 0.0, out=D)
+        D *= two_a
+        np.sqrt(D, out=D)
+        D -= half
+        np.maximum(D, 0.0, out=D)
         lb, ub = self.lb, self.ub
-        ub[dofs] = np.minimum(ub[dofs], np.maximum(up, lb[dofs]))
-        lb[dofs] = np.maximum(lb[dofs], np.minimum(-down, ub[dofs]))
+        lo_d, hi_d = lb[dofs], ub[dofs]
+        ub[dofs] = np.minimum(hi_d, np.maximum(D[:n], lo_d))
+        lb[dofs] = np.maximum(lo_d, np.minimum(-D[n:], ub[dofs]))
 
     def _return_to_range(self) -> None:
         """Outside the range the position bound can demand more than the velocity limit

@@ -42,9 +42,11 @@ def braking_speed(
     stopping distance is at most ``(v + a dt / 2)^2 / (2 a)``, so the bound is
     ``sqrt(2 a d) - a dt / 2``. A position limit with ``gain`` g < 1 closes only the
     fraction g of the remaining distance per tick, so the last ticks of a stop need a
-    margin ``(1 - g) / g * a dt^2`` from the limit. With this bound the next tick can
-    always slow down by ``a dt`` within the position, braking and acceleration bounds
-    together (``docs/acceleration.md`` gives the argument).
+    margin ``(1 - g) / g * a dt^2`` from the limit. A speed the next tick can cancel
+    outright is safe too: ``min(a dt, g d / dt)`` (then stopping is one tick away and the
+    position limit holds), which matters when ``a dt^2`` is large against ``d``. With the
+    larger of the two the next tick can always slow down by ``a dt`` (or stop) within the
+    position, braking and acceleration bounds together (``docs/acceleration.md``).
 
     Args:
         distance: Distance to the limit (..., ) [rad or m] (negative: beyond it).
@@ -62,7 +64,8 @@ def braking_speed(
     a_f = np.where(finite, a, 0.0)
     margin = np.maximum(1.0 - g, 0.0) / g * a_f * dt * dt
     speed = np.sqrt(2.0 * a_f * np.maximum(d - margin, 0.0)) - 0.5 * a_f * dt
-    return np.where(finite, np.maximum(speed, 0.0), np.inf)
+    one_tick = np.minimum(a_f * dt, g * np.maximum(d, 0.0) / dt)
+    return np.where(finite, np.maximum(speed, one_tick), np.inf)
 
 
 def _per_dof(

@@ -659,10 +659,11 @@ class Assembler:
             dofs = np.flatnonzero(relaxed)
             self.command_relaxed = tuple(int(d) for d in dofs)
             m = self._model
-            names = [m.joint(int(m.dof_jntid[d])).name or f"dof {d}" for d in dofs[:5]]
+            names = [repr(m.joint(int(m.dof_jntid[d])).name or f"dof {d}") for d in dofs[:5]]
             more = " ..." if len(dofs) > 5 else ""
             self.command_message = (
-                "the acceleration bound gave way to the position/velocity limits on "
+                "the acceleration bound gave way to the braking, position or velocity "
+                "bounds on "
                 f"{', '.join(names)}{more} (pinned at the nearest allowed velocity)"
             )
 
@@ -688,22 +689,28 @@ class Assembler:
                 margin,
                 np.tile(2.0 * a, 2),
                 np.tile(0.5 * a * dt, 2),
+                np.tile(a * dt, 2),
+                np.tile(g / dt, 2),
+                np.empty(2 * len(dofs)),
                 np.empty(2 * len(dofs)),
             )
             self._brake_cache = cache
-        _, dofs, qadr, hi, lo, margin, two_a, half, D = cache
+        _, dofs, qadr, hi, lo, margin, two_a, half, a_dt, g_dt, D, E = cache
         n = len(dofs)
         if not n:
             return
         q = self._data.qpos[qadr]
         np.subtract(hi, q, out=D[:n])
         np.subtract(q, lo, out=D[n:])
+        np.maximum(D, 0.0, out=D)
+        np.multiply(D, g_dt, out=E)  # a speed the next tick can cancel outright
+        np.minimum(E, a_dt, out=E)
         D -= margin
         np.maximum(D, 0.0, out=D)
         D *= two_a
         np.sqrt(D, out=D)
         D -= half
-        np.maximum(D, 0.0, out=D)
+        np.maximum(D, E, out=D)
         lb, ub = self.lb, self.ub
         lo_d, hi_d = lb[dofs], ub[dofs]
         ub[dofs] = np.minimum(hi_d, np.maximum(D[:n], lo_d))

@@ -7,6 +7,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -147,6 +148,7 @@ class TimeSeries:
     def save(self, path: str | Path) -> None:
         """Write the series to an ``.npz`` file (no pickles)."""
         j = self.joints
+        extra: dict[str, Any] = {} if j.amax is None else {"joint_amax": j.amax}
         np.savez_compressed(
             path,
             t=self.t,
@@ -167,7 +169,7 @@ class TimeSeries:
             joint_lower=j.lower,
             joint_upper=j.upper,
             joint_vmax=j.vmax,
-            **({} if j.amax is None else {"joint_amax": j.amax}),
+            **extra,
         )
 
     @classmethod

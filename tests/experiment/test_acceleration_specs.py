@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.experiment.report.metrics import command_derivatives
+from qpik.experiment.loop import Experiment, run_loop
+from qpik.experiment.report.metrics import command_derivatives, joint_limit_stats
 from qpik.experiment.spec import load_spec
 
 SPECS = ("panda_jump", "panda_near_limit")
@@ -82,3 +83,33 @@ def test_spec_keys_are_checked() -> None:
     )
     exp = qpik.Experiment(qpik.loads_spec(task))
     assert any(isinstance(t, qpik.AccelerationTask) for t in exp.tasks)
+
+
+def _with_limit(spec: qpik.Spec, a: float) -> qpik.Spec:
+    acc = qpik.experiment.spec.AccelerationLimitSpec(max=a)
+    return dataclasses.replace(
+        spec, limits=dataclasses.replace(spec.limits, acceleration=acc, default=False)
+    )
+
+
+def _shipped_cases() -> list:
+    cases = []
+    for name in sorted(qpik.experiment.spec.shipped_specs()):
+        for mode in load_spec(name, check_model=False).modes:
+            marks = [pytest.mark.slow] if mode.value == "physics" else []
+            cases.append(pytest.param(name, mode.value, marks=marks, id=f"{name}-{mode.value}"))
+    return cases
+
+
+@pytest.mark.parametrize(("name", "mode"), _shipped_cases())
+def test_every_shipped_spec_with_an_acceleration_limit(name: str, mode: str) -> None:
+    """Issue 14: with an acceleration limit on, every command change is within it (the
+    first tick from rest included), and no tick is non-OK near the position limits."""
+    exp = Experiment(_with_limit(load_spec(name), 20.0), mode=mode)
+    ts = run_loop(exp, exp.n_ticks(0.4))  # the loop of qpik.run, without its plots
+    acc, _ = command_derivatives(ts.t, ts.velocity[:, ts.joints.vadr])
+    moving = np.array([s.moves for s in ts.statuses()])
+    assert (np.abs(acc[moving]) <= 20.0 * (1 + 1e-9) + 1e-9).all()
+    assert joint_limit_stats(ts)["violations"] == 0
+    bad = {s for s in ts.statuses() if s not in (qpik.Status.OK, qpik.Status.STUCK)}
+    assert not bad, bad

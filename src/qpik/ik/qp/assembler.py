@@ -651,7 +651,7 @@ class Assembler:
                 self._braking_bounds(np.asarray(brake, dtype=float), dt)
             lo, hi = bounds(v_prev, dt)
             # The bound from the previous command gives way to the box (and braking).
-            if (lo > ub + _GIVE_TOL).any() or (hi < lb - _GIVE_TOL).any():
+            if (lo - ub).max() > _GIVE_TOL or (lb - hi).max() > _GIVE_TOL:
                 relaxed |= (lo > ub + _GIVE_TOL) | (hi < lb - _GIVE_TOL)
             np.maximum(lb, np.minimum(lo, ub), out=lb)
             np.minimum(ub, np.maximum(hi, lb), out=ub)
@@ -693,12 +693,20 @@ class Assembler:
                 np.tile(g / dt, 2),
                 np.empty(2 * len(dofs)),
                 np.empty(2 * len(dofs)),
+                # Beyond this distance from every limit braking allows the velocity limit.
+                float(
+                    np.max(
+                        np.maximum(1.0 - g, 0.0) / g * a * dt * dt
+                        + (self._vel_hi[dofs] + 0.5 * a * dt) ** 2 / (2.0 * a),
+                        initial=-np.inf,
+                    )
+                ),
             )
             self._brake_cache = cache
-        _, dofs, qadr, hi, lo, margin, two_a, half, a_dt, g_dt, D, E = cache
+        _, dofs, qadr, hi, lo, margin, two_a, half, a_dt, g_dt, D, E, far = cache
         n = len(dofs)
-        if not n:
-            return
+        if not n or self.position_margin >= far:
+            return  # every joint far enough from its limits to stop from full speed
         q = self._data.qpos[qadr]
         np.subtract(hi, q, out=D[:n])
         np.subtract(q, lo, out=D[n:])

@@ -59,3 +59,11 @@ def test_bench_closed_loop_tiny(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "| panda_circle | physics |" in out
     assert "| humanoid_reach | kinematic |" in out
+
+
+def test_bench_acceleration_tiny(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--ticks", "5", "--tick-count", "5", "--tick-rounds", "1", "--no-write"]
+    assert _load("bench_acceleration").main(args) == 0
+    out = capsys.readouterr().out
+    assert "| panda_jump | kinematic | on |" in out
+    assert "| default + AccelerationLimit |" in out

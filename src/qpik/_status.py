@@ -26,7 +26,10 @@ class Status(enum.Enum):
     failures before it)."""
     RELAXED = "relaxed"
     """The exact constraints could not be met; they were solved as heavily weighted
-    objectives instead (see ``StepResult.unmet_constraints``)."""
+    objectives instead (see ``StepResult.unmet_constraints``). Also: a bound from the
+    previous command (``qpik.AccelerationLimit``) gave way to the position and velocity
+    limits, which still hold (``StepResult.message`` names the joints;
+    ``docs/acceleration.md``)."""
     INFEASIBLE = "infeasible"
     """The QP has no solution (conflicting limits or constraints); the robot holds."""
     SOLVER_ERROR = "solver_error"

@@ -45,6 +45,15 @@ sys.path.insert(0, str(ROOT))
 from _results import versions, write_section  # noqa: E402
 
 SPECS = ("panda_jump", "panda_near_limit")
+NOTES = (
+    "Peak command acceleration is the largest over joints and ticks, the first tick from "
+    "rest included; with the limit each joint stays within its own bound (7.5 to 20 rad/s², "
+    "0 violations). The RMS TCP error of `panda_jump` is dominated by the 20 cm steps "
+    "themselves (the limited arm takes longer to cover them). Measured acceleration "
+    "(physics) is the simulated joints' own, servo dynamics included. Without the limit, "
+    "`panda_near_limit` in physics overshoots joint ranges on 74 ticks (status "
+    "LIMIT_VIOLATION); with it, braking stops each joint at its limit.",
+)
 
 
 def run_one(name: str, mode: str, *, limit: bool, ticks: int | None) -> dict[str, Any]:
@@ -153,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{args.tick_rounds} x {args.tick_count} timed ticks per variant).",
             "",
             *rows,
+            "",
+            *NOTES,
             "",
             *trows,
         ]

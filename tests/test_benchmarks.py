@@ -66,3 +66,11 @@ def test_bench_singularity_tiny(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "| panda_singularity | off |" in out
     assert "| ur5e_singularity | 0.2, 0.04 |" in out
+
+
+def test_bench_acceleration_tiny(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--ticks", "5", "--tick-count", "5", "--tick-rounds", "1", "--no-write"]
+    assert _load("bench_acceleration").main(args) == 0
+    out = capsys.readouterr().out
+    assert "| panda_jump | kinematic | on |" in out
+    assert "| default + AccelerationLimit |" in out

@@ -52,6 +52,7 @@ from ..limits import command_bounds_of
 from . import kernels as _k
 from .rows import RangeRows, one_sided
 from .terms import (
+    _AccelerationTerm,
     _compile_task,
     _ComTerm,
     _FrameBatch,
@@ -62,6 +63,9 @@ from .terms import (
     _RowTerm,
 )
 from .workspace import POSTURE_GIVEN, POSTURE_NONE, POSTURE_PLAIN, Workspace
+
+_GIVE_TOL = 1e-9
+"""A bound from the previous command counts as giving way beyond this [rad/s or m/s]."""
 
 
 @dataclass(frozen=True)
@@ -244,7 +248,15 @@ class Assembler:
                 # Hook: limits qpik evaluates itself (collision avoidance) are swapped
                 # for an equivalent with the same compute_qp_inequalities (general rows).
                 self._generic_limits.append(fast_rows(limit, model))
-        self.uses_previous_command = bool(self._command_limits)
+        # Task terms that read the previous command (qpik.AccelerationTask).
+        self._prev_terms = [t for t in self._other_terms if isinstance(t, _AccelerationTerm)]
+        self.command_relaxed: tuple[int, ...] = ()
+        """The dofs on which a bound from the previous command gave way at the last
+        assembly (``docs/acceleration.md``); empty when every bound held."""
+        self.command_message = ""
+        """What gave way at the last assembly, for the tick's message ("" when nothing)."""
+        self._brake_cache: tuple[Any, ...] | None = None
+        self.uses_previous_command = bool(self._command_limits or self._prev_terms)
         """Some limit bounds ``v`` from the previous command (``assemble``'s ``v_prev``)."""
         self.position_box_dofs = self._pos_dofs
         """The dofs whose position range the velocity box enforces."""
@@ -527,6 +539,8 @@ class Assembler:
             post_lm,
         )
         if self._other_terms:
+            for pterm in self._prev_terms:
+                pterm.v_prev = v_prev
             mu_other = 0.0
             for term in self._other_terms:
                 mu_other += term.fill(self.H, self.c, scale)
@@ -583,6 +597,8 @@ class Assembler:
         self.limit_violation = margin < -1e-9
         if self.limit_violation:
             self._return_to_range()
+        if self.command_relaxed or self.command_message:
+            self.command_relaxed, self.command_message = (), ""
         if self._command_limits:
             self._command_bounds(dt, v_prev)
         if self._has_dynamic_rows:
@@ -635,14 +651,92 @@ class Assembler:
 
     def _command_bounds(self, dt: float, v_prev: np.ndarray | None) -> None:
         """Intersect the velocity box with the bounds of the limits that read the
-        previous command."""
+        previous command, and their braking bounds near the position limits. Where they
+        conflict, they give way in a fixed order (``docs/acceleration.md``): the bound
+        from the previous command first, then the braking bound, never the position or
+        velocity box; the dof is then pinned at the nearest value the rest allows."""
         if v_prev is None:
             v_prev = np.zeros(self.nv)
         lb, ub = self.lb, self.ub
-        for _, bounds in self._command_limits:
+        relaxed = np.zeros(self.nv, dtype=bool)
+        for limit, bounds in self._command_limits:
+            brake = getattr(limit, "braking_acceleration", None)
+            if brake is not None and len(self._pos_dofs):
+                self._braking_bounds(np.asarray(brake, dtype=float), dt)
             lo, hi = bounds(v_prev, dt)
-            np.maximum(lb, lo, out=lb)
-            np.minimum(ub, hi, out=ub)
+            # The bound from the previous command gives way to the box (and braking).
+            if (lo - ub).max() > _GIVE_TOL or (lb - hi).max() > _GIVE_TOL:
+                relaxed |= (lo > ub + _GIVE_TOL) | (hi < lb - _GIVE_TOL)
+            np.maximum(lb, np.minimum(lo, ub), out=lb)
+            np.minimum(ub, np.maximum(hi, lb), out=ub)
+        if relaxed.any():
+            dofs = np.flatnonzero(relaxed)
+            self.command_relaxed = tuple(int(d) for d in dofs)
+            m = self._model
+            names = [repr(m.joint(int(m.dof_jntid[d])).name or f"dof {d}") for d in dofs[:5]]
+            more = " ..." if len(dofs) > 5 else ""
+            self.command_message = (
+                "the acceleration bound gave way to the braking, position or velocity "
+                "bounds on "
+                f"{', '.join(names)}{more} (pinned at the nearest allowed velocity)"
+            )
+
+    def _braking_bounds(self, decel: np.ndarray, dt: float) -> None:
+        """Toward each position limit, ``|v| <= braking_speed(distance, a, dt)``
+        (the numbers of :func:`qpik.ik.acceleration.braking_speed`, its per-dof factors
+        cached); it gives way to the box (a joint beyond its range returns as the box
+        says)."""
+        key = (id(decel), dt)
+        cache = self._brake_cache
+        if cache is None or cache[0] != key:
+            a_all = decel[self._pos_dofs]
+            sel = np.flatnonzero(np.isfinite(a_all))
+            a, g = a_all[sel], self._pos_gain[sel]
+            dofs = self._pos_dofs[sel]
+            margin = np.tile(np.maximum(1.0 - g, 0.0) / g * a * dt * dt, 2)  # both sides
+            cache = (
+                key,
+                dofs,
+                self.qpos_address[dofs],
+                self.workspace.pos_hi[dofs].copy(),
+                self.workspace.pos_lo[dofs].copy(),
+                margin,
+                np.tile(2.0 * a, 2),
+                np.tile(0.5 * a * dt, 2),
+                np.tile(a * dt, 2),
+                np.tile(g / dt, 2),
+                np.empty(2 * len(dofs)),
+                np.empty(2 * len(dofs)),
+                # Beyond this distance from every limit braking allows the velocity limit.
+                float(
+                    np.max(
+                        np.maximum(1.0 - g, 0.0) / g * a * dt * dt
+                        + (self._vel_hi[dofs] + 0.5 * a * dt) ** 2 / (2.0 * a),
+                        initial=-np.inf,
+                    )
+                ),
+            )
+            self._brake_cache = cache
+        _, dofs, qadr, hi, lo, margin, two_a, half, a_dt, g_dt, D, E, far = cache
+        n = len(dofs)
+        if not n or self.position_margin >= far:
+            return  # every joint far enough from its limits to stop from full speed
+        q = self._data.qpos[qadr]
+        np.subtract(hi, q, out=D[:n])
+        np.subtract(q, lo, out=D[n:])
+        np.maximum(D, 0.0, out=D)
+        np.multiply(D, g_dt, out=E)  # a speed the next tick can cancel outright
+        np.minimum(E, a_dt, out=E)
+        D -= margin
+        np.maximum(D, 0.0, out=D)
+        D *= two_a
+        np.sqrt(D, out=D)
+        D -= half
+        np.maximum(D, E, out=D)
+        lb, ub = self.lb, self.ub
+        lo_d, hi_d = lb[dofs], ub[dofs]
+        ub[dofs] = np.minimum(hi_d, np.maximum(D[:n], lo_d))
+        lb[dofs] = np.maximum(lo_d, np.minimum(-D[n:], ub[dofs]))
 
     def _return_to_range(self) -> None:
         """Outside the range the position bound can demand more than the velocity limit

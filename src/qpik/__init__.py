@@ -43,6 +43,7 @@ from .ik.backends.registry import make_backend as make_backend
 from .ik.backends.registry import register_backend as register_backend
 from .ik.backends.registry import unregister_backend as unregister_backend
 from .ik.collision import CollisionAvoidanceLimit as CollisionAvoidanceLimit
+from .ik.contacts import Contact as Contact
 from .ik.controller import Controller as Controller
 from .ik.limits import default_limits as default_limits
 from .ik.oneshot import solve_ik as solve_ik
@@ -51,6 +52,7 @@ from .ik.pose import PoseResult as PoseResult
 from .ik.pose import solve_pose as solve_pose
 from .ik.pose import solve_poses as solve_poses
 from .ik.result import StepResult as StepResult
+from .ik.support import SupportPolygonLimit as SupportPolygonLimit
 from .ik.tasks import ComTask as ComTask
 from .ik.tasks import DampingTask as DampingTask
 from .ik.tasks import FrameTask as FrameTask
@@ -84,6 +86,7 @@ __all__ = [
     "BackendUnavailable",
     "CollisionAvoidanceLimit",
     "ComTask",
+    "Contact",
     "Controller",
     "DHLink",
     "DHTable",
@@ -120,6 +123,7 @@ __all__ = [
     "Status",
     "StepFailed",
     "StepResult",
+    "SupportPolygonLimit",
     "TimeSeries",
     "__version__",
     "analyze_frame",

@@ -174,6 +174,19 @@ class Controller:
             damping=self.damping,
         )
         self.solver = self._recovery.primary
+        self._backends = backends
+        # Constraints with an ``active`` flag (qpik.Contact): only the active ones are
+        # rows of the QP; the assembly is rebuilt when the active set changes (a released
+        # contact's rows would be 0 v = 0, which the backends read as dependent rows).
+        self._switchable = tuple(c for c in self.constraints if hasattr(c, "active"))
+        self._active_set = tuple(bool(c.active) for c in self._switchable)
+        if self._switchable and not all(self._active_set):
+            self._qp = Assembler(
+                self._configuration,
+                tasks=self.tasks,
+                limits=self.limits,
+                constraints=self._active_constraints(),
+            )
         if self.damping == 0.0 and self.solver == "quadprog" and not self._hessian_is_pd():
             raise InvalidInput(
                 "quadprog needs a positive-definite Hessian: these tasks give a singular one "
@@ -381,6 +394,8 @@ class Controller:
         # Assemble (and the equality rows of exact constraints). The usual tick runs
         # whole in one native call (assemble, solve, check, integrate, kinematics) and
         # stops at the first stage that needs the general path below.
+        if self._switchable:
+            self._follow_active_constraints()
         qp = self._qp
         code = -1
         try:
@@ -447,6 +462,28 @@ class Controller:
         return self._commit(
             qp, v, v_norm2, status, dt, t_start, overrun, solve_time, iters, backend, recovered
         )
+
+    def _active_constraints(self) -> list[Any]:
+        return [c for c in self.constraints if bool(getattr(c, "active", True))]
+
+    def _follow_active_constraints(self) -> None:
+        """Rebuild the assembly when a switchable constraint (``qpik.Contact``) was
+        activated or released since the last tick (the backends are bound anew)."""
+        now = tuple(bool(c.active) for c in self._switchable)
+        if now == self._active_set:
+            return
+        self._active_set = now
+        qp = Assembler(
+            self._configuration,
+            tasks=self.tasks,
+            limits=self.limits,
+            constraints=self._active_constraints(),
+        )
+        self._qp = qp
+        self._recovery.reset()
+        self._primary = self._backends[0].bind(qp)
+        self._telemetry = qp.telemetry
+        self._r_task = qp.r[: qp.task_rows]
 
     def _solve_fast(self) -> tuple[np.ndarray | None, BackendResult | None, float]:
         """The primary backend's bound solve and the one-pass check of its answer: (the

@@ -1,0 +1,164 @@
+"""Support polygon limit: the CoM's horizontal projection stays over the active contacts.
+
+Each tick the support polygon is the convex hull of the active contacts' sole corners
+(:meth:`qpik.Contact.sole_points`), shrunk by the margin (for a convex polygon, moving each
+edge inward by ``margin`` is exactly the set of points at least ``margin`` inside). With
+``n_i . p <= d_i`` the hull's edges (unit outward normals ``n_i``) and ``c`` the CoM
+(``data.subtree_com[1]``, as ``mink.ComTask``), the rows are, in mink's limit convention
+(displacement ``dq = v dt``)::
+
+    n_i^T J_com[:2] dq <= gain (d_i - margin - n_i . c)
+
+with ``J_com`` from ``mj_jacSubtreeCom``: a CoM inside the shrunk polygon may approach an
+edge by a fraction ``gain`` of its distance per tick (as ``mink.ConfigurationLimit`` does
+for joint ranges), so it never crosses to first order. A CoM already outside is brought
+back at no more than ``return_speed``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import mink
+import mujoco
+import numpy as np
+
+from .._errors import InvalidInput
+from .contacts import Contact
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise hull vertices (h, 2) of ``points`` (n, 2) (Andrew's monotone
+    chain; collinear points dropped)."""
+    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    if len(pts) <= 2:
+        return pts
+
+    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    lower: list[np.ndarray] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-12:
+            lower.pop()
+        lower.append(p)
+    upper: list[np.ndarray] = []
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-12:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def hull_halfplanes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit outward normals (h, 2) and offsets (h,) of a counter-clockwise polygon's
+    edges: the polygon is ``{p : normals @ p <= offsets}``."""
+    v = np.asarray(vertices, dtype=float)
+    edges = np.roll(v, -1, axis=0) - v
+    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return normals, np.einsum("ij,ij->i", normals, v)
+
+
+def signed_margin(point: np.ndarray, vertices: np.ndarray) -> float:
+    """Signed distance [m] of ``point`` (2,) inside a convex polygon (positive inside):
+    ``min_i (d_i - n_i . p)``; ``-inf`` for a degenerate polygon (fewer than 3 vertices)."""
+    if len(vertices) < 3:
+        return -math.inf
+    n, d = hull_halfplanes(vertices)
+    return float(np.min(d - n @ np.asarray(point, dtype=float)))
+
+
+class SupportPolygonLimit(mink.Limit):
+    """Keep the horizontal CoM projection inside the active contacts' support polygon.
+
+    Args:
+        contacts: The contacts whose soles make the polygon (those active each tick).
+        margin: Distance [m] the CoM keeps from the polygon's edges (>= 0, and less than
+            half the smallest sole dimension, so every single sole still has an inside).
+        gain: Fraction of the distance to an edge the CoM may close per tick, in (0, 1].
+        return_speed: Speed [m/s] at most at which a CoM outside the polygon is brought
+            back (bounded so the rows never demand more than the velocity limits allow).
+
+    With no active contact (or a degenerate polygon: only one or two point contacts) the
+    limit adds no rows and :attr:`supported` is False for that tick.
+    """
+
+    def __init__(
+        self,
+        contacts: Sequence[Contact],
+        *,
+        margin: float = 0.0,
+        gain: float = 0.95,
+        return_speed: float = 0.1,
+    ) -> None:
+        if isinstance(contacts, Contact) or not isinstance(contacts, Sequence):
+            raise InvalidInput("SupportPolygonLimit contacts must be a sequence of qpik.Contact")
+        if not contacts:
+            raise InvalidInput(
+                "SupportPolygonLimit needs at least one contact (the polygon is their soles)"
+            )
+        for i, c in enumerate(contacts):
+            if not isinstance(c, Contact):
+                raise InvalidInput(
+                    f"SupportPolygonLimit contacts[{i}] must be a qpik.Contact, got "
+                    f"{type(c).__name__}"
+                )
+        margin, gain, return_speed = float(margin), float(gain), float(return_speed)
+        if not (math.isfinite(margin) and margin >= 0.0):
+            raise InvalidInput(f"support polygon margin must be >= 0 and finite [m], got {margin}")
+        soles = [(c.frame_name, c.sole) for c in contacts if c.sole is not None]
+        for name, (length, width) in soles:
+            if 2.0 * margin >= min(length, width):
+                raise InvalidInput(
+                    f"support polygon margin {margin} m leaves nothing of contact {name!r}'s "
+                    f"sole {length} x {width} m: the margin must be less than "
+                    f"{0.5 * min(length, width):g} m (half its smallest side)"
+                )
+        if not (math.isfinite(gain) and 0.0 < gain <= 1.0):
+            raise InvalidInput(f"support polygon gain must be in (0, 1], got {gain}")
+        if not (math.isfinite(return_speed) and return_speed > 0.0):
+            raise InvalidInput(
+                f"support polygon return_speed must be > 0 [m/s], got {return_speed}"
+            )
+        self.contacts = tuple(contacts)
+        self.margin = margin
+        self.gain = gain
+        self.return_speed = return_speed
+        self.supported = True
+        """The last evaluation had a polygon (an active contact set with an inside)."""
+        self.vertices = np.zeros((0, 2))
+        """The last evaluation's polygon (before the margin), (h, 2) counter-clockwise."""
+        self._jac: np.ndarray | None = None
+
+    def polygon(self, configuration: mink.Configuration) -> np.ndarray:
+        """The active contacts' support polygon (h, 2) at ``configuration`` (no margin)."""
+        pts = [c.sole_points(configuration) for c in self.contacts if c.active]
+        if not pts:
+            return np.zeros((0, 2))
+        return convex_hull(np.concatenate(pts, axis=0))
+
+    def support_margin(self, configuration: mink.Configuration) -> float:
+        """Signed distance [m] of the CoM projection inside the polygon (no margin)."""
+        return signed_margin(configuration.data.subtree_com[1][:2], self.polygon(configuration))
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Any:
+        """``G dq <= h`` (one row per polygon edge), or no rows when unsupported."""
+        verts = self.polygon(configuration)
+        self.vertices = verts
+        if len(verts) < 3:
+            self.supported = False
+            return mink.Constraint()
+        self.supported = True
+        model, data = configuration.model, configuration.data
+        if self._jac is None or self._jac.shape[1] != model.nv:
+            self._jac = np.zeros((3, model.nv))
+        mujoco.mj_jacSubtreeCom(model, data, self._jac, 1)
+        normals, offsets = hull_halfplanes(verts)
+        com = data.subtree_com[1][:2]
+        slack = offsets - self.margin - normals @ com
+        h = np.where(slack >= 0.0, self.gain * slack, np.maximum(slack, -self.return_speed * dt))
+        G = normals @ self._jac[:2]
+        return mink.Constraint(G=G, h=h)

@@ -29,6 +29,8 @@ from ..ik.limits import (
     joint_velocity_limits,
     robot_limit_facts,
 )
+from ..ik.contacts import Contact
+from ..ik.support import SupportPolygonLimit
 from ..ik.tasks import ComTask, DampingTask, FrameTask, PostureTask, RelativeFrameTask
 from ..model.robot import Robot
 from .spec import Spec, TaskSpec, TaskType, spec_error
@@ -127,6 +129,17 @@ def _dof_freezing_task(spec: TaskSpec, model: mujoco.MjModel, dt: float) -> Base
     return mink.DofFreezingTask(model, dof_indices=dofs, gain=spec.gain)
 
 
+def _contact_task(spec: TaskSpec, model: mujoco.MjModel, dt: float) -> BaseTask:
+    return Contact(
+        *_frame(spec)[:1],
+        frame_type=_frame(spec)[1],
+        sole=spec.sole,
+        point=spec.point,
+        gain=spec.gain,
+        active=not spec.released_at(0.0),
+    )
+
+
 TASK_BUILDERS: Mapping[TaskType, TaskBuilder] = {
     TaskType.FRAME: _frame_task,
     TaskType.POSITION: _frame_task,  # orientation_cost = 0 (set by the reader)
@@ -140,6 +153,7 @@ TASK_BUILDERS: Mapping[TaskType, TaskBuilder] = {
     TaskType.AXIS_ALIGN: _axis_task(mink.AxisAlignTask),
     TaskType.EQUALITY: _equality_task,
     TaskType.DOF_FREEZING: _dof_freezing_task,
+    TaskType.CONTACT: _contact_task,
 }
 """Task type -> the builder of its task: the one dispatch from a spec to a task."""
 
@@ -211,7 +225,10 @@ class TaskBinding:
         return np.zeros(3)  # look-at: the target is always given explicitly
 
     def update(self, t: float, *, first: bool) -> None:
-        """Set the task's target to the trajectory's reference at time ``t`` [s]."""
+        """Set the task's target to the trajectory's reference at time ``t`` [s] (a
+        contact: hold or release it by its schedule)."""
+        if isinstance(self.task, Contact) and self.spec.release:
+            self.task.active = not self.spec.released_at(t)
         if self.trajectory is None or (self.static and not first):
             return
         self.reference = self.trajectory.at(t)
@@ -223,6 +240,8 @@ class TaskBinding:
         if not s.type.channels:
             return []
         ref = self.reference
+        if isinstance(self.task, Contact):
+            return _contact_drift(self.task, config)
         if s.type.value_kind is ValueKind.POSE:
             T = self._pose(config)
             out = []
@@ -248,6 +267,33 @@ class TaskBinding:
         if n < 1e-12:
             return [0.0]
         return [float(math.acos(max(-1.0, min(1.0, float(axis_world @ d) / n))))]
+
+
+def _contact_drift(contact: Contact, config: mink.Configuration) -> list[float]:
+    """(position [m], orientation [rad]) drift of an active contact from its anchor."""
+    anchor = contact.anchor
+    if not contact.active or anchor is None:
+        return [0.0, 0.0]
+    T = config.get_transform_frame_to_world(contact.frame_name, contact.frame_type)
+    rot = float(np.linalg.norm(anchor.rotation().inverse().multiply(T.rotation()).log()))
+    return [float(np.linalg.norm(T.translation() - anchor.translation())), rot]
+
+
+def build_support_limit(spec: Spec, tasks: list[BaseTask]) -> list[mink.Limit]:
+    """The spec's ``[limits] support_polygon`` over its contacts (empty when off).
+
+    Raises:
+        SpecError: The spec has no contacts, or the margin does not fit a sole (on key
+            ``limits.support_polygon``).
+    """
+    sp = spec.limits.support_polygon
+    if sp is None:
+        return []
+    contacts = [t for t in tasks if isinstance(t, Contact)]
+    try:
+        return [SupportPolygonLimit(contacts, margin=sp.margin, gain=sp.gain)]
+    except QpikError as err:
+        raise spec_error(spec, "limits.support_polygon", str(err)) from None
 
 
 def build_tasks(spec: Spec, config: mink.Configuration, *, dt: float) -> list[TaskBinding]:

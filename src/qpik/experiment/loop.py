@@ -36,7 +36,7 @@ from .._status import Status
 from ..ik.controller import Controller
 from ..ik.qp import kernels as _kernels
 from ..model.robot import Robot
-from .build import build_limits, build_tasks, velocity_limits
+from .build import build_limits, build_support_limit, build_tasks, velocity_limits
 from .plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
 from .report import (
     METRICS_FILE,
@@ -145,7 +145,10 @@ class Experiment:
             self.controller = Controller(
                 self.robot,
                 tasks=objectives,
-                limits=build_limits(spec, self.robot, self.vmax),
+                limits=[
+                    *build_limits(spec, self.robot, self.vmax),
+                    *build_support_limit(spec, [b.task for b in self._bindings]),
+                ],
                 constraints=constraints,
                 solver=spec.solver,
                 solver_settings=dict(spec.solver_settings) or None,

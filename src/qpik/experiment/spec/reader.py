@@ -54,6 +54,7 @@ from .schema import (
     Mode,
     PhysicsSpec,
     Spec,
+    SupportPolygonSpec,
     TaskSpec,
     TaskType,
     VelocityLimitSpec,
@@ -315,6 +316,7 @@ _TASK_KEYS: dict[TaskType, tuple[str, ...]] = {
     TaskType.AXIS_ALIGN: (*_FRAME_KEYS, "axis", "cost"),
     TaskType.EQUALITY: ("cost", "equalities"),
     TaskType.DOF_FREEZING: ("joints",),
+    TaskType.CONTACT: (*_FRAME_KEYS, "sole", "point", "release"),
 }
 # Tasks whose targets have no natural "hold the start" default.
 _TARGET_REQUIRED = {TaskType.LOOK_AT}
@@ -395,6 +397,8 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
             raise ctx.error(t.at("joints"), "must name at least one joint")
     if t.has("equalities"):
         values["equalities"] = _names(ctx, t.at("equalities"), t.raw("equalities"))
+    if kind is TaskType.CONTACT:
+        values.update(_read_contact(ctx, t))
     values["gain"] = t.number("gain", 1.0, "task.gain")
     values["lm_damping"] = t.number("lm_damping", None, "task.lm_damping")
     values["priority"] = t.integer("priority", 0, "task.priority")
@@ -405,7 +409,14 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
             "priority levels are not supported yet: every task is solved at priority 0 "
             "(use costs to weigh tasks, or constraint = true to enforce one exactly)",
         )
-    values["constraint"] = t.boolean("constraint", kind is TaskType.DOF_FREEZING)
+    values["constraint"] = t.boolean(
+        "constraint", kind in (TaskType.DOF_FREEZING, TaskType.CONTACT)
+    )
+    if kind is TaskType.CONTACT and not values["constraint"]:
+        raise ctx.error(
+            t.at("constraint"),
+            "a 'contact' is an exact constraint (use a 'frame' task to weigh a foot instead)",
+        )
     if values["constraint"] and kind is TaskType.KINETIC_ENERGY:
         raise ctx.error(t.at("constraint"), "a 'kinetic_energy' task cannot be a constraint")
     default_name = values.get("frame") or kind.value
@@ -420,6 +431,32 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
             raise ctx.error(t.at("target"), f"a {kind.value!r} task has no target")
         target = _read_target(ctx, t.at("target"), t.raw("target"), kind)
     return TaskSpec(name=name, type=kind, path=path, target=target, **values)
+
+
+def _read_contact(ctx: _Ctx, t: _Table) -> dict[str, Any]:
+    """``sole`` [m], ``point`` and ``release`` intervals [s] of a contact."""
+    out: dict[str, Any] = {"point": t.boolean("point", False)}
+    if t.has("sole"):
+        if out["point"]:
+            raise ctx.error(t.at("sole"), "a point contact (point = true) has no sole")
+        length, width = t.vector("sole", None, "task.sole", n=2)
+        out["sole"] = (length, width)
+    intervals = []
+    raw = t.raw("release", [])
+    if not isinstance(raw, list):
+        raise ctx.error(
+            t.at("release"), f"expected an array of [t0, t1] intervals, got {_describe(raw)}"
+        )
+    for i, item in enumerate(raw):
+        path = f"{t.at('release')}[{i}]"
+        if not isinstance(item, list) or len(item) != 2:
+            raise ctx.error(path, f"expected [t0, t1] in [s], got {_describe(item)}")
+        t0, t1 = (_number(ctx, f"{path}[{k}]", item[k], "task.release") for k in range(2))
+        if not t1 > t0:
+            raise ctx.error(path, f"the interval must end after it starts, got [{t0}, {t1}]")
+        intervals.append((float(t0), float(t1)))
+    out["release"] = tuple(intervals)
+    return out
 
 
 # Keys of each target type, by the kind of value it applies to.
@@ -571,9 +608,32 @@ def _read_waypoints(ctx: _Ctx, t: _Table, vk: ValueKind) -> Waypoints:
 
 
 def _read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
-    t = _Table(ctx, "limits", data, ("configuration", "velocity", "free_joint", "collision"))
+    t = _Table(
+        ctx,
+        "limits",
+        data,
+        ("configuration", "velocity", "free_joint", "collision", "support_polygon"),
+    )
     if not data:
         return LimitsSpec()
+    support = None
+    if t.has("support_polygon"):
+        raw = t.raw("support_polygon")
+        if raw is True or isinstance(raw, dict):
+            sp = _Table(
+                ctx,
+                t.at("support_polygon"),
+                raw if isinstance(raw, dict) else {},
+                ("margin", "gain"),
+            )
+            support = SupportPolygonSpec(
+                margin=sp.number("margin", 0.0, "limits.support_polygon.margin"),
+                gain=sp.number("gain", 0.95, "limits.support_polygon.gain"),
+            )
+        elif raw is not False:
+            raise ctx.error(
+                t.at("support_polygon"), f"expected true, false or a table, got {_describe(raw)}"
+            )
 
     def toggle(key: str) -> tuple[bool, _Table | None]:
         raw = t.raw(key, key != "collision")
@@ -628,7 +688,9 @@ def _read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
         and free_joint == FreeJointLimitSpec()
         and collision is None
     )
-    return LimitsSpec(configuration, velocity, free_joint, collision, default=default)
+    return LimitsSpec(
+        configuration, velocity, free_joint, collision, default=default, support_polygon=support
+    )
 
 
 _LIMIT_KEYS = {

@@ -58,6 +58,9 @@ class TaskType(enum.Enum):
     """``mink.EqualityConstraintTask``: the model's equality constraints."""
     DOF_FREEZING = "dof_freezing"
     """``mink.DofFreezingTask``: hold some joints still (an exact constraint by default)."""
+    CONTACT = "contact"
+    """``qpik.Contact``: a frame held where it touches the world (an exact constraint by
+    default), released during its ``release`` intervals."""
 
     @property
     def value_kind(self) -> ValueKind | None:
@@ -94,6 +97,7 @@ _CHANNELS: dict[TaskType, tuple[str, ...]] = {
     TaskType.KINETIC_ENERGY: (),
     TaskType.EQUALITY: (),
     TaskType.DOF_FREEZING: (),
+    TaskType.CONTACT: ("position", "orientation"),  # drift from the anchor
 }
 
 CHANNEL_UNITS = {"position": "m", "orientation": "rad", "joints": "rad", "angle": "rad"}
@@ -130,6 +134,10 @@ class TaskSpec:
         joints: Joint names of a dof-freezing task.
         equalities: Equality names of an equality task (None: all of the model's).
         target: How the reference moves; None holds the start value.
+        sole: Contact sole (length, width) [m], centred on the frame in its x-y plane.
+        point: A point contact (position held, orientation free).
+        release: Contact release intervals ``((t0, t1), ...)`` [s]: released for
+            ``t0 <= t < t1``, held otherwise.
     """
 
     name: str
@@ -150,6 +158,13 @@ class TaskSpec:
     joints: tuple[str, ...] = ()
     equalities: tuple[str, ...] | None = None
     target: Target | None = None
+    sole: tuple[float, float] | None = None
+    point: bool = False
+    release: tuple[tuple[float, float], ...] = ()
+
+    def released_at(self, t: float) -> bool:
+        """A contact is released at time ``t`` [s] (inside one of its intervals)."""
+        return any(t0 <= t < t1 for t0, t1 in self.release)
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -214,6 +229,19 @@ class CollisionLimitSpec:
 
 
 @dataclass(frozen=True)
+class SupportPolygonSpec:
+    """``qpik.SupportPolygonLimit`` over the spec's contacts.
+
+    Attributes:
+        margin: Distance [m] the CoM projection keeps inside the polygon's edges.
+        gain: Fraction of the distance to an edge closed per tick, in (0, 1].
+    """
+
+    margin: float = 0.0
+    gain: float = 0.95
+
+
+@dataclass(frozen=True)
 class LimitsSpec:
     """The limits of a run. ``None`` turns a limit off; every default is on.
 
@@ -226,6 +254,7 @@ class LimitsSpec:
     free_joint: FreeJointLimitSpec | None = FreeJointLimitSpec()
     collision: CollisionLimitSpec | None = None
     default: bool = True
+    support_polygon: SupportPolygonSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -483,6 +512,10 @@ RANGES: dict[str, Range] = {
     "limits.collision.min_distance": Range(0.0, 10.0, "m"),
     "limits.collision.detection_distance": Range(0.0, 10.0, "m", lo_open=True),
     "limits.collision.gain": _GAIN,
+    "limits.support_polygon.margin": Range(0.0, 1.0, "m"),
+    "limits.support_polygon.gain": _GAIN,
+    "task.sole": Range(0.0, 10.0, "m", lo_open=True),
+    "task.release": _TIME,
     "physics.timestep": Range(1e-6, 0.1, "s"),
     "video.fps": Range(0.0, 240.0, "Hz", lo_open=True),
     "video.size": Range(16, 4096, "px", integer=True),

@@ -23,13 +23,13 @@ import numpy as np
 from mink.tasks.task import BaseTask
 
 from .._errors import QpikError
+from ..ik.contacts import Contact
 from ..ik.limits import (
     DEFAULT_FREE_JOINT_VELOCITY,
     default_limits,
     joint_velocity_limits,
     robot_limit_facts,
 )
-from ..ik.contacts import Contact
 from ..ik.support import SupportPolygonLimit
 from ..ik.tasks import ComTask, DampingTask, FrameTask, PostureTask, RelativeFrameTask
 from ..model.robot import Robot

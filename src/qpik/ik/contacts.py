@@ -170,7 +170,10 @@ class Contact(mink.Task):
 
     def __repr__(self) -> str:
         what = "point" if self.point else f"sole={self.sole}"
-        return f"Contact({self.frame_name!r}, frame_type={self.frame_type!r}, {what}, active={self._active})"
+        return (
+            f"Contact({self.frame_name!r}, frame_type={self.frame_type!r}, {what}, "
+            f"active={self._active})"
+        )
 
 
 def _position_jacobian(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import mink
 import mujoco
@@ -15,9 +16,22 @@ from qpik.ik.support import convex_hull, hull_halfplanes
 SOLE = (0.18, 0.07)  # [m]
 
 
+@dataclass
+class _Rig:
+    robot: qpik.Robot
+    ctl: qpik.Controller
+    left: qpik.Contact
+    right: qpik.Contact
+    hands: list[qpik.FrameTask]
+    starts: list[mink.SE3]
+    support: qpik.SupportPolygonLimit
+
+
 def _humanoid(
     *, margin: float = 0.02, com_target: np.ndarray | None = None, com_lm: float = 1.0
-) -> tuple:
+) -> _Rig:
+    """The humanoid on two contacts, hands held, pelvis upright, a light posture, the
+    support polygon limit, and optionally a CoM task (with its target)."""
     robot = qpik.load_robot("humanoid")
     m = robot.model
     q0 = m.key("stand").qpos.copy()
@@ -54,7 +68,7 @@ def _humanoid(
         h.set_target(T)
     if com is not None:
         com.set_target(com_target)
-    return robot, ctl, left, right, hands, starts, support
+    return _Rig(robot, ctl, left, right, hands, starts, support)
 
 
 def _pose(cfg: mink.Configuration, frame: str) -> mink.SE3:
@@ -64,7 +78,8 @@ def _pose(cfg: mink.Configuration, frame: str) -> mink.SE3:
 def test_contacts_hold_exactly_while_the_hands_move() -> None:
     """Held to the linearization error of one tick, O((v dt)^2): about 1e-7 m for hands
     on 3 cm circles at 0.1 m/s (1.9e-6 m on 5 cm circles at 0.16 m/s)."""
-    _, ctl, left, right, hands, starts, support = _humanoid()
+    rig = _humanoid()
+    ctl, hands, starts = rig.ctl, rig.hands, rig.starts
     cfg = ctl.configuration
     feet0 = [_pose(cfg, "left_foot"), _pose(cfg, "right_foot")]
     drift = 0.0
@@ -87,7 +102,8 @@ def test_contacts_hold_exactly_while_the_hands_move() -> None:
 
 
 def test_release_and_activation_stay_within_the_velocity_limits() -> None:
-    robot, ctl, left, right, hands, starts, support = _humanoid()
+    rig = _humanoid()
+    robot, ctl, left, right = rig.robot, rig.ctl, rig.left, rig.right
     m = robot.model
     swing = qpik.FrameTask("left_foot", "site", position_cost=10.0, orientation_cost=10.0, gain=0.5)
     # A second controller with a swing task on the left foot.
@@ -114,7 +130,9 @@ def test_release_and_activation_stay_within_the_velocity_limits() -> None:
             left.active = True
         lift = 0.02 * np.sin(np.pi * min(1.0, max(0.0, (t - 0.2) / 0.8))) ** 2
         swing.set_target(
-            mink.SE3.from_rotation_and_translation(T0.rotation(), T0.translation() + [0, 0, lift])
+            mink.SE3.from_rotation_and_translation(
+                T0.rotation(), T0.translation() + np.array([0.0, 0.0, lift])
+            )
         )
         r = ctl.step(dt=dt)
         assert r.status is qpik.Status.OK, r.message
@@ -155,8 +173,9 @@ def test_hull_matches_a_brute_force_reference(seed: int) -> None:
 
 
 def test_support_rows_match_a_numpy_reference() -> None:
-    robot, ctl, left, right, *_, support = _humanoid()
-    cfg, m = ctl.configuration, robot.model
+    rig = _humanoid()
+    left, right, support = rig.left, rig.right, rig.support
+    cfg, m = rig.ctl.configuration, rig.robot.model
     dt = 0.005
     con = support.compute_qp_inequalities(cfg, dt)
     corners = np.concatenate([left.sole_points(cfg), right.sole_points(cfg)])
@@ -180,7 +199,8 @@ def test_com_target_outside_the_polygon_is_cut_and_one_foot_moves_the_polygon() 
     # demand bounded: undamped, the arms swing at their velocity limits (37 rad/s) and the
     # first-order rows then hold only to about 1 mm.
     far = np.array([0.5, -0.4, 0.6])
-    robot, ctl, left, right, *_, support = _humanoid(com_target=far)
+    rig = _humanoid(com_target=far)
+    ctl, left, support = rig.ctl, rig.left, rig.support
     cfg = ctl.configuration
     poly_two = support.polygon(cfg)
     for _ in range(120):
@@ -201,8 +221,9 @@ def test_com_target_outside_the_polygon_is_cut_and_one_foot_moves_the_polygon() 
 
 
 def test_no_active_contact_is_unsupported_not_an_error() -> None:
-    _, ctl, left, right, *_, support = _humanoid()
-    left.active = right.active = False
+    rig = _humanoid()
+    ctl, support = rig.ctl, rig.support
+    rig.left.active = rig.right.active = False
     r = ctl.step(dt=0.005)
     assert r.status in (qpik.Status.OK, qpik.Status.STUCK)
     assert support.supported is False

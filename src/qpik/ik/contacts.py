@@ -86,6 +86,17 @@ class Contact(mink.Task):
         self.frame_name = frame
         self.frame_type = frame_type
         self._active = bool(active)
+        half_l, half_w = (
+            (0.0, 0.0) if self.sole is None else (0.5 * self.sole[0], 0.5 * self.sole[1])
+        )
+        self._corners = np.array(
+            [
+                [half_l, half_w, 0.0],
+                [-half_l, half_w, 0.0],
+                [-half_l, -half_w, 0.0],
+                [half_l, -half_w, 0.0],
+            ]
+        )
         self._anchor: mink.SE3 | None = None
         self._pose = mink.FrameTask(
             frame, frame_type, position_cost=1.0, orientation_cost=1.0, gain=1.0
@@ -122,20 +133,10 @@ class Contact(mink.Task):
 
     def sole_points(self, configuration: mink.Configuration) -> np.ndarray:
         """World (x, y) of the sole's corners (4, 2), or of the frame's origin (1, 2)."""
-        T = configuration.get_transform_frame_to_world(self.frame_name, self.frame_type)
+        pos, R = _frame_pose(configuration, self.frame_name, self.frame_type)
         if self.sole is None:
-            return np.asarray(T.translation()[:2], dtype=float).reshape(1, 2)
-        half_l, half_w = 0.5 * self.sole[0], 0.5 * self.sole[1]
-        corners = np.array(
-            [
-                [half_l, half_w, 0.0],
-                [-half_l, half_w, 0.0],
-                [-half_l, -half_w, 0.0],
-                [half_l, -half_w, 0.0],
-            ]
-        )
-        R = T.rotation().as_matrix()
-        return (corners @ R.T + T.translation())[:, :2]
+            return pos[:2].reshape(1, 2)
+        return (self._corners @ R.T + pos)[:, :2]
 
     # ------------------------------------------------------------------ rows
 
@@ -174,6 +175,22 @@ class Contact(mink.Task):
             f"Contact({self.frame_name!r}, frame_type={self.frame_type!r}, {what}, "
             f"active={self._active})"
         )
+
+
+def _frame_pose(
+    configuration: mink.Configuration, frame: str, frame_type: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """World position (3,) and rotation matrix (3, 3) of a frame, read from MuJoCo's data
+    (what ``Configuration.get_transform_frame_to_world`` wraps in an SE3)."""
+    model, data = configuration.model, configuration.data
+    if frame_type == "site":
+        i = model.site(frame).id
+        return data.site_xpos[i], data.site_xmat[i].reshape(3, 3)
+    if frame_type == "geom":
+        i = model.geom(frame).id
+        return data.geom_xpos[i], data.geom_xmat[i].reshape(3, 3)
+    i = model.body(frame).id
+    return data.xpos[i], data.xmat[i].reshape(3, 3)
 
 
 def _position_jacobian(

@@ -31,35 +31,38 @@ from .contacts import Contact
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise hull vertices (h, 2) of ``points`` (n, 2) (Andrew's monotone
-    chain; collinear points dropped)."""
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    chain; collinear and repeated points dropped). Plain Python floats: a handful of sole
+    corners per tick, where numpy's per-call overhead would dominate."""
+    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist())))
     if len(pts) <= 2:
-        return pts
+        return np.array(pts, dtype=float).reshape(-1, 2)
 
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+    def chain(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        out: list[tuple[float, float]] = []
+        for p in seq:
+            while len(out) >= 2:
+                (ox, oy), (ax, ay) = out[-2], out[-1]
+                if (ax - ox) * (p[1] - oy) - (ay - oy) * (p[0] - ox) > 1e-12:
+                    break
+                out.pop()
+            out.append(p)
+        return out
 
-    lower: list[np.ndarray] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-12:
-            lower.pop()
-        lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-12:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    lower, upper = chain(pts), chain(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
 
 
 def hull_halfplanes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit outward normals (h, 2) and offsets (h,) of a counter-clockwise polygon's
     edges: the polygon is ``{p : normals @ p <= offsets}``."""
     v = np.asarray(vertices, dtype=float)
-    edges = np.roll(v, -1, axis=0) - v
-    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    return normals, np.einsum("ij,ij->i", normals, v)
+    edges = np.empty_like(v)
+    edges[:-1] = v[1:] - v[:-1]
+    edges[-1] = v[0] - v[-1]
+    normals = np.empty_like(v)
+    normals[:, 0], normals[:, 1] = edges[:, 1], -edges[:, 0]
+    normals /= np.sqrt(normals[:, 0] ** 2 + normals[:, 1] ** 2)[:, None]
+    return normals, normals[:, 0] * v[:, 0] + normals[:, 1] * v[:, 1]
 
 
 def signed_margin(point: np.ndarray, vertices: np.ndarray) -> float:

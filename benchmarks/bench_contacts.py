@@ -61,9 +61,7 @@ def _spec_text(*, contacts: bool, support: bool) -> str:
         text = text.replace("support_polygon = { margin = 0.02 }", "")
     if not contacts:
         for name in FEET:
-            block = (
-                f'[[tasks]]\nname = "{name}"\ntype = "contact"\nframe = "{name}"\nsole = '
-            )
+            block = f'[[tasks]]\nname = "{name}"\ntype = "contact"\nframe = "{name}"\nsole = '
             start = text.index(block)
             end = text.index("[[tasks]]", start + 1)
             text = text[:start] + _WEIGHTED_FOOT.format(name=name) + "\n" + text[end:]
@@ -130,11 +128,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
     load_spec("humanoid_reach")  # the shipped spec is valid
+    n = args.ticks
     rows = [
-        ("qpik contacts + support polygon", run_qpik(contacts=True, support=True, ticks=args.ticks)),
-        ("qpik contacts", run_qpik(contacts=True, support=False, ticks=args.ticks)),
-        ("qpik weighted feet", run_qpik(contacts=False, support=False, ticks=args.ticks)),
-        ("mink weighted feet", run_mink(ticks=args.ticks)),
+        ("qpik contacts + support polygon", run_qpik(contacts=True, support=True, ticks=n)),
+        ("qpik contacts", run_qpik(contacts=True, support=False, ticks=n)),
+        ("qpik weighted feet", run_qpik(contacts=False, support=False, ticks=n)),
+        ("mink weighted feet", run_mink(ticks=n)),
     ]
     weighted = rows[2][1]["tick"]
     lines = [

@@ -59,3 +59,10 @@ def test_bench_closed_loop_tiny(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "| panda_circle | physics |" in out
     assert "| humanoid_reach | kinematic |" in out
+
+
+def test_bench_contacts_tiny(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _load("bench_contacts").main(["--ticks", "5", "--no-write"]) == 0
+    out = capsys.readouterr().out
+    assert "qpik contacts" in out
+    assert "mink weighted feet" in out

@@ -265,3 +265,19 @@ def test_point_contact_holds_position_only() -> None:
         assert ctl.step(dt=0.005).status is qpik.Status.OK
     assert hand.k == 3
     assert np.linalg.norm(_pose(ctl.configuration, "left_hand").translation() - p0) < 1e-6
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_hull_of_two_aligned_soles_with_rounding_noise(seed: int) -> None:
+    # Two feet side by side: the left edge is three points whose x differ by rounding
+    # noise; a tolerance in the turn test used to drop the extreme corner.
+    rng = np.random.default_rng(seed)
+    x0, x1, y = -0.05119462, 0.12880214, (0.1535, 0.0835, -0.0835, -0.1535)
+    pts = np.array([[x, yy] for x in (x0, x1) for yy in y])
+    pts = pts + rng.normal(0.0, 1e-9, pts.shape)
+    hull = convex_hull(pts)
+    assert len(hull) == 4
+    for corner in ([x0, 0.1535], [x0, -0.1535], [x1, 0.1535], [x1, -0.1535]):
+        assert np.min(np.linalg.norm(hull - corner, axis=1)) < 1e-8
+    n, d = hull_halfplanes(hull)
+    assert np.all(n @ pts.T <= d[:, None] + 1e-8)

@@ -29,10 +29,16 @@ from .._errors import InvalidInput
 from .contacts import Contact
 
 
+HULL_TOL = 1e-7
+"""[m] Hull vertices closer than this to the chord of their neighbours are dropped (they
+change the polygon by less than this, and their short edges would have noisy normals)."""
+
+
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise hull vertices (h, 2) of ``points`` (n, 2) (Andrew's monotone
-    chain; collinear and repeated points dropped). Plain Python floats: a handful of sole
-    corners per tick, where numpy's per-call overhead would dominate."""
+    chain with an exact turn test, then vertices within :data:`HULL_TOL` of the chord of
+    their neighbours dropped). Plain Python floats: a handful of sole corners per tick,
+    where numpy's per-call overhead would dominate."""
     pts = sorted(set(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist())))
     if len(pts) <= 2:
         return np.array(pts, dtype=float).reshape(-1, 2)
@@ -40,16 +46,31 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
     def chain(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
         out: list[tuple[float, float]] = []
         for p in seq:
+            # Exact test: a tolerance here can drop an extreme point of a nearly vertical
+            # run of points whose x order is set by rounding noise.
             while len(out) >= 2:
                 (ox, oy), (ax, ay) = out[-2], out[-1]
-                if (ax - ox) * (p[1] - oy) - (ay - oy) * (p[0] - ox) > 1e-12:
+                if (ax - ox) * (p[1] - oy) - (ay - oy) * (p[0] - ox) > 0.0:
                     break
                 out.pop()
             out.append(p)
         return out
 
-    lower, upper = chain(pts), chain(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
+    hull = chain(pts)[:-1] + chain(pts[::-1])[:-1]
+    changed = True
+    while changed and len(hull) > 3:
+        changed = False
+        for i in range(len(hull)):
+            (px, py), (ax, ay), (nx, ny) = hull[i - 1], hull[i], hull[(i + 1) % len(hull)]
+            chord = math.hypot(nx - px, ny - py)
+            if chord == 0.0:
+                continue
+            dist = abs((nx - px) * (ay - py) - (ny - py) * (ax - px)) / chord
+            if dist < HULL_TOL:
+                del hull[i]
+                changed = True
+                break
+    return np.array(hull, dtype=float)
 
 
 def hull_halfplanes(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -28,7 +28,6 @@ import numpy as np
 from .._errors import InvalidInput
 from .contacts import Contact
 
-
 HULL_TOL = 1e-7
 """[m] Hull vertices closer than this to the chord of their neighbours are dropped (they
 change the polygon by less than this, and their short edges would have noisy normals)."""

@@ -1,0 +1,132 @@
+"""Contacts and the support polygon in specs (issue 10): keys, errors, the release
+schedule, and the humanoid specs on the real Unitree G1 (beside the repository)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import qpik
+from paths import REPO, menagerie
+from qpik.experiment.loop import Experiment
+from qpik.experiment.spec import TaskType
+from qpik.ik.support import SupportPolygonLimit
+
+BASE = """\
+model = "humanoid"
+keyframe = "stand"
+
+[run]
+duration = 0.1
+
+[[tasks]]
+name = "left_foot"
+type = "contact"
+frame = "{frame}"
+{contact}
+
+[[tasks]]
+type = "posture"
+cost = 1e-2
+{limits}
+"""
+
+
+def _spec(*, frame: str = "left_foot", contact: str = "sole = [0.18, 0.07]", limits: str = ""):
+    return qpik.loads_spec(BASE.format(frame=frame, contact=contact, limits=limits))
+
+
+def test_contact_keys_parse() -> None:
+    spec = _spec(
+        contact="sole = [0.18, 0.07]\nrelease = [[0.5, 1.0], [2.0, 3.0]]",
+        limits="[limits]\nsupport_polygon = { margin = 0.02 }",
+    )
+    task = spec.tasks[0]
+    assert task.type is TaskType.CONTACT
+    assert task.constraint  # exact by default
+    assert task.sole == (0.18, 0.07)
+    assert task.release == ((0.5, 1.0), (2.0, 3.0))
+    assert task.released_at(0.7)
+    assert not task.released_at(1.0)
+    assert task.released_at(2.5)
+    assert spec.limits.support_polygon is not None
+    assert spec.limits.support_polygon.margin == 0.02
+    point = _spec(contact="point = true").tasks[0]
+    assert point.point
+    assert point.sole is None
+
+
+@pytest.mark.parametrize(
+    ("contact", "limits", "match"),
+    [
+        ("constraint = false", "", "is an exact constraint"),
+        ("point = true\nsole = [0.1, 0.1]", "", "has no sole"),
+        ("sole = [-0.1, 0.07]", "", r"tasks\[0\]\.sole\[0\]"),
+        ("sole = [0.18]", "", "array of 2 numbers"),
+        ("release = [[1.0, 0.5]]", "", "must end after it starts"),
+        ("release = [0.5, 1.0]", "", r"release\[0\]"),
+        ("", "[limits]\nsupport_polygon = { margin = -0.01 }", "margin"),
+        ("", "[limits]\nsupport_polygon = { margins = 0.01 }", "margins"),
+    ],
+)
+def test_contact_spec_errors(contact: str, limits: str, match: str) -> None:
+    with pytest.raises(qpik.SpecError, match=match):
+        _spec(contact=contact, limits=limits)
+
+
+def test_errors_against_the_model() -> None:
+    with pytest.raises(qpik.SpecError, match="left_foot"):  # lists the names it has
+        Experiment(_spec(frame="left_fot"))
+    with pytest.raises(qpik.SpecError, match="half its smallest side"):
+        Experiment(_spec(limits="[limits]\nsupport_polygon = { margin = 0.05 }"))
+    text = BASE.format(frame="left_foot", contact="", limits="")
+    text = text.replace('type = "contact"', 'type = "frame"')
+    text += "[limits]\nsupport_polygon = { margin = 0.01 }\n"
+    with pytest.raises(qpik.SpecError, match="at least one contact"):
+        Experiment(qpik.loads_spec(text))
+
+
+def test_release_schedule_switches_the_contact() -> None:
+    exp = Experiment(_spec(contact="sole = [0.18, 0.07]\nrelease = [[0.02, 0.05]]"))
+    contact = exp.tasks[0]
+    assert isinstance(contact, qpik.Contact)
+    seen, expected = [], []
+    for k in range(exp.n_ticks()):
+        exp.tick()
+        seen.append(contact.active)
+        expected.append(not 0.02 <= k * exp.dt < 0.05)
+    assert seen == expected
+    assert not all(seen)
+    assert seen[-1]
+
+
+G1_FRAMES = {"pelvis": "imu_in_pelvis", "left_hand": "left_palm", "right_hand": "right_palm"}
+
+
+def _on_g1(name: str, g1: Path) -> qpik.Spec:
+    text = (REPO / "tasks" / f"{name}.toml").read_text()
+    text = text.replace('model = "humanoid"', f'model = "{g1}"')
+    text = text.replace('keyframe = "stand"', 'keyframe = "knees_bent"')
+    for ours, theirs in G1_FRAMES.items():
+        text = text.replace(f'frame = "{ours}"', f'frame = "{theirs}"')
+    return qpik.loads_spec(text, source=f"{name}_g1")
+
+
+@pytest.mark.parametrize("name", ["humanoid_reach", "humanoid_squat", "humanoid_single_leg"])
+def test_humanoid_specs_on_the_unitree_g1(name: str) -> None:
+    g1 = menagerie("g1_29dof.xml")
+    exp = Experiment(_on_g1(name, g1))
+    support = next(lim for lim in exp.controller.limits if isinstance(lim, SupportPolygonLimit))
+    cfg = exp.controller.configuration
+    contacts = [i for i, c in enumerate(exp.channels) if c.split(".")[0].endswith("_foot")]
+    drift = np.zeros(len(contacts))
+    worst_margin = np.inf
+    for _ in range(exp.n_ticks()):
+        rec = exp.tick()
+        assert rec.result.status is qpik.Status.OK, rec.result.message
+        drift = np.maximum(drift, rec.errors[contacts])
+        worst_margin = min(worst_margin, support.support_margin(cfg) - support.margin)
+    assert np.all(drift <= 1e-4), dict(zip([exp.channels[i] for i in contacts], drift, strict=True))
+    assert worst_margin >= 0.0

@@ -98,6 +98,7 @@ class Contact(mink.Task):
             ]
         )
         self._anchor: mink.SE3 | None = None
+        self._frame_id: tuple[mujoco.MjModel, int] | None = None
         self._pose = mink.FrameTask(
             frame, frame_type, position_cost=1.0, orientation_cost=1.0, gain=1.0
         )
@@ -133,7 +134,13 @@ class Contact(mink.Task):
 
     def sole_points(self, configuration: mink.Configuration) -> np.ndarray:
         """World (x, y) of the sole's corners (4, 2), or of the frame's origin (1, 2)."""
-        pos, R = _frame_pose(configuration, self.frame_name, self.frame_type)
+        model, data = configuration.model, configuration.data
+        cached = self._frame_id
+        if cached is None or cached[0] is not model:  # named lookups are slow: once per model
+            cached = self._frame_id = (model, _frame_id(model, self.frame_name, self.frame_type))
+        pos_name, mat_name = _POSE_ARRAYS.get(self.frame_type, ("xpos", "xmat"))
+        pos = getattr(data, pos_name)[cached[1]]
+        R = getattr(data, mat_name)[cached[1]].reshape(3, 3)
         if self.sole is None:
             return pos[:2].reshape(1, 2)
         return (self._corners @ R.T + pos)[:, :2]
@@ -177,20 +184,15 @@ class Contact(mink.Task):
         )
 
 
-def _frame_pose(
-    configuration: mink.Configuration, frame: str, frame_type: str
-) -> tuple[np.ndarray, np.ndarray]:
-    """World position (3,) and rotation matrix (3, 3) of a frame, read from MuJoCo's data
-    (what ``Configuration.get_transform_frame_to_world`` wraps in an SE3)."""
-    model, data = configuration.model, configuration.data
-    if frame_type == "site":
-        i = model.site(frame).id
-        return data.site_xpos[i], data.site_xmat[i].reshape(3, 3)
-    if frame_type == "geom":
-        i = model.geom(frame).id
-        return data.geom_xpos[i], data.geom_xmat[i].reshape(3, 3)
-    i = model.body(frame).id
-    return data.xpos[i], data.xmat[i].reshape(3, 3)
+_POSE_ARRAYS = {"site": ("site_xpos", "site_xmat"), "geom": ("geom_xpos", "geom_xmat")}
+_OBJ = {"site": mujoco.mjtObj.mjOBJ_SITE, "geom": mujoco.mjtObj.mjOBJ_GEOM}
+
+
+def _frame_id(model: mujoco.MjModel, frame: str, frame_type: str) -> int:
+    i = int(mujoco.mj_name2id(model, _OBJ.get(frame_type, mujoco.mjtObj.mjOBJ_BODY), frame))
+    if i < 0:
+        raise InvalidInput(f"Contact frame {frame!r} ({frame_type}) is not in the model")
+    return i
 
 
 def _position_jacobian(

@@ -15,7 +15,8 @@ circles, CoM over the feet, pelvis upright, light posture; 4 s at 200 Hz). Varia
   orientation, gain 0.5, as the spec was before contacts), no support polygon;
 - ``mink weighted feet``: the weighted variant's tasks and targets solved by
   ``mink.solve_ik`` (daqp, damping 1e-12) with mink's configuration and velocity limits,
-  integrated with ``Configuration.integrate_inplace``, as mink's humanoid examples do.
+  integrated with ``Configuration.integrate_inplace``, as mink's humanoid examples do;
+  once with the feet at cost 10 and once at cost 1 (the hands' cost).
 
 Foot drift: the largest distance [m] and rotation angle [rad] of either foot's site from
 its start pose over the run. Tick: the wall time of one controller step (qpik's
@@ -55,7 +56,7 @@ gain = 0.5
 """
 
 
-def _spec_text(*, contacts: bool, support: bool) -> str:
+def _spec_text(*, contacts: bool, support: bool, foot_cost: float = 10.0) -> str:
     text = resolve_spec_path("humanoid_reach").read_text()
     if not support:
         text = text.replace("support_polygon = { margin = 0.02 }", "")
@@ -64,7 +65,8 @@ def _spec_text(*, contacts: bool, support: bool) -> str:
             block = f'[[tasks]]\nname = "{name}"\ntype = "contact"\nframe = "{name}"\nsole = '
             start = text.index(block)
             end = text.index("[[tasks]]", start + 1)
-            text = text[:start] + _WEIGHTED_FOOT.format(name=name) + "\n" + text[end:]
+            foot = _WEIGHTED_FOOT.format(name=name).replace("10.0", f"{foot_cost}")
+            text = text[:start] + foot + "\n" + text[end:]
         # The spec's acceptance bounds contact drift; the weighted feet drift more.
         text = text.replace("orientation = 1e-4 }", "orientation = 1e-2 }")
     return text
@@ -96,8 +98,9 @@ def run_qpik(*, contacts: bool, support: bool, ticks: int | None) -> dict[str, A
     return {"pos": pos, "rot": rot, "tick": statistics.median(times), "non_ok": non_ok, "n": n}
 
 
-def run_mink(*, ticks: int | None) -> dict[str, Any]:
-    spec = loads_spec(_spec_text(contacts=False, support=False), source="humanoid_reach")
+def run_mink(*, ticks: int | None, foot_cost: float = 10.0) -> dict[str, Any]:
+    text = _spec_text(contacts=False, support=False, foot_cost=foot_cost)
+    spec = loads_spec(text, source="humanoid_reach")
     exp = Experiment(spec)  # for its tasks and their trajectories only
     model = exp.model
     cfg = mink.Configuration(model, exp.q0)
@@ -134,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         ("qpik contacts", run_qpik(contacts=True, support=False, ticks=n)),
         ("qpik weighted feet", run_qpik(contacts=False, support=False, ticks=n)),
         ("mink weighted feet", run_mink(ticks=n)),
+        ("mink weighted feet, cost 1 (as the hands)", run_mink(ticks=n, foot_cost=1.0)),
     ]
     weighted = rows[2][1]["tick"]
     lines = [

@@ -130,3 +130,69 @@ def test_humanoid_specs_on_the_unitree_g1(name: str) -> None:
         worst_margin = min(worst_margin, support.support_margin(cfg) - support.margin)
     assert np.all(drift <= 1e-4), dict(zip([exp.channels[i] for i in contacts], drift, strict=True))
     assert worst_margin >= 0.0
+
+
+STAND = """\
+model = "humanoid"
+keyframe = "stand"
+
+[run]
+rate = 250.0
+duration = 2.0
+mode = "physics"
+modes = ["kinematic", "physics"]
+
+[[tasks]]
+name = "left_foot"
+type = "contact"
+frame = "left_foot"
+sole = [0.18, 0.07]
+
+[[tasks]]
+name = "right_foot"
+type = "contact"
+frame = "right_foot"
+sole = [0.18, 0.07]
+
+[[tasks]]
+name = "com"
+type = "com"
+cost = [10.0, 10.0, 1.0]
+gain = 0.5
+
+[[tasks]]
+name = "posture"
+type = "posture"
+cost = 1e-2
+
+[tasks.target]
+type = "keyframe"
+keyframe = "stand"
+
+[limits]
+support_polygon = { margin = 0.02 }
+"""
+
+
+def test_humanoid_stands_in_physics_on_contacts() -> None:
+    """Standing still in simulated physics (floor contact, joints on their position
+    servos, the controller synced to the measured floating base every tick). What is not
+    there yet: squat and reach in physics fall after about 1 s (see the branch notes)."""
+    import mujoco
+
+    exp = Experiment(qpik.loads_spec(STAND), mode="physics")
+    sim_m, sim_d = exp.plant.model, exp.plant.data
+    pelvis = mujoco.mj_name2id(sim_m, mujoco.mjtObj.mjOBJ_SITE, "pelvis")
+    feet = [
+        mujoco.mj_name2id(sim_m, mujoco.mjtObj.mjOBJ_SITE, f) for f in ("left_foot", "right_foot")
+    ]
+    feet0 = [sim_d.site_xpos[f].copy() for f in feet]
+    z0 = float(sim_d.site_xpos[pelvis][2])
+    for _ in range(exp.n_ticks()):
+        rec = exp.tick()
+        assert rec.result.status is qpik.Status.OK, rec.result.message
+        assert abs(float(sim_d.site_xpos[pelvis][2]) - z0) < 5e-3
+        slip = max(
+            np.linalg.norm((sim_d.site_xpos[f] - p0)[:2]) for f, p0 in zip(feet, feet0, strict=True)
+        )
+        assert slip < 5e-3

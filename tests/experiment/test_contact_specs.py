@@ -102,7 +102,12 @@ def test_release_schedule_switches_the_contact() -> None:
     assert seen[-1]
 
 
-G1_FRAMES = {"pelvis": "imu_in_pelvis", "left_hand": "left_palm", "right_hand": "right_palm"}
+G1_FRAMES = {
+    "pelvis": "imu_in_pelvis",
+    "torso": "imu_in_torso",
+    "left_hand": "left_palm",
+    "right_hand": "right_palm",
+}
 
 
 def _on_g1(name: str, g1: Path) -> qpik.Spec:

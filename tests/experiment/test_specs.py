@@ -17,6 +17,8 @@ SHIPPED = {
     "panda_waypoints",
     "ur5e_square",
     "humanoid_reach",
+    "humanoid_squat",
+    "humanoid_single_leg",
 }
 
 

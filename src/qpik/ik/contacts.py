@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from .._errors import InvalidInput
-from ..model.frames import kind_info
+from ..model.frames import kind_info, resolve_frame
 
 
 def _sole(value: Any) -> tuple[float, float]:
@@ -137,10 +137,11 @@ class Contact(mink.Task):
         model, data = configuration.model, configuration.data
         cached = self._frame_id
         if cached is None or cached[0] is not model:  # named lookups are slow: once per model
-            cached = self._frame_id = (model, _frame_id(model, self.frame_name, self.frame_type))
-        pos_name, mat_name = _POSE_ARRAYS.get(self.frame_type, ("xpos", "xmat"))
-        pos = getattr(data, pos_name)[cached[1]]
-        R = getattr(data, mat_name)[cached[1]].reshape(3, 3)
+            fid = resolve_frame(model, self.frame_name, self.frame_type)
+            cached = self._frame_id = (model, fid)
+        info = kind_info(self.frame_type)
+        pos = getattr(data, info.xpos)[cached[1]]
+        R = getattr(data, info.xmat)[cached[1]].reshape(3, 3)
         if self.sole is None:
             return pos[:2].reshape(1, 2)
         return (self._corners @ R.T + pos)[:, :2]
@@ -184,28 +185,11 @@ class Contact(mink.Task):
         )
 
 
-_POSE_ARRAYS = {"site": ("site_xpos", "site_xmat"), "geom": ("geom_xpos", "geom_xmat")}
-_OBJ = {"site": mujoco.mjtObj.mjOBJ_SITE, "geom": mujoco.mjtObj.mjOBJ_GEOM}
-
-
-def _frame_id(model: mujoco.MjModel, frame: str, frame_type: str) -> int:
-    i = int(mujoco.mj_name2id(model, _OBJ.get(frame_type, mujoco.mjtObj.mjOBJ_BODY), frame))
-    if i < 0:
-        raise InvalidInput(f"Contact frame {frame!r} ({frame_type}) is not in the model")
-    return i
-
-
 def _position_jacobian(
     configuration: mink.Configuration, frame: str, frame_type: str
 ) -> np.ndarray:
-    """(3, nv) world-frame Jacobian of a frame's origin."""
+    """(3, nv) world-frame Jacobian of a frame's origin (``mj_jacSite`` and its kin)."""
     model, data = configuration.model, configuration.data
     jacp = np.zeros((3, model.nv))
-    if frame_type == "site":
-        mujoco.mj_jacSite(model, data, jacp, None, model.site(frame).id)
-    elif frame_type == "geom":
-        mujoco.mj_jacGeom(model, data, jacp, None, model.geom(frame).id)
-    else:
-        bid = model.body(frame).id
-        mujoco.mj_jacBody(model, data, jacp, None, bid)
+    kind_info(frame_type).jacobian(model, data, jacp, None, resolve_frame(model, frame, frame_type))
     return jacp

@@ -74,3 +74,10 @@ def test_bench_acceleration_tiny(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "| panda_jump | kinematic | on |" in out
     assert "| default + AccelerationLimit |" in out
+
+
+def test_bench_contacts_tiny(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _load("bench_contacts").main(["--ticks", "5", "--no-write"]) == 0
+    out = capsys.readouterr().out
+    assert "qpik contacts" in out
+    assert "mink weighted feet" in out

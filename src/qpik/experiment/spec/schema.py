@@ -60,6 +60,9 @@ class TaskType(enum.Enum):
     """``mink.DofFreezingTask``: hold some joints still (an exact constraint by default)."""
     LOW_ACCELERATION = "low_acceleration"
     """``qpik.AccelerationTask``: penalize the change of command ``v - v_prev``."""
+    CONTACT = "contact"
+    """``qpik.Contact``: a frame held where it touches the world (an exact constraint by
+    default), released during its ``release`` intervals."""
 
     @property
     def value_kind(self) -> ValueKind | None:
@@ -97,6 +100,7 @@ _CHANNELS: dict[TaskType, tuple[str, ...]] = {
     TaskType.EQUALITY: (),
     TaskType.DOF_FREEZING: (),
     TaskType.LOW_ACCELERATION: (),
+    TaskType.CONTACT: ("position", "orientation"),  # drift from the anchor
 }
 
 CHANNEL_UNITS = {"position": "m", "orientation": "rad", "joints": "rad", "angle": "rad"}
@@ -133,6 +137,10 @@ class TaskSpec:
         joints: Joint names of a dof-freezing task.
         equalities: Equality names of an equality task (None: all of the model's).
         target: How the reference moves; None holds the start value.
+        sole: Contact sole (length, width) [m], centred on the frame in its x-y plane.
+        point: A point contact (position held, orientation free).
+        release: Contact release intervals ``((t0, t1), ...)`` [s]: released for
+            ``t0 <= t < t1``, held otherwise.
     """
 
     name: str
@@ -153,6 +161,13 @@ class TaskSpec:
     joints: tuple[str, ...] = ()
     equalities: tuple[str, ...] | None = None
     target: Target | None = None
+    sole: tuple[float, float] | None = None
+    point: bool = False
+    release: tuple[tuple[float, float], ...] = ()
+
+    def released_at(self, t: float) -> bool:
+        """A contact is released at time ``t`` [s] (inside one of its intervals)."""
+        return any(t0 <= t < t1 for t0, t1 in self.release)
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -231,6 +246,19 @@ class AccelerationLimitSpec:
 
 
 @dataclass(frozen=True)
+class SupportPolygonSpec:
+    """``qpik.SupportPolygonLimit`` over the spec's contacts.
+
+    Attributes:
+        margin: Distance [m] the CoM projection keeps inside the polygon's edges.
+        gain: Fraction of the distance to an edge closed per tick, in (0, 1].
+    """
+
+    margin: float = 0.0
+    gain: float = 0.95
+
+
+@dataclass(frozen=True)
 class LimitsSpec:
     """The limits of a run. ``None`` turns a limit off; every default is on.
 
@@ -244,6 +272,7 @@ class LimitsSpec:
     collision: CollisionLimitSpec | None = None
     default: bool = True
     acceleration: AccelerationLimitSpec | None = None
+    support_polygon: SupportPolygonSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -511,6 +540,10 @@ RANGES: dict[str, Range] = {
     "limits.collision.detection_distance": Range(0.0, 10.0, "m", lo_open=True),
     "limits.collision.gain": _GAIN,
     "limits.acceleration": Range(0.0, 1e6, "rad/s^2 or m/s^2", lo_open=True),
+    "limits.support_polygon.margin": Range(0.0, 1.0, "m"),
+    "limits.support_polygon.gain": _GAIN,
+    "task.sole": Range(0.0, 10.0, "m", lo_open=True),
+    "task.release": _TIME,
     "physics.timestep": Range(1e-6, 0.1, "s"),
     "video.fps": Range(0.0, 240.0, "Hz", lo_open=True),
     "video.size": Range(16, 4096, "px", integer=True),

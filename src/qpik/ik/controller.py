@@ -35,6 +35,7 @@ from .backends.base import Backend, BackendResult
 from .backends.native import NativeBackend
 from .backends.registry import make_backend
 from .limits import default_limits, robot_limit_facts
+from .hierarchy import Hierarchy, LevelOutcome
 from .qp import kernels as _k
 from .qp.assembler import Assembler
 from .recovery import Recovered, Recovery
@@ -57,11 +58,16 @@ class Controller:
             ``mujoco.MjModel``, or a ``mink.Configuration`` (its model, and its ``q`` as
             the initial configuration unless ``q0`` is given; the controller keeps its
             own configuration and never writes the one given).
-        tasks: Objectives: any ``mink.Task`` / ``BaseTask``.
+        tasks: Objectives: any ``mink.Task`` / ``BaseTask``. A flat list is one weighted
+            level (the tasks weighed against each other by their costs). A list of lists
+            is strict priority levels, the first highest (``[[reach], [look], [posture]]``):
+            each level is optimal only among the commands that keep every higher level's
+            achieved residual (``docs/priorities.md``); tasks in one level are weighted.
         limits: ``mink.Limit`` objects. ``None`` selects qpik's safe default set (joint
             position limits, joint velocity limits, floating-base velocity limit).
             ``[]`` disables limits.
-        constraints: ``mink.Task`` objects enforced exactly (``J v = -gain e / dt``).
+        constraints: ``mink.Task`` objects enforced exactly (``J v = -gain e / dt``),
+            above every priority level.
         solver: Backend name: ``"daqp"``, ``"osqp"``, ``"proxqp"``, ``"quadprog"``.
         solver_settings: Backend settings merged over qpik's defaults.
         fallback: Backends tried in order when ``solver`` fails on a tick.
@@ -92,7 +98,7 @@ class Controller:
         self,
         model: Any,
         *,
-        tasks: Sequence[BaseTask],
+        tasks: Sequence[BaseTask] | Sequence[Sequence[BaseTask]],
         limits: Sequence[mink.Limit] | None = None,
         constraints: Sequence[mink.Task] = (),
         solver: str = "native",
@@ -129,10 +135,7 @@ class Controller:
         self.model = mj_model
         nq, nv = mj_model.nq, mj_model.nv
         self.nq, self.nv = nq, nv
-        if isinstance(tasks, (BaseTask, str)) or not isinstance(tasks, Sequence):
-            raise InvalidInput("tasks must be a sequence of mink tasks")
-        if not tasks:
-            raise InvalidInput("tasks is empty: give at least one task")
+        flat, priorities = _priority_levels(tasks)
         self.damping = inputs.nonnegative("damping", damping)
         self.relax_cost = inputs.nonnegative("relax_cost", relax_cost)
         self.max_dt = inputs.period(max_dt)
@@ -150,12 +153,18 @@ class Controller:
         if limits is None:
             vel, free = robot_limit_facts(model)
             limits = default_limits(mj_model, velocity_limits=vel, free_joint_velocity_limit=free)
-        self.tasks = tuple(tasks)
+        self.tasks = flat
+        self.priorities = priorities
+        """Priority level of each task of ``tasks`` (0 highest; all 0: one weighted level)."""
         self.limits = tuple(limits)
         self.constraints = tuple(constraints)
         _check_limit_models(mj_model, self.limits)
         self._qp = Assembler(
-            self._configuration, tasks=self.tasks, limits=self.limits, constraints=self.constraints
+            self._configuration,
+            tasks=self.tasks,
+            limits=self.limits,
+            constraints=self.constraints,
+            priorities=priorities,
         )
 
         names = [solver, *fallback]
@@ -174,6 +183,18 @@ class Controller:
             damping=self.damping,
         )
         self.solver = self._recovery.primary
+        self._hierarchy: Hierarchy | None = None
+        if self._qp.n_levels > 1:
+            self._hierarchy = Hierarchy(
+                self._qp,
+                solvers=names,
+                solver_settings=solver_settings,
+                configuration=self._configuration,
+                tasks=self.tasks,
+                limits=self.limits,
+                bound_tol=self.bound_tol,
+            )
+        self._levels_out: LevelOutcome | None = None
         if self.damping == 0.0 and self.solver == "quadprog" and not self._hessian_is_pd():
             raise InvalidInput(
                 "quadprog needs a positive-definite Hessian: these tasks give a singular one "
@@ -230,6 +251,7 @@ class Controller:
             and qp.one_call
             and not self._clamp_needed
             and not self._neq
+            and self._hierarchy is None
         )
         if self._one_call and isinstance(backends[0], NativeBackend):
             qp.bind_native(backends[0].make_solver())
@@ -331,6 +353,8 @@ class Controller:
         self._last_status = None
         self._v_prev = self._zero_v
         self._recovery.reset()
+        if self._hierarchy is not None:
+            self._hierarchy.reset()
 
     def _hessian_is_pd(self) -> bool:
         try:
@@ -383,6 +407,7 @@ class Controller:
         # stops at the first stage that needs the general path below.
         qp = self._qp
         code = -1
+        self._levels_out = None
         try:
             if self._one_call:
                 v_one = np.empty(self._v_shape)
@@ -425,6 +450,8 @@ class Controller:
         # Codes 1-3 (and the general path): the assembled QP is in place.
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, dt, t_start, overrun)
+        if self._hierarchy is not None:
+            self._hierarchy.load_level_zero(qp)  # the general path below solves level 0
         # Solve and check: the primary backend's answer on the fast path (no joint out of
         # range, no exact constraints); anything else goes through the graded fallback.
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
@@ -443,6 +470,15 @@ class Controller:
                 )
             status, solve_time = recovered.status, recovered.solve_time
             iters, backend = recovered.iterations, recovered.backend
+        if self._hierarchy is not None:
+            # The lower levels, each in the freedom the higher ones leave.
+            out = self._hierarchy.solve_lower(qp, v)
+            self._levels_out = out
+            v, v_norm2 = out.velocity, -1.0
+            solve_time += out.solve_time
+            iters += out.iterations
+            if out.failed is not None and status is Status.OK:
+                status = Status.FALLBACK
         # Integrate, commit and report.
         return self._commit(
             qp, v, v_norm2, status, dt, t_start, overrun, solve_time, iters, backend, recovered
@@ -723,6 +759,11 @@ class Controller:
         if recovered is not None:
             attempts, unmet = recovered.attempts, recovered.unmet
             message = message or recovered.message
+        levels = self._levels_out
+        if levels is not None and moved:
+            attempts = (*attempts, *levels.attempts)
+            if levels.message:
+                message = f"{message}; {levels.message}" if message else levels.message
         q = self._data.qpos.copy()
         q.flags.writeable = False  # also the restore point: nobody may write into it
         q_start = self._q_good
@@ -747,8 +788,10 @@ class Controller:
             ranges=self._ranges,
             backend_info=self._info if recovered is None and moved else _NO_INFO,
         )
+        if self._hierarchy is not None:
+            result.set_levels(self.priorities, levels.residuals if levels and moved else None)
         # The usual tick leaves the rest at their defaults (fewer keywords: faster).
-        if overrun or message or recovered is not None or qp.A is not None:
+        if overrun or message or recovered is not None or qp.A is not None or attempts:
             result.overrun = overrun
             result.message = message
             result.unmet_constraints = unmet
@@ -777,6 +820,40 @@ class Controller:
             if val < lo - 1e-9 or val > hi + 1e-9:
                 out.append(f"joint {name!r} = {val:.4g} outside [{lo:.4g}, {hi:.4g}]")
         return "; ".join(out) or "configuration outside its joint ranges"
+
+
+def _priority_levels(tasks: Any) -> tuple[tuple[BaseTask, ...], tuple[int, ...]]:
+    """The tasks in order and the priority level of each, from a flat sequence of tasks
+    (one level) or a sequence of levels (sequences of tasks, the first highest)."""
+    if isinstance(tasks, (BaseTask, str)) or not isinstance(tasks, Sequence):
+        raise InvalidInput("tasks must be a sequence of mink tasks (or of levels of them)")
+    if not tasks:
+        raise InvalidInput("tasks is empty: give at least one task")
+    nested = [not isinstance(t, BaseTask) for t in tasks]
+    if not any(nested):
+        return tuple(tasks), (0,) * len(tasks)
+    if not all(nested):
+        raise InvalidInput(
+            "tasks mixes tasks and levels: give a flat list of tasks (one weighted level) "
+            "or a list of levels (lists of tasks), e.g. [[reach], [posture]]"
+        )
+    flat: list[BaseTask] = []
+    priorities: list[int] = []
+    for k, level in enumerate(tasks):
+        if isinstance(level, str) or not isinstance(level, Sequence):
+            raise InvalidInput(f"tasks[{k}] must be a list of mink tasks, got {type(level).__name__}")
+        if not level:
+            raise InvalidInput(f"priority level {k} (tasks[{k}]) is empty: remove it")
+        for i, task in enumerate(level):
+            if not isinstance(task, BaseTask):
+                raise InvalidInput(
+                    f"tasks[{k}][{i}] must be a mink task, got {type(task).__name__}"
+                )
+            if any(task is t for t in flat):
+                raise InvalidInput(f"tasks[{k}][{i}] ({type(task).__name__}) is in two levels")
+            flat.append(task)
+            priorities.append(k)
+    return tuple(flat), tuple(priorities)
 
 
 def _check_model_ranges(model: mujoco.MjModel) -> None:

@@ -50,6 +50,9 @@ class StepResult:
         primal_residual: The backend's own primal residual of this tick's solve [rad/s],
             where it has one (osqp, proxqp); None otherwise.
         dual_residual: The backend's own dual residual, where it has one; None otherwise.
+        level_residuals: Norm of each priority level's weighted residual after the command
+            [1/s], level 0 first (one entry for a weighted controller).
+        level_errors: The task errors grouped by priority level.
 
     Built by the controller with keywords: ``errors`` says where each task's error is
     (a slice of the ``snapshot`` or an array), ``telemetry`` reads the ``snapshot`` (a
@@ -61,6 +64,8 @@ class StepResult:
     __slots__ = (
         "_active",
         "_errors",
+        "_level_residuals",
+        "_levels",
         "_margin",
         "_moved",
         "_ranges",
@@ -130,6 +135,42 @@ class StepResult:
         self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
         self._margin: float | None = None
+        self._levels: tuple[int, ...] | None = None
+        self._level_residuals: tuple[float, ...] | None = None
+
+    def set_levels(self, levels: tuple[int, ...], residuals: tuple[float, ...] | None) -> None:
+        """Record the priority level of each task and each level's residual norm (None:
+        the tick held and no level was solved) (the controller of several levels)."""
+        self._levels = levels
+        self._level_residuals = () if residuals is None else residuals
+
+    @property
+    def level_residuals(self) -> tuple[float, ...]:
+        """Norm of each priority level's weighted residual ``|F_k v + r_k|`` after this
+        tick's command [1/s], level 0 first; empty when a controller of several levels
+        held. With several levels the rows of every task count (posture and damping as
+        ``cost * (v + gain e / dt)``); with one weighted level the value is computed lazily
+        over its task rows (posture and damping excluded, as for :attr:`progress`)."""
+        if self._level_residuals is None:
+            tel, snap = self._telemetry, self._snap
+            W = tel.task_jacobian(snap)
+            r = tel.task_residual(snap)
+            res = W @ self.velocity + r if self._moved else r
+            self._level_residuals = (float(np.linalg.norm(res)),)
+        return self._level_residuals
+
+    @property
+    def level_errors(self) -> tuple[tuple[np.ndarray, ...], ...]:
+        """The task errors (:attr:`task_errors`) grouped by priority level, level 0 first,
+        in task order within a level."""
+        errs = self.task_errors
+        levels = self._levels
+        if levels is None:
+            return (errs,)
+        return tuple(
+            tuple(e for e, p in zip(errs, levels, strict=True) if p == k)
+            for k in range(max(levels) + 1)
+        )
 
     @property
     def progress(self) -> float:

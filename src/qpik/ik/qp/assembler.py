@@ -417,6 +417,42 @@ class Assembler:
             term.fill(H, c, self._scale)  # its H and c again; its LM part is in mu
         return H, c
 
+    def level_rows(self, level: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(F_k, r_k)``: the weighted rows ``(m, nv)`` and residual ``(m,)`` of the tasks
+        of priority ``level`` at the last assembly, such that their objective is
+        ``1/2 |F_k v + r_k|^2`` up to a constant: their rows of ``W`` and ``r``, one row
+        ``sqrt(d_i) e_i`` per non-zero diagonal entry of their posture/damping terms, and
+        the factor of their dense terms (from its eigen-decomposition). The residual
+        ``F_k v + r_k`` is in [1/s]. Allocates (not for the tick)."""
+        lv = self._levels[level]
+        nv = self.nv
+        rows, res = [self.W[lv.rows]], [self.r[lv.rows]]
+        if lv.diag:
+            d2, c = np.zeros(nv), np.zeros(nv)
+            for d in lv.diag:
+                if d is self._core_posture:
+                    d2 += self.workspace.posture_d2
+                    c += self.workspace.posture_c
+                else:
+                    d2 += d.d2
+                    c += d.c_add
+            on = np.flatnonzero(d2 > 0.0)
+            s = np.sqrt(d2[on])
+            block = np.zeros((on.size, nv))
+            block[np.arange(on.size), on] = s
+            rows.append(block)
+            res.append(c[on] / s)
+        if lv.dense:
+            H, c = np.zeros((nv, nv)), np.zeros(nv)
+            for term in lv.dense:
+                term.fill(H, c, self._scale)
+            lam, V = np.linalg.eigh(0.5 * (H + H.T))
+            keep = lam > 1e-14 * max(float(lam.max(initial=0.0)), 1e-300)
+            s = np.sqrt(lam[keep])
+            rows.append(s[:, None] * V[:, keep].T)
+            res.append((V[:, keep].T @ c) / s)
+        return np.vstack(rows), np.concatenate(res)
+
     def _setup_position(self, limit: mink.ConfigurationLimit, label: str) -> None:
         model = self._model
         gain = float(limit.gain)

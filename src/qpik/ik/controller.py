@@ -34,8 +34,8 @@ from . import inputs
 from .backends.base import Backend, BackendResult
 from .backends.native import NativeBackend
 from .backends.registry import make_backend
-from .limits import default_limits, robot_limit_facts
 from .hierarchy import Hierarchy, LevelOutcome
+from .limits import default_limits, robot_limit_facts
 from .qp import kernels as _k
 from .qp.assembler import Assembler
 from .recovery import Recovered, Recovery
@@ -841,7 +841,9 @@ def _priority_levels(tasks: Any) -> tuple[tuple[BaseTask, ...], tuple[int, ...]]
     priorities: list[int] = []
     for k, level in enumerate(tasks):
         if isinstance(level, str) or not isinstance(level, Sequence):
-            raise InvalidInput(f"tasks[{k}] must be a list of mink tasks, got {type(level).__name__}")
+            raise InvalidInput(
+                f"tasks[{k}] must be a list of mink tasks, got {type(level).__name__}"
+            )
         if not level:
             raise InvalidInput(f"priority level {k} (tasks[{k}]) is empty: remove it")
         for i, task in enumerate(level):

@@ -41,8 +41,8 @@ import numpy as np
 
 from .backends.base import Backend
 from .backends.registry import make_backend
-from .recovery import Attempt, Recovery
 from .qp.assembler import Assembler
+from .recovery import Attempt, Recovery
 
 __all__ = ["Hierarchy", "LevelOutcome"]
 

@@ -1,0 +1,346 @@
+"""Strict priority levels (``Controller(tasks=[[...], [...]])``, ``qpik.ik.hierarchy``):
+the lexicographic solve against numpy references (the textbook null-space projection and
+the regularized null-space solve), strictness with active velocity limits and a joint at
+its limit, weighted against strict, the per-tick fallback, and the input errors."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import mink
+import numpy as np
+import pytest
+
+import qpik
+from qpik.ik.backends.base import Backend
+from qpik.ik.hierarchy import _row_basis
+
+DT = 0.01
+
+
+def _arm(name: str, seed: int) -> tuple[Any, np.ndarray]:
+    """A shipped arm's robot and a random configuration inside its joint ranges."""
+    robot = qpik.load_robot(name)
+    m = robot.model
+    rng = np.random.default_rng(seed)
+    lo, hi = m.jnt_range[:, 0], m.jnt_range[:, 1]
+    q = lo + (0.2 + 0.6 * rng.random(m.nq)) * (hi - lo)
+    return robot, q
+
+
+def _targets(ctl: qpik.Controller, frame: str, shift: np.ndarray, rot: np.ndarray) -> mink.SE3:
+    T = ctl.configuration.get_transform_frame_to_world(frame, "site")
+    R = mink.SO3.exp(rot) @ T.rotation()
+    return mink.SE3.from_rotation_and_translation(R, T.translation() + shift)
+
+
+def test_textbook_two_levels_planar_3link() -> None:
+    """planar_3link, no limit: tip velocity at level 0 and a joint-velocity preference
+    q0dot at level 1 give ``J+ xdot + (I - J+ J) q0dot`` to 1e-8."""
+    robot = qpik.load_robot("planar_3link")
+    m = robot.model
+    q0 = np.array([0.3, 0.6, -0.4])
+    tip = qpik.FrameTask("ee", "site", position_cost=1.0, orientation_cost=0.0, lm_damping=0.0)
+    post = qpik.PostureTask(m, cost=1.0)
+    ctl = qpik.Controller(robot, tasks=[[tip], [post]], limits=[], damping=1e-12, q0=q0)
+    assert not ctl.one_call
+    assert ctl.priorities == (0, 1)
+    T = ctl.configuration.get_transform_frame_to_world("ee", "site")
+    tip.set_target(mink.SE3.from_translation(T.translation() + np.array([0.01, -0.005, 0.0])))
+    qdot0 = np.array([0.3, -0.2, 0.5])
+    post.set_target(q0 + qdot0 * DT)  # the posture's preferred velocity is qdot0
+    res = ctl.step(dt=DT)
+    assert res.status is qpik.Status.OK
+    cfg = mink.Configuration(m, q0)
+    J = tip.compute_jacobian(cfg)[:3]
+    xdot = -tip.compute_error(cfg)[:3] / DT
+    Jp = np.linalg.pinv(J)
+    ref = Jp @ xdot + (np.eye(3) - Jp @ J) @ qdot0
+    np.testing.assert_allclose(res.velocity, ref, rtol=0, atol=1e-8)
+    assert len(res.level_residuals) == 2
+    assert res.level_residuals[0] < 1e-8
+    assert [len(e) for e in res.level_errors] == [1, 1]
+
+
+def _reference(ctl: qpik.Controller) -> np.ndarray:
+    """The lexicographic solution in numpy with no inequality: each level's regularized
+    objective minimized in the null space of every higher level's rows."""
+    qp = ctl._qp
+    mu = qp.regularization
+    nv = qp.nv
+    v = np.zeros(nv)
+    N = np.eye(nv)
+    rows: list[np.ndarray] = []
+    for k in range(qp.n_levels):
+        H, c = qp.level_objective(k)
+        H = H + mu * np.eye(nv)
+        if N.shape[1]:
+            z = -np.linalg.solve(N.T @ H @ N, N.T @ (H @ v + c))
+            v = v + N @ z
+        rows.append(qp.level_rows(k)[0])
+        Q = _row_basis(np.vstack(rows))
+        N = np.linalg.svd(Q, full_matrices=True)[2][Q.shape[0] :].T if Q.shape[0] else np.eye(nv)
+    return v
+
+
+@pytest.mark.parametrize(("name", "seed"), [("panda", 1), ("panda", 2), ("ur5e", 3)])
+def test_three_levels_match_the_null_space_reference(name: str, seed: int) -> None:
+    """Position at 0, orientation at 1, posture at 2, no limits: the solve equals the
+    numpy null-space reference to 1e-8."""
+    robot, q0 = _arm(name, seed)
+    frame = "tcp" if name == "panda" else robot.end_effectors[0]
+    pos = qpik.FrameTask(frame, "site", position_cost=1.0, orientation_cost=0.0, lm_damping=0.0)
+    ori = qpik.FrameTask(frame, "site", position_cost=0.0, orientation_cost=1.0, lm_damping=0.0)
+    post = qpik.PostureTask(robot.model, cost=0.1)
+    ctl = qpik.Controller(robot, tasks=[[pos], [ori], [post]], limits=[], damping=1e-9, q0=q0)
+    rng = np.random.default_rng(seed)
+    T = _targets(ctl, frame, 0.01 * rng.standard_normal(3), 0.05 * rng.standard_normal(3))
+    pos.set_target(T)
+    ori.set_target(T)
+    post.set_target(q0 + 0.01 * rng.standard_normal(robot.model.nq))
+    res = ctl.step(dt=DT)
+    assert res.status is qpik.Status.OK
+    np.testing.assert_allclose(res.velocity, _reference(ctl), rtol=0, atol=1e-8)
+
+
+def _panda_reach(**kw: Any) -> tuple[qpik.Controller, list[Any], np.ndarray]:
+    """Panda at home, a tcp position target 30 cm away (the velocity limits bind at
+    DT), a posture pulling against it."""
+    robot = qpik.load_robot("panda")
+    m = robot.model
+    q0 = m.key("home").qpos.copy()
+    reach = qpik.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=0.0, lm_damping=0.0)
+    post = qpik.PostureTask(m, cost=kw.pop("posture_cost", 1.0))
+    return robot, [reach, post], q0
+
+
+def _step(robot: Any, levels: Any, q0: np.ndarray, shift: np.ndarray, q_post: Any = None) -> Any:
+    ctl = qpik.Controller(robot, tasks=levels, damping=1e-9, q0=q0)
+    tasks = [t for lv in levels for t in lv] if isinstance(levels[0], list) else list(levels)
+    T = ctl.configuration.get_transform_frame_to_world("tcp", "site")
+    for t in tasks:
+        if isinstance(t, mink.FrameTask):
+            t.set_target(mink.SE3.from_translation(T.translation() + shift))
+        elif isinstance(t, mink.PostureTask):
+            t.set_target(q0 if q_post is None else q_post)
+    return ctl, ctl.step(dt=DT)
+
+
+@pytest.mark.parametrize("reach_m", [0.008, 0.03])
+def test_velocity_limits_active_lower_level_does_not_disturb(reach_m: float) -> None:
+    """With velocity limits binding (8 mm in one tick: the reach is met with a joint on
+    its limit; 3 cm: it cannot be met), the reach's residual is the same with and without
+    a conflicting posture below it (1e-9), and every bound holds."""
+    robot, (reach, post), q0 = _panda_reach()
+    shift = reach_m * np.array([1.0, 0.7, -0.7])
+    q_post = q0 + np.array([0.8, -0.5, 0.6, -0.4, 0.9, 0.5, -0.7, 0.0, 0.0])[: q0.size]
+    _ctl1, alone = _step(robot, [[reach]], q0, shift)
+    _ctl2, both = _step(robot, [[reach], [post]], q0, shift, q_post)
+    assert alone.status is qpik.Status.OK
+    assert both.status is qpik.Status.OK
+    assert len(alone.active_bounds) > 0  # the limits bind
+    assert abs(both.level_residuals[0] - alone.level_residuals[0]) <= 1e-9
+    if reach_m < 0.01:  # the posture used the freedom the reach leaves
+        assert np.abs(both.velocity - alone.velocity).max() > 1e-1
+    else:  # the reach cannot be met: it is far off, and nothing is left to the posture
+        assert alone.level_residuals[0] > 1.0
+    m = robot.model
+    vmax = np.array([robot.velocity_limits[m.joint(int(m.dof_jntid[d])).name] for d in range(m.nv)])
+    assert np.all(np.abs(both.velocity) <= vmax + 1e-9)
+
+
+def test_weighted_disturbs_the_primary_strict_does_not() -> None:
+    """The same reach and posture: weighted (one level) moves the reach's residual
+    measurably away from what it achieves alone; strict (two levels) does not."""
+    robot, (reach, post), q0 = _panda_reach()
+    shift = np.array([0.05, 0.03, -0.02])
+    q_post = q0 + 0.5
+    _, alone = _step(robot, [reach], q0, shift)
+    _, weighted = _step(robot, [reach, post], q0, shift, q_post)
+    _, strict = _step(robot, [[reach], [post]], q0, shift, q_post)
+    cfg_res = [r.level_residuals[0] for r in (alone, weighted, strict)]
+    assert cfg_res[1] - cfg_res[0] > 1e-2  # weighted: the posture pulls the reach off
+    assert abs(cfg_res[2] - cfg_res[0]) <= 1e-9
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_strictness_on_random_arms(seed: int) -> None:
+    """Adding, removing or re-weighting the lower level changes the higher levels'
+    residuals by at most 1e-6; in weighted mode the same change moves them."""
+    name = "panda" if seed % 2 else "ur5e"
+    robot, q0 = _arm(name, seed)
+    frame = "tcp" if name == "panda" else robot.end_effectors[0]
+    rng = np.random.default_rng(seed)
+    shift, rot = 0.05 * rng.standard_normal(3), 0.2 * rng.standard_normal(3)
+    q_post = q0 + 0.3 * rng.standard_normal(robot.model.nq)
+
+    def run(strict: bool, lower_cost: float | None) -> tuple[float, ...]:
+        pos = qpik.FrameTask(frame, "site", position_cost=1.0, orientation_cost=0.0)
+        ori = qpik.FrameTask(frame, "site", position_cost=0.0, orientation_cost=0.5)
+        levels: list[list[Any]] = [[pos], [ori]]
+        if lower_cost is not None:
+            post = qpik.PostureTask(robot.model, cost=lower_cost)
+            post.set_target(q_post)
+            levels.append([post])
+        tasks: Any = levels if strict else [t for lv in levels for t in lv]
+        ctl = qpik.Controller(robot, tasks=tasks, q0=q0)
+        T = _targets(ctl, frame, shift, rot)
+        pos.set_target(T)
+        ori.set_target(T)
+        res = ctl.step(dt=DT)
+        assert res.status is qpik.Status.OK
+        F0 = np.vstack(list(res.level_errors[0])) if strict else res.task_errors[0]
+        assert np.isfinite(F0).all()
+        if strict:
+            return res.level_residuals[:2]
+        # Weighted: the residual of the position and orientation rows after the command.
+        qp = ctl._qp
+        W, r = qp.W[: qp.task_rows], qp.r[: qp.task_rows]
+        return (float(np.linalg.norm(W @ res.velocity + r)),)
+
+    base = run(True, None)
+    for cost in (1e-2, 1.0, 10.0):
+        np.testing.assert_allclose(run(True, cost), base, rtol=0, atol=1e-6)
+    w_base = run(False, None)
+    assert abs(run(False, 1.0)[0] - w_base[0]) > 1e-4
+
+
+def test_limits_at_every_level_joint_at_its_limit() -> None:
+    """One joint at its upper limit, the reach pulling it further and a posture below
+    pulling it further still: no level's answer violates a bound, and the reach is as
+    good as alone under the same limits."""
+    robot, (reach, post), q0 = _panda_reach()
+    m = robot.model
+    q0 = q0.copy()
+    q0[3] = m.jnt_range[3, 1]  # joint 4 at its upper limit
+    shift = np.array([0.0, 0.0, 0.1])
+    q_post = q0.copy()
+    q_post[3] += 1.0
+    _ctl1, alone = _step(robot, [[reach]], q0, shift)
+    _ctl2, both = _step(robot, [[reach], [post]], q0, shift, q_post)
+    assert both.status is qpik.Status.OK
+    assert both.velocity[3] <= 1e-9
+    assert both.q[3] <= m.jnt_range[3, 1] + 1e-9
+    assert abs(both.level_residuals[0] - alone.level_residuals[0]) <= 1e-9
+
+
+class _Broken(Backend):
+    """A backend whose every solve raises (for the lower level's fallback)."""
+
+    name = "broken"
+    package = "none"
+
+    @classmethod
+    def _setting_rules(cls) -> dict[str, Any]:
+        return {}
+
+    def reset(self) -> None:
+        pass
+
+    def _probe_settings(self) -> None:
+        pass
+
+    def _solve(self, qp: Any, warm_start: Any) -> Any:
+        raise RuntimeError("boom")
+
+
+def test_a_failing_lower_level_keeps_the_higher_command() -> None:
+    """The lower level's chain fails: the tick reports FALLBACK and commands level 0's
+    answer (finite, within limits), naming the level; the next tick is clean again."""
+    robot, (reach, post), q0 = _panda_reach()
+    shift = np.array([0.05, 0.0, 0.0])
+    ctl, _ = _step(robot, [[reach], [post]], q0, shift, q0 + 0.3)
+    _ctl2, alone = _step(robot, [[reach]], ctl.q.copy(), shift)
+    chain = ctl._hierarchy._chains[0]
+    good = chain.backends
+    chain.backends = [_Broken(robot.model.nv)]
+    res = ctl.step(dt=DT)
+    assert res.status is qpik.Status.FALLBACK
+    assert "priority level 1" in res.message
+    assert "boom" in res.message
+    assert np.isfinite(res.velocity).all()
+    assert res.level_residuals[0] == pytest.approx(alone.level_residuals[0], abs=1e-9)
+    chain.backends = good
+    assert ctl.step(dt=DT).status is qpik.Status.OK
+
+
+def test_flat_list_and_one_level_stay_the_weighted_controller() -> None:
+    """A flat list and a single level are today's controller (one native call)."""
+    robot, (reach, post), q0 = _panda_reach()
+    for tasks in ([reach, post], [[reach, post]]):
+        ctl = qpik.Controller(robot, tasks=tasks, q0=q0)
+        assert ctl.one_call
+        assert ctl.priorities == (0, 0)
+
+
+@pytest.mark.parametrize(
+    ("tasks", "message"),
+    [
+        ("empty", "priority level 1 (tasks[1]) is empty"),
+        ("mixed", "tasks mixes tasks and levels"),
+        ("twice", "is in two levels"),
+        ("not_task", "tasks[0][0] must be a mink task"),
+    ],
+)
+def test_bad_levels_raise_at_construction(tasks: str, message: str) -> None:
+    robot, (reach, post), q0 = _panda_reach()
+    given: Any = {
+        "empty": [[reach], [], [post]],
+        "mixed": [reach, [post]],
+        "twice": [[reach], [reach, post]],
+        "not_task": [[1.0], [post]],
+    }[tasks]
+    with pytest.raises(qpik.InvalidInput, match=re.escape(message)):
+        qpik.Controller(robot, tasks=given, q0=q0)
+
+
+def test_strictness_on_the_humanoid_with_exact_feet() -> None:
+    """Humanoid, feet exact (constraints), CoM at 0, hands at 1, posture at 2: the
+    posture's cost changes the CoM's and the hands' residuals by at most 1e-6 and keeps
+    the feet; weighted, the same change moves them."""
+    robot = qpik.load_robot("humanoid")
+    m = robot.model
+    q0 = m.key("stand").qpos.copy()
+
+    def run(strict: bool, posture_cost: float) -> tuple[float, ...]:
+        feet = [
+            qpik.FrameTask(f, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=0.0)
+            for f in ("left_foot", "right_foot")
+        ]
+        com = qpik.ComTask(cost=np.array([10.0, 10.0, 1.0]))
+        hands = [
+            qpik.FrameTask(h, "site", position_cost=1.0, orientation_cost=0.0, lm_damping=0.0)
+            for h in ("left_hand", "right_hand")
+        ]
+        post = qpik.PostureTask(m, cost=posture_cost)
+        levels: list[list[Any]] = [[com], hands, [post]]
+        ctl = qpik.Controller(
+            robot,
+            tasks=levels if strict else [t for lv in levels for t in lv],
+            constraints=feet,
+            q0=q0,
+        )
+        cfg = ctl.configuration
+        for f in feet:
+            f.set_target_from_configuration(cfg)
+        com.set_target(cfg.data.subtree_com[1] + np.array([0.02, 0.01, -0.03]))
+        for h, d in zip(hands, ([0.1, 0.05, 0.2], [0.15, -0.1, -0.05]), strict=True):
+            T = cfg.get_transform_frame_to_world(h.frame_name, "site")
+            h.set_target(mink.SE3.from_translation(T.translation() + np.array(d)))
+        q_post = q0.copy()
+        q_post[7:] += 0.2 * np.sin(np.arange(m.nq - 7))  # the joints; the base as it is
+        post.set_target(q_post)
+        res = ctl.step(dt=DT)
+        assert res.status is qpik.Status.OK, res.message
+        for e in res.constraint_errors:
+            assert np.isfinite(e).all()
+        if strict:
+            return res.level_residuals[:2]
+        qp = ctl._qp
+        return (float(np.linalg.norm(qp.W[: qp.task_rows] @ res.velocity + qp.r[: qp.task_rows])),)
+
+    base = run(True, 1e-3)
+    for cost in (1e-1, 1.0):
+        np.testing.assert_allclose(run(True, cost), base, rtol=0, atol=1e-6)
+    assert abs(run(False, 1.0)[0] - run(False, 1e-3)[0]) > 1e-4

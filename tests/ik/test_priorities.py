@@ -6,6 +6,7 @@ its limit, weighted against strict, the per-tick fallback, and the input errors.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import Any
 
 import mink
@@ -344,3 +345,91 @@ def test_strictness_on_the_humanoid_with_exact_feet() -> None:
     for cost in (1e-1, 1.0):
         np.testing.assert_allclose(run(True, cost), base, rtol=0, atol=1e-6)
     assert abs(run(False, 1.0)[0] - run(False, 1e-3)[0]) > 1e-4
+
+
+def test_an_unmet_lower_level_is_not_stuck() -> None:
+    """A second point of the hand (the flange) asked to be 30 cm from where the held tool
+    point allows: the strict controller converges with that level unmet, which is the
+    hierarchy's answer, not a stall (no STUCK); weighted, the same tasks read STUCK."""
+    robot, _, q0 = _panda_reach()
+
+    def statuses(strict: bool) -> set[qpik.Status]:
+        tcp = qpik.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=0.0)
+        flange = qpik.FrameTask("flange", "site", position_cost=1.0, orientation_cost=0.0)
+        tasks: Any = [[tcp], [flange]] if strict else [tcp, flange]
+        ctl = qpik.Controller(robot, tasks=tasks, q0=q0, stuck_ticks=20)
+        cfg = ctl.configuration
+        tcp.set_target(cfg.get_transform_frame_to_world("tcp", "site"))
+        T = cfg.get_transform_frame_to_world("flange", "site")
+        flange.set_target(mink.SE3.from_translation(T.translation() + np.array([0.0, 0.3, 0.0])))
+        return {ctl.step(dt=DT).status for _ in range(300)}
+
+    assert statuses(True) == {qpik.Status.OK}
+    assert qpik.Status.STUCK in statuses(False)
+
+
+# ------------------------------------------------------------------ specs
+
+
+def _spec_run(text: str) -> tuple[Any, dict[str, Any]]:
+    from qpik.experiment.loop import Experiment, run_loop
+    from qpik.experiment.report import compute_metrics
+
+    spec = qpik.loads_spec(text, source="tasks/x.toml")
+    exp = Experiment(spec)
+    ts = run_loop(exp, exp.n_ticks())
+    return ts, compute_metrics(ts, spec.criteria(exp.mode))
+
+
+def test_shipped_priorities_spec_passes_and_beats_weights() -> None:
+    """``panda_priorities``: its acceptance passes with metrics per level; the same tasks
+    weighted (every priority 0) pull the tool point off by centimetres."""
+    from qpik.experiment.report import RunResult, summary_table
+    from qpik.experiment.spec import shipped_specs
+
+    text = shipped_specs()["panda_priorities"].read_text()
+    ts, strict = _spec_run(text)
+    assert strict["acceptance"]["passed"], strict["acceptance"]
+    levels = strict["levels"]
+    assert [lv["level"] for lv in levels] == [0, 1, 2]
+    assert list(levels[0]["channels"]) == ["tcp.position"]
+    assert levels[0]["residual"]["max"] is not None
+    table = summary_table(RunResult(out=Path("."), metrics=strict, timeseries=ts))
+    cells = " ".join(str(c) for col in table.columns for c in col._cells)
+    assert "level 0 (tcp.position) residual" in cells
+    assert "level 2 (posture.joints) residual" in cells
+    _, weighted = _spec_run(re.sub(r"priority = \d", "", text))
+    assert "levels" not in weighted
+    e_strict = strict["errors"]["tcp.position"]["max_after_settling"]
+    e_weighted = weighted["errors"]["tcp.position"]["max_after_settling"]
+    assert e_weighted > 10 * e_strict and e_weighted > 1e-2
+
+
+SPEC_HEAD = """model = "panda"
+keyframe = "home"
+[run]
+rate = 100.0
+duration = 0.05
+"""
+
+
+def test_spec_priority_errors() -> None:
+    """A priority on an exact constraint and a gap in the levels are spec errors that
+    name the key; a negative priority is out of range."""
+    bad_constraint = SPEC_HEAD + (
+        '[[tasks]]\ntype = "position"\nframe = "tcp"\n'
+        '[[tasks]]\ntype = "posture"\nconstraint = true\npriority = 1\n'
+    )
+    with pytest.raises(qpik.SpecError, match=r"tasks\[1\]\.priority: an exact constraint"):
+        qpik.loads_spec(bad_constraint)
+    negative = SPEC_HEAD + '[[tasks]]\ntype = "position"\nframe = "tcp"\npriority = -1\n'
+    with pytest.raises(qpik.SpecError, match=r"tasks\[0\]\.priority"):
+        qpik.loads_spec(negative)
+    gap = SPEC_HEAD + (
+        '[[tasks]]\ntype = "position"\nframe = "tcp"\n[[tasks]]\ntype = "posture"\npriority = 2\n'
+    )
+    with pytest.raises(qpik.SpecError, match="priority 1 has no task"):
+        qpik.Experiment(qpik.loads_spec(gap))
+    non_integer = SPEC_HEAD + '[[tasks]]\ntype = "position"\nframe = "tcp"\npriority = 0.5\n'
+    with pytest.raises(qpik.SpecError, match=r"tasks\[0\]\.priority"):
+        qpik.loads_spec(non_integer)

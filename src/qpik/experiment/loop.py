@@ -138,7 +138,10 @@ class Experiment:
             self.dt = spec.dt
         self._config = mink.Configuration(model, q0)
         self._bindings = build_tasks(spec, self._config, dt=self.dt)
-        objectives = [b.task for b in self._bindings if not b.spec.constraint]
+        objectives: Any = [b.task for b in self._bindings if not b.spec.constraint]
+        priorities = [b.spec.priority for b in self._bindings if not b.spec.constraint]
+        if any(priorities):
+            objectives = _levels(spec, objectives, priorities)
         constraints = [cast(mink.Task, b.task) for b in self._bindings if b.spec.constraint]
         self.vmax = velocity_limits(spec, self.robot)
         try:
@@ -156,6 +159,10 @@ class Experiment:
             raise spec_error(spec, _error_key(err), str(err)) from None
         self.joints = JointTable.from_model(model, self.vmax)
         self.channels = spec.channels
+        self.channel_levels: tuple[int, ...] = tuple(
+            -1 if t.constraint else t.priority for t in spec.tasks for _ in t.channels
+        )
+        """Priority level of each error channel's task (-1: an exact constraint)."""
         if self.scene is not None:
             self.plant: Plant = PhysicsPlant.from_robot(
                 self.robot,
@@ -168,6 +175,11 @@ class Experiment:
         else:
             self.plant = KinematicPlant(self.controller, scene=self._render_scene)
         self.tick_count = 0
+
+    @property
+    def n_levels(self) -> int:
+        """Number of strict priority levels of the controller (1: one weighted level)."""
+        return max(self.controller.priorities, default=0) + 1
 
     @property
     def time(self) -> float:
@@ -236,6 +248,23 @@ class Experiment:
         return scene
 
 
+def _levels(spec: Spec, tasks: list[Any], priorities: list[int]) -> list[list[Any]]:
+    """The objectives as strict levels (``priority`` 0 first), gaps refused."""
+    top = max(priorities)
+    levels: list[list[Any]] = [[] for _ in range(top + 1)]
+    for task, p in zip(tasks, priorities, strict=True):
+        levels[p].append(task)
+    for k, level in enumerate(levels):
+        if not level:
+            raise spec_error(
+                spec,
+                "tasks",
+                f"priority {k} has no task but priority {top} has: number the levels 0, 1, "
+                f"... without gaps",
+            )
+    return levels
+
+
 def _error_key(err: Exception) -> str:
     """The spec key a controller construction error is about."""
     if isinstance(err, BackendUnavailable):
@@ -291,6 +320,7 @@ class _Recorder:
         "tick_time",
         "sigma_min",
         "iterations",
+        "level_residuals",
     )
 
     def __init__(self, exp: Experiment, n: int) -> None:
@@ -308,6 +338,7 @@ class _Recorder:
         self.tick_time = np.zeros(c)
         self.sigma_min = np.full(c, np.nan)
         self.iterations = np.zeros(c, dtype=np.int32)
+        self.level_residuals = np.full((c, exp.n_levels), np.nan)
 
     @property
     def capacity(self) -> int:
@@ -318,7 +349,7 @@ class _Recorder:
         new = min(max(2 * self.capacity, 1), max(self.limit, self.n + 1))
         for name in self._FIELDS:
             old = getattr(self, name)
-            fill = np.nan if name == "sigma_min" else 0
+            fill = np.nan if name in ("sigma_min", "level_residuals") else 0
             grown = np.full((new, *old.shape[1:]), fill, dtype=old.dtype)
             grown[: self.n] = old[: self.n]
             setattr(self, name, grown)
@@ -339,6 +370,10 @@ class _Recorder:
         sigma = getattr(r, "sigma_min", None)
         self.sigma_min[i] = np.nan if sigma is None else sigma
         self.iterations[i] = getattr(r, "iterations", 0) or 0
+        if self.level_residuals.shape[1] > 1:  # held ticks of several levels: NaN
+            levels = r.level_residuals
+            if len(levels) == self.level_residuals.shape[1]:
+                self.level_residuals[i] = levels
         self.n += 1
 
     def series(self, exp: Experiment) -> TimeSeries:
@@ -356,6 +391,8 @@ class _Recorder:
             sigma_min=self.sigma_min[:n],
             iterations=self.iterations[:n],
             joints=exp.joints,
+            level_residuals=self.level_residuals[:n] if exp.n_levels > 1 else None,
+            channel_levels=exp.channel_levels if exp.n_levels > 1 else (),
         )
 
 

@@ -88,6 +88,8 @@ class Controller:
         stuck_ticks: Consecutive ticks with the tasks' weighted error above
             ``stuck_error`` while ``|v| < stuck_speed`` before the status becomes
             ``STUCK`` (a far, unreachable or singular target: the robot stalls short).
+            With strict levels only level 0's row tasks count: a lower level left unmet
+            is the compromise the hierarchy chose, not a stall.
         stuck_speed: Velocity norm [rad/s] below which the robot counts as not moving.
         stuck_error: Weighted task error norm [cost * (m or rad)] above which the tasks
             count as unmet.
@@ -239,6 +241,9 @@ class Controller:
         self._primary = backends[0].bind(qp)
         self._telemetry = qp.telemetry
         self._r_task = qp.r[: qp.task_rows]
+        # With strict levels a lower level left unmet is the hierarchy's answer, not a
+        # stall: only level 0's rows count for STUCK.
+        self._stall_rows = qp.level_row_indices(0) if qp.n_levels > 1 else None
         # With every dof's velocity bounded, a checked command cannot make q non-finite.
         self._need_backup = not qp.every_velocity_bounded
         # The clamp needs the old configuration too.
@@ -604,7 +609,7 @@ class Controller:
         try:
             # Stall detection: the tasks (posture and damping rows excluded, they are
             # regularization) keep an error while the robot no longer moves.
-            r = self._r_task
+            r = self._r_task if self._stall_rows is None else qp.r[self._stall_rows]
             if v_norm2 < 0.0:
                 v_norm2 = v.dot(v)
             if v_norm2 < self._stuck_v2 and r.dot(r) * dt * dt > self._stuck_e2:

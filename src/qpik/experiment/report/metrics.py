@@ -201,12 +201,34 @@ def compute_metrics(
             "sigma_min": sigma,
         }
     )
+    if ts.level_residuals is not None:
+        metrics["levels"] = level_stats(ts, ts.level_residuals, errors)
     results = evaluate(metrics, criteria)
     metrics["acceptance"] = {
         "passed": all(r.passed for r in results),
         "criteria": [r.as_dict() for r in results],
     }
     return metrics
+
+
+def level_stats(
+    ts: TimeSeries, residuals: np.ndarray, errors: Mapping[str, Any]
+) -> list[dict[str, Any]]:
+    """Per strict priority level: its error channels with their largest error after
+    settling (``errors``: the metrics' per-channel figures), and its weighted residual
+    after the command [1/s] (``residuals``: (N, L), held ticks NaN and left out)."""
+    out = []
+    for k in range(residuals.shape[1]):
+        channels = [n for n, lv in zip(ts.error_names, ts.channel_levels, strict=True) if lv == k]
+        res = residuals[:, k]
+        out.append(
+            {
+                "level": k,
+                "channels": {n: errors[n]["max_after_settling"] for n in channels},
+                "residual": {"unit": "1/s", **_stats(res[np.isfinite(res)])},
+            }
+        )
+    return out
 
 
 def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionResult]:

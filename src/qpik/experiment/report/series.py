@@ -103,6 +103,10 @@ class TimeSeries:
         sigma_min: Smallest singular value of the weighted task Jacobian, (N,).
         iterations: Backend iterations, (N,).
         joints: The robot's 1-dof joints and their limits.
+        level_residuals: Norm of each strict priority level's weighted residual after the
+            command [1/s], (N, L); NaN on held ticks; None for one weighted level.
+        channel_levels: Priority level of each error channel's task (-1: an exact
+            constraint), (C,); empty for one weighted level.
     """
 
     t: np.ndarray
@@ -117,6 +121,8 @@ class TimeSeries:
     sigma_min: np.ndarray
     iterations: np.ndarray
     joints: JointTable
+    level_residuals: np.ndarray | None = None
+    channel_levels: tuple[int, ...] = ()
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -157,6 +163,14 @@ class TimeSeries:
             joint_lower=j.lower,
             joint_upper=j.upper,
             joint_vmax=j.vmax,
+            **(
+                {}
+                if self.level_residuals is None
+                else {
+                    "level_residuals": self.level_residuals,
+                    "channel_levels": np.asarray(self.channel_levels, dtype=np.int64),
+                }
+            ),
         )
 
     @classmethod
@@ -186,5 +200,9 @@ class TimeSeries:
                     z["joint_lower"],
                     z["joint_upper"],
                     z["joint_vmax"],
+                ),
+                level_residuals=z["level_residuals"] if "level_residuals" in z else None,
+                channel_levels=(
+                    tuple(int(k) for k in z["channel_levels"]) if "channel_levels" in z else ()
                 ),
             )

@@ -57,6 +57,15 @@ def summary_table(result: RunResult) -> Any:
                     _fmt(c.limit, e["unit"]),
                     "✓" if c.passed else "✗",
                 )
+    for lv in m.get("levels", ()):
+        res = lv["residual"]
+        names = ", ".join(lv["channels"]) or "(posture/damping only)"
+        table.add_row(
+            f"level {lv['level']} ({names}) residual rms / max",
+            f"{_fmt(res['rms'], '1/s')} / {_fmt(res['max'], '1/s')}",
+            "",
+            "",
+        )
     tt = m["tick_time"]
     table.add_row(
         "tick time median / p99 / max",

@@ -398,14 +398,13 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
     values["gain"] = t.number("gain", 1.0, "task.gain")
     values["lm_damping"] = t.number("lm_damping", None, "task.lm_damping")
     values["priority"] = t.integer("priority", 0, "task.priority")
-    if values["priority"] != 0:
-        # Reserved for hierarchical (strict-priority) solving; refuse rather than ignore.
+    values["constraint"] = t.boolean("constraint", kind is TaskType.DOF_FREEZING)
+    if values["constraint"] and t.has("priority"):
         raise ctx.error(
             t.at("priority"),
-            "priority levels are not supported yet: every task is solved at priority 0 "
-            "(use costs to weigh tasks, or constraint = true to enforce one exactly)",
+            "an exact constraint (constraint = true) has no priority: constraints hold above "
+            "every priority level; remove 'priority' or make the task an objective",
         )
-    values["constraint"] = t.boolean("constraint", kind is TaskType.DOF_FREEZING)
     if values["constraint"] and kind is TaskType.KINETIC_ENERGY:
         raise ctx.error(t.at("constraint"), "a 'kinetic_energy' task cannot be a constraint")
     default_name = values.get("frame") or kind.value

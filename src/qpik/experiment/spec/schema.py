@@ -124,7 +124,8 @@ class TaskSpec:
         gain: Task gain in [0, 1].
         lm_damping: Levenberg-Marquardt damping (>= 0); None keeps the task class's
             default (0.1 for qpik's frame and relative-frame tasks, 0 for the others).
-        priority: Priority level; reserved: only 0 is accepted today.
+        priority: Strict priority level of an objective (0 highest; tasks of one level are
+            weighted against each other by their costs; ``docs/priorities.md``).
         constraint: Enforce the task exactly (passed to ``Controller(constraints=...)``).
         axis: Frame axis of look-at and axis-align tasks, in the frame's coordinates.
         joints: Joint names of a dof-freezing task.

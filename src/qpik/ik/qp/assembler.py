@@ -395,6 +395,10 @@ class Assembler:
         """Number of priority levels."""
         return len(self._levels)
 
+    def level_row_indices(self, level: int) -> np.ndarray:
+        """Indices of the rows of ``W`` and ``r`` of the row tasks of priority ``level``."""
+        return self._levels[level].rows
+
     def level_objective(self, level: int) -> tuple[np.ndarray, np.ndarray]:
         """``(H_k, c_k)`` of the tasks of priority ``level`` at the last assembly: their
         rows' ``W_k^T W_k`` and ``r_k W_k``, their posture/damping diagonal and their

@@ -402,7 +402,8 @@ def test_shipped_priorities_spec_passes_and_beats_weights() -> None:
     assert "levels" not in weighted
     e_strict = strict["errors"]["tcp.position"]["max_after_settling"]
     e_weighted = weighted["errors"]["tcp.position"]["max_after_settling"]
-    assert e_weighted > 10 * e_strict and e_weighted > 1e-2
+    assert e_weighted > 10 * e_strict
+    assert e_weighted > 1e-2
 
 
 SPEC_HEAD = """model = "panda"

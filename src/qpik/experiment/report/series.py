@@ -7,6 +7,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -143,35 +144,30 @@ class TimeSeries:
     def save(self, path: str | Path) -> None:
         """Write the series to an ``.npz`` file (no pickles)."""
         j = self.joints
-        np.savez_compressed(
-            path,
-            t=self.t,
-            q=self.q,
-            velocity=self.velocity,
-            qvel=self.qvel,
-            errors=self.errors,
-            error_names=np.asarray(self.error_names, dtype=str),
-            status=self.status,
-            status_names=np.asarray(STATUS_NAMES, dtype=str),
-            solve_time=self.solve_time,
-            tick_time=self.tick_time,
-            sigma_min=self.sigma_min,
-            iterations=self.iterations,
-            joint_names=np.asarray(j.names, dtype=str),
-            joint_qadr=j.qadr,
-            joint_vadr=j.vadr,
-            joint_lower=j.lower,
-            joint_upper=j.upper,
-            joint_vmax=j.vmax,
-            **(
-                {}
-                if self.level_residuals is None
-                else {
-                    "level_residuals": self.level_residuals,
-                    "channel_levels": np.asarray(self.channel_levels, dtype=np.int64),
-                }
-            ),
-        )
+        arrays: dict[str, Any] = {
+            "t": self.t,
+            "q": self.q,
+            "velocity": self.velocity,
+            "qvel": self.qvel,
+            "errors": self.errors,
+            "error_names": np.asarray(self.error_names, dtype=str),
+            "status": self.status,
+            "status_names": np.asarray(STATUS_NAMES, dtype=str),
+            "solve_time": self.solve_time,
+            "tick_time": self.tick_time,
+            "sigma_min": self.sigma_min,
+            "iterations": self.iterations,
+            "joint_names": np.asarray(j.names, dtype=str),
+            "joint_qadr": j.qadr,
+            "joint_vadr": j.vadr,
+            "joint_lower": j.lower,
+            "joint_upper": j.upper,
+            "joint_vmax": j.vmax,
+        }
+        if self.level_residuals is not None:
+            arrays["level_residuals"] = self.level_residuals
+            arrays["channel_levels"] = np.asarray(self.channel_levels, dtype=np.int64)
+        np.savez_compressed(path, **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> TimeSeries:
@@ -201,7 +197,7 @@ class TimeSeries:
                     z["joint_upper"],
                     z["joint_vmax"],
                 ),
-                level_residuals=z["level_residuals"] if "level_residuals" in z else None,
+                level_residuals=z.get("level_residuals"),
                 channel_levels=(
                     tuple(int(k) for k in z["channel_levels"]) if "channel_levels" in z else ()
                 ),

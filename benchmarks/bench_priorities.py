@@ -1,0 +1,189 @@
+"""Strict priority levels: what the hierarchy buys (the primary task's error, weighted
+against strict) and what it costs (tick time with 1, 2, 3 and 4 levels).
+
+Run from the repository root:
+
+    python benchmarks/bench_priorities.py            # full run, writes benchmarks/RESULTS.md
+    python benchmarks/bench_priorities.py --quick    # short run, prints only
+
+Error: the shipped spec ``panda_priorities`` (tool point circle at level 0, tool
+orientation at 1, a posture as costly as the circle at 2) run as shipped and with every
+``priority`` removed (the same tasks and costs, one weighted level): the tool point's
+largest position error after settling [m].
+
+Tick time: ``Controller.step`` in a closed loop (the tool point, or the hands, on a
+circle), the controllers interleaved in blocks of ticks so that machine noise hits all
+alike; the median tick time per configuration and its ratio to one level. One level is
+the weighted controller (one native call); k levels run level 0 on the general path and
+each lower level as its own QP (``docs/priorities.md``).
+- panda: tcp position, tcp orientation, posture (cost 1); default limits.
+- humanoid: feet exact (constraints), CoM, left hand, right hand, posture; default limits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import mink
+import numpy as np
+
+import qpik
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _results import versions, write_section  # noqa: E402
+
+DT = 0.004
+
+
+def _panda(n_levels: int, solver: str) -> tuple[qpik.Controller, Any]:
+    robot = qpik.load_robot("panda")
+    m = robot.model
+    q0 = m.key("home").qpos.copy()
+    pos = qpik.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=0.0)
+    ori = qpik.FrameTask("tcp", "site", position_cost=0.0, orientation_cost=1.0)
+    post = qpik.PostureTask(m, cost=1.0)
+    groups = {1: [[pos, ori, post]], 2: [[pos], [ori, post]], 3: [[pos], [ori], [post]]}
+    ctl = qpik.Controller(robot, tasks=groups[n_levels], q0=q0, solver=solver)
+    cfg = ctl.configuration
+    T0 = cfg.get_transform_frame_to_world("tcp", "site")
+    post.set_target(q0)
+    ori.set_target(T0)
+
+    def targets(t: float) -> None:
+        d = 0.1 * np.array([np.cos(t) - 1.0, np.sin(t), 0.0])
+        pos.set_target(mink.SE3.from_translation(T0.translation() + d))
+
+    return ctl, targets
+
+
+def _humanoid(n_levels: int, solver: str) -> tuple[qpik.Controller, Any]:
+    robot = qpik.load_robot("humanoid")
+    m = robot.model
+    q0 = m.key("stand").qpos.copy()
+    feet = [
+        qpik.FrameTask(f, "site", position_cost=1.0, orientation_cost=1.0)
+        for f in ("left_foot", "right_foot")
+    ]
+    com = qpik.ComTask(cost=np.array([10.0, 10.0, 1.0]))
+    left, right = (
+        qpik.FrameTask(h, "site", position_cost=1.0, orientation_cost=0.0)
+        for h in ("left_hand", "right_hand")
+    )
+    post = qpik.PostureTask(m, cost=1e-1)
+    groups = {
+        1: [[com, left, right, post]],
+        2: [[com], [left, right, post]],
+        3: [[com], [left, right], [post]],
+        4: [[com], [left], [right], [post]],
+    }
+    ctl = qpik.Controller(robot, tasks=groups[n_levels], constraints=feet, q0=q0, solver=solver)
+    cfg = ctl.configuration
+    for f in feet:
+        f.set_target_from_configuration(cfg)
+    com.set_target(cfg.data.subtree_com[1].copy())
+    post.set_target(q0)
+    T_l = cfg.get_transform_frame_to_world("left_hand", "site")
+    T_r = cfg.get_transform_frame_to_world("right_hand", "site")
+
+    def targets(t: float) -> None:
+        d = 0.1 * np.array([np.cos(t) - 1.0, np.sin(t), 0.0])
+        left.set_target(mink.SE3.from_translation(T_l.translation() + d))
+        right.set_target(mink.SE3.from_translation(T_r.translation() - d))
+
+    return ctl, targets
+
+
+def tick_times(
+    robot: str, levels: list[int], solver: str, blocks: int, block: int
+) -> dict[int, float]:
+    """Median tick time [s] of each level count with ``solver``, interleaved in blocks."""
+    make = _panda if robot == "panda" else _humanoid
+    runs = {k: (*make(k, solver), [0]) for k in levels}
+    samples: dict[int, list[float]] = {k: [] for k in levels}
+    for _ in range(blocks):
+        for k, (ctl, targets, tick) in runs.items():
+            for _ in range(block):
+                targets(tick[0] * DT)
+                t0 = time.perf_counter()
+                res = ctl.step(dt=DT)
+                samples[k].append(time.perf_counter() - t0)
+                tick[0] += 1
+                if not res.status.moves:
+                    raise RuntimeError(f"{robot} {k} levels: {res.status.name} {res.message}")
+    return {k: statistics.median(s[block:]) for k, s in samples.items()}
+
+
+def primary_error() -> tuple[float, float]:
+    """Largest tcp position error after settling [m]: (strict as shipped, weighted)."""
+    from qpik.experiment.loop import Experiment, run_loop
+    from qpik.experiment.report import compute_metrics
+    from qpik.experiment.spec import shipped_specs
+
+    text = shipped_specs()["panda_priorities"].read_text()
+    out = []
+    for variant in (text, re.sub(r"priority = \d", "", text)):
+        spec = qpik.loads_spec(variant, source="tasks/panda_priorities.toml")
+        exp = Experiment(spec)
+        metrics = compute_metrics(run_loop(exp, exp.n_ticks()), spec.criteria(exp.mode))
+        out.append(float(metrics["errors"]["tcp.position"]["max_after_settling"]))
+    return out[0], out[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short run, print only")
+    args = parser.parse_args(argv)
+    blocks, block = (3, 100) if args.quick else (10, 300)
+    strict, weighted = primary_error()
+    rows = []
+    for robot, levels in (("panda", [1, 2, 3]), ("humanoid", [1, 2, 3, 4])):
+        for solver in ("native", "daqp"):
+            times = tick_times(robot, levels, solver, blocks, block)
+            base = times[1]
+            for k in levels:
+                rows.append(
+                    f"| {robot} | {solver} | {k} | {times[k] * 1e6:.0f} | {times[k] / base:.2f}x |"
+                )
+    text = "\n".join(
+        [
+            "## Strict priority levels (`benchmarks/bench_priorities.py`)",
+            "",
+            f"{versions('daqp')}; 2 shared CPU cores (other jobs running: absolute times are",
+            "noisy, the ratios less so). Command: `python benchmarks/bench_priorities.py`.",
+            "",
+            "Primary task error, spec `panda_priorities` (4 s, 250 Hz): the tool point's largest",
+            "position error after settling.",
+            "",
+            "| solve | tcp position error [m] |",
+            "|---|---|",
+            f"| strict (levels: position / orientation / posture) | {strict:.3g} |",
+            f"| weighted (same tasks and costs, one level) | {weighted:.3g} |",
+            "",
+            "Tick time (`Controller.step`, closed loop, median). 1 level is the weighted",
+            "controller: with `native` the whole tick is one native call, with `daqp` the",
+            "general path. k levels run level 0 on the general path and each lower level as",
+            "its own QP (Python-side level objectives, an SVD for the equality basis, one",
+            "backend call per level). The issue's target (k levels <= k x one level) is NOT",
+            "met: each lower level adds a few hundred microseconds of Python and LAPACK",
+            "calls (the SVD of the stacked rows alone is ~0.1 ms on this loaded machine):",
+            "",
+            "| robot | solver | levels | tick [µs] | vs 1 level |",
+            "|---|---|---|---|---|",
+            *rows,
+        ]
+    )
+    print(text)
+    if not args.quick:
+        write_section("priorities", text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -102,11 +102,13 @@ def _humanoid(n_levels: int, solver: str) -> tuple[qpik.Controller, Any]:
 
 def tick_times(
     robot: str, levels: list[int], solver: str, blocks: int, block: int
-) -> dict[int, float]:
-    """Median tick time [s] of each level count with ``solver``, interleaved in blocks."""
+) -> dict[int, tuple[float, int]]:
+    """Median tick time [s] and the number of non-OK ticks of each level count with
+    ``solver``, interleaved in blocks."""
     make = _panda if robot == "panda" else _humanoid
     runs = {k: (*make(k, solver), [0]) for k in levels}
     samples: dict[int, list[float]] = {k: [] for k in levels}
+    non_ok = dict.fromkeys(levels, 0)
     for _ in range(blocks):
         for k, (ctl, targets, tick) in runs.items():
             for _ in range(block):
@@ -117,7 +119,8 @@ def tick_times(
                 tick[0] += 1
                 if not res.status.moves:
                     raise RuntimeError(f"{robot} {k} levels: {res.status.name} {res.message}")
-    return {k: statistics.median(s[block:]) for k, s in samples.items()}
+                non_ok[k] += res.status is not qpik.Status.OK
+    return {k: (statistics.median(s[block:]), non_ok[k]) for k, s in samples.items()}
 
 
 def primary_error() -> tuple[float, float]:
@@ -146,10 +149,11 @@ def main(argv: list[str] | None = None) -> int:
     for robot, levels in (("panda", [1, 2, 3]), ("humanoid", [1, 2, 3, 4])):
         for solver in ("native", "daqp"):
             times = tick_times(robot, levels, solver, blocks, block)
-            base = times[1]
+            base = times[1][0]
             for k in levels:
+                t, bad = times[k]
                 rows.append(
-                    f"| {robot} | {solver} | {k} | {times[k] * 1e6:.0f} | {times[k] / base:.2f}x |"
+                    f"| {robot} | {solver} | {k} | {t * 1e6:.0f} | {t / base:.2f}x | {bad} |"
                 )
     text = "\n".join(
         [
@@ -174,8 +178,11 @@ def main(argv: list[str] | None = None) -> int:
             "met: each lower level adds a few hundred microseconds of Python and LAPACK",
             "calls (the SVD of the stacked rows alone is ~0.1 ms on this loaded machine):",
             "",
-            "| robot | solver | levels | tick [µs] | vs 1 level |",
-            "|---|---|---|---|---|",
+            f"Non-OK: ticks of {blocks * block} not OK (FALLBACK: a lower level kept the level",
+            "above's command; see docs/priorities.md).",
+            "",
+            "| robot | solver | levels | tick [µs] | vs 1 level | non-OK |",
+            "|---|---|---|---|---|---|",
             *rows,
         ]
     )

@@ -248,7 +248,8 @@ class _Broken(Backend):
 
 def test_a_failing_lower_level_keeps_the_higher_command() -> None:
     """The lower level's chain fails: the tick reports FALLBACK and commands level 0's
-    answer (finite, within limits), naming the level; the next tick is clean again."""
+    answer (finite, within limits), naming the level; with a second backend in the
+    level's chain that one answers (FALLBACK too); the next tick is clean again."""
     robot, (reach, post), q0 = _panda_reach()
     shift = np.array([0.05, 0.0, 0.0])
     ctl, _ = _step(robot, [[reach], [post]], q0, shift, q0 + 0.3)
@@ -262,6 +263,11 @@ def test_a_failing_lower_level_keeps_the_higher_command() -> None:
     assert "boom" in res.message
     assert np.isfinite(res.velocity).all()
     assert res.level_residuals[0] == pytest.approx(alone.level_residuals[0], abs=1e-9)
+    chain.backends = [_Broken(robot.model.nv), qpik.make_backend("daqp", robot.model.nv)]
+    res = ctl.step(dt=DT)  # the level's fallback answers: FALLBACK, as on level 0
+    assert res.status is qpik.Status.FALLBACK
+    assert "priority level 1 solved by daqp after" in res.message
+    assert all(np.isfinite(res.level_residuals))
     chain.backends = good
     assert ctl.step(dt=DT).status is qpik.Status.OK
 

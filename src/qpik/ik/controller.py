@@ -482,7 +482,7 @@ class Controller:
             v, v_norm2 = out.velocity, -1.0
             solve_time += out.solve_time
             iters += out.iterations
-            if out.failed is not None and status is Status.OK:
+            if (out.attempts or out.failed is not None) and status is Status.OK:
                 status = Status.FALLBACK
         # Integrate, commit and report.
         return self._commit(

@@ -26,7 +26,8 @@ freedom is left and the remaining levels are skipped (their answer is ``v_{k-1}`
 Each lower level has its own persistent backend chain (the controller's solver and
 fallbacks, one adapter each, warm-started from the level's previous tick). A level whose
 chain fails keeps the level above's command, which meets every limit and every higher
-level; the tick then reports ``FALLBACK`` with the level and the failures.
+level; the tick then reports ``FALLBACK`` with the level and the failures, as it does
+when a level needed a backend of its chain after the first.
 """
 
 from __future__ import annotations
@@ -63,8 +64,10 @@ class LevelOutcome:
         iterations: Their iterations.
         failed: The first level whose chain failed (it and the levels below it kept the
             level above's command), or None.
-        message: Detail of that failure ("" when none).
-        attempts: The failed solves of the lower levels, in order.
+        message: Detail of the levels that needed their fallback or failed ("" when
+            every level's first backend solved it).
+        attempts: The failed solves of the lower levels, in order (non-empty: the tick
+            reports ``FALLBACK``).
     """
 
     velocity: np.ndarray
@@ -167,7 +170,7 @@ class Hierarchy:
         solve_time, iters = 0.0, 0
         attempts: tuple[Attempt, ...] = ()
         failed: int | None = None
-        message = ""
+        notes: list[str] = []
         # The stacked higher rows, each row scaled to unit norm (the rank decision then
         # does not depend on the levels' costs).
         stack: list[np.ndarray] = []
@@ -194,12 +197,16 @@ class Hierarchy:
             )
             if out.velocity is None:
                 failed = k
-                message = (
+                notes.append(
                     f"priority level {k} could not be solved ({out.failure[1]}); levels "
                     f">= {k} keep level {k - 1}'s command"
                 )
                 break
+            if out.attempts:
+                failures = "; ".join(a.message for a in out.attempts)
+                notes.append(f"priority level {k} solved by {out.backend} after: {failures}")
             v = out.velocity
+        message = "; ".join(notes)
         return LevelOutcome(v, self.residuals(v), solve_time, iters, failed, message, attempts)
 
 

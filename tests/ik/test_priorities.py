@@ -288,6 +288,7 @@ def test_flat_list_and_one_level_stay_the_weighted_controller() -> None:
         ("mixed", "tasks mixes tasks and levels"),
         ("twice", "is in two levels"),
         ("not_task", "tasks[0][0] must be a mink task"),
+        ("quadprog", "quadprog needs a positive-definite Hessian and strict priority levels"),
     ],
 )
 def test_bad_levels_raise_at_construction(tasks: str, message: str) -> None:
@@ -297,9 +298,11 @@ def test_bad_levels_raise_at_construction(tasks: str, message: str) -> None:
         "mixed": [reach, [post]],
         "twice": [[reach], [reach, post]],
         "not_task": [[1.0], [post]],
+        "quadprog": [[reach], [post]],
     }[tasks]
+    extra: dict[str, Any] = {"solver": "quadprog", "damping": 0.0} if tasks == "quadprog" else {}
     with pytest.raises(qpik.InvalidInput, match=re.escape(message)):
-        qpik.Controller(robot, tasks=given, q0=q0)
+        qpik.Controller(robot, tasks=given, q0=q0, **extra)
 
 
 def test_strictness_on_the_humanoid_with_exact_feet() -> None:
@@ -342,9 +345,12 @@ def test_strictness_on_the_humanoid_with_exact_feet() -> None:
         assert res.status is qpik.Status.OK, res.message
         for e in res.constraint_errors:
             assert np.isfinite(e).all()
+        qp = ctl._qp
+        assert qp.A is not None
+        assert qp.b is not None
+        np.testing.assert_allclose(qp.A @ res.velocity, qp.b, rtol=0, atol=1e-6)  # feet exact
         if strict:
             return res.level_residuals[:2]
-        qp = ctl._qp
         return (float(np.linalg.norm(qp.W[: qp.task_rows] @ res.velocity + qp.r[: qp.task_rows])),)
 
     base = run(True, 1e-3)

@@ -418,6 +418,20 @@ def test_shipped_priorities_spec_passes_and_beats_weights() -> None:
     assert e_weighted > 1e-2
 
 
+def test_shipped_humanoid_priorities_spec_passes() -> None:
+    """``humanoid_priorities``: feet exact, CoM at 0, hands at 1, pelvis and posture at 2;
+    its acceptance passes (the CoM within 1e-4 m) with metrics for the three levels."""
+    from qpik.experiment.spec import shipped_specs
+
+    _, metrics = _spec_run(shipped_specs()["humanoid_priorities"].read_text())
+    assert metrics["acceptance"]["passed"], metrics["acceptance"]
+    assert [list(lv["channels"]) for lv in metrics["levels"]] == [
+        ["com.position"],
+        ["left_hand.position", "right_hand.position"],
+        ["pelvis.orientation", "posture.joints"],
+    ]
+
+
 SPEC_HEAD = """model = "panda"
 keyframe = "home"
 [run]

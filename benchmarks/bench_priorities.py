@@ -6,10 +6,11 @@ Run from the repository root:
     python benchmarks/bench_priorities.py            # full run, writes benchmarks/RESULTS.md
     python benchmarks/bench_priorities.py --quick    # short run, prints only
 
-Error: the shipped spec ``panda_priorities`` (tool point circle at level 0, tool
-orientation at 1, a posture as costly as the circle at 2) run as shipped and with every
-``priority`` removed (the same tasks and costs, one weighted level): the tool point's
-largest position error after settling [m].
+Error: the shipped specs ``panda_priorities`` (tool point circle at level 0, tool
+orientation at 1, a posture as costly as the circle at 2) and ``humanoid_priorities``
+(feet exact, CoM at 0, hands at 1, pelvis and posture at 2) run as shipped and with every
+``priority`` removed (the same tasks, costs and gains, one weighted level): level 0's
+largest error after settling [m].
 
 Tick time: ``Controller.step`` in a closed loop (the tool point, or the hands, on a
 circle), the controllers interleaved in blocks of ticks so that machine noise hits all
@@ -123,19 +124,20 @@ def tick_times(
     return {k: (statistics.median(s[block:]), non_ok[k]) for k, s in samples.items()}
 
 
-def primary_error() -> tuple[float, float]:
-    """Largest tcp position error after settling [m]: (strict as shipped, weighted)."""
+def primary_error(name: str, channel: str) -> tuple[float, float]:
+    """Largest error of ``channel`` after settling in the shipped spec ``name``: (strict
+    as shipped, weighted: every ``priority`` removed)."""
     from qpik.experiment.loop import Experiment, run_loop
     from qpik.experiment.report import compute_metrics
     from qpik.experiment.spec import shipped_specs
 
-    text = shipped_specs()["panda_priorities"].read_text()
+    text = shipped_specs()[name].read_text()
     out = []
     for variant in (text, re.sub(r"priority = \d", "", text)):
-        spec = qpik.loads_spec(variant, source="tasks/panda_priorities.toml")
+        spec = qpik.loads_spec(variant, source=f"tasks/{name}.toml")
         exp = Experiment(spec)
         metrics = compute_metrics(run_loop(exp, exp.n_ticks()), spec.criteria(exp.mode))
-        out.append(float(metrics["errors"]["tcp.position"]["max_after_settling"]))
+        out.append(float(metrics["errors"][channel]["max_after_settling"]))
     return out[0], out[1]
 
 
@@ -144,7 +146,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="short run, print only")
     args = parser.parse_args(argv)
     blocks, block = (3, 100) if args.quick else (10, 300)
-    strict, weighted = primary_error()
+    errors = [
+        ("panda_priorities", "tcp.position", "position / orientation / posture"),
+        ("humanoid_priorities", "com.position", "feet exact; CoM / hands / pelvis, posture"),
+    ]
+    error_rows = []
+    for name, channel, levels in errors:
+        strict, weighted = primary_error(name, channel)
+        error_rows.append(f"| `{name}` | {levels} | `{channel}` | {strict:.3g} | {weighted:.3g} |")
     rows = []
     for robot, levels in (("panda", [1, 2, 3]), ("humanoid", [1, 2, 3, 4])):
         for solver in ("native", "daqp"):
@@ -162,13 +171,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{versions('daqp')}; 2 shared CPU cores (other jobs running: absolute times are",
             "noisy, the ratios less so). Command: `python benchmarks/bench_priorities.py`.",
             "",
-            "Primary task error, spec `panda_priorities` (4 s, 250 Hz): the tool point's largest",
-            "position error after settling.",
+            "Level 0's largest error after settling [m] in the shipped specs, as shipped",
+            "(strict) and with every `priority` removed (weighted: the same tasks, costs and",
+            "gains in one level):",
             "",
-            "| solve | tcp position error [m] |",
-            "|---|---|",
-            f"| strict (levels: position / orientation / posture) | {strict:.3g} |",
-            f"| weighted (same tasks and costs, one level) | {weighted:.3g} |",
+            "| spec | levels | level-0 channel | strict | weighted |",
+            "|---|---|---|---|---|",
+            *error_rows,
             "",
             "Tick time (`Controller.step`, closed loop, median). 1 level is the weighted",
             "controller: with `native` the whole tick is one native call, with `daqp` the",

@@ -18,7 +18,8 @@ alike; the median tick time per configuration and its ratio to one level. One le
 the weighted controller (one native call); k levels run level 0 on the general path and
 each lower level as its own QP (``docs/priorities.md``).
 - panda: tcp position, tcp orientation, posture (cost 1); default limits.
-- humanoid: feet exact (constraints), CoM, left hand, right hand, posture; default limits.
+- humanoid: feet exact (constraints), CoM, left hand, right hand, posture (gain 0.02);
+  default limits.
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ def _humanoid(n_levels: int, solver: str) -> tuple[qpik.Controller, Any]:
         qpik.FrameTask(h, "site", position_cost=1.0, orientation_cost=0.0)
         for h in ("left_hand", "right_hand")
     )
-    post = qpik.PostureTask(m, cost=1e-1)
+    post = qpik.PostureTask(m, cost=1e-1, gain=0.02)  # a slow posture (docs/priorities.md)
     groups = {
         1: [[com, left, right, post]],
         2: [[com], [left, right, post]],

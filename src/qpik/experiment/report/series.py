@@ -114,6 +114,10 @@ class TimeSeries:
         sigma_min: Smallest singular value of the weighted task Jacobian, (N,).
         iterations: Backend iterations, (N,).
         joints: The robot's 1-dof joints and their limits.
+        level_residuals: Norm of each strict priority level's weighted residual after the
+            command [1/s], (N, L); NaN on held ticks; None for one weighted level.
+        channel_levels: Priority level of each error channel's task (-1: an exact
+            constraint), (C,); empty for one weighted level.
     """
 
     t: np.ndarray
@@ -128,6 +132,8 @@ class TimeSeries:
     sigma_min: np.ndarray
     iterations: np.ndarray
     joints: JointTable
+    level_residuals: np.ndarray | None = None
+    channel_levels: tuple[int, ...] = ()
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -148,29 +154,32 @@ class TimeSeries:
     def save(self, path: str | Path) -> None:
         """Write the series to an ``.npz`` file (no pickles)."""
         j = self.joints
-        extra: dict[str, Any] = {} if j.amax is None else {"joint_amax": j.amax}
-        np.savez_compressed(
-            path,
-            t=self.t,
-            q=self.q,
-            velocity=self.velocity,
-            qvel=self.qvel,
-            errors=self.errors,
-            error_names=np.asarray(self.error_names, dtype=str),
-            status=self.status,
-            status_names=np.asarray(STATUS_NAMES, dtype=str),
-            solve_time=self.solve_time,
-            tick_time=self.tick_time,
-            sigma_min=self.sigma_min,
-            iterations=self.iterations,
-            joint_names=np.asarray(j.names, dtype=str),
-            joint_qadr=j.qadr,
-            joint_vadr=j.vadr,
-            joint_lower=j.lower,
-            joint_upper=j.upper,
-            joint_vmax=j.vmax,
-            **extra,
-        )
+        arrays: dict[str, Any] = {
+            "t": self.t,
+            "q": self.q,
+            "velocity": self.velocity,
+            "qvel": self.qvel,
+            "errors": self.errors,
+            "error_names": np.asarray(self.error_names, dtype=str),
+            "status": self.status,
+            "status_names": np.asarray(STATUS_NAMES, dtype=str),
+            "solve_time": self.solve_time,
+            "tick_time": self.tick_time,
+            "sigma_min": self.sigma_min,
+            "iterations": self.iterations,
+            "joint_names": np.asarray(j.names, dtype=str),
+            "joint_qadr": j.qadr,
+            "joint_vadr": j.vadr,
+            "joint_lower": j.lower,
+            "joint_upper": j.upper,
+            "joint_vmax": j.vmax,
+        }
+        if self.level_residuals is not None:
+            arrays["level_residuals"] = self.level_residuals
+            arrays["channel_levels"] = np.asarray(self.channel_levels, dtype=np.int64)
+        if j.amax is not None:
+            arrays["joint_amax"] = j.amax
+        np.savez_compressed(path, **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> TimeSeries:
@@ -200,5 +209,9 @@ class TimeSeries:
                     z["joint_upper"],
                     z["joint_vmax"],
                     z["joint_amax"] if "joint_amax" in z.files else None,
+                ),
+                level_residuals=z.get("level_residuals"),
+                channel_levels=(
+                    tuple(int(k) for k in z["channel_levels"]) if "channel_levels" in z else ()
                 ),
             )

@@ -160,3 +160,22 @@ def test_spec_key(tmp_path) -> None:
         loads_spec(base.replace("epsilon = 0.04", "epsilon = 0.0"))
     with pytest.raises(qpik.SpecError, match="did you mean 'lambda_max'"):
         loads_spec(base.replace("lambda_max = 0.2", "lambda_mx = 0.2"))
+
+
+def test_chatter_criterion_fails_without_the_damping(tmp_path) -> None:
+    """The specs' ``max_sign_changes_per_s`` acceptance: met with the damping, failed
+    without it (2.5 s: out to the boundary and into the out-of-reach hold)."""
+    from qpik.experiment.loop import run
+    from qpik.experiment.spec.reader import load_spec
+
+    spec = load_spec(REPO / "tasks" / "panda_singularity.toml")
+    assert spec.acceptance.max_sign_changes_per_s == 5.0
+    for damping, passes in ((spec.singularity_damping, True), (None, False)):
+        result = run(
+            dataclasses.replace(spec, singularity_damping=damping),
+            out=tmp_path / str(passes),
+            duration=2.5,
+            plots=False,
+        )
+        check = {c.name: c for c in result.criteria}["max_sign_changes_per_s"]
+        assert check.passed is passes, (damping, check)

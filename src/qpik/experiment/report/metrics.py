@@ -369,6 +369,12 @@ def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionRe
         limit = getattr(criteria, key)
         if limit is not None:
             out.append(CriterionResult(key, float(value), float(limit), value <= limit))
+    if criteria.max_sign_changes_per_s is not None:
+        command = (metrics.get("smoothness") or {}).get("command") or {}
+        rate = command.get("max_sign_changes_per_s")
+        limit = float(criteria.max_sign_changes_per_s)
+        value = math.nan if rate is None else float(rate)
+        out.append(CriterionResult("max_sign_changes_per_s", value, limit, value <= limit, "1/s"))
     return out
 
 

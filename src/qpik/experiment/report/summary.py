@@ -102,11 +102,11 @@ def summary_table(result: RunResult) -> Any:
             "",
         )
         table.add_row(f"{label} peak jerk", _fmt(sm["max_peak_jerk"], "rad/s³"), "", "")
+        check = checks.get("max_sign_changes_per_s") if label == "command" else None
         table.add_row(
             f"{label} velocity sign changes (max joint)",
             _fmt(sm["max_sign_changes_per_s"], "/s"),
-            "",
-            "",
+            *_limit_cells(check, "/s"),
         )
     al = m.get("acceleration_limits") or {}
     c = checks.get("max_acceleration_limit_violations")

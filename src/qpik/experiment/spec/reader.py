@@ -784,6 +784,7 @@ _CRITERIA_KEYS = (
     "max_velocity_limit_violations",
     "max_non_ok_ticks",
     "max_acceleration_limit_violations",
+    "max_sign_changes_per_s",
 )
 
 
@@ -820,6 +821,10 @@ def _read_criteria(
     ):
         if t.has(key):
             values[key] = t.integer(key, _MISSING, "acceptance.count")
+    if t.has("max_sign_changes_per_s"):
+        values["max_sign_changes_per_s"] = float(
+            t.number("max_sign_changes_per_s", _MISSING, "acceptance.sign_changes")
+        )
     return dataclasses.replace(base or Criteria(), **values)
 
 

@@ -291,6 +291,8 @@ class Criteria:
         max_acceleration_limit_violations: Maximum number of (tick, joint) commands whose
             change ``|v - v_prev| / dt`` exceeds the acceleration limit (the first tick
             from rest included).
+        max_sign_changes_per_s: Largest number of sign changes per second of any joint's
+            commanded velocity (chatter; below 1e-3 rad/s a velocity has no sign).
     """
 
     settling_time: float = 0.0
@@ -301,6 +303,7 @@ class Criteria:
     max_velocity_limit_violations: int | None = None
     max_non_ok_ticks: int | None = None
     max_acceleration_limit_violations: int | None = None
+    max_sign_changes_per_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -551,6 +554,7 @@ RANGES: dict[str, Range] = {
     "acceptance.settling_time": _TIME,
     "acceptance.error": _ERROR_BOUND,
     "acceptance.count": _COUNT,
+    "acceptance.sign_changes": Range(0.0, 1e4, "1/s"),
 }
 """Every numeric key of a spec -> its :class:`Range` (the reader names the entry of each
 key it reads; ``tasks/README.md`` and ``docs/reliability.md`` list them for users)."""

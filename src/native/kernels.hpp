@@ -25,12 +25,182 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 inline double pymin(double a, double b) { return b < a ? b : a; }
 inline double pymax(double a, double b) { return b > a ? b : a; }
 
+// Smallest eigenvalue of the symmetric n x n matrix A (row-major, n <= 6; destroyed):
+// cyclic Jacobi rotations until the off-diagonal part is negligible.
+inline double sym_min_eig(double* A, int n) {
+  for (int sweep = 0; sweep < 30; ++sweep) {
+    double off = 0.0, diag = 0.0;
+    for (int i = 0; i < n; ++i) {
+      diag += A[i * n + i] * A[i * n + i];
+      for (int j = i + 1; j < n; ++j) off += A[i * n + j] * A[i * n + j];
+    }
+    if (!(off > 1e-30 * diag)) break;  // also stops on NaN
+    for (int p = 0; p < n; ++p)
+      for (int q = p + 1; q < n; ++q) {
+        const double apq = A[p * n + q];
+        if (apq == 0.0) continue;
+        const double theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq);
+        const double t = (theta >= 0.0 ? 1.0 : -1.0) /
+                         (std::fabs(theta) + std::sqrt(theta * theta + 1.0));
+        const double c = 1.0 / std::sqrt(t * t + 1.0);
+        const double sn = t * c;
+        for (int k = 0; k < n; ++k) {  // A <- J' A J on rows/columns p, q
+          const double akp = A[k * n + p], akq = A[k * n + q];
+          A[k * n + p] = c * akp - sn * akq;
+          A[k * n + q] = sn * akp + c * akq;
+        }
+        for (int k = 0; k < n; ++k) {
+          const double apk = A[p * n + k], aqk = A[q * n + k];
+          A[p * n + k] = c * apk - sn * aqk;
+          A[q * n + k] = sn * apk + c * aqk;
+        }
+      }
+  }
+  double m = A[0];
+  for (int i = 1; i < n; ++i) m = A[i * n + i] < m ? A[i * n + i] : m;
+  return m;
+}
+
+// Whether A - shift I is positive semidefinite (A symmetric g x g, row-major; A is left
+// untouched): a Cholesky factorization of it that never meets a negative pivot.
+inline bool psd_shifted(const double* A, int g, double shift) {
+  double L[36];
+  for (int j = 0; j < g; ++j) {
+    double d = A[j * g + j] - shift;
+    for (int k = 0; k < j; ++k) d -= L[j * g + k] * L[j * g + k];
+    if (!(d > 0.0)) return false;  // also false on NaN
+    const double ljj = std::sqrt(d);
+    L[j * g + j] = ljj;
+    for (int i = j + 1; i < g; ++i) {
+      double a = A[i * g + j];
+      for (int k = 0; k < j; ++k) a -= L[i * g + k] * L[j * g + k];
+      L[i * g + j] = a / ljj;
+    }
+  }
+  return true;
+}
+
+// One frame's singularity-robust damping from its geometric Jacobian in its own frame,
+// `local` (6 rows of stride nvs: [R^T J_p; R^T J_r]; only the columns `cand` are read):
+// sigma = the smallest singular value over the rows of non-zero cost that some joint moves
+// (a planar arm's out-of-plane row is identically zero) and over min(rows, columns)
+// singular values; lambda^2 = lambda_max^2 (1 - (sigma / eps)^2) below eps, else 0.
+// sd = [lambda_max, eps, sigma out (NaN at or above eps: not computed), lambda^2 out]
+// (lambda_max 0: off). Returns lambda^2 c^2 (c the largest row cost): the term for H's
+// diagonal, damped least squares on the task in its weighted units.
+inline double srd_frame(const double* local, size_t nvs, const size_t* cand, size_t ncand,
+                        const double* cost6, double* sd) {
+  sd[2] = kNaN;
+  sd[3] = 0.0;
+  if (!(sd[0] > 0.0)) return 0.0;
+  int rows[6];
+  int n = 0;
+  double cmax = 0.0;
+  for (int i = 0; i < 6; ++i) {
+    const double ci = cost6[i];
+    if (!(ci > 0.0)) continue;
+    const double* row = local + static_cast<size_t>(i) * nvs;
+    bool any = false;
+    for (size_t p = 0; p < ncand && !any; ++p) {
+      const double v = row[cand[p]];
+      any = v != 0.0 || v != v;
+    }
+    if (!any) continue;
+    rows[n++] = i;
+    cmax = ci > cmax ? ci : cmax;
+  }
+  if (n == 0) return 0.0;
+  thread_local std::vector<size_t> cols;
+  cols.resize(ncand);
+  size_t nc = 0;
+  for (size_t p = 0; p < ncand; ++p) {
+    bool any = false;
+    for (int a = 0; a < n && !any; ++a) {
+      const double v = local[static_cast<size_t>(rows[a]) * nvs + cand[p]];
+      any = v != 0.0 || v != v;
+    }
+    if (any) cols[nc++] = cand[p];
+  }
+  // The Gram matrix of the smaller side: min(n, nc) eigenvalues, the squared singular
+  // values (a larger Gram would add exact zeros that are no loss of mobility).
+  double M[36];
+  int g = 0;
+  if (static_cast<size_t>(n) <= nc) {
+    g = n;
+    for (int a = 0; a < n; ++a)
+      for (int b = a; b < n; ++b) {
+        const double* ra = local + static_cast<size_t>(rows[a]) * nvs;
+        const double* rb = local + static_cast<size_t>(rows[b]) * nvs;
+        double acc = 0.0;
+        for (size_t p = 0; p < nc; ++p) acc += ra[cols[p]] * rb[cols[p]];
+        M[a * n + b] = M[b * n + a] = acc;
+      }
+  } else {
+    g = static_cast<int>(nc);
+    for (int a = 0; a < g; ++a)
+      for (int b = a; b < g; ++b) {
+        double acc = 0.0;
+        for (int r = 0; r < n; ++r)
+          acc += local[static_cast<size_t>(rows[r]) * nvs + cols[a]] *
+                 local[static_cast<size_t>(rows[r]) * nvs + cols[b]];
+        M[a * g + b] = M[b * g + a] = acc;
+      }
+  }
+  // Usually far from a singularity: sigma >= eps exactly when M - eps^2 I is positive
+  // semidefinite, which a Cholesky factorization of it decides in g^3 / 6 operations; the
+  // eigenvalue itself is computed only below eps.
+  const double eps = sd[1];
+  if (psd_shifted(M, g, eps * eps)) return 0.0;
+  const double ev = sym_min_eig(M, g);
+  const double sigma = ev > 0.0 ? std::sqrt(ev) : (ev == ev ? 0.0 : kNaN);
+  sd[2] = sigma;
+  if (!(sigma < eps)) return 0.0;
+  const double x = sigma / eps;
+  const double lam2 = sd[0] * sd[0] * (1.0 - x * x);
+  sd[3] = lam2;
+  return lam2 * cmax * cmax;
+}
+
+// srd_frame of nf frame tasks from their world Jacobians `jac` (nf, 6, nv) and rotations
+// xmat[ids[f]] (for frames whose rows the kernel's frame_rows does not compute).
+inline double singular_damping(const double* xmat, const int64_t* ids, const double* jac,
+                               const double* cost, int64_t nf, int64_t nv, double* srd) {
+  const size_t nvs = static_cast<size_t>(nv);
+  thread_local std::vector<double> local;
+  thread_local std::vector<size_t> all;
+  local.resize(6 * nvs);
+  all.resize(nvs);
+  for (size_t k = 0; k < nvs; ++k) all[k] = k;
+  double total = 0.0;
+  for (int64_t f = 0; f < nf; ++f) {
+    if (!(srd[4 * f] > 0.0)) {
+      srd[4 * f + 2] = kNaN;
+      srd[4 * f + 3] = 0.0;
+      continue;
+    }
+    const double* R = xmat + 9 * ids[f];
+    const double* J = jac + static_cast<size_t>(f) * 6 * nvs;
+    for (int i = 0; i < 6; ++i) {
+      const int o = 3 * (i / 3), a = i % 3;
+      double* out = local.data() + static_cast<size_t>(i) * nvs;
+      for (size_t k = 0; k < nvs; ++k)
+        out[k] = R[a] * J[o * nvs + k] + R[3 + a] * J[(o + 1) * nvs + k] +
+                 R[6 + a] * J[(o + 2) * nvs + k];
+    }
+    total += srd_frame(local.data(), nvs, all.data(), nvs, cost + 6 * f, srd + 4 * f);
+  }
+  return total;
+}
+
 // Rows of nf frame tasks (mink's FrameTask) in velocity units: W (6 nf, nv), r (6 nf),
-// E (nf, 6); returns mink's LM term in displacement units. `jb` is (6, nv) scratch.
+// E (nf, 6); returns mink's LM term in displacement units. `jb` is (6, nv) scratch. With
+// `srd` (nf, 4), also each frame's singularity-robust damping (srd_frame), its H term
+// added to *srd_total.
 inline double frame_rows(const double* xmat, const double* xpos, const int64_t* ids,
                          int64_t nf, const double* targets, const double* jac,
                          const double* cost, const double* gain_lm, double scale, double* W,
-                         double* r, double* E, int64_t nv, double* jb) {
+                         double* r, double* E, int64_t nv, double* jb, double* srd = nullptr,
+                         double* srd_total = nullptr) {
   const size_t nvs = static_cast<size_t>(nv);
   double pose[7], tmp[7], jl[36];
   double mu = 0.0;
@@ -74,6 +244,10 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
                                   R[6 + i] * J[(o + 2) * nvs + k];
         }
     }
+    // jb is the frame's geometric Jacobian in its own frame on the columns that move it:
+    // the singularity-robust damping reads it there.
+    if (srd != nullptr)
+      *srd_total += srd_frame(jb, nvs, cols.data(), cnt, cost + 6 * f, srd + 4 * f);
     const double g = gain_lm[2 * f] * scale;
     const double lm = gain_lm[2 * f + 1];
     double ss = 0.0;
@@ -95,135 +269,6 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
     mu += lm * ss;
   }
   return mu / (scale * scale);
-}
-
-// Smallest eigenvalue of the symmetric n x n matrix A (row-major, n <= 6; destroyed):
-// cyclic Jacobi rotations until the off-diagonal part is negligible.
-inline double sym_min_eig(double* A, int n) {
-  for (int sweep = 0; sweep < 30; ++sweep) {
-    double off = 0.0, diag = 0.0;
-    for (int i = 0; i < n; ++i) {
-      diag += A[i * n + i] * A[i * n + i];
-      for (int j = i + 1; j < n; ++j) off += A[i * n + j] * A[i * n + j];
-    }
-    if (!(off > 1e-30 * diag)) break;  // also stops on NaN
-    for (int p = 0; p < n; ++p)
-      for (int q = p + 1; q < n; ++q) {
-        const double apq = A[p * n + q];
-        if (apq == 0.0) continue;
-        const double theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq);
-        const double t = (theta >= 0.0 ? 1.0 : -1.0) /
-                         (std::fabs(theta) + std::sqrt(theta * theta + 1.0));
-        const double c = 1.0 / std::sqrt(t * t + 1.0);
-        const double sn = t * c;
-        for (int k = 0; k < n; ++k) {  // A <- J' A J on rows/columns p, q
-          const double akp = A[k * n + p], akq = A[k * n + q];
-          A[k * n + p] = c * akp - sn * akq;
-          A[k * n + q] = sn * akp + c * akq;
-        }
-        for (int k = 0; k < n; ++k) {
-          const double apk = A[p * n + k], aqk = A[q * n + k];
-          A[p * n + k] = c * apk - sn * aqk;
-          A[q * n + k] = sn * apk + c * aqk;
-        }
-      }
-  }
-  double m = A[0];
-  for (int i = 1; i < n; ++i) m = A[i * n + i] < m ? A[i * n + i] : m;
-  return m;
-}
-
-// Singularity-robust damping of nf frame tasks: sigma_f is the smallest singular value
-// of frame f's geometric Jacobian in its own frame (Ad(R^T) J: the rows [R^T J_p; R^T J_r]
-// of its world Jacobian `jac` (nf, 6, nv), frame rotations xmat[ids[f]]), over the rows of
-// non-zero cost that some joint moves (a planar arm's out-of-plane row is identically
-// zero), and over min(rows, columns) singular values. lambda_f^2 = lambda_max^2 (1 -
-// (sigma_f / eps)^2) below eps, else 0. srd (nf, 4) = [lambda_max, eps, sigma out,
-// lambda^2 out] (lambda_max 0: off). Returns sum_f lambda_f^2 c_f^2 (c_f the frame's
-// largest row cost): the term for H's diagonal, damped least squares on each task in its
-// weighted units. Independent of the target (no jlog): a property of the configuration.
-inline double singular_damping(const double* xmat, const int64_t* ids, const double* jac,
-                               const double* cost, int64_t nf, int64_t nv, double* srd) {
-  const size_t nvs = static_cast<size_t>(nv);
-  thread_local std::vector<double> local;
-  thread_local std::vector<size_t> cols;
-  local.resize(6 * nvs);
-  cols.resize(nvs);
-  double total = 0.0;
-  for (int64_t f = 0; f < nf; ++f) {
-    double* sd = srd + 4 * f;
-    sd[2] = kNaN;
-    sd[3] = 0.0;
-    if (!(sd[0] > 0.0)) continue;
-    const double* R = xmat + 9 * ids[f];
-    const double* J = jac + static_cast<size_t>(f) * 6 * nvs;
-    int rows[6];
-    int n = 0;
-    double cmax = 0.0;
-    for (int i = 0; i < 6; ++i) {
-      const double ci = cost[6 * f + i];
-      if (!(ci > 0.0)) continue;
-      const int o = 3 * (i / 3), a = i % 3;
-      double* out = local.data() + static_cast<size_t>(n) * nvs;
-      bool any = false;
-      for (size_t k = 0; k < nvs; ++k) {
-        const double v = R[a] * J[o * nvs + k] + R[3 + a] * J[(o + 1) * nvs + k] +
-                         R[6 + a] * J[(o + 2) * nvs + k];
-        out[k] = v;
-        any = any || v != 0.0 || v != v;
-      }
-      if (!any) continue;
-      rows[n++] = i;
-      cmax = ci > cmax ? ci : cmax;
-    }
-    if (n == 0) continue;
-    size_t nc = 0;
-    for (size_t k = 0; k < nvs; ++k) {
-      bool any = false;
-      for (int a = 0; a < n && !any; ++a) {
-        const double v = local[static_cast<size_t>(a) * nvs + k];
-        any = v != 0.0 || v != v;
-      }
-      if (any) cols[nc++] = k;
-    }
-    // The Gram matrix of the smaller side: min(n, nc) eigenvalues, the squared singular
-    // values (a larger Gram would add exact zeros that are no loss of mobility).
-    double M[36];
-    int g = 0;
-    if (static_cast<size_t>(n) <= nc) {
-      g = n;
-      for (int a = 0; a < n; ++a)
-        for (int b = a; b < n; ++b) {
-          const double* ra = local.data() + static_cast<size_t>(a) * nvs;
-          const double* rb = local.data() + static_cast<size_t>(b) * nvs;
-          double acc = 0.0;
-          for (size_t p = 0; p < nc; ++p) acc += ra[cols[p]] * rb[cols[p]];
-          M[a * n + b] = M[b * n + a] = acc;
-        }
-    } else {
-      g = static_cast<int>(nc);
-      for (int a = 0; a < g; ++a)
-        for (int b = a; b < g; ++b) {
-          double acc = 0.0;
-          for (int r = 0; r < n; ++r)
-            acc += local[static_cast<size_t>(r) * nvs + cols[a]] *
-                   local[static_cast<size_t>(r) * nvs + cols[b]];
-          M[a * g + b] = M[b * g + a] = acc;
-        }
-    }
-    (void)rows;
-    const double ev = sym_min_eig(M, g);
-    const double sigma = ev > 0.0 ? std::sqrt(ev) : (ev == ev ? 0.0 : kNaN);
-    sd[2] = sigma;
-    const double eps = sd[1];
-    if (sigma < eps) {
-      const double x = sigma / eps;
-      const double lam2 = sd[0] * sd[0] * (1.0 - x * x);
-      sd[3] = lam2;
-      total += lam2 * cmax * cmax;
-    }
-  }
-  return total;
 }
 
 // W[i] *= cost[i], r[i] = e[i] (cost[i] g) for W (n, m); returns |r|^2.

@@ -372,10 +372,11 @@ void assemble_core(double* ws, const int64_t* I, const int64_t* L, const double*
   double* r = ws + L[L_R];
   double mu = mu_extra;
   if (nf) {
+    double srd_total = 0.0;
     mu += kern::frame_rows(xmat, xpos, I + L[L_IDS], nf, ws + L[L_TGT], ws + L[L_JAC],
-                           ws + L[L_COST], ws + L[L_GL], scale, W, r, ws + L[L_E], nv, jb);
-    mu += kern::singular_damping(xmat, I + L[L_IDS], ws + L[L_JAC], ws + L[L_COST], nf, nv,
-                                 ws + L[L_SRD]);
+                           ws + L[L_COST], ws + L[L_GL], scale, W, r, ws + L[L_E], nv, jb,
+                           ws + L[L_SRD], &srd_total);
+    mu += srd_total;
   }
   if (L[L_NCOM]) {
     const int64_t o = L[L_COMROW];

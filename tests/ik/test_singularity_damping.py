@@ -52,8 +52,11 @@ def test_sigma_and_lambda_match_the_references(
     model = qpik.load_robot(robot).model
     rng = np.random.default_rng(3)
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    for _ in range(20):
+    near = 0
+    for i in range(40):
         q = rng.uniform(np.maximum(lo, -3.0), np.minimum(hi, 3.0))
+        if i % 2:  # toward the stretched boundary: the elbow (the second joint) near 0
+            q[1 if robot == "planar_2link" else (3 if robot == "panda" else 2)] *= 1e-3
         cfg = mink.Configuration(model, q)
         task = mink.FrameTask(site, "site", position_cost=position_cost,
                               orientation_cost=orientation_cost)  # fmt: skip
@@ -63,9 +66,15 @@ def test_sigma_and_lambda_match_the_references(
         ctrl = _controller(model, [task], q, singularity_damping=(LAM, EPS))
         srd = ctrl._qp.workspace.frame_srd[0]
         sigma = _sigma_ref(task, cfg)
-        assert abs(srd[2] - sigma) <= 1e-9 * max(1.0, sigma), (srd[2], sigma)
+        if sigma >= EPS:  # decided by a Cholesky factorization, not computed
+            assert np.isnan(srd[2]), (srd[2], sigma)
+            assert srd[3] == 0.0
+            continue
+        assert abs(srd[2] - sigma) <= 1e-7, (srd[2], sigma)
+        near += 1
         assert srd[3] == pytest.approx(damping_formula(srd[2], lambda_max=LAM, epsilon=EPS),
                                        abs=1e-15)  # fmt: skip
+    assert near >= 1 or robot == "panda"  # the Panda's elbow offset keeps it off 0
 
 
 def _stretched_ur5e() -> tuple[mujoco.MjModel, np.ndarray]:

@@ -35,7 +35,9 @@ else:  # pragma: no cover
 
 SPEC = "planar_2link_reach"
 DURATION = 1.5  # [s]: the reach settles at 1.2 s
-GRID = ["tasks.ee.position_cost=1.0,2.0", "solver.name=daqp,osqp"]
+GRID = ["tasks.ee.position_cost=1.0,2.0", "solver.name=daqp,osqp,native,quadprog"]
+SOLVERS = ("daqp", "osqp", "native", "quadprog")
+N_POINTS = 2 * len(SOLVERS)  # the 8-point grid of the pool-vs-Ray comparison
 HAS_RAY = importlib.util.find_spec("ray") is not None
 
 
@@ -136,9 +138,9 @@ def pool_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_pool_sweep_writes_a_row_per_run_and_plots(pool_sweep: Path) -> None:
     rows = _csv(pool_sweep / CSV_FILE)
-    assert len(rows) == 4
+    assert len(rows) == N_POINTS
     points = {(r["tasks.ee.position_cost"], r["solver.name"]) for r in rows}
-    assert points == {(c, s) for c in ("1.0", "2.0") for s in ("daqp", "osqp")}
+    assert points == {(c, s) for c in ("1.0", "2.0") for s in SOLVERS}
     for r in rows:
         assert (r["status"], r["passed"], r["error"]) == ("passed", "True", "")
         assert r["solver"] == r["solver.name"]
@@ -173,7 +175,7 @@ def test_pool_sweep_writes_a_row_per_run_and_plots(pool_sweep: Path) -> None:
         import pyarrow.parquet as pq
 
         table = pq.read_table(pool_sweep / "sweep.parquet")
-        assert table.num_rows == 4
+        assert table.num_rows == N_POINTS
         assert "max_error[ee.position]" in table.column_names
 
 
@@ -181,7 +183,7 @@ def test_the_same_command_resumes_without_rerunning(
     pool_sweep: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     rows = _csv(pool_sweep / CSV_FILE)
-    # A sweep killed after three runs: the fourth left no row.
+    # A sweep killed before its last run wrote its row.
     lost = Path(rows[-1]["out"]) / ROW_FILE
     lost.unlink()
     stamps = {r["run_id"]: (Path(r["out"]) / "metrics.json").stat().st_mtime_ns for r in rows}
@@ -189,7 +191,8 @@ def test_the_same_command_resumes_without_rerunning(
     args += ["--duration", str(DURATION), "--workers", "0", "--out", str(pool_sweep)]
     assert cli.main(args) == 0
     err = capsys.readouterr().err
-    assert "4/4 runs (3 from an earlier sweep): 4 passed" in err
+    n = N_POINTS
+    assert f"{n}/{n} runs ({n - 1} from an earlier sweep): {n} passed" in err
     again = {r["run_id"]: r for r in _csv(pool_sweep / CSV_FILE)}
     assert set(again) == set(stamps)
     for r in rows:
@@ -335,8 +338,8 @@ def test_unreachable_ray_address_fails_fast(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(not HAS_RAY, reason="Ray is not installed (pip install 'qpik[ray]')")
 def test_ray_local_cluster_gives_the_pool_metrics(pool_sweep: Path, tmp_path: Path) -> None:
-    """The same grid on a 2-CPU local Ray cluster: the same runs (ids) with the same
-    metrics, bit for bit, in kinematic mode (timing aside)."""
+    """The same 8-point grid on a 2-CPU local Ray cluster: the same runs (ids) with the
+    same metrics, bit for bit, in kinematic mode (timing aside)."""
     out = tmp_path / "ray"
     args = ["sweep", SPEC, *(a for g in GRID for a in ("--grid", g))]
     args += ["--duration", str(DURATION), "--ray", "local", "--workers", "2"]

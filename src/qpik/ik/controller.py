@@ -23,7 +23,6 @@ from mink.tasks import BaseTask
 
 from .._errors import (
     InvalidInput,
-    InvalidState,
     ModelError,
     ModelMismatch,
     NotWithinLimits,
@@ -53,6 +52,7 @@ SINGULARITY_DAMPING = (0.2, 0.04)
 below ``sigma_min = 0.04`` (a Panda's TCP about 4 cm from the stretched boundary, or its
 wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough to stop the
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
+_NONFINITE_STEP = "integration produced a non-finite configuration"
 _FREE = mujoco.mjtJoint.mjJNT_FREE
 _BALL = mujoco.mjtJoint.mjJNT_BALL
 
@@ -152,7 +152,7 @@ class Controller:
         self.model = mj_model
         nq, nv = mj_model.nq, mj_model.nv
         self.nq, self.nv = nq, nv
-        flat, priorities = _priority_levels(tasks)
+        flat, priorities = inputs.priority_levels(tasks)
         self.damping = inputs.nonnegative("damping", damping)
         self.relax_cost = inputs.nonnegative("relax_cost", relax_cost)
         self.max_dt = inputs.period(max_dt)
@@ -164,7 +164,7 @@ class Controller:
         self.stuck_ticks = inputs.count("stuck_ticks", stuck_ticks)
         self.strict = bool(strict)
         self.relax = bool(relax_constraints)
-        self.singularity_damping = _singularity_damping(singularity_damping)
+        self.singularity_damping = inputs.singularity_damping(singularity_damping)
 
         self._configuration = mink.Configuration(mj_model)
         self._data = self._configuration.data
@@ -364,7 +364,7 @@ class Controller:
             InvalidState: Non-finite entries or a zero quaternion; the state is unchanged.
         """
         q_ok = self._validated_q(q)
-        v_ok = None if v is None else _measured_velocity(v, self.nv)
+        v_ok = None if v is None else inputs.measured_velocity(v, self.nv)
         self._set_q(q_ok)
         if v_ok is not None:
             self._v_prev = v_ok
@@ -475,9 +475,8 @@ class Controller:
                 self._q_good,
             )
         if code == 4:
-            message = "integration produced a non-finite configuration"
             return self._fail(
-                Status.SOLVER_ERROR, dt, t_start, overrun, message, None, solve_time, iters
+                Status.SOLVER_ERROR, dt, t_start, overrun, _NONFINITE_STEP, None, solve_time, iters
             )
         # Codes 1-3 (and the general path): the assembled QP is in place.
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
@@ -630,7 +629,7 @@ class Controller:
                     "the configuration was not finite (written directly into the "
                     "configuration's data?); restored the last valid one (use sync())"
                     if bad_q
-                    else "integration produced a non-finite configuration",
+                    else _NONFINITE_STEP,
                     recovered,
                     solve_time,
                     iters,
@@ -900,52 +899,6 @@ class Controller:
         return "; ".join(out) or "configuration outside its joint ranges"
 
 
-def _measured_velocity(v: Any, nv: int) -> np.ndarray:
-    """A measured velocity (nv,): real and finite (``sync(q, v=...)``)."""
-    arr = inputs.real_vector("v", v, nv, size="nv=")
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        i = int(bad[0])
-        raise InvalidState(f"v[{i}] = {arr[i]} is not finite")
-    return arr
-
-
-def _priority_levels(tasks: Any) -> tuple[tuple[BaseTask, ...], tuple[int, ...]]:
-    """The tasks in order and the priority level of each, from a flat sequence of tasks
-    (one level) or a sequence of levels (sequences of tasks, the first highest)."""
-    if isinstance(tasks, (BaseTask, str)) or not isinstance(tasks, Sequence):
-        raise InvalidInput("tasks must be a sequence of mink tasks (or of levels of them)")
-    if not tasks:
-        raise InvalidInput("tasks is empty: give at least one task")
-    nested = [not isinstance(t, BaseTask) for t in tasks]
-    if not any(nested):
-        return tuple(tasks), (0,) * len(tasks)
-    if not all(nested):
-        raise InvalidInput(
-            "tasks mixes tasks and levels: give a flat list of tasks (one weighted level) "
-            "or a list of levels (lists of tasks), e.g. [[reach], [posture]]"
-        )
-    flat: list[BaseTask] = []
-    priorities: list[int] = []
-    for k, level in enumerate(tasks):
-        if isinstance(level, str) or not isinstance(level, Sequence):
-            raise InvalidInput(
-                f"tasks[{k}] must be a list of mink tasks, got {type(level).__name__}"
-            )
-        if not level:
-            raise InvalidInput(f"priority level {k} (tasks[{k}]) is empty: remove it")
-        for i, task in enumerate(level):
-            if not isinstance(task, BaseTask):
-                raise InvalidInput(
-                    f"tasks[{k}][{i}] must be a mink task, got {type(task).__name__}"
-                )
-            if any(task is t for t in flat):
-                raise InvalidInput(f"tasks[{k}][{i}] ({type(task).__name__}) is in two levels")
-            flat.append(task)
-            priorities.append(k)
-    return tuple(flat), tuple(priorities)
-
-
 def _check_model_ranges(model: mujoco.MjModel) -> None:
     """Raise ModelError for a joint with a non-finite range. Limited, it would have no
     limit at all (daqp, proxqp and quadprog silently drop a NaN bound); unlimited (MuJoCo's
@@ -1003,20 +956,3 @@ def _log_construction_facts(
             max(costs),
             _COST_RATIO_WARN,
         )
-
-
-def _singularity_damping(value: Any) -> tuple[float, float] | None:
-    """Validate ``singularity_damping``: None, or (lambda_max >= 0, epsilon > 0)."""
-    if value is None:
-        return None
-    try:
-        lam, eps = value
-    except (TypeError, ValueError):
-        raise InvalidInput(
-            f"singularity_damping must be (lambda_max, epsilon) or None, got {value!r}"
-        ) from None
-    lam = inputs.nonnegative("singularity_damping lambda_max", lam)
-    eps = inputs.nonnegative("singularity_damping epsilon", eps)
-    if eps == 0.0:
-        raise InvalidInput("singularity_damping epsilon must be > 0 (None turns it off)")
-    return (lam, eps)

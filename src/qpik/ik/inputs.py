@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from mink.tasks import BaseTask
 
 from .._errors import InvalidInput, InvalidState
 
@@ -161,3 +162,66 @@ def configuration(
         quat /= peak
         quat /= float(np.linalg.norm(quat))
     return q
+
+
+def measured_velocity(v: Any, nv: int) -> np.ndarray:
+    """A measured velocity (nv,): real and finite (``sync(q, v=...)``)."""
+    arr = real_vector("v", v, nv, size="nv=")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidState(f"v[{i}] = {arr[i]} is not finite")
+    return arr
+
+
+def priority_levels(tasks: Any) -> tuple[tuple[BaseTask, ...], tuple[int, ...]]:
+    """The tasks in order and the priority level of each, from a flat sequence of tasks
+    (one level) or a sequence of levels (sequences of tasks, the first highest)."""
+    if isinstance(tasks, (BaseTask, str)) or not isinstance(tasks, Sequence):
+        raise InvalidInput("tasks must be a sequence of mink tasks (or of levels of them)")
+    if not tasks:
+        raise InvalidInput("tasks is empty: give at least one task")
+    nested = [not isinstance(t, BaseTask) for t in tasks]
+    if not any(nested):
+        return tuple(tasks), (0,) * len(tasks)
+    if not all(nested):
+        raise InvalidInput(
+            "tasks mixes tasks and levels: give a flat list of tasks (one weighted level) "
+            "or a list of levels (lists of tasks), e.g. [[reach], [posture]]"
+        )
+    flat: list[BaseTask] = []
+    priorities: list[int] = []
+    for k, level in enumerate(tasks):
+        if isinstance(level, str) or not isinstance(level, Sequence):
+            raise InvalidInput(
+                f"tasks[{k}] must be a list of mink tasks, got {type(level).__name__}"
+            )
+        if not level:
+            raise InvalidInput(f"priority level {k} (tasks[{k}]) is empty: remove it")
+        for i, task in enumerate(level):
+            if not isinstance(task, BaseTask):
+                raise InvalidInput(
+                    f"tasks[{k}][{i}] must be a mink task, got {type(task).__name__}"
+                )
+            if any(task is t for t in flat):
+                raise InvalidInput(f"tasks[{k}][{i}] ({type(task).__name__}) is in two levels")
+            flat.append(task)
+            priorities.append(k)
+    return tuple(flat), tuple(priorities)
+
+
+def singularity_damping(value: Any) -> tuple[float, float] | None:
+    """Validate ``singularity_damping``: None, or (lambda_max >= 0, epsilon > 0)."""
+    if value is None:
+        return None
+    try:
+        lam, eps = value
+    except (TypeError, ValueError):
+        raise InvalidInput(
+            f"singularity_damping must be (lambda_max, epsilon) or None, got {value!r}"
+        ) from None
+    lam = nonnegative("singularity_damping lambda_max", lam)
+    eps = nonnegative("singularity_damping epsilon", eps)
+    if eps == 0.0:
+        raise InvalidInput("singularity_damping epsilon must be > 0 (None turns it off)")
+    return (lam, eps)

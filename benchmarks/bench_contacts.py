@@ -128,16 +128,30 @@ def run_mink(*, ticks: int | None, foot_cost: float = 10.0) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--ticks", type=int, default=None, help="ticks per run (default: all)")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved runs per variant")
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
     load_spec("humanoid_reach")  # the shipped spec is valid
     n = args.ticks
+    variants: list[tuple[str, Any]] = [
+        ("qpik contacts + support polygon", lambda: run_qpik(contacts=True, support=True, ticks=n)),
+        ("qpik contacts", lambda: run_qpik(contacts=True, support=False, ticks=n)),
+        ("qpik weighted feet", lambda: run_qpik(contacts=False, support=False, ticks=n)),
+        ("mink weighted feet", lambda: run_mink(ticks=n)),
+        (
+            "mink weighted feet, cost 1 (as the hands)",
+            lambda: run_mink(ticks=n, foot_cost=1.0),
+        ),
+    ]
+    # The variants take turns, round after round, so that a change in the machine's load
+    # falls on all of them; each variant's tick is the median over its rounds' medians.
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in variants}
+    for _ in range(max(1, args.rounds)):
+        for name, run in variants:
+            runs[name].append(run())
     rows = [
-        ("qpik contacts + support polygon", run_qpik(contacts=True, support=True, ticks=n)),
-        ("qpik contacts", run_qpik(contacts=True, support=False, ticks=n)),
-        ("qpik weighted feet", run_qpik(contacts=False, support=False, ticks=n)),
-        ("mink weighted feet", run_mink(ticks=n)),
-        ("mink weighted feet, cost 1 (as the hands)", run_mink(ticks=n, foot_cost=1.0)),
+        (name, {**rs[0], "tick": statistics.median(r["tick"] for r in rs)})
+        for name, rs in runs.items()
     ]
     weighted = rows[2][1]["tick"]
     lines = [
@@ -153,20 +167,23 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(lines)
     print(text)
     if not args.no_write:
-        cmd = "python benchmarks/bench_contacts.py" + (
-            f" --ticks {args.ticks}" if args.ticks else ""
+        cmd = (
+            "python benchmarks/bench_contacts.py"
+            + (f" --ticks {args.ticks}" if args.ticks else "")
+            + (f" --rounds {args.rounds}" if args.rounds != 3 else "")
         )
         header = (
             "## Contacts vs weighted feet (humanoid_reach)\n\n"
-            f"Command: `{cmd}` (one run of each variant, 4 s at 200 Hz)\n\n"
+            f"Command: `{cmd}` ({args.rounds} interleaved runs of each variant, 4 s at "
+            "200 Hz each; tick: the median of the runs' medians)\n\n"
             f"Machine: 2-core shared CPU ({platform.machine()}, load from other work "
             f"varies); {versions('mink', 'daqp')}\n\n"
             "Foot drift: the largest distance and rotation of either foot site from its start "
             "pose over the run. qpik weighted feet: cost 10 [cost]/[m] and [cost]/[rad], gain "
             "0.5; mink: the same tasks and targets through `mink.solve_ik` (daqp) with "
-            "mink's configuration and velocity limits. Contacts are exact constraints, solved "
-            "on qpik's general path (Python-side equality rows); the weighted feet run in "
-            "the one native call.\n\n"
+            "mink's configuration and velocity limits. Contacts are exact constraints (equality "
+            "rows) and the support polygon inequality rows, both written by the tick kernel: "
+            "every qpik variant runs in the one native call.\n\n"
         )
         write_section("contacts", header + text + "\n")
     return 0

@@ -233,6 +233,77 @@ void DenseQP::delete_constraint(int l) {
   }
 }
 
+// W = L^-1 A' (row k: L^-1 a_k), K = W W' = A H^-1 A' = Lk Lk', lambda = K^-1 (A x - b),
+// x -= L^-T W' lambda. O(n^2 p + n p^2) instead of the dual method's Givens sweeps
+// over J (O(n^2) per equality, after forming J = L^-T in O(n^3)).
+bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) {
+  const int n = n_;
+  const std::size_t pn = static_cast<std::size_t>(p) * n;
+  if (eqW_.size() < pn) eqW_.resize(pn);
+  if (eqK_.size() < static_cast<std::size_t>(p) * p) eqK_.resize(static_cast<std::size_t>(p) * p);
+  const double* L = L_.data();
+  const double* dinv = dinv_.data();
+  double* W = eqW_.data();
+  double* K = eqK_.data();
+  for (int k = 0; k < p; ++k) {
+    const double* a = A + static_cast<std::size_t>(k) * n;
+    double* w = W + static_cast<std::size_t>(k) * n;
+    for (int i = 0; i < n; ++i) w[i] = (a[i] - dot(L + static_cast<std::size_t>(i) * n, w, i)) * dinv[i];
+  }
+  // K's Cholesky factor in place (lower, row-major), from K = W W'.
+  for (int i = 0; i < p; ++i) {
+    const double* wi = W + static_cast<std::size_t>(i) * n;
+    double* Ki = K + static_cast<std::size_t>(i) * p;
+    for (int j = 0; j <= i; ++j) {
+      const double* Kj = K + static_cast<std::size_t>(j) * p;
+      double s = dot(wi, W + static_cast<std::size_t>(j) * n, n) - dot(Ki, Kj, j);
+      if (j < i) {
+        Ki[j] = s / Kj[j];
+      } else {
+        // A dependent row leaves (roundoff of) zero here: let the dual method judge it.
+        if (!(s > 1e-20 * (dot(wi, wi, n) + 1e-300))) return false;
+        Ki[i] = std::sqrt(s);
+      }
+    }
+  }
+  // lambda: Lk Lk' lambda = A x - b (lambda in u_, scratch in r_: both hold n + 1 >= p).
+  double* lam = u_.data();
+  for (int i = 0; i < p; ++i) {
+    const double* Ki = K + static_cast<std::size_t>(i) * p;
+    const double res = dot(A + static_cast<std::size_t>(i) * n, x, n) - b[i];
+    lam[i] = (res - dot(Ki, lam, i)) / Ki[i];
+  }
+  for (int i = p - 1; i >= 0; --i) {
+    double s = lam[i];
+    for (int k = i + 1; k < p; ++k) s -= K[static_cast<std::size_t>(k) * p + i] * lam[k];
+    lam[i] = s / K[static_cast<std::size_t>(i) * p + i];
+  }
+  // x -= L^-T (W' lambda).
+  double* y = z_.data();
+  std::fill(y, y + n, 0.0);
+  for (int k = 0; k < p; ++k) {
+    const double lk = lam[k];
+    const double* w = W + static_cast<std::size_t>(k) * n;
+    for (int i = 0; i < n; ++i) y[i] += lk * w[i];
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    const double* Li = L + static_cast<std::size_t>(i) * n;
+    const double xi = y[i] * dinv[i];
+    x[i] -= xi;
+    for (int k = 0; k < i; ++k) y[k] -= xi * Li[k];
+  }
+  return true;
+}
+
+bool DenseQP::violates_any(const double* x, int from, int nc) const {
+  for (int k = from; k < nc; ++k) {
+    const Con& con = cons_[k];
+    const double s = normal_dot(con, x) - con.rhs;
+    if (s < -feas_tol * (1.0 + std::abs(con.rhs))) return true;
+  }
+  return false;
+}
+
 QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, const double* ub,
                         const double* G, const double* h, int m, const double* A,
                         const double* b, int p, double* x) {
@@ -316,6 +387,21 @@ QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, cons
 
   // --- equalities: each a full step onto its hyperplane -----------------------------
   if (neq > n) return QPStatus::kDegenerate;
+  if (neq && neq == p) {
+    // Only rows of A: their range-space step at once; when it violates no inequality it
+    // is the solution (the inequalities' multipliers are zero), else start over below.
+    if (x0_.size() < static_cast<std::size_t>(n)) x0_.resize(n);
+    std::copy(x, x + n, x0_.begin());
+    if (equality_step(A, b, p, x)) {
+      iterations_ = 1;
+      if (!violates_any(x, neq, nc)) {
+        iq_ = p;
+        return QPStatus::kSolved;
+      }
+    }
+    std::copy(x0_.begin(), x0_.begin() + n, x);
+    iterations_ = 0;
+  }
   if (neq) make_j();
   for (int k = 0; k < neq; ++k) {
     const Con& con = cons_[k];

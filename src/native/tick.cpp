@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "args.hpp"
+#include "constraints.hpp"
 #include "kernels.hpp"
 #include "mj.hpp"
 #include "qp.hpp"
@@ -207,7 +208,12 @@ class Tick {
         default: api.jac_site(m_, d_, jp, jr, id); break;
       }
     }
-    if (com_) api.jac_subtree_com(m_, d_, ws + L[L_W] + L[L_COMROW] * nv, 1);
+    if (com_) {
+      double* jc = ws + L[L_W] + L[L_COMROW] * nv;
+      api.jac_subtree_com(m_, d_, jc, 1);
+      // The support polygon's rows use the same Jacobian (before the task scales it).
+      if (s_rows_) std::memcpy(s_jc_.data(), jc, 3 * nvs * sizeof(double));
+    }
   }
 
   void check(const Layout& o) const {
@@ -228,8 +234,97 @@ class Tick {
     const Layout o = check_layout(ws, iw, lay);
     check(o);
     jacobians(ws, o.lay);
-    return assemble_checked(o, ws, iw, xmat, xpos, qpos, q_target, body_xmat,
-                                  subtree_com, scale, mu_extra, post_lm);
+    nb::tuple out = assemble_checked(o, ws, iw, xmat, xpos, qpos, q_target, body_xmat,
+                                     subtree_com, scale, mu_extra, post_lm);
+    double extra;
+    {
+      nb::gil_scoped_release nogil;
+      extra = extra_rows(scale);
+    }
+    if (extra < kern::kInf) return out;
+    return nb::make_tuple(out[0], kern::kInf, out[2]);  // not finite: as |c|^2 would say
+  }
+
+  // --- constraints the tick assembles besides the tasks ------------------------------
+  //
+  // Exact contacts (qpik.Contact): their equality rows A v = b into A (p, nv), b (p), the
+  // drift from the anchor into E (p); anchors (nc, 7) as mink's wxyz_xyz, written by
+  // Python when a contact is (re)anchored.
+  void set_contacts(CIdx kinds, CIdx ids, CIdx point, CArr gain, Arr anchors, Arr A, Arr b,
+                    Arr E) {
+    const int64_t nc = static_cast<int64_t>(kinds.shape(0));
+    expect(ids, "ids", {nc});
+    expect(point, "point", {nc});
+    expect(gain, "gain", {nc});
+    expect(anchors, "anchors", {nc, 7});
+    int64_t p = 0;
+    for (int64_t i = 0; i < nc; ++i) {
+      check_frame(kinds.data()[i], ids.data()[i], "contact");
+      if (point.data()[i] != 0 && point.data()[i] != 1) bad("point must be 0 or 1");
+      p += point.data()[i] ? 3 : 6;
+    }
+    expect(A, "A", {p, m_->nv});
+    expect(b, "b", {p});
+    expect(E, "E", {p});
+    c_kind_.assign(kinds.data(), kinds.data() + nc);
+    c_id_.assign(ids.data(), ids.data() + nc);
+    c_point_.assign(point.data(), point.data() + nc);
+    c_gain_.assign(gain.data(), gain.data() + nc);
+    c_anchor_ = anchors;
+    c_A_ = A;
+    c_b_ = b;
+    c_E_ = E;
+    c_rows_ = p;
+    c_jac_.assign(6 * static_cast<size_t>(m_->nv), 0.0);
+  }
+
+  // The support polygon (qpik.SupportPolygonLimit): the frames whose soles (half length,
+  // half width; 0, 0: the origin alone) make it, the active flags (written by Python),
+  // (margin, gain, return_speed), and where its rows go: G (rows, nv), h (rows) of the
+  // workspace's fixed rows; the polygon into hull (rows, 2) and (vertices, CoM's signed
+  // distance inside [m]) into info (2).
+  void set_support(CIdx kinds, CIdx ids, CArr half, CArr active, CArr params, Arr G, Arr h,
+                   Arr hull, Arr info) {
+    const int64_t ns = static_cast<int64_t>(kinds.shape(0));
+    expect(ids, "ids", {ns});
+    expect(half, "half", {ns, 2});
+    expect(active, "active", {ns});
+    expect(params, "params", {3});
+    int64_t rows = 0;
+    for (int64_t i = 0; i < ns; ++i) {
+      check_frame(kinds.data()[i], ids.data()[i], "support");
+      rows += (half.data()[2 * i] == 0.0 && half.data()[2 * i + 1] == 0.0) ? 1 : 4;
+    }
+    expect(G, "G", {rows, m_->nv});
+    expect(h, "h", {rows});
+    expect(hull, "hull", {rows, 2});
+    expect(info, "info", {2});
+    if (m_->nbody < 2) bad("a support polygon needs a model with at least one body");
+    s_kind_.assign(kinds.data(), kinds.data() + ns);
+    s_id_.assign(ids.data(), ids.data() + ns);
+    s_half_.assign(half.data(), half.data() + 2 * ns);
+    s_active_ = active;
+    s_params_.assign(params.data(), params.data() + 3);
+    s_G_ = G;
+    s_h_ = h;
+    s_hull_ = hull;
+    s_info_ = info;
+    s_rows_ = rows;
+    s_n_ = ns;
+    s_pts_.assign(2 * static_cast<size_t>(rows), 0.0);
+    s_jc_.assign(3 * static_cast<size_t>(m_->nv), 0.0);
+  }
+
+  // The acceleration limit in step(): per-dof a (nv,) [rad/s^2 or m/s^2] (inf: none)
+  // with braking toward the position limits; relaxed (nv) marks the dofs on which the
+  // acceleration box gave way at the last step.
+  void set_acceleration(CArr a, Arr relaxed, double give_tol) {
+    expect(a, "a", {m_->nv});
+    expect(relaxed, "relaxed", {m_->nv});
+    a_max_.assign(a.data(), a.data() + m_->nv);
+    a_relaxed_ = relaxed;
+    a_give_tol_ = give_tol;
+    a_on_ = true;
   }
 
   // --- the whole usual tick in one call --------------------------------------------
@@ -262,7 +357,7 @@ class Tick {
         bad("qpos address of dof " + std::to_string(i) + " out of range");
     check_indices(I + L[L_FB], o.nfree, 0, m_->nbody, "floating-base bodies");
     check_indices(I + L[L_FB] + o.nfree, o.nfree, 0, o.nv - 2, "floating-base first dofs");
-    qp->reserve(static_cast<int>(o.nb - o.nv), 0);
+    qp->reserve(static_cast<int>(o.nb - o.nv), static_cast<int>(c_rows_));
     ws_ = ws;
     iw_ = iw;
     lay_ = lay;
@@ -274,11 +369,12 @@ class Tick {
   }
 
   nb::tuple step(Arr out, CArr q_target, double scale, double mu_extra, double post_lm,
-                 double dt, double tol2, double bound_tol) {
+                 double dt, double tol2, double bound_tol, CArr v_prev) {
     if (!bound_) throw nb::value_error("Tick.step before Tick.bind");
     const Layout& o = o_;
     const int64_t nv = o.nv;
     expect(out, "out", {nv});
+    if (a_on_) expect(v_prev, "v_prev", {nv});
     if (o.mode == POSTURE_PLAIN) {
       expect(q_target, "q_target", {-1});
       if (len(q_target) < nv) bad("q_target is shorter than nv");
@@ -291,7 +387,7 @@ class Tick {
     const double* xpos = kind_ == mjOBJ_BODY ? d_->xpos : kind_ == mjOBJ_GEOM ? d_->geom_xpos
                                                                                : d_->site_xpos;
     double mu = 0.0, c_norm2 = 0.0, margin = 0.0, solve_time = 0.0, norm2 = 0.0;
-    int code = 0, qp_status = 0;
+    int code = 0, qp_status = 0, relaxed = -1;
     {
       nb::gil_scoped_release nogil;
       jacobians(ws, L);
@@ -299,16 +395,26 @@ class Tick {
       assemble_core(ws, I, L, xmat, xpos, d_->qpos, m_->nq, q_target.data(), d_->xmat,
                     d_->subtree_com, scale, mu_extra, post_lm, scratch.get(nv), &mu, &c_norm2,
                     &margin);
+      if (c_rows_ || s_rows_) {
+        if (!(extra_rows(scale) < kern::kInf)) c_norm2 = kern::kInf;
+      }
       if (!(c_norm2 < kern::kInf) || margin != margin || margin < -1e-9) {
         code = 1;
       } else {
         const int m = static_cast<int>(o.nb - nv);
-        const double* upper = ws + L[L_UP];
-        const double* lower = ws + L[L_LO];
+        double* upper = ws + L[L_UP];
+        double* lower = ws + L[L_LO];
         const double* G = ws + L[L_G];
+        if (a_on_)
+          relaxed = kern::command_bounds(d_->qpos, I + L[L_QADR], ws + L[L_HI], ws + L[L_LOW],
+                                         ws + L[L_PGAIN], a_max_.data(), v_prev.data(), dt,
+                                         a_give_tol_, upper, lower, a_relaxed_.data(), nv);
+        const double* A = c_rows_ ? c_A_.data() : nullptr;
+        const double* b = c_rows_ ? c_b_.data() : nullptr;
         const auto t0 = std::chrono::steady_clock::now();
         qp_status = static_cast<int>(qp_->solve(ws + L[L_H], ws + L[L_C], lower, upper, G,
-                                                upper + nv, m, nullptr, nullptr, 0, x_.data()));
+                                                upper + nv, m, A, b, static_cast<int>(c_rows_),
+                                                x_.data()));
         solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         if (qp_status != 0) {
           code = 2;
@@ -317,7 +423,8 @@ class Tick {
                                                      upper + nv, nv, m);
           norm2 = r.norm2;
           if (!(r.moved2 <= tol2 &&
-                (r.excess <= bound_tol || r.excess <= bound_tol * (1.0 + r.h_max)))) {
+                (r.excess <= bound_tol || r.excess <= bound_tol * (1.0 + r.h_max)) &&
+                equalities_met(out.data(), bound_tol))) {
             code = 3;
           } else {
             // A checked command is finite, but an unbounded dof's could still carry q
@@ -340,10 +447,144 @@ class Tick {
       }
     }
     return nb::make_tuple(code, mu, c_norm2, margin, qp_->iterations(), solve_time, norm2,
-                          qp_->active());
+                          qp_->active(), relaxed);
+  }
+
+  // Each contact's rows meet A x = b within tol (1 + max |b| of its rows), as
+  // Assembler.unmet_constraints judges them.
+  bool equalities_met(const double* x, double tol) const {
+    const double* A = c_A_.data();
+    const double* b = c_b_.data();
+    const size_t nvs = static_cast<size_t>(m_->nv);
+    int64_t row = 0;
+    for (size_t c = 0; c < c_id_.size(); ++c) {
+      const int64_t k = c_point_[c] ? 3 : 6;
+      double res = 0.0, bmax = 0.0;
+      for (int64_t i = row; i < row + k; ++i) {
+        const double* a = A + static_cast<size_t>(i) * nvs;
+        double s = 0.0;
+        for (size_t j = 0; j < nvs; ++j) s += a[j] * x[j];
+        res = kern::pymax(res, std::fabs(s - b[i]));
+        bmax = kern::pymax(bmax, std::fabs(b[i]));
+      }
+      if (!(res <= tol * (1.0 + bmax))) return false;
+      row += k;
+    }
+    return true;
   }
 
  private:
+  void check_frame(int64_t kind, int64_t id, const char* what) const {
+    int64_t count = 0;
+    switch (kind) {
+      case mjOBJ_BODY: count = m_->nbody; break;
+      case mjOBJ_GEOM: count = m_->ngeom; break;
+      case mjOBJ_SITE: count = m_->nsite; break;
+      default: bad(std::string(what) + " frame kind " + std::to_string(kind) + " is not a body, geom or site");
+    }
+    if (id < 0 || id >= count)
+      bad(std::string(what) + " frame id " + std::to_string(id) + " out of range");
+  }
+
+  const double* frame_xmat(int64_t kind) const {
+    return kind == mjOBJ_BODY ? d_->xmat : kind == mjOBJ_GEOM ? d_->geom_xmat : d_->site_xmat;
+  }
+  const double* frame_xpos(int64_t kind) const {
+    return kind == mjOBJ_BODY ? d_->xpos : kind == mjOBJ_GEOM ? d_->geom_xpos : d_->site_xpos;
+  }
+
+  // The contacts' and the support polygon's rows at the current kinematics (scale = 1/dt).
+  // Returns a sum of squares of what they wrote: not finite when any of it is not.
+  double extra_rows(double scale) {
+    double total = 0.0;
+    const auto& api = mj();
+    const int64_t nv = m_->nv;
+    const size_t nvs = static_cast<size_t>(nv);
+    if (c_rows_) {
+      double* A = c_A_.data();
+      double* b = c_b_.data();
+      double* E = c_E_.data();
+      const double* anchors = c_anchor_.data();
+      double* jp = c_jac_.data();
+      double* jr = jp + 3 * nvs;
+      const double one[6] = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
+      const double gl[2] = {1.0, 0.0};
+      double r[6];
+      int64_t row = 0;
+      for (size_t c = 0; c < c_id_.size(); ++c) {
+        const int id = static_cast<int>(c_id_[c]);
+        switch (c_kind_[c]) {
+          case mjOBJ_BODY: api.jac_body(m_, d_, jp, jr, id); break;
+          case mjOBJ_GEOM: api.jac_geom(m_, d_, jp, jr, id); break;
+          default: api.jac_site(m_, d_, jp, jr, id); break;
+        }
+        const double* anchor = anchors + 7 * c;
+        const double fac = -c_gain_[c] * scale;
+        double* Ac = A + static_cast<size_t>(row) * nvs;
+        if (c_point_[c]) {
+          const double* x = frame_xpos(c_kind_[c]) + 3 * id;
+          for (int i = 0; i < 3; ++i) {
+            E[row + i] = x[i] - anchor[4 + i];
+            b[row + i] = E[row + i] * fac;
+          }
+          std::memcpy(Ac, jp, 3 * nvs * sizeof(double));
+          row += 3;
+        } else {
+          const int64_t fid = id;
+          Scratch scratch;
+          kern::frame_rows(frame_xmat(c_kind_[c]), frame_xpos(c_kind_[c]), &fid, 1, anchor, jp,
+                           one, gl, 1.0, Ac, r, E + row, nv, scratch.get(nv));
+          for (int i = 0; i < 6; ++i) b[row + i] = E[row + i] * fac;
+          row += 6;
+        }
+      }
+      for (int64_t i = 0; i < c_rows_ * nv; ++i) total += A[i] * A[i];
+      for (int64_t i = 0; i < c_rows_; ++i) total += b[i] * b[i];
+    }
+    if (s_rows_) {
+      const double* active = s_active_.data();
+      double* pts = s_pts_.data();
+      int n = 0;
+      bool finite = true;
+      for (int64_t f = 0; f < s_n_; ++f) {
+        if (!(active[f] != 0.0)) continue;
+        const double* R = frame_xmat(s_kind_[f]) + 9 * s_id_[f];
+        const double* x = frame_xpos(s_kind_[f]) + 3 * s_id_[f];
+        const double hl = s_half_[2 * f], hw = s_half_[2 * f + 1];
+        if (hl == 0.0 && hw == 0.0) {
+          pts[2 * n] = x[0];
+          pts[2 * n + 1] = x[1];
+          ++n;
+          continue;
+        }
+        const double corners[4][2] = {{hl, hw}, {-hl, hw}, {-hl, -hw}, {hl, -hw}};
+        for (const auto& k : corners) {
+          pts[2 * n] = k[0] * R[0] + k[1] * R[1] + x[0];
+          pts[2 * n + 1] = k[0] * R[3] + k[1] * R[4] + x[1];
+          ++n;
+        }
+      }
+      for (int i = 0; i < 2 * n; ++i) finite = finite && std::isfinite(pts[i]);
+      const double* com = d_->subtree_com + 3;
+      finite = finite && std::isfinite(com[0]) && std::isfinite(com[1]);
+      double* hull = s_hull_.data();
+      double* info = s_info_.data();
+      const int h = finite ? kern::convex_hull(pts, n, 1e-7, s_sort_, s_chain_, hull) : 0;
+      if (!com_) api.jac_subtree_com(m_, d_, s_jc_.data(), 1);  // else jacobians() did
+      info[0] = h;
+      info[1] = kern::support_rows(hull, h, com, s_jc_.data(), s_params_[0], s_params_[1],
+                                   s_params_[2], 1.0 / scale, s_G_.data(), s_h_.data(),
+                                   s_rows_, nv);
+      if (!finite) {
+        info[1] = kern::kNaN;
+        total = kern::kNaN;
+      }
+      const double* G = s_G_.data();
+      for (int64_t i = 0; i < h * nv && h >= 3; ++i) total += G[i] * G[i];
+    }
+    return total;
+  }
+
   const mjModel* m_ = nullptr;
   mjData* d_ = nullptr;
   std::vector<int64_t> ids_;
@@ -357,6 +598,23 @@ class Tick {
   Layout o_{};
   DenseQP* qp_ = nullptr;
   std::vector<double> x_, q_old_;
+  // set_contacts()
+  std::vector<int64_t> c_kind_, c_id_, c_point_;
+  std::vector<double> c_gain_, c_jac_;
+  Arr c_anchor_, c_A_, c_b_, c_E_;
+  int64_t c_rows_ = 0;
+  // set_support()
+  std::vector<int64_t> s_kind_, s_id_;
+  std::vector<double> s_half_, s_params_, s_pts_, s_jc_;
+  std::vector<std::pair<double, double>> s_sort_, s_chain_;
+  CArr s_active_;
+  Arr s_G_, s_h_, s_hull_, s_info_;
+  int64_t s_rows_ = 0, s_n_ = 0;
+  // set_acceleration()
+  std::vector<double> a_max_;
+  Arr a_relaxed_;
+  double a_give_tol_ = 0.0;
+  bool a_on_ = false;
 };
 
 }  // namespace
@@ -457,11 +715,24 @@ void bind_tick(nb::module_& m) {
       .def("bind", &Tick::bind, "ws"_a.noconvert(), "iw"_a.noconvert(), "lay"_a.noconvert(),
            "qp"_a, nb::keep_alive<1, 5>(),
            "Fix the workspace and the DenseQP step() uses (checked here, once).")
+      .def("set_contacts", &Tick::set_contacts, "kinds"_a.noconvert(), "ids"_a.noconvert(),
+           "point"_a.noconvert(), "gain"_a.noconvert(), "anchors"_a.noconvert(),
+           "A"_a.noconvert(), "b"_a.noconvert(), "E"_a.noconvert(),
+           "The exact contacts whose rows A v = b assemble() and step() write (before bind).")
+      .def("set_support", &Tick::set_support, "kinds"_a.noconvert(), "ids"_a.noconvert(),
+           "half"_a.noconvert(), "active"_a.noconvert(), "params"_a.noconvert(),
+           "G"_a.noconvert(), "h"_a.noconvert(), "hull"_a.noconvert(), "info"_a.noconvert(),
+           "The support polygon whose rows assemble() and step() write.")
+      .def("set_acceleration", &Tick::set_acceleration, "a"_a.noconvert(),
+           "relaxed"_a.noconvert(), "give_tol"_a,
+           "The acceleration limit (with braking) step() puts on the velocity box.")
       .def("step", &Tick::step, "out"_a.noconvert(), "q_target"_a.noconvert(), "scale"_a,
            "mu_extra"_a, "post_lm"_a, "dt"_a, "tol2"_a, "bound_tol"_a,
+           "v_prev"_a.noconvert(),
            "The usual tick in one call: Jacobians, assembly, solve, check, integration of "
            "the data's qpos and its kinematics (mj_kinematics, mj_comPos). Returns (code, "
-           "mu, |c|^2, position margin, iterations, solve time [s], |v|^2, active set size); "
+           "mu, |c|^2, position margin, iterations, solve time [s], |v|^2, active set size, "
+           "dofs relaxed by the acceleration limit or -1 when it was not applied); "
            "code 0: committed, 1: not finite or outside the range, 2: not solved, 3: "
            "check failed, 4: non-finite integration (1-4 leave qpos untouched).");
 

@@ -9,6 +9,8 @@ import mink
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import qpik
 from dh_arms import random_arm
@@ -60,7 +62,7 @@ def test_bounds_hold_every_tick_on_panda() -> None:
     ctrl = qpik.Controller(
         sc.robot, tasks=sc.tasks, limits=[*_limits(sc.model, sc.robot), acc], q0=sc.q0
     )
-    assert not ctrl.one_call
+    assert ctrl.one_call  # the acceleration and braking bounds are the tick kernel's
     statuses = _run_checked(ctrl, acc, sc.move, 400, 0.004)
     assert set(statuses) <= {Status.OK, Status.STUCK}
 
@@ -376,29 +378,52 @@ def test_acceleration_task_wrong_size_raises_at_controller_construction() -> Non
         qpik.Controller(model, tasks=[qpik.AccelerationTask(np.ones(3))], limits=[])
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_property_random_targets_syncs_and_limits(seed: int) -> None:
-    """Random arm, random acceleration limits, a moving target and random syncs (q inside
-    the range, v anywhere up to twice the velocity limit): a moving tick keeps q in range
-    and |v| within the velocity limit; an OK tick also keeps |v - v_prev| <= a dt; only
-    ticks right after a sync may give way (RELAXED)."""
-    rng = np.random.default_rng(100 + seed)
-    sc = random_arm(seed + 20)
+@settings(max_examples=20, deadline=None)
+@given(
+    arm=st.integers(0, 40),
+    seed=st.integers(0, 2**16),
+    dt=st.sampled_from([0.002, 0.005, 0.01, 0.02]),
+    a_range=st.tuples(st.floats(0.5, 10.0), st.floats(1.0, 8.0)),
+    sync_every=st.integers(7, 60),
+    v_scale=st.floats(0.0, 2.5),
+    with_velocity_limit=st.booleans(),
+)
+def test_property_random_targets_syncs_and_limits(
+    arm: int,
+    seed: int,
+    dt: float,
+    a_range: tuple[float, float],
+    sync_every: int,
+    v_scale: float,
+    with_velocity_limit: bool,
+) -> None:
+    """Random arm, random per-joint acceleration limits, control period and limit set, a
+    moving target and random syncs (q anywhere inside the range, v up to ``v_scale`` times
+    the velocity limit): every tick's command is finite; a moving tick keeps q in range
+    and |v| within the velocity limit; an OK (or STUCK) tick also keeps |v - v_prev| <=
+    a dt; a tick that does not keep it says so (RELAXED, right after a sync); a tick that
+    does not move commands zero."""
+    rng = np.random.default_rng(seed)
+    sc = random_arm(arm)
     model = sc.model
-    acc = qpik.AccelerationLimit(model, rng.uniform(1.0, 30.0, model.nv))
-    vel = sc.limits[1]
+    lo_a, span = a_range
+    acc = qpik.AccelerationLimit(model, rng.uniform(lo_a, lo_a * (1.0 + span), model.nv))
+    limits = [*sc.limits, acc] if with_velocity_limit else [sc.limits[0], acc]
     vmax = np.full(model.nv, np.inf)
-    vmax[np.asarray(vel.indices)] = vel.limit
-    ctrl = qpik.Controller(model, tasks=sc.tasks, limits=[*sc.limits, acc], q0=sc.q0)
+    if with_velocity_limit:
+        vel = sc.limits[1]
+        vmax[np.asarray(vel.indices)] = vel.limit
+    ctrl = qpik.Controller(model, tasks=sc.tasks, limits=limits, q0=sc.q0)
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    dt = 0.01
     v_prev = np.zeros(model.nv)
     synced = False
-    for k in range(300):
+    for k in range(160):
         sc.move(k * dt)
-        if k % 40 == 39:
-            q = rng.uniform(lo + 0.02 * (hi - lo), hi - 0.02 * (hi - lo))
-            v_prev = rng.uniform(-2, 2, model.nv) * np.where(np.isfinite(vmax), vmax, 1.0)
+        if k % sync_every == sync_every - 1:
+            q = rng.uniform(lo, hi)
+            v_prev = rng.uniform(-v_scale, v_scale, model.nv) * np.where(
+                np.isfinite(vmax), vmax, 1.0
+            )
             ctrl.sync(q, v=v_prev)
             synced = True
         r = ctrl.step(dt=dt)
@@ -407,10 +432,13 @@ def test_property_random_targets_syncs_and_limits(seed: int) -> None:
             assert (np.abs(r.velocity) <= vmax + TOL).all()
             assert (r.q >= lo - TOL).all()
             assert (r.q <= hi + TOL).all()
-        if r.status is Status.OK:
-            assert (np.abs(r.velocity - v_prev) <= acc.max_acceleration * dt + TOL).all()
+            if r.status in (Status.OK, Status.STUCK):
+                step = np.abs(r.velocity - v_prev) - acc.max_acceleration * dt
+                assert step.max() <= TOL, (k, r.status, step.max())
+            else:
+                assert r.status is Status.RELAXED, (k, r.status, r.message)
+                assert synced, (k, r.message)
         else:
-            assert r.status in (Status.RELAXED, Status.STUCK), r.status
-            assert r.status is Status.STUCK or synced
+            assert np.all(r.velocity == 0.0), (k, r.status)
         synced = False
         v_prev = np.asarray(r.velocity).copy()

@@ -751,7 +751,7 @@ def test_tick_step_checks_its_arguments() -> None:
     )
     q_t = np.zeros(sc.model.nq)
     with pytest.raises(ValueError, match=r"before Tick\.bind"):
-        fresh.step(np.zeros(nv), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)
+        fresh.step(np.zeros(nv), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6, np.zeros(0))
     with pytest.raises(ValueError, match="n = 3"):
         fresh.bind(w.ws, w.iw, w.lay, native.DenseQP(3))
     with pytest.raises(TypeError):
@@ -762,8 +762,10 @@ def test_tick_step_checks_its_arguments() -> None:
         fresh.bind(w.ws, w.iw, bad_lay, native.DenseQP(nv))
     fresh.bind(w.ws, w.iw, w.lay, native.DenseQP(nv))
     with pytest.raises(TypeError):
-        fresh.step(np.zeros(nv, dtype=np.float32), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)
+        fresh.step(
+            np.zeros(nv, dtype=np.float32), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6, np.zeros(0)
+        )
     with pytest.raises(ValueError):
-        fresh.step(np.zeros(nv + 1), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)
+        fresh.step(np.zeros(nv + 1), q_t, 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6, np.zeros(0))
     with pytest.raises(ValueError, match="q_target"):
-        fresh.step(np.zeros(nv), np.zeros(2), 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6)
+        fresh.step(np.zeros(nv), np.zeros(2), 100.0, 0.0, 0.0, 0.01, 1e-12, 1e-6, np.zeros(0))

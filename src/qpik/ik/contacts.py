@@ -148,6 +148,11 @@ class Contact(mink.Task):
 
     # ------------------------------------------------------------------ rows
 
+    def anchor_pose(self, configuration: mink.Configuration) -> mink.SE3:
+        """The held pose ``T_world_anchor``; anchored where the frame is at
+        ``configuration`` when not anchored yet (as the first evaluation does)."""
+        return self._anchored(configuration)
+
     def _anchored(self, configuration: mink.Configuration) -> mink.SE3:
         if self._anchor is None:
             self._anchor = configuration.get_transform_frame_to_world(

@@ -269,15 +269,7 @@ class Controller:
         # The whole usual tick in one native call: the primary is qpik's own solver, every
         # task and limit is assembled natively, and a committed q needs neither the clamp
         # nor the model's equality constraints (mj_makeConstraint) after the kinematics.
-        self._one_call = (
-            isinstance(backends[0], NativeBackend)
-            and qp.one_call
-            and not self._clamp_needed
-            and not self._neq
-            and self._hierarchy is None
-        )
-        if self._one_call and isinstance(backends[0], NativeBackend):
-            qp.bind_native(backends[0].make_solver())
+        self._one_call = self._bind_one_call(qp)
         self._v_shape = (nv,)
         self._no_rows, self._no_rhs = np.zeros((0, nv)), np.zeros(0)
         self._ranges = (self._lim_qadr, self._lim_lo, self._lim_hi)
@@ -444,7 +436,7 @@ class Controller:
             if self._one_call:
                 v_one = np.empty(self._v_shape)
                 code, iters, solve_time, v_norm2, active = qp.step_native(
-                    dt, self.damping, v_one, self._tol2, self.bound_tol
+                    dt, self.damping, v_one, self._tol2, self.bound_tol, self._v_prev
                 )
             else:
                 qp.assemble(dt, self.damping, self._v_prev)
@@ -464,7 +456,7 @@ class Controller:
                 qp,
                 v_one,
                 v_norm2,
-                Status.OK,
+                Status.RELAXED if qp.command_relaxed else Status.OK,
                 dt,
                 t_start,
                 overrun,
@@ -560,6 +552,24 @@ class Controller:
         self._primary = self._backends[0].bind(qp)
         self._telemetry = qp.telemetry
         self._r_task = qp.r[: qp.task_rows]
+        self._one_call = self._bind_one_call(qp)
+
+    def _bind_one_call(self, qp: Assembler) -> bool:
+        """Whether ``qp``'s ticks run in one native call (then bound to a solver): the
+        primary is qpik's own solver, every task and limit is assembled natively, and a
+        committed q needs neither the clamp nor the model's equality constraints
+        (mj_makeConstraint) after the kinematics."""
+        primary = self._backends[0]
+        one = (
+            isinstance(primary, NativeBackend)
+            and qp.one_call
+            and not self._clamp_needed
+            and not self._neq
+            and self._hierarchy is None
+        )
+        if one and isinstance(primary, NativeBackend):
+            qp.bind_native(primary.make_solver())
+        return one
 
     def _solve_fast(self) -> tuple[np.ndarray | None, BackendResult | None, float]:
         """The primary backend's bound solve and the one-pass check of its answer: (the

@@ -49,7 +49,9 @@ from ..._errors import InvalidInput, ModelMismatch
 from ...model.frames import FRAME_KINDS, kind_info
 from ..collision import CollisionRows, fast_rows
 from ..limits import command_bounds_of
+from ..support import SupportPolygonLimit
 from . import kernels as _k
+from .native_rows import CommandBounds, ContactRows, SupportRows, native_contacts
 from .rows import RangeRows, one_sided
 from .terms import (
     _AccelerationTerm,
@@ -63,9 +65,6 @@ from .terms import (
     _RowTerm,
 )
 from .workspace import POSTURE_GIVEN, POSTURE_NONE, POSTURE_PLAIN, Workspace
-
-_GIVE_TOL = 1e-9
-"""A bound from the previous command counts as giving way beyond this [rad/s or m/s]."""
 
 
 @dataclass(frozen=True)
@@ -174,8 +173,11 @@ class Assembler:
 
         # Equality constraints (exact tasks).
         self._eq_terms: list[tuple[Any, slice]] = []
+        # Active contacts alone: their rows are the tick kernel's (after the workspace).
+        self._contact_rows: ContactRows | None = None
+        native_eq = native_contacts(self.constraints)
         p = 0
-        for i, task in enumerate(self.constraints):
+        for i, task in enumerate(() if native_eq else self.constraints):
             label = f"constraints[{i}] ({type(task).__name__})"
             if not isinstance(task, mink.Task):
                 raise InvalidInput(f"{label}: expected a mink.Task, got {type(task).__name__}")
@@ -193,8 +195,14 @@ class Assembler:
         self.limit_violation = False
         self.position_margin = np.inf
         self._setup_limits(model)
+        if native_eq:
+            self._contact_rows = ContactRows(self.constraints, configuration, self._tick)
+            self.A, self.b = self._contact_rows.A, self._contact_rows.b
+            self._eq_terms = list(self._contact_rows.terms)
         self.finite_flag_is_complete = not (
-            self._other_terms or self._has_dynamic_rows or self.A is not None
+            self._other_terms
+            or self._has_dynamic_rows
+            or (self.A is not None and self._contact_rows is None)
         )
         """Without dense task terms, general limit rows or equality rows, the kernel's own
         finiteness flag (``finite``) covers the whole QP (see :meth:`is_finite`)."""
@@ -222,6 +230,8 @@ class Assembler:
         self._ball_limits: list[tuple[Any, int]] = []
         # Limits that bound v from the previous command: (limit, its command_bounds).
         self._command_limits: list[tuple[Any, Any]] = []
+        # The first support polygon's rows are the kernel's (in the fixed rows).
+        self._support: SupportPolygonLimit | None = None
         # Floating bases with a linear-velocity limit: (base body, first dof, limit [m/s]).
         self._free_lin: list[tuple[int, int, np.ndarray]] = []
         for i, limit in enumerate(self.limits):
@@ -241,6 +251,8 @@ class Assembler:
                 self._setup_free(limit, label)
             elif (bounds := command_bounds_of(limit)) is not None:
                 self._command_limits.append((limit, bounds))
+            elif isinstance(limit, SupportPolygonLimit) and self._support is None:
+                self._support = limit
             else:
                 lm = getattr(limit, "model", None)
                 if isinstance(lm, mujoco.MjModel) and (lm.nq != model.nq or lm.nv != nv):
@@ -255,7 +267,6 @@ class Assembler:
         assembly (``docs/acceleration.md``); empty when every bound held."""
         self.command_message = ""
         """What gave way at the last assembly, for the tick's message ("" when nothing)."""
-        self._brake_cache: tuple[Any, ...] | None = None
         self.uses_previous_command = bool(self._command_limits or self._prev_terms)
         """Some limit bounds ``v`` from the previous command (``assemble``'s ``v_prev``)."""
         self.position_box_dofs = self._pos_dofs
@@ -272,6 +283,27 @@ class Assembler:
         gain_full[self._pos_dofs] = self._pos_gain
         self._layout_workspace()
         w = self.workspace
+        self._cmd = (
+            CommandBounds(
+                self._command_limits,
+                model,
+                self._tick,
+                pos_dofs=self._pos_dofs,
+                pos_gain=self._pos_gain,
+                qpos_address=self.qpos_address,
+                pos_hi=w.pos_hi,
+                pos_lo=w.pos_lo,
+                vel_hi=w.vel_max,
+            )
+            if self._command_limits
+            else None
+        )
+        n_free = 6 * len(self._free_lin)
+        self._support_rows = (
+            SupportRows(self._support, model, self._tick, w.G_fixed[n_free:], w.h_fixed[n_free:])
+            if self._support is not None
+            else None
+        )
         w.pos_hi[:] = pos_hi
         w.pos_lo[:] = pos_lo
         w.pos_gain[:] = gain_full
@@ -290,7 +322,7 @@ class Assembler:
         self._direct_rows: list[CollisionRows] = []
         generic = self._generic_limits
         direct = all(isinstance(g, CollisionRows) for g in generic)
-        if generic and direct and not (self._ball_limits or self._free_lin):
+        if generic and direct and not (self._ball_limits or self._free_lin or self._support):
             m = sum(g.m for g in generic)
             self._direct_G, self._direct_h = np.zeros((m, nv)), np.full(m, np.inf)
             row = 0
@@ -298,8 +330,8 @@ class Assembler:
                 g.adopt(self._direct_G[row : row + g.m], self._direct_h[row : row + g.m])
                 row += g.m
             self._direct_rows = generic
-        if self._free_lin and not self._has_dynamic_rows:
-            # The only rows: the same arrays every tick (the kernel rewrites G in place).
+        if (self._free_lin or self._support) and not self._has_dynamic_rows:
+            # The only rows: the same arrays every tick (the kernel rewrites them in place).
             self.G, self.h = w.G_fixed, w.h_fixed
 
     def _layout_workspace(self) -> None:
@@ -317,7 +349,8 @@ class Assembler:
             nv=nv,
             k=k,
             task_rows=self.task_rows,
-            n_fixed_rows=6 * len(self._free_lin),
+            n_fixed_rows=6 * len(self._free_lin)
+            + (SupportRows.row_count(self._support) if self._support is not None else 0),
             n_frames=nf,
             com_row=6 * nf if com is not None else None,
             posture_mode=mode,
@@ -352,6 +385,7 @@ class Assembler:
             posture.adopt(w.posture_d2, w.posture_coef)
             posture.term.error = w.posture_error
         self._no_target = np.zeros(self._model.nq)
+        self._zero_v = np.zeros(nv)
         # The usual tick in one native call: the core frames' and the CoM's Jacobians
         # through MuJoCo's C API, then the assembly (kernels.Tick).
         self._tick = _k.Tick(
@@ -612,6 +646,12 @@ class Assembler:
             core.gather(False)
         if self._core_com is not None:
             self._core_com.gather(False)
+        if self._contact_rows is not None:
+            self._contact_rows.sync_anchors()
+        if self._support_rows is not None:
+            self._support_rows.sync()
+        if self._cmd is not None and self._cmd.native:
+            self._cmd.refresh()
         posture = self._core_posture
         q_target = self._no_target
         post_lm = 0.0
@@ -627,9 +667,11 @@ class Assembler:
         dt: float,
         damping: float,
         v_prev: np.ndarray | None,
+        native_relaxed: int = -1,
     ) -> float:
         """The bookkeeping after the kernel: flags, the return into range, the bounds
-        from the previous command and the general rows."""
+        from the previous command (unless the kernel applied them: ``native_relaxed`` is
+        then the count of dofs where they gave way) and the general rows."""
         self.c_norm2 = c_norm2
         self.regularization = mu
         self.position_margin = margin
@@ -639,8 +681,16 @@ class Assembler:
             self._return_to_range()
         if self.command_relaxed or self.command_message:
             self.command_relaxed, self.command_message = (), ""
-        if self._command_limits:
-            self._command_bounds(dt, v_prev)
+        cmd = self._cmd
+        if cmd is not None:
+            if native_relaxed < 0:  # the kernel did not apply them
+                self.command_relaxed, self.command_message = cmd.apply(
+                    self.lb, self.ub, self._data.qpos, v_prev, dt, margin
+                )
+            elif native_relaxed:
+                self.command_relaxed, self.command_message = cmd.message(cmd.relaxed_mask)
+        if self._support_rows is not None:
+            self._support_rows.publish()
         if self._has_dynamic_rows:
             self._general_rows(dt)
         return float(mu - damping)
@@ -648,13 +698,14 @@ class Assembler:
     @property
     def one_call(self) -> bool:
         """The whole tick fits one native call (:meth:`step_native`): every task and
-        limit is one the kernel assembles (no Python-side dense terms, general rows,
-        previous-command bounds or equality rows)."""
+        limit is one the kernel assembles (no Python-side dense terms or general rows; of
+        the bounds from the previous command only one acceleration limit; of the exact
+        constraints only contacts)."""
         return not (
             self._other_terms
-            or self._command_limits
+            or (self._cmd is not None and not self._cmd.native)
             or self._has_dynamic_rows
-            or self.A is not None
+            or (self.A is not None and self._contact_rows is None)
         )
 
     def bind_native(self, qp: Any) -> None:
@@ -663,7 +714,13 @@ class Assembler:
         self._tick.bind(w.ws, w.iw, w.lay, qp)
 
     def step_native(
-        self, dt: float, damping: float, out: np.ndarray, tol2: float, bound_tol: float
+        self,
+        dt: float,
+        damping: float,
+        out: np.ndarray,
+        tol2: float,
+        bound_tol: float,
+        v_prev: np.ndarray | None = None,
     ) -> tuple[int, int, float, float, int]:
         """Assemble, solve, check and, when all of that succeeds, integrate the data's
         configuration by ``out * dt`` and update its kinematics, in one native call
@@ -675,6 +732,7 @@ class Assembler:
             out: Receives the checked command (nv,) [rad/s or m/s] (clipped into the box).
             tol2: Largest accepted ``|x - clip(x)|^2`` of the solver's answer.
             bound_tol: Largest accepted row excess (absolute, or relative to ``max |h|``).
+            v_prev: The previous command (nv,) for the acceleration limit; None: zero.
 
         Returns:
             ``(code, iterations, solve time [s], |out|^2, active constraints)``; code 0: the
@@ -683,100 +741,13 @@ class Assembler:
             is unchanged and the assembled QP is in place, as after :meth:`assemble`.
         """
         q_target, post_lm, mu, scale = self._prepare(dt, damping)
-        code, mu, c_norm2, margin, iters, solve_time, norm2, active = self._tick.step(
-            out, q_target, scale, mu, post_lm, dt, tol2, bound_tol
-        )
-        self._finish(mu, c_norm2, margin, dt, damping, None)
-        return code, iters, solve_time, norm2, active
-
-    def _command_bounds(self, dt: float, v_prev: np.ndarray | None) -> None:
-        """Intersect the velocity box with the bounds of the limits that read the
-        previous command, and their braking bounds near the position limits. Where they
-        conflict, they give way in a fixed order (``docs/acceleration.md``): the bound
-        from the previous command first, then the braking bound, never the position or
-        velocity box; the dof is then pinned at the nearest value the rest allows."""
         if v_prev is None:
-            v_prev = np.zeros(self.nv)
-        lb, ub = self.lb, self.ub
-        relaxed = np.zeros(self.nv, dtype=bool)
-        for limit, bounds in self._command_limits:
-            brake = getattr(limit, "braking_acceleration", None)
-            if brake is not None and len(self._pos_dofs):
-                self._braking_bounds(np.asarray(brake, dtype=float), dt)
-            lo, hi = bounds(v_prev, dt)
-            # The bound from the previous command gives way to the box (and braking).
-            if (lo - ub).max() > _GIVE_TOL or (lb - hi).max() > _GIVE_TOL:
-                relaxed |= (lo > ub + _GIVE_TOL) | (hi < lb - _GIVE_TOL)
-            np.maximum(lb, np.minimum(lo, ub), out=lb)
-            np.minimum(ub, np.maximum(hi, lb), out=ub)
-        if relaxed.any():
-            dofs = np.flatnonzero(relaxed)
-            self.command_relaxed = tuple(int(d) for d in dofs)
-            m = self._model
-            names = [repr(m.joint(int(m.dof_jntid[d])).name or f"dof {d}") for d in dofs[:5]]
-            more = " ..." if len(dofs) > 5 else ""
-            self.command_message = (
-                "the acceleration bound gave way to the braking, position or velocity "
-                "bounds on "
-                f"{', '.join(names)}{more} (pinned at the nearest allowed velocity)"
-            )
-
-    def _braking_bounds(self, decel: np.ndarray, dt: float) -> None:
-        """Toward each position limit, ``|v| <= braking_speed(distance, a, dt)``
-        (the numbers of :func:`qpik.ik.acceleration.braking_speed`, its per-dof factors
-        cached); it gives way to the box (a joint beyond its range returns as the box
-        says)."""
-        key = (id(decel), dt)
-        cache = self._brake_cache
-        if cache is None or cache[0] != key:
-            a_all = decel[self._pos_dofs]
-            sel = np.flatnonzero(np.isfinite(a_all))
-            a, g = a_all[sel], self._pos_gain[sel]
-            dofs = self._pos_dofs[sel]
-            margin = np.tile(np.maximum(1.0 - g, 0.0) / g * a * dt * dt, 2)  # both sides
-            cache = (
-                key,
-                dofs,
-                self.qpos_address[dofs],
-                self.workspace.pos_hi[dofs].copy(),
-                self.workspace.pos_lo[dofs].copy(),
-                margin,
-                np.tile(2.0 * a, 2),
-                np.tile(0.5 * a * dt, 2),
-                np.tile(a * dt, 2),
-                np.tile(g / dt, 2),
-                np.empty(2 * len(dofs)),
-                np.empty(2 * len(dofs)),
-                # Beyond this distance from every limit braking allows the velocity limit.
-                float(
-                    np.max(
-                        np.maximum(1.0 - g, 0.0) / g * a * dt * dt
-                        + (self._vel_hi[dofs] + 0.5 * a * dt) ** 2 / (2.0 * a),
-                        initial=-np.inf,
-                    )
-                ),
-            )
-            self._brake_cache = cache
-        _, dofs, qadr, hi, lo, margin, two_a, half, a_dt, g_dt, D, E, far = cache
-        n = len(dofs)
-        if not n or self.position_margin >= far:
-            return  # every joint far enough from its limits to stop from full speed
-        q = self._data.qpos[qadr]
-        np.subtract(hi, q, out=D[:n])
-        np.subtract(q, lo, out=D[n:])
-        np.maximum(D, 0.0, out=D)
-        np.multiply(D, g_dt, out=E)  # a speed the next tick can cancel outright
-        np.minimum(E, a_dt, out=E)
-        D -= margin
-        np.maximum(D, 0.0, out=D)
-        D *= two_a
-        np.sqrt(D, out=D)
-        D -= half
-        np.maximum(D, E, out=D)
-        lb, ub = self.lb, self.ub
-        lo_d, hi_d = lb[dofs], ub[dofs]
-        ub[dofs] = np.minimum(hi_d, np.maximum(D[:n], lo_d))
-        lb[dofs] = np.maximum(lo_d, np.minimum(-D[n:], ub[dofs]))
+            v_prev = self._zero_v
+        code, mu, c_norm2, margin, iters, solve_time, norm2, active, relaxed = self._tick.step(
+            out, q_target, scale, mu, post_lm, dt, tol2, bound_tol, v_prev
+        )
+        self._finish(mu, c_norm2, margin, dt, damping, v_prev, relaxed)
+        return code, iters, solve_time, norm2, active
 
     def _return_to_range(self) -> None:
         """Outside the range the position bound can demand more than the velocity limit
@@ -835,8 +806,8 @@ class Assembler:
 
     def assemble_equalities(self, dt: float) -> None:
         """Fill ``A`` and ``b`` (velocity units) from the exact constraints."""
-        if self.A is None or self.b is None:
-            return
+        if self.A is None or self.b is None or self._contact_rows is not None:
+            return  # none, or the kernel's
         for term, s in self._eq_terms:
             J, e = term.jacobian_error()
             self.A[s] = J

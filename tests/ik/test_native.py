@@ -450,6 +450,8 @@ def _random_qp(rng: np.random.Generator, kind: str):
     n = int(rng.integers(1, 61))
     m = int(rng.integers(0, 41)) if kind != "bounds" else 0
     p = int(rng.integers(1, min(n, 6) + 1)) if kind == "equality" else 0
+    if kind == "equality_inside":  # many rows, every inequality inactive at the optimum
+        p = int(rng.integers(1, min(n, 14) + 1))
     M = rng.normal(size=(n, n))
     H = M @ M.T + 1e-3 * np.eye(n)
     c = rng.normal(size=n) * 10 ** rng.uniform(-2, 2)
@@ -470,10 +472,14 @@ def _random_qp(rng: np.random.Generator, kind: str):
         h[1] = h[0]
     A = rng.normal(size=(p, n))
     b = A @ rng.uniform(-0.05, 0.05, n) if p else np.zeros(0)
+    if kind == "equality_inside":  # DenseQP's range-space step alone solves these
+        lb, ub, h = lb - 1e3, ub + 1e3, h + 1e3
     return H, c, lb, ub, G, h, A, b
 
 
-@pytest.mark.parametrize("kind", ["bounds", "rows", "equality", "degenerate", "unbounded_sides"])
+@pytest.mark.parametrize(
+    "kind", ["bounds", "rows", "equality", "equality_inside", "degenerate", "unbounded_sides"]
+)
 def test_random_qps_agree_with_daqp(kind: str) -> None:
     rng = np.random.default_rng(abs(hash(kind)) % 2**32)
     worst, solved, infeasible = 0.0, 0, 0

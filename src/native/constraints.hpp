@@ -1,7 +1,7 @@
 // Kernels of the constraints the one-call tick assembles besides the tasks: the support
 // polygon's rows (qpik/ik/support.py), and the velocity box's bounds from the previous
-// command with braking near the position limits (qpik/ik/qp/assembler.py,
-// Assembler._command_bounds and _braking_bounds). Same formulas and the same order of
+// command with braking near the position limits (qpik/ik/qp/native_rows.py,
+// CommandBounds.apply). Same formulas and the same order of
 // operations as the Python they replace (tests compare them); arrays are checked by the
 // bindings (tick.cpp) before these run.
 #pragma once

@@ -227,3 +227,51 @@ def test_tick_set_functions_check_their_arguments() -> None:
             np.zeros((4, 2)),
             np.zeros(2),
         )
+
+
+def test_body_geom_and_point_contacts_equal_the_python_rows() -> None:
+    """Contacts on a body, a geom and a point contact on a site (mixed kinds, 6 + 6 + 3
+    rows) with a support polygon of a sole and a point: the kernel's rows equal
+    ``Contact.compute_*`` and ``compute_qp_inequalities`` while the hands move."""
+    robot = qpik.load_robot("humanoid")
+    model = robot.model
+    left = qpik.Contact("left_ankle_roll_link", frame_type="body", sole=(0.18, 0.07))
+    right = qpik.Contact("right_foot", frame_type="geom", sole=(0.16, 0.06))
+    hand = qpik.Contact("left_hand", frame_type="site", point=True, gain=0.5)
+    support = qpik.SupportPolygonLimit([left, right, hand], margin=0.01)
+    reach = qpik.FrameTask("right_hand", "site", position_cost=1.0, orientation_cost=0.0)
+    posture = qpik.PostureTask(model, cost=1e-2)
+    q0 = model.key("stand").qpos.copy()
+    posture.set_target(q0)
+    ctrl = qpik.Controller(
+        robot,
+        tasks=[reach, posture],
+        constraints=[left, right, hand],
+        limits=[*qpik.default_limits(model), support],
+        q0=q0,
+    )
+    assert ctrl.one_call
+    T0 = ctrl.configuration.get_transform_frame_to_world("right_hand", "site")
+    for k in range(120):
+        T = mink.SE3.from_translation(
+            0.1 * np.array([np.sin(0.05 * k), 0.0, 0.5 * np.cos(0.03 * k)])
+        )
+        reach.set_target(T @ T0)
+        ctrl._qp._contact_rows.sync_anchors()
+        A_ref, b_ref, G_ref, h_ref = _reference_rows(ctrl, DT)
+        r = ctrl.step(dt=DT)
+        assert r.status in (Status.OK, Status.STUCK), r.message
+        qp = ctrl._qp
+        assert qp.A.shape == (15, model.nv)
+        np.testing.assert_allclose(qp.A, A_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(qp.b, b_ref, rtol=0, atol=1e-10)
+        n = len(G_ref)
+        assert n >= 3
+        rows = qp._support_rows
+        G = qp.workspace.G_fixed[-rows._hull.shape[0] :]
+        h = qp.workspace.h_fixed[-rows._hull.shape[0] :]
+        np.testing.assert_allclose(G[:n], G_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(h[:n], h_ref, rtol=1e-12, atol=1e-12)
+    # The point contact held within the issue's 0.1 mm (gain 0.5: half the drift of a
+    # tick's linearization is closed the next tick).
+    assert np.abs(qp.constraint_errors()[2]).max() < 1e-4

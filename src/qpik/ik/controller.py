@@ -541,7 +541,7 @@ class Controller:
     def _follow_active_constraints(self) -> None:
         """Rebuild the assembly when a switchable constraint (``qpik.Contact``) was
         activated or released since the last tick (the backends are bound anew)."""
-        now = tuple(bool(c.active) for c in self._switchable)
+        now = tuple([bool(c.active) for c in self._switchable])
         if now == self._active_set:
             return
         self._active_set = now

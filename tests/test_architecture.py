@@ -1,6 +1,6 @@
 """The package's layers, checked from its source (docs/architecture.md describes them).
 
-Imports point one way, base <- model <- kinematics <- ik <- experiment <- cli, with no
+Imports point one way, base <- model <- kinematics <- ik <- experiment <- viewer <- cli, with no
 cycle (kinematics may use the model layer's frame lookup; ik may use kinematics, never the
 reverse); the
 concepts the architecture gives one owner are defined once.
@@ -24,8 +24,9 @@ LAYERS = {
     "kinematics": 2,
     "ik": 3,
     "experiment": 4,
-    "cli": 5,
-    "facade": 6,
+    "viewer": 5,
+    "cli": 6,
+    "facade": 7,
 }
 """Rank of each layer: a module may import only from layers of lower or equal rank."""
 
@@ -42,7 +43,7 @@ def _layer(module: str) -> str:
     if len(parts) == 1 or parts[1] in ("__main__",):
         return "facade"
     top = parts[1]
-    if top in ("model", "kinematics", "ik", "experiment", "cli"):
+    if top in ("model", "kinematics", "ik", "experiment", "viewer", "cli"):
         return top
     return "base"  # _errors, _status, _gl: imported by every layer
 

@@ -99,20 +99,6 @@ def test_bad_mode_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert "Traceback" not in err
 
 
-def test_viewer_without_a_display_says_so_and_runs_headless(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    code = cli.main(
-        ["run", "planar_2link_reach", "--viewer", "--out", str(tmp_path), "--duration", "1.5"]
-    )
-    assert code == 0
-    _, err = capsys.readouterr()
-    assert "--viewer: no display found" in err
-    assert (tmp_path / "metrics.json").is_file()
-
-
 def test_specs_lists_every_shipped_spec(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["specs"]) == 0
     out, _ = capsys.readouterr()
@@ -133,7 +119,7 @@ def test_validate_ok(capsys: pytest.CaptureFixture[str]) -> None:
     assert "modes: kinematic, physics" in out
 
 
-@pytest.mark.parametrize("command", ["run", "validate", "specs"])
+@pytest.mark.parametrize("command", ["run", "validate", "specs", "serve"])
 def test_help_texts(command: str, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main([command, "--help"])
@@ -141,9 +127,13 @@ def test_help_texts(command: str, capsys: pytest.CaptureFixture[str]) -> None:
     out, _ = capsys.readouterr()
     assert len(out) > 200
     if command == "run":
-        for option in ("--out", "--mode", "--solver", "--duration", "--video", "--viewer"):
+        for option in ("--out", "--mode", "--solver", "--duration", "--video"):
             assert option in out
         assert "exit with 1 when an acceptance criterion fails" in " ".join(out.split())
+    if command == "serve":
+        for option in ("--port", "--host", "--mode", "--solver", "--paused"):
+            assert option in out
+        assert "loopback" in out
 
 
 def test_top_level_help_lists_the_commands(capsys: pytest.CaptureFixture[str]) -> None:

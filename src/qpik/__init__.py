@@ -79,6 +79,8 @@ from .model.robot import load_model as load_model
 from .model.robot import load_robot as load_robot
 from .model.robot import model_fingerprint as model_fingerprint
 from .model.robot import shipped_models as shipped_models
+from .viewer import ViewerServer as ViewerServer
+from .viewer import serve as serve
 
 __all__ = [
     "AccelerationLimit",
@@ -132,6 +134,7 @@ __all__ = [
     "SupportPolygonLimit",
     "SweepResult",
     "TimeSeries",
+    "ViewerServer",
     "__version__",
     "analyze_frame",
     "analyze_jacobian",
@@ -147,6 +150,7 @@ __all__ = [
     "model_fingerprint",
     "register_backend",
     "run",
+    "serve",
     "shipped_models",
     "solve_ik",
     "solve_pose",

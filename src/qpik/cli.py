@@ -125,9 +125,6 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--video", action="store_true", help="also render video.mp4 offscreen (needs imageio)"
     )
-    p.add_argument(
-        "--viewer", action="store_true", help="show the run in MuJoCo's viewer (needs a display)"
-    )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
 
 
@@ -145,13 +142,70 @@ def _cmd_run(args: argparse.Namespace) -> int:
         duration=args.duration,
         video=args.video,
         progress=not args.quiet,
-        viewer=args.viewer,
     )
     if result.passed:
         return 0
     failed = "; ".join(c.describe() for c in result.failures)
     print(shorten(f"qpik run: acceptance failed: {failed}"), file=sys.stderr)
     return 1
+
+
+def _configure_serve(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Serve an experiment spec to a web browser (viser; pip install 'qpik[viewer]'): the "
+        "robot drawn from its MJCF geoms and updated every control tick in real time, a "
+        "gizmo per frame-task target and a point gizmo for a CoM target (dragging holds "
+        "that task's target; a button puts it back on its trajectory), start / pause / "
+        "step / reset, live task errors and tick times, the status with the last fault, "
+        "and sliders for task costs and gains. Binds to loopback unless --host says "
+        "otherwise. Stop with Ctrl-C."
+    )
+    p.add_argument(
+        "spec", metavar="SPEC", help="spec file (tasks/*.toml) or the name of a shipped spec"
+    )
+    p.add_argument(
+        "--port", type=int, default=8080, help="TCP port (default 8080; 0: any free port)"
+    )
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 serves every "
+        "network interface: anyone who reaches the machine can move the targets)",
+    )
+    from .experiment.spec import Mode
+
+    p.add_argument(
+        "--mode",
+        choices=[m.value for m in Mode],
+        default=None,
+        help="kinematic or physics (default: the spec's mode)",
+    )
+    p.add_argument(
+        "--solver", metavar="NAME", default=None, help="QP backend overriding the spec's"
+    )
+    p.add_argument("--paused", action="store_true", help="start paused (press Start or Step)")
+
+
+@command(
+    "serve",
+    help="serve a spec to a web browser: drag targets, watch the task errors live",
+    configure=_configure_serve,
+)
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from .viewer import serve
+
+    try:
+        serve(
+            args.spec,
+            port=args.port,
+            host=args.host,
+            mode=args.mode,
+            solver=args.solver,
+            autostart=not args.paused,
+        )
+    except KeyboardInterrupt:  # the usual way to stop a server
+        print("qpik serve: stopped", file=sys.stderr)
+    return 0
 
 
 def _configure_validate(p: argparse.ArgumentParser) -> None:

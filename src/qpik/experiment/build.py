@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 from mink.tasks.task import BaseTask
 
-from .._errors import QpikError
+from .._errors import InvalidInput, QpikError
 from ..ik.acceleration import AccelerationLimit, AccelerationTask
 from ..ik.contacts import Contact
 from ..ik.limits import (
@@ -190,6 +190,8 @@ class TaskBinding:
         self.trajectory: Trajectory | None = None
         self.static = True
         self.reference: Any = None
+        self.held = False
+        """The target is held at a value given by :meth:`hold` (the trajectory paused)."""
         model = config.model
         # Posture error: over the dofs the posture task regulates (not the floating base,
         # as in mink's PostureTask, nor dofs given a zero cost).
@@ -235,10 +237,33 @@ class TaskBinding:
         contact: hold or release it by its schedule)."""
         if isinstance(self.task, Contact) and self.spec.release:
             self.task.active = not self.spec.released_at(t)
-        if self.trajectory is None or (self.static and not first):
+        if self.trajectory is None or self.held or (self.static and not first):
             return
         self.reference = self.trajectory.at(t)
         cast(Any, self.task).set_target(self.reference)
+
+    def hold(self, value: Any) -> None:
+        """Set the task's target to ``value`` (a pose or point, as the trajectory gives)
+        and keep it there: :meth:`update` leaves it until :meth:`resume`.
+
+        The value goes through the task's own ``set_target``, so a qpik task refuses a
+        non-finite one (:class:`qpik.InvalidTarget`) and keeps its previous target.
+
+        Raises:
+            InvalidInput: The task has no trajectory (no target to hold).
+        """
+        if self.trajectory is None:
+            raise InvalidInput(f"task {self.spec.name!r} has no target to hold")
+        cast(Any, self.task).set_target(value)
+        self.reference = value
+        self.held = True
+
+    def resume(self, t: float) -> None:
+        """Put the task back on its trajectory at time ``t`` [s] (after :meth:`hold`)."""
+        self.held = False
+        if self.trajectory is not None:
+            self.reference = self.trajectory.at(t)
+            cast(Any, self.task).set_target(self.reference)
 
     def errors(self, config: mink.Configuration) -> list[float]:
         """Scalar errors of the channels of this task at ``config`` (kinematics updated)."""

@@ -37,7 +37,13 @@ from ..ik.acceleration import AccelerationLimit
 from ..ik.controller import Controller
 from ..ik.qp import kernels as _kernels
 from ..model.robot import Robot
-from .build import build_limits, build_support_limit, build_tasks, velocity_limits
+from .build import (
+    TaskBinding,
+    build_limits,
+    build_support_limit,
+    build_tasks,
+    velocity_limits,
+)
 from .plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
 from .report import (
     METRICS_FILE,
@@ -191,6 +197,11 @@ class Experiment:
     def time(self) -> float:
         """Time of the next tick [s]."""
         return self.tick_count * self.dt
+
+    @property
+    def bindings(self) -> list[TaskBinding]:
+        """The tasks with their trajectories, in spec order (``hold`` / ``resume`` a target)."""
+        return self._bindings
 
     @property
     def tasks(self) -> list[BaseTask]:
@@ -442,7 +453,6 @@ def run(
     duration: float | None = None,
     video: bool = False,
     progress: bool = True,
-    viewer: bool = False,
     plots: bool = True,
 ) -> RunResult:
     """Run a spec headless and write its outputs.
@@ -460,7 +470,6 @@ def run(
         duration: Run length [s] overriding the spec's.
         video: Also render an MP4 offscreen.
         progress: Show a progress bar and the summary table (rich, on stderr).
-        viewer: Show the run in MuJoCo's passive viewer (needs a display).
         plots: Write the PNG plots (a sweep of many runs may leave them out: they are
             most of a short run's time).
 
@@ -500,7 +509,7 @@ def run(
             f"[yellow]{spec.name}: control rate {spec.rate:g} Hz is not a divisor of the "
             f"physics rate; running at {1.0 / exp.dt:g} Hz[/yellow]"
         )
-    on_tick, finish_video = _capture(exp, out_dir, video=video, viewer=viewer, console=console)
+    on_tick, finish_video = _capture(exp, out_dir, video=video, console=console)
     started = time.perf_counter()
     if progress:
         ts = _run_with_progress_bar(exp, n, on_tick=on_tick, console=console)
@@ -644,9 +653,9 @@ def _write_outputs(
 
 
 def _capture(
-    exp: Experiment, out: Path, *, video: bool, viewer: bool, console: Any
+    exp: Experiment, out: Path, *, video: bool, console: Any
 ) -> tuple[Callable[[TickRecord], None] | None, Callable[[], Path | None]]:
-    """Per-tick hooks for the video and the viewer, and a finisher returning the video."""
+    """Per-tick hooks for the video, and a finisher returning the video."""
     hooks: list[Callable[[TickRecord], None]] = []
     finishers: list[Callable[[], Path | None]] = []
     if video:
@@ -656,13 +665,6 @@ def _capture(
         if writer is not None:
             hooks.append(writer.on_tick)
             finishers.append(writer.close)
-    if viewer:
-        from .media import open_viewer
-
-        view = open_viewer(exp, console=console)
-        if view is not None:
-            hooks.append(view.on_tick)
-            finishers.append(view.close)
 
     def on_tick(rec: TickRecord) -> None:
         for h in hooks:

@@ -1,4 +1,4 @@
-"""Offscreen MP4 video and the passive viewer for runs.
+"""Offscreen MP4 video of runs (the interactive viewer is ``qpik serve``: ``qpik.viewer``).
 
 Video frames are rendered with :class:`mujoco.Renderer` (EGL or OSMesa when there is no
 display; see :mod:`qpik._gl`) and written with imageio + imageio-ffmpeg (the ``video``
@@ -9,14 +9,11 @@ video and says why.
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
-
-from .._gl import has_display
 
 
 def _camera(model: mujoco.MjModel) -> mujoco.MjvCamera:
@@ -91,48 +88,3 @@ class VideoWriter:
         self._writer.close()
         self._renderer.close()
         return self._path if self.frames else None
-
-
-class _Viewer:
-    """Shows each tick in the passive viewer, paced to real time."""
-
-    def __init__(self, exp: Any, handle: Any) -> None:
-        self._exp = exp
-        self._handle = handle
-        self._start: float | None = None
-
-    def on_tick(self, rec: Any) -> None:
-        if not self._handle.is_running():
-            return
-        now = time.perf_counter()
-        if self._start is None:
-            self._start = now - rec.t
-        ahead = rec.t + self._exp.dt - (now - self._start)
-        if ahead > 0:
-            time.sleep(ahead)
-        with self._handle.lock():
-            self._exp.plant.render_data()
-        self._handle.sync()
-
-    def close(self) -> None:
-        self._handle.close()
-
-
-def open_viewer(exp: Any, *, console: Any) -> _Viewer | None:
-    """Open MuJoCo's passive viewer on the run, or say why it cannot and return None."""
-    if not has_display():
-        console.print(
-            "[yellow]--viewer: no display found (DISPLAY/WAYLAND_DISPLAY unset); "
-            "running headless without the viewer[/yellow]"
-        )
-        return None
-    try:
-        import mujoco.viewer
-
-        model, data = exp.plant.render_data()
-        return _Viewer(exp, mujoco.viewer.launch_passive(model, data))
-    except Exception as err:  # GUI toolkits raise many unrelated types
-        console.print(
-            f"[yellow]--viewer: cannot open the viewer ({err}); running headless[/yellow]"
-        )
-        return None

@@ -1,0 +1,128 @@
+"""The control panel: run buttons, the status, live plots of the task errors and the tick
+time, and sliders for the task costs and gains (shared by every connected browser)."""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from ._session import ControlSession, Snapshot
+
+_HISTORY = 300
+"""Points kept per plot (10 s at the default 30 frames per second)."""
+
+_PALETTE = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6")
+
+
+class Panels:
+    """The GUI of one viewer server.
+
+    Args:
+        server: The ``viser.ViserServer``.
+        session: The control session the buttons and sliders drive.
+        mode: The experiment's mode (shown).
+    """
+
+    def __init__(self, server: Any, session: ControlSession, *, mode: str) -> None:
+        gui = server.gui
+        self._session = session
+        self._mode = mode
+        self._generation = 0
+        with gui.add_folder("Run"):
+            self.start = gui.add_button("Start")
+            self.pause = gui.add_button("Pause")
+            self.step = gui.add_button("Step")
+            self.reset = gui.add_button("Reset")
+            self.resume = gui.add_button("Targets back on their trajectories")
+        self.start.on_click(lambda _: session.start())
+        self.pause.on_click(lambda _: session.pause())
+        self.step.on_click(lambda _: session.step())
+        self.reset.on_click(lambda _: session.reset())
+        self.resume.on_click(lambda _: session.release(None))
+        self.status = gui.add_markdown("starting...")
+        self.warning = gui.add_markdown("")
+        self._t: deque[float] = deque(maxlen=_HISTORY)
+        self._err: deque[np.ndarray] = deque(maxlen=_HISTORY)
+        self._tick: deque[float] = deque(maxlen=_HISTORY)
+        self._view: deque[float] = deque(maxlen=_HISTORY)
+        channels = session.channels
+        with gui.add_folder("Task errors"):
+            self.errors_plot = gui.add_uplot(
+                data=tuple(np.zeros(1) for _ in range(len(channels) + 1)),
+                series=(
+                    {"label": "t [s]"},
+                    *(
+                        {"label": c, "stroke": _PALETTE[i % len(_PALETTE)], "width": 1.5}
+                        for i, c in enumerate(channels)
+                    ),
+                ),
+                scales={"x": {"time": False}},
+                aspect=1.6,
+            )
+        with gui.add_folder("Timing"):
+            self.time_plot = gui.add_uplot(
+                data=(np.zeros(1), np.zeros(1), np.zeros(1)),
+                series=(
+                    {"label": "t [s]"},
+                    {"label": "tick [ms]", "stroke": "#4363d8", "width": 1.5},
+                    {"label": "viewer update [ms]", "stroke": "#f58231", "width": 1.5},
+                ),
+                scales={"x": {"time": False}},
+                aspect=1.6,
+            )
+        self.sliders: list[Any] = []
+        with gui.add_folder("Costs and gains"):
+            for i, tun in enumerate(session.tunables):
+                slider = gui.add_slider(
+                    tun.label,
+                    min=0.0,
+                    max=tun.maximum,
+                    step=tun.maximum / 200.0,
+                    initial_value=tun.value,
+                )
+                slider.on_update(_slider_callback(session, i, slider))
+                self.sliders.append(slider)
+
+    def update(self, snap: Snapshot, *, viewer_time: float, dropped: int, plots: bool) -> None:
+        """Show ``snap``; ``viewer_time`` is the last scene update's wall time [s]."""
+        if snap.generation != self._generation:
+            self._generation = snap.generation
+            self._t.clear()
+            self._err.clear()
+            self._tick.clear()
+            self._view.clear()
+            for slider, tun in zip(self.sliders, self._session.tunables, strict=False):
+                slider.value = tun.value
+        if not self._t or snap.t != self._t[-1]:
+            self._t.append(snap.t)
+            self._err.append(snap.errors)
+            self._tick.append(1e3 * snap.tick_time)
+            self._view.append(1e3 * viewer_time)
+        st = snap.stats
+        state = "running" if snap.running else "paused"
+        self.status.content = (
+            f"**{snap.status.name}** ({state}, {self._mode}, backend `{self._session.backend}`)  \n"
+            f"t = {snap.t:.2f} s, tick {snap.seq}, rate {st.get('rate', 0.0):.0f} / "
+            f"{st['target_rate']:.0f} Hz  \n"
+            f"tick {1e3 * st.get('tick_time_mean', 0.0):.2f} ms mean, "
+            f"viewer update {1e3 * viewer_time:.2f} ms, {dropped} snapshots dropped  \n"
+            f"last fault: {snap.last_fault or 'none'}"
+        )
+        w = self._session.warning
+        warning = f"⚠ {w}" if w else ""
+        if self.warning.content != warning:
+            self.warning.content = warning
+        if plots and len(self._t) > 1:
+            t = np.asarray(self._t)
+            err = np.asarray(self._err)
+            self.errors_plot.data = (t, *(err[:, k] for k in range(err.shape[1])))
+            self.time_plot.data = (t, np.asarray(self._tick), np.asarray(self._view))
+
+
+def _slider_callback(session: ControlSession, index: int, slider: Any) -> Any:
+    def callback(_event: Any) -> None:
+        session.set_value(index, float(slider.value))
+
+    return callback

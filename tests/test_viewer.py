@@ -1,0 +1,418 @@
+"""The web viewer (``qpik serve``, ``qpik.viewer``): the control session, the server's bad
+input, its rate with slow or several browsers, and a real browser dragging the TCP.
+
+The session tests need neither viser nor a browser. The server tests skip without viser
+(``pip install 'qpik[viewer]'``); the browser test also skips without Playwright or a
+system Chromium (``.ci/run`` installs Debian's ``chromium``).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import mink
+import numpy as np
+import pytest
+
+from qpik import cli
+from qpik._errors import InvalidInput, SpecError
+from qpik.experiment.loop import Experiment
+from qpik.experiment.spec import load_spec
+from qpik.viewer import ControlSession, ViewerServer, serve
+
+SPEC = "panda_circle"
+TOLERANCE = 0.002
+"""The spec's acceptance bound on the TCP position error [m] (``max_error.tcp.position``)."""
+
+
+def _wait(predicate: Any, timeout: float = 5.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return bool(predicate())
+
+
+@pytest.fixture
+def session() -> Iterator[ControlSession]:
+    spec = load_spec(SPEC)
+    s = ControlSession(lambda: Experiment(spec), autostart=False)
+    s.start_thread()
+    yield s
+    s.close()
+
+
+def _viser() -> Any:
+    return pytest.importorskip("viser", reason="the viewer needs viser: pip install 'qpik[viewer]'")
+
+
+@pytest.fixture
+def server() -> Iterator[ViewerServer]:
+    _viser()
+    v = serve(SPEC, port=0, block=False, quiet=True)
+    yield v
+    v.stop()
+
+
+# ----------------------------------------------------------------------------------------
+# The control session (no viser needed)
+# ----------------------------------------------------------------------------------------
+
+
+def test_pause_step_reset(session: ControlSession) -> None:
+    time.sleep(0.1)
+    assert session.snapshot.seq == 0  # started paused
+    session.step()
+    assert _wait(lambda: session.snapshot.seq == 1)
+    session.start()
+    assert _wait(lambda: session.snapshot.seq > 20)
+    session.pause()
+    assert _wait(lambda: not session.snapshot.running)
+    seq = session.snapshot.seq
+    time.sleep(0.1)
+    assert session.snapshot.seq == seq
+    session.reset()
+    assert _wait(lambda: session.snapshot.generation == 1)
+    assert session.snapshot.seq == 0
+    assert session.snapshot.t == 0.0
+
+
+def test_drag_holds_the_target_and_resume_puts_it_back(session: ControlSession) -> None:
+    (tcp,) = session.draggables
+    assert tcp.name == "tcp"
+    assert tcp.kind == "pose"
+    session.start()
+    assert _wait(lambda: session.snapshot.seq > 10)
+    p0, q0 = session.snapshot.targets[0]
+    goal = p0 + np.array([0.0, 0.0, 0.05])
+    assert session.drag(0, goal, q0)
+    assert _wait(lambda: session.snapshot.held[0])
+    task = session.exp.tasks[0]
+    np.testing.assert_allclose(task.transform_target_to_world.translation(), goal, atol=1e-12)
+    time.sleep(1.0)  # the circle goes on for the others; this target stays where it was put
+    snap = session.snapshot
+    np.testing.assert_allclose(snap.targets[0][0], goal, atol=1e-12)
+    assert snap.errors[0] < TOLERANCE
+    session.release(0)
+    assert _wait(lambda: not session.snapshot.held[0])
+    b = session.exp.bindings[0]
+    assert b.trajectory is not None
+    expected = b.trajectory.at(session.snapshot.t).translation()
+    np.testing.assert_allclose(session.snapshot.targets[0][0], expected, atol=0.01)
+
+
+@pytest.mark.parametrize(
+    ("position", "wxyz"),
+    [
+        ([math.nan, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0]),
+        ([0.3, math.inf, 0.5], [1.0, 0.0, 0.0, 0.0]),
+        ([0.3, 0.0, 0.5], [math.nan, 0.0, 0.0, 0.0]),
+        ([0.3, 0.0, 0.5], [0.0, 0.0, 0.0, 0.0]),
+        ([0.3, 0.0], [1.0, 0.0, 0.0, 0.0]),
+    ],
+)
+def test_a_non_finite_target_is_ignored_with_a_warning(
+    session: ControlSession, position: list[float], wxyz: list[float]
+) -> None:
+    task = session.exp.tasks[0]
+    before = task.transform_target_to_world.copy()
+    assert not session.drag(0, position, wxyz)
+    session.step()
+    assert _wait(lambda: session.snapshot.seq == 1)
+    snap = session.snapshot
+    assert "tcp: ignored" in snap.warning
+    assert not snap.held[0]
+    np.testing.assert_array_equal(task.transform_target_to_world.wxyz_xyz, before.wxyz_xyz)
+
+
+def test_sliders_go_through_the_validating_setters(session: ControlSession) -> None:
+    labels = [t.label for t in session.tunables]
+    assert labels == [
+        "tcp position_cost",
+        "tcp orientation_cost",
+        "tcp gain",
+        "posture cost",
+        "posture gain",
+    ]
+    task: Any = session.exp.tasks[0]
+    session.set_value(0, 2.5)
+    session.set_value(2, 0.5)
+    session.set_value(1, -1.0)  # refused: the cost is kept
+    session.step()
+    assert _wait(lambda: session.snapshot.seq == 1)
+    np.testing.assert_array_equal(task.cost[:3], 2.5)
+    np.testing.assert_array_equal(task.cost[3:], 0.5)
+    assert task.gain == 0.5
+    assert "tcp orientation_cost: value refused" in session.snapshot.warning
+
+
+def test_snapshots_are_published_not_queued(session: ControlSession) -> None:
+    """Nobody reads: the loop ticks on at the spec's rate, keeping one snapshot."""
+    session.start()
+    time.sleep(1.0)
+    stats = session.stats()
+    assert stats["rate"] == pytest.approx(250.0, rel=0.1)
+    assert stats["tick_time_mean"] < session.dt
+    assert session.snapshot.seq >= 200
+
+
+# ----------------------------------------------------------------------------------------
+# The server (viser)
+# ----------------------------------------------------------------------------------------
+
+
+def test_a_port_in_use_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
+    _viser()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        with pytest.raises(InvalidInput, match=f"port {port} on 127.0.0.1 is not available"):
+            serve(SPEC, port=port, block=False, quiet=True)
+        assert cli.main(["serve", SPEC, "--port", str(port)]) == 2
+    _, err = capsys.readouterr()
+    assert f"qpik serve: error: port {port} on 127.0.0.1 is not available" in err
+    assert "--port" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_failing_spec_gives_the_same_error_as_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _viser()
+    bad = tmp_path / "bad.toml"
+    text = (Path(__file__).parents[1] / "tasks" / f"{SPEC}.toml").read_text()
+    bad.write_text(text.replace("position_cost = 1.0", "postion_cost = 1.0"))
+    assert cli.main(["run", str(bad), "--out", str(tmp_path / "run")]) == 2
+    _, run_err = capsys.readouterr()
+    assert cli.main(["serve", str(bad), "--port", "0"]) == 2
+    _, serve_err = capsys.readouterr()
+    assert "did you mean 'position_cost'" in run_err
+    assert serve_err.replace("qpik serve:", "qpik run:") == run_err
+    assert len(serve_err.strip().splitlines()) == 1
+    with pytest.raises(SpecError, match=r"run\.modes"):  # a mode the spec does not allow
+        serve("humanoid_reach", mode="physics", port=0, block=False, quiet=True)
+
+
+def test_the_server_binds_to_loopback_unless_asked(capsys: pytest.CaptureFixture[str]) -> None:
+    _viser()
+    v = serve(SPEC, port=0, block=False)
+    try:
+        out, _ = capsys.readouterr()
+        assert v.url.startswith("http://127.0.0.1:")
+        assert "not only on loopback" not in out
+    finally:
+        v.stop()
+    v = serve(SPEC, port=0, host="0.0.0.0", block=False)
+    try:
+        out, _ = capsys.readouterr()
+        assert "qpik serve: listening on 0.0.0.0, not only on loopback" in out
+    finally:
+        v.stop()
+
+
+def test_a_browser_input_that_is_not_finite_warns_in_the_panel(server: ViewerServer) -> None:
+    task = server.session.exp.tasks[0]
+    server.session.pause()
+    assert _wait(lambda: not server.session.snapshot.running)
+    before = task.transform_target_to_world.copy()
+    server._on_drag(0, np.array([np.nan, 0.0, 0.4]), np.array([1.0, 0.0, 0.0, 0.0]))
+    assert _wait(lambda: "non-finite" in server.panels.warning.content)
+    time.sleep(0.1)  # the control thread has had time to apply a (wrongly) queued target
+    np.testing.assert_array_equal(task.transform_target_to_world.wxyz_xyz, before.wxyz_xyz)
+    assert not server.session.snapshot.held[0]
+
+
+def test_the_control_rate_is_kept_when_the_viewer_is_slow() -> None:
+    """A viewer frame that takes 0.2 s drops the snapshots in between; ticks stay on time."""
+    _viser()
+    v = ViewerServer(
+        Experiment(load_spec(SPEC)),
+        host="127.0.0.1",
+        port=0,
+        fps=30.0,
+        autostart=True,
+        frame_delay=0.2,
+    )
+    try:
+        time.sleep(2.0)
+        state = v.state()
+    finally:
+        v.stop()
+    ticks = state["snapshot"].seq
+    assert state["rate"] == pytest.approx(250.0, rel=0.1)
+    assert state["frames"] <= 12  # about 2 s / 0.2 s
+    assert state["dropped"] >= ticks - state["frames"] - 10
+    assert state["viewer_time_mean"] >= 0.2
+    assert state["tick_time_mean"] < 1.0 / 250.0
+
+
+def test_two_clients_see_the_same_state_and_one_leaving_changes_nothing(
+    server: ViewerServer,
+) -> None:
+    viser = _viser()
+    from websockets.sync.client import connect
+
+    url = f"ws://127.0.0.1:{server.port}"
+    protocol: Any = f"viser-v{viser.__version__}"
+    a = connect(url, subprotocols=[protocol], max_size=None)
+    b = connect(url, subprotocols=[protocol], max_size=None)
+    # viser counts a browser as connected once it reports its camera, as a page does.
+    import msgspec
+    from viser import _messages
+
+    camera = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0),
+        position=(2.0, 0.0, 1.0),
+        fov=1.0,
+        near=0.01,
+        far=100.0,
+        image_height=480,
+        image_width=640,
+        look_at=(0.0, 0.0, 0.5),
+        up_direction=(0.0, 0.0, 1.0),
+    )
+    for ws in (a, b):
+        ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+    try:
+        assert _wait(lambda: server.state()["clients"] == 2)
+
+        def received(ws: Any, seconds: float) -> int:
+            n = 0
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                try:
+                    ws.recv(timeout=0.1)
+                    n += 1
+                except TimeoutError:
+                    pass
+            return n
+
+        assert received(a, 0.5) > 0
+        assert received(b, 0.5) > 0
+        # Both browsers are sent the one shared scene and panel.
+        assert server.state()["clients"] == 2
+        a.close()
+        assert _wait(lambda: server.state()["clients"] == 1)
+        seq = server.session.snapshot.seq
+        frames = server.frames
+        assert received(b, 1.0) > 10
+        state = server.state()
+        assert state["snapshot"].seq - seq >= 200  # still ticking at 250 Hz
+        assert state["frames"] - frames >= 20  # and still drawing for the other browser
+    finally:
+        a.close()
+        b.close()
+
+
+# ----------------------------------------------------------------------------------------
+# A real browser
+# ----------------------------------------------------------------------------------------
+
+
+def _chromium() -> str:
+    for name in ("chromium", "chromium-browser"):
+        path = shutil.which(name)
+        if path:
+            return path
+    pytest.skip("no system Chromium (apt-get install chromium)")
+
+
+def _project(camera: Any, point: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Pixel of a world ``point`` in a browser's camera (viser's: OpenCV axes)."""
+    R = mink.SO3(np.asarray(camera.wxyz)).as_matrix()
+    p = R.T @ (np.asarray(point) - np.asarray(camera.position))
+    f = 0.5 * size[1] / math.tan(0.5 * camera.fov)
+    return np.array([0.5 * size[0] + f * p[0] / p[2], 0.5 * size[1] + f * p[1] / p[2]])
+
+
+@pytest.mark.slow
+def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
+    _viser()
+    playwright = pytest.importorskip(
+        "playwright.sync_api", reason="the browser test drives Chromium with Playwright"
+    )
+    chromium = _chromium()
+    started = time.monotonic()
+    v = serve(SPEC, port=0, block=False, quiet=True, fps=15.0)
+    size = (1000, 500)
+    try:
+        with playwright.sync_playwright() as pw:
+            browser = pw.chromium.launch(
+                executable_path=chromium,
+                args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"],
+            )
+            page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+            page.goto(v.url, wait_until="commit")
+            assert _wait(lambda: len(v.server.get_clients()) == 1, 20.0)
+            (client,) = v.server.get_clients().values()
+            reported: list[np.ndarray] = []
+            client.camera.on_update(lambda cam: reported.append(np.array(cam.position)))
+            page.wait_for_selector("canvas", timeout=20000)
+            # Look at the TCP from 0.8 m, so the gizmo is large on the screen; the page
+            # may still be setting up its own camera, so ask until it reports ours.
+            p_tcp = v.session.snapshot.targets[0][0]
+            eye = p_tcp + np.array([0.6, -0.6, 0.4])
+            for _ in range(10):
+                client.camera.look_at = p_tcp
+                client.camera.position = eye
+                if _wait(lambda: bool(reported) and np.allclose(reported[-1], eye, atol=1e-3), 2):
+                    break
+            assert np.allclose(reported[-1], eye, atol=1e-3), reported[-1:]
+
+            # The robot is drawn: its links are non-background pixels.
+            shot = tmp_path / "scene.png"
+            page.screenshot(path=str(shot))
+            shutil.copyfile(shot, "/tmp/scene.png")
+            print(f"screenshot at {time.monotonic() - started:.1f} s")
+            import matplotlib.image
+
+            img = np.asarray(matplotlib.image.imread(str(shot)))[..., :3]
+            snap = v.session.snapshot
+            # The hand: the drawn body nearest the TCP (the camera looks at the TCP).
+            body = min(v.scene.bodies, key=lambda b: np.linalg.norm(snap.xpos[b] - p_tcp))
+            u, w = _project(client.camera, snap.xpos[body], size).astype(int)
+            assert 6 <= u < size[0] - 6, (u, w)
+            assert 6 <= w < size[1] - 6, (u, w)
+            patch = img[w - 6 : w + 7, u - 6 : u + 7]
+            background = img[5:25, size[0] // 2 - 10 : size[0] // 2 + 10].reshape(-1, 3).mean(0)
+            assert np.abs(patch - background).max() > 0.1, (u, w, shot)
+
+            # Drag the gizmo's x arrow by 40 px: the target moves and is held there.
+            v.session.pause()
+            assert _wait(lambda: not v.session.snapshot.running)
+            p0, q0 = v.session.snapshot.targets[0]
+            x_axis = mink.SO3(q0).as_matrix()[:, 0]
+            c = _project(client.camera, p0, size)
+            grab = _project(client.camera, p0 + 0.1 * x_axis, size)
+            d = (grab - c) / np.linalg.norm(grab - c)
+            page.mouse.move(*grab)
+            page.mouse.down()
+            for k in range(1, 6):
+                page.mouse.move(*(grab + 8 * k * d))
+                page.wait_for_timeout(50)
+            page.mouse.up()
+            assert _wait(lambda: v.session.snapshot.held[0], 5.0)
+            assert _wait(lambda: np.linalg.norm(v.session.snapshot.targets[0][0] - p0) > 0.02, 5.0)
+            browser.close()
+        v.session.start()
+        moved = v.session.snapshot.targets[0][0]
+        # The end effector follows to within the spec's tolerance in the next second.
+        time.sleep(1.0)
+        v.session.pause()
+        assert _wait(lambda: not v.session.snapshot.running)
+        snap = v.session.snapshot
+        np.testing.assert_allclose(snap.targets[0][0], moved, atol=1e-12)
+        tcp = v.session.exp.controller.configuration.get_transform_frame_to_world("tcp", "site")
+        assert np.linalg.norm(tcp.translation() - moved) < TOLERANCE
+        assert snap.errors[0] < TOLERANCE
+    finally:
+        v.stop()
+    print(f"browser test: {time.monotonic() - started:.1f} s")

@@ -325,6 +325,18 @@ def _chromium() -> str:
     pytest.skip("no system Chromium (apt-get install chromium)")
 
 
+CHROMIUM_ARGS = [
+    # WebGL on the CPU (SwiftShader), in the browser process: no GPU needed, and the
+    # page's first frame comes seconds sooner than with a separate GPU process.
+    "--use-gl=angle",
+    "--use-angle=swiftshader-webgl",
+    "--enable-unsafe-swiftshader",
+    "--in-process-gpu",
+    "--disable-gpu-vsync",
+    "--no-sandbox",  # CI runs as root
+]
+
+
 def _project(camera: Any, point: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """Pixel of a world ``point`` in a browser's camera (viser's: OpenCV axes)."""
     R = mink.SO3(np.asarray(camera.wxyz)).as_matrix()
@@ -342,20 +354,22 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
     chromium = _chromium()
     started = time.monotonic()
     v = serve(SPEC, port=0, block=False, quiet=True, fps=15.0)
-    size = (1000, 500)
+    size = (900, 450)
     try:
         with playwright.sync_playwright() as pw:
             browser = pw.chromium.launch(
                 executable_path=chromium,
-                args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"],
+                args=CHROMIUM_ARGS,
             )
             page = browser.new_page(viewport={"width": size[0], "height": size[1]})
             page.goto(v.url, wait_until="commit")
+            print(f"page requested at {time.monotonic() - started:.1f} s")
             assert _wait(lambda: len(v.server.get_clients()) == 1, 20.0)
             (client,) = v.server.get_clients().values()
             reported: list[np.ndarray] = []
             client.camera.on_update(lambda cam: reported.append(np.array(cam.position)))
             page.wait_for_selector("canvas", timeout=20000)
+            print(f"canvas at {time.monotonic() - started:.1f} s")
             # Look at the TCP from 0.8 m, so the gizmo is large on the screen; the page
             # may still be setting up its own camera, so ask until it reports ours.
             p_tcp = v.session.snapshot.targets[0][0]
@@ -366,6 +380,7 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
                 if _wait(lambda: bool(reported) and np.allclose(reported[-1], eye, atol=1e-3), 2):
                     break
             assert np.allclose(reported[-1], eye, atol=1e-3), reported[-1:]
+            print(f"camera at {time.monotonic() - started:.1f} s")
 
             # The robot is drawn: its links are non-background pixels.
             shot = tmp_path / "scene.png"
@@ -401,6 +416,7 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
             page.mouse.up()
             assert _wait(lambda: v.session.snapshot.held[0], 5.0)
             assert _wait(lambda: np.linalg.norm(v.session.snapshot.targets[0][0] - p0) > 0.02, 5.0)
+            print(f"dragged at {time.monotonic() - started:.1f} s")
             browser.close()
         v.session.start()
         moved = v.session.snapshot.targets[0][0]

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..experiment.spec.schema import CHANNEL_UNITS
 from ._session import ControlSession, Snapshot
 
 _HISTORY = 300
@@ -30,6 +31,7 @@ class Panels:
         self._session = session
         self._mode = mode
         self._generation = 0
+        self._shown: tuple[object, ...] = ()
         with gui.add_folder("Run"):
             self.start = gui.add_button("Start")
             self.pause = gui.add_button("Pause")
@@ -54,7 +56,11 @@ class Panels:
                 series=(
                     {"label": "t [s]"},
                     *(
-                        {"label": c, "stroke": _PALETTE[i % len(_PALETTE)], "width": 1.5}
+                        {
+                            "label": f"{c} {_unit(c)}",
+                            "stroke": _PALETTE[i % len(_PALETTE)],
+                            "width": 1.5,
+                        }
                         for i, c in enumerate(channels)
                     ),
                 ),
@@ -100,6 +106,21 @@ class Panels:
             self._err.append(snap.errors)
             self._tick.append(1e3 * snap.tick_time)
             self._view.append(1e3 * viewer_time)
+        key = (snap.status, snap.running, snap.last_fault, snap.generation)
+        if plots or key != self._shown:
+            self._shown = key
+            self._show_status(snap, viewer_time=viewer_time, dropped=dropped)
+        w = self._session.warning
+        warning = f"⚠ {w}" if w else ""
+        if self.warning.content != warning:
+            self.warning.content = warning
+        if plots and len(self._t) > 1:
+            t = np.asarray(self._t)
+            err = np.asarray(self._err)
+            self.errors_plot.data = (t, *(1e3 * err[:, k] for k in range(err.shape[1])))
+            self.time_plot.data = (t, np.asarray(self._tick), np.asarray(self._view))
+
+    def _show_status(self, snap: Snapshot, *, viewer_time: float, dropped: int) -> None:
         st = snap.stats
         state = "running" if snap.running else "paused"
         self.status.content = (
@@ -110,15 +131,12 @@ class Panels:
             f"viewer update {1e3 * viewer_time:.2f} ms, {dropped} snapshots dropped  \n"
             f"last fault: {snap.last_fault or 'none'}"
         )
-        w = self._session.warning
-        warning = f"⚠ {w}" if w else ""
-        if self.warning.content != warning:
-            self.warning.content = warning
-        if plots and len(self._t) > 1:
-            t = np.asarray(self._t)
-            err = np.asarray(self._err)
-            self.errors_plot.data = (t, *(err[:, k] for k in range(err.shape[1])))
-            self.time_plot.data = (t, np.asarray(self._tick), np.asarray(self._view))
+
+
+def _unit(channel: str) -> str:
+    """The plotted unit of an error channel (errors are plotted x 1000)."""
+    unit = CHANNEL_UNITS.get(channel.rsplit(".", 1)[-1])
+    return f"[m{unit}]" if unit else "[x 1e-3]"
 
 
 def _slider_callback(session: ControlSession, index: int, slider: Any) -> Any:

@@ -26,7 +26,7 @@ from ._panels import Panels
 from ._scene import Scene
 from ._session import ControlSession
 
-_SWITCH_INTERVAL = 2e-4
+_SWITCH_INTERVAL = 1e-3
 """GIL switch interval [s] while a viewer runs (see ``ViewerServer.__init__``)."""
 
 

@@ -1,0 +1,115 @@
+"""Does ``qpik serve`` keep the spec's control rate? Tick time vs the viewer's update time.
+
+Run from the repository root (needs ``pip install '.[viewer]'``):
+
+    python benchmarks/bench_viewer.py                     # panda_circle and humanoid_squat
+    python benchmarks/bench_viewer.py --seconds 10 --clients 2 --specs panda_circle
+
+For each spec: the bare tick time (``Experiment.tick`` in a plain loop, no server), then a
+server on a free loopback port with ``--clients`` stand-in browsers (websocket clients that
+report a camera, as a page does, and read every message) for ``--seconds``; printed from
+the server's own state (``ViewerServer.state()``): the achieved rate against the spec's,
+the tick period's p99, late ticks (more than one period late), the mean tick time, the
+viewer's mean update time, frames drawn and snapshots dropped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from qpik.experiment.loop import Experiment
+from qpik.experiment.spec import load_spec
+from qpik.viewer import serve
+
+
+def bare_tick_time(spec: str, n: int = 500) -> float:
+    exp = Experiment(load_spec(spec))
+    times = []
+    for _ in range(n):
+        t = time.perf_counter()
+        exp.tick()
+        times.append(time.perf_counter() - t)
+    return float(np.mean(times[50:]))
+
+
+def stand_in_browser(port: int, stop: threading.Event) -> threading.Thread:
+    """A websocket client that says it is a viser page and reads everything it is sent."""
+    import msgspec
+    import viser
+    from viser import _messages
+    from websockets.sync.client import connect
+
+    protocol: Any = f"viser-v{viser.__version__}"
+    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[protocol], max_size=None)
+    camera = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0),
+        position=(2.0, 0.0, 1.0),
+        fov=1.0,
+        near=0.01,
+        far=100.0,
+        image_height=480,
+        image_width=640,
+        look_at=(0.0, 0.0, 0.5),
+        up_direction=(0.0, 0.0, 1.0),
+    )
+    ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+
+    def read() -> None:
+        with ws:
+            while not stop.is_set():
+                try:
+                    ws.recv(timeout=0.1)
+                except TimeoutError:
+                    continue
+
+    thread = threading.Thread(target=read, daemon=True)
+    thread.start()
+    return thread
+
+
+def measure(spec: str, *, seconds: float, clients: int) -> dict[str, Any]:
+    v = serve(spec, port=0, block=False, quiet=True)
+    stop = threading.Event()
+    readers = [stand_in_browser(v.port, stop) for _ in range(clients)]
+    try:
+        time.sleep(seconds)
+        state = v.state()
+    finally:
+        stop.set()
+        for r in readers:
+            r.join(2.0)
+        v.stop()
+    return state
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--specs", nargs="+", default=["panda_circle", "humanoid_squat"])
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--clients", type=int, default=1)
+    args = ap.parse_args()
+    print(f"{platform.processor() or platform.machine()}, {platform.python_version()}")
+    header = (
+        f"{'spec':16} {'bare tick':>9} {'rate':>13} {'p99 period':>10} {'late':>5} "
+        f"{'tick':>8} {'viewer':>8} {'frames':>6} {'dropped':>7} clients"
+    )
+    print(header)
+    for spec in args.specs:
+        bare = bare_tick_time(spec)
+        s = measure(spec, seconds=args.seconds, clients=args.clients)
+        print(
+            f"{spec:16} {1e3 * bare:7.3f}ms {s['rate']:6.1f}/{s['target_rate']:4.0f}Hz "
+            f"{1e3 * s['period_p99']:8.2f}ms {int(s['late']):5d} "
+            f"{1e3 * s['tick_time_mean']:6.3f}ms {1e3 * s['viewer_time_mean']:6.2f}ms "
+            f"{s['frames']:6d} {s['dropped']:7d} {s['clients']}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -122,3 +122,27 @@ def test_limits_turned_off_are_left_out() -> None:
     vmax = velocity_limits(spec, robot)
     assert vmax == {}
     assert [type(x) for x in build_limits(spec, robot, vmax)] == [mink.ConfigurationLimit]
+
+
+def test_a_held_target_stays_until_resumed_and_a_bad_one_is_refused() -> None:
+    """``TaskBinding.hold`` / ``resume``: the viewer's override of a trajectory."""
+    exp = qpik.Experiment(qpik.load_spec("panda_circle"))
+    tcp = exp.bindings[0]
+    assert tcp.trajectory is not None
+    exp.tick()
+    held = mink.SE3.from_translation(np.array([0.4, 0.1, 0.5]))
+    tcp.hold(held)
+    for _ in range(50):
+        exp.tick()
+    assert tcp.held
+    np.testing.assert_array_equal(tcp.task.transform_target_to_world.wxyz_xyz, held.wxyz_xyz)
+    with pytest.raises(qpik.InvalidTarget):
+        tcp.hold(mink.SE3.from_translation(np.array([np.nan, 0.0, 0.5])))
+    np.testing.assert_array_equal(tcp.task.transform_target_to_world.wxyz_xyz, held.wxyz_xyz)
+    tcp.resume(exp.time)
+    assert not tcp.held
+    expected = tcp.trajectory.at(exp.time).wxyz_xyz
+    np.testing.assert_array_equal(tcp.task.transform_target_to_world.wxyz_xyz, expected)
+    exp.tick()  # the tick resume's time was for
+    exp.tick()  # and the trajectory drives it again
+    assert not np.array_equal(tcp.task.transform_target_to_world.wxyz_xyz, expected)

@@ -140,7 +140,7 @@ def test_top_level_help_lists_the_commands(capsys: pytest.CaptureFixture[str]) -
     with pytest.raises(SystemExit):
         cli.main(["--help"])
     out, _ = capsys.readouterr()
-    for command in ("run", "validate", "specs"):
+    for command in ("run", "validate", "specs", "serve"):
         assert command in out
 
 

@@ -163,6 +163,56 @@ def test_snapshots_are_published_not_queued(session: ControlSession) -> None:
     assert session.snapshot.seq >= 200
 
 
+MJCF_GEOMS = """
+<mujoco>
+  <asset>
+    <mesh name="tetra" vertex="0 0 0  0.2 0 0  0 0.2 0  0 0 0.2"/>
+  </asset>
+  <worldbody>
+    <geom type="plane" size="0 0 0.1"/>
+    <body>
+      <geom type="box" size="0.1 0.2 0.3"/>
+      <geom type="sphere" size="0.1"/>
+      <geom type="capsule" size="0.05 0.2"/>
+      <geom type="cylinder" size="0.05 0.2"/>
+      <geom type="ellipsoid" size="0.1 0.2 0.3"/>
+      <geom type="mesh" mesh="tetra"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_every_geom_type_becomes_a_mesh_of_its_size() -> None:
+    pytest.importorskip("trimesh", reason="the viewer's primitives need trimesh (qpik[viewer])")
+    import mujoco
+
+    from qpik.viewer._scene import geom_mesh
+
+    model = mujoco.MjModel.from_xml_string(MJCF_GEOMS)
+    assert geom_mesh(model, 0) is None  # a plane is a tile, not a mesh
+    half = {
+        1: (0.1, 0.2, 0.3),  # box
+        2: (0.1, 0.1, 0.1),  # sphere
+        3: (0.05, 0.05, 0.25),  # capsule: radius, radius, half length + radius
+        4: (0.05, 0.05, 0.2),  # cylinder
+        5: (0.1, 0.2, 0.3),  # ellipsoid
+    }
+    for g, extent in half.items():
+        mesh = geom_mesh(model, g)
+        assert mesh is not None
+        v, f = mesh
+        assert f.shape[1] == 3
+        assert f.max() < len(v)
+        np.testing.assert_allclose(v.max(axis=0), extent, rtol=0.05, err_msg=str(g))
+        np.testing.assert_allclose(v.min(axis=0), -np.asarray(extent), rtol=0.05)
+    mesh = geom_mesh(model, 6)
+    assert mesh is not None
+    v, f = mesh
+    assert v.shape == (4, 3)  # the model's own vertices and faces, as compiled
+    assert f.shape == (4, 3)
+
+
 # ----------------------------------------------------------------------------------------
 # The server (viser)
 # ----------------------------------------------------------------------------------------
@@ -186,7 +236,6 @@ def test_a_port_in_use_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> N
 def test_a_failing_spec_gives_the_same_error_as_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _viser()
     bad = tmp_path / "bad.toml"
     text = (Path(__file__).parents[1] / "tasks" / f"{SPEC}.toml").read_text()
     bad.write_text(text.replace("position_cost = 1.0", "postion_cost = 1.0"))
@@ -223,7 +272,7 @@ def test_a_browser_input_that_is_not_finite_warns_in_the_panel(server: ViewerSer
     server.session.pause()
     assert _wait(lambda: not server.session.snapshot.running)
     before = task.transform_target_to_world.copy()
-    server._on_drag(0, np.array([np.nan, 0.0, 0.4]), np.array([1.0, 0.0, 0.0, 0.0]))
+    server.on_drag(0, np.array([np.nan, 0.0, 0.4]), np.array([1.0, 0.0, 0.0, 0.0]))
     assert _wait(lambda: "non-finite" in server.panels.warning.content)
     time.sleep(0.1)  # the control thread has had time to apply a (wrongly) queued target
     np.testing.assert_array_equal(task.transform_target_to_world.wxyz_xyz, before.wxyz_xyz)

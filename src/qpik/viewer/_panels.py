@@ -50,9 +50,9 @@ class Panels:
         self._tick: deque[float] = deque(maxlen=_HISTORY)
         self._view: deque[float] = deque(maxlen=_HISTORY)
         channels = session.channels
-        with gui.add_folder("Task errors"):
+        with gui.add_folder("Task errors", visible=bool(channels)):
             self.errors_plot = gui.add_uplot(
-                data=tuple(np.zeros(1) for _ in range(len(channels) + 1)),
+                data=tuple(np.zeros(1) for _ in range(max(len(channels), 1) + 1)),
                 series=(
                     {"label": "t [s]"},
                     *(
@@ -61,7 +61,7 @@ class Panels:
                             "stroke": _PALETTE[i % len(_PALETTE)],
                             "width": 1.5,
                         }
-                        for i, c in enumerate(channels)
+                        for i, c in enumerate(channels or ("none",))
                     ),
                 ),
                 scales={"x": {"time": False}},
@@ -117,7 +117,8 @@ class Panels:
         if plots and len(self._t) > 1:
             t = np.asarray(self._t)
             err = np.asarray(self._err)
-            self.errors_plot.data = (t, *(1e3 * err[:, k] for k in range(err.shape[1])))
+            if err.shape[1]:
+                self.errors_plot.data = (t, *(1e3 * err[:, k] for k in range(err.shape[1])))
             self.time_plot.data = (t, np.asarray(self._tick), np.asarray(self._view))
 
     def _show_status(self, snap: Snapshot, *, viewer_time: float, dropped: int) -> None:

@@ -119,6 +119,14 @@ class ViewerServer:
 
     Use :func:`serve` to make one. ``state()`` is what the server knows (tick and viewer
     timing, the last snapshot); ``stop()`` ends every thread.
+
+    Args:
+        exp: The experiment to serve (checked: see :func:`prepare`).
+        host: Address to bind.
+        port: TCP port (0: any free one).
+        fps: Viewer frames per second.
+        autostart: Start ticking at once (else paused).
+        frame_delay: Extra time [s] each viewer frame takes (tests: a slow viewer).
     """
 
     def __init__(
@@ -147,15 +155,11 @@ class ViewerServer:
         if port and self.port != port:
             self.server.stop()
             raise InvalidInput(f"port {port} on {host} is not available; choose another")
-        model, _ = exp.plant.render_data()
-        _frame_camera(self.server, model)
-        # No shadows and no environment map: the scene renders fast in a software WebGL
-        # (a remote desktop, a headless browser), and the robot stays readable.
-        self.server.scene.configure_environment_map(hdri=None)
-        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
-        self.server.scene.add_light_hemisphere("/light", intensity=1.5)
-        self.scene = Scene(self.server, model, self.session.draggables, self._on_drag)
-        self.panels = Panels(self.server, self.session, mode=exp.mode.value)
+        try:
+            self._build_page(exp)
+        except BaseException:
+            self.server.stop()
+            raise
         self._period = 1.0 / fps
         self._frame_delay = frame_delay
         self.frames = 0
@@ -172,16 +176,37 @@ class ViewerServer:
         self.session.start_thread()
         self._thread.start()
 
+    def _build_page(self, exp: Experiment) -> None:
+        """The scene, its lights and first camera, and the panels."""
+        model, _ = exp.plant.render_data()
+        _frame_camera(self.server, model)
+        # No shadows and no environment map: the scene renders fast in a software WebGL
+        # (a remote desktop, a headless browser), and the robot stays readable.
+        self.server.scene.configure_environment_map(hdri=None)
+        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.server.scene.add_light_hemisphere("/light", intensity=1.5)
+        self.scene = Scene(self.server, model, self.session.draggables, self.on_drag)
+        self.panels = Panels(self.server, self.session, mode=exp.mode.value)
+
     @property
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}"
 
-    def _on_drag(self, index: int, position: Any, wxyz: Any) -> None:
-        """A gizmo moved in a browser (also the entry point of tests for bad input)."""
+    def on_drag(self, index: int, position: Any, wxyz: Any) -> None:
+        """What a browser's gizmo sends: hold draggable ``index``'s target at ``position``
+        [m] and ``wxyz``; a non-finite one is ignored with a warning in the panel."""
         self.session.drag(index, position, wxyz)
 
     def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._draw()
+            except Exception as err:  # a browser-side hiccup must not end the server
+                self.session.report(f"viewer update failed ({type(err).__name__}: {err})")
+                self._stop.wait(0.5)
+
+    def _draw(self) -> None:
         last_seq = -1
         last_gen = -1
         last_plot = 0.0
@@ -287,8 +312,8 @@ def serve(
         InvalidInput: The port is not available, or the host cannot be resolved.
         ViewerUnavailable: viser is not installed.
     """
+    exp = prepare(spec, mode=mode, solver=solver)  # the spec's errors first, as in qpik run
     _import_viser()
-    exp = prepare(spec, mode=mode, solver=solver)
     if not fps > 0:
         raise InvalidInput(f"fps must be > 0, got {fps!r}")
     viewer = ViewerServer(exp, host=host, port=port, fps=fps, autostart=autostart)

@@ -281,9 +281,10 @@ class ControlSession:
         self._last_start = start
         try:
             rec = self.exp.tick()
-        except QpikError as err:  # a runtime fault is a status; this is a bug or bad input
+        except Exception as err:  # runtime faults are statuses: this is a bug; keep serving
             self._running = False
-            self._warn(f"tick failed: {err}; paused")
+            self._steps = 0
+            self._warn(f"tick failed ({type(err).__name__}: {err}); paused")
             return
         tick_time = time.perf_counter() - start
         self._tick_times.append(tick_time)
@@ -297,7 +298,10 @@ class ControlSession:
                 request = self._requests.get_nowait()
             except queue.Empty:
                 break
-            request()
+            try:
+                request()
+            except Exception as err:  # a request must not end the control thread
+                self._warn(f"request failed ({type(err).__name__}: {err})")
         with self._drag_lock:
             drags, self._drags = self._drags, {}
         for index, (p, q) in drags.items():
@@ -354,6 +358,10 @@ class ControlSession:
             self._drags.clear()
         self._setup()
         self._snapshot = self._publish(None, 0.0)
+
+    def report(self, message: str) -> None:
+        """Show ``message`` as the panel's warning (from any thread)."""
+        self._warn(message)
 
     def _warn(self, message: str) -> None:
         self._warning = message

@@ -16,6 +16,7 @@ viewer's mean update time, frames drawn and snapshots dropped.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import threading
 import time
@@ -94,7 +95,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--clients", type=int, default=1)
     args = ap.parse_args()
-    print(f"{platform.processor() or platform.machine()}, {platform.python_version()}")
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(
+        f"{platform.machine()}, {os.cpu_count()} cores, load average {load}, "
+        f"Python {platform.python_version()}"
+    )
     header = (
         f"{'spec':16} {'bare tick':>9} {'rate':>13} {'p99 period':>10} {'late':>5} "
         f"{'tick':>8} {'viewer':>8} {'frames':>6} {'dropped':>7} clients"
@@ -109,6 +114,8 @@ def main() -> None:
             f"{1e3 * s['tick_time_mean']:6.3f}ms {1e3 * s['viewer_time_mean']:6.2f}ms "
             f"{s['frames']:6d} {s['dropped']:7d} {s['clients']}"
         )
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"load average at the end {load}")
 
 
 if __name__ == "__main__":

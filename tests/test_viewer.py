@@ -449,9 +449,10 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
             background = img[5:25, size[0] // 2 - 10 : size[0] // 2 + 10].reshape(-1, 3).mean(0)
             assert np.abs(patch - background).max() > 0.1, (u, w, shot)
 
+            # The panel's buttons drive the control loop.
+            page.get_by_role("button", name="Pause").click()
+            assert _wait(lambda: not v.session.snapshot.running, 5.0)
             # Drag the gizmo's x arrow by 40 px: the target moves and is held there.
-            v.session.pause()
-            assert _wait(lambda: not v.session.snapshot.running)
             p0, q0 = v.session.snapshot.targets[0]
             x_axis = mink.SO3(q0).as_matrix()[:, 0]
             c = _project(client.camera, p0, size)
@@ -466,9 +467,10 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
             assert _wait(lambda: v.session.snapshot.held[0], 5.0)
             assert _wait(lambda: np.linalg.norm(v.session.snapshot.targets[0][0] - p0) > 0.02, 5.0)
             print(f"dragged at {time.monotonic() - started:.1f} s")
+            moved = v.session.snapshot.targets[0][0]
+            page.get_by_role("button", name="Start").click()
+            assert _wait(lambda: v.session.snapshot.running, 5.0)
             browser.close()
-        v.session.start()
-        moved = v.session.snapshot.targets[0][0]
         # The end effector follows to within the spec's tolerance in the next second.
         time.sleep(1.0)
         v.session.pause()
@@ -478,6 +480,12 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
         tcp = v.session.exp.controller.configuration.get_transform_frame_to_world("tcp", "site")
         assert np.linalg.norm(tcp.translation() - moved) < TOLERANCE
         assert snap.errors[0] < TOLERANCE
+        state = v.state()
     finally:
         v.stop()
-    print(f"browser test: {time.monotonic() - started:.1f} s")
+    print(
+        f"browser test: {time.monotonic() - started:.1f} s; server: rate {state['rate']:.0f} / "
+        f"{state['target_rate']:.0f} Hz, {int(state['late'])} late ticks, tick "
+        f"{1e3 * state['tick_time_mean']:.2f} ms, viewer update "
+        f"{1e3 * state['viewer_time_mean']:.2f} ms, {state['dropped']} snapshots dropped"
+    )

@@ -246,8 +246,12 @@ def test_a_failing_spec_gives_the_same_error_as_run(
     assert "did you mean 'position_cost'" in run_err
     assert serve_err.replace("qpik serve:", "qpik run:") == run_err
     assert len(serve_err.strip().splitlines()) == 1
+    kinematic_only = tmp_path / "kinematic_only.toml"
+    kinematic_only.write_text(
+        text.replace('modes = ["kinematic", "physics"]', 'modes = ["kinematic"]')
+    )
     with pytest.raises(SpecError, match=r"run\.modes"):  # a mode the spec does not allow
-        serve("humanoid_reach", mode="physics", port=0, block=False, quiet=True)
+        serve(kinematic_only, mode="physics", port=0, block=False, quiet=True)
 
 
 def test_the_server_binds_to_loopback_unless_asked(capsys: pytest.CaptureFixture[str]) -> None:

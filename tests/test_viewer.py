@@ -302,7 +302,8 @@ def test_the_control_rate_is_kept_when_the_viewer_is_slow() -> None:
     ticks = state["snapshot"].seq
     assert state["rate"] == pytest.approx(250.0, rel=0.1)
     assert state["frames"] <= 12  # about 2 s / 0.2 s
-    assert state["dropped"] >= ticks - state["frames"] - 10
+    # Every tick was drawn or dropped, but for those since the last frame began (0.2 s).
+    assert state["dropped"] >= ticks - state["frames"] - 0.25 * 250
     assert state["viewer_time_mean"] >= 0.2
     assert state["tick_time_mean"] < 1.0 / 250.0
 
@@ -390,6 +391,21 @@ CHROMIUM_ARGS = [
 ]
 
 
+def _geom_centres(model: Any, snap: Any) -> list[np.ndarray]:
+    """World centres of the robot's drawn geoms (bodies other than the world's)."""
+    import mujoco
+
+    out = []
+    for g in range(model.ngeom):
+        b = int(model.geom_bodyid[g])
+        if b == 0 or int(model.geom_group[g]) >= 3:
+            continue
+        offset = np.zeros(3)
+        mujoco.mju_rotVecQuat(offset, model.geom_pos[g], snap.xquat[b])
+        out.append(snap.xpos[b] + offset)
+    return out
+
+
 def _project(camera: Any, point: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """Pixel of a world ``point`` in a browser's camera (viser's: OpenCV axes)."""
     R = mink.SO3(np.asarray(camera.wxyz)).as_matrix()
@@ -435,27 +451,37 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
             assert np.allclose(reported[-1], eye, atol=1e-3), reported[-1:]
             print(f"camera at {time.monotonic() - started:.1f} s")
 
-            # The robot is drawn: its links are non-background pixels.
-            shot = tmp_path / "scene.png"
-            page.screenshot(path=str(shot))
-            shutil.copyfile(shot, "/tmp/scene.png")
-            print(f"screenshot at {time.monotonic() - started:.1f} s")
-            import matplotlib.image
-
-            img = np.asarray(matplotlib.image.imread(str(shot)))[..., :3]
-            snap = v.session.snapshot
-            # The hand: the drawn body nearest the TCP (the camera looks at the TCP).
-            body = min(v.scene.bodies, key=lambda b: np.linalg.norm(snap.xpos[b] - p_tcp))
-            u, w = _project(client.camera, snap.xpos[body], size).astype(int)
-            assert 6 <= u < size[0] - 6, (u, w)
-            assert 6 <= w < size[1] - 6, (u, w)
-            patch = img[w - 6 : w + 7, u - 6 : u + 7]
-            background = img[5:25, size[0] // 2 - 10 : size[0] // 2 + 10].reshape(-1, 3).mean(0)
-            assert np.abs(patch - background).max() > 0.1, (u, w, shot)
-
-            # The panel's buttons drive the control loop.
+            # The panel's buttons drive the control loop: pause it, so the picture and
+            # the state agree.
             page.get_by_role("button", name="Pause").click()
             assert _wait(lambda: not v.session.snapshot.running, 5.0)
+
+            # The robot is drawn: where its geoms' centres project, the pixels change when
+            # the robot is hidden (the Panda's links are light grey on a white background).
+            import matplotlib.image
+
+            def screenshot(name: str) -> np.ndarray:
+                page.wait_for_timeout(500)  # the last change reaches the page
+                page.screenshot(path=str(tmp_path / name))
+                return np.asarray(matplotlib.image.imread(str(tmp_path / name)))[..., :3]
+
+            img = screenshot("scene.png")
+            for frame in v.scene.frames.values():
+                frame.visible = False
+            bare = screenshot("no_robot.png")
+            for frame in v.scene.frames.values():
+                frame.visible = True
+            print(f"screenshots at {time.monotonic() - started:.1f} s")
+            centres = _geom_centres(v.session.exp.plant.render_data()[0], v.session.snapshot)
+            on_robot = []
+            for point in centres:
+                u, w = _project(client.camera, point, size).astype(int)
+                if 3 <= u < size[0] - 3 and 3 <= w < size[1] - 3:
+                    diff = img[w - 3 : w + 4, u - 3 : u + 4] - bare[w - 3 : w + 4, u - 3 : u + 4]
+                    on_robot.append(float(np.abs(diff).max()) > 0.05)
+            assert len(on_robot) >= 5, len(on_robot)
+            assert np.mean(on_robot) >= 0.8, (on_robot, tmp_path)
+
             # Drag the gizmo's x arrow by 40 px: the target moves and is held there.
             p0, q0 = v.session.snapshot.targets[0]
             x_axis = mink.SO3(q0).as_matrix()[:, 0]

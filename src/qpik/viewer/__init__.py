@@ -10,7 +10,7 @@ from ._server import check_port as check_port
 from ._server import prepare as prepare
 from ._server import serve as serve
 from ._session import ControlSession as ControlSession
-from ._session import Snapshot as Snapshot
+from ._state import Snapshot as Snapshot
 
 __all__ = [
     "ControlSession",

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from ..experiment.spec.schema import CHANNEL_UNITS
-from ._session import ControlSession, Snapshot
+from ._session import ControlSession
+from ._state import Snapshot
 
 _HISTORY = 300
 """Points kept per plot (10 s at the default 30 frames per second)."""

@@ -14,7 +14,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ._session import Draggable, Snapshot
+from ._state import Draggable, Snapshot
 
 _VISIBLE_GROUPS = 3
 """Geom groups 0-2 are drawn (MuJoCo's viewer default); higher groups (often collision
@@ -90,7 +90,9 @@ class Scene:
         self._server = server
         scene = server.scene
         self.bodies: list[int] = []
-        self._frames: dict[int, Any] = {}
+        """The bodies drawn (those with a visible geom), world body excluded."""
+        self.frames: dict[int, Any] = {}
+        """Body -> its viser frame (the parent of its geoms)."""
         drawn = 0
         for g in range(model.ngeom):
             if int(model.geom_group[g]) >= _VISIBLE_GROUPS:
@@ -149,11 +151,11 @@ class Scene:
             self.gizmos.append(gizmo)
 
     def _body_frame(self, model: mujoco.MjModel, body: int) -> str:
-        if body not in self._frames:
+        if body not in self.frames:
             name = f"/robot/body{body}"
-            self._frames[body] = self._server.scene.add_frame(name, show_axes=False)
+            self.frames[body] = self._server.scene.add_frame(name, show_axes=False)
             self.bodies.append(body)
-        return str(self._frames[body].name)
+        return str(self.frames[body].name)
 
     def _plane(self, model: mujoco.MjModel, g: int, rgb: tuple[int, int, int]) -> None:
         sx, sy = (float(s) if s > 0 else _PLANE_HALF for s in model.geom_size[g][:2])
@@ -186,7 +188,7 @@ class Scene:
         self._last_pose = pose
         for b in self.bodies:
             if moved[b]:
-                frame = self._frames[b]
+                frame = self.frames[b]
                 frame.position = snap.xpos[b]
                 frame.wxyz = snap.xquat[b]
         if len(snap.contacts):

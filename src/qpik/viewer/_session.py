@@ -16,7 +16,6 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import mink
@@ -24,93 +23,15 @@ import numpy as np
 
 from .._errors import QpikError
 from .._status import Status
-from ..experiment.build import TaskBinding
 from ..experiment.loop import Experiment, TickRecord
 from ..experiment.spec import Mode, TaskType
 from ..ik.contacts import Contact
 from ..ik.support import SupportPolygonLimit
+from ._state import Draggable, Snapshot, Tunable, tunables
 
 _POSE_TYPES = (TaskType.FRAME, TaskType.POSITION, TaskType.ORIENTATION)
 _STATS_WINDOW = 500
 """Ticks over which the tick-time statistics are taken."""
-
-
-@dataclass(frozen=True)
-class Draggable:
-    """A task whose target the browser can drag.
-
-    Attributes:
-        index: The task's index in the spec (and in ``Experiment.bindings``).
-        name: The task's name.
-        kind: ``"pose"`` (a frame target: position and orientation) or ``"point"`` (CoM).
-    """
-
-    index: int
-    name: str
-    kind: str
-
-
-@dataclass(frozen=True)
-class Tunable:
-    """A task cost or gain the browser can change live, through the task's own setter.
-
-    Attributes:
-        index: The task's index in the spec.
-        label: What the slider shows (``"tcp position_cost"``).
-        attr: ``"position_cost"``, ``"orientation_cost"``, ``"cost"`` or ``"gain"``.
-        value: The spec's value (a scalar: costs given per axis are left out).
-        maximum: Upper end of the slider.
-    """
-
-    index: int
-    label: str
-    attr: str
-    value: float
-    maximum: float
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """What the viewer shows: the state after one tick (arrays are copies, never written).
-
-    Attributes:
-        seq: Ticks run since the start (or the last reset).
-        generation: Number of resets so far (the viewer resets its widgets when it changes).
-        t: Time of the last tick [s].
-        xpos: Body positions of the rendered model, (nbody, 3) [m].
-        xquat: Body orientations (w, x, y, z), (nbody, 4).
-        contacts: Contact points, (k, 3) [m]: MuJoCo's contacts (physics) or the anchors of
-            the active contact tasks (kinematic).
-        polygon: The support polygon's vertices, (h, 2) [m] (empty without one).
-        errors: Task errors of the last tick, one per channel.
-        targets: Current target of each draggable: (position (3,), wxyz (4,)).
-        held: Whether each draggable's target is held (its trajectory paused).
-        status: The last tick's status.
-        last_fault: ``"t=... STATUS: message"`` of the last non-OK tick ("" if none).
-        warning: The last rejected browser input ("" if none).
-        running: The loop is ticking (not paused).
-        tick_time: Wall time of the last ``Experiment.tick`` [s].
-        publish_time: Wall time of building this snapshot [s].
-        stats: Tick statistics over the last ticks (see :meth:`ControlSession.stats`).
-    """
-
-    seq: int
-    generation: int
-    t: float
-    xpos: np.ndarray
-    xquat: np.ndarray
-    contacts: np.ndarray
-    polygon: np.ndarray
-    errors: np.ndarray
-    targets: tuple[tuple[np.ndarray, np.ndarray], ...]
-    held: tuple[bool, ...]
-    status: Status
-    last_fault: str
-    warning: str
-    running: bool
-    tick_time: float
-    publish_time: float
-    stats: dict[str, float] = field(default_factory=dict)
 
 
 def _finite(*arrays: Any) -> bool:
@@ -145,6 +66,7 @@ class ControlSession:
         self._periods: deque[float] = deque(maxlen=_STATS_WINDOW)
         self._last_start: float | None = None
         self._late = 0
+        self._stats: dict[str, float] | None = None
         self._setup()
         self._snapshot = self._publish(None, 0.0)
 
@@ -354,6 +276,7 @@ class ControlSession:
         self._periods.clear()
         self._last_start = None
         self._late = 0
+        self._stats = None
         with self._drag_lock:
             self._drags.clear()
         self._setup()
@@ -379,7 +302,7 @@ class ControlSession:
                 drag.append(Draggable(i, s.name, "pose"))
             elif s.type is TaskType.COM and b.trajectory is not None:
                 drag.append(Draggable(i, s.name, "point"))
-            tune.extend(_tunables(i, b))
+            tune.extend(tunables(i, b))
         self.draggables: tuple[Draggable, ...] = tuple(drag)
         self.tunables: tuple[Tunable, ...] = tuple(tune)
         self._support = [
@@ -420,11 +343,17 @@ class ControlSession:
             warning=self._warning,
             running=self._running,
             tick_time=tick_time,
-            publish_time=0.0,
-            stats=self.stats(),
+            stats=self._stats_every(exp.tick_count),
+            publish_time=time.perf_counter() - start,
         )
-        object.__setattr__(snap, "publish_time", time.perf_counter() - start)
         return snap
+
+    def _stats_every(self, seq: int) -> dict[str, float]:
+        """:meth:`stats`, recomputed every 25 ticks (a percentile per tick would cost more
+        than the rest of the snapshot)."""
+        if self._stats is None or seq % 25 == 0:
+            self._stats = self.stats()
+        return self._stats
 
     def _snapshot_t(self) -> float:
         old = getattr(self, "_snapshot", None)
@@ -458,23 +387,3 @@ class ControlSession:
         if not self._support:
             return np.zeros((0, 2))
         return np.asarray(self._support[0].polygon(self.exp.controller.configuration))
-
-
-def _tunables(index: int, b: TaskBinding) -> list[Tunable]:
-    """The scalar costs and the gain of one task, as sliders."""
-    task: Any = b.task
-    name = b.spec.name
-    out = []
-    attrs = {
-        "position_cost": "set_position_cost",
-        "orientation_cost": "set_orientation_cost",
-        "cost": "set_cost",
-    }
-    for attr, setter in attrs.items():
-        value = getattr(b.spec, attr, None)
-        if isinstance(value, float) and hasattr(task, setter) and value > 0:
-            out.append(Tunable(index, f"{name} {attr}", attr, value, max(4.0 * value, 1.0)))
-    gain = getattr(task, "gain", None)
-    if isinstance(gain, float) and b.spec.type.value_kind is not None:
-        out.append(Tunable(index, f"{name} gain", "gain", gain, 1.0))
-    return out

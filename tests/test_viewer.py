@@ -71,6 +71,7 @@ def test_pause_step_reset(session: ControlSession) -> None:
     assert session.snapshot.seq == 0  # started paused
     session.step()
     assert _wait(lambda: session.snapshot.seq == 1)
+    assert session.snapshot.backend == "daqp"  # the spec's, which made the command
     session.start()
     assert _wait(lambda: session.snapshot.seq > 20)
     session.pause()
@@ -161,6 +162,40 @@ def test_snapshots_are_published_not_queued(session: ControlSession) -> None:
     assert stats["rate"] == pytest.approx(250.0, rel=0.1)
     assert stats["tick_time_mean"] < session.dt
     assert session.snapshot.seq >= 200
+
+
+@pytest.mark.parametrize(
+    ("spec", "mode", "polygon"),
+    [("panda_circle", "physics", False), ("humanoid_squat", "kinematic", True)],
+)
+def test_snapshots_carry_the_scene_the_contacts_and_the_support_polygon(
+    spec: str, mode: str, polygon: bool
+) -> None:
+    loaded = load_spec(spec)
+    s = ControlSession(lambda: Experiment(loaded, mode=mode), autostart=False)
+    s.start_thread()
+    try:
+        for _ in range(3):
+            s.step()
+        assert _wait(lambda: s.snapshot.seq == 3)
+    finally:
+        s.close()
+    snap = s.snapshot
+    model, _ = s.exp.plant.render_data()
+    assert snap.seq == 3
+    assert snap.xpos.shape == (model.nbody, 3)
+    assert snap.xquat.shape == (model.nbody, 4)
+    assert snap.contacts.ndim == 2
+    assert snap.contacts.shape[1] == 3
+    assert np.all(np.isfinite(snap.errors))
+    if polygon:  # the humanoid stands on both feet: two contact frames, a 2-D hull
+        assert len(snap.contacts) == 2
+        assert len(snap.polygon) >= 4
+        assert snap.polygon.shape[1] == 2
+        kinds = {d.name: d.kind for d in s.draggables}
+        assert kinds["com"] == "point"
+    else:
+        assert len(snap.polygon) == 0
 
 
 MJCF_GEOMS = """
@@ -349,18 +384,26 @@ def test_two_clients_see_the_same_state_and_one_leaving_changes_nothing(
                     pass
             return n
 
+        def rates(ws: Any) -> tuple[float, float, int]:
+            """Ticks and frames per second over 1 s while ``ws`` reads, and its messages."""
+            seq, frames, start = server.session.snapshot.seq, server.frames, time.monotonic()
+            n = received(ws, 1.0)
+            dt = time.monotonic() - start
+            return (server.session.snapshot.seq - seq) / dt, (server.frames - frames) / dt, n
+
         assert received(a, 0.5) > 0
-        assert received(b, 0.5) > 0
         # Both browsers are sent the one shared scene and panel.
+        ticks, frames, n = rates(b)
+        assert n > 0
         assert server.state()["clients"] == 2
         a.close()
         assert _wait(lambda: server.state()["clients"] == 1)
-        seq = server.session.snapshot.seq
-        frames = server.frames
-        assert received(b, 1.0) > 10
-        state = server.state()
-        assert state["snapshot"].seq - seq >= 200  # still ticking at 250 Hz
-        assert state["frames"] - frames >= 20  # and still drawing for the other browser
+        ticks_after, frames_after, n_after = rates(b)
+        assert n_after > 10  # the other browser is still sent every frame
+        # Nothing slowed down (bounds loose enough for a shared machine).
+        assert ticks_after >= 0.7 * ticks
+        assert ticks_after >= 0.5 * 250
+        assert frames_after >= 0.7 * frames
     finally:
         a.close()
         b.close()

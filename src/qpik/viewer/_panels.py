@@ -107,7 +107,7 @@ class Panels:
             self._err.append(snap.errors)
             self._tick.append(1e3 * snap.tick_time)
             self._view.append(1e3 * viewer_time)
-        key = (snap.status, snap.running, snap.last_fault, snap.generation)
+        key = (snap.status, snap.running, snap.last_fault, snap.generation, snap.backend)
         if plots or key != self._shown:
             self._shown = key
             self._show_status(snap, viewer_time=viewer_time, dropped=dropped)
@@ -126,7 +126,7 @@ class Panels:
         st = snap.stats
         state = "running" if snap.running else "paused"
         self.status.content = (
-            f"**{snap.status.name}** ({state}, {self._mode}, backend `{self._session.backend}`)  \n"
+            f"**{snap.status.name}** ({state}, {self._mode}, backend `{snap.backend}`)  \n"
             f"t = {snap.t:.2f} s, tick {snap.seq}, rate {st.get('rate', 0.0):.0f} / "
             f"{st['target_rate']:.0f} Hz  \n"
             f"tick {1e3 * st.get('tick_time_mean', 0.0):.2f} ms mean, "

@@ -342,6 +342,7 @@ class ControlSession:
             last_fault=self._last_fault,
             warning=self._warning,
             running=self._running,
+            backend=(rec.result.backend if rec is not None else "") or self.backend,
             tick_time=tick_time,
             stats=self._stats_every(exp.tick_count),
             publish_time=time.perf_counter() - start,

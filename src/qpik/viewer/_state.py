@@ -67,6 +67,8 @@ class Snapshot:
         last_fault: ``"t=... STATUS: message"`` of the last non-OK tick ("" if none).
         warning: The last rejected browser input ("" if none).
         running: The loop is ticking (not paused).
+        backend: The backend that produced the last tick's command (a fallback's name
+            when the primary one failed), else the configured one.
         tick_time: Wall time of the last ``Experiment.tick`` [s].
         publish_time: Wall time of building this snapshot [s].
         stats: Tick statistics over the last ticks (see :meth:`ControlSession.stats`).
@@ -86,6 +88,7 @@ class Snapshot:
     last_fault: str
     warning: str
     running: bool
+    backend: str
     tick_time: float
     publish_time: float
     stats: dict[str, float] = field(default_factory=dict)

@@ -5,11 +5,12 @@ Run from the repository root (needs ``pip install '.[viewer]'``):
     python benchmarks/bench_viewer.py                     # panda_circle and humanoid_squat
     python benchmarks/bench_viewer.py --seconds 10 --clients 2 --specs panda_circle
 
-For each spec: the bare tick time (``Experiment.tick`` in a plain loop, no server), then a
-server on a free loopback port with ``--clients`` stand-in browsers (websocket clients that
-report a camera, as a page does, and read every message) for ``--seconds``; printed from
-the server's own state (``ViewerServer.state()``): the achieved rate against the spec's,
-the tick period's p99, late ticks (more than one period late), the mean tick time, the
+For each spec: the bare tick time (``Experiment.tick`` in a plain loop, no server), the
+control thread alone for ``--seconds`` (no server: what the machine gives), then a server
+on a free loopback port with ``--clients`` stand-in browsers (websocket clients that report
+a camera, as a page does, and read every message) for ``--seconds``; printed from the
+server's own state (``ViewerServer.state()``): the achieved rate against the spec's, the
+tick period's p99, late ticks (more than one period late), the mean tick time, the
 viewer's mean update time, frames drawn and snapshots dropped.
 """
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from qpik.experiment.loop import Experiment
 from qpik.experiment.spec import load_spec
-from qpik.viewer import serve
+from qpik.viewer import ControlSession, serve
 
 
 def bare_tick_time(spec: str, n: int = 500) -> float:
@@ -74,6 +75,20 @@ def stand_in_browser(port: int, stop: threading.Event) -> threading.Thread:
     return thread
 
 
+def measure_alone(spec: str, *, seconds: float) -> dict[str, Any]:
+    """The same control thread with no server: what the machine gives without a viewer."""
+    loaded = load_spec(spec)
+    session = ControlSession(lambda: Experiment(loaded))
+    session.start_thread()
+    try:
+        time.sleep(seconds)
+        out = session.stats()
+    finally:
+        session.close()
+    out.update(viewer_time_mean=0.0, frames=0, dropped=0, clients="no server")
+    return out
+
+
 def measure(spec: str, *, seconds: float, clients: int) -> dict[str, Any]:
     v = serve(spec, port=0, block=False, quiet=True)
     stop = threading.Event()
@@ -107,13 +122,16 @@ def main() -> None:
     print(header)
     for spec in args.specs:
         bare = bare_tick_time(spec)
-        s = measure(spec, seconds=args.seconds, clients=args.clients)
-        print(
-            f"{spec:16} {1e3 * bare:7.3f}ms {s['rate']:6.1f}/{s['target_rate']:4.0f}Hz "
-            f"{1e3 * s['period_p99']:8.2f}ms {int(s['late']):5d} "
-            f"{1e3 * s['tick_time_mean']:6.3f}ms {1e3 * s['viewer_time_mean']:6.2f}ms "
-            f"{s['frames']:6d} {s['dropped']:7d} {s['clients']}"
-        )
+        for s in (
+            measure_alone(spec, seconds=args.seconds),
+            measure(spec, seconds=args.seconds, clients=args.clients),
+        ):
+            print(
+                f"{spec:16} {1e3 * bare:7.3f}ms {s['rate']:6.1f}/{s['target_rate']:4.0f}Hz "
+                f"{1e3 * s['period_p99']:8.2f}ms {int(s['late']):5d} "
+                f"{1e3 * s['tick_time_mean']:6.3f}ms {1e3 * s['viewer_time_mean']:6.2f}ms "
+                f"{s['frames']:6d} {s['dropped']:7d} {s['clients']}"
+            )
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"load average at the end {load}")
 

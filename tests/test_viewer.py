@@ -337,8 +337,9 @@ def test_the_control_rate_is_kept_when_the_viewer_is_slow() -> None:
     ticks = state["snapshot"].seq
     assert state["rate"] == pytest.approx(250.0, rel=0.1)
     assert state["frames"] <= 12  # about 2 s / 0.2 s
-    # Every tick was drawn or dropped, but for those since the last frame began (0.2 s).
-    assert state["dropped"] >= ticks - state["frames"] - 0.25 * 250
+    # Every tick up to the last frame's was drawn or dropped (but the few before the first).
+    assert state["dropped"] >= state["drawn_seq"] - state["frames"] - 5
+    assert state["drawn_seq"] <= ticks
     assert state["viewer_time_mean"] >= 0.2
     assert state["tick_time_mean"] < 1.0 / 250.0
 

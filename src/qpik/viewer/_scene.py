@@ -23,6 +23,10 @@ geoms) are not."""
 _PLANE_HALF = 2.0
 """Half size [m] of the tile drawn for an infinite plane."""
 
+_STILL = 2e-5
+"""A body that moved less than this ([m], or quaternion components) since it was last sent
+is not sent again (a hundredth of a pixel at a metre)."""
+
 _TARGET_COLORS = {"pose": (255, 140, 0), "point": (40, 200, 255)}
 
 
@@ -184,8 +188,8 @@ class Scene:
         """Move the bodies, contacts, polygon and the (not held) gizmos to ``snap``."""
         # Only the bodies that moved (one vectorized test; viser checks each pose alone).
         pose = np.concatenate([snap.xpos, snap.xquat], axis=1)
-        moved = np.any(np.abs(pose - self._last_pose) > 1e-7, axis=1)
-        self._last_pose = pose
+        moved = np.any(np.abs(pose - self._last_pose) > _STILL, axis=1)
+        self._last_pose[moved] = pose[moved]
         for b in self.bodies:
             if moved[b]:
                 frame = self.frames[b]

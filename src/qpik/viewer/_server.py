@@ -30,6 +30,11 @@ _SWITCH_INTERVAL = 1e-3
 """GIL switch interval [s] while a viewer runs (see ``ViewerServer.__init__``)."""
 
 
+_DUTY_WAIT = 3.0
+"""The viewer waits at least this many times its last frame's time before the next (so it
+draws at most a quarter of the time)."""
+
+
 def _shown_warning(warning: str) -> str:
     return f"⚠ {warning}" if warning else ""
 
@@ -164,6 +169,7 @@ class ViewerServer:
         self._frame_delay = frame_delay
         self.frames = 0
         self.dropped = 0
+        self.drawn_seq = -1
         self.viewer_time = 0.0
         self._viewer_times: list[float] = []
         self._stop = threading.Event()
@@ -233,12 +239,16 @@ class ViewerServer:
                 del self._viewer_times[:-500]
                 self.frames += 1
                 last_seq, last_gen = snap.seq, snap.generation
+                self.drawn_seq = snap.seq
             elif self.panels.warning.content != _shown_warning(self.session.warning):
                 self.panels.update(
                     snap, viewer_time=self.viewer_time, dropped=self.dropped, plots=False
                 )
-            next_frame += self._period
-            wait = next_frame - time.perf_counter()
+            # At most a quarter of the time drawing: a frame that took long (a big model, a
+            # busy machine) pushes the next one back, so the control thread keeps the rest.
+            now = time.perf_counter()
+            next_frame = max(next_frame + self._period, now + _DUTY_WAIT * self.viewer_time)
+            wait = next_frame - now
             if wait > 0:
                 self._stop.wait(wait)
             else:
@@ -247,13 +257,15 @@ class ViewerServer:
     def state(self) -> dict[str, Any]:
         """What the server knows now: the control session's tick statistics (``tick_*``,
         ``period_*``, ``rate``), the viewer's (``viewer_time_mean``, ``viewer_time_max``
-        [s], ``frames``, ``dropped`` snapshots, ``clients``), and the latest snapshot."""
+        [s], ``frames``, ``dropped`` snapshots, ``drawn_seq`` the tick of the last frame,
+        ``clients``), and the latest snapshot."""
         snap = self.session.snapshot
         times = list(self._viewer_times)
         out: dict[str, Any] = dict(self.session.stats())
         out.update(
             frames=self.frames,
             dropped=self.dropped,
+            drawn_seq=self.drawn_seq,
             viewer_time_mean=sum(times) / len(times) if times else 0.0,
             viewer_time_max=max(times) if times else 0.0,
             clients=len(self.server.get_clients()),

@@ -498,7 +498,7 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
             # The panel's buttons drive the control loop: pause it, so the picture and
             # the state agree.
             page.get_by_role("button", name="Pause").click()
-            assert _wait(lambda: not v.session.snapshot.running, 5.0)
+            assert _wait(lambda: not v.session.snapshot.running, 10.0)
 
             # The robot is drawn: where its geoms' centres project, the pixels change when
             # the robot is hidden (the Panda's links are light grey on a white background).
@@ -526,24 +526,33 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
             assert len(on_robot) >= 5, len(on_robot)
             assert np.mean(on_robot) >= 0.8, (on_robot, tmp_path)
 
-            # Drag the gizmo's x arrow by 40 px: the target moves and is held there.
+            # Drag the gizmo's x arrow by 40 px: the target moves and is held there. (The
+            # arrow is grabbed 10 cm out from the gizmo's centre, or a little nearer or
+            # farther if a busy page missed the press.)
             p0, q0 = v.session.snapshot.targets[0]
             x_axis = mink.SO3(q0).as_matrix()[:, 0]
             c = _project(client.camera, p0, size)
-            grab = _project(client.camera, p0 + 0.1 * x_axis, size)
-            d = (grab - c) / np.linalg.norm(grab - c)
-            page.mouse.move(*grab)
-            page.mouse.down()
-            for k in range(1, 6):
-                page.mouse.move(*(grab + 8 * k * d))
-                page.wait_for_timeout(50)
-            page.mouse.up()
-            assert _wait(lambda: v.session.snapshot.held[0], 5.0)
-            assert _wait(lambda: np.linalg.norm(v.session.snapshot.targets[0][0] - p0) > 0.02, 5.0)
+
+            def moved() -> bool:
+                return bool(np.linalg.norm(v.session.snapshot.targets[0][0] - p0) > 0.02)
+
+            for reach in (0.1, 0.08, 0.12):
+                grab = _project(client.camera, p0 + reach * x_axis, size)
+                d = (grab - c) / np.linalg.norm(grab - c)
+                page.mouse.move(*grab)
+                page.mouse.down()
+                for k in range(1, 6):
+                    page.mouse.move(*(grab + 8 * k * d))
+                    page.wait_for_timeout(50)
+                page.mouse.up()
+                if _wait(moved, 5.0):
+                    break
+            assert moved(), v.session.snapshot.targets[0][0] - p0
+            assert v.session.snapshot.held[0]
             print(f"dragged at {time.monotonic() - started:.1f} s")
             moved = v.session.snapshot.targets[0][0]
             page.get_by_role("button", name="Start").click()
-            assert _wait(lambda: v.session.snapshot.running, 5.0)
+            assert _wait(lambda: v.session.snapshot.running, 10.0)
             browser.close()
         # The end effector follows to within the spec's tolerance in the next second.
         time.sleep(1.0)

@@ -352,8 +352,8 @@ def test_two_clients_see_the_same_state_and_one_leaving_changes_nothing(
 
     url = f"ws://127.0.0.1:{server.port}"
     protocol: Any = f"viser-v{viser.__version__}"
-    a = connect(url, subprotocols=[protocol], max_size=None)
-    b = connect(url, subprotocols=[protocol], max_size=None)
+    a = connect(url, subprotocols=[protocol], max_size=None, close_timeout=1.0)
+    b = connect(url, subprotocols=[protocol], max_size=None, close_timeout=1.0)
     # viser counts a browser as connected once it reports its camera, as a page does.
     import msgspec
     from viser import _messages

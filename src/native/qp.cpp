@@ -233,40 +233,59 @@ void DenseQP::delete_constraint(int l) {
   }
 }
 
-// W = L^-1 A' (row k: L^-1 a_k), K = W W' = A H^-1 A' = Lk Lk', lambda = K^-1 (A x - b),
-// x -= L^-T W' lambda. O(n^2 p + n p^2) instead of the dual method's Givens sweeps
-// over J (O(n^2) per equality, after forming J = L^-T in O(n^3)).
+// W = L^-1 A' (n x p, row i holds entry i of every column: the substitution's inner loop
+// is an axpy over the p columns), K = W' W = A H^-1 A' = Lk Lk', lambda = K^-1 (A x - b),
+// x -= L^-T W lambda. O(n^2 p + n p^2) instead of the dual method's Givens sweeps over J
+// (O(n^2) per equality, after forming J = L^-T in O(n^3)).
 bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) {
   const int n = n_;
   const std::size_t pn = static_cast<std::size_t>(p) * n;
+  const std::size_t pp = static_cast<std::size_t>(p) * p;
   if (eqW_.size() < pn) eqW_.resize(pn);
-  if (eqK_.size() < static_cast<std::size_t>(p) * p) eqK_.resize(static_cast<std::size_t>(p) * p);
+  if (eqK_.size() < pp) eqK_.resize(pp);
   const double* L = L_.data();
   const double* dinv = dinv_.data();
   double* W = eqW_.data();
   double* K = eqK_.data();
-  for (int k = 0; k < p; ++k) {
-    const double* a = A + static_cast<std::size_t>(k) * n;
-    double* w = W + static_cast<std::size_t>(k) * n;
-    for (int i = 0; i < n; ++i) w[i] = (a[i] - dot(L + static_cast<std::size_t>(i) * n, w, i)) * dinv[i];
+  for (int i = 0; i < n; ++i) {
+    double* wi = W + static_cast<std::size_t>(i) * p;
+    for (int k = 0; k < p; ++k) wi[k] = A[static_cast<std::size_t>(k) * n + i];
+    const double* Li = L + static_cast<std::size_t>(i) * n;
+    for (int j = 0; j < i; ++j) {
+      const double a = Li[j];
+      if (a == 0.0) continue;
+      const double* wj = W + static_cast<std::size_t>(j) * p;
+      for (int k = 0; k < p; ++k) wi[k] -= a * wj[k];
+    }
+    const double di = dinv[i];
+    for (int k = 0; k < p; ++k) wi[k] *= di;
   }
-  // K's Cholesky factor in place (lower, row-major), from K = W W'.
+  // K = W' W (lower triangle, row-major) as a sum of the rows' outer products.
+  std::fill(K, K + pp, 0.0);
+  for (int i = 0; i < n; ++i) {
+    const double* wi = W + static_cast<std::size_t>(i) * p;
+    for (int r = 0; r < p; ++r) {
+      const double wr = wi[r];
+      double* Kr = K + static_cast<std::size_t>(r) * p;
+      for (int c = 0; c <= r; ++c) Kr[c] += wr * wi[c];
+    }
+  }
+  // Its Cholesky factor in place (lower, row-major).
   for (int i = 0; i < p; ++i) {
-    const double* wi = W + static_cast<std::size_t>(i) * n;
     double* Ki = K + static_cast<std::size_t>(i) * p;
     for (int j = 0; j <= i; ++j) {
       const double* Kj = K + static_cast<std::size_t>(j) * p;
-      double s = dot(wi, W + static_cast<std::size_t>(j) * n, n) - dot(Ki, Kj, j);
+      const double s = Ki[j] - dot(Ki, Kj, j);
       if (j < i) {
         Ki[j] = s / Kj[j];
       } else {
         // A dependent row leaves (roundoff of) zero here: let the dual method judge it.
-        if (!(s > 1e-20 * (dot(wi, wi, n) + 1e-300))) return false;
+        if (!(s > 1e-20 * (Ki[i] + 1e-300))) return false;
         Ki[i] = std::sqrt(s);
       }
     }
   }
-  // lambda: Lk Lk' lambda = A x - b (lambda in u_, scratch in r_: both hold n + 1 >= p).
+  // lambda: Lk Lk' lambda = A x - b (lambda in u_: it holds n + 1 >= p).
   double* lam = u_.data();
   for (int i = 0; i < p; ++i) {
     const double* Ki = K + static_cast<std::size_t>(i) * p;
@@ -278,14 +297,9 @@ bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) 
     for (int k = i + 1; k < p; ++k) s -= K[static_cast<std::size_t>(k) * p + i] * lam[k];
     lam[i] = s / K[static_cast<std::size_t>(i) * p + i];
   }
-  // x -= L^-T (W' lambda).
+  // x -= L^-T (W lambda).
   double* y = z_.data();
-  std::fill(y, y + n, 0.0);
-  for (int k = 0; k < p; ++k) {
-    const double lk = lam[k];
-    const double* w = W + static_cast<std::size_t>(k) * n;
-    for (int i = 0; i < n; ++i) y[i] += lk * w[i];
-  }
+  for (int i = 0; i < n; ++i) y[i] = dot(W + static_cast<std::size_t>(i) * p, lam, p);
   for (int i = n - 1; i >= 0; --i) {
     const double* Li = L + static_cast<std::size_t>(i) * n;
     const double xi = y[i] * dinv[i];

@@ -233,16 +233,18 @@ void DenseQP::delete_constraint(int l) {
   }
 }
 
+// The minimum of the objective on A x = b from the unconstrained minimum x:
 // W = L^-1 A' (n x p, row i holds entry i of every column: the substitution's inner loop
-// is an axpy over the p columns), K = W' W = A H^-1 A' = Lk Lk', lambda = K^-1 (A x - b),
-// x -= L^-T W lambda. O(n^2 p + n p^2) instead of the dual method's Givens sweeps over J
-// (O(n^2) per equality, after forming J = L^-T in O(n^3)).
+// is an axpy over the p columns) = Q [R; 0], then x -= L^-T Q [R'^-1 (A x - b); 0].
+// O(n^2 p + n p^2) instead of the dual method's Givens sweeps over J (O(n^2) per
+// equality, after forming J = L^-T in O(n^3)).
 bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) {
   const int n = n_;
   const std::size_t pn = static_cast<std::size_t>(p) * n;
   const std::size_t pp = static_cast<std::size_t>(p) * p;
   if (eqW_.size() < pn) eqW_.resize(pn);
   if (eqK_.size() < pp) eqK_.resize(pp);
+  if (eqV_.size() < pn) eqV_.resize(pn);
   const double* L = L_.data();
   const double* dinv = dinv_.data();
   double* W = eqW_.data();
@@ -260,46 +262,63 @@ bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) 
     const double di = dinv[i];
     for (int k = 0; k < p; ++k) wi[k] *= di;
   }
-  // K = W' W (lower triangle, row-major) as a sum of the rows' outer products.
-  std::fill(K, K + pp, 0.0);
-  for (int i = 0; i < n; ++i) {
-    const double* wi = W + static_cast<std::size_t>(i) * p;
-    for (int r = 0; r < p; ++r) {
-      const double wr = wi[r];
-      double* Kr = K + static_cast<std::size_t>(r) * p;
-      for (int c = 0; c <= r; ++c) Kr[c] += wr * wi[c];
+  // W = Q [R; 0] by Householder reflections (column k's reflector in V's column k, R in
+  // K's upper triangle): orthogonal, so R's conditioning is W's, not its square's (the
+  // normal equations W'W would square it, and the contacts of a floating base with a
+  // nearly singular H make W ill-conditioned).
+  double* V = eqV_.data();
+  double rmax = 0.0;
+  for (int k = 0; k < p; ++k) {
+    double norm2 = 0.0;
+    for (int i = k; i < n; ++i) {
+      const double w = W[static_cast<std::size_t>(i) * p + k];
+      norm2 += w * w;
+    }
+    const double norm = std::sqrt(norm2);
+    const double w0 = W[static_cast<std::size_t>(k) * p + k];
+    const double alpha = w0 > 0.0 ? -norm : norm;
+    double vtv = 0.0;
+    for (int i = k; i < n; ++i) {
+      double v = W[static_cast<std::size_t>(i) * p + k];
+      if (i == k) v -= alpha;
+      V[static_cast<std::size_t>(i) * p + k] = v;
+      vtv += v * v;
+    }
+    K[static_cast<std::size_t>(k) * p + k] = alpha;
+    rmax = std::max(rmax, std::abs(alpha));
+    if (!(std::abs(alpha) > 1e-13 * rmax) || !(vtv > 0.0)) return false;  // dependent
+    const double f = 2.0 / vtv;
+    for (int j = k + 1; j < p; ++j) {
+      double s = 0.0;
+      for (int i = k; i < n; ++i)
+        s += V[static_cast<std::size_t>(i) * p + k] * W[static_cast<std::size_t>(i) * p + j];
+      s *= f;
+      for (int i = k; i < n; ++i)
+        W[static_cast<std::size_t>(i) * p + j] -= s * V[static_cast<std::size_t>(i) * p + k];
+      K[static_cast<std::size_t>(k) * p + j] = W[static_cast<std::size_t>(k) * p + j];
     }
   }
-  // Its Cholesky factor in place (lower, row-major).
+  // A x_new = b with x_new = x - L^-T Q [z; 0], R' z = A x - b (A = W' L' = [R' 0] Q' L').
+  double* zq = u_.data();  // n + 1 entries
   for (int i = 0; i < p; ++i) {
-    double* Ki = K + static_cast<std::size_t>(i) * p;
-    for (int j = 0; j <= i; ++j) {
-      const double* Kj = K + static_cast<std::size_t>(j) * p;
-      const double s = Ki[j] - dot(Ki, Kj, j);
-      if (j < i) {
-        Ki[j] = s / Kj[j];
-      } else {
-        // A dependent row leaves (roundoff of) zero here: let the dual method judge it.
-        if (!(s > 1e-20 * (Ki[i] + 1e-300))) return false;
-        Ki[i] = std::sqrt(s);
-      }
+    double res = dot(A + static_cast<std::size_t>(i) * n, x, n) - b[i];
+    for (int k = 0; k < i; ++k) res -= K[static_cast<std::size_t>(k) * p + i] * zq[k];
+    zq[i] = res / K[static_cast<std::size_t>(i) * p + i];
+  }
+  for (int i = p; i < n; ++i) zq[i] = 0.0;
+  for (int k = p - 1; k >= 0; --k) {  // y = H_0 ... H_{p-1} [z; 0]
+    double s = 0.0, vtv = 0.0;
+    for (int i = k; i < n; ++i) {
+      const double v = V[static_cast<std::size_t>(i) * p + k];
+      s += v * zq[i];
+      vtv += v * v;
     }
+    s *= 2.0 / vtv;
+    for (int i = k; i < n; ++i) zq[i] -= s * V[static_cast<std::size_t>(i) * p + k];
   }
-  // lambda: Lk Lk' lambda = A x - b (lambda in u_: it holds n + 1 >= p).
-  double* lam = u_.data();
-  for (int i = 0; i < p; ++i) {
-    const double* Ki = K + static_cast<std::size_t>(i) * p;
-    const double res = dot(A + static_cast<std::size_t>(i) * n, x, n) - b[i];
-    lam[i] = (res - dot(Ki, lam, i)) / Ki[i];
-  }
-  for (int i = p - 1; i >= 0; --i) {
-    double s = lam[i];
-    for (int k = i + 1; k < p; ++k) s -= K[static_cast<std::size_t>(k) * p + i] * lam[k];
-    lam[i] = s / K[static_cast<std::size_t>(i) * p + i];
-  }
-  // x -= L^-T (W lambda).
+  // x -= L^-T y.
   double* y = z_.data();
-  for (int i = 0; i < n; ++i) y[i] = dot(W + static_cast<std::size_t>(i) * p, lam, p);
+  std::copy(zq, zq + n, y);
   for (int i = n - 1; i >= 0; --i) {
     const double* Li = L + static_cast<std::size_t>(i) * n;
     const double xi = y[i] * dinv[i];

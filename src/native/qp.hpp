@@ -63,8 +63,9 @@ class DenseQP {
   bool add_constraint(double& r_norm);
   void delete_constraint(int l);
   void make_j();
-  // Equalities only: the range-space step x = x0 - H^-1 A' (A H^-1 A')^-1 (A x0 - b);
-  // false when A H^-1 A' is not positive definite (the full method then decides).
+  // Equalities only: the range-space step x = x0 - H^-1 A' (A H^-1 A')^-1 (A x0 - b),
+  // through a QR factorization of L^-1 A'; false when A's rows are (numerically)
+  // dependent (the full method then decides).
   bool equality_step(const double* A, const double* b, int p, double* x);
   bool violates_any(const double* x, int from, int nc) const;
 
@@ -80,7 +81,7 @@ class DenseQP {
   std::vector<Con> cons_;
   std::vector<int> active_;          // active set: constraint indices, position -> k
   std::vector<std::uint8_t> is_active_;
-  std::vector<double> eqW_, eqK_, x0_;  // equality_step's scratch: W (p x n), K (p x p)
+  std::vector<double> eqW_, eqK_, eqV_, x0_;  // equality_step's scratch: W, V (n x p), R (p x p)
 };
 
 const char* status_name(QPStatus s);

@@ -34,11 +34,14 @@ from .._errors import (
 )
 from .._status import Status
 from ..ik.acceleration import AccelerationLimit
+from ..ik.contacts import Contact
 from ..ik.controller import Controller
 from ..ik.qp import kernels as _kernels
+from ..ik.support import SupportPolygonLimit
 from ..model.robot import Robot
 from .build import build_limits, build_support_limit, build_tasks, velocity_limits
 from .plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
+from .probe import BalanceProbe, BalanceSample
 from .report import (
     METRICS_FILE,
     TIMESERIES_FILE,
@@ -53,6 +56,7 @@ from .report import (
 from .spec import (
     Mode,
     Spec,
+    TaskType,
     check_against_model,
     load_spec,
     load_spec_robot,
@@ -74,6 +78,7 @@ class TickRecord:
         errors: Task errors at ``q`` against the targets of time ``t``, (C,).
         result: The controller's :class:`qpik.StepResult`.
         qvel: Measured velocity (physics) or None, (nv,).
+        balance: Balance figures at ``q`` (a spec with contacts), or None.
     """
 
     t: float
@@ -81,6 +86,7 @@ class TickRecord:
     errors: np.ndarray
     result: Any
     qvel: np.ndarray | None
+    balance: BalanceSample | None = None
 
 
 class Experiment:
@@ -177,9 +183,12 @@ class Experiment:
                 scene=self.scene,
                 gravity_compensation=spec.physics.gravity_compensation,
                 velocity_feedforward=spec.physics.velocity_feedforward,
+                supports=[t for t in self.tasks if isinstance(t, Contact)],
             )
         else:
             self.plant = KinematicPlant(self.controller, scene=self._render_scene)
+        self.probe = _balance_probe(self)
+        """Balance figures per tick (a spec with contacts), or None."""
         self.tick_count = 0
 
     @property
@@ -213,10 +222,11 @@ class Experiment:
             b.update(t, first=first)
         self._config.update(q)
         errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
+        balance = None if self.probe is None else self.probe.sample(self._config)
         result = self.controller.step(dt=self.dt)
         self.plant.command(np.asarray(result.q), np.asarray(result.velocity))
         self.tick_count += 1
-        return TickRecord(t, q, errors, result, self.plant.measured_velocity())
+        return TickRecord(t, q, errors, result, self.plant.measured_velocity(), balance)
 
     # -- construction helpers --------------------------------------------------------
 
@@ -252,6 +262,25 @@ class Experiment:
                 spec, "run.mode", "physics mode needs position actuators; the model has none"
             )
         return scene
+
+
+def _balance_probe(exp: Experiment) -> BalanceProbe | None:
+    """The balance probe of an experiment with contacts (None without)."""
+    pairs = [(b.spec.name, b.task) for b in exp._bindings if isinstance(b.task, Contact)]
+    if not pairs:
+        return None
+    support = next(
+        (lim for lim in exp.controller.limits if isinstance(lim, SupportPolygonLimit)), None
+    )
+    com = [b for b in exp._bindings if b.spec.type is TaskType.COM]
+    return BalanceProbe(
+        exp.model,
+        [n for n, _ in pairs],
+        [cast(Contact, c) for _, c in pairs],
+        support=support,
+        com_target=(lambda: com[0].reference) if com else None,
+        com_channels=[f"{b.spec.name}.{ch}" for b in com for ch in b.spec.type.channels],
+    )
 
 
 def _levels(spec: Spec, tasks: list[Any], priorities: list[int]) -> list[list[Any]]:
@@ -345,6 +374,7 @@ class _Recorder:
         self.sigma_min = np.full(c, np.nan)
         self.iterations = np.zeros(c, dtype=np.int32)
         self.level_residuals = np.full((c, exp.n_levels), np.nan)
+        self.balance: list[BalanceSample] = []
 
     @property
     def capacity(self) -> int:
@@ -380,6 +410,8 @@ class _Recorder:
             levels = r.level_residuals
             if len(levels) == self.level_residuals.shape[1]:
                 self.level_residuals[i] = levels
+        if rec.balance is not None:
+            self.balance.append(rec.balance)
         self.n += 1
 
     def series(self, exp: Experiment) -> TimeSeries:
@@ -399,6 +431,7 @@ class _Recorder:
             joints=exp.joints,
             level_residuals=self.level_residuals[:n] if exp.n_levels > 1 else None,
             channel_levels=exp.channel_levels if exp.n_levels > 1 else (),
+            balance=None if exp.probe is None else exp.probe.series(self.balance[:n]),
         )
 
 
@@ -634,7 +667,14 @@ def _write_outputs(
     files["metrics"] = out_dir / METRICS_FILE
     files["timeseries"] = out_dir / TIMESERIES_FILE
     if plots:
-        files.update(write_plots(ts, out_dir, title=f"{spec.name} ({exp.mode.value})"))
+        files.update(
+            write_plots(
+                ts,
+                out_dir,
+                title=f"{spec.name} ({exp.mode.value})",
+                height_band=spec.criteria(exp.mode).pelvis_height,
+            )
+        )
     if spec.source is not None and spec.source.is_file():
         shutil.copyfile(spec.source, out_dir / "spec.toml")
         files["spec"] = out_dir / "spec.toml"

@@ -12,7 +12,7 @@
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -20,7 +20,9 @@ import mujoco
 import numpy as np
 
 from .._errors import QpikError
+from ..ik.contacts import Contact
 from ..model.robot import Robot, load_model
+from .balance import SupportedGravityCompensation
 
 
 def robot_scene(robot: Robot) -> mujoco.MjModel:
@@ -136,7 +138,13 @@ class PhysicsPlant:
         dt: Control period [s].
         joint_actuators: Joint name -> position actuator id in ``scene``.
         gravity_compensation: Add the bias forces (gravity, Coriolis) of the actuated
-            joints as a feedforward force.
+            joints as a feedforward force. On a floating base with ``supports``, the
+            forces that hold the measured state on the active supports
+            (:class:`~qpik.experiment.balance.SupportedGravityCompensation`): a stance
+            leg then carries the robot instead of holding itself up as if hung from a
+            fixed pelvis.
+        supports: The controller's contacts, whose active ones carry the floating base
+            for the gravity compensation (their frames are looked up in ``scene``).
         velocity_feedforward: Lead each position command by ``(kv / kp) v`` so that the
             actuator's force becomes ``kp (q_cmd - q) - kv (qdot - v)``: its damping then
             acts on the error to the commanded velocity ``v`` instead of braking all
@@ -155,6 +163,7 @@ class PhysicsPlant:
         joint_actuators: Mapping[str, int],
         gravity_compensation: bool = False,
         velocity_feedforward: bool = False,
+        supports: Sequence[Contact] = (),
     ) -> None:
         self.model = scene
         self.data = mujoco.MjData(scene)
@@ -182,6 +191,7 @@ class PhysicsPlant:
         self._lead = np.divide(kv, kp, out=np.zeros_like(kv), where=kp > 0)
         self.gravity_compensation = gravity_compensation
         self.velocity_feedforward = velocity_feedforward
+        self._support = SupportedGravityCompensation(scene, supports) if supports else None
         self.data.qpos[self._qmap] = q0
         self.data.ctrl[self._act] = q0[self._act_qadr]
         mujoco.mj_forward(scene, self.data)
@@ -196,6 +206,7 @@ class PhysicsPlant:
         scene: mujoco.MjModel | None = None,
         gravity_compensation: bool = False,
         velocity_feedforward: bool = True,
+        supports: Sequence[Contact] = (),
     ) -> PhysicsPlant:
         """The simulation of ``robot`` (its scene), driven by its position actuators.
 
@@ -206,6 +217,7 @@ class PhysicsPlant:
             scene: The simulated model; default :func:`robot_scene` (compiled here).
             gravity_compensation: As in the class arguments.
             velocity_feedforward: As in the class arguments.
+            supports: As in the class arguments.
         """
         sim = robot_scene(robot) if scene is None else scene
         return cls(
@@ -216,6 +228,7 @@ class PhysicsPlant:
             joint_actuators=joint_actuators(robot, sim),
             gravity_compensation=gravity_compensation,
             velocity_feedforward=velocity_feedforward,
+            supports=supports,
         )
 
     @property
@@ -235,10 +248,13 @@ class PhysicsPlant:
         if self.velocity_feedforward:
             ctrl = ctrl + self._lead * velocity[self._act_vadr]
         d.ctrl[self._act] = ctrl
+        support = self._support
         for _ in range(self.decimation):
             if self.gravity_compensation:
-                # qfrc_bias is from the start of the previous physics step: one step of lag.
-                d.qfrc_applied[self._act_dofs] = d.qfrc_bias[self._act_dofs]
+                # qfrc_bias (and the support Jacobians) are from the start of the previous
+                # physics step: one step of lag.
+                frc = d.qfrc_bias if support is None else support.forces(d)
+                d.qfrc_applied[self._act_dofs] = frc[self._act_dofs]
             mujoco.mj_step(self.model, d)
 
     def render_data(self) -> tuple[mujoco.MjModel, mujoco.MjData]:

@@ -94,6 +94,16 @@ def signed_margin(point: np.ndarray, vertices: np.ndarray) -> float:
     return float(np.min(d - n @ np.asarray(point, dtype=float)))
 
 
+def support_polygon(contacts: Sequence[Contact], configuration: mink.Configuration) -> np.ndarray:
+    """The support polygon (h, 2), counter-clockwise, of the *active* ``contacts`` at
+    ``configuration`` (the hull of their sole corners; no margin); (0, 2) when none is
+    active. Fewer than 3 vertices (point contacts) is a polygon with no inside."""
+    pts = [c.sole_points(configuration) for c in contacts if c.active]
+    if not pts:
+        return np.zeros((0, 2))
+    return convex_hull(np.concatenate(pts, axis=0))
+
+
 class SupportPolygonLimit(mink.Limit):
     """Keep the horizontal CoM projection inside the active contacts' support polygon.
 
@@ -158,14 +168,18 @@ class SupportPolygonLimit(mink.Limit):
 
     def polygon(self, configuration: mink.Configuration) -> np.ndarray:
         """The active contacts' support polygon (h, 2) at ``configuration`` (no margin)."""
-        pts = [c.sole_points(configuration) for c in self.contacts if c.active]
-        if not pts:
-            return np.zeros((0, 2))
-        return convex_hull(np.concatenate(pts, axis=0))
+        return support_polygon(self.contacts, configuration)
 
     def support_margin(self, configuration: mink.Configuration) -> float:
         """Signed distance [m] of the CoM projection inside the polygon (no margin)."""
         return signed_margin(configuration.data.subtree_com[1][:2], self.polygon(configuration))
+
+    def holds(self, point: np.ndarray, configuration: mink.Configuration) -> bool:
+        """Whether the limit can hold a CoM at ``point`` (2,) (world x, y [m]): it lies at
+        least :attr:`margin` inside the active polygon at ``configuration``. A CoM target
+        for which this is False is *cut*: the limit keeps the CoM inside, short of it."""
+        m = signed_margin(np.asarray(point, dtype=float)[:2], self.polygon(configuration))
+        return m >= self.margin
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Any:
         """``G dq <= h`` (one row per polygon edge), or no rows when unsupported."""

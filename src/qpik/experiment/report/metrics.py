@@ -15,6 +15,7 @@ import numpy as np
 from ..._errors import InvalidInput
 from ..._status import Status
 from ..spec import CHANNEL_UNITS, Criteria
+from .balance import balance_metrics
 from .series import (
     METRICS_FILE,
     POSITION_TOLERANCE,
@@ -42,6 +43,8 @@ class CriterionResult:
         reason: Why the criterion could not be evaluated ("" when it was): an error
             criterion after settling of a run that ended before ``settling_time`` has no
             sample; it fails with this reason and ``value`` NaN (never a made-up inf).
+        lower: ``limit`` is a lower bound (``passed`` is ``value >= limit``), as for
+            ``min_support_margin``.
     """
 
     name: str
@@ -50,6 +53,7 @@ class CriterionResult:
     passed: bool
     unit: str = ""
     reason: str = ""
+    lower: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         out = {
@@ -61,6 +65,8 @@ class CriterionResult:
         }
         if self.reason:
             out["reason"] = self.reason
+        if self.lower:
+            out["lower"] = True
         return out
 
     def describe(self) -> str:
@@ -68,7 +74,8 @@ class CriterionResult:
         if self.reason:
             return f"{self.name}: {self.reason}"
         unit = f" {self.unit}" if self.unit else ""
-        op = "<=" if self.passed else ">"
+        ok_op, bad_op = (">=", "<") if self.lower else ("<=", ">")
+        op = ok_op if self.passed else bad_op
         return f"{self.name} = {self.value:.4g} {op} {self.limit:.4g}{unit}"
 
 
@@ -302,6 +309,8 @@ def compute_metrics(
     )
     if ts.level_residuals is not None:
         metrics["levels"] = level_stats(ts, ts.level_residuals, errors)
+    if ts.balance is not None:
+        metrics["balance"] = balance_metrics(ts.balance, ts.t, ts.errors, ts.error_names)
     results = evaluate(metrics, criteria)
     metrics["acceptance"] = {
         "passed": all(r.passed for r in results),
@@ -375,6 +384,40 @@ def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionRe
         limit = float(criteria.max_sign_changes_per_s)
         value = math.nan if rate is None else float(rate)
         out.append(CriterionResult("max_sign_changes_per_s", value, limit, value <= limit, "1/s"))
+    out.extend(_balance_criteria(metrics.get("balance"), criteria))
+    return out
+
+
+def _balance_criteria(
+    balance: Mapping[str, Any] | None, criteria: Criteria
+) -> list[CriterionResult]:
+    """The balance criteria (pelvis height band, foot slip, support margin); a run without
+    contacts (no ``balance`` metrics) fails them with the reason."""
+    b = balance or {}
+    no_contacts = "not evaluable: the run has no contacts (no balance figures)"
+    out: list[CriterionResult] = []
+
+    def add(name: str, value: float | None, limit: float, *, lower: bool, why: str) -> None:
+        if value is None:
+            reason = no_contacts if balance is None else f"not evaluable: {why}"
+            out.append(CriterionResult(name, math.nan, limit, False, "m", reason, lower=lower))
+            return
+        ok = value >= limit if lower else value <= limit
+        out.append(CriterionResult(name, float(value), limit, ok, "m", lower=lower))
+
+    height = b.get("pelvis_height") or {}
+    if criteria.pelvis_height is not None:
+        lo, hi = criteria.pelvis_height
+        why = "the model has no floating base"
+        add("pelvis_height[min]", height.get("min"), lo, lower=True, why=why)
+        add("pelvis_height[max]", height.get("max"), hi, lower=False, why=why)
+    if criteria.max_foot_slip is not None:
+        slip = (b.get("foot_slip") or {}).get("max")
+        add("max_foot_slip", slip, criteria.max_foot_slip, lower=False, why="no contact")
+    if criteria.min_support_margin is not None:
+        margin = (b.get("support_margin") or {}).get("min")
+        why = "no tick had a support polygon"
+        add("min_support_margin", margin, criteria.min_support_margin, lower=True, why=why)
     return out
 
 
@@ -417,6 +460,7 @@ class RunResult:
                 c["passed"],
                 c.get("unit", ""),
                 c.get("reason", ""),
+                bool(c.get("lower", False)),
             )
             for c in self.metrics["acceptance"]["criteria"]
         ]

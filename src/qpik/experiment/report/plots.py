@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .balance import pelvis_height_figure
 from .series import TimeSeries
 
 # ----------------------------------------------------------------------------------------
@@ -17,10 +18,22 @@ from .series import TimeSeries
 
 PLOTS = ("errors", "joints", "velocities", "accelerations", "tick_time", "sigma_min")
 """The PNG plots every run writes (``<name>.png``)."""
+BALANCE_PLOTS = ("pelvis_height",)
+"""The PNG plots a run with contacts on a floating base writes besides :data:`PLOTS`."""
 
 
-def write_plots(ts: TimeSeries, out: Path, *, title: str = "") -> dict[str, Path]:
-    """Write the PNG plots of a run into ``out`` and return them by name."""
+def write_plots(
+    ts: TimeSeries, out: Path, *, title: str = "", height_band: Any = None
+) -> dict[str, Path]:
+    """Write the PNG plots of a run into ``out`` and return them by name.
+
+    Args:
+        ts: The run's time series.
+        out: The run directory.
+        title: Prefix of every plot's title.
+        height_band: ``(low, high)`` [m] of the pelvis height criterion, drawn on
+            ``pelvis_height.png``.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -113,6 +126,10 @@ def write_plots(ts: TimeSeries, out: Path, *, title: str = "") -> dict[str, Path
     if finite.size and np.all(finite > 0):
         ax.set_yscale("log")
     save(fig, "sigma_min")
+
+    b = ts.balance
+    if b is not None and len(ts) and np.isfinite(b.base_height).all():
+        save(pelvis_height_figure(b, ts.t, height_band), "pelvis_height")
     return files
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..._errors import InvalidInput
 from ..._status import Status
+from .balance import BalanceSeries
 
 STATUS_NAMES: tuple[str, ...] = tuple(s.value for s in Status)
 """Status names in the order of the integer codes stored in ``timeseries.npz``."""
@@ -118,6 +119,8 @@ class TimeSeries:
             command [1/s], (N, L); NaN on held ticks; None for one weighted level.
         channel_levels: Priority level of each error channel's task (-1: an exact
             constraint), (C,); empty for one weighted level.
+        balance: The balance samples of a run with contacts (support margin, contact
+            positions, base height), or None.
     """
 
     t: np.ndarray
@@ -134,6 +137,7 @@ class TimeSeries:
     joints: JointTable
     level_residuals: np.ndarray | None = None
     channel_levels: tuple[int, ...] = ()
+    balance: BalanceSeries | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -179,6 +183,8 @@ class TimeSeries:
             arrays["channel_levels"] = np.asarray(self.channel_levels, dtype=np.int64)
         if j.amax is not None:
             arrays["joint_amax"] = j.amax
+        if self.balance is not None:
+            arrays.update(self.balance.arrays())
         np.savez_compressed(path, **arrays)
 
     @classmethod
@@ -214,4 +220,5 @@ class TimeSeries:
                 channel_levels=(
                     tuple(int(k) for k in z["channel_levels"]) if "channel_levels" in z else ()
                 ),
+                balance=BalanceSeries.from_arrays(z),
             )

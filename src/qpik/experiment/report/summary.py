@@ -117,6 +117,62 @@ def summary_table(result: RunResult) -> Any:
             *_limit_cells(c),
         )
     table.add_row("σ_min (smallest seen)", _fmt(m["sigma_min"]["min"]), "", "")
+    if m.get("balance"):
+        _balance_rows(table, m["balance"], checks)
     verdict = "[green]PASS[/green]" if result.passed else "[red]FAIL[/red]"
     table.add_row("acceptance", verdict, "", "")
     return table
+
+
+def _balance_rows(table: Any, b: dict[str, Any], checks: dict[str, Any]) -> None:
+    """Rows of the ``balance`` metrics: contact drift and slip, support margin, CoM
+    tracking, pelvis height, and the ticks a CoM target was cut or nothing supported."""
+    drift = b["contact_drift"]
+    table.add_row(
+        "contact drift max (position / orientation)",
+        f"{_fmt(drift['position'], 'm')} / {_fmt(drift['orientation'], 'rad')}",
+        "",
+        "",
+    )
+    slip = b["foot_slip"]
+    table.add_row(
+        f"foot slip max ({slip['contact']})",
+        _fmt(slip["max"], "m"),
+        *_limit_cells(checks.get("max_foot_slip"), "m"),
+    )
+    sm = b["support_margin"]
+    req = f" (limit margin {_fmt(sm['required'], 'm')})" if sm["required"] is not None else ""
+    table.add_row(
+        f"support margin min{req}",
+        _fmt(sm["min"], "m"),
+        *_limit_cells(checks.get("min_support_margin"), "m"),
+    )
+    for name, e in b["com_tracking"].items():
+        table.add_row(
+            f"{name} tracking rms / max", f"{_fmt(e['rms'], 'm')} / {_fmt(e['max'], 'm')}", "", ""
+        )
+    h = b.get("pelvis_height")
+    if h:
+        lo, hi = checks.get("pelvis_height[min]"), checks.get("pelvis_height[max]")
+        band = f"[{_fmt(lo.limit)}, {_fmt(hi.limit)}] m" if lo and hi else ""
+        ok = ("✓" if lo.passed and hi.passed else "✗") if lo and hi else ""
+        table.add_row(
+            f"{h['body']} height min / max (measured)",
+            f"{_fmt(h['min'], 'm')} / {_fmt(h['max'], 'm')}",
+            band,
+            ok,
+        )
+    if b["com_target_cut_ticks"]:
+        table.add_row(
+            "CoM target cut by the support polygon",
+            f"{b['com_target_cut_ticks']} ticks from {b['first_com_target_cut_time']:g} s",
+            "",
+            "",
+        )
+    if b["unsupported_ticks"]:
+        table.add_row(
+            "unsupported (no active contact polygon)",
+            f"{b['unsupported_ticks']} ticks from {b['first_unsupported_time']:g} s",
+            "",
+            "",
+        )

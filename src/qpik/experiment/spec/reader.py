@@ -785,6 +785,9 @@ _CRITERIA_KEYS = (
     "max_non_ok_ticks",
     "max_acceleration_limit_violations",
     "max_sign_changes_per_s",
+    "pelvis_height",
+    "max_foot_slip",
+    "min_support_margin",
 )
 
 
@@ -824,6 +827,19 @@ def _read_criteria(
     if t.has("max_sign_changes_per_s"):
         values["max_sign_changes_per_s"] = float(
             t.number("max_sign_changes_per_s", _MISSING, "acceptance.sign_changes")
+        )
+    if t.has("pelvis_height"):
+        band = t.vector("pelvis_height", _MISSING, "acceptance.height", n=2)
+        if not band[0] < band[1]:
+            raise ctx.error(
+                t.at("pelvis_height"), f"expected [low, high] with low < high, got {list(band)}"
+            )
+        values["pelvis_height"] = (float(band[0]), float(band[1]))
+    if t.has("max_foot_slip"):
+        values["max_foot_slip"] = float(t.number("max_foot_slip", _MISSING, "acceptance.error"))
+    if t.has("min_support_margin"):
+        values["min_support_margin"] = float(
+            t.number("min_support_margin", _MISSING, "acceptance.support_margin")
         )
     return dataclasses.replace(base or Criteria(), **values)
 

@@ -293,6 +293,12 @@ class Criteria:
             from rest included).
         max_sign_changes_per_s: Largest number of sign changes per second of any joint's
             commanded velocity (chatter; below 1e-3 rad/s a velocity has no sign).
+        pelvis_height: ``(low, high)`` [m]: the measured height of the floating base
+            stays in this band on every tick (a humanoid that falls leaves it).
+        max_foot_slip: Largest horizontal slide [m] of a held contact's frame from where
+            it was when the contact became active.
+        min_support_margin: Smallest signed distance [m] of the CoM's horizontal
+            projection inside the support polygon (no margin), on every tick.
     """
 
     settling_time: float = 0.0
@@ -304,6 +310,9 @@ class Criteria:
     max_non_ok_ticks: int | None = None
     max_acceleration_limit_violations: int | None = None
     max_sign_changes_per_s: float | None = None
+    pelvis_height: tuple[float, float] | None = None
+    max_foot_slip: float | None = None
+    min_support_margin: float | None = None
 
 
 @dataclass(frozen=True)
@@ -314,7 +323,8 @@ class PhysicsSpec:
         timestep: Simulation time step [s]; None keeps the model's.
         gravity_compensation: Add the gravity and Coriolis forces (``qfrc_bias``) of the
             actuated joints as a feedforward joint force, as a real arm's joint controller
-            does.
+            does. A floating base with contacts gets the forces that hold it on its active
+            contacts instead (``qpik.experiment.balance``).
         velocity_feedforward: Lead each position command by ``(kv / kp) v`` (the
             actuator's damping over stiffness times the commanded velocity), so the
             position actuator's damping acts on the velocity *error* instead of braking
@@ -555,6 +565,8 @@ RANGES: dict[str, Range] = {
     "acceptance.error": _ERROR_BOUND,
     "acceptance.count": _COUNT,
     "acceptance.sign_changes": Range(0.0, 1e4, "1/s"),
+    "acceptance.height": Range(-1e3, 1e3, "m"),
+    "acceptance.support_margin": Range(-10.0, 10.0, "m"),
 }
 """Every numeric key of a spec -> its :class:`Range` (the reader names the entry of each
 key it reads; ``tasks/README.md`` and ``docs/reliability.md`` list them for users)."""

@@ -1,0 +1,101 @@
+"""The balance probe: per tick, at the measured state, where the contacts are, how far
+the CoM (and its target) is inside the support polygon, and the floating base's height.
+
+Built by the :class:`~qpik.experiment.loop.Experiment` when its spec has contacts; the
+loop records its samples into a :class:`~qpik.experiment.report.balance.BalanceSeries`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import mink
+import mujoco
+import numpy as np
+
+from ..ik.contacts import Contact
+from ..ik.support import SupportPolygonLimit, signed_margin, support_polygon
+from ..model.frames import kind_info, resolve_frame
+from .report.balance import BalanceSeries
+
+
+@dataclass(frozen=True)
+class BalanceSample:
+    """One tick's balance figures (see :class:`BalanceSeries` for the meanings)."""
+
+    active: np.ndarray
+    position: np.ndarray
+    support_margin: float
+    target_margin: float
+    base_height: float
+
+
+class BalanceProbe:
+    """Samples the balance figures of a configuration.
+
+    Args:
+        model: The controlled model.
+        names: The contacts' task names, (C,).
+        contacts: The contacts, (C,).
+        support: The support polygon limit (its margin is the required one), or None.
+        com_targets: Called each tick for the CoM task's current target (3,) [m], or
+            None when the spec has no CoM task.
+        com_channels: The error channels of CoM tasks.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        names: Sequence[str],
+        contacts: Sequence[Contact],
+        *,
+        support: SupportPolygonLimit | None,
+        com_target: Any = None,
+        com_channels: Sequence[str] = (),
+    ) -> None:
+        self.names = tuple(names)
+        self.contacts = tuple(contacts)
+        self.support = support
+        self._com_target = com_target
+        self.com_channels = tuple(com_channels)
+        self._frames = [
+            (kind_info(c.frame_type).xpos, resolve_frame(model, c.frame_name, c.frame_type))
+            for c in self.contacts
+        ]
+        free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        self._base_qadr = int(model.jnt_qposadr[free[0]]) if free else -1
+        self.base_body = (
+            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.jnt_bodyid[free[0]])) or ""
+            if free
+            else ""
+        )
+
+    def sample(self, config: mink.Configuration) -> BalanceSample:
+        """The figures at ``config`` (kinematics up to date), this tick's contact states."""
+        data = config.data
+        pos = np.array([getattr(data, attr)[fid] for attr, fid in self._frames], dtype=float)
+        active = np.array([c.active for c in self.contacts], dtype=bool)
+        poly = support_polygon(self.contacts, config)
+        margin = signed_margin(data.subtree_com[1][:2], poly)
+        target = self._com_target() if self._com_target is not None else None
+        target_margin = math.nan if target is None else signed_margin(np.asarray(target)[:2], poly)
+        height = math.nan if self._base_qadr < 0 else float(config.q[self._base_qadr + 2])
+        return BalanceSample(active, pos.reshape(-1, 3), margin, target_margin, height)
+
+    def series(self, samples: Sequence[BalanceSample]) -> BalanceSeries:
+        """The recorded samples as a :class:`BalanceSeries`."""
+        c = len(self.contacts)
+        return BalanceSeries(
+            contact_names=self.names,
+            active=np.array([s.active for s in samples], dtype=bool).reshape(-1, c),
+            position=np.array([s.position for s in samples], dtype=float).reshape(-1, c, 3),
+            support_margin=np.array([s.support_margin for s in samples], dtype=float),
+            target_margin=np.array([s.target_margin for s in samples], dtype=float),
+            base_height=np.array([s.base_height for s in samples], dtype=float),
+            required_margin=self.support.margin if self.support is not None else math.nan,
+            base_body=self.base_body,
+            com_channels=self.com_channels,
+        )

@@ -11,7 +11,7 @@ import pytest
 import qpik
 from paths import REPO, menagerie
 from qpik.experiment.loop import Experiment
-from qpik.experiment.spec import TaskType
+from qpik.experiment.spec import Mode, TaskType
 from qpik.ik.support import SupportPolygonLimit
 
 BASE = """\
@@ -107,6 +107,7 @@ G1_FRAMES = {
     "torso": "imu_in_torso",
     "left_hand": "left_palm",
     "right_hand": "right_palm",
+    "head": "imu_in_torso",  # the G1 has no head frame; its torso IMU looks forward too
 }
 
 
@@ -119,7 +120,9 @@ def _on_g1(name: str, g1: Path) -> qpik.Spec:
     return qpik.loads_spec(text, source=f"{name}_g1")
 
 
-@pytest.mark.parametrize("name", ["humanoid_reach", "humanoid_squat", "humanoid_single_leg"])
+@pytest.mark.parametrize(
+    "name", ["humanoid_reach", "humanoid_squat", "humanoid_single_leg", "humanoid_look"]
+)
 def test_humanoid_specs_on_the_unitree_g1(name: str) -> None:
     g1 = menagerie("g1_29dof.xml")
     exp = Experiment(_on_g1(name, g1))
@@ -181,8 +184,8 @@ support_polygon = { margin = 0.02 }
 
 def test_humanoid_stands_in_physics_on_contacts() -> None:
     """Standing still in simulated physics (floor contact, joints on their position
-    servos, the controller synced to the measured floating base every tick). What is not
-    there yet: squat and reach in physics fall after about 1 s (see the branch notes)."""
+    servos, the controller synced to the measured floating base every tick), without
+    gravity compensation: the posture task holds the servos' references."""
     import mujoco
 
     exp = Experiment(qpik.loads_spec(STAND), mode="physics")
@@ -201,3 +204,52 @@ def test_humanoid_stands_in_physics_on_contacts() -> None:
             np.linalg.norm((sim_d.site_xpos[f] - p0)[:2]) for f, p0 in zip(feet, feet0, strict=True)
         )
         assert slip < 5e-3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["humanoid_squat", "humanoid_reach"])
+def test_humanoid_specs_balance_in_physics(name: str, tmp_path: Path) -> None:
+    """Squat and reach in physics for 10 s (the spec's motion, then standing): floor
+    contact, joints on their position servos with velocity feedforward, the controller
+    synced to the measured state (floating base included) every tick, gravity
+    compensated with the feet as supports. The pelvis stays in the spec's band, the feet
+    slide at most 5 mm, every tick is OK, and the physics acceptance holds."""
+    result = qpik.run(
+        name, mode="physics", duration=10.0, out=tmp_path, progress=False, plots=False
+    )
+    m = result.metrics
+    assert result.passed, [c.describe() for c in result.failures]
+    assert m["status_counts"] == {"ok": 2000}
+    b = m["balance"]
+    lo, hi = result.spec.criteria(Mode.PHYSICS).pelvis_height
+    assert lo <= b["pelvis_height"]["min"] <= b["pelvis_height"]["max"] <= hi
+    assert b["foot_slip"]["max"] <= 5e-3
+    assert b["support_margin"]["min"] >= 0.0
+    assert b["unsupported_ticks"] == 0
+    # The balance figures are in the saved series too (pelvis height per tick).
+    series = qpik.RunResult.load(tmp_path).timeseries.balance
+    assert series is not None
+    assert np.all((series.base_height >= lo) & (series.base_height <= hi))
+
+
+HUMANOID_SPECS = sorted(p.stem for p in (REPO / "tasks").glob("humanoid_*.toml"))
+
+
+@pytest.mark.parametrize("name", HUMANOID_SPECS)
+def test_humanoid_specs_in_kinematic_mode(name: str, tmp_path: Path) -> None:
+    """Every humanoid spec, kinematic: contact drift <= 0.1 mm and 0.1 mrad over the whole
+    run (first tick included), the CoM inside the support polygon on every tick, and the
+    spec's acceptance met. (humanoid_priorities holds its feet with exact frame tasks,
+    not contacts: it has no balance figures and its own acceptance.)"""
+    result = qpik.run(name, mode="kinematic", out=tmp_path, progress=False, plots=False)
+    assert result.passed, [c.describe() for c in result.failures]
+    b = result.metrics.get("balance")
+    if name == "humanoid_priorities":
+        assert b is None
+        return
+    assert b is not None
+    for contact, figures in b["contacts"].items():
+        assert figures["drift_position"] <= 1e-4, contact
+        assert figures["drift_orientation"] <= 1e-4, contact
+    assert np.all(result.timeseries.balance.support_margin >= 0.0)
+    assert b["support_margin"]["min"] >= 0.0

@@ -378,4 +378,5 @@ def test_every_shipped_spec_validates(capsys: pytest.CaptureFixture[str]) -> Non
     assert len(names) >= 6
     assert cli.main(["validate", *names]) == 0
     out, _ = capsys.readouterr()
-    assert out.count("ok  ") == len(names)
+    # Lines, not substrings: "humanoid_look  (" contains "ok  " too.
+    assert sum(line.startswith("ok  ") for line in out.splitlines()) == len(names)

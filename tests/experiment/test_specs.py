@@ -19,6 +19,7 @@ SHIPPED = {
     "humanoid_reach",
     "humanoid_squat",
     "humanoid_single_leg",
+    "humanoid_look",
 }
 
 

@@ -11,8 +11,9 @@ quasi-static inverse dynamics
 
 where ``J_c`` stacks the active contacts' Jacobians (6 rows for a sole, 3 for a point
 contact) and ``f`` their wrenches: the contact wrenches that hold the unactuated base
-(6 equations), of least norm (a sole's wrench is not split by friction cones or centre of
-pressure here; the position servos absorb the difference). With no active contact the
+(6 equations), of least weighted norm with a sole's moments costlier than its forces
+(:data:`MOMENT_ARM`); friction cones and centre-of-pressure bounds are not imposed (the
+position servos absorb the difference). With no active contact the
 joints get their plain ``qfrc_bias`` (a robot in the air).
 """
 
@@ -25,6 +26,11 @@ import numpy as np
 
 from ..ik.contacts import Contact
 from ..model.frames import kind_info, resolve_frame
+
+MOMENT_ARM = 0.02
+"""[m] A sole's moment M weighs like a force M / MOMENT_ARM in the distribution: the
+weight moves between the supports by force (as the CoM's position over them asks) rather
+than by ankle torque, which a sole's small centre-of-pressure range cannot carry."""
 
 
 class SupportedGravityCompensation:
@@ -63,17 +69,24 @@ class SupportedGravityCompensation:
         if not self.floating:
             return bias
         base = slice(self._base, self._base + 6)
-        rows = []
+        rows, weights = [], []
         for contact, (jac, fid) in zip(self.contacts, self._frames, strict=True):
             if not contact.active:
                 continue
             jac(self.model, data, self._jacp, self._jacr, fid)
             rows.append(self._jacp.copy())
+            weights.append(np.ones(3))
             if not contact.point:
                 rows.append(self._jacr.copy())
+                weights.append(np.full(3, MOMENT_ARM**2))
         if rows:
             J = np.concatenate(rows, axis=0)
-            wrench = np.linalg.lstsq(J[:, base].T, bias[base], rcond=None)[0]
+            A = J[:, base].T  # (6, rows): the wrenches' effect on the base
+            # The least f^T W f with A f = bias[base] (W^-1 = w): A has full row rank with
+            # one sole or three point contacts; a tiny ridge keeps fewer finite.
+            w = np.concatenate(weights)
+            Aw = A * w
+            wrench = w * (A.T @ np.linalg.solve(Aw @ A.T + 1e-9 * np.eye(6), bias[base]))
             bias -= J.T @ wrench
         bias[base] = 0.0
         return bias

@@ -228,7 +228,10 @@ class TaskBinding:
             return np.array(config.q)
         if kind is ValueKind.DIRECTION:
             return self._axis_world(config)
-        return np.zeros(3)  # look-at: the target is always given explicitly
+        # Look-at: a moving target moves the gaze point, which starts where the frame
+        # looks (LOOK_AT_DISTANCE along its axis); a static target is an absolute point.
+        T = config.get_transform_frame_to_world(*_frame(s))
+        return T.translation() + LOOK_AT_DISTANCE * self._axis_world(config)
 
     def update(self, t: float, *, first: bool) -> None:
         """Set the task's target to the trajectory's reference at time ``t`` [s] (a
@@ -273,6 +276,11 @@ class TaskBinding:
         if n < 1e-12:
             return [0.0]
         return [float(math.acos(max(-1.0, min(1.0, float(axis_world @ d) / n))))]
+
+
+LOOK_AT_DISTANCE = 1.0
+"""[m] A look-at task's moving target starts this far along the frame's axis (the point
+it looks at when the run starts); its offsets, circles and waypoints move that point."""
 
 
 def _contact_drift(contact: Contact, config: mink.Configuration) -> list[float]:

@@ -276,7 +276,7 @@ def _balance_probe(exp: Experiment) -> BalanceProbe | None:
     return BalanceProbe(
         exp.model,
         [n for n, _ in pairs],
-        [cast(Contact, c) for _, c in pairs],
+        [c for _, c in pairs],
         support=support,
         com_target=(lambda: com[0].reference) if com else None,
         com_channels=[f"{b.spec.name}.{ch}" for b in com for ch in b.spec.type.channels],

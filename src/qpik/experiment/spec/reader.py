@@ -542,9 +542,6 @@ def _read_target(ctx: _Ctx, path: str, data: Any, task: TaskType) -> Target:
             joints=_joint_table(ctx, t, "joints"),
             direction=direction,
         )
-    if task is TaskType.LOOK_AT:
-        # A look-at task starts with no target point to offset from.
-        raise ctx.error(f"{path}.type", "a 'look_at' task takes a 'static' target")
     if kind in ("offset", "com_shift"):
         if vk is ValueKind.POSTURE and not t.has("joints"):
             raise ctx.error(

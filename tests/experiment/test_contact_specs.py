@@ -253,3 +253,95 @@ def test_humanoid_specs_in_kinematic_mode(name: str, tmp_path: Path) -> None:
         assert figures["drift_orientation"] <= 1e-4, contact
     assert np.all(result.timeseries.balance.support_margin >= 0.0)
     assert b["support_margin"]["min"] >= 0.0
+
+
+def _stand(duration: float, *, com_target: str = "", release: str = "") -> qpik.Spec:
+    """The STAND spec, kinematic, with a CoM target and contact release schedules."""
+    text = STAND.replace("duration = 2.0", f"duration = {duration}").replace(
+        'mode = "physics"', 'mode = "kinematic"'
+    )
+    text = text.replace("gain = 0.5\n", f"gain = 0.5\n{com_target}\n", 1)
+    if release:
+        text = text.replace("sole = [0.18, 0.07]\n", f"sole = [0.18, 0.07]\n{release}\n")
+    return qpik.loads_spec(text, source="stand")
+
+
+def test_com_target_outside_the_polygon_is_cut_and_reported(tmp_path: Path) -> None:
+    """A CoM target 30 cm to the side, which no polygon of the two soles contains: the
+    limit holds (the CoM stays 2 cm inside on every tick, no held tick), and the run's
+    metrics and summary say the target was cut, and from when."""
+    target = (
+        '[tasks.target]\ntype = "waypoints"\npoints = [{ time = 0.3, position = [0.0, 0.3, 0.0] }]'
+    )
+    result = qpik.run(_stand(0.8, com_target=target), out=tmp_path, progress=False, plots=False)
+    b = result.metrics["balance"]
+    assert b["com_target_cut_ticks"] > 0
+    assert 0.0 < b["first_com_target_cut_time"] < 0.3
+    assert b["support_margin"]["min"] >= b["support_margin"]["required"] - 1e-4
+    assert all(s.moves for s in result.timeseries.statuses())
+    assert b["unsupported_ticks"] == 0
+    rows = _summary_text(result)
+    assert "CoM target cut by the support polygon" in rows
+
+
+def test_releasing_the_last_contact_is_allowed_and_reported(tmp_path: Path) -> None:
+    """Both contacts released (a standing robot with no support left): allowed, every
+    tick still commands, the support limit has no rows (``supported`` False), and the
+    run's metrics and summary count the unsupported ticks from the release."""
+    spec = _stand(0.3, release="release = [[0.1, 0.2]]")
+    exp = Experiment(spec)
+    support = next(lim for lim in exp.controller.limits if isinstance(lim, SupportPolygonLimit))
+    flags = []
+    for _ in range(exp.n_ticks()):
+        rec = exp.tick()
+        assert rec.result.status.moves, rec.result.message
+        flags.append(support.supported)
+    assert not all(flags)
+    assert flags[-1]
+    result = qpik.run(spec, out=tmp_path, progress=False, plots=False)
+    b = result.metrics["balance"]
+    assert b["unsupported_ticks"] == 25  # 0.1 s to 0.2 s at 250 Hz
+    assert b["first_unsupported_time"] == pytest.approx(0.1)
+    assert b["support_margin"]["min"] > 0.0  # over the supported ticks only
+    assert "unsupported (no active contact polygon)" in _summary_text(result)
+
+
+def _summary_text(result: qpik.RunResult) -> str:
+    import io
+
+    from rich.console import Console
+
+    from qpik.experiment.report import summary_table
+
+    console = Console(width=200, record=True, file=io.StringIO())
+    console.print(summary_table(result))
+    return console.export_text()
+
+
+@pytest.mark.parametrize(
+    ("acceptance", "match"),
+    [
+        ("pelvis_height = [0.8, 0.5]", r"acceptance\.pelvis_height: expected \[low, high\]"),
+        ("pelvis_height = [0.5]", "array of 2 numbers"),
+        ("max_foot_slp = 1e-3", "did you mean 'max_foot_slip'"),
+        ("max_foot_slip = -1e-3", r"acceptance\.max_foot_slip"),
+        ("min_support_margin = 20.0", r"acceptance\.min_support_margin"),
+    ],
+)
+def test_balance_criteria_errors(acceptance: str, match: str) -> None:
+    with pytest.raises(qpik.SpecError, match=match):
+        qpik.loads_spec(STAND + f"\n[acceptance]\n{acceptance}\n")
+
+
+def test_balance_criteria_without_contacts_fail_with_a_reason(tmp_path: Path) -> None:
+    text = BASE.format(frame="left_foot", contact="", limits="").replace(
+        'type = "contact"', 'type = "frame"'
+    )
+    spec = qpik.loads_spec(
+        text + "\n[acceptance]\nmax_foot_slip = 1e-3\npelvis_height = [0.5, 1]\n"
+    )
+    result = qpik.run(spec, out=tmp_path, progress=False, plots=False)
+    assert "balance" not in result.metrics
+    reasons = {c.name: c.reason for c in result.failures}
+    assert set(reasons) == {"max_foot_slip", "pelvis_height[min]", "pelvis_height[max]"}
+    assert all("no contacts" in r for r in reasons.values())

@@ -281,3 +281,26 @@ def test_hull_of_two_aligned_soles_with_rounding_noise(seed: int) -> None:
         assert np.min(np.linalg.norm(hull - corner, axis=1)) < 1e-8
     n, d = hull_halfplanes(hull)
     assert np.all(n @ pts.T <= d[:, None] + 1e-8)
+
+
+def test_holds_and_support_polygon_of_the_active_contacts() -> None:
+    """``support_polygon`` is the active contacts' hull; ``holds`` says whether the
+    limit can hold a CoM at a point (at least ``margin`` inside): a CoM target for which
+    it is False is cut."""
+    from qpik.ik.support import signed_margin, support_polygon
+
+    rig = _humanoid(margin=0.02)
+    cfg, support = rig.ctl.configuration, rig.support
+    both = support_polygon([rig.left, rig.right], cfg)
+    assert np.array_equal(both, support.polygon(cfg))
+    centre = both.mean(axis=0)
+    assert support.holds(centre, cfg)
+    assert not support.holds(centre + np.array([0.0, 0.3]), cfg)
+    edge = both[np.argmax(both[:, 1])]  # a corner: inside by 0 < margin
+    assert signed_margin(edge, both) == pytest.approx(0.0, abs=1e-12)
+    assert not support.holds(edge, cfg)
+    rig.left.active = False
+    assert len(support_polygon([rig.left, rig.right], cfg)) == 4  # the right sole
+    rig.right.active = False
+    assert support_polygon([rig.left, rig.right], cfg).shape == (0, 2)
+    assert not support.holds(centre, cfg)

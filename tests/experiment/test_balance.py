@@ -86,3 +86,21 @@ def test_contact_slip_restarts_when_a_contact_is_set_down() -> None:
         base_height=np.full(5, np.nan),
     )
     assert contact_slip(series) == np.float64(0.004)
+
+
+def test_the_floor_only_pushes() -> None:
+    """Legs rolled so that the CoM lies beyond the right foot (away from the left): the
+    least-norm split would pull the left foot down, so it is dropped; the right foot
+    carries the robot and the left leg gets its plain bias (it hangs)."""
+    model, data, feet = _standing()
+    for joint, angle in (("hip_roll", 0.35), ("ankle_roll", -0.35)):
+        for side in ("left", "right"):
+            data.qpos[model.joint(f"{side}_{joint}_joint").qposadr[0]] = angle
+    mujoco.mj_forward(model, data)
+    com_y = data.subtree_com[1][1]
+    assert com_y < data.site_xpos[model.site("right_foot").id][1]
+    tau = SupportedGravityCompensation(model, feet).forces(data)
+    left_knee = model.joint("left_knee_joint").dofadr[0]
+    assert tau[left_knee] == data.qfrc_bias[left_knee]
+    feet[0].active = False  # the same as releasing the left contact
+    assert np.array_equal(SupportedGravityCompensation(model, feet).forces(data), tau)

@@ -12,8 +12,9 @@ quasi-static inverse dynamics
 where ``J_c`` stacks the active contacts' Jacobians (6 rows for a sole, 3 for a point
 contact) and ``f`` their wrenches: the contact wrenches that hold the unactuated base
 (6 equations), of least weighted norm with a sole's moments costlier than its forces
-(:data:`MOMENT_ARM`); friction cones and centre-of-pressure bounds are not imposed (the
-position servos absorb the difference). With no active contact the
+(:data:`MOMENT_ARM`), and a support the split would pull down (the floor only pushes)
+dropped; friction cones and centre-of-pressure bounds are not imposed (the position
+servos absorb the difference). With no active contact the
 joints get their plain ``qfrc_bias`` (a robot in the air).
 """
 
@@ -69,24 +70,31 @@ class SupportedGravityCompensation:
         if not self.floating:
             return bias
         base = slice(self._base, self._base + 6)
-        rows, weights = [], []
+        blocks: list[tuple[np.ndarray, np.ndarray]] = []  # per active support: (J, w)
         for contact, (jac, fid) in zip(self.contacts, self._frames, strict=True):
             if not contact.active:
                 continue
             jac(self.model, data, self._jacp, self._jacr, fid)
-            rows.append(self._jacp.copy())
-            weights.append(np.ones(3))
-            if not contact.point:
-                rows.append(self._jacr.copy())
-                weights.append(np.full(3, MOMENT_ARM**2))
-        if rows:
-            J = np.concatenate(rows, axis=0)
+            if contact.point:
+                blocks.append((self._jacp.copy(), np.ones(3)))
+            else:
+                J6 = np.concatenate([self._jacp, self._jacr], axis=0)
+                blocks.append((J6, np.concatenate([np.ones(3), np.full(3, MOMENT_ARM**2)])))
+        # The floor only pushes: a support the distribution would pull down (negative
+        # world-z force, as a foot the CoM has moved away from) is dropped and the rest
+        # carry the base; at least one support stays.
+        while blocks:
+            J = np.concatenate([b[0] for b in blocks], axis=0)
+            w = np.concatenate([b[1] for b in blocks])
             A = J[:, base].T  # (6, rows): the wrenches' effect on the base
             # The least f^T W f with A f = bias[base] (W^-1 = w): A has full row rank with
             # one sole or three point contacts; a tiny ridge keeps fewer finite.
-            w = np.concatenate(weights)
-            Aw = A * w
-            wrench = w * (A.T @ np.linalg.solve(Aw @ A.T + 1e-9 * np.eye(6), bias[base]))
-            bias -= J.T @ wrench
+            wrench = w * (A.T @ np.linalg.solve((A * w) @ A.T + 1e-9 * np.eye(6), bias[base]))
+            starts = np.cumsum([0] + [len(b[1]) for b in blocks])[:-1]
+            fz = wrench[starts + 2]
+            if len(blocks) == 1 or fz.min() >= 0.0:
+                bias -= J.T @ wrench
+                break
+            del blocks[int(np.argmin(fz))]
         bias[base] = 0.0
         return bias

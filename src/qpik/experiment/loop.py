@@ -222,8 +222,9 @@ class Experiment:
             b.update(t, first=first)
         self._config.update(q)
         errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
-        balance = None if self.probe is None else self.probe.sample(self._config)
         result = self.controller.step(dt=self.dt)
+        # After the step, which computed the support polygon at q (the probe reuses it).
+        balance = None if self.probe is None else self.probe.sample(self._config)
         self.plant.command(np.asarray(result.q), np.asarray(result.velocity))
         self.tick_count += 1
         return TickRecord(t, q, errors, result, self.plant.measured_velocity(), balance)

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from ..ik.contacts import Contact
-from ..ik.support import SupportPolygonLimit, signed_margin, support_polygon
+from ..ik.support import SupportPolygonLimit, hull_halfplanes, support_polygon
 from ..model.frames import kind_info, resolve_frame
 from .report.balance import BalanceSeries
 
@@ -74,14 +74,34 @@ class BalanceProbe:
         )
 
     def sample(self, config: mink.Configuration) -> BalanceSample:
-        """The figures at ``config`` (kinematics up to date), this tick's contact states."""
+        """The figures at ``config`` (kinematics up to date), this tick's contact states.
+
+        Called after the tick's step: the support limit's polygon is then the one at
+        ``config`` when the controller stepped from it (else it is computed here)."""
         data = config.data
         pos = np.array([getattr(data, attr)[fid] for attr, fid in self._frames], dtype=float)
         active = np.array([c.active for c in self.contacts], dtype=bool)
-        poly = support_polygon(self.contacts, config)
-        margin = signed_margin(data.subtree_com[1][:2], poly)
+        support = self.support
+        if (
+            support is not None
+            and support.vertices_q is not None
+            and np.array_equal(support.vertices_q, config.q)
+        ):
+            poly = support.vertices  # this tick's, from the controller's step
+        else:
+            poly = support_polygon(self.contacts, config)
         target = self._com_target() if self._com_target is not None else None
-        target_margin = math.nan if target is None else signed_margin(np.asarray(target)[:2], poly)
+        if len(poly) < 3:
+            margin = target_margin = -math.inf  # no polygon: no inside
+        else:
+            # signed_margin of both points on one set of half-planes (this runs every tick).
+            n, d = hull_halfplanes(poly)
+            margin = float(np.min(d - n @ data.subtree_com[1][:2]))
+            target_margin = (
+                math.nan if target is None else float(np.min(d - n @ np.asarray(target)[:2]))
+            )
+        if target is None:
+            target_margin = math.nan
         height = math.nan if self._base_qadr < 0 else float(config.q[self._base_qadr + 2])
         return BalanceSample(active, pos.reshape(-1, 3), margin, target_margin, height)
 

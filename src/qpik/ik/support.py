@@ -164,6 +164,9 @@ class SupportPolygonLimit(mink.Limit):
         """The last evaluation had a polygon (an active contact set with an inside)."""
         self.vertices = np.zeros((0, 2))
         """The last evaluation's polygon (before the margin), (h, 2) counter-clockwise."""
+        self.vertices_q: np.ndarray | None = None
+        """The configuration (nq,) :attr:`vertices` was computed at (a reader reuses the
+        polygon only at that configuration)."""
         self._jac: np.ndarray | None = None
 
     def polygon(self, configuration: mink.Configuration) -> np.ndarray:
@@ -185,6 +188,7 @@ class SupportPolygonLimit(mink.Limit):
         """``G dq <= h`` (one row per polygon edge), or no rows when unsupported."""
         verts = self.polygon(configuration)
         self.vertices = verts
+        self.vertices_q = np.array(configuration.q)
         if len(verts) < 3:
             self.supported = False
             return mink.Constraint()

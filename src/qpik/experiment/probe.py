@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from ..ik.contacts import Contact
-from ..ik.support import SupportPolygonLimit, hull_halfplanes, support_polygon
+from ..ik.support import SupportPolygonLimit, support_polygon
 from ..model.frames import kind_info, resolve_frame
 from .report.balance import BalanceSeries
 
@@ -91,17 +91,12 @@ class BalanceProbe:
         else:
             poly = support_polygon(self.contacts, config)
         target = self._com_target() if self._com_target is not None else None
-        if len(poly) < 3:
-            margin = target_margin = -math.inf  # no polygon: no inside
-        else:
-            # signed_margin of both points on one set of half-planes (this runs every tick).
-            n, d = hull_halfplanes(poly)
-            margin = float(np.min(d - n @ data.subtree_com[1][:2]))
-            target_margin = (
-                math.nan if target is None else float(np.min(d - n @ np.asarray(target)[:2]))
-            )
-        if target is None:
-            target_margin = math.nan
+        com = data.subtree_com[1]
+        margins = _margins(
+            poly.tolist(), [(com[0], com[1])] + ([] if target is None else [(target[0], target[1])])
+        )
+        margin = margins[0]
+        target_margin = margins[1] if target is not None else math.nan
         height = math.nan if self._base_qadr < 0 else float(config.q[self._base_qadr + 2])
         return BalanceSample(active, pos.reshape(-1, 3), margin, target_margin, height)
 
@@ -119,3 +114,19 @@ class BalanceProbe:
             base_body=self.base_body,
             com_channels=self.com_channels,
         )
+
+
+def _margins(vertices: list[list[float]], points: list[tuple[float, float]]) -> list[float]:
+    """:func:`qpik.ik.support.signed_margin` of each point in plain Python floats (a
+    handful of edges per tick, where numpy's per-call overhead would dominate); -inf for
+    fewer than 3 vertices."""
+    if len(vertices) < 3:
+        return [-math.inf] * len(points)
+    out = [math.inf] * len(points)
+    for i, (ax, ay) in enumerate(vertices):
+        bx, by = vertices[(i + 1) % len(vertices)]
+        nx, ny = by - ay, ax - bx  # outward normal of a counter-clockwise edge
+        norm = math.hypot(nx, ny)
+        for k, (px, py) in enumerate(points):
+            out[k] = min(out[k], (nx * (ax - px) + ny * (ay - py)) / norm)
+    return out

@@ -153,7 +153,10 @@ def _check_consistency(out: Path, result: qpik.RunResult) -> None:
     assert metrics["sigma_min"]["min"] == pytest.approx(np.nanmin(ts.sigma_min))
     crit = {c["name"]: c for c in metrics["acceptance"]["criteria"]}
     for c in crit.values():
-        assert c["passed"] == (c["value"] is not None and c["value"] <= c["limit"])
+        # A "lower" criterion (min_support_margin, pelvis_height[min]) is value >= limit.
+        v = c["value"]
+        within = v is not None and (v >= c["limit"] if c.get("lower") else v <= c["limit"])
+        assert c["passed"] == within
     assert metrics["acceptance"]["passed"] == all(c["passed"] for c in crit.values())
     assert result.passed == metrics["acceptance"]["passed"]
 

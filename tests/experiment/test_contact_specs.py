@@ -11,7 +11,7 @@ import pytest
 import qpik
 from paths import REPO, menagerie
 from qpik.experiment.loop import Experiment
-from qpik.experiment.spec import TaskType
+from qpik.experiment.spec import Mode, TaskType
 from qpik.ik.support import SupportPolygonLimit
 
 BASE = """\
@@ -107,6 +107,7 @@ G1_FRAMES = {
     "torso": "imu_in_torso",
     "left_hand": "left_palm",
     "right_hand": "right_palm",
+    "head": "imu_in_torso",  # the G1 has no head frame; its torso IMU looks forward too
 }
 
 
@@ -119,7 +120,9 @@ def _on_g1(name: str, g1: Path) -> qpik.Spec:
     return qpik.loads_spec(text, source=f"{name}_g1")
 
 
-@pytest.mark.parametrize("name", ["humanoid_reach", "humanoid_squat", "humanoid_single_leg"])
+@pytest.mark.parametrize(
+    "name", ["humanoid_reach", "humanoid_squat", "humanoid_single_leg", "humanoid_look"]
+)
 def test_humanoid_specs_on_the_unitree_g1(name: str) -> None:
     g1 = menagerie("g1_29dof.xml")
     exp = Experiment(_on_g1(name, g1))
@@ -181,8 +184,8 @@ support_polygon = { margin = 0.02 }
 
 def test_humanoid_stands_in_physics_on_contacts() -> None:
     """Standing still in simulated physics (floor contact, joints on their position
-    servos, the controller synced to the measured floating base every tick). What is not
-    there yet: squat and reach in physics fall after about 1 s (see the branch notes)."""
+    servos, the controller synced to the measured floating base every tick), without
+    gravity compensation: the posture task holds the servos' references."""
     import mujoco
 
     exp = Experiment(qpik.loads_spec(STAND), mode="physics")
@@ -201,3 +204,144 @@ def test_humanoid_stands_in_physics_on_contacts() -> None:
             np.linalg.norm((sim_d.site_xpos[f] - p0)[:2]) for f, p0 in zip(feet, feet0, strict=True)
         )
         assert slip < 5e-3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["humanoid_squat", "humanoid_reach"])
+def test_humanoid_specs_balance_in_physics(name: str, tmp_path: Path) -> None:
+    """Squat and reach in physics for 10 s (the spec's motion, then standing): floor
+    contact, joints on their position servos with velocity feedforward, the controller
+    synced to the measured state (floating base included) every tick, gravity
+    compensated with the feet as supports. The pelvis stays in the spec's band, the feet
+    slide at most 5 mm, every tick is OK, and the physics acceptance holds."""
+    result = qpik.run(
+        name, mode="physics", duration=10.0, out=tmp_path, progress=False, plots=False
+    )
+    m = result.metrics
+    assert result.passed, [c.describe() for c in result.failures]
+    assert m["status_counts"] == {"ok": 2000}
+    b = m["balance"]
+    lo, hi = result.spec.criteria(Mode.PHYSICS).pelvis_height
+    assert lo <= b["pelvis_height"]["min"] <= b["pelvis_height"]["max"] <= hi
+    assert b["foot_slip"]["max"] <= 5e-3
+    assert b["support_margin"]["min"] >= 0.0
+    assert b["unsupported_ticks"] == 0
+    # The balance figures are in the saved series too (pelvis height per tick).
+    series = qpik.RunResult.load(tmp_path).timeseries.balance
+    assert series is not None
+    assert np.all((series.base_height >= lo) & (series.base_height <= hi))
+
+
+HUMANOID_SPECS = sorted(p.stem for p in (REPO / "tasks").glob("humanoid_*.toml"))
+
+
+@pytest.mark.parametrize("name", HUMANOID_SPECS)
+def test_humanoid_specs_in_kinematic_mode(name: str, tmp_path: Path) -> None:
+    """Every humanoid spec, kinematic: contact drift <= 0.1 mm and 0.1 mrad over the whole
+    run (first tick included), the CoM inside the support polygon on every tick, and the
+    spec's acceptance met. (humanoid_priorities holds its feet with exact frame tasks,
+    not contacts: it has no balance figures and its own acceptance.)"""
+    result = qpik.run(name, mode="kinematic", out=tmp_path, progress=False, plots=False)
+    assert result.passed, [c.describe() for c in result.failures]
+    b = result.metrics.get("balance")
+    if name == "humanoid_priorities":
+        assert b is None
+        return
+    assert b is not None
+    for contact, figures in b["contacts"].items():
+        assert figures["drift_position"] <= 1e-4, contact
+        assert figures["drift_orientation"] <= 1e-4, contact
+    assert np.all(result.timeseries.balance.support_margin >= 0.0)
+    assert b["support_margin"]["min"] >= 0.0
+
+
+def _stand(duration: float, *, com_target: str = "", release: str = "") -> qpik.Spec:
+    """The STAND spec, kinematic, with a CoM target and contact release schedules."""
+    text = STAND.replace("duration = 2.0", f"duration = {duration}").replace(
+        'mode = "physics"', 'mode = "kinematic"'
+    )
+    text = text.replace("gain = 0.5\n", f"gain = 0.5\n{com_target}\n", 1)
+    if release:
+        text = text.replace("sole = [0.18, 0.07]\n", f"sole = [0.18, 0.07]\n{release}\n")
+    return qpik.loads_spec(text, source="stand")
+
+
+def test_com_target_outside_the_polygon_is_cut_and_reported(tmp_path: Path) -> None:
+    """A CoM target 30 cm to the side, which no polygon of the two soles contains: the
+    limit holds (the CoM stays 2 cm inside on every tick, no held tick), and the run's
+    metrics and summary say the target was cut, and from when."""
+    target = (
+        '[tasks.target]\ntype = "waypoints"\npoints = [{ time = 0.3, position = [0.0, 0.3, 0.0] }]'
+    )
+    result = qpik.run(_stand(0.8, com_target=target), out=tmp_path, progress=False, plots=False)
+    b = result.metrics["balance"]
+    assert b["com_target_cut_ticks"] > 0
+    assert 0.0 < b["first_com_target_cut_time"] < 0.3
+    assert b["support_margin"]["min"] >= b["support_margin"]["required"] - 1e-4
+    assert all(s.moves for s in result.timeseries.statuses())
+    assert b["unsupported_ticks"] == 0
+    rows = _summary_text(result)
+    assert "CoM target cut by the support polygon" in rows
+
+
+def test_releasing_the_last_contact_is_allowed_and_reported(tmp_path: Path) -> None:
+    """Both contacts released (a standing robot with no support left): allowed, every
+    tick still commands, the support limit has no rows (``supported`` False), and the
+    run's metrics and summary count the unsupported ticks from the release."""
+    spec = _stand(0.3, release="release = [[0.1, 0.2]]")
+    exp = Experiment(spec)
+    support = next(lim for lim in exp.controller.limits if isinstance(lim, SupportPolygonLimit))
+    flags = []
+    for _ in range(exp.n_ticks()):
+        rec = exp.tick()
+        assert rec.result.status.moves, rec.result.message
+        flags.append(support.supported)
+    assert not all(flags)
+    assert flags[-1]
+    result = qpik.run(spec, out=tmp_path, progress=False, plots=False)
+    b = result.metrics["balance"]
+    assert b["unsupported_ticks"] == 25  # 0.1 s to 0.2 s at 250 Hz
+    assert b["first_unsupported_time"] == pytest.approx(0.1)
+    assert b["support_margin"]["min"] > 0.0  # over the supported ticks only
+    assert "unsupported (no active contact polygon)" in _summary_text(result)
+
+
+def _summary_text(result: qpik.RunResult) -> str:
+    import io
+
+    from rich.console import Console
+
+    from qpik.experiment.report import summary_table
+
+    console = Console(width=200, record=True, file=io.StringIO())
+    console.print(summary_table(result))
+    return console.export_text()
+
+
+@pytest.mark.parametrize(
+    ("acceptance", "match"),
+    [
+        ("pelvis_height = [0.8, 0.5]", r"acceptance\.pelvis_height: expected \[low, high\]"),
+        ("pelvis_height = [0.5]", "array of 2 numbers"),
+        ("max_foot_slp = 1e-3", "did you mean 'max_foot_slip'"),
+        ("max_foot_slip = -1e-3", r"acceptance\.max_foot_slip"),
+        ("min_support_margin = 20.0", r"acceptance\.min_support_margin"),
+    ],
+)
+def test_balance_criteria_errors(acceptance: str, match: str) -> None:
+    with pytest.raises(qpik.SpecError, match=match):
+        qpik.loads_spec(STAND + f"\n[acceptance]\n{acceptance}\n")
+
+
+def test_balance_criteria_without_contacts_fail_with_a_reason(tmp_path: Path) -> None:
+    text = BASE.format(frame="left_foot", contact="", limits="").replace(
+        'type = "contact"', 'type = "frame"'
+    )
+    spec = qpik.loads_spec(
+        text + "\n[acceptance]\nmax_foot_slip = 1e-3\npelvis_height = [0.5, 1]\n"
+    )
+    result = qpik.run(spec, out=tmp_path, progress=False, plots=False)
+    assert "balance" not in result.metrics
+    reasons = {c.name: c.reason for c in result.failures}
+    assert set(reasons) == {"max_foot_slip", "pelvis_height[min]", "pelvis_height[max]"}
+    assert all("no contacts" in r for r in reasons.values())

@@ -91,7 +91,7 @@ def test_decimation_follows_the_rates(tmp_path: Path) -> None:
 
 def test_mode_not_allowed_by_the_spec(tmp_path: Path) -> None:
     with pytest.raises(qpik.SpecError, match=r"run.modes: this spec does not support 'physics'"):
-        qpik.run("humanoid_reach", mode="physics", out=tmp_path, progress=False)
+        qpik.run("humanoid_single_leg", mode="physics", out=tmp_path, progress=False)
 
 
 def test_unknown_solver_override(tmp_path: Path) -> None:
@@ -153,7 +153,10 @@ def _check_consistency(out: Path, result: qpik.RunResult) -> None:
     assert metrics["sigma_min"]["min"] == pytest.approx(np.nanmin(ts.sigma_min))
     crit = {c["name"]: c for c in metrics["acceptance"]["criteria"]}
     for c in crit.values():
-        assert c["passed"] == (c["value"] is not None and c["value"] <= c["limit"])
+        # A "lower" criterion (min_support_margin, pelvis_height[min]) is value >= limit.
+        v = c["value"]
+        within = v is not None and (v >= c["limit"] if c.get("lower") else v <= c["limit"])
+        assert c["passed"] == within
     assert metrics["acceptance"]["passed"] == all(c["passed"] for c in crit.values())
     assert result.passed == metrics["acceptance"]["passed"]
 

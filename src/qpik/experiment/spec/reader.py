@@ -542,9 +542,6 @@ def _read_target(ctx: _Ctx, path: str, data: Any, task: TaskType) -> Target:
             joints=_joint_table(ctx, t, "joints"),
             direction=direction,
         )
-    if task is TaskType.LOOK_AT:
-        # A look-at task starts with no target point to offset from.
-        raise ctx.error(f"{path}.type", "a 'look_at' task takes a 'static' target")
     if kind in ("offset", "com_shift"):
         if vk is ValueKind.POSTURE and not t.has("joints"):
             raise ctx.error(
@@ -785,6 +782,9 @@ _CRITERIA_KEYS = (
     "max_non_ok_ticks",
     "max_acceleration_limit_violations",
     "max_sign_changes_per_s",
+    "pelvis_height",
+    "max_foot_slip",
+    "min_support_margin",
 )
 
 
@@ -824,6 +824,19 @@ def _read_criteria(
     if t.has("max_sign_changes_per_s"):
         values["max_sign_changes_per_s"] = float(
             t.number("max_sign_changes_per_s", _MISSING, "acceptance.sign_changes")
+        )
+    if t.has("pelvis_height"):
+        band = t.vector("pelvis_height", _MISSING, "acceptance.height", n=2)
+        if not band[0] < band[1]:
+            raise ctx.error(
+                t.at("pelvis_height"), f"expected [low, high] with low < high, got {list(band)}"
+            )
+        values["pelvis_height"] = (float(band[0]), float(band[1]))
+    if t.has("max_foot_slip"):
+        values["max_foot_slip"] = float(t.number("max_foot_slip", _MISSING, "acceptance.error"))
+    if t.has("min_support_margin"):
+        values["min_support_margin"] = float(
+            t.number("min_support_margin", _MISSING, "acceptance.support_margin")
         )
     return dataclasses.replace(base or Criteria(), **values)
 

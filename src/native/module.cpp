@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "args.hpp"
+#include "hierarchy.hpp"
 #include "kernels.hpp"
 #include "mj.hpp"
 #include "qp.hpp"
@@ -236,7 +237,9 @@ NB_MODULE(_native, mod) {
       .def_prop_ro("n", &qpik::DenseQP::n)
       .def_prop_ro("iterations", &qpik::DenseQP::iterations)
       .def_prop_ro("active", &qpik::DenseQP::active)
+      .def_prop_ro("violation", &qpik::DenseQP::violation)
       .def_rw("feas_tol", &qpik::DenseQP::feas_tol)
+      .def_rw("dep_tol", &qpik::DenseQP::dep_tol)
       .def_rw("iter_limit", &qpik::DenseQP::iter_limit)
       .def("reserve", &qpik::DenseQP::reserve, "m"_a, "p"_a)
       .def("solve", &qp_solve, "H"_a.noconvert(), "c"_a.noconvert(), "lb"_a.noconvert(),
@@ -248,6 +251,7 @@ NB_MODULE(_native, mod) {
 
   qpik::bind_tick(mod);
   qpik::bind_collision(mod);
+  qpik::bind_hierarchy(mod);
 
   mod.def("frame_rows", &frame_rows, "xmat"_a.noconvert(), "xpos"_a.noconvert(),
           "ids"_a.noconvert(), "targets"_a.noconvert(), "jac"_a.noconvert(),

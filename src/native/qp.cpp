@@ -236,15 +236,29 @@ void DenseQP::delete_constraint(int l) {
 QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, const double* ub,
                         const double* G, const double* h, int m, const double* A,
                         const double* b, int p, double* x) {
+  return solve_impl(H, nullptr, c, lb, ub, G, h, m, A, b, p, x);
+}
+
+QPStatus DenseQP::solve_factored(const double* R, const double* c, const double* lb,
+                                 const double* ub, const double* G, const double* h, int m,
+                                 const double* A, const double* b, int p, double* x) {
+  return solve_impl(nullptr, R, c, lb, ub, G, h, m, A, b, p, x);
+}
+
+QPStatus DenseQP::solve_impl(const double* H, const double* R, const double* c,
+                             const double* lb, const double* ub, const double* G,
+                             const double* h, int m, const double* A, const double* b, int p,
+                             double* x) {
   const int n = n_;
   iterations_ = 0;
   iq_ = 0;
+  violation_ = 0.0;
   if (m < 0 || p < 0) return QPStatus::kNonFinite;
   reserve(m, p);  // no-op once the adapter has reserved its row counts
 
   // --- inputs: NaN anywhere, inf where it has no meaning -----------------------------
   const std::size_t nn = static_cast<std::size_t>(n) * n;
-  if (!finite_all(H, nn) || !finite_all(c, n)) return QPStatus::kNonFinite;
+  if (!finite_all(H ? H : R, nn) || !finite_all(c, n)) return QPStatus::kNonFinite;
   if (m && !finite_all(G, static_cast<std::size_t>(m) * n)) return QPStatus::kNonFinite;
   if (p && (!finite_all(A, static_cast<std::size_t>(p) * n) || !finite_all(b, p)))
     return QPStatus::kNonFinite;
@@ -267,7 +281,16 @@ QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, cons
   // each waiting for the previous one's division.
   double* L = L_.data();
   double* dinv = dinv_.data();
-  for (int j = 0; j < n; ++j) {
+  if (R) {  // H = R'R: L = R' (R upper, row-major), a non-zero diagonal made positive
+    for (int i = 0; i < n; ++i) {
+      const double* Ri = R + static_cast<std::size_t>(i) * n;
+      const double sgn = Ri[i] < 0.0 ? -1.0 : 1.0;
+      if (!(Ri[i] != 0.0)) return QPStatus::kNotConvex;
+      for (int j = i; j < n; ++j) L[static_cast<std::size_t>(j) * n + i] = sgn * Ri[j];
+      dinv[i] = 1.0 / L[static_cast<std::size_t>(i) * n + i];
+    }
+  }
+  for (int j = 0; j < n && !R; ++j) {
     double* Lj = L + static_cast<std::size_t>(j) * n;
     const double diag = H[static_cast<std::size_t>(j) * n + j] - dot(Lj, Lj, j);
     if (!(diag > 0.0)) return QPStatus::kNotConvex;
@@ -339,10 +362,13 @@ QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, cons
     int ip = -1;
     double worst = 0.0;
     for (int k = neq; k < nc; ++k) {
-      if (is_active_[k]) continue;
+      if (is_active_[k] == 1) continue;
       const Con& con = cons_[k];
       const double s = normal_dot(con, x) - con.rhs;
-      if (s < -feas_tol * (1.0 + std::abs(con.rhs)) && s < worst) {
+      // A row set aside at a degenerate vertex (2, below) counts again only when it is
+      // violated beyond dep_tol.
+      const double tol = is_active_[k] == 2 ? dep_tol : feas_tol;
+      if (s < -tol * (1.0 + std::abs(con.rhs)) && s < worst) {
         worst = s;
         ip = k;
       }
@@ -378,7 +404,21 @@ QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, cons
       for (int i = iq_; i < n; ++i) dd2 += d_[i] * d_[i];
       const double t2 = dd2 > 1e-20 * dd ? -sp / dd2 : kInf;
       const double t = std::min(t1, t2);
-      if (t == kInf) return QPStatus::kInfeasible;
+      if (t == kInf) {
+        // n_ip is in the span of the active normals and no multiplier limits the dual
+        // step: the active constraints fix n_ip'x. At a degenerate vertex (more
+        // constraints through the solution than unknowns: a lower priority level whose
+        // higher levels and bounds leave a single point) the row is then only violated
+        // by the roundoff of reaching that vertex; that is not infeasibility. Set such a
+        // row aside (it counts again if it becomes violated beyond dep_tol).
+        if (sp >= -dep_tol * (1.0 + std::abs(con.rhs))) {
+          is_active_[ip] = 2;
+          active_[iq_] = -1;
+          break;
+        }
+        violation_ = -sp;
+        return QPStatus::kInfeasible;
+      }
       if (t2 == kInf) {  // dual step only: drop the blocking constraint
         for (int i = 0; i < iq_; ++i) u_[i] -= t * r_[i];
         u_[iq_] += t;

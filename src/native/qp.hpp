@@ -39,12 +39,25 @@ class DenseQP {
                  const double* G, const double* h, int m, const double* A, const double* b,
                  int p, double* x);
 
+  // The same, with H given by an upper triangular factor R (n, n), row-major, H = R'R:
+  // from a QR factorization of the objective's rows, which keeps their condition number
+  // (forming H = F'F squares it). R's diagonal must be non-zero; its lower part is not read.
+  QPStatus solve_factored(const double* R, const double* c, const double* lb, const double* ub,
+                          const double* G, const double* h, int m, const double* A,
+                          const double* b, int p, double* x);
+
   int n() const { return n_; }
   int iterations() const { return iterations_; }
   int active() const { return iq_; }
+  // After kInfeasible: the violation of the row that proved it (0 otherwise).
+  double violation() const { return violation_; }
 
   // A constraint counts as violated when n'x - rhs < -feas_tol (1 + |rhs|).
   double feas_tol = 1e-12;
+  // A violated constraint whose normal depends on the active ones (no step can reduce its
+  // violation) makes the problem infeasible only beyond dep_tol (1 + |rhs|); below, it is
+  // the roundoff of a degenerate vertex and the row is set aside.
+  double dep_tol = 1e-9;
   // 0: automatic (10 (n + rows) + 100).
   int iter_limit = 0;
 
@@ -56,6 +69,9 @@ class DenseQP {
     double rhs;         // normal' x >= rhs (inequality) or == rhs (equality)
   };
 
+  QPStatus solve_impl(const double* H, const double* R, const double* c, const double* lb,
+                      const double* ub, const double* G, const double* h, int m,
+                      const double* A, const double* b, int p, double* x);
   double normal_dot(const Con& k, const double* v) const;
   void compute_d(const Con& k);
   void update_z();
@@ -68,6 +84,7 @@ class DenseQP {
   int cap_ = 0;  // capacity of the constraint arrays
   int iterations_ = 0;
   int iq_ = 0;  // size of the active set
+  double violation_ = 0.0;
   std::vector<double> L_;      // n x n, row-major: the Cholesky factor (lower)
   std::vector<double> dinv_;   // 1 / L(i, i)
   std::vector<double> J_, R_;  // n x n, column-major
@@ -75,7 +92,7 @@ class DenseQP {
   std::vector<double> d_, z_, r_, u_;
   std::vector<Con> cons_;
   std::vector<int> active_;          // active set: constraint indices, position -> k
-  std::vector<std::uint8_t> is_active_;
+  std::vector<std::uint8_t> is_active_;  // 0 inactive, 1 active, 2 set aside (degenerate)
 };
 
 const char* status_name(QPStatus s);

@@ -481,13 +481,19 @@ class Controller:
         # Codes 1-3 (and the general path): the assembled QP is in place.
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, dt, t_start, overrun)
-        if self._hierarchy is not None:
-            self._hierarchy.load_level_zero(qp)  # the general path below solves level 0
         # Solve and check: the primary backend's answer on the fast path (no joint out of
         # range, no exact constraints); anything else goes through the graded fallback.
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
         if qp.command_relaxed and status is Status.OK:
             status = Status.RELAXED  # a bound from the previous command gave way
+        hierarchy = self._hierarchy
+        # Strict levels: all in one native call if it can, else level 0 on the path below.
+        if hierarchy is not None and (out := hierarchy.solve_all(qp)) is not None:
+            self._levels_out, self._info = out, _NO_INFO
+            return self._commit(
+                qp, out.velocity, -1.0, out.tick_status(status), dt, t_start, overrun,
+                out.solve_time, out.iterations, self.solver, None,
+            )  # fmt: skip
         fast = not qp.limit_violation and qp.A is None
         v, res, v_norm2 = self._solve_fast() if fast else (None, None, -1.0)
         recovered = None
@@ -503,15 +509,10 @@ class Controller:
                 )
             status, solve_time = recovered.status, recovered.solve_time
             iters, backend = recovered.iterations, recovered.backend
-        if self._hierarchy is not None:
-            # The lower levels, each in the freedom the higher ones leave.
-            out = self._hierarchy.solve_lower(qp, v)
-            self._levels_out = out
-            v, v_norm2 = out.velocity, -1.0
-            solve_time += out.solve_time
-            iters += out.iterations
-            if (out.attempts or out.failed is not None) and status is Status.OK:
-                status = Status.FALLBACK
+        if hierarchy is not None:  # the lower levels, in the freedom the higher ones leave
+            self._levels_out = out = hierarchy.solve_lower(qp, v)
+            v, v_norm2, status = out.velocity, -1.0, out.tick_status(status)
+            solve_time, iters = solve_time + out.solve_time, iters + out.iterations
         # Integrate, commit and report.
         return self._commit(
             qp, v, v_norm2, status, dt, t_start, overrun, solve_time, iters, backend, recovered

@@ -23,6 +23,14 @@ linearly dependent as soon as the levels have more rows than the robot has dofs)
 active-set backends away from degenerate equalities. When the basis spans every dof no
 freedom is left and the remaining levels are skipped (their answer is ``v_{k-1}``).
 
+With qpik's own solver (``"native"``) first in the chain, every level runs in one native
+call per tick (``qpik._native.Levels``, ``src/native/hierarchy.cpp``: the same QPs, the
+basis grown by Gram-Schmidt instead of an SVD, one persistent ``DenseQP`` per level, each
+answer checked as :meth:`Recovery.check` does). Where that call stops (a level's QP
+fails or its answer is rejected) the general path takes over: level 0 on the controller's
+graded fallback, a lower level on the rest of its chain. Levels with dense task terms
+(mink tasks without rows) and other primary backends run on the general path throughout.
+
 Each lower level has its own persistent backend chain (the controller's solver and
 fallbacks, one adapter each, warm-started from the level's previous tick). A level whose
 chain fails keeps the level above's command, which meets every limit and every higher
@@ -40,7 +48,9 @@ from typing import Any
 import mink
 import numpy as np
 
+from .._status import Status
 from .backends.base import Backend
+from .backends.native import NativeBackend, _module
 from .backends.registry import make_backend
 from .qp.assembler import Assembler
 from .recovery import Attempt, Recovery
@@ -77,6 +87,13 @@ class LevelOutcome:
     failed: int | None
     message: str
     attempts: tuple[Attempt, ...]
+
+    def tick_status(self, status: Status) -> Status:
+        """The tick's status after these levels: ``FALLBACK`` instead of ``OK`` when a
+        level needed its fallback or failed."""
+        if (self.attempts or self.failed is not None) and status is Status.OK:
+            return Status.FALLBACK
+        return status
 
 
 class _LevelQP:
@@ -120,6 +137,7 @@ class Hierarchy:
         bound_tol: float,
     ) -> None:
         self.n_levels = qp.n_levels
+        self._bound_tol = bound_tol
         self._chains: list[Recovery] = []
         for _ in range(1, self.n_levels):
             backends: list[Backend] = [
@@ -141,6 +159,14 @@ class Hierarchy:
         self._objectives: list[tuple[np.ndarray, np.ndarray]] = []
         self._rows: list[tuple[np.ndarray, np.ndarray]] = []
         self._mu = 0.0
+        self._native: _NativeLevels | None = None
+        if self._chains and isinstance(self._chains[0].backends[0], NativeBackend):
+            self._native = _NativeLevels.of(qp, solver_settings or {}, bound_tol)
+
+    @property
+    def native(self) -> bool:
+        """Every level runs in one native call per tick (while it succeeds)."""
+        return self._native is not None
 
     def reset(self) -> None:
         """Forget every lower level's warm start."""
@@ -151,63 +177,226 @@ class Hierarchy:
         """After an assembly: read every level's objective and rows from the workspace
         and put level 0's objective (with the regularization) into ``qp.H``, ``qp.c``,
         where the controller's general path solves it."""
-        self._mu = mu = float(qp.regularization)
-        self._objectives = [qp.level_objective(k) for k in range(self.n_levels)]
-        self._rows = [qp.level_rows(k) for k in range(self.n_levels)]
+        self._load(qp)
         H0, c0 = self._objectives[0]
         qp.H[:] = H0
-        qp.H.reshape(-1)[:: qp.nv + 1] += mu
+        qp.H.reshape(-1)[:: qp.nv + 1] += self._mu
         qp.c[:] = c0
 
+    def _load(self, qp: Assembler) -> None:
+        self._mu = float(qp.regularization)
+        self._objectives = [qp.level_objective(k) for k in range(self.n_levels)]
+        self._rows = [qp.level_rows(k) for k in range(self.n_levels)]
+
     def residuals(self, v: np.ndarray) -> tuple[float, ...]:
-        """``|F_k v + r_k|`` [1/s] of each level at the last assembly."""
+        """``|F_k v + r_k|`` [1/s] of each level at the last :meth:`load_level_zero`."""
         return tuple(float(np.linalg.norm(F @ v + r)) for F, r in self._rows)
 
+    def solve_all(self, qp: Assembler) -> LevelOutcome | None:
+        """Every level in one native call (qpik's solver first in the chain, no joint out
+        of its range); a lower level that call cannot solve continues on its chain. None:
+        level 0 needs the controller's general path; its objective is then in ``qp.H``,
+        ``qp.c`` (:meth:`load_level_zero`) and :meth:`solve_lower` follows."""
+        if self._native is not None and not qp.limit_violation:
+            self._rows = []  # a new assembly: read again only if a level needs its chain
+            out = self._levels(qp, np.empty(qp.nv), 0)
+            if out is not None:
+                return out
+        self.load_level_zero(qp)
+        return None
+
     def solve_lower(self, qp: Assembler, v0: np.ndarray) -> LevelOutcome:
-        """Levels 1.. after level 0's checked command ``v0`` (same tick, same assembly)."""
-        nv = qp.nv
-        v = v0
+        """Levels 1.. after level 0's checked command ``v0`` (same tick, same assembly,
+        after :meth:`load_level_zero`)."""
+        out = self._levels(qp, v0.copy(), 1)
+        if out is None:  # only a failure of level 0 in the native call gives None
+            raise RuntimeError("the lower levels returned no outcome")
+        return out
+
+    def _levels(self, qp: Assembler, v: np.ndarray, first: int) -> LevelOutcome | None:
+        """Levels ``first``.. into ``v`` (which holds level ``first - 1``'s command): in
+        the native call while it succeeds, a level it stops at on the rest of that
+        level's chain, then natively again. None: level 0 failed in the native call."""
+        native = self._native if not qp.limit_violation else None
         solve_time, iters = 0.0, 0
         attempts: tuple[Attempt, ...] = ()
-        failed: int | None = None
         notes: list[str] = []
-        # The stacked higher rows, each row scaled to unit norm (the rank decision then
-        # does not depend on the levels' costs).
-        stack: list[np.ndarray] = []
-        if qp.A is not None:
-            stack.append(qp.A)
-        for k in range(1, self.n_levels):
-            stack.append(self._rows[k - 1][0])
-            Q = _row_basis(np.vstack(stack))
-            if Q.shape[0] >= nv:
+        failed: int | None = None
+        residuals: tuple[float, ...] | None = None
+        k = first
+        while k < self.n_levels:
+            skip = 0
+            if native is not None:
+                done = native.solve(qp, k, v)
+                solve_time += done.solve_time
+                iters += done.iterations
+                if done.level < 0:
+                    residuals = done.residuals
+                    break
+                if done.level == 0:
+                    return None
+                k, skip = done.level, 1
+                attempts += (done.attempt,)
+            if not self._rows:
+                self._load(qp)
+            Q = self._basis(qp, k)
+            if Q.shape[0] >= qp.nv:
                 break  # no freedom left: the remaining levels are decided
-            H, c = self._objectives[k]
-            lq = _LevelQP(qp)
-            lq.H[:] = H
-            lq.H.reshape(-1)[:: nv + 1] += self._mu
-            lq.c[:] = c
-            if Q.shape[0]:
-                lq.A, lq.b = Q, Q @ v
-            out = self._chains[k - 1].solve_chain(lq)
+            out = self._chains[k - 1].solve_chain(self._level_qp(qp, k, Q, v), skip=skip)
             solve_time += out.solve_time
             iters += out.iterations
-            attempts += tuple(
+            tried = tuple(
                 Attempt(f"level {k}: {a.backend}", a.status, f"level {k}: {a.message}")
                 for a in out.attempts
             )
+            prefix = f"level {k}: "
+            failures = [
+                a.message.removeprefix(prefix) for a in attempts if a.backend.startswith(prefix)
+            ]
+            failures += [a.message for a in out.attempts]
+            attempts += tried
             if out.velocity is None:
                 failed = k
+                reason = out.failure[1] if out.attempts or not failures else failures[-1]
                 notes.append(
-                    f"priority level {k} could not be solved ({out.failure[1]}); levels "
-                    f">= {k} keep level {k - 1}'s command"
+                    f"priority level {k} could not be solved ({reason}); levels >= {k} keep "
+                    f"level {k - 1}'s command"
                 )
                 break
-            if out.attempts:
-                failures = "; ".join(a.message for a in out.attempts)
-                notes.append(f"priority level {k} solved by {out.backend} after: {failures}")
+            if failures:
+                notes.append(
+                    f"priority level {k} solved by {out.backend} after: {'; '.join(failures)}"
+                )
             v = out.velocity
-        message = "; ".join(notes)
-        return LevelOutcome(v, self.residuals(v), solve_time, iters, failed, message, attempts)
+            k += 1
+        if residuals is None:
+            if not self._rows:
+                self._load(qp)
+            residuals = self.residuals(v)
+        return LevelOutcome(v, residuals, solve_time, iters, failed, "; ".join(notes), attempts)
+
+    def _basis(self, qp: Assembler, k: int) -> np.ndarray:
+        """``Q_k``: the orthonormal basis of ``[A; F_0; ...; F_{k-1}]``'s rows."""
+        stack = [] if qp.A is None else [qp.A]
+        return _row_basis(np.vstack([*stack, *(self._rows[j][0] for j in range(k))]))
+
+    def _level_qp(self, qp: Assembler, k: int, Q: np.ndarray, v: np.ndarray) -> _LevelQP:
+        """Level ``k``'s QP after the command ``v`` of the level above."""
+        nv = qp.nv
+        H, c = self._objectives[k]
+        lq = _LevelQP(qp)
+        lq.H[:] = H
+        lq.H.reshape(-1)[:: nv + 1] += self._mu
+        lq.c[:] = c
+        if Q.shape[0]:
+            lq.A, lq.b = Q, Q @ v
+        return lq
+
+
+@dataclass(frozen=True)
+class _NativeRun:
+    """What one call of :class:`_NativeLevels` did.
+
+    Attributes:
+        level: The level it stopped at (-1: every level from the start was solved).
+        attempt: That level's failed attempt (meaningless when ``level < 0``).
+        residuals: Every level's residual at the command (when ``level < 0``).
+        solve_time: Wall time of the call [s].
+        iterations: The solver's iterations over the levels it ran.
+    """
+
+    level: int
+    attempt: Attempt
+    residuals: tuple[float, ...]
+    solve_time: float
+    iterations: int
+
+
+_NO_ATTEMPT = Attempt("", Status.OK, "")
+_QP_WORDS = {1: "infeasible", 2: "iteration limit", 3: "non-finite input"}
+_QP_WORDS |= {4: "H not positive definite", 5: "dependent constraints"}
+_CHECK_WORDS = {1: "its bounds", 2: "an inequality", 3: "an equality"}
+
+
+class _NativeLevels:
+    """The levels in one call of ``qpik._native.Levels`` over the assembler's workspace:
+    level ``k``'s rows of ``W`` and ``r`` (by index), its diagonal terms gathered into row
+    ``k`` of ``D2`` / ``CD`` each tick, the bounds and the limit and equality rows."""
+
+    def __init__(
+        self,
+        qp: Assembler,
+        diagonals: list[tuple[tuple[np.ndarray, np.ndarray], ...]],
+        settings: Mapping[str, Any],
+        bound_tol: float,
+    ) -> None:
+        nv, n = qp.nv, qp.n_levels
+        self._levels = _module().Levels(nv, n)
+        if "feas_tol" in settings:
+            self._levels.feas_tol = float(settings["feas_tol"])
+        rows = [np.asarray(qp.level_row_indices(k), dtype=np.int64) for k in range(n)]
+        self._rows = np.ascontiguousarray(np.concatenate(rows), dtype=np.int64)
+        self._offsets = np.cumsum([0, *(len(r) for r in rows)]).astype(np.int64)
+        self._D2, self._CD = np.zeros((n, nv)), np.zeros((n, nv))
+        self._diag = [(k, d) for k, d in enumerate(diagonals) if d]
+        self._res = np.zeros(n)
+        self._none = np.zeros((0, nv)), np.zeros(0)
+        self._bound_tol = bound_tol
+
+    @classmethod
+    def of(
+        cls, qp: Assembler, settings: Mapping[str, Any], bound_tol: float
+    ) -> _NativeLevels | None:
+        """For this assembler, or None when a level has dense task terms (or the
+        solver's settings are ones the native call does not take)."""
+        diagonals = [qp.level_diagonals(k) for k in range(qp.n_levels)]
+        if any(d is None for d in diagonals) or set(settings) - {"feas_tol"}:
+            return None
+        return cls(qp, [d for d in diagonals if d is not None], settings, bound_tol)
+
+    def solve(self, qp: Assembler, start: int, v: np.ndarray) -> _NativeRun:
+        """Levels ``start``.. into ``v`` (holding level ``start - 1``'s command)."""
+        D2, CD = self._D2, self._CD
+        for k, terms in self._diag:
+            d2, c = terms[0]
+            D2[k] = d2
+            CD[k] = c
+            for d2, c in terms[1:]:
+                D2[k] += d2
+                CD[k] += c
+        G, h = (qp.G, qp.h) if qp.G is not None and qp.h is not None else self._none
+        A, b = (qp.A, qp.b) if qp.A is not None and qp.b is not None else self._none
+        code, level, qp_status, iters, solve_time, check, excess, _ = self._levels.solve(
+            qp.W,
+            qp.r,
+            self._rows,
+            self._offsets,
+            D2,
+            CD,
+            float(qp.regularization),
+            qp.lb,
+            qp.ub,
+            G,
+            h,
+            A,
+            b,
+            start,
+            v,
+            self._res,
+            self._bound_tol,
+        )
+        if code == 0:
+            return _NativeRun(-1, _NO_ATTEMPT, tuple(self._res.tolist()), solve_time, iters)
+        name = f"level {level}: {NativeBackend.name.value}"
+        if code == 2:
+            word = _QP_WORDS.get(qp_status, f"status {qp_status}")
+            attempt = Attempt(name, Status.INFEASIBLE, f"{name}: no solution ({word})")
+        elif math.isfinite(excess):
+            detail = f"solution violates {_CHECK_WORDS.get(check, 'a check')} by {excess:.3g}"
+            attempt = Attempt(name, Status.INACCURATE, f"{name}: {detail}")
+        else:
+            attempt = Attempt(name, Status.SOLVER_ERROR, f"{name}: solution is not finite")
+        return _NativeRun(level, attempt, (), solve_time, iters)
 
 
 def _row_basis(M: np.ndarray) -> np.ndarray:

@@ -215,11 +215,12 @@ class Recovery:
             message = "; ".join(a.message for a in attempts)
         return Recovered(v, status, message, solve_time, iters, name, attempts, unmet)
 
-    def solve_chain(self, qp: Any) -> _ChainOutcome:
+    def solve_chain(self, qp: Any, *, skip: int = 0) -> _ChainOutcome:
         """Solve a QP other than the tick's (a lower priority level, with the attributes
         ``nv, H, c, lb, ub, G, h, A, b, limit_violation``) through the chain: each backend
-        in turn, the first and any warm-started one retried cold once; nothing relaxed."""
-        return self._solve(qp)
+        in turn (after the first ``skip``, which already failed on it), the first and any
+        warm-started one retried cold once; nothing relaxed."""
+        return self._solve(qp, skip=skip)
 
     def _fast_failure(
         self, qp: Assembler, res: BackendResult | None, err: BaseException | None

@@ -425,6 +425,18 @@ class Assembler:
         """Indices of the rows of ``W`` and ``r`` of the row tasks of priority ``level``."""
         return self._levels[level].rows
 
+    def level_diagonals(self, level: int) -> tuple[tuple[np.ndarray, np.ndarray], ...] | None:
+        """The ``(d2, c)`` arrays (nv,) of the posture/damping terms of priority ``level``
+        (their Hessian diagonal and linear term, rewritten in place by each assembly: the
+        same objects every tick), or None when the level has dense terms (no rows or
+        diagonal: only :meth:`level_objective` and :meth:`level_rows` describe it)."""
+        lv = self._levels[level]
+        if lv.dense:
+            return None
+        w = self.workspace
+        core = self._core_posture
+        return tuple((w.posture_d2, w.posture_c) if d is core else (d.d2, d.c_add) for d in lv.diag)
+
     def level_objective(self, level: int) -> tuple[np.ndarray, np.ndarray]:
         """``(H_k, c_k)`` of the tasks of priority ``level`` at the last assembly: their
         rows' ``W_k^T W_k`` and ``r_k W_k``, their posture/damping diagonal and their

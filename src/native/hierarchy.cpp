@@ -1,0 +1,378 @@
+// Strict priority levels in one native call: the lexicographic solve of
+// qpik/ik/hierarchy.py (docs/priorities.md) over the tick's assembled workspace.
+//
+// Level k (from `start`) solves
+//
+//   minimize    1/2 v'(H_k + mu I)v + c_k'v           (H_k + mu I = R'R, by QR)
+//   subject to  lb <= v <= ub,  G v <= h,  A v = b                (k = 0)
+//               lb <= v <= ub,  G v <= h,  Q_k v = Q_k v_{k-1}    (k >= 1)
+//
+// with H_k = F_k'F_k and c_k = F_k'r_k from level k's rows of W and r plus its diagonal
+// (posture/damping) terms, and Q_k an orthonormal basis of the row space of
+// [A; F_0; ...; F_{k-1}] (each row scaled to unit norm), grown level by level with
+// Gram-Schmidt (two passes) instead of an SVD of the whole stack: a row whose remainder
+// after the projection is below rank_tol is dependent and is not kept. Each level has its
+// own DenseQP (workspace allocated once, kept across ticks). Every level's answer is
+// checked (bounds, rows, equalities, as qpik's Recovery.check) and clipped into the
+// bounds before the next level reads it. The first level that fails stops the sequence:
+// `v` then holds the level above's command and the caller continues on its general path.
+#include "hierarchy.hpp"
+
+#include <nanobind/ndarray.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "args.hpp"
+#include "qp.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace qpik {
+
+namespace {
+
+using args::Arr;
+using args::CArr;
+using args::CIdx;
+using args::expect;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+inline double dot(const double* a, const double* b, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) s += a[i] * b[i];
+  return s;
+}
+
+// The inputs of one solve (the assembled workspace's arrays), checked by the binding.
+struct In {
+  const double* W;        // (k, nv) weighted task rows
+  const double* r;        // (k,) their residuals [1/s]
+  const int64_t* rows;    // level k's rows of W: rows[offsets[k]:offsets[k+1]]
+  const int64_t* offsets; // (L + 1,)
+  const double* D2;       // (L, nv) each level's Hessian diagonal (posture, damping)
+  const double* CD;       // (L, nv) and its linear term
+  double mu;              // regularization on every level's diagonal
+  const double *lb, *ub, *G, *h, *A, *b;
+  int m, p;
+  double bound_tol, tol2;
+};
+
+// What a solve did. code 0: every level solved (or decided); 2: level `level`'s QP failed
+// with `qp_status`; 3: its answer failed the check `check` (1 bounds, 2 inequality rows, 3
+// equality rows) by `excess`.
+struct Out {
+  int code = 0, level = -1, qp_status = 0, iterations = 0, check = 0, solved = 0;
+  double excess = 0.0, solve_time = 0.0;
+};
+
+class Levels {
+ public:
+  Levels(int nv, int n_levels) : nv_(nv), L_(n_levels) {
+    qps_.reserve(n_levels);
+    for (int k = 0; k < n_levels; ++k) qps_.emplace_back(nv);
+    const std::size_t nn = static_cast<std::size_t>(nv) * nv;
+    H_.assign(nn, 0.0);
+    Q_.assign(nn, 0.0);
+    c_.assign(nv, 0.0);
+    bq_.assign(nv, 0.0);
+    x_.assign(nv, 0.0);
+    y_.assign(nv, 0.0);
+    u_.assign(nv, 0.0);
+  }
+
+  int nv() const { return nv_; }
+  int n_levels() const { return L_; }
+  int rank() const { return rank_; }
+  double feas_tol() const { return qps_[0].feas_tol; }
+  void set_feas_tol(double t) {
+    for (auto& q : qps_) q.feas_tol = t;
+  }
+  double dep_tol() const { return qps_[0].dep_tol; }
+  void set_dep_tol(double t) {
+    for (auto& q : qps_) q.dep_tol = t;
+  }
+
+  // A row whose remainder after the projection on the basis is below rank_tol (the row
+  // scaled to unit norm) is dependent.
+  double rank_tol = 1e-9;
+
+  Out solve(const In& in, int start, double* v, double* residuals) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const int nv = nv_;
+    Out out;
+    rank_ = 0;
+    for (int i = 0; i < in.p; ++i) add_row(in.A + static_cast<std::size_t>(i) * nv);
+    for (int k = 0; k < L_; ++k) {
+      if (k > 0) add_level(in, k - 1);
+      if (k < start) continue;
+      if (k > 0 && rank_ >= nv) break;  // no freedom left: the remaining levels are decided
+      objective(in, k);
+      const double* Aeq = k == 0 ? in.A : Q_.data();
+      const double* beq = in.b;
+      int peq = k == 0 ? in.p : rank_;
+      if (k > 0) {
+        for (int i = 0; i < rank_; ++i) bq_[i] = dot(Q_.data() + static_cast<std::size_t>(i) * nv, v, nv);
+        beq = bq_.data();
+      }
+      DenseQP& qp = qps_[k];
+      const QPStatus st = qp.solve_factored(H_.data(), c_.data(), in.lb, in.ub, in.G, in.h, in.m,
+                                            Aeq, beq, peq, x_.data());
+      out.iterations += qp.iterations();
+      if (st != QPStatus::kSolved) {
+        out.code = 2;
+        out.level = k;
+        out.qp_status = static_cast<int>(st);
+        out.excess = qp.violation();
+        break;
+      }
+      if (!check(in, Aeq, beq, peq, out)) {
+        out.code = 3;
+        out.level = k;
+        break;
+      }
+      std::copy(y_.begin(), y_.end(), v);
+      ++out.solved;
+    }
+    for (int k = 0; k < L_; ++k) residuals[k] = residual(in, k, v);
+    out.solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  }
+
+ private:
+  // Gram-Schmidt, two passes: append a (scaled to unit norm) to the basis unless dependent.
+  void add_row(const double* a) {
+    const int nv = nv_;
+    if (rank_ >= nv) return;
+    const double norm = std::sqrt(dot(a, a, nv));
+    if (!(norm > 0.0) || !(norm < kInf)) return;
+    double* u = u_.data();
+    for (int i = 0; i < nv; ++i) u[i] = a[i] / norm;
+    add_unit_vector();
+  }
+
+  void add_axis(int j) {
+    if (rank_ >= nv_) return;
+    std::fill(u_.begin(), u_.end(), 0.0);
+    u_[j] = 1.0;
+    add_unit_vector();
+  }
+
+  void add_unit_vector() {
+    const int nv = nv_;
+    double* u = u_.data();
+    for (int pass = 0; pass < 2; ++pass) {
+      for (int j = 0; j < rank_; ++j) {
+        const double* q = Q_.data() + static_cast<std::size_t>(j) * nv;
+        const double s = dot(q, u, nv);
+        for (int i = 0; i < nv; ++i) u[i] -= s * q[i];
+      }
+    }
+    const double rest = std::sqrt(dot(u, u, nv));
+    if (!(rest > rank_tol)) return;
+    double* q = Q_.data() + static_cast<std::size_t>(rank_) * nv;
+    for (int i = 0; i < nv; ++i) q[i] = u[i] / rest;
+    ++rank_;
+  }
+
+  void add_level(const In& in, int k) {
+    const int nv = nv_;
+    for (int64_t j = in.offsets[k]; j < in.offsets[k + 1]; ++j)
+      add_row(in.W + static_cast<std::size_t>(in.rows[j]) * nv);
+    const double* d2 = in.D2 + static_cast<std::size_t>(k) * nv;
+    for (int i = 0; i < nv; ++i) {
+      if (d2[i] > 0.0) add_axis(i);
+    }
+  }
+
+  // The factor R (upper triangular, H_k + mu I = R'R) of level k's objective, by Givens
+  // row updates (LINPACK's dchud) of diag(sqrt(d2 + mu)) with each of its rows of W: the
+  // condition number of the rows, not its square (as forming H = F'F would give, which
+  // is what made badly conditioned levels fail: a level that leaves freedom has H_k's
+  // small eigenvalues at mu, 1e-12 by default). And c = F_k'r_k + its diagonal terms'.
+  void objective(const In& in, int k) {
+    const int nv = nv_;
+    double* R = H_.data();
+    double* c = c_.data();
+    double* w = u_.data();
+    std::fill(H_.begin(), H_.end(), 0.0);
+    const double* d2 = in.D2 + static_cast<std::size_t>(k) * nv;
+    const double* cd = in.CD + static_cast<std::size_t>(k) * nv;
+    for (int i = 0; i < nv; ++i) {
+      c[i] = cd[i];
+      R[static_cast<std::size_t>(i) * nv + i] = std::sqrt(d2[i] + in.mu);
+    }
+    for (int64_t j = in.offsets[k]; j < in.offsets[k + 1]; ++j) {
+      const double* row = in.W + static_cast<std::size_t>(in.rows[j]) * nv;
+      const double rj = in.r[in.rows[j]];
+      for (int a = 0; a < nv; ++a) {
+        w[a] = row[a];
+        c[a] += rj * row[a];
+      }
+      for (int i = 0; i < nv; ++i) {
+        const double wi = w[i];
+        if (wi == 0.0) continue;
+        double* Ri = R + static_cast<std::size_t>(i) * nv;
+        const double rho = std::hypot(Ri[i], wi);
+        const double cs = Ri[i] / rho, sn = wi / rho;
+        Ri[i] = rho;
+        for (int b = i + 1; b < nv; ++b) {
+          const double t = Ri[b];
+          Ri[b] = cs * t + sn * w[b];
+          w[b] = cs * w[b] - sn * t;
+        }
+      }
+    }
+  }
+
+  // Recovery.check: clip x into the bounds (y_), then bounds, inequality rows and
+  // equality rows within bound_tol (absolute, or relative to the largest finite |rhs|).
+  bool check(const In& in, const double* Aeq, const double* beq, int peq, Out& out) {
+    const int nv = nv_;
+    const double tol = in.bound_tol;
+    double moved2 = 0.0;
+    for (int i = 0; i < nv; ++i) {
+      const double xi = x_[i];
+      const double yi = std::min(std::max(xi, in.lb[i]), in.ub[i]);
+      if (!(xi == xi) || !(std::abs(xi) < kInf)) {
+        moved2 = kInf;
+        y_[i] = xi;
+        continue;
+      }
+      y_[i] = yi;
+      moved2 += (xi - yi) * (xi - yi);
+    }
+    if (!(moved2 <= in.tol2)) {
+      out.check = 1;
+      out.excess = std::sqrt(moved2);
+      return false;
+    }
+    auto rows_ok = [&](const double* M, const double* rhs, int n, bool equality) {
+      double worst = 0.0, rhs_max = 0.0;
+      for (int i = 0; i < n; ++i) {
+        const double s = dot(M + static_cast<std::size_t>(i) * nv, y_.data(), nv) - rhs[i];
+        const double e = equality ? std::abs(s) : s;
+        if (!(e <= worst)) worst = e;  // NaN sticks
+        if (std::abs(rhs[i]) < kInf) rhs_max = std::max(rhs_max, std::abs(rhs[i]));
+      }
+      if (worst <= tol || worst <= tol * (1.0 + rhs_max)) return true;
+      out.check = equality ? 3 : 2;
+      out.excess = worst;
+      return false;
+    };
+    if (in.m && !rows_ok(in.G, in.h, in.m, false)) return false;
+    if (peq && !rows_ok(Aeq, beq, peq, true)) return false;
+    return true;
+  }
+
+  // |F_k v + r_k| [1/s]: level k's rows and its diagonal rows sqrt(d2_i) e_i.
+  double residual(const In& in, int k, const double* v) const {
+    const int nv = nv_;
+    double s = 0.0;
+    for (int64_t j = in.offsets[k]; j < in.offsets[k + 1]; ++j) {
+      const int64_t row = in.rows[j];
+      const double e = dot(in.W + static_cast<std::size_t>(row) * nv, v, nv) + in.r[row];
+      s += e * e;
+    }
+    const double* d2 = in.D2 + static_cast<std::size_t>(k) * nv;
+    const double* cd = in.CD + static_cast<std::size_t>(k) * nv;
+    for (int i = 0; i < nv; ++i) {
+      if (d2[i] > 0.0) {
+        const double sq = std::sqrt(d2[i]);
+        const double e = sq * v[i] + cd[i] / sq;
+        s += e * e;
+      }
+    }
+    return std::sqrt(s);
+  }
+
+  int nv_, L_;
+  int rank_ = 0;
+  std::vector<DenseQP> qps_;
+  std::vector<double> H_, Q_, c_, bq_, x_, y_, u_;
+};
+
+nb::tuple levels_solve(Levels& self, CArr W, CArr r, CIdx rows, CIdx offsets, CArr D2, CArr CD,
+                       double mu, CArr lb, CArr ub, CArr G, CArr h, CArr A, CArr b, int start,
+                       Arr v, Arr residuals, double bound_tol) {
+  const int64_t nv = self.nv(), L = self.n_levels();
+  expect(W, "W", {-1, nv});
+  const int64_t k = static_cast<int64_t>(W.shape(0));
+  expect(r, "r", {k});
+  expect(offsets, "offsets", {L + 1});
+  expect(D2, "D2", {L, nv});
+  expect(CD, "CD", {L, nv});
+  expect(lb, "lb", {nv});
+  expect(ub, "ub", {nv});
+  expect(G, "G", {-1, nv});
+  const int64_t m = static_cast<int64_t>(G.shape(0));
+  expect(h, "h", {m});
+  expect(A, "A", {-1, nv});
+  const int64_t p = static_cast<int64_t>(A.shape(0));
+  expect(b, "b", {p});
+  expect(v, "v", {nv});
+  expect(residuals, "residuals", {L});
+  const int64_t* off = offsets.data();
+  const int64_t n_rows = static_cast<int64_t>(rows.shape(0));
+  if (off[0] != 0 || off[L] != n_rows)
+    throw nb::value_error("offsets must start at 0 and end at len(rows)");
+  for (int64_t i = 0; i < L; ++i) {
+    if (off[i + 1] < off[i]) throw nb::value_error("offsets must not decrease");
+  }
+  for (int64_t i = 0; i < n_rows; ++i) {
+    if (rows.data()[i] < 0 || rows.data()[i] >= k)
+      throw nb::value_error(("rows[" + std::to_string(i) + "] out of range [0, " +
+                             std::to_string(k) + ")").c_str());
+  }
+  if (start < 0 || start >= L) throw nb::value_error("start must be in [0, n_levels)");
+  In in{W.data(), r.data(), rows.data(), off, D2.data(), CD.data(), mu, lb.data(), ub.data(),
+        G.data(), h.data(), A.data(), b.data(), static_cast<int>(m), static_cast<int>(p),
+        bound_tol, bound_tol * bound_tol * static_cast<double>(nv)};
+  Out out;
+  {
+    nb::gil_scoped_release release;
+    out = self.solve(in, start, v.data(), residuals.data());
+  }
+  return nb::make_tuple(out.code, out.level, out.qp_status, out.iterations, out.solve_time,
+                        out.check, out.excess, out.solved);
+}
+
+}  // namespace
+
+void bind_hierarchy(nb::module_& m) {
+  nb::class_<Levels>(m, "Levels")
+      .def(
+          "__init__",
+          [](Levels* self, int nv, int n_levels) {
+            if (nv < 1) throw nb::value_error("nv must be >= 1");
+            if (n_levels < 1) throw nb::value_error("n_levels must be >= 1");
+            new (self) Levels(nv, n_levels);
+          },
+          "nv"_a, "n_levels"_a)
+      .def_prop_ro("nv", &Levels::nv)
+      .def_prop_ro("n_levels", &Levels::n_levels)
+      .def_prop_ro("rank", &Levels::rank, "Rows of the last equality basis built.")
+      .def_rw("rank_tol", &Levels::rank_tol)
+      .def_prop_rw("feas_tol", &Levels::feas_tol, &Levels::set_feas_tol)
+      .def_prop_rw("dep_tol", &Levels::dep_tol, &Levels::set_dep_tol)
+      .def("solve", &levels_solve, "W"_a.noconvert(), "r"_a.noconvert(), "rows"_a.noconvert(),
+           "offsets"_a.noconvert(), "D2"_a.noconvert(), "CD"_a.noconvert(), "mu"_a,
+           "lb"_a.noconvert(), "ub"_a.noconvert(), "G"_a.noconvert(), "h"_a.noconvert(),
+           "A"_a.noconvert(), "b"_a.noconvert(), "start"_a, "v"_a.noconvert(),
+           "residuals"_a.noconvert(), "bound_tol"_a,
+           "The priority levels from `start` (v holds level start-1's command when start > "
+           "0) into v; each level's residual |F_k v + r_k| into residuals. Returns (code, "
+           "level, qp_status, iterations, solve_time [s], check, excess, levels solved): "
+           "code 0 every level solved or decided; 2 level `level`'s QP failed with "
+           "qp_status; 3 its answer failed check (1 bounds, 2 rows, 3 equalities) by excess. "
+           "On failure v holds the level above's command.");
+}
+
+}  // namespace qpik

@@ -57,8 +57,8 @@ struct In {
   const double* r;        // (k,) their residuals [1/s]
   const int64_t* rows;    // level k's rows of W: rows[offsets[k]:offsets[k+1]]
   const int64_t* offsets; // (L + 1,)
-  const double* D2;       // (L, nv) each level's Hessian diagonal (posture, damping)
-  const double* CD;       // (L, nv) and its linear term
+  const double* const* D2;  // (L,) each level's Hessian diagonal (nv,) (posture, damping)
+  const double* const* CD;  // (L,) and its linear term (nv,)
   double mu;              // regularization on every level's diagonal
   const double *lb, *ub, *G, *h, *A, *b;
   int m, p;
@@ -186,7 +186,7 @@ class Levels {
     const int nv = nv_;
     for (int64_t j = in.offsets[k]; j < in.offsets[k + 1]; ++j)
       add_row(in.W + static_cast<std::size_t>(in.rows[j]) * nv);
-    const double* d2 = in.D2 + static_cast<std::size_t>(k) * nv;
+    const double* d2 = in.D2[k];
     for (int i = 0; i < nv; ++i) {
       if (d2[i] > 0.0) add_axis(i);
     }
@@ -203,8 +203,8 @@ class Levels {
     double* c = c_.data();
     double* w = u_.data();
     std::fill(H_.begin(), H_.end(), 0.0);
-    const double* d2 = in.D2 + static_cast<std::size_t>(k) * nv;
-    const double* cd = in.CD + static_cast<std::size_t>(k) * nv;
+    const double* d2 = in.D2[k];
+    const double* cd = in.CD[k];
     for (int i = 0; i < nv; ++i) {
       c[i] = cd[i];
       R[static_cast<std::size_t>(i) * nv + i] = std::sqrt(d2[i] + in.mu);
@@ -281,8 +281,8 @@ class Levels {
       const double e = dot(in.W + static_cast<std::size_t>(row) * nv, v, nv) + in.r[row];
       s += e * e;
     }
-    const double* d2 = in.D2 + static_cast<std::size_t>(k) * nv;
-    const double* cd = in.CD + static_cast<std::size_t>(k) * nv;
+    const double* d2 = in.D2[k];
+    const double* cd = in.CD[k];
     for (int i = 0; i < nv; ++i) {
       if (d2[i] > 0.0) {
         const double sq = std::sqrt(d2[i]);
@@ -299,16 +299,42 @@ class Levels {
   std::vector<double> H_, Q_, c_, bq_, x_, y_, u_;
 };
 
-nb::tuple levels_solve(Levels& self, CArr W, CArr r, CIdx rows, CIdx offsets, CArr D2, CArr CD,
-                       double mu, CArr lb, CArr ub, CArr G, CArr h, CArr A, CArr b, int start,
-                       Arr v, Arr residuals, double bound_tol) {
-  const int64_t nv = self.nv(), L = self.n_levels();
+// Levels with its arrays bound once (Levels.bind), so that a tick's call passes only
+// scalars: the arrays are the assembler's workspace views (the same objects every tick),
+// kept alive here.
+struct BoundLevels {
+  Levels levels;
+  std::vector<nb::ndarray<>> keep;  // the bound arrays (references to them)
+  std::vector<const double*> d2, cd;  // each level's diagonal terms
+  In in{};
+  double* v = nullptr;
+  double* residuals = nullptr;
+  bool bound = false;
+
+  BoundLevels(int nv, int n_levels) : levels(nv, n_levels) {}
+};
+
+// An (nv,) float64 C-contiguous array taken as it is (no conversion: its memory is read
+// at every run).
+CArr vector_arg(nb::handle item, const char* name, int64_t i, int64_t nv) {
+  CArr a;
+  if (!nb::try_cast(item, a, false))
+    throw nb::type_error((std::string(name) + "[" + std::to_string(i) +
+                          "] must be a float64 C-contiguous array").c_str());
+  expect(a, name, {nv});
+  return a;
+}
+
+void levels_bind(BoundLevels& self, CArr W, CArr r, CIdx rows, CIdx offsets, nb::list D2,
+                 nb::list CD, CArr lb, CArr ub, CArr G, CArr h, CArr A, CArr b, Arr v,
+                 Arr residuals) {
+  const int64_t nv = self.levels.nv(), L = self.levels.n_levels();
   expect(W, "W", {-1, nv});
   const int64_t k = static_cast<int64_t>(W.shape(0));
   expect(r, "r", {k});
   expect(offsets, "offsets", {L + 1});
-  expect(D2, "D2", {L, nv});
-  expect(CD, "CD", {L, nv});
+  if (static_cast<int64_t>(nb::len(D2)) != L || static_cast<int64_t>(nb::len(CD)) != L)
+    throw nb::value_error("D2 and CD must have one array per level");
   expect(lb, "lb", {nv});
   expect(ub, "ub", {nv});
   expect(G, "G", {-1, nv});
@@ -331,48 +357,85 @@ nb::tuple levels_solve(Levels& self, CArr W, CArr r, CIdx rows, CIdx offsets, CA
       throw nb::value_error(("rows[" + std::to_string(i) + "] out of range [0, " +
                              std::to_string(k) + ")").c_str());
   }
-  if (start < 0 || start >= L) throw nb::value_error("start must be in [0, n_levels)");
-  In in{W.data(), r.data(), rows.data(), off, D2.data(), CD.data(), mu, lb.data(), ub.data(),
-        G.data(), h.data(), A.data(), b.data(), static_cast<int>(m), static_cast<int>(p),
-        bound_tol, bound_tol * bound_tol * static_cast<double>(nv)};
+  self.keep = {nb::ndarray<>(W), nb::ndarray<>(r),  nb::ndarray<>(rows), nb::ndarray<>(offsets),
+               nb::ndarray<>(lb), nb::ndarray<>(ub), nb::ndarray<>(G),    nb::ndarray<>(h),
+               nb::ndarray<>(A),  nb::ndarray<>(b),  nb::ndarray<>(v),    nb::ndarray<>(residuals)};
+  self.d2.assign(L, nullptr);
+  self.cd.assign(L, nullptr);
+  for (int64_t i = 0; i < L; ++i) {
+    CArr d = vector_arg(D2[i], "D2", i, nv);
+    CArr c = vector_arg(CD[i], "CD", i, nv);
+    self.d2[i] = d.data();
+    self.cd[i] = c.data();
+    self.keep.emplace_back(d);
+    self.keep.emplace_back(c);
+  }
+  self.in = In{W.data(), r.data(), rows.data(), off, self.d2.data(), self.cd.data(), 0.0,
+               lb.data(), ub.data(), G.data(), h.data(), A.data(), b.data(),
+               static_cast<int>(m), static_cast<int>(p), 0.0, 0.0};
+  self.v = v.data();
+  self.residuals = residuals.data();
+  self.bound = true;
+}
+
+nb::tuple levels_run(BoundLevels& self, double mu, int start, double bound_tol) {
+  if (!self.bound) throw nb::value_error("Levels.run before Levels.bind");
+  if (start < 0 || start >= self.levels.n_levels())
+    throw nb::value_error("start must be in [0, n_levels)");
+  In in = self.in;
+  in.mu = mu;
+  in.bound_tol = bound_tol;
+  in.tol2 = bound_tol * bound_tol * static_cast<double>(self.levels.nv());
   Out out;
   {
     nb::gil_scoped_release release;
-    out = self.solve(in, start, v.data(), residuals.data());
+    out = self.levels.solve(in, start, self.v, self.residuals);
   }
   return nb::make_tuple(out.code, out.level, out.qp_status, out.iterations, out.solve_time,
-                        out.check, out.excess, out.solved);
+                        out.check, out.excess);
 }
 
 }  // namespace
 
 void bind_hierarchy(nb::module_& m) {
-  nb::class_<Levels>(m, "Levels")
+  nb::class_<BoundLevels>(m, "Levels")
       .def(
           "__init__",
-          [](Levels* self, int nv, int n_levels) {
+          [](BoundLevels* self, int nv, int n_levels) {
             if (nv < 1) throw nb::value_error("nv must be >= 1");
             if (n_levels < 1) throw nb::value_error("n_levels must be >= 1");
-            new (self) Levels(nv, n_levels);
+            new (self) BoundLevels(nv, n_levels);
           },
           "nv"_a, "n_levels"_a)
-      .def_prop_ro("nv", &Levels::nv)
-      .def_prop_ro("n_levels", &Levels::n_levels)
-      .def_prop_ro("rank", &Levels::rank, "Rows of the last equality basis built.")
-      .def_rw("rank_tol", &Levels::rank_tol)
-      .def_prop_rw("feas_tol", &Levels::feas_tol, &Levels::set_feas_tol)
-      .def_prop_rw("dep_tol", &Levels::dep_tol, &Levels::set_dep_tol)
-      .def("solve", &levels_solve, "W"_a.noconvert(), "r"_a.noconvert(), "rows"_a.noconvert(),
-           "offsets"_a.noconvert(), "D2"_a.noconvert(), "CD"_a.noconvert(), "mu"_a,
-           "lb"_a.noconvert(), "ub"_a.noconvert(), "G"_a.noconvert(), "h"_a.noconvert(),
-           "A"_a.noconvert(), "b"_a.noconvert(), "start"_a, "v"_a.noconvert(),
-           "residuals"_a.noconvert(), "bound_tol"_a,
-           "The priority levels from `start` (v holds level start-1's command when start > "
-           "0) into v; each level's residual |F_k v + r_k| into residuals. Returns (code, "
-           "level, qp_status, iterations, solve_time [s], check, excess, levels solved): "
-           "code 0 every level solved or decided; 2 level `level`'s QP failed with "
-           "qp_status; 3 its answer failed check (1 bounds, 2 rows, 3 equalities) by excess. "
-           "On failure v holds the level above's command.");
+      .def_prop_ro("nv", [](const BoundLevels& s) { return s.levels.nv(); })
+      .def_prop_ro("n_levels", [](const BoundLevels& s) { return s.levels.n_levels(); })
+      .def_prop_ro("rank", [](const BoundLevels& s) { return s.levels.rank(); },
+                   "Rows of the last equality basis built.")
+      .def_prop_rw(
+          "rank_tol", [](const BoundLevels& s) { return s.levels.rank_tol; },
+          [](BoundLevels& s, double t) { s.levels.rank_tol = t; })
+      .def_prop_rw(
+          "feas_tol", [](const BoundLevels& s) { return s.levels.feas_tol(); },
+          [](BoundLevels& s, double t) { s.levels.set_feas_tol(t); })
+      .def_prop_rw(
+          "dep_tol", [](const BoundLevels& s) { return s.levels.dep_tol(); },
+          [](BoundLevels& s, double t) { s.levels.set_dep_tol(t); })
+      .def("bind", &levels_bind, "W"_a.noconvert(), "r"_a.noconvert(), "rows"_a.noconvert(),
+           "offsets"_a.noconvert(), "D2"_a.noconvert(), "CD"_a.noconvert(), "lb"_a.noconvert(),
+           "ub"_a.noconvert(), "G"_a.noconvert(), "h"_a.noconvert(), "A"_a.noconvert(),
+           "b"_a.noconvert(), "v"_a.noconvert(), "residuals"_a.noconvert(),
+           "Bind the workspace: W (k, nv) and r (k,) the weighted rows, level k's rows "
+           "rows[offsets[k]:offsets[k+1]], D2 / CD (one (nv,) array per level) each "
+           "level's diagonal terms, the bounds, G/h, A/b; v (nv,) the command (in/out) and residuals "
+           "(n_levels,) out. The arrays are kept alive and read at every run.")
+      .def("run", &levels_run, "mu"_a, "start"_a, "bound_tol"_a,
+           "The priority levels from `start` (v holding level start-1's command when start "
+           "> 0) into v, every level's residual |F_k v + r_k| into residuals. Returns "
+           "(code, level, qp_status, iterations, solve_time [s], check, excess): code 0 "
+           "every level solved or decided; 2 level `level`'s QP failed with qp_status "
+           "(excess: the violation that proved infeasibility); 3 its answer failed check "
+           "(1 bounds, 2 rows, 3 equalities) by excess. On failure v holds the level "
+           "above's command.");
 }
 
 }  // namespace qpik

@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import mink
 import numpy as np
@@ -197,11 +197,17 @@ class Hierarchy:
         of its range); a lower level that call cannot solve continues on its chain. None:
         level 0 needs the controller's general path; its objective is then in ``qp.H``,
         ``qp.c`` (:meth:`load_level_zero`) and :meth:`solve_lower` follows."""
-        if self._native is not None and not qp.limit_violation:
+        native = self._native
+        if native is not None and not qp.limit_violation and native.ready(qp):
             self._rows = []  # a new assembly: read again only if a level needs its chain
-            out = self._levels(qp, np.empty(qp.nv), 0)
-            if out is not None:
-                return out
+            done = native.solve(qp, 0)
+            if done.level < 0:  # the usual tick
+                v = native.v.copy()
+                return LevelOutcome(
+                    v, done.residuals, done.solve_time, done.iterations, None, "", ()
+                )
+            if done.level > 0:
+                return self._levels(qp, native.v.copy(), done.level, done)
         self.load_level_zero(qp)
         return None
 
@@ -213,11 +219,16 @@ class Hierarchy:
             raise RuntimeError("the lower levels returned no outcome")
         return out
 
-    def _levels(self, qp: Assembler, v: np.ndarray, first: int) -> LevelOutcome | None:
+    def _levels(
+        self, qp: Assembler, v: np.ndarray, first: int, done: _NativeRun | None = None
+    ) -> LevelOutcome | None:
         """Levels ``first``.. into ``v`` (which holds level ``first - 1``'s command): in
         the native call while it succeeds, a level it stops at on the rest of that
-        level's chain, then natively again. None: level 0 failed in the native call."""
-        native = self._native if not qp.limit_violation else None
+        level's chain, then natively again (``done``: the native call already stopped at
+        ``first``). None: level 0 failed in the native call."""
+        native = self._native
+        if native is not None and (qp.limit_violation or not native.ready(qp)):
+            native = None
         solve_time, iters = 0.0, 0
         attempts: tuple[Attempt, ...] = ()
         notes: list[str] = []
@@ -227,7 +238,10 @@ class Hierarchy:
         while k < self.n_levels:
             skip = 0
             if native is not None:
-                done = native.solve(qp, k, v)
+                if done is None:
+                    native.v[:] = v
+                    done = native.solve(qp, k)
+                    v = native.v.copy()  # level done.level - 1's command when it stopped
                 solve_time += done.solve_time
                 iters += done.iterations
                 if done.level < 0:
@@ -237,6 +251,7 @@ class Hierarchy:
                     return None
                 k, skip = done.level, 1
                 attempts += (done.attempt,)
+                done = None
             if not self._rows:
                 self._load(qp)
             Q = self._basis(qp, k)
@@ -293,8 +308,7 @@ class Hierarchy:
         return lq
 
 
-@dataclass(frozen=True)
-class _NativeRun:
+class _NativeRun(NamedTuple):
     """What one call of :class:`_NativeLevels` did.
 
     Attributes:
@@ -321,7 +335,8 @@ _CHECK_WORDS = {1: "its bounds", 2: "an inequality", 3: "an equality"}
 class _NativeLevels:
     """The levels in one call of ``qpik._native.Levels`` over the assembler's workspace:
     level ``k``'s rows of ``W`` and ``r`` (by index), its diagonal terms gathered into row
-    ``k`` of ``D2`` / ``CD`` each tick, the bounds and the limit and equality rows."""
+    ``k`` of ``D2`` / ``CD`` each tick, the bounds and the limit and equality rows (bound
+    once; bound again when the assembler hands other row arrays)."""
 
     def __init__(
         self,
@@ -337,11 +352,28 @@ class _NativeLevels:
         rows = [np.asarray(qp.level_row_indices(k), dtype=np.int64) for k in range(n)]
         self._rows = np.ascontiguousarray(np.concatenate(rows), dtype=np.int64)
         self._offsets = np.cumsum([0, *(len(r) for r in rows)]).astype(np.int64)
-        self._D2, self._CD = np.zeros((n, nv)), np.zeros((n, nv))
-        self._diag = [(k, d) for k, d in enumerate(diagonals) if d]
+        # Each level's diagonal terms: the term's own arrays (read in place) when it has
+        # one, zeros without, their sum (each tick, into a row of _sums) with several.
+        zero = np.zeros(nv)
+        self._D2: list[np.ndarray] = [zero] * n
+        self._CD: list[np.ndarray] = [zero] * n
+        self._sums: list[tuple[np.ndarray, np.ndarray, tuple[Any, ...]]] = []
+        for k, terms in enumerate(diagonals):
+            if len(terms) == 1:
+                self._D2[k], self._CD[k] = terms[0]
+            elif terms:
+                self._D2[k], self._CD[k] = np.zeros(nv), np.zeros(nv)
+                self._sums.append((self._D2[k], self._CD[k], terms))
+        self.v = np.zeros(nv)
+        """The command (nv,): level ``start - 1``'s on entry, the last solved level's on
+        return [rad/s or m/s]."""
         self._res = np.zeros(n)
         self._none = np.zeros((0, nv)), np.zeros(0)
         self._bound_tol = bound_tol
+        self._G: Any = False  # the row arrays last bound (False: none yet)
+        self._h: Any = False
+        self._A: Any = False
+        self._b: Any = False
 
     @classmethod
     def of(
@@ -354,36 +386,29 @@ class _NativeLevels:
             return None
         return cls(qp, [d for d in diagonals if d is not None], settings, bound_tol)
 
-    def solve(self, qp: Assembler, start: int, v: np.ndarray) -> _NativeRun:
-        """Levels ``start``.. into ``v`` (holding level ``start - 1``'s command)."""
-        D2, CD = self._D2, self._CD
-        for k, terms in self._diag:
-            d2, c = terms[0]
-            D2[k] = d2
-            CD[k] = c
+    def ready(self, qp: Assembler) -> bool:
+        """Prepare a tick's calls after an assembly: the sums of the levels with several
+        diagonal terms, the row arrays bound again if the assembler's changed. False:
+        the binding does not take the assembler's arrays as they are (no native call)."""
+        for d2_sum, c_sum, terms in self._sums:
+            np.copyto(d2_sum, terms[0][0])
+            np.copyto(c_sum, terms[0][1])
             for d2, c in terms[1:]:
-                D2[k] += d2
-                CD[k] += c
-        G, h = (qp.G, qp.h) if qp.G is not None and qp.h is not None else self._none
-        A, b = (qp.A, qp.b) if qp.A is not None and qp.b is not None else self._none
-        code, level, qp_status, iters, solve_time, check, excess, _ = self._levels.solve(
-            qp.W,
-            qp.r,
-            self._rows,
-            self._offsets,
-            D2,
-            CD,
-            float(qp.regularization),
-            qp.lb,
-            qp.ub,
-            G,
-            h,
-            A,
-            b,
-            start,
-            v,
-            self._res,
-            self._bound_tol,
+                d2_sum += d2
+                c_sum += c
+        if qp.G is not self._G or qp.h is not self._h or qp.A is not self._A or qp.b is not self._b:
+            try:
+                self._bind(qp)
+            except (TypeError, ValueError):  # another dtype or layout: the general path
+                self._G = False
+                return False
+        return True
+
+    def solve(self, qp: Assembler, start: int) -> _NativeRun:
+        """Levels ``start``.. into :attr:`v` (holding level ``start - 1``'s command;
+        after :meth:`ready`)."""
+        code, level, qp_status, iters, solve_time, check, excess = self._levels.run(
+            float(qp.regularization), start, self._bound_tol
         )
         if code == 0:
             return _NativeRun(-1, _NO_ATTEMPT, tuple(self._res.tolist()), solve_time, iters)
@@ -397,6 +422,15 @@ class _NativeLevels:
         else:
             attempt = Attempt(name, Status.SOLVER_ERROR, f"{name}: solution is not finite")
         return _NativeRun(level, attempt, (), solve_time, iters)
+
+    def _bind(self, qp: Assembler) -> None:
+        self._G, self._h, self._A, self._b = qp.G, qp.h, qp.A, qp.b
+        G, h = (qp.G, qp.h) if qp.G is not None and qp.h is not None else self._none
+        A, b = (qp.A, qp.b) if qp.A is not None and qp.b is not None else self._none
+        self._levels.bind(
+            qp.W, qp.r, self._rows, self._offsets, self._D2, self._CD, qp.lb, qp.ub,
+            G, h, A, b, self.v, self._res,
+        )  # fmt: skip
 
 
 def _row_basis(M: np.ndarray) -> np.ndarray:

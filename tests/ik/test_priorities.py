@@ -246,29 +246,65 @@ class _Broken(Backend):
         raise RuntimeError("boom")
 
 
-def test_a_failing_lower_level_keeps_the_higher_command() -> None:
+class _NativeFailsAt:
+    """The native levels call, made to stop at its first level when that is at most
+    ``level`` (as a failed QP does), leaving the command of the level above."""
+
+    def __init__(self, real: Any, level: int) -> None:
+        self.real, self.level, self.v = real, level, real.v
+
+    def ready(self, qp: Any) -> bool:
+        return bool(self.real.ready(qp))
+
+    def solve(self, qp: Any, start: int) -> Any:
+        from qpik.ik.hierarchy import _NativeRun
+        from qpik.ik.recovery import Attempt
+
+        if start > self.level:
+            return self.real.solve(qp, start)
+        name = f"level {start}: native"
+        attempt = Attempt(name, qpik.Status.INFEASIBLE, f"{name}: no solution (infeasible)")
+        return _NativeRun(start, attempt, (), 0.0, 0)
+
+
+@pytest.mark.parametrize("path", ["general", "native"])
+def test_a_failing_lower_level_keeps_the_higher_command(path: str) -> None:
     """The lower level's chain fails: the tick reports FALLBACK and commands level 0's
     answer (finite, within limits), naming the level; with a second backend in the
-    level's chain that one answers (FALLBACK too); the next tick is clean again."""
+    level's chain that one answers (FALLBACK too); the next tick is clean again. On the
+    general path the level's backend raises; in the native call (the default with the
+    ``native`` solver) level 0 fails first (its general path answers) and then level 1
+    (its chain's first backend is that call: only the rest of the chain runs)."""
     robot, (reach, post), q0 = _panda_reach()
     shift = np.array([0.05, 0.0, 0.0])
     ctl, _ = _step(robot, [[reach], [post]], q0, shift, q0 + 0.3)
     _ctl2, alone = _step(robot, [[reach]], ctl.q.copy(), shift)
-    chain = ctl._hierarchy._chains[0]
-    good = chain.backends
-    chain.backends = [_Broken(robot.model.nv)]
+    hierarchy = ctl._hierarchy
+    assert hierarchy is not None
+    assert hierarchy.native
+    chain = hierarchy._chains[0]
+    good, real = chain.backends, hierarchy._native
+    if path == "general":
+        hierarchy._native = None
+        chain.backends = [_Broken(robot.model.nv)]
+        reason = "boom"
+    else:
+        hierarchy._native = _NativeFailsAt(real, 1)
+        reason = "native: no solution (infeasible)"
     res = ctl.step(dt=DT)
     assert res.status is qpik.Status.FALLBACK
-    assert "priority level 1" in res.message
-    assert "boom" in res.message
+    assert "priority level 1 could not be solved" in res.message
+    assert reason in res.message
     assert np.isfinite(res.velocity).all()
     assert res.level_residuals[0] == pytest.approx(alone.level_residuals[0], abs=1e-9)
-    chain.backends = [_Broken(robot.model.nv), qpik.make_backend("daqp", robot.model.nv)]
+    chain.backends = [chain.backends[0], qpik.make_backend("daqp", robot.model.nv)]
     res = ctl.step(dt=DT)  # the level's fallback answers: FALLBACK, as on level 0
     assert res.status is qpik.Status.FALLBACK
     assert "priority level 1 solved by daqp after" in res.message
+    assert reason in res.message
+    assert [a.backend for a in res.attempts][-1].startswith("level 1: ")
     assert all(np.isfinite(res.level_residuals))
-    chain.backends = good
+    chain.backends, hierarchy._native = good, real
     assert ctl.step(dt=DT).status is qpik.Status.OK
 
 

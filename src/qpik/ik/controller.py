@@ -212,14 +212,6 @@ class Controller:
                 "quadprog needs a positive-definite Hessian: these tasks give a singular one "
                 "with damping=0; set damping > 0 (e.g. 1e-12) or add a posture task"
             )
-        if self.damping == 0.0 and "quadprog" in names and self._hierarchy is not None:
-            # Each level's QP has only its own tasks' Hessian: singular whenever a level's
-            # rows leave freedom, which is what levels are for.
-            raise InvalidInput(
-                "quadprog needs a positive-definite Hessian and strict priority levels give "
-                "each level only its own tasks' (singular when a level leaves freedom); set "
-                "damping > 0 (e.g. 1e-12)"
-            )
 
         # Joint bookkeeping.
         jt = mj_model.jnt_type
@@ -539,6 +531,7 @@ class Controller:
             return None
         return Hierarchy(
             self._qp,
+            damping=self.damping,
             solvers=self._solver_names,
             solver_settings=self._solver_settings,
             configuration=self._configuration,

@@ -48,6 +48,7 @@ from typing import Any, NamedTuple
 import mink
 import numpy as np
 
+from .._errors import InvalidInput
 from .._status import Status
 from .backends.base import Backend
 from .backends.native import NativeBackend, _module
@@ -117,6 +118,8 @@ class Hierarchy:
 
     Args:
         qp: The controller's assembler (built with ``priorities=``).
+        damping: The controller's Hessian damping (quadprog, which needs a
+            positive-definite Hessian, is refused without it).
         solvers: The backend names of the chain (the controller's solver, then its
             fallbacks); each lower level gets its own adapters.
         solver_settings: Settings of the first backend.
@@ -129,6 +132,7 @@ class Hierarchy:
         self,
         qp: Assembler,
         *,
+        damping: float,
         solvers: Sequence[str],
         solver_settings: Mapping[str, Any] | None,
         configuration: mink.Configuration,
@@ -136,6 +140,14 @@ class Hierarchy:
         limits: Sequence[Any],
         bound_tol: float,
     ) -> None:
+        if damping == 0.0 and "quadprog" in solvers:
+            # Each level's QP has only its own tasks' Hessian: singular whenever a level's
+            # rows leave freedom, which is what levels are for.
+            raise InvalidInput(
+                "quadprog needs a positive-definite Hessian and strict priority levels give "
+                "each level only its own tasks' (singular when a level leaves freedom); set "
+                "damping > 0 (e.g. 1e-12)"
+            )
         self.n_levels = qp.n_levels
         self._bound_tol = bound_tol
         self._chains: list[Recovery] = []

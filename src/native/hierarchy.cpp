@@ -22,6 +22,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstring>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -29,6 +30,7 @@
 #include <vector>
 
 #include "args.hpp"
+#include "mj.hpp"
 #include "qp.hpp"
 
 namespace nb = nanobind;
@@ -310,6 +312,12 @@ struct BoundLevels {
   double* v = nullptr;
   double* residuals = nullptr;
   bool bound = false;
+  // The configuration a run may commit to (bind_model): mj_integratePos, then the next
+  // tick's kinematics, as the one-call tick does.
+  nb::object model_ref, data_ref;
+  const mjModel* m = nullptr;
+  mjData* d = nullptr;
+  std::vector<double> q_old;
 
   BoundLevels(int nv, int n_levels) : levels(nv, n_levels) {}
 };
@@ -378,7 +386,42 @@ void levels_bind(BoundLevels& self, CArr W, CArr r, CIdx rows, CIdx offsets, nb:
   self.bound = true;
 }
 
-nb::tuple levels_run(BoundLevels& self, double mu, int start, double bound_tol) {
+void levels_bind_model(BoundLevels& self, nb::handle model, nb::handle data) {
+  nb::module_ mujoco = nb::module_::import_("mujoco");
+  if (!nb::isinstance(model, mujoco.attr("MjModel")))
+    throw nb::type_error("model must be a mujoco.MjModel");
+  if (!nb::isinstance(data, mujoco.attr("MjData"))) throw nb::type_error("data must be a mujoco.MjData");
+  auto* m = reinterpret_cast<const mjModel*>(nb::cast<uintptr_t>(model.attr("_address")));
+  auto* d = reinterpret_cast<mjData*>(nb::cast<uintptr_t>(data.attr("_address")));
+  const size_t dnq = nb::len(nb::object(data.attr("qpos")));
+  if (m->nv != self.levels.nv() || dnq != static_cast<size_t>(m->nq))
+    throw nb::value_error("model and data must have nv = Levels.nv and the model's nq");
+  self.model_ref = nb::borrow(model);
+  self.data_ref = nb::borrow(data);
+  self.m = m;
+  self.d = d;
+  self.q_old.assign(static_cast<size_t>(m->nq), 0.0);
+}
+
+// After every level solved: q += v dt on the manifold, then the kinematics. False (q
+// restored) when the integrated configuration is not finite.
+bool commit(BoundLevels& self, double dt) {
+  const auto& api = mj();
+  const size_t nq = static_cast<size_t>(self.m->nq);
+  std::memcpy(self.q_old.data(), self.d->qpos, nq * sizeof(double));
+  api.integrate_pos(self.m, self.d->qpos, self.v, dt);
+  double qq = 0.0;
+  for (size_t i = 0; i < nq; ++i) qq += self.d->qpos[i] * self.d->qpos[i];
+  if (!(qq < kInf)) {
+    std::memcpy(self.d->qpos, self.q_old.data(), nq * sizeof(double));
+    return false;
+  }
+  api.kinematics(self.m, self.d);
+  api.com_pos(self.m, self.d);
+  return true;
+}
+
+nb::tuple levels_run(BoundLevels& self, double mu, int start, double bound_tol, double dt) {
   if (!self.bound) throw nb::value_error("Levels.run before Levels.bind");
   if (start < 0 || start >= self.levels.n_levels())
     throw nb::value_error("start must be in [0, n_levels)");
@@ -386,13 +429,16 @@ nb::tuple levels_run(BoundLevels& self, double mu, int start, double bound_tol) 
   in.mu = mu;
   in.bound_tol = bound_tol;
   in.tol2 = bound_tol * bound_tol * static_cast<double>(self.levels.nv());
+  if (dt > 0.0 && !self.m) throw nb::value_error("Levels.run with dt > 0 before bind_model");
   Out out;
+  bool committed = false;
   {
     nb::gil_scoped_release release;
     out = self.levels.solve(in, start, self.v, self.residuals);
+    if (out.code == 0 && dt > 0.0) committed = commit(self, dt);
   }
   return nb::make_tuple(out.code, out.level, out.qp_status, out.iterations, out.solve_time,
-                        out.check, out.excess);
+                        out.check, out.excess, committed);
 }
 
 }  // namespace
@@ -428,14 +474,18 @@ void bind_hierarchy(nb::module_& m) {
            "rows[offsets[k]:offsets[k+1]], D2 / CD (one (nv,) array per level) each "
            "level's diagonal terms, the bounds, G/h, A/b; v (nv,) the command (in/out) and residuals "
            "(n_levels,) out. The arrays are kept alive and read at every run.")
-      .def("run", &levels_run, "mu"_a, "start"_a, "bound_tol"_a,
+      .def("bind_model", &levels_bind_model, "model"_a, "data"_a,
+           "The configuration (data.qpos) a run with dt > 0 integrates (kept alive).")
+      .def("run", &levels_run, "mu"_a, "start"_a, "bound_tol"_a, "dt"_a = 0.0,
            "The priority levels from `start` (v holding level start-1's command when start "
            "> 0) into v, every level's residual |F_k v + r_k| into residuals. Returns "
            "(code, level, qp_status, iterations, solve_time [s], check, excess): code 0 "
            "every level solved or decided; 2 level `level`'s QP failed with qp_status "
            "(excess: the violation that proved infeasibility); 3 its answer failed check "
-           "(1 bounds, 2 rows, 3 equalities) by excess. On failure v holds the level "
-           "above's command.");
+           "(1 bounds, 2 rows, 3 equalities) by excess, committed). On failure v holds "
+           "the level above's command. With dt > 0 (after bind_model), when every level "
+           "solved: q integrated by v dt and its kinematics updated (committed True; "
+           "False and q unchanged when the result is not finite).");
 }
 
 }  // namespace qpik

@@ -256,12 +256,12 @@ class _NativeFailsAt:
     def ready(self, qp: Any) -> bool:
         return bool(self.real.ready(qp))
 
-    def solve(self, qp: Any, start: int) -> Any:
+    def solve(self, qp: Any, start: int, dt: float = 0.0) -> Any:
         from qpik.ik.hierarchy import _NativeRun
         from qpik.ik.recovery import Attempt
 
         if start > self.level:
-            return self.real.solve(qp, start)
+            return self.real.solve(qp, start, dt)
         name = f"level {start}: native"
         attempt = Attempt(name, qpik.Status.INFEASIBLE, f"{name}: no solution (infeasible)")
         return _NativeRun(start, attempt, (), 0.0, 0)

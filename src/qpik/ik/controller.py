@@ -241,6 +241,7 @@ class Controller:
         covered = set(qp.position_box_dofs.tolist())
         self._clamp_needed = not set(self._lim_dofs.tolist()) <= covered
         self._neq = int(mj_model.neq)
+        self._commit_levels = float(not self._clamp_needed and not self._neq)  # 1: natively
         self._tol2 = self.bound_tol**2 * nv  # on |x - clip(x)|^2
         self._stuck_e2 = self.stuck_error**2
         self._stuck_v2 = self.stuck_speed**2
@@ -479,13 +480,15 @@ class Controller:
         if qp.command_relaxed and status is Status.OK:
             status = Status.RELAXED  # a bound from the previous command gave way
         hierarchy = self._hierarchy
-        # Strict levels: all in one native call if it can, else level 0 on the path below.
-        if hierarchy is not None and (out := hierarchy.solve_all(qp)) is not None:
+        # Strict levels: all in one native call if it can (which then integrates q too, as
+        # the one-call tick does), else level 0 on the general path below.
+        if hierarchy is not None and (out := hierarchy.solve_all(qp, dt * self._commit_levels)):
             self._levels_out, self._info = out, _NO_INFO
-            return self._commit(
-                qp, out.velocity, -1.0, out.tick_status(status), dt, t_start, overrun,
-                out.solve_time, out.iterations, self.solver, None,
-            )  # fmt: skip
+            args = (qp, out.velocity, -1.0, out.tick_status(status), dt, t_start, overrun)
+            args2 = (out.solve_time, out.iterations, self.solver, None)
+            if out.committed:
+                return self._advanced(*args, *args2, self._q_good)
+            return self._commit(*args, *args2)
         fast = not qp.limit_violation and qp.A is None
         v, res, v_norm2 = self._solve_fast() if fast else (None, None, -1.0)
         recovered = None

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import mink
@@ -63,8 +62,7 @@ RANK_TOL = 1e-9
 times the largest are not kept in the equality basis ``Q_k``."""
 
 
-@dataclass(frozen=True)
-class LevelOutcome:
+class LevelOutcome(NamedTuple):
     """What the lower levels of one tick produced.
 
     Attributes:
@@ -79,6 +77,8 @@ class LevelOutcome:
             every level's first backend solved it).
         attempts: The failed solves of the lower levels, in order (non-empty: the tick
             reports ``FALLBACK``).
+        committed: The native call also integrated the configuration by ``velocity`` and
+            updated its kinematics (:meth:`Hierarchy.solve_all` with ``dt``).
     """
 
     velocity: np.ndarray
@@ -88,6 +88,7 @@ class LevelOutcome:
     failed: int | None
     message: str
     attempts: tuple[Attempt, ...]
+    committed: bool = False
 
     def tick_status(self, status: Status) -> Status:
         """The tick's status after these levels: ``FALLBACK`` instead of ``OK`` when a
@@ -173,7 +174,7 @@ class Hierarchy:
         self._mu = 0.0
         self._native: _NativeLevels | None = None
         if self._chains and isinstance(self._chains[0].backends[0], NativeBackend):
-            self._native = _NativeLevels.of(qp, solver_settings or {}, bound_tol)
+            self._native = _NativeLevels.of(qp, solver_settings or {}, bound_tol, configuration)
 
     @property
     def native(self) -> bool:
@@ -204,19 +205,32 @@ class Hierarchy:
         """``|F_k v + r_k|`` [1/s] of each level at the last :meth:`load_level_zero`."""
         return tuple(float(np.linalg.norm(F @ v + r)) for F, r in self._rows)
 
-    def solve_all(self, qp: Assembler) -> LevelOutcome | None:
+    def solve_all(self, qp: Assembler, dt: float = 0.0) -> LevelOutcome | None:
         """Every level in one native call (qpik's solver first in the chain, no joint out
         of its range); a lower level that call cannot solve continues on its chain. None:
         level 0 needs the controller's general path; its objective is then in ``qp.H``,
-        ``qp.c`` (:meth:`load_level_zero`) and :meth:`solve_lower` follows."""
+        ``qp.c`` (:meth:`load_level_zero`) and :meth:`solve_lower` follows.
+
+        Args:
+            qp: The assembled tick.
+            dt: When positive, the call also integrates the configuration by the command
+                over ``dt`` [s] and updates its kinematics if every level solved in it
+                (the outcome says ``committed``), as the one-call tick does."""
         native = self._native
         if native is not None and not qp.limit_violation and native.ready(qp):
             self._rows = []  # a new assembly: read again only if a level needs its chain
-            done = native.solve(qp, 0)
+            done = native.solve(qp, 0, dt)
             if done.level < 0:  # the usual tick
                 v = native.v.copy()
                 return LevelOutcome(
-                    v, done.residuals, done.solve_time, done.iterations, None, "", ()
+                    v,
+                    done.residuals,
+                    done.solve_time,
+                    done.iterations,
+                    None,
+                    "",
+                    (),
+                    done.committed,
                 )
             if done.level > 0:
                 return self._levels(qp, native.v.copy(), done.level, done)
@@ -329,6 +343,7 @@ class _NativeRun(NamedTuple):
         residuals: Every level's residual at the command (when ``level < 0``).
         solve_time: Wall time of the call [s].
         iterations: The solver's iterations over the levels it ran.
+        committed: It also integrated the configuration (a run with ``dt``).
     """
 
     level: int
@@ -336,6 +351,7 @@ class _NativeRun(NamedTuple):
     residuals: tuple[float, ...]
     solve_time: float
     iterations: int
+    committed: bool = False
 
 
 _NO_ATTEMPT = Attempt("", Status.OK, "")
@@ -356,9 +372,11 @@ class _NativeLevels:
         diagonals: list[tuple[tuple[np.ndarray, np.ndarray], ...]],
         settings: Mapping[str, Any],
         bound_tol: float,
+        configuration: mink.Configuration,
     ) -> None:
         nv, n = qp.nv, qp.n_levels
         self._levels = _module().Levels(nv, n)
+        self._levels.bind_model(configuration.model, configuration.data)
         if "feas_tol" in settings:
             self._levels.feas_tol = float(settings["feas_tol"])
         rows = [np.asarray(qp.level_row_indices(k), dtype=np.int64) for k in range(n)]
@@ -389,14 +407,19 @@ class _NativeLevels:
 
     @classmethod
     def of(
-        cls, qp: Assembler, settings: Mapping[str, Any], bound_tol: float
+        cls,
+        qp: Assembler,
+        settings: Mapping[str, Any],
+        bound_tol: float,
+        configuration: mink.Configuration,
     ) -> _NativeLevels | None:
         """For this assembler, or None when a level has dense task terms (or the
         solver's settings are ones the native call does not take)."""
         diagonals = [qp.level_diagonals(k) for k in range(qp.n_levels)]
         if any(d is None for d in diagonals) or set(settings) - {"feas_tol"}:
             return None
-        return cls(qp, [d for d in diagonals if d is not None], settings, bound_tol)
+        diag = [d for d in diagonals if d is not None]
+        return cls(qp, diag, settings, bound_tol, configuration)
 
     def ready(self, qp: Assembler) -> bool:
         """Prepare a tick's calls after an assembly: the sums of the levels with several
@@ -416,14 +439,16 @@ class _NativeLevels:
                 return False
         return True
 
-    def solve(self, qp: Assembler, start: int) -> _NativeRun:
+    def solve(self, qp: Assembler, start: int, dt: float = 0.0) -> _NativeRun:
         """Levels ``start``.. into :attr:`v` (holding level ``start - 1``'s command;
-        after :meth:`ready`)."""
-        code, level, qp_status, iters, solve_time, check, excess = self._levels.run(
-            float(qp.regularization), start, self._bound_tol
+        after :meth:`ready`); with ``dt`` > 0 [s] and every level solved, the
+        configuration integrated too."""
+        code, level, qp_status, iters, solve_time, check, excess, committed = self._levels.run(
+            float(qp.regularization), start, self._bound_tol, dt
         )
         if code == 0:
-            return _NativeRun(-1, _NO_ATTEMPT, tuple(self._res.tolist()), solve_time, iters)
+            res = tuple(self._res.tolist())
+            return _NativeRun(-1, _NO_ATTEMPT, res, solve_time, iters, committed)
         name = f"level {level}: {NativeBackend.name.value}"
         if code == 2:
             word = _QP_WORDS.get(qp_status, f"status {qp_status}")

@@ -14,9 +14,12 @@ largest error after settling [m].
 
 Tick time: ``Controller.step`` in a closed loop (the tool point, or the hands, on a
 circle), the controllers interleaved in blocks of ticks so that machine noise hits all
-alike; the median tick time per configuration and its ratio to one level. One level is
-the weighted controller (one native call); k levels run level 0 on the general path and
-each lower level as its own QP (``docs/priorities.md``).
+alike; the median tick time per configuration and its ratio to one level. "weighted" is
+the same tasks as a flat list (today's controller), "1" the same tasks as one level
+(``[[...]]``: the same controller). With the ``native`` solver, k levels run in one
+native call per tick (``qpik._native.Levels``: every level's QP, the check, the
+integration); with ``daqp`` level 0 runs on the general path and each lower level as its
+own QP in Python (``docs/priorities.md``).
 - panda: tcp position, tcp orientation, posture (cost 1); default limits.
 - humanoid: feet exact (constraints), CoM, left hand, right hand, posture (gain 0.02);
   default limits.
@@ -51,7 +54,12 @@ def _panda(n_levels: int, solver: str) -> tuple[qpik.Controller, Any]:
     pos = qpik.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=0.0)
     ori = qpik.FrameTask("tcp", "site", position_cost=0.0, orientation_cost=1.0)
     post = qpik.PostureTask(m, cost=1.0)
-    groups = {1: [[pos, ori, post]], 2: [[pos], [ori, post]], 3: [[pos], [ori], [post]]}
+    groups = {
+        0: [pos, ori, post],  # weighted: a flat list
+        1: [[pos, ori, post]],
+        2: [[pos], [ori, post]],
+        3: [[pos], [ori], [post]],
+    }
     ctl = qpik.Controller(robot, tasks=groups[n_levels], q0=q0, solver=solver)
     cfg = ctl.configuration
     T0 = cfg.get_transform_frame_to_world("tcp", "site")
@@ -80,6 +88,7 @@ def _humanoid(n_levels: int, solver: str) -> tuple[qpik.Controller, Any]:
     )
     post = qpik.PostureTask(m, cost=1e-1, gain=0.02)  # a slow posture (docs/priorities.md)
     groups = {
+        0: [com, left, right, post],  # weighted: a flat list
         1: [[com, left, right, post]],
         2: [[com], [left, right, post]],
         3: [[com], [left, right], [post]],
@@ -145,26 +154,43 @@ def primary_error(name: str, channel: str) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short run, print only")
+    parser.add_argument(
+        "--tiny", action="store_true", help="a few ticks, no spec runs, print only (tests)"
+    )
     args = parser.parse_args(argv)
-    blocks, block = (3, 100) if args.quick else (10, 300)
+    blocks, block = (3, 100) if args.quick else (2, 3) if args.tiny else (10, 300)
     errors = [
         ("panda_priorities", "tcp.position", "position / orientation / posture"),
         ("humanoid_priorities", "com.position", "feet exact; CoM / hands / pelvis, posture"),
     ]
     error_rows = []
-    for name, channel, levels in errors:
+    for name, channel, levels in errors if not args.tiny else []:
         strict, weighted = primary_error(name, channel)
         error_rows.append(f"| `{name}` | {levels} | `{channel}` | {strict:.3g} | {weighted:.3g} |")
     rows = []
-    for robot, levels in (("panda", [1, 2, 3]), ("humanoid", [1, 2, 3, 4])):
+    verdict = []
+    for robot, levels in (("panda", [0, 1, 2, 3]), ("humanoid", [0, 1, 2, 3, 4])):
         for solver in ("native", "daqp"):
             times = tick_times(robot, levels, solver, blocks, block)
             base = times[1][0]
             for k in levels:
                 t, bad = times[k]
+                ratio = t / base if k else base / t  # weighted: 1 level over it
+                label = "weighted" if k == 0 else str(k)
                 rows.append(
-                    f"| {robot} | {solver} | {k} | {t * 1e6:.0f} | {t / base:.2f}x | {bad} |"
+                    f"| {robot} | {solver} | {label} | {t * 1e6:.0f} | {ratio:.2f}x | {bad} |"
                 )
+                if solver != "native":
+                    continue
+                if k == 0 and base > 1.05 * t:
+                    verdict.append(f"{robot}: 1 level {base / t:.2f}x the weighted tick")
+                if k > 1 and t > k * base:
+                    verdict.append(f"{robot}: {k} levels {t / base:.2f}x (target {k}x)")
+    met = (
+        "met with `native` on both robots (below; ratios of medians measured side by side)"
+        if not verdict
+        else "NOT met with `native`: " + "; ".join(verdict)
+    )
     text = "\n".join(
         [
             "## Strict priority levels (`benchmarks/bench_priorities.py`)",
@@ -180,13 +206,18 @@ def main(argv: list[str] | None = None) -> int:
             "|---|---|---|---|---|",
             *error_rows,
             "",
-            "Tick time (`Controller.step`, closed loop, median). 1 level is the weighted",
-            "controller: with `native` the whole tick is one native call, with `daqp` the",
-            "general path. k levels run level 0 on the general path and each lower level as",
-            "its own QP (Python-side level objectives, an SVD for the equality basis, one",
-            "backend call per level). The issue's target (k levels <= k x one level) is NOT",
-            "met: each lower level adds a few hundred microseconds of Python and LAPACK",
-            "calls (the SVD of the stacked rows alone is ~0.1 ms on this loaded machine):",
+            'Tick time (`Controller.step`, closed loop, median). "weighted" is the tasks as a',
+            "flat list, 1 level the same tasks as `[[...]]` (the same controller: with",
+            "`native` the whole tick is one native call, with `daqp` the general path). k",
+            "levels with `native`: every level in one native call after the assembly",
+            "(`qpik._native.Levels`: per level a QR-factored objective, the equality basis by",
+            "Gram-Schmidt, one persistent `DenseQP`, the check; then the integration and the",
+            "kinematics, as the one-call tick). With `daqp`: level 0 on the general path and",
+            "each lower level as its own QP in Python (level objectives in numpy, an SVD for",
+            'the equality basis, one backend call). "vs 1 level" is the ratio to the',
+            '1-level tick of the same robot and solver (for "weighted": 1 level\'s tick over',
+            "the weighted one). The issue's target (1 level <= 1.05x weighted, k levels <= k x",
+            f"1 level) is {met}.",
             "",
             f"Non-OK: ticks of {blocks * block} not OK (FALLBACK: a lower level kept the level",
             "above's command; see docs/priorities.md).",
@@ -197,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
     )
     print(text)
-    if not args.quick:
+    if not (args.quick or args.tiny):
         write_section("priorities", text)
     return 0
 

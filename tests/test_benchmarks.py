@@ -81,3 +81,10 @@ def test_bench_contacts_tiny(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "qpik contacts" in out
     assert "mink weighted feet" in out
+
+
+def test_bench_priorities_tiny(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _load("bench_priorities").main(["--tiny"]) == 0
+    out = capsys.readouterr().out
+    assert "| panda | native | weighted |" in out
+    assert "| humanoid | daqp | 4 |" in out

@@ -121,7 +121,8 @@ class Levels {
       const double* beq = in.b;
       int peq = k == 0 ? in.p : rank_;
       if (k > 0) {
-        for (int i = 0; i < rank_; ++i) bq_[i] = dot(Q_.data() + static_cast<std::size_t>(i) * nv, v, nv);
+        for (int i = 0; i < rank_; ++i)
+          bq_[i] = dot(Q_.data() + static_cast<std::size_t>(i) * nv, v, nv);
         beq = bq_.data();
       }
       DenseQP& qp = qps_[k];
@@ -390,7 +391,8 @@ void levels_bind_model(BoundLevels& self, nb::handle model, nb::handle data) {
   nb::module_ mujoco = nb::module_::import_("mujoco");
   if (!nb::isinstance(model, mujoco.attr("MjModel")))
     throw nb::type_error("model must be a mujoco.MjModel");
-  if (!nb::isinstance(data, mujoco.attr("MjData"))) throw nb::type_error("data must be a mujoco.MjData");
+  if (!nb::isinstance(data, mujoco.attr("MjData")))
+    throw nb::type_error("data must be a mujoco.MjData");
   auto* m = reinterpret_cast<const mjModel*>(nb::cast<uintptr_t>(model.attr("_address")));
   auto* d = reinterpret_cast<mjData*>(nb::cast<uintptr_t>(data.attr("_address")));
   const size_t dnq = nb::len(nb::object(data.attr("qpos")));
@@ -472,8 +474,8 @@ void bind_hierarchy(nb::module_& m) {
            "b"_a.noconvert(), "v"_a.noconvert(), "residuals"_a.noconvert(),
            "Bind the workspace: W (k, nv) and r (k,) the weighted rows, level k's rows "
            "rows[offsets[k]:offsets[k+1]], D2 / CD (one (nv,) array per level) each "
-           "level's diagonal terms, the bounds, G/h, A/b; v (nv,) the command (in/out) and residuals "
-           "(n_levels,) out. The arrays are kept alive and read at every run.")
+           "level's diagonal terms, the bounds, G/h, A/b; v (nv,) the command (in/out) "
+           "and residuals (n_levels,) out. The arrays are kept alive and read at every run.")
       .def("bind_model", &levels_bind_model, "model"_a, "data"_a,
            "The configuration (data.qpos) a run with dt > 0 integrates (kept alive).")
       .def("run", &levels_run, "mu"_a, "start"_a, "bound_tol"_a, "dt"_a = 0.0,

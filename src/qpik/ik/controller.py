@@ -212,14 +212,6 @@ class Controller:
                 "quadprog needs a positive-definite Hessian: these tasks give a singular one "
                 "with damping=0; set damping > 0 (e.g. 1e-12) or add a posture task"
             )
-        if self.damping == 0.0 and "quadprog" in names and self._hierarchy is not None:
-            # Each level's QP has only its own tasks' Hessian: singular whenever a level's
-            # rows leave freedom, which is what levels are for.
-            raise InvalidInput(
-                "quadprog needs a positive-definite Hessian and strict priority levels give "
-                "each level only its own tasks' (singular when a level leaves freedom); set "
-                "damping > 0 (e.g. 1e-12)"
-            )
 
         # Joint bookkeeping.
         jt = mj_model.jnt_type
@@ -249,6 +241,7 @@ class Controller:
         covered = set(qp.position_box_dofs.tolist())
         self._clamp_needed = not set(self._lim_dofs.tolist()) <= covered
         self._neq = int(mj_model.neq)
+        self._commit_levels = float(not self._clamp_needed and not self._neq)  # 1: natively
         self._tol2 = self.bound_tol**2 * nv  # on |x - clip(x)|^2
         self._stuck_e2 = self.stuck_error**2
         self._stuck_v2 = self.stuck_speed**2
@@ -473,13 +466,21 @@ class Controller:
         # Codes 1-3 (and the general path): the assembled QP is in place.
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, dt, t_start, overrun)
-        if self._hierarchy is not None:
-            self._hierarchy.load_level_zero(qp)  # the general path below solves level 0
         # Solve and check: the primary backend's answer on the fast path (no joint out of
         # range, no exact constraints); anything else goes through the graded fallback.
         status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
         if qp.command_relaxed and status is Status.OK:
             status = Status.RELAXED  # a bound from the previous command gave way
+        hierarchy = self._hierarchy
+        # Strict levels: all in one native call if it can (which then integrates q too, as
+        # the one-call tick does), else level 0 on the general path below.
+        if hierarchy is not None and (out := hierarchy.solve_all(qp, dt * self._commit_levels)):
+            self._levels_out, self._info = out, _NO_INFO
+            args = (qp, out.velocity, -1.0, out.tick_status(status), dt, t_start, overrun)
+            args2 = (out.solve_time, out.iterations, self.solver, None)
+            if out.committed:
+                return self._advanced(*args, *args2, self._q_good)
+            return self._commit(*args, *args2)
         fast = not qp.limit_violation and qp.A is None
         v, res, v_norm2 = self._solve_fast() if fast else (None, None, -1.0)
         recovered = None
@@ -495,15 +496,10 @@ class Controller:
                 )
             status, solve_time = recovered.status, recovered.solve_time
             iters, backend = recovered.iterations, recovered.backend
-        if self._hierarchy is not None:
-            # The lower levels, each in the freedom the higher ones leave.
-            out = self._hierarchy.solve_lower(qp, v)
-            self._levels_out = out
-            v, v_norm2 = out.velocity, -1.0
-            solve_time += out.solve_time
-            iters += out.iterations
-            if (out.attempts or out.failed is not None) and status is Status.OK:
-                status = Status.FALLBACK
+        if hierarchy is not None:  # the lower levels, in the freedom the higher ones leave
+            self._levels_out = out = hierarchy.solve_lower(qp, v)
+            v, v_norm2, status = out.velocity, -1.0, out.tick_status(status)
+            solve_time, iters = solve_time + out.solve_time, iters + out.iterations
         # Integrate, commit and report.
         return self._commit(
             qp, v, v_norm2, status, dt, t_start, overrun, solve_time, iters, backend, recovered
@@ -530,6 +526,7 @@ class Controller:
             return None
         return Hierarchy(
             self._qp,
+            damping=self.damping,
             solvers=self._solver_names,
             solver_settings=self._solver_settings,
             configuration=self._configuration,

@@ -152,6 +152,7 @@ class SupportRows:
         n = int(self._info[0])
         self.limit.supported = n >= 3
         self.limit.vertices = self._hull[:n].copy()
+        self.limit.vertices_q = None  # the kernel's polygon: of the state before the step
 
     @property
     def com_margin(self) -> float:

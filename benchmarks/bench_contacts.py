@@ -81,21 +81,36 @@ def _drift(cfg: mink.Configuration, start: dict[str, mink.SE3]) -> tuple[float, 
     return pos, rot
 
 
-def run_qpik(*, contacts: bool, support: bool, ticks: int | None) -> dict[str, Any]:
-    spec = loads_spec(_spec_text(contacts=contacts, support=support), source="humanoid_reach")
-    exp = Experiment(spec)
-    cfg = exp.controller.configuration
-    start = {f: cfg.get_transform_frame_to_world(f, "site") for f in FEET}
-    n = exp.n_ticks() if ticks is None else min(ticks, exp.n_ticks())
-    pos = rot = 0.0
-    times, non_ok = [], 0
+def run_qpik_lockstep(
+    variants: dict[str, dict[str, bool]], *, ticks: int | None
+) -> dict[str, dict[str, Any]]:
+    """The qpik variants' runs advanced in lockstep, one tick of each in turn, so that
+    the machine's load at any moment falls on all of them alike (the tick times are
+    paired)."""
+    exps = {}
+    for name, kw in variants.items():
+        spec = loads_spec(_spec_text(**kw), source="humanoid_reach")
+        exps[name] = Experiment(spec)
+    n = min(e.n_ticks() for e in exps.values())
+    n = n if ticks is None else min(ticks, n)
+    out: dict[str, dict[str, Any]] = {}
+    state = {}
+    for name, exp in exps.items():
+        cfg = exp.controller.configuration
+        state[name] = (cfg, {f: cfg.get_transform_frame_to_world(f, "site") for f in FEET})
+        out[name] = {"pos": 0.0, "rot": 0.0, "times": [], "non_ok": 0, "n": n}
     for _ in range(n):
-        rec = exp.tick()
-        times.append(rec.result.tick_time)
-        non_ok += rec.result.status.name != "OK"
-        p, r = _drift(cfg, start)
-        pos, rot = max(pos, p), max(rot, r)
-    return {"pos": pos, "rot": rot, "tick": statistics.median(times), "non_ok": non_ok, "n": n}
+        for name, exp in exps.items():
+            rec = exp.tick()
+            o = out[name]
+            o["times"].append(rec.result.tick_time)
+            o["non_ok"] += rec.result.status.name != "OK"
+            cfg, start = state[name]
+            p, r = _drift(cfg, start)
+            o["pos"], o["rot"] = max(o["pos"], p), max(o["rot"], r)
+    for o in out.values():
+        o["tick"] = statistics.median(o.pop("times"))
+    return out
 
 
 def run_mink(*, ticks: int | None, foot_cost: float = 10.0) -> dict[str, Any]:
@@ -133,21 +148,26 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     load_spec("humanoid_reach")  # the shipped spec is valid
     n = args.ticks
-    variants: list[tuple[str, Any]] = [
-        ("qpik contacts + support polygon", lambda: run_qpik(contacts=True, support=True, ticks=n)),
-        ("qpik contacts", lambda: run_qpik(contacts=True, support=False, ticks=n)),
-        ("qpik weighted feet", lambda: run_qpik(contacts=False, support=False, ticks=n)),
+    qpik_variants = {
+        "qpik contacts + support polygon": {"contacts": True, "support": True},
+        "qpik contacts": {"contacts": True, "support": False},
+        "qpik weighted feet": {"contacts": False, "support": False},
+    }
+    mink_variants: list[tuple[str, Any]] = [
         ("mink weighted feet", lambda: run_mink(ticks=n)),
         (
             "mink weighted feet, cost 1 (as the hands)",
             lambda: run_mink(ticks=n, foot_cost=1.0),
         ),
     ]
-    # The variants take turns, round after round, so that a change in the machine's load
-    # falls on all of them; each variant's tick is the median over its rounds' medians.
-    runs: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in variants}
+    # The qpik variants tick in lockstep (paired tick times); rounds repeat that and the
+    # mink runs, and each variant's tick is the median over its rounds' medians.
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in qpik_variants}
+    runs.update({name: [] for name, _ in mink_variants})
     for _ in range(max(1, args.rounds)):
-        for name, run in variants:
+        for name, res in run_qpik_lockstep(qpik_variants, ticks=n).items():
+            runs[name].append(res)
+        for name, run in mink_variants:
             runs[name].append(run())
     rows = [
         (name, {**rs[0], "tick": statistics.median(r["tick"] for r in rs)})
@@ -174,8 +194,9 @@ def main(argv: list[str] | None = None) -> int:
         )
         header = (
             "## Contacts vs weighted feet (humanoid_reach)\n\n"
-            f"Command: `{cmd}` ({args.rounds} interleaved runs of each variant, 4 s at "
-            "200 Hz each; tick: the median of the runs' medians)\n\n"
+            f"Command: `{cmd}` ({args.rounds} rounds of 4 s at 200 Hz; in each round the "
+            "three qpik variants tick in lockstep, one tick of each in turn, so their tick "
+            "times are paired; tick: the median of the rounds' medians)\n\n"
             f"Machine: 2-core shared CPU ({platform.machine()}, load from other work "
             f"varies); {versions('mink', 'daqp')}\n\n"
             "Foot drift: the largest distance and rotation of either foot site from its start "

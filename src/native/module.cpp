@@ -237,6 +237,8 @@ NB_MODULE(_native, mod) {
       .def_prop_ro("n", &qpik::DenseQP::n)
       .def_prop_ro("iterations", &qpik::DenseQP::iterations)
       .def_prop_ro("active", &qpik::DenseQP::active)
+      .def_prop_ro("equality_step", &qpik::DenseQP::equality_step_used,
+                   "The last solve was the equality rows' range-space step alone.")
       .def_prop_ro("violation", &qpik::DenseQP::violation)
       .def_rw("feas_tol", &qpik::DenseQP::feas_tol)
       .def_rw("dep_tol", &qpik::DenseQP::dep_tol)

@@ -357,6 +357,7 @@ QPStatus DenseQP::solve_impl(const double* H, const double* R, const double* c,
   iterations_ = 0;
   iq_ = 0;
   violation_ = 0.0;
+  eq_step_used_ = false;
   if (m < 0 || p < 0) return QPStatus::kNonFinite;
   reserve(m, p);  // no-op once the adapter has reserved its row counts
 
@@ -452,6 +453,7 @@ QPStatus DenseQP::solve_impl(const double* H, const double* R, const double* c,
       iterations_ = 1;
       if (!violates_any(x, neq, nc)) {
         iq_ = p;
+        eq_step_used_ = true;
         return QPStatus::kSolved;
       }
     }

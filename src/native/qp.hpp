@@ -49,6 +49,7 @@ class DenseQP {
   int n() const { return n_; }
   int iterations() const { return iterations_; }
   int active() const { return iq_; }
+  bool equality_step_used() const { return eq_step_used_; }
   // After kInfeasible: the violation of the row that proved it (0 otherwise).
   double violation() const { return violation_; }
 
@@ -98,6 +99,7 @@ class DenseQP {
   std::vector<Con> cons_;
   std::vector<int> active_;          // active set: constraint indices, position -> k
   std::vector<std::uint8_t> is_active_;  // 0 inactive, 1 active, 2 set aside (degenerate)
+  bool eq_step_used_ = false;
   std::vector<double> eqW_, eqK_, eqV_, x0_;  // equality_step's scratch: W, V (n x p), R (p x p)
 };
 

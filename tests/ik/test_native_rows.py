@@ -275,3 +275,35 @@ def test_body_geom_and_point_contacts_equal_the_python_rows() -> None:
     # The point contact held within the issue's 0.1 mm (gain 0.5: half the drift of a
     # tick's linearization is closed the next tick).
     assert np.abs(qp.constraint_errors()[2]).max() < 1e-4
+
+
+def test_contact_qps_take_the_range_space_step_and_agree_with_daqp() -> None:
+    """The humanoid's contact QPs (two 6-D feet, nothing else active) are solved by
+    DenseQP's range-space step alone, with daqp's answer (tight tolerances)."""
+    from qpik import _native as native
+    from qpik.ik.backends.registry import make_backend
+
+    exp = qpik.Experiment("humanoid_reach")
+    nv = exp.model.nv
+    solver = native.DenseQP(nv)
+    ref = make_backend("daqp", nv, settings={"primal_tol": 1e-12, "dual_tol": 1e-12})
+    used = 0
+    for k in range(200):
+        exp.tick()
+        if k % 10:
+            continue
+        qp = exp.controller._qp
+        qp.assemble(exp.dt, exp.controller.damping)
+        H, c, lb, ub = (np.array(a) for a in (qp.H, qp.c, qp.lb, qp.ub))
+        G = np.array(qp.G) if qp.G is not None else np.zeros((0, nv))
+        h = np.array(qp.h) if qp.h is not None else np.zeros(0)
+        A, b = np.array(qp.A), np.array(qp.b)
+        x = np.zeros(nv)
+        assert solver.solve(H, c, lb, ub, G, h, A, b, x) == 0
+        used += solver.equality_step
+        r = ref.solve(H, c, lb, ub, G if len(G) else None, h if len(h) else None, A, b)
+        assert r.found
+        assert r.x is not None
+        np.testing.assert_allclose(x, r.x, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(A @ x, b, rtol=0, atol=1e-10)
+    assert used == 20

@@ -40,6 +40,7 @@ from .qp import kernels as _k
 from .qp.assembler import Assembler
 from .recovery import Recovered, Recovery
 from .result import _NO_INFO, StepResult
+from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
 
 __all__ = ["Controller", "StepResult"]
 
@@ -93,13 +94,18 @@ class Controller:
         latch_after: Consecutive failed ticks before the controller latches
             ``FAULT_LATCHED`` (until ``reset()``).
         stuck_ticks: Consecutive ticks with the tasks' weighted error above
-            ``stuck_error`` while ``|v| < stuck_speed`` before the status becomes
-            ``STUCK`` (a far, unreachable or singular target: the robot stalls short).
-            With strict levels only level 0's row tasks count: a lower level left unmet
-            is the compromise the hierarchy chose, not a stall.
+            ``stuck_error`` while ``|v| < stuck_speed``, and some task farther from its
+            target than ``stuck_tolerance``, before the status becomes ``STUCK`` (a far,
+            unreachable or singular target: the robot stalls short). With strict levels
+            only level 0's row tasks count: a lower level left unmet is the compromise
+            the hierarchy chose, not a stall (``qpik.ik.stall``).
         stuck_speed: Velocity norm [rad/s] below which the robot counts as not moving.
         stuck_error: Weighted task error norm [cost * (m or rad)] above which the tasks
             count as unmet.
+        stuck_tolerance: ``(position [m], orientation [rad])``: a task whose error is
+            within these (per part: a frame task's translation and rotation, any other
+            row task's error norm) has converged; a robot that stops with every task of
+            its highest level within them reads OK (a converged compromise), not STUCK.
         bound_tol: Tolerance on bound and constraint residuals of a solution [rad/s].
         singularity_damping: ``(lambda_max, epsilon)``: singularity-robust damping of
             each frame task. When the smallest singular value ``sigma`` of the task's
@@ -131,6 +137,7 @@ class Controller:
         stuck_ticks: int = 100,
         stuck_speed: float = 1e-3,
         stuck_error: float = 1e-4,
+        stuck_tolerance: tuple[float, float] = DEFAULT_STUCK_TOLERANCE,
         bound_tol: float = 1e-6,
         singularity_damping: tuple[float, float] | None = SINGULARITY_DAMPING,
     ) -> None:
@@ -160,6 +167,7 @@ class Controller:
         self.bound_tol = inputs.nonnegative("bound_tol", bound_tol)
         self.stuck_speed = inputs.nonnegative("stuck_speed", stuck_speed)
         self.stuck_error = inputs.nonnegative("stuck_error", stuck_error)
+        self.stuck_tolerance = inputs.stuck_tolerance(stuck_tolerance)
         self.latch_after = inputs.count("latch_after", latch_after)
         self.stuck_ticks = inputs.count("stuck_ticks", stuck_ticks)
         self.strict = bool(strict)
@@ -255,6 +263,7 @@ class Controller:
         # With strict levels a lower level left unmet is the hierarchy's answer, not a
         # stall: only level 0's rows count for STUCK.
         self._stall_rows = qp.level_row_indices(0) if qp.n_levels > 1 else None
+        self._stall = StallJudge(self.tasks, self.priorities, self.stuck_tolerance)
         # With every dof's velocity bounded, a checked command cannot make q non-finite.
         self._need_backup = not qp.every_velocity_bounded
         # The clamp needs the old configuration too.
@@ -691,7 +700,11 @@ class Controller:
             r = self._r_task if self._stall_rows is None else qp.r[self._stall_rows]
             if v_norm2 < 0.0:
                 v_norm2 = v.dot(v)
-            if v_norm2 < self._stuck_v2 and r.dot(r) * dt * dt > self._stuck_e2:
+            if (
+                v_norm2 < self._stuck_v2
+                and r.dot(r) * dt * dt > self._stuck_e2
+                and self._stall.unmet(qp)
+            ):
                 self._stuck_count += 1
                 if self._stuck_count >= self.stuck_ticks and status is Status.OK:
                     status = Status.STUCK

@@ -225,3 +225,17 @@ def singularity_damping(value: Any) -> tuple[float, float] | None:
     if eps == 0.0:
         raise InvalidInput("singularity_damping epsilon must be > 0 (None turns it off)")
     return (lam, eps)
+
+
+def stuck_tolerance(value: Any) -> tuple[float, float]:
+    """Validate ``stuck_tolerance``: (position [m] >= 0, orientation [rad] >= 0)."""
+    try:
+        pos, ori = value
+    except (TypeError, ValueError):
+        raise InvalidInput(
+            f"stuck_tolerance must be (position [m], orientation [rad]), got {value!r}"
+        ) from None
+    return (
+        nonnegative("stuck_tolerance position", pos),
+        nonnegative("stuck_tolerance orientation", ori),
+    )

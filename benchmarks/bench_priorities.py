@@ -231,8 +231,9 @@ def main(argv: list[str] | None = None) -> int:
                 ' of the same robot and solver (for "weighted": 1 level\'s tick over the'
                 " weighted one). The issue's target (1 level <= 1.05x weighted, k levels <="
                 f" k x 1 level) is {met}. The humanoid's 1-level tick is not one native call"
-                " (its exact feet are equality rows, which the one-call tick does not take:"
-                " the general path), so its ratios are against a slower base than the"
+                " (its exact feet are `FrameTask` constraints, equality rows the one-call"
+                " tick takes only from `qpik.Contact`s: the general path), so its ratios are"
+                " against a slower base than the"
                 " Panda's. The `daqp` rows spend most of their time in numpy (an SVD and"
                 " small products per level, multithreaded LAPACK): on this shared machine"
                 " they vary 2-4x between runs with the same code.",

@@ -236,24 +236,26 @@ void DenseQP::delete_constraint(int l) {
 // The minimum of the objective on A x = b from the unconstrained minimum x:
 // W = L^-1 A' (n x p, row i holds entry i of every column: the substitution's inner loop
 // is an axpy over the p columns) = Q [R; 0], then x -= L^-T Q [R'^-1 (A x - b); 0].
-// O(n^2 p + n p^2) instead of the dual method's Givens sweeps over J (O(n^2) per
-// equality, after forming J = L^-T in O(n^3)).
-bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) {
+// Columns of A before i0 are zero in every row, and so are W's rows before i0 (they are
+// skipped). O((n - i0)^2 p + (n - i0) p^2 + n^2) instead of the dual method's Givens
+// sweeps over J (O(n^2) per equality, after forming J = L^-T in O(n^3)).
+bool DenseQP::equality_step(const double* A, const double* b, int p, double* x, int i0) {
   const int n = n_;
   const std::size_t pn = static_cast<std::size_t>(p) * n;
   const std::size_t pp = static_cast<std::size_t>(p) * p;
   if (eqW_.size() < pn) eqW_.resize(pn);
   if (eqK_.size() < pp) eqK_.resize(pp);
   if (eqV_.size() < pn) eqV_.resize(pn);
+  if (n - i0 < p) return false;
   const double* L = L_.data();
   const double* dinv = dinv_.data();
   double* W = eqW_.data();
   double* K = eqK_.data();
-  for (int i = 0; i < n; ++i) {
+  for (int i = i0; i < n; ++i) {
     double* wi = W + static_cast<std::size_t>(i) * p;
     for (int k = 0; k < p; ++k) wi[k] = A[static_cast<std::size_t>(k) * n + i];
     const double* Li = L + static_cast<std::size_t>(i) * n;
-    for (int j = 0; j < i; ++j) {
+    for (int j = i0; j < i; ++j) {
       const double a = Li[j];
       if (a == 0.0) continue;
       const double* wj = W + static_cast<std::size_t>(j) * p;
@@ -262,25 +264,26 @@ bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) 
     const double di = dinv[i];
     for (int k = 0; k < p; ++k) wi[k] *= di;
   }
-  // W = Q [R; 0] by Householder reflections (column k's reflector in V's column k, R in
-  // K's upper triangle): orthogonal, so R's conditioning is W's, not its square's (the
-  // normal equations W'W would square it, and the contacts of a floating base with a
-  // nearly singular H make W ill-conditioned).
+  // W = Q [R; 0] by Householder reflections (column k's reflector in V's column k, on
+  // rows i0 + k ..; R in K's upper triangle): orthogonal, so R's conditioning is W's, not
+  // its square's (the normal equations W'W would square it, and the contacts of a
+  // floating base with a nearly singular H make W ill-conditioned).
   double* V = eqV_.data();
   double rmax = 0.0;
   for (int k = 0; k < p; ++k) {
+    const int top = i0 + k;
     double norm2 = 0.0;
-    for (int i = k; i < n; ++i) {
+    for (int i = top; i < n; ++i) {
       const double w = W[static_cast<std::size_t>(i) * p + k];
       norm2 += w * w;
     }
     const double norm = std::sqrt(norm2);
-    const double w0 = W[static_cast<std::size_t>(k) * p + k];
+    const double w0 = W[static_cast<std::size_t>(top) * p + k];
     const double alpha = w0 > 0.0 ? -norm : norm;
     double vtv = 0.0;
-    for (int i = k; i < n; ++i) {
+    for (int i = top; i < n; ++i) {
       double v = W[static_cast<std::size_t>(i) * p + k];
-      if (i == k) v -= alpha;
+      if (i == top) v -= alpha;
       V[static_cast<std::size_t>(i) * p + k] = v;
       vtv += v * v;
     }
@@ -290,31 +293,32 @@ bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) 
     const double f = 2.0 / vtv;
     for (int j = k + 1; j < p; ++j) {
       double s = 0.0;
-      for (int i = k; i < n; ++i)
+      for (int i = top; i < n; ++i)
         s += V[static_cast<std::size_t>(i) * p + k] * W[static_cast<std::size_t>(i) * p + j];
       s *= f;
-      for (int i = k; i < n; ++i)
+      for (int i = top; i < n; ++i)
         W[static_cast<std::size_t>(i) * p + j] -= s * V[static_cast<std::size_t>(i) * p + k];
-      K[static_cast<std::size_t>(k) * p + j] = W[static_cast<std::size_t>(k) * p + j];
+      K[static_cast<std::size_t>(k) * p + j] = W[static_cast<std::size_t>(top) * p + j];
     }
   }
-  // A x_new = b with x_new = x - L^-T Q [z; 0], R' z = A x - b (A = W' L' = [R' 0] Q' L').
+  // A x_new = b with x_new = x - L^-T Q [0; z; 0], R' z = A x - b (A = W' L').
   double* zq = u_.data();  // n + 1 entries
+  std::fill(zq, zq + n, 0.0);
   for (int i = 0; i < p; ++i) {
     double res = dot(A + static_cast<std::size_t>(i) * n, x, n) - b[i];
-    for (int k = 0; k < i; ++k) res -= K[static_cast<std::size_t>(k) * p + i] * zq[k];
-    zq[i] = res / K[static_cast<std::size_t>(i) * p + i];
+    for (int k = 0; k < i; ++k) res -= K[static_cast<std::size_t>(k) * p + i] * zq[i0 + k];
+    zq[i0 + i] = res / K[static_cast<std::size_t>(i) * p + i];
   }
-  for (int i = p; i < n; ++i) zq[i] = 0.0;
-  for (int k = p - 1; k >= 0; --k) {  // y = H_0 ... H_{p-1} [z; 0]
+  for (int k = p - 1; k >= 0; --k) {  // y = H_0 ... H_{p-1} [0; z; 0]
+    const int top = i0 + k;
     double s = 0.0, vtv = 0.0;
-    for (int i = k; i < n; ++i) {
+    for (int i = top; i < n; ++i) {
       const double v = V[static_cast<std::size_t>(i) * p + k];
       s += v * zq[i];
       vtv += v * v;
     }
     s *= 2.0 / vtv;
-    for (int i = k; i < n; ++i) zq[i] -= s * V[static_cast<std::size_t>(i) * p + k];
+    for (int i = top; i < n; ++i) zq[i] -= s * V[static_cast<std::size_t>(i) * p + k];
   }
   // x -= L^-T y.
   double* y = z_.data();
@@ -328,14 +332,106 @@ bool DenseQP::equality_step(const double* A, const double* b, int p, double* x) 
   return true;
 }
 
-bool DenseQP::violates_any(const double* x, int from, int nc) const {
-  for (int k = from; k < nc; ++k) {
-    const Con& con = cons_[k];
-    const double s = normal_dot(con, x) - con.rhs;
-    if (s < -feas_tol * (1.0 + std::abs(con.rhs))) return true;
+// H = L L' (L lower, row-major) column by column (Crout): column j's entries below the
+// diagonal are independent contiguous dot products of finished rows, so they overlap in
+// the pipeline instead of each waiting for the previous one's division. With rev, of H
+// with its variables in reverse order. False when H is not positive definite.
+bool DenseQP::factor(const double* H, bool rev) {
+  const int n = n_;
+  double* L = L_.data();
+  double* dinv = dinv_.data();
+  auto h = [H, n, rev](int i, int j) {
+    return rev ? H[static_cast<std::size_t>(n - 1 - i) * n + (n - 1 - j)]
+               : H[static_cast<std::size_t>(i) * n + j];
+  };
+  for (int j = 0; j < n; ++j) {
+    double* Lj = L + static_cast<std::size_t>(j) * n;
+    const double diag = h(j, j) - dot(Lj, Lj, j);
+    if (!(diag > 0.0)) return false;
+    const double ljj = std::sqrt(diag);
+    Lj[j] = ljj;
+    const double inv = 1.0 / ljj;
+    dinv[j] = inv;
+    for (int i = j + 1; i < n; ++i) {
+      double* Li = L + static_cast<std::size_t>(i) * n;
+      Li[j] = (h(i, j) - dot(Li, Lj, j)) * inv;  // H's lower triangle
+    }
   }
-  return false;
+  return true;
 }
+
+// x = -H^-1 c with the factor: L y = -c (forward), L' x = y (backward, as sweeps over L's
+// rows).
+void DenseQP::unconstrained(const double* c, double* x) {
+  const int n = n_;
+  const double* L = L_.data();
+  const double* dinv = dinv_.data();
+  double* y = z_.data();
+  for (int i = 0; i < n; ++i) {
+    const double* Li = L + static_cast<std::size_t>(i) * n;
+    y[i] = (-c[i] - dot(Li, y, i)) * dinv[i];
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    const double* Li = L + static_cast<std::size_t>(i) * n;
+    const double xi = y[i] * dinv[i];
+    x[i] = xi;
+    for (int k = 0; k < i; ++k) y[k] -= xi * Li[k];
+  }
+}
+
+// Equalities only, every inequality inactive at their minimum: that minimum in the
+// variable order (as given or reversed) in which A's rows have the longer run of leading
+// zero columns (a floating base's feet: the base and the legs come first in the model's
+// order, so reversed). False when it does not apply or an inequality is violated (x is
+// then scratch).
+bool DenseQP::equality_only(const double* H, const double* c, const double* lb,
+                            const double* ub, const double* G, const double* h, int m,
+                            const double* A, const double* b, int p, double* x) {
+  const int n = n_;
+  int first = n, last = -1;
+  for (int k = 0; k < p; ++k) {
+    const double* a = A + static_cast<std::size_t>(k) * n;
+    int f = 0, l = n - 1;
+    while (f < n && a[f] == 0.0) ++f;
+    while (l >= 0 && a[l] == 0.0) --l;
+    first = std::min(first, f);
+    last = std::max(last, l);
+  }
+  if (last < 0) return false;  // zero rows: the dual method judges them
+  const bool rev = (n - 1 - last) > first;
+  const double* Ao = A;
+  const double* co = c;
+  if (rev) {
+    const std::size_t pn = static_cast<std::size_t>(p) * n;
+    if (revA_.size() < pn + 2 * static_cast<std::size_t>(n)) revA_.resize(pn + 2 * n);
+    double* Ar = revA_.data();
+    for (int k = 0; k < p; ++k)
+      for (int i = 0; i < n; ++i)
+        Ar[static_cast<std::size_t>(k) * n + i] = A[static_cast<std::size_t>(k) * n + n - 1 - i];
+    double* cr = Ar + pn;
+    for (int i = 0; i < n; ++i) cr[i] = c[n - 1 - i];
+    Ao = Ar;
+    co = cr;
+  }
+  if (!factor(H, rev)) return false;
+  double* xs = rev ? revA_.data() + static_cast<std::size_t>(p) * n + n : x;
+  unconstrained(co, xs);
+  if (!equality_step(Ao, b, p, xs, rev ? n - 1 - last : first)) return false;
+  if (rev)
+    for (int i = 0; i < n; ++i) x[i] = xs[n - 1 - i];
+  // The inequalities, as the dual method reads them (normal' x >= rhs within feas_tol).
+  for (int i = 0; i < n; ++i) {
+    if (lb[i] > -kInf && x[i] - lb[i] < -feas_tol * (1.0 + std::abs(lb[i]))) return false;
+    if (ub[i] < kInf && ub[i] - x[i] < -feas_tol * (1.0 + std::abs(ub[i]))) return false;
+  }
+  for (int i = 0; i < m; ++i) {
+    if (!(h[i] < kInf)) continue;
+    const double s = h[i] - dot(G + static_cast<std::size_t>(i) * n, x, n);
+    if (s < -feas_tol * (1.0 + std::abs(h[i]))) return false;
+  }
+  return true;
+}
+
 
 QPStatus DenseQP::solve(const double* H, const double* c, const double* lb, const double* ub,
                         const double* G, const double* h, int m, const double* A,
@@ -380,10 +476,17 @@ QPStatus DenseQP::solve_impl(const double* H, const double* R, const double* c,
     if (h[i] == -kInf) return QPStatus::kInfeasible;
   }
 
+  // --- equalities only: their range-space step, when no inequality is active --------
+  bool fixed = false;
+  for (int i = 0; i < n && !fixed; ++i) fixed = lb[i] == ub[i];
+  if (p && !R && !fixed && p <= n && equality_only(H, c, lb, ub, G, h, m, A, b, p, x)) {
+    iterations_ = 1;
+    iq_ = p;
+    eq_step_used_ = true;
+    return QPStatus::kSolved;
+  }
+
   // --- H = L L' (L lower, row-major), the unconstrained minimum x = -H^-1 c ----------
-  // Column by column (Crout): column j's entries below the diagonal are independent
-  // contiguous dot products of finished rows, so they overlap in the pipeline instead of
-  // each waiting for the previous one's division.
   double* L = L_.data();
   double* dinv = dinv_.data();
   if (R) {  // H = R'R: L = R' (R upper, row-major), a non-zero diagonal made positive
@@ -394,33 +497,10 @@ QPStatus DenseQP::solve_impl(const double* H, const double* R, const double* c,
       for (int j = i; j < n; ++j) L[static_cast<std::size_t>(j) * n + i] = sgn * Ri[j];
       dinv[i] = 1.0 / L[static_cast<std::size_t>(i) * n + i];
     }
+  } else if (!factor(H, false)) {
+    return QPStatus::kNotConvex;
   }
-  for (int j = 0; j < n && !R; ++j) {
-    double* Lj = L + static_cast<std::size_t>(j) * n;
-    const double diag = H[static_cast<std::size_t>(j) * n + j] - dot(Lj, Lj, j);
-    if (!(diag > 0.0)) return QPStatus::kNotConvex;
-    const double ljj = std::sqrt(diag);
-    Lj[j] = ljj;
-    const double inv = 1.0 / ljj;
-    dinv[j] = inv;
-    for (int i = j + 1; i < n; ++i) {
-      double* Li = L + static_cast<std::size_t>(i) * n;
-      // H's lower triangle, row-major.
-      Li[j] = (H[static_cast<std::size_t>(i) * n + j] - dot(Li, Lj, j)) * inv;
-    }
-  }
-  // L y = -c (forward), L' x = y (backward, as sweeps over L's rows).
-  double* y = z_.data();
-  for (int i = 0; i < n; ++i) {
-    const double* Li = L + static_cast<std::size_t>(i) * n;
-    y[i] = (-c[i] - dot(Li, y, i)) * dinv[i];
-  }
-  for (int i = n - 1; i >= 0; --i) {
-    const double* Li = L + static_cast<std::size_t>(i) * n;
-    const double xi = y[i] * dinv[i];
-    x[i] = xi;
-    for (int k = 0; k < i; ++k) y[k] -= xi * Li[k];
-  }
+  unconstrained(c, x);
   have_j_ = false;
 
   // --- constraints: equalities first, then inequalities (normal' x >= rhs) ----------
@@ -444,22 +524,6 @@ QPStatus DenseQP::solve_impl(const double* H, const double* R, const double* c,
 
   // --- equalities: each a full step onto its hyperplane -----------------------------
   if (neq > n) return QPStatus::kDegenerate;
-  if (neq && neq == p) {
-    // Only rows of A: their range-space step at once; when it violates no inequality it
-    // is the solution (the inequalities' multipliers are zero), else start over below.
-    if (x0_.size() < static_cast<std::size_t>(n)) x0_.resize(n);
-    std::copy(x, x + n, x0_.begin());
-    if (equality_step(A, b, p, x)) {
-      iterations_ = 1;
-      if (!violates_any(x, neq, nc)) {
-        iq_ = p;
-        eq_step_used_ = true;
-        return QPStatus::kSolved;
-      }
-    }
-    std::copy(x0_.begin(), x0_.begin() + n, x);
-    iterations_ = 0;
-  }
   if (neq) make_j();
   for (int k = 0; k < neq; ++k) {
     const Con& con = cons_[k];

@@ -83,8 +83,12 @@ class DenseQP {
   // Equalities only: the range-space step x = x0 - H^-1 A' (A H^-1 A')^-1 (A x0 - b),
   // through a QR factorization of L^-1 A'; false when A's rows are (numerically)
   // dependent (the full method then decides).
-  bool equality_step(const double* A, const double* b, int p, double* x);
-  bool violates_any(const double* x, int from, int nc) const;
+  bool equality_step(const double* A, const double* b, int p, double* x, int i0);
+  bool equality_only(const double* H, const double* c, const double* lb, const double* ub,
+                     const double* G, const double* h, int m, const double* A,
+                     const double* b, int p, double* x);
+  bool factor(const double* H, bool rev);
+  void unconstrained(const double* c, double* x);
 
   int n_;
   int cap_ = 0;  // capacity of the constraint arrays
@@ -100,7 +104,7 @@ class DenseQP {
   std::vector<int> active_;          // active set: constraint indices, position -> k
   std::vector<std::uint8_t> is_active_;  // 0 inactive, 1 active, 2 set aside (degenerate)
   bool eq_step_used_ = false;
-  std::vector<double> eqW_, eqK_, eqV_, x0_;  // equality_step's scratch: W, V (n x p), R (p x p)
+  std::vector<double> eqW_, eqK_, eqV_, revA_;  // equality_step's scratch: W, V (n x p), R (p x p)
 };
 
 const char* status_name(QPStatus s);

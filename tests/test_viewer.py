@@ -553,6 +553,19 @@ def test_a_browser_shows_the_robot_and_drags_the_tcp(tmp_path: Path) -> None:
             moved = v.session.snapshot.targets[0][0]
             page.get_by_role("button", name="Start").click()
             assert _wait(lambda: v.session.snapshot.running, 10.0)
+            # A second browser (its own context: another user) joins, sees the held
+            # target, and the first one leaving changes nothing for it or for the loop.
+            other = browser.new_context(viewport={"width": 640, "height": 360}).new_page()
+            other.goto(v.url, wait_until="commit")
+            assert _wait(lambda: len(v.server.get_clients()) == 2, 20.0)
+            other.wait_for_selector("canvas", timeout=20000)
+            assert v.session.snapshot.held[0]
+            page.close()
+            assert _wait(lambda: len(v.server.get_clients()) == 1, 10.0)
+            seq = v.session.snapshot.seq
+            time.sleep(0.5)
+            assert v.session.snapshot.seq - seq > 0.25 * 0.5 * 250  # still ticking
+            assert v.session.snapshot.held[0]
             browser.close()
         # The end effector follows to within the spec's tolerance in the next second.
         time.sleep(1.0)

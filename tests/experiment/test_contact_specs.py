@@ -296,6 +296,8 @@ def test_releasing_the_last_contact_is_allowed_and_reported(tmp_path: Path) -> N
         rec = exp.tick()
         assert rec.result.status.moves, rec.result.message
         flags.append(support.supported)
+        # The tick says so (its status stays a moving one: allowed).
+        assert ("unsupported" in rec.result.message) == (not support.supported)
     assert not all(flags)
     assert flags[-1]
     result = qpik.run(spec, out=tmp_path, progress=False, plots=False)

@@ -51,7 +51,7 @@ from ..collision import CollisionRows, fast_rows
 from ..limits import command_bounds_of
 from ..support import SupportPolygonLimit
 from . import kernels as _k
-from .native_rows import CommandBounds, ContactRows, SupportRows, native_contacts
+from .native_rows import UNSUPPORTED, CommandBounds, ContactRows, SupportRows, native_contacts
 from .rows import RangeRows, one_sided
 from .terms import (
     _AccelerationTerm,
@@ -703,6 +703,11 @@ class Assembler:
                 self.command_relaxed, self.command_message = cmd.message(cmd.relaxed_mask)
         if self._support_rows is not None:
             self._support_rows.publish()
+            if not self._support_rows.limit.supported:  # allowed, and said
+                note = UNSUPPORTED
+                self.command_message = (
+                    f"{self.command_message}; {note}" if self.command_message else note
+                )
         if self._has_dynamic_rows:
             self._general_rows(dt)
         return float(mu - damping)

@@ -29,10 +29,15 @@ from ..acceleration import AccelerationLimit
 from ..contacts import Contact
 from ..support import HULL_TOL, SupportPolygonLimit
 
-__all__ = ["GIVE_TOL", "CommandBounds", "ContactRows", "SupportRows"]
+__all__ = ["GIVE_TOL", "UNSUPPORTED", "CommandBounds", "ContactRows", "SupportRows"]
 
 GIVE_TOL = 1e-9
 """A bound from the previous command counts as giving way beyond this [rad/s or m/s]."""
+
+UNSUPPORTED = (
+    "unsupported: no active contact polygon (the support polygon limit holds no CoM row this tick)"
+)
+"""The tick's message while a support polygon has no inside (every contact released)."""
 
 assert HULL_TOL == 1e-7, "src/native/tick.cpp passes 1e-7 to convex_hull"
 

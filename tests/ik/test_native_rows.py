@@ -73,11 +73,17 @@ def test_contact_specs_run_in_one_native_call() -> None:
     exp = qpik.Experiment("humanoid_single_leg")
     ctrl = exp.controller
     assert ctrl.one_call
+    model = exp.model
+    vel = next(lim for lim in ctrl.limits if isinstance(lim, mink.VelocityLimit))
+    vmax = np.full(model.nv, np.inf)
+    vmax[np.asarray(vel.indices)] = vel.limit
     seen = set()
     for _ in range(exp.n_ticks()):
-        exp.tick()
+        rec = exp.tick()
         seen.add(tuple(c.active for c in ctrl.constraints))
         assert ctrl.one_call
+        # Releasing and restoring the left contact never commands beyond a limit.
+        assert (np.abs(rec.result.velocity) <= vmax + 1e-9).all()
     assert (False, True) in seen
     assert (True, True) in seen
 

@@ -232,29 +232,6 @@ def test_humanoid_specs_balance_in_physics(name: str, tmp_path: Path) -> None:
     assert np.all((series.base_height >= lo) & (series.base_height <= hi))
 
 
-HUMANOID_SPECS = sorted(p.stem for p in (REPO / "tasks").glob("humanoid_*.toml"))
-
-
-@pytest.mark.parametrize("name", HUMANOID_SPECS)
-def test_humanoid_specs_in_kinematic_mode(name: str, tmp_path: Path) -> None:
-    """Every humanoid spec, kinematic: contact drift <= 0.1 mm and 0.1 mrad over the whole
-    run (first tick included), the CoM inside the support polygon on every tick, and the
-    spec's acceptance met. (humanoid_priorities holds its feet with exact frame tasks,
-    not contacts: it has no balance figures and its own acceptance.)"""
-    result = qpik.run(name, mode="kinematic", out=tmp_path, progress=False, plots=False)
-    assert result.passed, [c.describe() for c in result.failures]
-    b = result.metrics.get("balance")
-    if name == "humanoid_priorities":
-        assert b is None
-        return
-    assert b is not None
-    for contact, figures in b["contacts"].items():
-        assert figures["drift_position"] <= 1e-4, contact
-        assert figures["drift_orientation"] <= 1e-4, contact
-    assert np.all(result.timeseries.balance.support_margin >= 0.0)
-    assert b["support_margin"]["min"] >= 0.0
-
-
 def _stand(duration: float, *, com_target: str = "", release: str = "") -> qpik.Spec:
     """The STAND spec, kinematic, with a CoM target and contact release schedules."""
     text = STAND.replace("duration = 2.0", f"duration = {duration}").replace(

@@ -61,3 +61,15 @@ def test_shipped_spec_meets_its_acceptance(tmp_path: Path, name: str, mode: str)
     assert result.passed, [f"{c.name} = {c.value:.4g} > {c.limit:.4g}" for c in result.failures]
     # Each criterion was evaluated on real data (not vacuously on an empty window).
     assert all(c.value == c.value and c.value != float("inf") for c in result.criteria)
+    balance = result.metrics.get("balance")
+    if balance is not None and mode == "kinematic":
+        # Issue 10, every humanoid spec with contacts: contact drift <= 0.1 mm and
+        # 0.1 mrad over the whole run (first tick included), the CoM inside the support
+        # polygon on every tick.
+        for contact, figures in balance["contacts"].items():
+            assert figures["drift_position"] <= 1e-4, contact
+            assert figures["drift_orientation"] <= 1e-4, contact
+        series = result.timeseries.balance
+        assert series is not None
+        assert (series.support_margin >= 0.0).all()
+        assert balance["support_margin"]["min"] >= 0.0

@@ -4,6 +4,8 @@ bindings, the SE(3) operations against mink's native ones, and the dense QP solv
 
 from __future__ import annotations
 
+import zlib
+
 import mink
 import mujoco
 import numpy as np
@@ -481,7 +483,7 @@ def _random_qp(rng: np.random.Generator, kind: str):
     "kind", ["bounds", "rows", "equality", "equality_inside", "degenerate", "unbounded_sides"]
 )
 def test_random_qps_agree_with_daqp(kind: str) -> None:
-    rng = np.random.default_rng(abs(hash(kind)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(kind.encode()))  # the same draws in every process
     worst, solved, infeasible = 0.0, 0, 0
     for _ in range(300):
         H, c, lb, ub, G, h, A, b = _random_qp(rng, kind)

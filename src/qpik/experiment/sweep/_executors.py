@@ -9,10 +9,12 @@ and re-raises.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
 import socket
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
@@ -45,9 +47,18 @@ def run_serial(points: Sequence[RunPoint], on_row: OnRow) -> None:
         on_row(run_point(point))
 
 
-def _ignore_sigint() -> None:
+WORKER_START_TIMEOUT = 60.0
+"""Seconds a pool worker waits for the others to have started before it takes runs [s]."""
+
+
+def _start_worker(barrier: Any) -> None:
     # Ctrl-C reaches the whole process group: the parent alone decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Every worker takes runs from the moment all of them are up, so that one that
+    # started first does not take every short run while the others still import.
+    # (A worker that did not start breaks the barrier: the others go on without it.)
+    with contextlib.suppress(threading.BrokenBarrierError):
+        barrier.wait(WORKER_START_TIMEOUT)
 
 
 def run_pool(points: Sequence[RunPoint], on_row: OnRow, *, workers: int) -> None:
@@ -57,10 +68,14 @@ def run_pool(points: Sequence[RunPoint], on_row: OnRow, *, workers: int) -> None
     its run and every run not yet started become error rows (a resumed sweep runs them).
     """
     before = set(multiprocessing.active_children())
+    ctx = multiprocessing.get_context("spawn")
+    # The pool starts one worker per submitted run up to ``workers``.
+    barrier = ctx.Barrier(max(1, min(workers, len(points))))
     pool = ProcessPoolExecutor(
         max_workers=workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        initializer=_ignore_sigint,
+        mp_context=ctx,
+        initializer=_start_worker,
+        initargs=(barrier,),
     )
     futures: dict[Future[dict[str, Any]], RunPoint] = {}
     try:

@@ -38,7 +38,7 @@ import numpy as np
 import qpik
 from qpik.experiment.loop import Experiment, run_loop
 from qpik.experiment.report.metrics import compute_metrics
-from qpik.experiment.spec import load_spec
+from qpik.experiment.specfile import load_spec
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))

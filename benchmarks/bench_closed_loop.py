@@ -25,7 +25,7 @@ from typing import Any
 
 from qpik.experiment.loop import Experiment, run_loop
 from qpik.experiment.report.metrics import compute_metrics
-from qpik.experiment.spec import load_spec, shipped_specs
+from qpik.experiment.specfile import load_spec, shipped_specs
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))

@@ -37,7 +37,7 @@ import mink
 import numpy as np
 
 from qpik.experiment.loop import Experiment
-from qpik.experiment.spec import load_spec, loads_spec, resolve_spec_path
+from qpik.experiment.specfile import load_spec, loads_spec, resolve_spec_path
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))

@@ -143,7 +143,7 @@ def primary_error(name: str, channel: str) -> tuple[float, float]:
     as shipped, weighted: every ``priority`` removed)."""
     from qpik.experiment.loop import Experiment, run_loop
     from qpik.experiment.report import compute_metrics
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     text = shipped_specs()[name].read_text()
     out = []

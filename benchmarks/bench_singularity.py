@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from _results import versions, write_section  # noqa: E402
 
 from qpik.experiment.loop import Experiment, run_loop  # noqa: E402
-from qpik.experiment.spec.reader import load_spec  # noqa: E402
+from qpik.experiment.specfile.reader import load_spec  # noqa: E402
 
 SPECS = ("panda_singularity", "ur5e_singularity")
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from qpik.experiment.loop import Experiment
-from qpik.experiment.spec import load_spec
+from qpik.experiment.specfile import load_spec
 from qpik.viewer import ControlSession, serve
 
 

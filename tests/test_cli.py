@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from qpik import cli
-from qpik.experiment.spec import shipped_specs
+from qpik.experiment.specfile import shipped_specs
 
 ROOT = Path(__file__).resolve().parents[1]
 

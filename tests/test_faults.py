@@ -1663,7 +1663,7 @@ def _spec_file(request: Any, text: str, name: str = "x.toml") -> str:
 
 
 def _shipped_text(name: str) -> str:
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     return shipped_specs()[name].read_text()
 
@@ -1711,7 +1711,7 @@ def _f49(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     """An absurd duration (1e300 s, or 1e5 s, or more than MAX_TICKS ticks) is refused
     before any tick (was a numpy 'Maximum allowed dimension exceeded' in the recorder, or
     6 GB reserved up front); the recorder grows in chunks, whatever the duration."""
-    from qpik.experiment.spec.schema import DAY, MAX_TICKS
+    from qpik.experiment.specfile.schema import DAY, MAX_TICKS
 
     loads = _spec_loader()
     if variant == "spec":
@@ -1771,7 +1771,7 @@ def _f51(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     at validation, also when the time step is the model's own."""
     import dataclasses
 
-    from qpik.experiment.spec.schema import MAX_SUBSTEPS, PhysicsSpec
+    from qpik.experiment.specfile.schema import MAX_SUBSTEPS, PhysicsSpec
 
     loads = _spec_loader()
     panda = _shipped_text("panda_circle")
@@ -2043,7 +2043,7 @@ def test_every_checklist_id_has_a_case() -> None:
 
 def _shipped_specs() -> list[str]:
     try:
-        from qpik.experiment.spec import shipped_specs
+        from qpik.experiment.specfile import shipped_specs
     except ImportError:
         return []
     return sorted(shipped_specs())

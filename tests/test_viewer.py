@@ -23,7 +23,7 @@ import pytest
 from qpik import cli
 from qpik._errors import InvalidInput, SpecError
 from qpik.experiment.loop import Experiment
-from qpik.experiment.spec import load_spec
+from qpik.experiment.specfile import load_spec
 from qpik.viewer import ControlSession, ViewerServer, serve
 
 SPEC = "panda_circle"

@@ -97,7 +97,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", metavar="DIR", default=None, help="run directory (default: runs/<spec name>)"
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
     from .ik.backends.registry import backend_names
 
     p.add_argument(
@@ -172,7 +172,7 @@ def _configure_serve(p: argparse.ArgumentParser) -> None:
         help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 serves every "
         "network interface: anyone who reaches the machine can move the targets)",
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
 
     p.add_argument(
         "--mode",
@@ -247,7 +247,7 @@ def _configure_specs(p: argparse.ArgumentParser) -> None:
 
 @command("specs", help="list the shipped experiment specs", configure=_configure_specs)
 def _cmd_specs(args: argparse.Namespace) -> int:
-    from .experiment.spec import load_spec, shipped_specs
+    from .experiment.specfile import load_spec, shipped_specs
 
     specs = shipped_specs()
     if not specs:
@@ -313,7 +313,7 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
         help="run on Ray (pip install 'qpik[ray]'): 'local' (the default when ADDRESS is "
         "omitted) starts a local cluster; HOST:PORT, ray://HOST:PORT or 'auto' joins one",
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
 
     p.add_argument(
         "--mode", choices=[m.value for m in Mode], default=None, help="mode of every run"
@@ -386,7 +386,7 @@ def _configure_ik(p: argparse.ArgumentParser) -> None:
         help="world position [m], optionally with a unit quaternion (w first); three "
         "numbers: position only",
     )
-    from .ik.pose import Method
+    from .ik.solve.pose import Method
 
     p.add_argument(
         "--method",
@@ -420,7 +420,7 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     import mink
     import numpy as np
 
-    from .ik.pose import solve_pose
+    from .ik.solve.pose import solve_pose
     from .model.robot import load_model
 
     values = _parse_pose(args.pose)

@@ -13,7 +13,7 @@ import pytest
 import qpik
 from qpik.experiment.loop import Experiment, run_loop
 from qpik.experiment.report.metrics import command_derivatives, joint_limit_stats
-from qpik.experiment.spec import load_spec
+from qpik.experiment.specfile import load_spec
 
 SPECS = ("panda_jump", "panda_near_limit")
 
@@ -61,7 +61,7 @@ def test_panda_near_limit_short_physics(tmp_path: Path) -> None:
 
 
 def test_spec_keys_are_checked() -> None:
-    base = Path(qpik.experiment.spec.shipped_specs()["panda_jump"]).read_text()
+    base = Path(qpik.experiment.specfile.shipped_specs()["panda_jump"]).read_text()
     bad = base.replace("acceleration = true", "acceleration = { max = -1.0 }")
     with pytest.raises(qpik.SpecError, match=r"limits.acceleration.max: must be > 0"):
         qpik.loads_spec(bad)
@@ -75,7 +75,7 @@ def test_spec_keys_are_checked() -> None:
         "acceleration = true", "acceleration = { max = 5.0, joints = { joint1 = 2 } }"
     )
     spec = qpik.loads_spec(ok)
-    assert spec.limits.acceleration == qpik.experiment.spec.AccelerationLimitSpec(
+    assert spec.limits.acceleration == qpik.experiment.specfile.AccelerationLimitSpec(
         max=5.0, joints={"joint1": 2.0}
     )
     task = base.replace(
@@ -86,7 +86,7 @@ def test_spec_keys_are_checked() -> None:
 
 
 def _with_limit(spec: qpik.Spec, a: float) -> qpik.Spec:
-    acc = qpik.experiment.spec.AccelerationLimitSpec(max=a)
+    acc = qpik.experiment.specfile.AccelerationLimitSpec(max=a)
     return dataclasses.replace(
         spec, limits=dataclasses.replace(spec.limits, acceleration=acc, default=False)
     )
@@ -94,7 +94,7 @@ def _with_limit(spec: qpik.Spec, a: float) -> qpik.Spec:
 
 def _shipped_cases() -> list:
     cases = []
-    for name in sorted(qpik.experiment.spec.shipped_specs()):
+    for name in sorted(qpik.experiment.specfile.shipped_specs()):
         for mode in load_spec(name, check_model=False).modes:
             marks = [pytest.mark.slow] if mode.value == "physics" else []
             cases.append(pytest.param(name, mode.value, marks=marks, id=f"{name}-{mode.value}"))

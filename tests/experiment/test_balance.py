@@ -7,9 +7,9 @@ import mujoco
 import numpy as np
 
 import qpik
-from qpik.experiment.balance import SupportedGravityCompensation
-from qpik.experiment.plant import robot_scene
 from qpik.experiment.report.balance import BalanceSeries, contact_slip
+from qpik.experiment.sim.gravity import SupportedGravityCompensation
+from qpik.experiment.sim.plant import robot_scene
 
 SOLE = (0.18, 0.07)
 

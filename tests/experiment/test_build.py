@@ -9,8 +9,8 @@ import pytest
 
 import qpik
 from qpik.experiment.build import TASK_BUILDERS, build_limits, velocity_limits
-from qpik.experiment.spec import TaskType, check_against_model, load_spec_robot
-from qpik.ik.tasks import DEFAULT_LM_DAMPING
+from qpik.experiment.specfile import TaskType, check_against_model, load_spec_robot
+from qpik.ik.problem.tasks import DEFAULT_LM_DAMPING
 
 SPEC = """\
 model = "panda"

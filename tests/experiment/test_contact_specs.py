@@ -11,8 +11,8 @@ import pytest
 import qpik
 from paths import REPO, menagerie
 from qpik.experiment.loop import Experiment
-from qpik.experiment.spec import Mode, TaskType
-from qpik.ik.support import SupportPolygonLimit
+from qpik.experiment.specfile import Mode, TaskType
+from qpik.ik.problem.support import SupportPolygonLimit
 
 BASE = """\
 model = "humanoid"

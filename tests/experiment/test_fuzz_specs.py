@@ -41,7 +41,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from qpik import cli
-from qpik.experiment.spec import shipped_specs
+from qpik.experiment.specfile import shipped_specs
 
 LINE_LIMIT = 300
 """Longest stderr line [characters] (``qpik._errors.MESSAGE_LIMIT``)."""

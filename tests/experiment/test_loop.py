@@ -12,7 +12,7 @@ import pytest
 
 import qpik
 from paths import REPO
-from qpik.experiment.plant import KinematicPlant, PhysicsPlant
+from qpik.experiment.sim.plant import KinematicPlant, PhysicsPlant
 
 
 @pytest.fixture

@@ -16,9 +16,9 @@ import pytest
 import qpik
 from paths import REPO as ROOT
 from qpik.experiment.loop import run_loop
-from qpik.experiment.plant import KinematicPlant, PhysicsPlant
 from qpik.experiment.report import PLOTS, STATUS_NAMES, TimeSeries
-from qpik.experiment.spec import Mode
+from qpik.experiment.sim.plant import KinematicPlant, PhysicsPlant
+from qpik.experiment.specfile import Mode
 
 
 def _png(path: Path) -> bool:

@@ -17,7 +17,7 @@ from qpik.experiment.report.metrics import (
     smoothness_stats,
 )
 from qpik.experiment.report.series import JointTable, TimeSeries
-from qpik.experiment.spec import Criteria
+from qpik.experiment.specfile import Criteria
 
 
 def _series(v: np.ndarray, dt: float, *, amax=None, qvel=None) -> TimeSeries:

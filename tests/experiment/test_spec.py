@@ -10,7 +10,7 @@ import pytest
 
 import qpik
 from qpik import cli
-from qpik.experiment.spec import Mode, TaskType
+from qpik.experiment.specfile import Mode, TaskType
 from qpik.experiment.targets import Circle, Waypoints
 
 BASE = """\
@@ -372,7 +372,7 @@ def test_waypoint_and_limit_errors(
 
 
 def test_every_shipped_spec_validates(capsys: pytest.CaptureFixture[str]) -> None:
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     names = list(shipped_specs())
     assert len(names) >= 6

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import qpik
-from qpik.experiment.spec import shipped_specs
+from qpik.experiment.specfile import shipped_specs
 
 SHIPPED = {
     "planar_2link_reach",

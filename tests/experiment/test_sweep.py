@@ -17,7 +17,7 @@ import qpik
 from paths import REPO as ROOT
 from qpik import cli
 from qpik.experiment import loop
-from qpik.experiment.spec import loads_spec, shipped_specs
+from qpik.experiment.specfile import loads_spec, shipped_specs
 from qpik.experiment.sweep import (
     CSV_FILE,
     EXIT_ERROR,

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import qpik
 from dh_arms import random_arm
 from qpik import Status
-from qpik.ik.acceleration import braking_speed
+from qpik.ik.problem.acceleration import braking_speed
 from scenarios import shipped_arm
 
 TOL = 1e-9

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik.support import convex_hull, hull_halfplanes
+from qpik.ik.problem.support import convex_hull, hull_halfplanes
 
 SOLE = (0.18, 0.07)  # [m]
 
@@ -287,7 +287,7 @@ def test_holds_and_support_polygon_of_the_active_contacts() -> None:
     """``support_polygon`` is the active contacts' hull; ``holds`` says whether the
     limit can hold a CoM at a point (at least ``margin`` inside): a CoM target for which
     it is False is cut."""
-    from qpik.ik.support import signed_margin, support_polygon
+    from qpik.ik.problem.support import signed_margin, support_polygon
 
     rig = _humanoid(margin=0.02)
     cfg, support = rig.ctl.configuration, rig.support

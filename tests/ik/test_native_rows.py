@@ -11,8 +11,8 @@ import pytest
 
 import qpik
 from qpik import Status
+from qpik.ik.problem.support import convex_hull
 from qpik.ik.qp.native_rows import CommandBounds
-from qpik.ik.support import convex_hull
 from scenarios import shipped_arm
 
 DT = 0.005

@@ -1,4 +1,4 @@
-"""Strict priority levels (``Controller(tasks=[[...], [...]])``, ``qpik.ik.hierarchy``):
+"""Strict priority levels (``Controller(tasks=[[...], [...]])``, ``qpik.ik.control.hierarchy``):
 the lexicographic solve against numpy references (the textbook null-space projection and
 the regularized null-space solve), strictness with active velocity limits and a joint at
 its limit, weighted against strict, the per-tick fallback, and the input errors."""
@@ -15,7 +15,7 @@ import pytest
 
 import qpik
 from qpik.ik.backends.base import Backend
-from qpik.ik.hierarchy import _row_basis
+from qpik.ik.control.hierarchy import _row_basis
 
 DT = 0.01
 
@@ -257,8 +257,8 @@ class _NativeFailsAt:
         return bool(self.real.ready(qp))
 
     def solve(self, qp: Any, start: int, dt: float = 0.0) -> Any:
-        from qpik.ik.hierarchy import _NativeRun
-        from qpik.ik.recovery import Attempt
+        from qpik.ik.control.hierarchy import _NativeRun
+        from qpik.ik.control.recovery import Attempt
 
         if start > self.level:
             return self.real.solve(qp, start, dt)
@@ -433,7 +433,7 @@ def test_shipped_priorities_spec_passes_and_beats_weights() -> None:
     """``panda_priorities``: its acceptance passes with metrics per level; the same tasks
     weighted (every priority 0) pull the tool point off by centimetres."""
     from qpik.experiment.report import RunResult, summary_table
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     text = shipped_specs()["panda_priorities"].read_text()
     ts, strict = _spec_run(text)
@@ -457,7 +457,7 @@ def test_shipped_priorities_spec_passes_and_beats_weights() -> None:
 def test_shipped_humanoid_priorities_spec_passes() -> None:
     """``humanoid_priorities``: feet exact, CoM at 0, hands at 1, pelvis and posture at 2;
     its acceptance passes (the CoM within 1e-4 m) with metrics for the three levels."""
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     _, metrics = _spec_run(shipped_specs()["humanoid_priorities"].read_text())
     assert metrics["acceptance"]["passed"], metrics["acceptance"]

@@ -1,6 +1,6 @@
 """Strict priority levels in one native call (``qpik._native.Levels``,
 ``src/native/hierarchy.cpp``): against the numpy reference of the same lexicographic QPs
-on random problems, against the general path (``qpik.ik.hierarchy`` with the backend
+on random problems, against the general path (``qpik.ik.control.hierarchy`` with the backend
 chain) on shipped robots, the regression of a feasible level reported infeasible at a
 degenerate vertex, and when the native call is used."""
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik.hierarchy import _row_basis
+from qpik.ik.control.hierarchy import _row_basis
 
 native = pytest.importorskip("qpik._native")
 
@@ -34,7 +34,7 @@ def _reference(
     eq: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, list[float]]:
     """The lexicographic solve written out in numpy (``H = F'F`` formed, the equality
-    basis by SVD, ``DenseQP.solve`` per level), as ``qpik.ik.hierarchy`` does."""
+    basis by SVD, ``DenseQP.solve`` per level), as ``qpik.ik.control.hierarchy`` does."""
     nv = W.shape[1]
     lb, ub = box
     G, h = rows

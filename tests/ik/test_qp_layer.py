@@ -162,7 +162,7 @@ def test_priority_levels_sum_to_the_single_level_objective(name: str) -> None:
 
 class _AccelerationLimit(mink.Limit):
     """A limit on the command's change: ``|v - v_prev| <= a dt`` (through the
-    previous-command hook, :class:`qpik.ik.limits.CommandBoundLimit`)."""
+    previous-command hook, :class:`qpik.ik.problem.limits.CommandBoundLimit`)."""
 
     def __init__(self, a: float) -> None:
         self.a = a

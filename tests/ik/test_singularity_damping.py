@@ -134,7 +134,7 @@ def test_closed_loop_through_the_boundary_stops_the_reversal() -> None:
     """The Panda driven out of reach: without the damping the command reverses sign at
     most ticks; with it, seldom (the spec's measured run is in benchmarks/RESULTS.md)."""
     from qpik.experiment.loop import Experiment, run_loop
-    from qpik.experiment.spec.reader import load_spec
+    from qpik.experiment.specfile.reader import load_spec
 
     spec = dataclasses.replace(load_spec(REPO / "tasks" / "panda_singularity.toml"), duration=2.5)
     flips = {}
@@ -158,7 +158,7 @@ def test_bad_parameters_raise(bad: object) -> None:
 
 
 def test_spec_key(tmp_path) -> None:
-    from qpik.experiment.spec.reader import loads_spec
+    from qpik.experiment.specfile.reader import loads_spec
 
     base = (REPO / "tasks" / "panda_singularity.toml").read_text()
     assert loads_spec(base).singularity_damping == (0.2, 0.04)
@@ -175,7 +175,7 @@ def test_chatter_criterion_fails_without_the_damping(tmp_path) -> None:
     """The specs' ``max_sign_changes_per_s`` acceptance: met with the damping, failed
     without it (2.5 s: out to the boundary and into the out-of-reach hold)."""
     from qpik.experiment.loop import run
-    from qpik.experiment.spec.reader import load_spec
+    from qpik.experiment.specfile.reader import load_spec
 
     spec = load_spec(REPO / "tasks" / "panda_singularity.toml")
     assert spec.acceptance.max_sign_changes_per_s == 5.0

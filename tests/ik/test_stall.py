@@ -1,4 +1,4 @@
-"""Stall detection (``qpik.ik.stall``): a converged compromise reads OK, a robot held
+"""Stall detection (``qpik.ik.control.stall``): a converged compromise reads OK, a robot held
 short of its target reads STUCK (issue 11, item 4)."""
 
 from __future__ import annotations

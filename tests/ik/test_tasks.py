@@ -1,4 +1,4 @@
-"""qpik's validating task classes (``qpik.ik.tasks``): the same math as mink's, targets and
+"""qpik's validating task classes (``qpik.ik.problem.tasks``): the same math as mink's, targets and
 costs checked in their setters, safe defaults. (How the controller reacts to bad targets
 is the fault checklist's, ``tests/test_faults.py`` F01-F05, F09, F41.)"""
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik.tasks import DEFAULT_LM_DAMPING
+from qpik.ik.problem.tasks import DEFAULT_LM_DAMPING
 
 
 @pytest.fixture(scope="module")

@@ -23,18 +23,18 @@ import numpy as np
 from mink.tasks.task import BaseTask
 
 from .._errors import InvalidInput, QpikError
-from ..ik.acceleration import AccelerationLimit, AccelerationTask
-from ..ik.contacts import Contact
-from ..ik.limits import (
+from ..ik.problem.acceleration import AccelerationLimit, AccelerationTask
+from ..ik.problem.contacts import Contact
+from ..ik.problem.limits import (
     DEFAULT_FREE_JOINT_VELOCITY,
     default_limits,
     joint_velocity_limits,
     robot_limit_facts,
 )
-from ..ik.support import SupportPolygonLimit
-from ..ik.tasks import ComTask, DampingTask, FrameTask, PostureTask, RelativeFrameTask
+from ..ik.problem.support import SupportPolygonLimit
+from ..ik.problem.tasks import ComTask, DampingTask, FrameTask, PostureTask, RelativeFrameTask
 from ..model.robot import Robot
-from .spec import Spec, TaskSpec, TaskType, spec_error
+from .specfile import Spec, TaskSpec, TaskType, spec_error
 from .targets import Static, Trajectory, ValueKind
 
 # ----------------------------------------------------------------------------------------
@@ -360,7 +360,7 @@ def build_tasks(spec: Spec, config: mink.Configuration, *, dt: float) -> list[Ta
 def velocity_limits(spec: Spec, robot: Robot) -> dict[str, float]:
     """Joint name -> the velocity limit [rad/s] or [m/s] the controller enforces on each
     hinge and slide joint (empty when the spec turns velocity limits off): the robot's
-    (:func:`qpik.ik.limits.joint_velocity_limits`) times ``limits.velocity.scale``, with
+    (:func:`qpik.ik.problem.limits.joint_velocity_limits`) times ``limits.velocity.scale``, with
     ``limits.velocity.joints`` overriding.
 
     Raises:

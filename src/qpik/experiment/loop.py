@@ -33,11 +33,11 @@ from .._errors import (
     shown,
 )
 from .._status import Status
-from ..ik.acceleration import AccelerationLimit
-from ..ik.contacts import Contact
-from ..ik.controller import Controller
+from ..ik.control.controller import Controller
+from ..ik.problem.acceleration import AccelerationLimit
+from ..ik.problem.contacts import Contact
+from ..ik.problem.support import SupportPolygonLimit
 from ..ik.qp import kernels as _kernels
-from ..ik.support import SupportPolygonLimit
 from ..model.robot import Robot
 from .build import (
     TaskBinding,
@@ -46,8 +46,6 @@ from .build import (
     build_tasks,
     velocity_limits,
 )
-from .plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
-from .probe import BalanceProbe, BalanceSample
 from .report import (
     METRICS_FILE,
     TIMESERIES_FILE,
@@ -59,7 +57,9 @@ from .report import (
     write_metrics,
     write_plots,
 )
-from .spec import (
+from .sim.plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
+from .sim.probe import BalanceProbe, BalanceSample
+from .specfile import (
     Mode,
     Spec,
     TaskType,
@@ -69,7 +69,7 @@ from .spec import (
     resolve_solver,
     spec_error,
 )
-from .spec.schema import run_length_problem, substeps_problem
+from .specfile.schema import run_length_problem, substeps_problem
 
 _STATUS_CODE = {s: i for i, s in enumerate(Status)}
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..experiment.spec.schema import CHANNEL_UNITS
+from ..experiment.specfile.schema import CHANNEL_UNITS
 from ._session import ControlSession
 from ._state import Snapshot
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._errors import InvalidInput, QpikError
 from ..experiment.loop import Experiment
-from ..experiment.spec import Mode, Spec, load_spec, spec_error
+from ..experiment.specfile import Mode, Spec, load_spec, spec_error
 from ._panels import Panels
 from ._scene import Scene
 from ._session import ControlSession

@@ -24,9 +24,9 @@ import numpy as np
 from .._errors import QpikError
 from .._status import Status
 from ..experiment.loop import Experiment, TickRecord
-from ..experiment.spec import Mode, TaskType
-from ..ik.contacts import Contact
-from ..ik.support import SupportPolygonLimit
+from ..experiment.specfile import Mode, TaskType
+from ..ik.problem.contacts import Contact
+from ..ik.problem.support import SupportPolygonLimit
 from ._state import Draggable, Snapshot, Tunable, tunables
 
 _POSE_TYPES = (TaskType.FRAME, TaskType.POSITION, TaskType.ORIENTATION)

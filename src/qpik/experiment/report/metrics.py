@@ -14,7 +14,7 @@ import numpy as np
 
 from ..._errors import InvalidInput
 from ..._status import Status
-from ..spec import CHANNEL_UNITS, Criteria
+from ..specfile import CHANNEL_UNITS, Criteria
 from .balance import balance_metrics
 from .series import (
     METRICS_FILE,

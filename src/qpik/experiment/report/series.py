@@ -107,7 +107,7 @@ class TimeSeries:
         velocity: Commanded velocity [rad/s] or [m/s], (N, nv).
         qvel: Measured velocity (physics mode; the command in kinematic mode), (N, nv).
         errors: Task errors at the start of each tick, (N, C), in the units of
-            :data:`qpik.experiment.spec.CHANNEL_UNITS`.
+            :data:`qpik.experiment.specfile.CHANNEL_UNITS`.
         error_names: Channel names ``"<task>.<channel>"``, (C,).
         status: Status codes (indices into :data:`STATUS_NAMES`), (N,).
         solve_time: QP solve time [s], (N,).

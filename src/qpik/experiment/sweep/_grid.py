@@ -22,7 +22,7 @@ from typing import Any
 
 from ..._errors import InvalidInput, SpecError, did_you_mean, listing, shorten, shown
 from ...model.robot import Robot
-from ..spec import Spec, check_against_model, load_spec_robot, loads_spec, resolve_spec_path
+from ..specfile import Spec, check_against_model, load_spec_robot, loads_spec, resolve_spec_path
 
 if sys.version_info >= (3, 11):
     import tomllib

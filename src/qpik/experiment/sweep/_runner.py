@@ -39,7 +39,7 @@ def run_point(point: Any) -> dict[str, Any]:
     """Run one :class:`~._grid.RunPoint` and return its row (never raises for the run's
     own faults: an exception inside the run is the row's ``error``)."""
     from ..loop import run
-    from ..spec import loads_spec
+    from ..specfile import loads_spec
 
     started = time.perf_counter()
     row = base_row(point)

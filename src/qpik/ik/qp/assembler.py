@@ -31,7 +31,7 @@ Ready for what comes next, without changing today's numbers: inequality rows are
 (:mod:`qpik.ik.qp.rows`); tasks may carry a priority level, and
 :meth:`Assembler.level_objective` gives each level's ``(H_k, c_k)`` from the one
 workspace; a limit may bound ``v`` from the previous command
-(:class:`qpik.ik.limits.CommandBoundLimit`, ``assemble``'s ``v_prev``).
+(:class:`qpik.ik.problem.limits.CommandBoundLimit`, ``assemble``'s ``v_prev``).
 """
 
 from __future__ import annotations
@@ -47,9 +47,9 @@ import numpy as np
 
 from ..._errors import InvalidInput, ModelMismatch
 from ...model.frames import FRAME_KINDS, kind_info
-from ..collision import CollisionRows, fast_rows
-from ..limits import command_bounds_of
-from ..support import SupportPolygonLimit
+from ..problem.collision import CollisionRows, fast_rows
+from ..problem.limits import command_bounds_of
+from ..problem.support import SupportPolygonLimit
 from . import kernels as _k
 from .native_rows import UNSUPPORTED, CommandBounds, ContactRows, SupportRows, native_contacts
 from .rows import RangeRows, one_sided

@@ -126,7 +126,7 @@ else:
 #     body 1) into its rows of ``W``, through MuJoCo's C API, then ``assemble``.
 # CollisionKernel(model, data, g1, g2, sphere, gain, min_dist, distmax, relaxation,
 #     prefilter).fill(G, h, dt, scale) -> (finite, active): mink.CollisionAvoidanceLimit's
-#     rows of the pairs (g1[i], g2[i]) into G, h (h times scale); see qpik.ik.collision.
+#     rows of the pairs (g1[i], g2[i]) into G, h (h times scale); see qpik.ik.problem.collision.
 # check_solution(x, lb, ub, out, G, h) -> (|x - out|^2, |out|^2, max(G out - h), max
 #     finite |h|), ``out = clip(x, lb, ub)``; the first inf when x is not finite.
 # frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E) -> LM term

@@ -25,9 +25,9 @@ import mink
 import numpy as np
 
 from ...model.frames import kind_info, resolve_frame
-from ..acceleration import AccelerationLimit
-from ..contacts import Contact
-from ..support import HULL_TOL, SupportPolygonLimit
+from ..problem.acceleration import AccelerationLimit
+from ..problem.contacts import Contact
+from ..problem.support import HULL_TOL, SupportPolygonLimit
 
 __all__ = ["GIVE_TOL", "UNSUPPORTED", "CommandBounds", "ContactRows", "SupportRows"]
 
@@ -268,7 +268,7 @@ class CommandBounds:
         position_margin: float,
     ) -> None:
         """Toward each position limit, ``|v| <= braking_speed(distance, a, dt)``
-        (the numbers of :func:`qpik.ik.acceleration.braking_speed`, its per-dof factors
+        (the numbers of :func:`qpik.ik.problem.acceleration.braking_speed`, its per-dof factors
         cached); it gives way to the box (a joint beyond its range returns as the box
         says)."""
         key = (id(decel), dt)

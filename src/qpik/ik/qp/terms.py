@@ -20,7 +20,7 @@ from mink.tasks import BaseTask
 
 from ..._errors import InvalidInput, InvalidTarget, ModelMismatch
 from ...model.frames import kind_info, resolve_frame
-from ..acceleration import AccelerationTask
+from ..problem.acceleration import AccelerationTask
 from . import kernels as _k
 
 _F64 = np.dtype(np.float64)

@@ -5,7 +5,7 @@ The tick kernel (:func:`qpik.ik.qp.kernels.assemble`) reads and writes one float
 single definition of that layout: the slots of ``lay`` (``L_*``, which the kernels
 import as compile-time constants), the order and size of every region, and the named
 views the assembler, the backends' binding, the telemetry and
-:class:`~qpik.ik.result.StepResult` use. Nothing else computes an offset.
+:class:`~qpik.ik.control.result.StepResult` use. Nothing else computes an offset.
 
 Layout of ``ws`` (in this order)::
 

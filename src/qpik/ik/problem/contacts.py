@@ -27,8 +27,8 @@ import mink
 import mujoco
 import numpy as np
 
-from .._errors import InvalidInput
-from ..model.frames import kind_info, resolve_frame
+from ..._errors import InvalidInput
+from ...model.frames import kind_info, resolve_frame
 
 
 def _sole(value: Any) -> tuple[float, float]:

@@ -31,8 +31,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from .._errors import InvalidInput, InvalidTarget
-from ..model.frames import kind_info
+from ..._errors import InvalidInput, InvalidTarget
+from ...model.frames import kind_info
 
 _log = logging.getLogger("qpik")
 

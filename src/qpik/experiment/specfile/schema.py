@@ -324,7 +324,7 @@ class PhysicsSpec:
         gravity_compensation: Add the gravity and Coriolis forces (``qfrc_bias``) of the
             actuated joints as a feedforward joint force, as a real arm's joint controller
             does. A floating base with contacts gets the forces that hold it on its active
-            contacts instead (``qpik.experiment.balance``).
+            contacts instead (``qpik.experiment.sim.gravity``).
         velocity_feedforward: Lead each position command by ``(kv / kp) v`` (the
             actuator's damping over stiffness times the commanded velocity), so the
             position actuator's damping acts on the velocity *error* instead of braking

@@ -25,7 +25,7 @@ import mink
 import mujoco
 import numpy as np
 
-from .._errors import InvalidInput
+from ..._errors import InvalidInput
 from .contacts import Contact
 
 HULL_TOL = 1e-7

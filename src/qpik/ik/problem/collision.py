@@ -29,8 +29,8 @@ import mujoco
 import numpy as np
 from mink.limits.limit import Constraint
 
-from .._errors import FrameNotFound, InvalidLimit
-from .qp import kernels as _k
+from ..._errors import FrameNotFound, InvalidLimit
+from ..qp import kernels as _k
 
 __all__ = ["CollisionAvoidanceLimit", "CollisionRows", "fast_rows"]
 
@@ -167,7 +167,7 @@ class CollisionRows:
         self.relaxation = float(limit.bound_relaxation)
         pairs = np.array(limit.geom_id_pairs, dtype=np.intp).reshape(-1, 2)
         if pairs.size and pairs.max() >= model.ngeom:
-            from .._errors import ModelMismatch
+            from ..._errors import ModelMismatch
 
             raise ModelMismatch(
                 f"{type(limit).__name__} names geom {int(pairs.max())}; the model has "

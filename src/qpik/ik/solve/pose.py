@@ -57,10 +57,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from .._errors import FrameNotFound, InvalidInput, InvalidState, InvalidTarget, did_you_mean
-from ..model.frames import KINDS, frame_names, kinds_named, resolve_frame
-from .backends.base import Backend
-from .backends.registry import make_backend, resolve_name
+from ..._errors import FrameNotFound, InvalidInput, InvalidState, InvalidTarget, did_you_mean
+from ...model.frames import KINDS, frame_names, kinds_named, resolve_frame
+from ..backends.base import Backend
+from ..backends.registry import make_backend, resolve_name
 
 __all__ = ["Method", "PoseResult", "clear_cache", "solve_pose", "solve_poses"]
 

@@ -25,8 +25,8 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from ..ik.contacts import Contact
-from ..model.frames import kind_info, resolve_frame
+from ...ik.problem.contacts import Contact
+from ...model.frames import kind_info, resolve_frame
 
 MOMENT_ARM = 0.02
 """[m] A sole's moment M weighs like a force M / MOMENT_ARM in the distribution: the

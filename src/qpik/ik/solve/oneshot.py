@@ -38,12 +38,12 @@ import mink
 import numpy as np
 from mink.tasks import BaseTask
 
-from .._errors import InvalidInput, NotWithinLimits, SolverError, StepFailed
-from . import inputs
-from .backends.base import Backend, BackendName, BackendResult
-from .backends.registry import make_backend, resolve_name
-from .qp.assembler import Assembler
-from .recovery import Recovery
+from ..._errors import InvalidInput, NotWithinLimits, SolverError, StepFailed
+from .. import inputs
+from ..backends.base import Backend, BackendName, BackendResult
+from ..backends.registry import make_backend, resolve_name
+from ..control.recovery import Recovery
+from ..qp.assembler import Assembler
 
 __all__ = ["CACHE_SIZE", "clear_cache", "solve_ik"]
 

@@ -1,7 +1,7 @@
 """The controller: one QP per tick from mink tasks and limits.
 
 ``Controller.step`` runs validate -> assemble -> solve -> check -> integrate -> report; the
-graded fallback (:mod:`qpik.ik.recovery`) takes over when the fast path fails.
+graded fallback (:mod:`qpik.ik.control.recovery`) takes over when the fast path fails.
 Runtime faults (infeasible QP, backend failure, non-finite or out-of-bounds solution)
 are returned as a :class:`~qpik.Status` with a zero velocity and the configuration left
 unchanged; programming errors raise at construction or in the setter.
@@ -21,23 +21,23 @@ import mujoco
 import numpy as np
 from mink.tasks import BaseTask
 
-from .._errors import (
+from ..._errors import (
     InvalidInput,
     ModelError,
     ModelMismatch,
     NotWithinLimits,
     StepFailed,
 )
-from .._status import Status
-from ..model.robot import model_fingerprint
-from . import inputs
-from .backends.base import Backend, BackendResult
-from .backends.native import NativeBackend
-from .backends.registry import make_backend
+from ..._status import Status
+from ...model.robot import model_fingerprint
+from .. import inputs
+from ..backends.base import Backend, BackendResult
+from ..backends.native import NativeBackend
+from ..backends.registry import make_backend
+from ..problem.limits import default_limits, robot_limit_facts
+from ..qp import kernels as _k
+from ..qp.assembler import Assembler
 from .hierarchy import Hierarchy, LevelOutcome
-from .limits import default_limits, robot_limit_facts
-from .qp import kernels as _k
-from .qp.assembler import Assembler
 from .recovery import Recovered, Recovery
 from .result import _NO_INFO, StepResult
 from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
@@ -98,7 +98,7 @@ class Controller:
             target than ``stuck_tolerance``, before the status becomes ``STUCK`` (a far,
             unreachable or singular target: the robot stalls short). With strict levels
             only level 0's row tasks count: a lower level left unmet is the compromise
-            the hierarchy chose, not a stall (``qpik.ik.stall``).
+            the hierarchy chose, not a stall (``qpik.ik.control.stall``).
         stuck_speed: Velocity norm [rad/s] below which the robot counts as not moving.
         stuck_error: Weighted task error norm [cost * (m or rad)] above which the tasks
             count as unmet.

@@ -21,7 +21,7 @@ import mink
 import mujoco
 import numpy as np
 
-from .._errors import InvalidInput
+from ..._errors import InvalidInput
 
 _log = logging.getLogger("qpik")
 

@@ -47,12 +47,12 @@ from typing import Any, NamedTuple
 import mink
 import numpy as np
 
-from .._errors import InvalidInput
-from .._status import Status
-from .backends.base import Backend
-from .backends.native import NativeBackend, _module
-from .backends.registry import make_backend
-from .qp.assembler import Assembler
+from ..._errors import InvalidInput
+from ..._status import Status
+from ..backends.base import Backend
+from ..backends.native import NativeBackend, _module
+from ..backends.registry import make_backend
+from ..qp.assembler import Assembler
 from .recovery import Attempt, Recovery
 
 __all__ = ["Hierarchy", "LevelOutcome"]

@@ -2,7 +2,7 @@
 low-acceleration task (issue 14; ``docs/acceleration.md``).
 
 :class:`AccelerationLimit` bounds each velocity from the previous command,
-``v_prev - a dt <= v <= v_prev + a dt`` (a :class:`~qpik.ik.limits.CommandBoundLimit`),
+``v_prev - a dt <= v <= v_prev + a dt`` (a :class:`~qpik.ik.problem.limits.CommandBoundLimit`),
 and, toward a joint's position limit, by the braking speed
 (:func:`braking_speed`) from which the joint can still stop before it. The controller's
 assembly intersects both with the position and velocity box each tick; where they cannot
@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 from mink.limits.limit import Constraint
 
-from .._errors import InvalidInput, InvalidLimit, did_you_mean
+from ..._errors import InvalidInput, InvalidLimit, did_you_mean
 
 __all__ = ["AccelerationLimit", "AccelerationTask", "braking_speed"]
 

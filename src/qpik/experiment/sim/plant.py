@@ -19,10 +19,10 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
-from .._errors import QpikError
-from ..ik.contacts import Contact
-from ..model.robot import Robot, load_model
-from .balance import SupportedGravityCompensation
+from ..._errors import QpikError
+from ...ik.problem.contacts import Contact
+from ...model.robot import Robot, load_model
+from .gravity import SupportedGravityCompensation
 
 
 def robot_scene(robot: Robot) -> mujoco.MjModel:
@@ -140,7 +140,7 @@ class PhysicsPlant:
         gravity_compensation: Add the bias forces (gravity, Coriolis) of the actuated
             joints as a feedforward force. On a floating base with ``supports``, the
             forces that hold the measured state on the active supports
-            (:class:`~qpik.experiment.balance.SupportedGravityCompensation`): a stance
+            (:class:`~qpik.experiment.sim.gravity.SupportedGravityCompensation`): a stance
             leg then carries the robot instead of holding itself up as if hung from a
             fixed pelvis.
         supports: The controller's contacts, whose active ones carry the floating base

@@ -16,10 +16,10 @@ import mink
 import mujoco
 import numpy as np
 
-from ..ik.contacts import Contact
-from ..ik.support import SupportPolygonLimit, support_polygon
-from ..model.frames import kind_info, resolve_frame
-from .report.balance import BalanceSeries
+from ...ik.problem.contacts import Contact
+from ...ik.problem.support import SupportPolygonLimit, support_polygon
+from ...model.frames import kind_info, resolve_frame
+from ..report.balance import BalanceSeries
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ class BalanceProbe:
 
 
 def _margins(vertices: list[list[float]], points: list[tuple[float, float]]) -> list[float]:
-    """:func:`qpik.ik.support.signed_margin` of each point in plain Python floats (a
+    """:func:`qpik.ik.problem.support.signed_margin` of each point in plain Python floats (a
     handful of edges per tick, where numpy's per-call overhead would dominate); -inf for
     fewer than 3 vertices."""
     if len(vertices) < 3:

@@ -29,7 +29,7 @@ from ..._errors import (
     shown,
 )
 from ...ik.backends.registry import backend_names, resolve_name
-from ...ik.controller import SINGULARITY_DAMPING
+from ...ik.control.controller import SINGULARITY_DAMPING
 from ...model.frames import LOOKUP_ORDER
 from ...model.resources import data_dir
 from ..targets import (

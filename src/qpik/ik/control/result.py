@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from .._status import Status
-from .qp.workspace import Telemetry
+from ..._status import Status
+from ..qp.workspace import Telemetry
 
 _NO_INFO: Mapping[str, Any] = MappingProxyType({})
 

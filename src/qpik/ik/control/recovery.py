@@ -18,11 +18,11 @@ from typing import Any, NamedTuple
 import mink
 import numpy as np
 
-from .._errors import QpikError, SolverError
-from .._status import Status
-from .backends.base import Backend, BackendOutcome, BackendResult
-from .qp import kernels as _k
-from .qp.assembler import Assembler
+from ..._errors import QpikError, SolverError
+from ..._status import Status
+from ..backends.base import Backend, BackendOutcome, BackendResult
+from ..qp import kernels as _k
+from ..qp.assembler import Assembler
 
 
 class Attempt(NamedTuple):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik import oneshot
+from qpik.ik.solve import oneshot
 from scenarios import shipped_arm, shipped_humanoid
 
 BACKENDS = [b.value for b in qpik.available_backends()]

@@ -68,7 +68,7 @@ def _floor_fn(sc: Scenario, cfg: mink.Configuration, ctrl: qpik.Controller) -> C
     ids = [m.site(f).id for f in frames]
     jp, jr = np.zeros((3, nv)), np.zeros((3, nv))
     jc = np.zeros((3, nv))
-    qp = ctrl._qp
+    qp = ctrl._binding.qp
     H, c = qp.H.copy(), qp.c.copy()
     n_rows = 0 if qp.G is None else qp.G.shape[0]
     A = qp.G.copy() if qp.G is not None else np.zeros((0, nv))

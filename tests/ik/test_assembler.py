@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import qpik
+from qpik.ik.problem.problem import Problem
 from qpik.ik.qp.assembler import Assembler
 from scenarios import all_scenarios
 
@@ -24,7 +25,7 @@ def test_assembled_qp_matches_mink_build_ik(name: str) -> None:
     mink's joint position and velocity rows, at random in-range configurations."""
     sc = SCENARIOS[name]()
     cfg = mink.Configuration(sc.model, sc.q0)
-    qp = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=())
+    qp = Assembler(Problem(cfg, sc.tasks, sc.limits))
     rng = np.random.default_rng(3)
     lo, hi = sc.model.jnt_range[:, 0], sc.model.jnt_range[:, 1]
     dt = 0.01
@@ -144,7 +145,7 @@ def test_task_errors_are_snapshots() -> None:
 def humanoid_qp():
     sc = SCENARIOS["humanoid"]()
     cfg = mink.Configuration(sc.model, sc.q0)
-    qp = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=())
+    qp = Assembler(Problem(cfg, sc.tasks, sc.limits))
     return sc, cfg, qp
 
 

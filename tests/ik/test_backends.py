@@ -757,7 +757,7 @@ def test_osqp_iteration_limit_is_recognised_and_refined() -> None:
         sc.move(0.01 * k)
         assert ctrl.step(dt=0.01).status is qpik.Status.OK
     sc.move(0.14)
-    qp = ctrl._qp
+    qp = ctrl._binding.qp
     qp.assemble(0.01, ctrl.damping)
     args = (qp.H, qp.c, qp.lb, qp.ub, qp.G, qp.h)
     n = sc.model.nv

@@ -128,7 +128,7 @@ def test_assembler_routes_the_limit_to_qpik_rows() -> None:
         tasks=[mink.PostureTask(model, cost=1.0)],
         limits=[limit],
     )
-    assert any(isinstance(g, CollisionRows) for g in ctrl._qp._generic_limits)
+    assert any(isinstance(g, CollisionRows) for g in ctrl._binding.qp._generic_limits)
 
 
 def test_bad_input_raises_qpik_errors_at_construction() -> None:

@@ -11,6 +11,7 @@ import pytest
 import qpik
 from paths import require_menagerie
 from qpik.ik.backends.registry import available_backends
+from qpik.ik.problem.problem import Problem
 from qpik.ik.qp.assembler import Assembler
 from scenarios import all_scenarios
 
@@ -154,7 +155,7 @@ def test_fd_jacobians(name: str) -> None:
     ctrl = qpik.Controller(model, tasks=tasks, limits=[], q0=q0)
     for _ in range(3):
         q = _random_q(model, rng, q0)
-        for term in ctrl._qp._terms:
+        for term in ctrl._binding.qp._terms:
             err = _fd_check(model, ctrl._data, q, term)
             assert err < 5e-6, f"{name}: {type(term.task).__name__} FD mismatch {err:.2e}"
 
@@ -249,7 +250,7 @@ def test_equality_constraint_is_exact() -> None:
         v_mink = mink.solve_ik(
             cfg, others, 0.01, "daqp", damping=1e-12, limits=sc.limits, constraints=feet
         )
-        qp = ctrl._qp
+        qp = ctrl._binding.qp
         res = ctrl.step(dt=0.01)
         assert res.status is qpik.Status.OK
         np.testing.assert_allclose(res.velocity, v_mink, atol=1e-6)
@@ -346,7 +347,7 @@ def test_bounds_are_boxes_not_rows() -> None:
     bound (rotated into the base frame) stays as rows."""
     sc = SCENARIOS["humanoid"]()
     cfg = mink.Configuration(sc.model, sc.q0)
-    qp = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=())
+    qp = Assembler(Problem(cfg, sc.tasks, sc.limits))
     qp.assemble(0.01, 1e-12)
     assert qp.G is not None
     assert qp.G.shape == (6, sc.model.nv)

@@ -369,7 +369,7 @@ def test_assemble_equals_the_numba_kernel(name: str) -> None:
     # daqp: the general path, which assembles through Tick.assemble (the one-call tick
     # runs the same assembly inside Tick.step; test_one_call_* compare the two paths).
     ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, solver="daqp")
-    ctrl._qp._tick = Both(ctrl._qp._tick)
+    ctrl._binding.qp._tick = Both(ctrl._binding.qp._tick)
     for k in range(30):
         sc.move(k * 0.01)
         assert ctrl.step(dt=0.01).status is qpik.Status.OK
@@ -751,7 +751,7 @@ def test_one_call_with_python_row_tasks_and_general_limits() -> None:
 
 def test_tick_step_checks_its_arguments() -> None:
     sc, ctrl = _panda_controller()
-    qp = ctrl._qp
+    qp = ctrl._binding.qp
     w = qp.workspace
     nv = sc.model.nv
     fresh = native.Tick(

@@ -23,7 +23,7 @@ def _reference_rows(ctrl: qpik.Controller, dt: float) -> tuple[np.ndarray, ...]:
     the support polygon's ``G``, ``h`` (``compute_qp_inequalities``, velocity units) at
     the controller's current configuration, as the Python path computed them."""
     cfg = ctrl.configuration
-    qp = ctrl._qp
+    qp = ctrl._binding.qp
     A, b = [], []
     for term, _ in qp._eq_terms:
         c = term.task
@@ -43,12 +43,12 @@ def test_contact_and_support_rows_equal_the_python_ones(spec: str) -> None:
     ctrl = exp.controller
     n_sup_checked = 0
     for i in range(exp.n_ticks()):
-        if i % 7 == 0 and ctrl._qp._contact_rows is not None:
+        if i % 7 == 0 and ctrl._binding.qp._contact_rows is not None:
             # The rows of the tick about to run, at the state it starts from.
-            ctrl._qp._contact_rows.sync_anchors()
+            ctrl._binding.qp._contact_rows.sync_anchors()
             A_ref, b_ref, G_ref, h_ref = _reference_rows(ctrl, exp.dt)
             rec = exp.tick()
-            qp = ctrl._qp
+            qp = ctrl._binding.qp
             if qp.A is not None and qp.A.shape == A_ref.shape:
                 np.testing.assert_allclose(qp.A, A_ref, rtol=0, atol=1e-12)
                 np.testing.assert_allclose(qp.b, b_ref, rtol=0, atol=1e-10)
@@ -93,7 +93,7 @@ def test_support_polygon_state_follows_the_kernel() -> None:
     :func:`convex_hull` of the active soles."""
     exp = qpik.Experiment("humanoid_single_leg")
     ctrl = exp.controller
-    limit = ctrl._qp._support
+    limit = ctrl._binding.qp._support
     assert limit is not None
     for i in range(exp.n_ticks()):
         exp.tick()
@@ -105,7 +105,7 @@ def test_support_polygon_state_follows_the_kernel() -> None:
         # the kernel run on the current state.
         pts = [c.sole_points(cfg) for c in limit.contacts if c.active]
         ref = convex_hull(np.concatenate(pts))
-        ctrl._qp.assemble(exp.dt, ctrl.damping)
+        ctrl._binding.qp.assemble(exp.dt, ctrl.damping)
         np.testing.assert_allclose(limit.vertices, ref, rtol=0, atol=1e-12)
         assert limit.supported == (len(ref) >= 3)
 
@@ -131,15 +131,15 @@ def _panda_near_limits(a: float) -> tuple[qpik.Controller, qpik.Controller, qpik
 
     native_ctrl, acc = make()
     python_ctrl, _ = make()
-    python_ctrl._one_call = False  # the general path: the Python bounds
+    python_ctrl._binding.one_call = False  # the general path: the Python bounds
     return native_ctrl, python_ctrl, acc
 
 
 def test_acceleration_bounds_equal_the_python_ones() -> None:
     nat, ref, _acc = _panda_near_limits(8.0)
     assert nat.one_call
-    assert nat._qp._cmd is not None
-    assert nat._qp._cmd.native
+    assert nat._binding.qp._cmd is not None
+    assert nat._binding.qp._cmd.native
     braked = relaxed = 0
     rng = np.random.default_rng(5)
     for i in range(600):
@@ -148,8 +148,8 @@ def test_acceleration_bounds_equal_the_python_ones() -> None:
             nat.sync(nat.q, v=v)
             ref.sync(ref.q, v=v)
         r_nat, r_ref = nat.step(dt=DT), ref.step(dt=DT)
-        np.testing.assert_allclose(nat._qp.lb, ref._qp.lb, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(nat._qp.ub, ref._qp.ub, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(nat._binding.qp.lb, ref._binding.qp.lb, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(nat._binding.qp.ub, ref._binding.qp.ub, rtol=0, atol=1e-12)
         assert r_nat.status is r_ref.status, (i, r_nat.message, r_ref.message)
         assert r_nat.message == r_ref.message
         np.testing.assert_allclose(r_nat.velocity, r_ref.velocity, rtol=0, atol=1e-9)
@@ -170,7 +170,7 @@ def test_command_bounds_python_is_unchanged_for_other_limits() -> None:
 
     sc = shipped_arm("panda")
     ctrl = qpik.Controller(sc.robot, tasks=sc.tasks, limits=[Slew(sc.model, 5.0)], q0=sc.q0)
-    cmd = ctrl._qp._cmd
+    cmd = ctrl._binding.qp._cmd
     assert isinstance(cmd, CommandBounds)
     assert not cmd.native
     assert not ctrl.one_call
@@ -263,11 +263,11 @@ def test_body_geom_and_point_contacts_equal_the_python_rows() -> None:
             0.1 * np.array([np.sin(0.05 * k), 0.0, 0.5 * np.cos(0.03 * k)])
         )
         reach.set_target(T @ T0)
-        ctrl._qp._contact_rows.sync_anchors()
+        ctrl._binding.qp._contact_rows.sync_anchors()
         A_ref, b_ref, G_ref, h_ref = _reference_rows(ctrl, DT)
         r = ctrl.step(dt=DT)
         assert r.status in (Status.OK, Status.STUCK), r.message
-        qp = ctrl._qp
+        qp = ctrl._binding.qp
         assert qp.A.shape == (15, model.nv)
         np.testing.assert_allclose(qp.A, A_ref, rtol=0, atol=1e-12)
         np.testing.assert_allclose(qp.b, b_ref, rtol=0, atol=1e-10)
@@ -298,7 +298,7 @@ def test_contact_qps_take_the_range_space_step_and_agree_with_daqp() -> None:
         exp.tick()
         if k % 10:
             continue
-        qp = exp.controller._qp
+        qp = exp.controller._binding.qp
         qp.assemble(exp.dt, exp.controller.damping)
         H, c, lb, ub = (np.array(a) for a in (qp.H, qp.c, qp.lb, qp.ub))
         G = np.array(qp.G) if qp.G is not None else np.zeros((0, nv))

@@ -67,7 +67,7 @@ def test_textbook_two_levels_planar_3link() -> None:
 def _reference(ctl: qpik.Controller) -> np.ndarray:
     """The lexicographic solution in numpy with no inequality: each level's regularized
     objective minimized in the null space of every higher level's rows."""
-    qp = ctl._qp
+    qp = ctl._binding.qp
     mu = qp.regularization
     nv = qp.nv
     v = np.zeros(nv)
@@ -196,7 +196,7 @@ def test_strictness_on_random_arms(seed: int) -> None:
         if strict:
             return res.level_residuals[:2]
         # Weighted: the residual of the position and orientation rows after the command.
-        qp = ctl._qp
+        qp = ctl._binding.qp
         W, r = qp.W[: qp.task_rows], qp.r[: qp.task_rows]
         return (float(np.linalg.norm(W @ res.velocity + r)),)
 
@@ -279,7 +279,7 @@ def test_a_failing_lower_level_keeps_the_higher_command(path: str) -> None:
     shift = np.array([0.05, 0.0, 0.0])
     ctl, _ = _step(robot, [[reach], [post]], q0, shift, q0 + 0.3)
     _ctl2, alone = _step(robot, [[reach]], ctl.q.copy(), shift)
-    hierarchy = ctl._hierarchy
+    hierarchy = ctl._binding.hierarchy
     assert hierarchy is not None
     assert hierarchy.native
     chain = hierarchy._chains[0]
@@ -381,7 +381,7 @@ def test_strictness_on_the_humanoid_with_exact_feet() -> None:
         assert res.status is qpik.Status.OK, res.message
         for e in res.constraint_errors:
             assert np.isfinite(e).all()
-        qp = ctl._qp
+        qp = ctl._binding.qp
         assert qp.A is not None
         assert qp.b is not None
         np.testing.assert_allclose(qp.A @ res.velocity, qp.b, rtol=0, atol=1e-6)  # feet exact

@@ -159,9 +159,9 @@ def test_levels_binding_checks_its_arrays() -> None:
 def _ctl_pair(make: Any) -> tuple[qpik.Controller, qpik.Controller]:
     """Two identical controllers: the native levels call and the general path."""
     a, b = make(), make()
-    assert a._hierarchy is not None
-    assert a._hierarchy.native
-    b._hierarchy._native = None
+    assert a._binding.hierarchy is not None
+    assert a._binding.hierarchy.native
+    b._binding.hierarchy._native = None
     return a, b
 
 
@@ -283,8 +283,8 @@ def test_dead_beat_posture_below_the_humanoid_never_falls_back() -> None:
     for t in ctl.tasks:
         if isinstance(t, mink.PostureTask):
             t.gain = 1.0
-    assert ctl._hierarchy is not None
-    assert ctl._hierarchy.native
+    assert ctl._binding.hierarchy is not None
+    assert ctl._binding.hierarchy.native
     for i in range(2500):
         targets(i * bench_priorities.DT)
         res = ctl.step(dt=bench_priorities.DT)
@@ -302,7 +302,7 @@ def test_the_native_call_is_the_default_with_the_native_solver() -> None:
         extra = kw.pop("extra", [])
         post = qpik.PostureTask(m, cost=1.0)
         ctl = qpik.Controller(robot, tasks=[[pos], [post, *extra]], **kw)
-        return ctl._hierarchy
+        return ctl._binding.hierarchy
 
     assert hierarchy().native
     assert hierarchy(solver_settings={"feas_tol": 1e-11}).native

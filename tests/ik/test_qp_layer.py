@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import qpik
+from qpik.ik.problem.problem import Problem
 from qpik.ik.qp import kernels as K
 from qpik.ik.qp import workspace as wsp
 from qpik.ik.qp.assembler import Assembler
@@ -61,7 +62,7 @@ def test_telemetry_reads_the_assembled_rows() -> None:
     """A snapshot's W, r, bounds and errors are the assembler's at the time it was taken."""
     sc = SCENARIOS["humanoid"]()
     cfg = mink.Configuration(sc.model, sc.q0)
-    qp = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=())
+    qp = Assembler(Problem(cfg, sc.tasks, sc.limits))
     sc.move(0.3)
     qp.assemble(0.01, 1e-12)
     tel = qp.telemetry
@@ -119,7 +120,7 @@ def test_general_limit_rows_follow_the_floating_base_rows() -> None:
     sc = SCENARIOS["humanoid"]()
     cfg = mink.Configuration(sc.model, sc.q0)
     limits = [*sc.limits, _OneSidedLimit(sc.model.nv)]
-    qp = Assembler(cfg, tasks=sc.tasks, limits=limits, constraints=())
+    qp = Assembler(Problem(cfg, sc.tasks, limits))
     qp.assemble(0.01, 1e-12)
     assert qp.G is not None
     assert qp.h is not None
@@ -138,8 +139,8 @@ def test_priority_levels_sum_to_the_single_level_objective(name: str) -> None:
     cfg = mink.Configuration(sc.model, sc.q0)
     n = len(sc.tasks)
     prio = [i % 2 for i in range(n)]
-    two = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=(), priorities=prio)
-    one = Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=())
+    two = Assembler(Problem(cfg, sc.tasks, sc.limits, priorities=prio))
+    one = Assembler(Problem(cfg, sc.tasks, sc.limits))
     sc.move(0.4)
     two.assemble(0.01, 1e-6)
     one.assemble(0.01, 1e-6)
@@ -157,7 +158,7 @@ def test_priority_levels_sum_to_the_single_level_objective(name: str) -> None:
     np.testing.assert_allclose(H_all + reg, one.H, rtol=0, atol=1e-12 * scale)
     assert not np.allclose(H0, H1)
     with pytest.raises(qpik.InvalidInput, match="priorities"):
-        Assembler(cfg, tasks=sc.tasks, limits=sc.limits, constraints=(), priorities=[0])
+        Assembler(Problem(cfg, sc.tasks, sc.limits, priorities=[0]))
 
 
 class _AccelerationLimit(mink.Limit):
@@ -183,10 +184,8 @@ def test_previous_command_bounds_the_next() -> None:
     sc = SCENARIOS["panda"]()
     accel = _AccelerationLimit(2.0)
     ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=[*sc.limits, accel], q0=sc.q0)
-    plain = Assembler(
-        mink.Configuration(sc.model, sc.q0), tasks=sc.tasks, limits=sc.limits, constraints=()
-    )
-    assert ctrl._qp.uses_previous_command
+    plain = Assembler(Problem(mink.Configuration(sc.model, sc.q0), sc.tasks, sc.limits))
+    assert ctrl._binding.qp.uses_previous_command
     assert not plain.uses_previous_command
     dt = 0.01
     v_prev = np.zeros(sc.model.nv)
@@ -197,8 +196,8 @@ def test_previous_command_bounds_the_next() -> None:
         res = ctrl.step(dt=dt)
         assert res.status is qpik.Status.OK, res.message
         np.testing.assert_array_equal(accel.seen[-1], v_prev)
-        np.testing.assert_array_equal(ctrl._qp.ub, np.minimum(plain.ub, v_prev + 2.0 * dt))
-        np.testing.assert_array_equal(ctrl._qp.lb, np.maximum(plain.lb, v_prev - 2.0 * dt))
+        np.testing.assert_array_equal(ctrl._binding.qp.ub, np.minimum(plain.ub, v_prev + 2.0 * dt))
+        np.testing.assert_array_equal(ctrl._binding.qp.lb, np.maximum(plain.lb, v_prev - 2.0 * dt))
         assert np.abs(res.velocity - v_prev).max() <= 2.0 * dt + 1e-9
         v_prev = res.velocity.copy()
     assert np.abs(v_prev).max() > 0.05  # it did move

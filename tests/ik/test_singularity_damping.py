@@ -33,7 +33,7 @@ def _sigma_ref(task: mink.FrameTask, cfg: mink.Configuration) -> float:
 
 def _controller(model, tasks, q, **kw):
     ctrl = qpik.Controller(model, tasks=tasks, limits=[], q0=q, **kw)
-    ctrl._qp.assemble(0.01, ctrl.damping)
+    ctrl._binding.qp.assemble(0.01, ctrl.damping)
     return ctrl
 
 
@@ -64,7 +64,7 @@ def test_sigma_and_lambda_match_the_references(
         task.set_target(cfg.get_transform_frame_to_world(site, "site") @ mink.SE3.exp(
             rng.normal(scale=0.05, size=6)))  # fmt: skip
         ctrl = _controller(model, [task], q, singularity_damping=(LAM, EPS))
-        srd = ctrl._qp.workspace.frame_srd[0]
+        srd = ctrl._binding.qp.workspace.frame_srd[0]
         sigma = _sigma_ref(task, cfg)
         if sigma >= EPS:  # decided by a Cholesky factorization, not computed
             assert np.isnan(srd[2]), (srd[2], sigma)
@@ -96,15 +96,15 @@ def test_hessian_gets_lambda2_times_cost2_only_below_epsilon() -> None:
         posture.set_target(q)
         on = _controller(model, [task, posture], q, singularity_damping=(LAM, EPS))
         off = _controller(model, [task, posture], q, singularity_damping=None)
-        sigma, lam2 = on._qp.workspace.frame_srd[0, 2:]
+        sigma, lam2 = on._binding.qp.workspace.frame_srd[0, 2:]
         assert bool(sigma < EPS) == singular, sigma
-        dH = on._qp.H - off._qp.H
+        dH = on._binding.qp.H - off._binding.qp.H
         expected = lam2 * 2.0**2  # the task's largest row cost, squared
         np.testing.assert_allclose(dH, expected * np.eye(model.nv), atol=1e-12)
-        np.testing.assert_array_equal(on._qp.c, off._qp.c)
+        np.testing.assert_array_equal(on._binding.qp.c, off._binding.qp.c)
         if not singular:
             assert lam2 == 0.0
-            np.testing.assert_array_equal(on._qp.H, off._qp.H)
+            np.testing.assert_array_equal(on._binding.qp.H, off._binding.qp.H)
 
 
 def test_every_frame_batch_is_damped() -> None:
@@ -118,7 +118,7 @@ def test_every_frame_batch_is_damped() -> None:
     hand.set_target(cfg.get_transform_frame_to_world("wrist_3_link", "body"))
     on = _controller(model, [tcp, hand], q, singularity_damping=(LAM, EPS))
     off = _controller(model, [tcp, hand], q, singularity_damping=None)
-    batches = on._qp._frame_batches
+    batches = on._binding.qp._frame_batches
     assert len(batches) == 2
     lam2 = [float(b.srd[0, 3]) for b in batches]
     sigmas = sorted(float(b.srd[0, 2]) for b in batches)
@@ -127,7 +127,7 @@ def test_every_frame_batch_is_damped() -> None:
     # rounding (1e-16 sigma_max^2): sigma comes out ~1e-9 instead of ~1e-17, far below eps.
     np.testing.assert_allclose(sigmas, refs, rtol=1e-9, atol=1e-7)
     assert all(x > 0.0 for x in lam2)
-    np.testing.assert_allclose(on._qp.H - off._qp.H, sum(lam2) * np.eye(model.nv), atol=1e-12)
+    np.testing.assert_allclose(on._binding.qp.H - off._binding.qp.H, sum(lam2) * np.eye(model.nv), atol=1e-12)
 
 
 def test_closed_loop_through_the_boundary_stops_the_reversal() -> None:

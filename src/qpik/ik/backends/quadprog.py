@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from ..._errors import InvalidInput
 from .base import (
     Backend,
     BackendName,
@@ -20,6 +21,40 @@ from .base import (
 )
 
 _QUADPROG_INFEASIBLE = "constraints are inconsistent"
+
+
+def require_positive_definite(
+    solvers: Sequence[str], damping: float, hessian: Callable[[], FloatArray] | None
+) -> None:
+    """Refuse quadprog where its Hessian cannot be positive definite (quadprog's
+    Goldfarb-Idnani method needs one). With ``damping > 0`` every Hessian is. Without,
+    ``hessian`` computes the one QP's Hessian (None: strict priority levels, each of
+    whose QPs has only its own tasks' Hessian, singular whenever a level leaves freedom,
+    which is what levels are for).
+
+    Raises:
+        InvalidInput: quadprog is in ``solvers``, ``damping`` is 0 and the Hessian is
+            singular (or there are levels).
+    """
+    if damping != 0.0 or "quadprog" not in solvers:
+        return
+    if hessian is None:
+        raise InvalidInput(
+            "quadprog needs a positive-definite Hessian and strict priority levels give "
+            "each level only its own tasks' (singular when a level leaves freedom); set "
+            "damping > 0 (e.g. 1e-12)"
+        )
+    try:
+        H = hessian()
+    except Exception:
+        return  # targets not set yet; the backend reports it later
+    try:
+        np.linalg.cholesky(H)
+    except np.linalg.LinAlgError:
+        raise InvalidInput(
+            "quadprog needs a positive-definite Hessian: these tasks give a singular one "
+            "with damping=0; set damping > 0 (e.g. 1e-12) or add a posture task"
+        ) from None
 
 
 class QuadprogBackend(Backend):

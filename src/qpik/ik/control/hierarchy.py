@@ -47,12 +47,14 @@ from typing import Any, NamedTuple
 import mink
 import numpy as np
 
-from ..._errors import InvalidInput
 from ..._status import Status
 from ..backends.base import Backend
 from ..backends.native import NativeBackend, _module
+from ..backends.quadprog import require_positive_definite
 from ..backends.registry import make_backend
+from ..problem.problem import Problem
 from ..qp.assembler import Assembler
+from ..qp.kernels import Outcome
 from .recovery import Attempt, Recovery
 
 __all__ = ["Hierarchy", "LevelOutcome"]
@@ -118,63 +120,45 @@ class Hierarchy:
     """The lexicographic solve of an assembler's priority levels (more than one).
 
     Args:
-        qp: The controller's assembler (built with ``priorities=``).
-        damping: The controller's Hessian damping (quadprog, which needs a
-            positive-definite Hessian, is refused without it).
+        qp: The controller's assembler (of a problem with several priority levels).
         solvers: The backend names of the chain (the controller's solver, then its
             fallbacks); each lower level gets its own adapters.
         solver_settings: Settings of the first backend.
-        configuration: The controller's configuration (for the chain's diagnosis).
-        tasks, limits: The controller's.
-        bound_tol: Tolerance on bound, row and equality residuals [rad/s].
+        problem: The controller's problem (its configuration for the chain's diagnosis,
+            its tasks and limits, ``bound_tol`` on bound, row and equality residuals
+            [rad/s], and ``damping``: quadprog, which needs a positive-definite Hessian,
+            is refused without it).
     """
 
     def __init__(
         self,
         qp: Assembler,
+        problem: Problem,
         *,
-        damping: float,
         solvers: Sequence[str],
         solver_settings: Mapping[str, Any] | None,
-        configuration: mink.Configuration,
-        tasks: Sequence[Any],
-        limits: Sequence[Any],
-        bound_tol: float,
     ) -> None:
-        if damping == 0.0 and "quadprog" in solvers:
-            # Each level's QP has only its own tasks' Hessian: singular whenever a level's
-            # rows leave freedom, which is what levels are for.
-            raise InvalidInput(
-                "quadprog needs a positive-definite Hessian and strict priority levels give "
-                "each level only its own tasks' (singular when a level leaves freedom); set "
-                "damping > 0 (e.g. 1e-12)"
-            )
+        require_positive_definite(solvers, problem.damping, None)
         self.n_levels = qp.n_levels
+        bound_tol = problem.bound_tol
         self._bound_tol = bound_tol
+        # Each lower level's chain: no relaxation and no damping of its own.
+        chain_problem = problem.replace(relax=False, relax_cost=0.0, damping=0.0)
         self._chains: list[Recovery] = []
         for _ in range(1, self.n_levels):
             backends: list[Backend] = [
                 make_backend(n, qp.nv, settings=solver_settings if i == 0 else None)
                 for i, n in enumerate(solvers)
             ]
-            self._chains.append(
-                Recovery(
-                    backends,
-                    configuration=configuration,
-                    tasks=tasks,
-                    limits=limits,
-                    bound_tol=bound_tol,
-                    relax=False,
-                    relax_cost=0.0,
-                    damping=0.0,
-                )
-            )
+            self._chains.append(Recovery(backends, chain_problem))
         self._objectives: list[tuple[np.ndarray, np.ndarray]] = []
         self._rows: list[tuple[np.ndarray, np.ndarray]] = []
         self._mu = 0.0
         self._native: _NativeLevels | None = None
         if self._chains and isinstance(self._chains[0].backends[0], NativeBackend):
-            self._native = _NativeLevels.of(qp, solver_settings or {}, bound_tol, configuration)
+            self._native = _NativeLevels.of(
+                qp, solver_settings or {}, bound_tol, problem.configuration
+            )
 
     @property
     def native(self) -> bool:
@@ -446,11 +430,11 @@ class _NativeLevels:
         code, level, qp_status, iters, solve_time, check, excess, committed = self._levels.run(
             float(qp.regularization), start, self._bound_tol, dt
         )
-        if code == 0:
+        if code == Outcome.COMMITTED:
             res = tuple(self._res.tolist())
             return _NativeRun(-1, _NO_ATTEMPT, res, solve_time, iters, committed)
         name = f"level {level}: {NativeBackend.name.value}"
-        if code == 2:
+        if code == Outcome.NOT_SOLVED:
             word = _QP_WORDS.get(qp_status, f"status {qp_status}")
             attempt = Attempt(name, Status.INFEASIBLE, f"{name}: no solution ({word})")
         elif math.isfinite(excess):

@@ -15,12 +15,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
-import mink
 import numpy as np
 
 from ..._errors import QpikError, SolverError
 from ..._status import Status
 from ..backends.base import Backend, BackendOutcome, BackendResult
+from ..problem.problem import Problem
 from ..qp import kernels as _k
 from ..qp.assembler import Assembler
 
@@ -85,38 +85,24 @@ class Recovery:
 
     Args:
         backends: The chain.
-        configuration: The controller's mink configuration.
-        tasks, limits: The controller's (for the relaxed QP and the diagnosis).
-        bound_tol: Tolerance on bound and row residuals [rad/s].
-        relax: Relax exact constraints into objectives when the QP is infeasible.
-        relax_cost: Cost of the relaxed constraints.
-        damping: The Hessian's damping (for the relaxed QP).
+        problem: The controller's problem: its configuration, tasks and limits (for the
+            relaxed QP and the diagnosis), ``bound_tol`` (on bound and row residuals
+            [rad/s]), ``relax`` and ``relax_cost`` (exact constraints relaxed into
+            objectives of that cost when the QP is infeasible) and ``damping`` (for the
+            relaxed QP).
     """
 
-    def __init__(
-        self,
-        backends: Sequence[Backend],
-        *,
-        configuration: mink.Configuration,
-        tasks: Sequence[Any],
-        limits: Sequence[Any],
-        bound_tol: float,
-        relax: bool,
-        relax_cost: float,
-        damping: float,
-        singularity_damping: tuple[float, float] | None = None,
-    ) -> None:
+    def __init__(self, backends: Sequence[Backend], problem: Problem) -> None:
         self.backends = list(backends)
         self.primary = backend_name(self.backends[0])
-        self._configuration = configuration
-        self._model = configuration.model
-        self._tasks, self._limits = tuple(tasks), tuple(limits)
-        self.bound_tol = bound_tol
-        self._tol2 = bound_tol**2 * self._model.nv  # on |x - clip(x)|^2
-        self.relax = relax
-        self.relax_cost = relax_cost
-        self.damping = damping
-        self._singularity_damping = singularity_damping
+        self.problem = problem
+        self._configuration = problem.configuration
+        self._model = problem.model
+        self.bound_tol = problem.bound_tol
+        self._tol2 = self.bound_tol**2 * self._model.nv  # on |x - clip(x)|^2
+        self.relax = problem.relax
+        self.relax_cost = problem.relax_cost
+        self.damping = problem.damping
         self._relaxed_qp: Assembler | None = None
         self.cause: BaseException | None = None
         """The exception behind the last failure (kept for ``raise ... from``)."""
@@ -375,13 +361,8 @@ class Recovery:
     def _solve_relaxed(self, qp: Assembler, dt: float, v_prev: np.ndarray | None) -> _ChainOutcome:
         """Re-solve with the exact constraints as heavily weighted objectives."""
         if self._relaxed_qp is None:
-            self._relaxed_qp = Assembler(
-                self._configuration,
-                tasks=self._tasks,
-                limits=self._limits,
-                constraints=(),
-                singularity_damping=self._singularity_damping,
-            )
+            # Every task weighted (one level), no exact constraint: they become objectives.
+            self._relaxed_qp = Assembler(self.problem.replace(constraints=(), priorities=()))
         rq = self._relaxed_qp
         rq.assemble(dt, self.damping, v_prev)
         if qp.A is not None and qp.b is not None:
@@ -412,7 +393,7 @@ class Recovery:
         if bad.size:
             out.append(f"empty velocity bounds on {self._dof_names(bad)}")
         cfg = self._configuration
-        for i, limit in enumerate(self._limits):
+        for i, limit in enumerate(self.problem.limits):
             try:
                 con = limit.compute_qp_inequalities(cfg, dt)
             except Exception:  # diagnostics must not raise

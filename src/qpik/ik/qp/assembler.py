@@ -49,6 +49,7 @@ from ..._errors import InvalidInput, ModelMismatch
 from ...model.frames import FRAME_KINDS, kind_info
 from ..problem.collision import CollisionRows, fast_rows
 from ..problem.limits import command_bounds_of
+from ..problem.problem import Problem
 from ..problem.support import SupportPolygonLimit
 from . import kernels as _k
 from .native_rows import UNSUPPORTED, CommandBounds, ContactRows, SupportRows, native_contacts
@@ -96,34 +97,27 @@ class Assembler:
             (damping and mink's Levenberg-Marquardt terms).
 
     Args:
-        configuration: The mink configuration the tasks read.
-        tasks, limits, constraints: As for :class:`qpik.Controller`.
-        priorities: Priority level of each task (0 first; default all 0). The QP is
-            built from all of them together, as today; :meth:`level_objective` gives
-            each level's part of the objective (for a lexicographic solver to come).
-        singularity_damping: ``(lambda_max, epsilon)`` of the frame tasks'
-            singularity-robust damping (see ``qpik.Controller``); None: off.
+        problem: The configuration the tasks read, the tasks and their priority levels,
+            the limits, the exact constraints and the singularity-robust damping
+            (:class:`~qpik.ik.problem.problem.Problem`). The QP is built from every level
+            together; :meth:`level_objective` and :meth:`level_rows` give each level's
+            part, which the lexicographic solve (:mod:`qpik.ik.control.hierarchy`) uses.
     """
 
-    def __init__(
-        self,
-        configuration: mink.Configuration,
-        *,
-        tasks: Sequence[Any],
-        limits: Sequence[Any],
-        constraints: Sequence[Any],
-        priorities: Sequence[int] | None = None,
-        singularity_damping: tuple[float, float] | None = None,
-    ) -> None:
+    def __init__(self, problem: Problem) -> None:
         _k.warm_up()  # compile or load the kernels now, not in the first tick
+        configuration = problem.configuration
         model, data = configuration.model, configuration.data
+        self.problem = problem
         self._configuration = configuration
         self._model, self._data = model, data
         nv = model.nv
         self.nv = nv
-        self.tasks = tuple(tasks)
-        self.limits = tuple(limits)
-        self.constraints = tuple(constraints)
+        self.tasks = problem.tasks
+        self.limits = problem.limits
+        self.constraints = problem.constraints
+        priorities = problem.priorities
+        singularity_damping = problem.singularity_damping
 
         # Objective tasks.
         self._terms: list[Any] = []  # in task order, for telemetry

@@ -27,6 +27,7 @@ Conventions as in mink: quaternions are (w, x, y, z), poses ``wxyz_xyz`` (7,), t
 
 from __future__ import annotations
 
+import enum
 import importlib
 from typing import Any
 
@@ -49,6 +50,22 @@ except NativeExtensionError as err:  # built for another MuJoCo: its own message
     _IMPORT_ERROR = err
 except ImportError as err:
     _IMPORT_ERROR = err
+
+
+class Outcome(enum.IntEnum):
+    """How a native tick (``Tick.step``) or the native levels call (``Levels.run``) ended:
+    the codes the C++ returns."""
+
+    COMMITTED = 0
+    """Solved, checked, and (the one-call tick) integrated: q and its kinematics are new."""
+    NOT_FINITE = 1
+    """The assembled QP was not finite or a joint was outside its range (q untouched)."""
+    NOT_SOLVED = 2
+    """The QP solver found no solution (q untouched)."""
+    CHECK_FAILED = 3
+    """The solution failed the check of bounds, rows or equalities (q untouched)."""
+    NONFINITE_STEP = 4
+    """The integration gave a non-finite configuration; q was restored."""
 
 
 def native_error() -> NativeExtensionError | None:

@@ -43,6 +43,7 @@ from .. import inputs
 from ..backends.base import Backend, BackendName, BackendResult
 from ..backends.registry import make_backend, resolve_name
 from ..control.recovery import Recovery
+from ..problem.problem import Problem
 from ..qp.assembler import Assembler
 
 __all__ = ["CACHE_SIZE", "clear_cache", "solve_ik"]
@@ -62,7 +63,7 @@ _DEFAULT_LIMITS = object()
 
 
 @dataclass
-class _Problem:
+class _Cached:
     """One cached problem: the assembled QP over the configuration's data, its backend."""
 
     key: tuple[Any, ...]
@@ -76,7 +77,7 @@ class _Problem:
     solver: str
 
 
-_CACHE: weakref.WeakKeyDictionary[Any, OrderedDict[tuple[Any, ...], _Problem]] = (
+_CACHE: weakref.WeakKeyDictionary[Any, OrderedDict[tuple[Any, ...], _Cached]] = (
     weakref.WeakKeyDictionary()
 )
 
@@ -175,7 +176,7 @@ def _problem(
     limits: Sequence[Any] | None,
     constraints: Sequence[Any] | None,
     settings: Mapping[str, Any],
-) -> _Problem:
+) -> _Cached:
     """The cached problem of this call, built (and cached) when there is none."""
     if isinstance(tasks, (BaseTask, str)) or not isinstance(tasks, Sequence):
         raise InvalidInput("tasks must be a sequence of mink tasks")
@@ -224,7 +225,7 @@ def _build(
     limits: Sequence[Any] | None,
     constraints: Sequence[Any] | None,
     settings: Mapping[str, Any],
-) -> _Problem:
+) -> _Cached:
     if not isinstance(configuration, mink.Configuration):
         raise InvalidInput(
             f"configuration must be a mink.Configuration, got {type(configuration).__name__}"
@@ -244,22 +245,14 @@ def _build(
     # A shallow copy shares the user's model and MjData (the QP reads them as they are
     # at each call) but is another object: the cache's value must not hold its key.
     view = copy.copy(configuration)
-    qp = Assembler(view, tasks=tuple(tasks), limits=lims, constraints=cons)
+    problem = Problem(view, tuple(tasks), lims, cons, damping=damping_f, bound_tol=1e-6)
+    qp = Assembler(problem)
     backend = make_backend(
         name, model.nv, settings=backend_settings or None, warm_start=name in _EXACT_WARM
     )
-    recovery = Recovery(
-        [backend],
-        configuration=view,
-        tasks=qp.tasks,
-        limits=lims,
-        bound_tol=1e-6,
-        relax=False,
-        relax_cost=0.0,
-        damping=damping_f,
-    )
+    recovery = Recovery([backend], problem)
     refs = (model, configuration.data, qp.tasks, lims, cons)
-    return _Problem(
+    return _Cached(
         key, refs, configuration.data, qp, backend, backend.bind(qp), recovery, damping_f, name
     )
 

@@ -127,7 +127,9 @@ def test_every_frame_batch_is_damped() -> None:
     # rounding (1e-16 sigma_max^2): sigma comes out ~1e-9 instead of ~1e-17, far below eps.
     np.testing.assert_allclose(sigmas, refs, rtol=1e-9, atol=1e-7)
     assert all(x > 0.0 for x in lam2)
-    np.testing.assert_allclose(on._binding.qp.H - off._binding.qp.H, sum(lam2) * np.eye(model.nv), atol=1e-12)
+    np.testing.assert_allclose(
+        on._binding.qp.H - off._binding.qp.H, sum(lam2) * np.eye(model.nv), atol=1e-12
+    )
 
 
 def test_closed_loop_through_the_boundary_stops_the_reversal() -> None:

@@ -19,11 +19,14 @@ import numpy as np
 from ..backends.base import Backend, BackendResult
 from ..backends.native import NativeBackend
 from ..problem.problem import Problem
+from ..qp import kernels as _k
 from ..qp.assembler import Assembler
 from .hierarchy import Hierarchy
 from .recovery import Recovery
 
 __all__ = ["Binding"]
+
+_F64 = np.dtype(np.float64)
 
 
 class Binding:
@@ -64,6 +67,9 @@ class Binding:
         self._active_set = tuple(bool(c.active) for c in self._switchable)
         self._one_call_allowed = False
         self.one_call = False
+        nv = problem.model.nv
+        self._v_shape = (nv,)
+        self._no_rows, self._no_rhs = np.zeros((0, nv)), np.zeros(0)
         if not all(self._active_set):
             Assembler(problem)  # every constraint checked now, active or not
         self._build()
@@ -84,6 +90,11 @@ class Binding:
         self._build()
         self._recovery.reset()
         self.one_call = self._bind_one_call()
+
+    def hessian(self, damping: float) -> np.ndarray:
+        """The Hessian (nv, nv) of one assembly at the current configuration (dt = 1 s)."""
+        self.qp.assemble(1.0, damping)
+        return self.qp.H
 
     def _build(self) -> None:
         active = tuple(c for c in self.problem.constraints if bool(getattr(c, "active", True)))
@@ -115,3 +126,35 @@ class Binding:
         if one and isinstance(primary, NativeBackend):
             self.qp.bind_native(primary.make_solver())
         return one
+
+    def solve_fast(
+        self, tol2: float, bound_tol: float
+    ) -> tuple[np.ndarray | None, BackendResult | None, float]:
+        """The primary backend's bound solve and the one-pass check of its answer: (the
+        answer clipped into the bounds or None, the backend's result or None when it
+        raised, |v|^2 or -1), with ``tol2`` the bound on ``|x - clip(x)|^2`` and
+        ``bound_tol`` on the rows' excess [rad/s]."""
+        try:
+            res = self.primary()
+        except Exception as err:  # the graded fallback reports it
+            self._recovery.cause = err
+            return None, None, -1.0
+        if not res.found:
+            return None, res, -1.0
+        x = res.x
+        if not (
+            type(x) is np.ndarray
+            and x.shape == self._v_shape
+            and x.dtype is _F64
+            and (flags := x.flags).c_contiguous
+            and flags.writeable  # the kernels' compiled argument types
+        ):
+            return None, res, -1.0
+        qp = self.qp
+        clipped = np.empty(self._v_shape)
+        G, h = (self._no_rows, self._no_rhs) if qp.G is None or qp.h is None else (qp.G, qp.h)
+        moved2, v_norm2, excess, h_max = _k.check_solution(x, qp.lb, qp.ub, clipped, G, h)
+        tol = bound_tol
+        if moved2 <= tol2 and (excess <= tol or excess <= tol * (1.0 + h_max)):
+            return clipped, res, v_norm2
+        return None, res, -1.0

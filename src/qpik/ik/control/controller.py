@@ -27,7 +27,7 @@ from mink.tasks import BaseTask
 from ..._errors import InvalidInput
 from ..._status import Status
 from .. import inputs
-from ..backends.base import Backend, BackendResult
+from ..backends.base import Backend
 from ..backends.quadprog import require_positive_definite
 from ..backends.registry import make_backend
 from ..problem.problem import Problem, log_construction_facts
@@ -36,21 +36,21 @@ from ..qp.assembler import Assembler
 from ..qp.kernels import Outcome
 from .binding import Binding
 from .commit import NONFINITE_STEP, Commit
-from .hierarchy import LevelOutcome
-from .ledger import Ledger, TickRecord
+from .hierarchy import Hierarchy, LevelOutcome
+from .ledger import Ledger, TickClock, TickRecord, outcomes
 from .recovery import Recovery
 from .result import _NO_INFO, StepResult
 from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
 
 __all__ = ["Controller", "StepResult"]
 
-_F64 = np.dtype(np.float64)
 
 SINGULARITY_DAMPING = (0.2, 0.04)
 """The default ``(lambda_max, epsilon)`` of the frame tasks' singularity-robust damping:
 below ``sigma_min = 0.04`` (a Panda's TCP about 4 cm from the stretched boundary, or its
 wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough to stop the
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
+_NONE = (None, None, -1.0)
 _LATCHED = "controller latched after repeated failures; call reset()"
 
 
@@ -195,7 +195,7 @@ class Controller:
         self._binding = b = Binding(
             problem, backends, self._recovery, solvers=names, solver_settings=solver_settings
         )
-        require_positive_definite([self.solver], self.damping, self._hessian)
+        require_positive_definite([self.solver], self.damping, lambda: b.hessian(self.damping))
         self._commit = Commit(self._configuration, b.qp)
         log_construction_facts(mj_model, self.tasks, self.limits)
         b.allow_one_call(not self._commit.clamp_needed and not self._commit.neq)
@@ -219,13 +219,10 @@ class Controller:
         self._v_prev = self._zero_v  # the last command (zero after a hold)
         self._copy_v_prev = b.qp.uses_previous_command
         self._v_shape = (nv,)
-        self._no_rows, self._no_rhs = np.zeros((0, nv)), np.zeros(0)
-        self._t_prev: float | None = None
+        self._clock = TickClock(self.period)
         self._q_good = mj_model.qpos0.copy()  # last committed or synced q
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
-
-    # ------------------------------------------------------------------ properties
 
     @property
     def q(self) -> np.ndarray:
@@ -249,13 +246,10 @@ class Controller:
 
     @property
     def one_call(self) -> bool:
-        """True when the usual tick runs whole in one native call (assembly, qpik's own
-        solver, the check, the integration and the next tick's kinematics): the solver is
-        ``"native"``, every task and limit is one the native tick assembles (frame, CoM and
-        posture tasks; position, velocity and free-joint velocity limits) and the model has
-        no equality constraints. Otherwise, and on ticks the call hands back (a joint
-        outside its range, a non-finite QP, a failed solve or check), the tick runs the
-        general path with the same results."""
+        """True when the usual tick runs whole in one native call (assembly, solve, check,
+        integration, next kinematics): solver ``"native"``, every task and limit one the
+        native tick assembles, no equality constraints in the model. Else, and on ticks
+        the call hands back, the general path runs, with the same results."""
         return self._binding.one_call
 
     @property
@@ -267,8 +261,6 @@ class Controller:
     def overruns(self) -> int:
         """Number of ticks flagged as overrun so far."""
         return self._ledger.overruns
-
-    # ------------------------------------------------------------------ state
 
     def _validated_q(self, q: Any) -> np.ndarray:
         return inputs.configuration(q, self.nq, self.nv, self._commit.quat_adr.tolist())
@@ -311,14 +303,6 @@ class Controller:
         if self._binding.hierarchy is not None:
             self._binding.hierarchy.reset()
 
-    def _hessian(self) -> np.ndarray:
-        """The Hessian of one assembly at the current configuration (dt = 1 s)."""
-        qp = self._binding.qp
-        qp.assemble(1.0, self.damping)
-        return qp.H
-
-    # ------------------------------------------------------------------ step
-
     def step(self, *, dt: float | None = None, t: float | None = None) -> StepResult:
         """Run one tick: validate, assemble, solve, check, integrate, report.
 
@@ -342,14 +326,15 @@ class Controller:
         """
         t_start = time.perf_counter()
         if t is not None:  # validate
-            dt = self._dt_from_timestamp(t, dt)
+            dt = self._clock.dt(t, dt)
         if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= self.max_dt):  # the usual
             dt = inputs.period(dt)
         overrun = dt > self.max_dt
         tick = self._tick
         tick.start(self.max_dt if overrun else dt, t_start, overrun)
-        if self._ledger.latched:
-            return self._hold(tick, Status.FAULT_LATCHED, _LATCHED)
+        if self._ledger.latched:  # holds without counting another failure
+            tick.status = Status.FAULT_LATCHED
+            return self._report(tick, _LATCHED, self._binding.qp.error_spec())
         b = self._binding
         if b.switchable:  # a contact activated or released: assemble anew
             b.follow()
@@ -363,39 +348,37 @@ class Controller:
         # The general path (or a tick the native call handed back): the QP is in place.
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, tick)
-        status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
-        if qp.command_relaxed and status is Status.OK:
-            status = Status.RELAXED  # a bound from the previous command gave way
-        tick.status = status
-        hierarchy = b.hierarchy
-        # Strict levels: all in one native call if it can (which then integrates q too, as
-        # the one-call tick does), else level 0 on the general path below.
-        levels_dt = tick.dt * self._commit_levels
-        if hierarchy is not None and (out := hierarchy.solve_all(qp, levels_dt)):
-            self._levels_out, self._info = out, _NO_INFO
-            tick.status = out.tick_status(status)
-            tick.solved(out.velocity, -1.0, out.solve_time, out.iterations, self.solver)
-            if out.committed:
-                return self._advanced(qp, tick, self._q_good)
-            return self._integrate(qp, tick)
-        if not self._solve(qp, tick):  # the fast solve and check, or the graded fallback
-            rec = tick.recovered
-            assert rec is not None
-            return self._hold(tick, rec.status, rec.message)
-        if hierarchy is not None:  # the lower levels, in the freedom the higher ones leave
-            assert tick.v is not None
-            self._levels_out = out = hierarchy.solve_lower(qp, tick.v)
-            tick.status = out.tick_status(tick.status)
-            tick.solved(
-                out.velocity,
-                -1.0,
-                tick.solve_time + out.solve_time,
-                tick.iterations + out.iterations,
-                tick.backend,
-            )
+        tick.status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
+        if qp.command_relaxed and tick.status is Status.OK:
+            tick.status = Status.RELAXED  # a bound from the previous command gave way
+        levels = b.hierarchy
+        if levels is not None and self._all_levels(levels, qp, tick):  # in one native call
+            return self._advanced(qp, tick, self._q_good)  # ... which integrated q too
+        if self._levels_out is None and (held := self._solve(qp, tick)) is not None:
+            return held  # no command from the fast solve and check, nor the fallback
+        if levels is not None and self._levels_out is None:
+            self._lower_levels(levels, qp, tick)  # in the freedom the higher levels leave
         return self._integrate(qp, tick)
 
-    # ------------------------------------------------------------------ stages
+    def _all_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickRecord) -> bool:
+        """Strict levels all in one native call if it can (then ``_levels_out`` is set):
+        True when that call also integrated q (as the one-call tick does). Otherwise,
+        or where it stops, level 0 is solved on the general path."""
+        out = hierarchy.solve_all(qp, tick.dt * self._commit_levels)
+        if not out:
+            return False
+        self._levels_out, self._info = out, _NO_INFO
+        tick.status = out.tick_status(tick.status)
+        tick.solved(out.velocity, -1.0, out.solve_time, out.iterations, self.solver)
+        return out.committed
+
+    def _lower_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickRecord) -> None:
+        """The levels below 0, each in the freedom the higher ones leave."""
+        assert tick.v is not None
+        self._levels_out = out = hierarchy.solve_lower(qp, tick.v)
+        tick.status = out.tick_status(tick.status)
+        spent, iters = tick.solve_time + out.solve_time, tick.iterations + out.iterations
+        tick.solved(out.velocity, -1.0, spent, iters, tick.backend)
 
     def _assemble(self, qp: Assembler, tick: TickRecord) -> int:
         """The one native call (assembly, solve, check, integration, kinematics) on the
@@ -427,51 +410,23 @@ class Controller:
             ) from err
         return -1
 
-    def _solve(self, qp: Assembler, tick: TickRecord) -> bool:
+    def _solve(self, qp: Assembler, tick: TickRecord) -> StepResult | None:
         """The command into ``tick``: the primary backend's answer on the fast path (no
-        joint out of range, no exact constraints), else the graded fallback's. False: no
-        command (``tick.recovered`` says why)."""
+        joint out of range, no exact constraints), else the graded fallback's; None, or
+        the hold when there is no command."""
         fast = not qp.limit_violation and qp.A is None
-        v, res, v_norm2 = self._solve_fast(qp) if fast else (None, None, -1.0)
+        v, res, v_norm2 = self._binding.solve_fast(self._tol2, self.bound_tol) if fast else _NONE
         if v is not None and res is not None:
             self._info = res.info
             tick.solved(v, v_norm2, res.solve_time, res.iterations, self.solver)
-            return True
+            return None
         rec = self._recovery.recover(qp, tick.dt, tick.status, res, fast=fast, v_prev=self._v_prev)
         tick.recovered = rec
         if rec.velocity is None:
-            return False
+            return self._hold(tick, rec.status, rec.message)
         tick.status = rec.status
         tick.solved(rec.velocity, -1.0, rec.solve_time, rec.iterations, rec.backend)
-        return True
-
-    def _solve_fast(self, qp: Assembler) -> tuple[np.ndarray | None, BackendResult | None, float]:
-        """The primary backend's bound solve and the one-pass check of its answer: (the
-        answer clipped into the bounds or None, the backend's result or None when it
-        raised, |v|^2 or -1)."""
-        try:
-            res = self._binding.primary()
-        except Exception as err:  # the graded fallback reports it
-            self._recovery.cause = err
-            return None, None, -1.0
-        if not res.found:
-            return None, res, -1.0
-        x = res.x
-        if not (
-            type(x) is np.ndarray
-            and x.shape == self._v_shape
-            and x.dtype is _F64
-            and (flags := x.flags).c_contiguous
-            and flags.writeable  # the kernels' compiled argument types
-        ):
-            return None, res, -1.0
-        clipped = np.empty(self._v_shape)
-        G, h = (self._no_rows, self._no_rhs) if qp.G is None or qp.h is None else (qp.G, qp.h)
-        moved2, v_norm2, excess, h_max = _k.check_solution(x, qp.lb, qp.ub, clipped, G, h)
-        tol = self.bound_tol
-        if moved2 <= self._tol2 and (excess <= tol or excess <= tol * (1.0 + h_max)):
-            return clipped, res, v_norm2
-        return None, res, -1.0
+        return None
 
     def _integrate(self, qp: Assembler, tick: TickRecord) -> StepResult:
         """Commit the tick's command (all or nothing, :class:`Commit`) and report."""
@@ -502,29 +457,6 @@ class Controller:
         except BaseException:
             self._commit.rollback(q_prev)
             raise
-
-    def _dt_from_timestamp(self, t: Any, dt: Any) -> Any:
-        now = inputs.timestamp(t)
-        prev = self._t_prev
-        if prev is not None and not now > prev:
-            raise InvalidInput(
-                f"timestamps must increase: t = {now!r} s after t = {prev!r} s "
-                "(use a monotonic clock such as time.monotonic())"
-            )
-        if dt is None:
-            if prev is not None:
-                dt = now - prev
-            elif self.period is not None:
-                dt = self.period
-            else:
-                raise InvalidInput(
-                    "the first step(t=...) needs dt= (or a controller period=): there is no "
-                    "previous timestamp"
-                )
-        self._t_prev = now
-        return dt
-
-    # ------------------------------------------------------------------ holds, report
 
     def _hold_non_finite(self, qp: Assembler, tick: TickRecord) -> StepResult:
         """Hold on a non-finite QP; restore a corrupted configuration."""
@@ -569,17 +501,11 @@ class Controller:
         status = tick.status
         tick_time = time.perf_counter() - tick.t_start
         overrun = self._ledger.overran(tick.overrun, tick_time)
-        recovered = tick.recovered
+        recovered, levels = tick.recovered, self._levels_out
         attempts: tuple[Any, ...] = ()
         unmet: tuple[str, ...] = ()
-        if recovered is not None:
-            attempts, unmet = recovered.attempts, recovered.unmet
-            message = message or recovered.message
-        levels = self._levels_out
-        if levels is not None and moved:
-            attempts = (*attempts, *levels.attempts)
-            if levels.message:
-                message = f"{message}; {levels.message}" if message else levels.message
+        if recovered is not None or levels is not None:
+            message, attempts, unmet = outcomes(message, recovered, levels if moved else None)
         q = self._data.qpos.copy()
         q.flags.writeable = False  # also the restore point: nobody may write into it
         q_start = self._q_good

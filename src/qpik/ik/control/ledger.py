@@ -15,12 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from ..._errors import NotWithinLimits, StepFailed
+from ..._errors import InvalidInput, NotWithinLimits, StepFailed
 from ..._status import Status
+from .. import inputs
+from .hierarchy import LevelOutcome
 from .recovery import Recovered
 from .stall import StallJudge
 
-__all__ = ["Ledger", "TickRecord"]
+__all__ = ["Ledger", "TickClock", "TickRecord", "outcomes"]
 
 _log = logging.getLogger("qpik")
 
@@ -179,3 +181,60 @@ class Ledger:
             detail = violation() if status is Status.LIMIT_VIOLATION else message
             text = f"tick returned {status.name}: {detail}"
             raise exc(text, result=result, problem=problem) from cause
+
+
+class TickClock:
+    """The period of a timestamped tick: the time since the previous timestamp.
+
+    Args:
+        period: The controller's nominal period [s] (the first timestamped tick's ``dt``
+            when none is given), or None.
+    """
+
+    def __init__(self, period: float | None) -> None:
+        self.period = period
+        self._t_prev: float | None = None
+
+    def dt(self, t: Any, dt: Any) -> Any:
+        """``dt`` when given, else the time since the previous timestamp ``t`` [s].
+
+        Raises:
+            InvalidInput: ``t`` not finite or not after the previous one; no ``dt`` on the
+                first timestamped tick without a period.
+        """
+        now = inputs.timestamp(t)
+        prev = self._t_prev
+        if prev is not None and not now > prev:
+            raise InvalidInput(
+                f"timestamps must increase: t = {now!r} s after t = {prev!r} s "
+                "(use a monotonic clock such as time.monotonic())"
+            )
+        if dt is None:
+            if prev is not None:
+                dt = now - prev
+            elif self.period is not None:
+                dt = self.period
+            else:
+                raise InvalidInput(
+                    "the first step(t=...) needs dt= (or a controller period=): there is no "
+                    "previous timestamp"
+                )
+        self._t_prev = now
+        return dt
+
+
+def outcomes(
+    message: str, recovered: Recovered | None, levels: LevelOutcome | None
+) -> tuple[str, tuple[Any, ...], tuple[str, ...]]:
+    """The tick's message, attempts and unmet constraints from the graded fallback's
+    outcome and the strict levels' (None: that stage did not run, or the tick held)."""
+    attempts: tuple[Any, ...] = ()
+    unmet: tuple[str, ...] = ()
+    if recovered is not None:
+        attempts, unmet = recovered.attempts, recovered.unmet
+        message = message or recovered.message
+    if levels is not None:
+        attempts = (*attempts, *levels.attempts)
+        if levels.message:
+            message = f"{message}; {levels.message}" if message else levels.message
+    return message, attempts, unmet

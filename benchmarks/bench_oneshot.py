@@ -143,7 +143,7 @@ def run_collision(name: str, *, blocks: int, block: int) -> dict:
         sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, q0=sc_q.q0, singularity_damping=None
     )
     cfg_s = mink.Configuration(sc_q.model, sc_q.q0)  # qpik's state, for the accuracy checks
-    ours = qpik.ik.problem.collision.CollisionRows(sc_q.limits[2], sc_q.model)
+    ours = qpik.ik.qp.collision_rows.CollisionRows(sc_q.limits[2], sc_q.model)
     tight = {"primal_tol": 1e-12, "dual_tol": 1e-12}
     pc = time.perf_counter
     ratios, tq, tm = [], [], []

@@ -1,4 +1,4 @@
-// mink.CollisionAvoidanceLimit's rows (qpik/ik/collision.py, CollisionRows) in one call:
+// mink.CollisionAvoidanceLimit's rows (qpik/ik/qp/collision_rows.py, CollisionRows) in one call:
 // per geom pair mink's pre-filter and qpik's bounding-sphere test, then mj_geomDistance,
 // the witness-point normal and n^T (J_p2 - J_p1), through MuJoCo's C API, the same
 // functions in the same order as the Python version they replace (so the same numbers).

@@ -9,7 +9,7 @@ import pytest
 
 import qpik
 from collision_scenes import A_GEOMS, ARM, B_GEOMS, TWO_ARMS
-from qpik.ik.problem.collision import CollisionRows
+from qpik.ik.qp.collision_rows import CollisionRows
 
 
 def _arm_limit(model: mujoco.MjModel, **kw) -> mink.CollisionAvoidanceLimit:

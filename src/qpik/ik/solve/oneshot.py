@@ -28,8 +28,6 @@ proxqp start cold on every call, so the velocity is the one of a fresh solve.
 from __future__ import annotations
 
 import copy
-import weakref
-from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -45,6 +43,7 @@ from ..backends.registry import make_backend, resolve_name
 from ..control.recovery import Recovery
 from ..problem.problem import Problem
 from ..qp.assembler import Assembler
+from .cache import ProblemCache
 
 __all__ = ["CACHE_SIZE", "clear_cache", "solve_ik"]
 
@@ -77,9 +76,7 @@ class _Cached:
     solver: str
 
 
-_CACHE: weakref.WeakKeyDictionary[Any, OrderedDict[tuple[Any, ...], _Cached]] = (
-    weakref.WeakKeyDictionary()
-)
+_CACHE: ProblemCache[_Cached] = ProblemCache(CACHE_SIZE)
 
 
 def clear_cache() -> None:
@@ -89,8 +86,7 @@ def clear_cache() -> None:
 
 def cache_size(configuration: mink.Configuration) -> int:
     """Number of problems cached for ``configuration`` (for tests and diagnostics)."""
-    entries = _CACHE.get(configuration)
-    return 0 if entries is None else len(entries)
+    return _CACHE.count(configuration)
 
 
 def solve_ik(
@@ -194,25 +190,11 @@ def _problem(
         damping,
         _settings_key(settings),
     )
-    try:
-        entries = _CACHE.get(configuration)
-    except TypeError:  # not weak-referenceable or not hashable: no cache
-        entries = None
-        cacheable = False
-    else:
-        cacheable = True
-    if entries is not None:
-        found = entries.get(key)
-        if found is not None:
-            entries.move_to_end(key)
-            return found
+    found = _CACHE.get(configuration, key)
+    if found is not None:
+        return found
     problem = _build(configuration, key, tasks, solver, damping, limits, constraints, settings)
-    if cacheable:
-        if entries is None:
-            entries = _CACHE.setdefault(configuration, OrderedDict())
-        entries[key] = problem
-        while len(entries) > CACHE_SIZE:
-            entries.popitem(last=False)
+    _CACHE.put(configuration, key, problem)
     return problem
 
 

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from mink.tasks import BaseTask
 
-from .._errors import InvalidInput, InvalidState
+from .._errors import InvalidInput, InvalidState, InvalidTarget
 
 QUAT_MIN_NORM = 1e-9
 """A free- or ball-joint quaternion with a smaller norm encodes no rotation: refused."""
@@ -239,3 +239,59 @@ def stuck_tolerance(value: Any) -> tuple[float, float]:
         nonnegative("stuck_tolerance position", pos),
         nonnegative("stuck_tolerance orientation", ori),
     )
+
+
+def positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """A finite number > 0 (>= 0 with ``allow_zero``)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInput(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InvalidInput(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+    return v
+
+
+def float_array(label: str, value: Any, exc: type[InvalidInput]) -> np.ndarray:
+    """A float copy of ``value`` (any shape); ``exc`` for a non-numeric one."""
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{label} must be numeric, got {type(value).__name__}")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise exc(f"{label} must be numeric, got {value!r}") from err
+    return arr
+
+
+def first_non_finite(arr: np.ndarray) -> int | None:
+    """The flat index of the first non-finite entry of ``arr``, or None."""
+    bad = np.flatnonzero(~np.isfinite(arr.ravel()))
+    return int(bad[0]) if bad.size else None
+
+
+def target_vector(name: str, value: Any, size: int, what: str) -> np.ndarray:
+    """Frame ``name``'s target part ``what`` as a finite float vector of shape (size,)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise InvalidTarget(f"target of frame {name!r}: {what} is not numeric ({err})") from None
+    if arr.shape != (size,):
+        raise InvalidTarget(
+            f"target of frame {name!r}: {what} has shape {arr.shape}, expected ({size},)"
+        )
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise InvalidTarget(
+            f"target of frame {name!r}: {what} has a non-finite entry at index {int(bad[0])} "
+            f"({arr[bad[0]]})"
+        )
+    return arr
+
+
+def unit_quaternion(name: str, wxyz: Any) -> np.ndarray:
+    """Frame ``name``'s target quaternion (w, x, y, z), normalized."""
+    quat = target_vector(name, wxyz, 4, "quaternion (w, x, y, z)")
+    norm = float(np.linalg.norm(quat))
+    if norm < QUAT_MIN_NORM:
+        raise InvalidTarget(f"target of frame {name!r}: quaternion norm {norm:g} < 1e-9")
+    return quat / norm

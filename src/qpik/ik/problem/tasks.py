@@ -33,11 +33,10 @@ import numpy.typing as npt
 
 from ..._errors import InvalidInput, InvalidTarget
 from ...model.frames import kind_info
+from .. import inputs
 
 _log = logging.getLogger("qpik")
 
-QUAT_MIN_NORM = 1e-9
-"""Quaternions with a smaller norm are rejected (they encode no rotation)."""
 QUAT_UNIT_TOL = 1e-3
 """A quaternion whose norm differs from 1 by more than this is reported when normalized."""
 ROTATION_TOL = 1e-6
@@ -54,32 +53,17 @@ _POSE_LABELS = ("qw", "qx", "qy", "qz", "x", "y", "z")
 # --------------------------------------------------------------------------- helpers
 
 
-def _as_float_array(label: str, value: Any, exc: type[InvalidInput]) -> np.ndarray:
-    if isinstance(value, (str, bytes)):
-        raise TypeError(f"{label} must be numeric, got {type(value).__name__}")
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise exc(f"{label} must be numeric, got {value!r}") from err
-    return arr
-
-
-def _first_non_finite(arr: np.ndarray) -> int | None:
-    bad = np.flatnonzero(~np.isfinite(arr.ravel()))
-    return int(bad[0]) if bad.size else None
-
-
 def _check_frame_name(owner: str, what: str, name: Any) -> None:
     if isinstance(name, bool) or not isinstance(name, (str, int, np.integer)):
         raise TypeError(f"{owner}: {what} must be a str or an int id, got {type(name).__name__}")
 
 
 def _check_cost(owner: str, name: str, value: Any, sizes: tuple[int, ...]) -> np.ndarray:
-    arr = np.atleast_1d(_as_float_array(f"{owner}: {name}", value, InvalidInput))
+    arr = np.atleast_1d(inputs.float_array(f"{owner}: {name}", value, InvalidInput))
     if arr.ndim != 1 or arr.shape[0] not in sizes:
         expected = " or ".join(f"({s},)" for s in sizes)
         raise InvalidInput(f"{owner}: {name} has shape {arr.shape}, expected {expected}")
-    i = _first_non_finite(arr)
+    i = inputs.first_non_finite(arr)
     if i is not None:
         raise InvalidInput(f"{owner}: {name}[{i}] = {arr[i]} is not finite")
     if np.any(arr < 0.0):
@@ -108,7 +92,7 @@ def _check_lm_damping(owner: str, value: Any) -> float:
 
 def _rotation_to_wxyz(owner: str, label: str, R: np.ndarray) -> np.ndarray:
     """Quaternion (4,) of an orthonormal, right-handed 3x3 matrix; raise otherwise."""
-    i = _first_non_finite(R)
+    i = inputs.first_non_finite(R)
     if i is not None:
         r, c = divmod(i, 3)
         raise InvalidTarget(f"{owner}: {label}[{r}, {c}] = {R[r, c]} is not finite")
@@ -165,7 +149,7 @@ class _Validated:
         """``quat`` normalized; raise for a zero one, report a far-from-unit one."""
         owner = type(self).__name__
         norm = float(np.linalg.norm(quat))
-        if norm < QUAT_MIN_NORM:
+        if norm < inputs.QUAT_MIN_NORM:
             raise InvalidTarget(f"{owner}: {label} quaternion norm {norm!r} < 1e-9")
         if abs(norm - 1.0) > QUAT_UNIT_TOL:
             if self.strict:
@@ -190,16 +174,16 @@ def _parse_pose(owner: str, value: Any) -> np.ndarray:
     if isinstance(value, mink.SE3):
         arr = np.array(value.wxyz_xyz, dtype=float)
     else:
-        arr = _as_float_array(f"{owner}: target", value, InvalidTarget)
+        arr = inputs.float_array(f"{owner}: target", value, InvalidTarget)
     if arr.shape == (7,):
-        i = _first_non_finite(arr)
+        i = inputs.first_non_finite(arr)
         if i is not None:
             raise InvalidTarget(
                 f"{owner}: target wxyz_xyz[{i}] ({_POSE_LABELS[i]}) = {arr[i]} is not finite"
             )
         return arr
     if arr.shape == (4, 4):
-        i = _first_non_finite(arr)
+        i = inputs.first_non_finite(arr)
         if i is not None:
             r, c = divmod(i, 4)
             raise InvalidTarget(f"{owner}: target matrix[{r}, {c}] = {arr[r, c]} is not finite")
@@ -251,18 +235,18 @@ def _pose_target(
             else np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         )
         if position is not None:
-            p = _as_float_array(f"{owner}: position", position, InvalidTarget)
+            p = inputs.float_array(f"{owner}: position", position, InvalidTarget)
             if p.shape != (3,):
                 raise InvalidTarget(f"{owner}: position has shape {p.shape}, expected (3,)")
-            i = _first_non_finite(p)
+            i = inputs.first_non_finite(p)
             if i is not None:
                 raise InvalidTarget(f"{owner}: target position[{i}] = {p[i]} is not finite")
             pose[4:] = p
         if wxyz is not None:
-            w = _as_float_array(f"{owner}: wxyz", wxyz, InvalidTarget)
+            w = inputs.float_array(f"{owner}: wxyz", wxyz, InvalidTarget)
             if w.shape != (4,):
                 raise InvalidTarget(f"{owner}: wxyz has shape {w.shape}, expected (4,)")
-            i = _first_non_finite(w)
+            i = inputs.first_non_finite(w)
             if i is not None:
                 raise InvalidTarget(f"{owner}: target wxyz[{i}] = {w[i]} is not finite")
             pose[:4] = w
@@ -270,7 +254,7 @@ def _pose_target(
             R = (
                 np.array(rotation.as_matrix(), dtype=float)
                 if isinstance(rotation, mink.SO3)
-                else _as_float_array(f"{owner}: rotation", rotation, InvalidTarget)
+                else inputs.float_array(f"{owner}: rotation", rotation, InvalidTarget)
             )
             if R.shape != (3, 3):
                 raise InvalidTarget(f"{owner}: rotation has shape {R.shape}, expected (3, 3)")
@@ -451,10 +435,10 @@ class ComTask(_Validated, mink.ComTask):
             InvalidTarget: Wrong shape or non-finite entries; the previous target is kept.
         """
         owner = type(self).__name__
-        arr = _as_float_array(f"{owner}: target", target_com, InvalidTarget)
+        arr = inputs.float_array(f"{owner}: target", target_com, InvalidTarget)
         if arr.shape != (3,):
             raise InvalidTarget(f"{owner}: target has shape {arr.shape}, expected (3,)")
-        i = _first_non_finite(arr)
+        i = inputs.first_non_finite(arr)
         if i is not None:
             raise InvalidTarget(f"{owner}: target[{i}] = {arr[i]} is not finite")
         super().set_target(arr)
@@ -521,7 +505,7 @@ class PostureTask(_Validated, mink.PostureTask):
         """
         owner = type(self).__name__
         model = self._model_ref
-        arr = _as_float_array(f"{owner}: target", target_q, InvalidTarget)
+        arr = inputs.float_array(f"{owner}: target", target_q, InvalidTarget)
         if arr.shape != (model.nq,):
             hint = ""
             if model.nq != model.nv and arr.shape == (model.nv,):
@@ -529,7 +513,7 @@ class PostureTask(_Validated, mink.PostureTask):
             raise InvalidTarget(
                 f"{owner}: target has shape {arr.shape}, expected (nq={model.nq},){hint}"
             )
-        i = _first_non_finite(arr)
+        i = inputs.first_non_finite(arr)
         if i is not None:
             jid = int(np.searchsorted(model.jnt_qposadr, i, side="right") - 1)
             joint = model.joint(jid).name if jid >= 0 else ""

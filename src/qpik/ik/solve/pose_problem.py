@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from ..._errors import InvalidInput, InvalidState, did_you_mean
 from ...model.frames import KINDS
+from .. import inputs
 from ..backends.base import Backend
 from ..backends.registry import make_backend
 from .cache import ProblemCache
@@ -59,22 +60,6 @@ class Settings:
     stall_ratio: float
 
 
-def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInput(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise InvalidInput(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
-    return v
-
-
-def _count(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise InvalidInput(f"{name} must be an int >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def _method(value: Any) -> Method:
     try:
         return Method(getattr(value, "value", value))
@@ -110,19 +95,19 @@ def _settings(
     m = _method(method)
     if damping is None:
         damping = {Method.NR: 0.0, Method.DLS: 1e-4, Method.LM: 1e-6}[m]
-    ratio = _positive("stall_ratio", stall_ratio)
+    ratio = inputs.positive("stall_ratio", stall_ratio)
     if ratio > 1:
         raise InvalidInput(f"stall_ratio must be in (0, 1], got {stall_ratio!r}")
     return Settings(
         method=m,
-        position_tolerance=_positive("position_tolerance", position_tolerance),
-        orientation_tolerance=_positive("orientation_tolerance", orientation_tolerance),
-        max_iterations=_count("max_iterations", max_iterations, 1),
-        max_restarts=_count("max_restarts", max_restarts, 0),
-        time_limit=_positive("time_limit", time_limit),
-        damping=_positive("damping", damping, allow_zero=True),
-        lm_gain=_positive("lm_gain", lm_gain, allow_zero=True),
-        stall_window=_count("stall_window", stall_window, 1),
+        position_tolerance=inputs.positive("position_tolerance", position_tolerance),
+        orientation_tolerance=inputs.positive("orientation_tolerance", orientation_tolerance),
+        max_iterations=inputs.count("max_iterations", max_iterations, low=1),
+        max_restarts=inputs.count("max_restarts", max_restarts, low=0),
+        time_limit=inputs.positive("time_limit", time_limit),
+        damping=inputs.positive("damping", damping, allow_zero=True),
+        lm_gain=inputs.positive("lm_gain", lm_gain, allow_zero=True),
+        stall_window=inputs.count("stall_window", stall_window, low=1),
         stall_ratio=ratio,
     )
 

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from ..._errors import FrameNotFound, InvalidInput, InvalidTarget
 from ...model.frames import frame_names, kinds_named, resolve_frame
-from ..inputs import QUAT_MIN_NORM
+from .. import inputs
 
 FloatArray = NDArray[np.float64]
 
@@ -31,52 +31,26 @@ class Target:
     quat: FloatArray | None  # (4,) wxyz, unit
 
 
-def _as_vector(name: str, value: Any, size: int, what: str) -> FloatArray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise InvalidTarget(f"target of frame {name!r}: {what} is not numeric ({err})") from None
-    if arr.shape != (size,):
-        raise InvalidTarget(
-            f"target of frame {name!r}: {what} has shape {arr.shape}, expected ({size},)"
-        )
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise InvalidTarget(
-            f"target of frame {name!r}: {what} has a non-finite entry at index {int(bad[0])} "
-            f"({arr[bad[0]]})"
-        )
-    return arr
-
-
-def _unit_quat(name: str, wxyz: Any) -> FloatArray:
-    quat = _as_vector(name, wxyz, 4, "quaternion (w, x, y, z)")
-    norm = float(np.linalg.norm(quat))
-    if norm < QUAT_MIN_NORM:
-        raise InvalidTarget(f"target of frame {name!r}: quaternion norm {norm:g} < 1e-9")
-    return quat / norm
-
-
 def _split_target(name: str, target: Any, orientation_only: bool) -> tuple[Any, Any]:
     """(position or None, quaternion or None) of one user target."""
     if isinstance(target, mink.SE3):
         wxyz_xyz = np.asarray(target.wxyz_xyz, dtype=np.float64)
         if wxyz_xyz.shape == (7,) and np.isfinite(wxyz_xyz).all():  # the usual case, fast
             norm = mujoco.mju_norm(wxyz_xyz[:4])
-            if norm >= QUAT_MIN_NORM:
+            if norm >= inputs.QUAT_MIN_NORM:
                 return (None if orientation_only else wxyz_xyz[4:]), wxyz_xyz[:4] / norm
-        quat = _unit_quat(name, wxyz_xyz[:4])
+        quat = inputs.unit_quaternion(name, wxyz_xyz[:4])
         if orientation_only:
             return None, quat
-        return _as_vector(name, wxyz_xyz[4:], 3, "position"), quat
+        return inputs.target_vector(name, wxyz_xyz[4:], 3, "position"), quat
     if isinstance(target, mink.SO3):
-        return None, _unit_quat(name, target.wxyz)
+        return None, inputs.unit_quaternion(name, target.wxyz)
     if orientation_only:
         raise InvalidTarget(
             f"target of frame {name!r}: orientation_only needs a mink.SE3 or mink.SO3 target, "
             f"got {type(target).__name__}"
         )
-    return _as_vector(name, target, 3, "position"), None
+    return inputs.target_vector(name, target, 3, "position"), None
 
 
 def _frame_kind(model: mujoco.MjModel, name: Any) -> str:

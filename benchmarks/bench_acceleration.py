@@ -36,7 +36,8 @@ import mink
 import numpy as np
 
 import qpik
-from qpik.experiment.loop import Experiment, run_loop
+from qpik.experiment.experiment import Experiment
+from qpik.experiment.loop import run_loop
 from qpik.experiment.report.metrics import compute_metrics
 from qpik.experiment.specfile import load_spec
 

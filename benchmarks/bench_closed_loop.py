@@ -23,7 +23,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from qpik.experiment.loop import Experiment, run_loop
+from qpik.experiment.experiment import Experiment
+from qpik.experiment.loop import run_loop
 from qpik.experiment.report.metrics import compute_metrics
 from qpik.experiment.specfile import load_spec, shipped_specs
 

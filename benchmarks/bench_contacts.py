@@ -36,7 +36,7 @@ from typing import Any
 import mink
 import numpy as np
 
-from qpik.experiment.loop import Experiment
+from qpik.experiment.experiment import Experiment
 from qpik.experiment.specfile import load_spec, loads_spec, resolve_spec_path
 
 ROOT = Path(__file__).resolve().parent

@@ -141,7 +141,8 @@ def tick_times(
 def primary_error(name: str, channel: str) -> tuple[float, float]:
     """Largest error of ``channel`` after settling in the shipped spec ``name``: (strict
     as shipped, weighted: every ``priority`` removed)."""
-    from qpik.experiment.loop import Experiment, run_loop
+    from qpik.experiment.experiment import Experiment
+    from qpik.experiment.loop import run_loop
     from qpik.experiment.report import compute_metrics
     from qpik.experiment.specfile import shipped_specs
 

@@ -36,7 +36,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from _results import versions, write_section  # noqa: E402
 
-from qpik.experiment.loop import Experiment, run_loop  # noqa: E402
+from qpik.experiment.experiment import Experiment  # noqa: E402
+from qpik.experiment.loop import run_loop  # noqa: E402
 from qpik.experiment.specfile.reader import load_spec  # noqa: E402
 
 SPECS = ("panda_singularity", "ur5e_singularity")

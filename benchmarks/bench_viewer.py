@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from qpik.experiment.loop import Experiment
+from qpik.experiment.experiment import Experiment
 from qpik.experiment.specfile import load_spec
 from qpik.viewer import ControlSession, serve
 

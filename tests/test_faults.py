@@ -1731,14 +1731,14 @@ def _f49(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         with pytest.raises(qpik.SpecError, match=rf"at most {MAX_TICKS:,} ticks"):
             loads(text, source="tasks/x.toml")
     else:
-        from qpik.experiment import loop
+        from qpik.experiment import loop, recorder
 
         exp = qpik.Experiment(loads(_SPEC, source="tasks/x.toml"))
-        rec = loop._Recorder(exp, MAX_TICKS)
-        assert rec.capacity == loop._Recorder.CHUNK
+        rec = recorder.Recorder(exp, MAX_TICKS)
+        assert rec.capacity == recorder.Recorder.CHUNK
         ts = loop.run_loop(exp, 3)
         assert len(ts.t) == 3
-        small = loop._Recorder(exp, 2)
+        small = recorder.Recorder(exp, 2)
         for _ in range(5):  # more ticks than asked for still fit (growth)
             small.add(exp.tick())
         assert small.n == 5
@@ -1788,7 +1788,7 @@ def _f51(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         ):
             loads(text_with("1e-6"), source="tasks/x.toml")
     else:
-        from qpik.experiment import loop
+        from qpik.experiment import experiment as loop
 
         spec = loads(_shipped_text("panda_circle"), source="tasks/x.toml")
         spec = dataclasses.replace(spec, rate=1.0, physics=PhysicsSpec(timestep=None))

@@ -22,7 +22,7 @@ import pytest
 
 from qpik import cli
 from qpik._errors import InvalidInput, SpecError
-from qpik.experiment.loop import Experiment
+from qpik.experiment.experiment import Experiment
 from qpik.experiment.specfile import load_spec
 from qpik.viewer import ControlSession, ViewerServer, serve
 

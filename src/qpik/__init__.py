@@ -23,7 +23,7 @@ from ._errors import SpecError as SpecError
 from ._errors import StepFailed as StepFailed
 from ._status import Status as Status
 from ._version import __version__ as __version__
-from .experiment.loop import Experiment as Experiment
+from .experiment.experiment import Experiment as Experiment
 from .experiment.loop import run as run
 from .experiment.loop import validate as validate_spec
 from .experiment.report import RunResult as RunResult

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.experiment.loop import Experiment, run_loop
+from qpik.experiment.experiment import Experiment
+from qpik.experiment.loop import run_loop
 from qpik.experiment.report.metrics import command_derivatives, joint_limit_stats
 from qpik.experiment.specfile import load_spec
 

@@ -10,7 +10,7 @@ import pytest
 
 import qpik
 from paths import REPO, menagerie
-from qpik.experiment.loop import Experiment
+from qpik.experiment.experiment import Experiment
 from qpik.experiment.specfile import Mode, TaskType
 from qpik.ik.problem.support import SupportPolygonLimit
 

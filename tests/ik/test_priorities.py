@@ -420,7 +420,8 @@ def test_an_unmet_lower_level_is_not_stuck() -> None:
 
 
 def _spec_run(text: str) -> tuple[Any, dict[str, Any]]:
-    from qpik.experiment.loop import Experiment, run_loop
+    from qpik.experiment.experiment import Experiment
+    from qpik.experiment.loop import run_loop
     from qpik.experiment.report import compute_metrics
 
     spec = qpik.loads_spec(text, source="tasks/x.toml")

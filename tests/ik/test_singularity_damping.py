@@ -135,7 +135,8 @@ def test_every_frame_batch_is_damped() -> None:
 def test_closed_loop_through_the_boundary_stops_the_reversal() -> None:
     """The Panda driven out of reach: without the damping the command reverses sign at
     most ticks; with it, seldom (the spec's measured run is in benchmarks/RESULTS.md)."""
-    from qpik.experiment.loop import Experiment, run_loop
+    from qpik.experiment.experiment import Experiment
+    from qpik.experiment.loop import run_loop
     from qpik.experiment.specfile.reader import load_spec
 
     spec = dataclasses.replace(load_spec(REPO / "tasks" / "panda_singularity.toml"), duration=2.5)

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import InvalidInput, QpikError
-from ..experiment.loop import Experiment
+from ..experiment.experiment import Experiment
 from ..experiment.specfile import Mode, Spec, load_spec, spec_error
 from ._panels import Panels
 from ._scene import Scene

@@ -1,4 +1,4 @@
-"""The viewer's control side: one :class:`~qpik.experiment.loop.Experiment` ticked in its
+"""The viewer's control side: one :class:`~qpik.experiment.experiment.Experiment` ticked in its
 own thread at the spec's rate, publishing an immutable :class:`Snapshot` after each tick.
 
 Nothing here imports viser: the browser side (``_server.py``) only reads
@@ -23,7 +23,7 @@ import numpy as np
 
 from .._errors import QpikError
 from .._status import Status
-from ..experiment.loop import Experiment, TickRecord
+from ..experiment.experiment import Experiment, TickRecord
 from ..experiment.specfile import Mode, TaskType
 from ..ik.problem.contacts import Contact
 from ..ik.problem.support import SupportPolygonLimit

@@ -1,7 +1,7 @@
 """The balance probe: per tick, at the measured state, where the contacts are, how far
 the CoM (and its target) is inside the support polygon, and the floating base's height.
 
-Built by the :class:`~qpik.experiment.loop.Experiment` when its spec has contacts; the
+Built by the :class:`~qpik.experiment.experiment.Experiment` when its spec has contacts; the
 loop records its samples into a :class:`~qpik.experiment.report.balance.BalanceSeries`.
 """
 

@@ -1,0 +1,319 @@
+"""A spec made live (:class:`Experiment`): robot, tasks with their trajectories, limits,
+controller and plant, ticked one control period at a time (:class:`TickRecord`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import mink
+import mujoco
+import numpy as np
+from mink.tasks.task import BaseTask
+
+from .._errors import (
+    BackendConfigError,
+    BackendUnavailable,
+    QpikError,
+    SpecError,
+    did_you_mean,
+)
+from ..ik.control.controller import Controller
+from ..ik.problem.acceleration import AccelerationLimit
+from ..ik.problem.contacts import Contact
+from ..ik.problem.support import SupportPolygonLimit
+from ..model.robot import Robot
+from .build import (
+    TaskBinding,
+    build_limits,
+    build_support_limit,
+    build_tasks,
+    velocity_limits,
+)
+from .report import (
+    JointTable,
+)
+from .sim.plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
+from .sim.probe import BalanceProbe, BalanceSample
+from .specfile import (
+    Mode,
+    Spec,
+    TaskType,
+    check_against_model,
+    load_spec,
+    load_spec_robot,
+    resolve_solver,
+    spec_error,
+)
+from .specfile.schema import substeps_problem
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """What one tick of an :class:`Experiment` measured and did.
+
+    Attributes:
+        t: Time of the tick [s].
+        q: Configuration measured at the start of the tick, (nq,).
+        errors: Task errors at ``q`` against the targets of time ``t``, (C,).
+        result: The controller's :class:`qpik.StepResult`.
+        qvel: Measured velocity (physics) or None, (nv,).
+        balance: Balance figures at ``q`` (a spec with contacts), or None.
+    """
+
+    t: float
+    q: np.ndarray
+    errors: np.ndarray
+    result: Any
+    qvel: np.ndarray | None
+    balance: BalanceSample | None = None
+
+
+class Experiment:
+    """A spec made live: robot, tasks with their trajectories, limits, controller and plant.
+
+    ``Experiment`` is what :func:`run` ticks; use it directly to step a spec by hand (for
+    example to perturb the simulation between ticks)::
+
+        exp = qpik.Experiment(qpik.load_spec("panda_circle"), mode="physics")
+        record = exp.tick()
+        exp.plant.data.qpos[0] += 0.05   # push the simulated arm
+        exp.tick()                       # the controller has synced to the pushed state
+
+    The robot's MJCF is compiled once: the checks of the spec against the model, the
+    tasks, the limits and the controller share that model. Physics mode compiles the
+    robot's scene (``scene.xml``: the robot plus a floor, another file) once more for the
+    simulation; kinematic mode compiles the scene only if something renders it.
+
+    Args:
+        spec: A spec (or a path or shipped name, read with :func:`load_spec`).
+        mode: ``"kinematic"`` or ``"physics"``; None uses the spec's mode.
+        solver: QP backend overriding the spec's (any registered backend name).
+        robot: The spec's robot, already loaded (to share one compiled model between
+            experiments); default: loaded from ``spec.model``.
+
+    Raises:
+        SpecError: When the spec cannot be built (missing frames, a solver setting the
+            backend rejects, a mode the spec does not allow...).
+    """
+
+    def __init__(
+        self,
+        spec: Spec | str | Path,
+        *,
+        mode: Mode | str | None = None,
+        solver: str | None = None,
+        robot: Robot | None = None,
+    ) -> None:
+        if not isinstance(spec, Spec):
+            # Checked against the model below, on the one compiled robot.
+            spec = load_spec(spec, check_model=False)
+        self.mode = resolve_mode(spec, mode)
+        if solver is not None:
+            spec = with_solver(spec, solver)
+        self.robot = robot if robot is not None else load_spec_robot(spec)
+        model = self.robot.model
+        self.model = model
+        self.spec = spec = check_against_model(spec, model)
+        q0 = np.array(model.key(spec.keyframe).qpos if spec.keyframe else model.qpos0, dtype=float)
+        self.q0 = q0
+        self.scene: mujoco.MjModel | None = None
+        if self.mode is Mode.PHYSICS:
+            self.scene = self._physics_scene()
+            self.dt = self.scene.opt.timestep * max(1, round(spec.dt / self.scene.opt.timestep))
+        else:
+            self.dt = spec.dt
+        self._config = mink.Configuration(model, q0)
+        self._bindings = build_tasks(spec, self._config, dt=self.dt)
+        objectives: Any = [b.task for b in self._bindings if not b.spec.constraint]
+        priorities = [b.spec.priority for b in self._bindings if not b.spec.constraint]
+        if any(priorities):
+            objectives = _levels(spec, objectives, priorities)
+        constraints = [cast(mink.Task, b.task) for b in self._bindings if b.spec.constraint]
+        self.vmax = velocity_limits(spec, self.robot)
+        try:
+            self.controller = Controller(
+                self.robot,
+                tasks=objectives,
+                limits=[
+                    *build_limits(spec, self.robot, self.vmax),
+                    *build_support_limit(spec, [b.task for b in self._bindings]),
+                ],
+                constraints=constraints,
+                solver=spec.solver,
+                solver_settings=dict(spec.solver_settings) or None,
+                damping=spec.damping,
+                singularity_damping=spec.singularity_damping,
+                q0=q0,
+            )
+        except QpikError as err:
+            raise spec_error(spec, _error_key(err), str(err)) from None
+        acc = [lim for lim in self.controller.limits if isinstance(lim, AccelerationLimit)]
+        self.joints = JointTable.from_model(model, self.vmax, amax=acc[0].joints if acc else None)
+        self.channels = spec.channels
+        self.channel_levels: tuple[int, ...] = tuple(
+            -1 if t.constraint else t.priority for t in spec.tasks for _ in t.channels
+        )
+        """Priority level of each error channel's task (-1: an exact constraint)."""
+        if self.scene is not None:
+            self.plant: Plant = PhysicsPlant.from_robot(
+                self.robot,
+                q0,
+                dt=self.dt,
+                scene=self.scene,
+                gravity_compensation=spec.physics.gravity_compensation,
+                velocity_feedforward=spec.physics.velocity_feedforward,
+                supports=[t for t in self.tasks if isinstance(t, Contact)],
+            )
+        else:
+            self.plant = KinematicPlant(self.controller, scene=self._render_scene)
+        self.probe = _balance_probe(self)
+        """Balance figures per tick (a spec with contacts), or None."""
+        self.tick_count = 0
+
+    @property
+    def n_levels(self) -> int:
+        """Number of strict priority levels of the controller (1: one weighted level)."""
+        return max(self.controller.priorities, default=0) + 1
+
+    @property
+    def time(self) -> float:
+        """Time of the next tick [s]."""
+        return self.tick_count * self.dt
+
+    @property
+    def bindings(self) -> list[TaskBinding]:
+        """The tasks with their trajectories, in spec order (``hold`` / ``resume`` a target)."""
+        return self._bindings
+
+    @property
+    def tasks(self) -> list[BaseTask]:
+        """The tasks, in spec order (objectives and constraints)."""
+        return [b.task for b in self._bindings]
+
+    def n_ticks(self, duration: float | None = None) -> int:
+        """Ticks in ``duration`` [s] (default: the spec's)."""
+        d = self.spec.duration if duration is None else duration
+        return max(1, round(d / self.dt))
+
+    def tick(self) -> TickRecord:
+        """Run one control tick: measure, sync, set targets, record errors, step, command."""
+        t = self.time
+        q = self.plant.measure()
+        if self.plant.closed_loop:
+            self.controller.sync(q)
+        first = self.tick_count == 0
+        for b in self._bindings:
+            b.update(t, first=first)
+        self._config.update(q)
+        errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
+        result = self.controller.step(dt=self.dt)
+        # After the step, which computed the support polygon at q (the probe reuses it).
+        balance = None if self.probe is None else self.probe.sample(self._config)
+        self.plant.command(np.asarray(result.q), np.asarray(result.velocity))
+        self.tick_count += 1
+        return TickRecord(t, q, errors, result, self.plant.measured_velocity(), balance)
+
+    # -- construction helpers --------------------------------------------------------
+
+    def _render_scene(self) -> mujoco.MjModel | None:
+        """The robot's scene for rendering a kinematic run (None: render the robot)."""
+        try:
+            return robot_scene(self.robot)
+        except (QpikError, ValueError):
+            return None
+
+    def _physics_scene(self) -> mujoco.MjModel:
+        spec = self.spec
+        try:
+            scene = robot_scene(self.robot)
+        except (QpikError, ValueError) as err:
+            raise spec_error(spec, "model", f"cannot load the robot's scene: {err}") from None
+        if spec.physics.timestep is not None:
+            scene.opt.timestep = spec.physics.timestep
+        problem = substeps_problem(spec.dt, scene.opt.timestep)
+        if problem is not None:
+            if spec.physics.timestep is not None:
+                raise spec_error(spec, "physics.timestep", problem)
+            raise spec_error(spec, "run.rate", f"{problem} (the model's own time step)")
+        if spec.dt < scene.opt.timestep * 0.5:
+            raise spec_error(
+                spec,
+                "run.rate",
+                f"control period {spec.dt:g} s is shorter than the physics time step "
+                f"{scene.opt.timestep:g} s",
+            )
+        if not joint_actuators(self.robot, scene):
+            raise spec_error(
+                spec, "run.mode", "physics mode needs position actuators; the model has none"
+            )
+        return scene
+
+
+def _balance_probe(exp: Experiment) -> BalanceProbe | None:
+    """The balance probe of an experiment with contacts (None without)."""
+    pairs = [(b.spec.name, b.task) for b in exp._bindings if isinstance(b.task, Contact)]
+    if not pairs:
+        return None
+    support = next(
+        (lim for lim in exp.controller.limits if isinstance(lim, SupportPolygonLimit)), None
+    )
+    com = [b for b in exp._bindings if b.spec.type is TaskType.COM]
+    return BalanceProbe(
+        exp.model,
+        [n for n, _ in pairs],
+        [c for _, c in pairs],
+        support=support,
+        com_target=(lambda: com[0].reference) if com else None,
+        com_channels=[f"{b.spec.name}.{ch}" for b in com for ch in b.spec.type.channels],
+    )
+
+
+def _levels(spec: Spec, tasks: list[Any], priorities: list[int]) -> list[list[Any]]:
+    """The objectives as strict levels (``priority`` 0 first), gaps refused."""
+    top = max(priorities)
+    levels: list[list[Any]] = [[] for _ in range(top + 1)]
+    for task, p in zip(tasks, priorities, strict=True):
+        levels[p].append(task)
+    for k, level in enumerate(levels):
+        if not level:
+            raise spec_error(
+                spec,
+                "tasks",
+                f"priority {k} has no task but priority {top} has: number the levels 0, 1, "
+                f"... without gaps",
+            )
+    return levels
+
+
+def _error_key(err: Exception) -> str:
+    """The spec key a controller construction error is about."""
+    if isinstance(err, BackendUnavailable):
+        return "solver.name"
+    if isinstance(err, BackendConfigError):
+        return "solver.settings"
+    return ""
+
+
+def resolve_mode(spec: Spec, mode: Mode | str | None) -> Mode:
+    if mode is None:
+        return spec.mode
+    if isinstance(mode, str):
+        names = [m.value for m in Mode]
+        if mode not in names:
+            raise SpecError(
+                f"unknown mode {mode!r}{did_you_mean(mode, names)} (choose from {', '.join(names)})"
+            )
+        mode = Mode(mode)
+    return mode
+
+
+def with_solver(spec: Spec, solver: str) -> Spec:
+    name = resolve_solver(solver)
+    if name != spec.solver:
+        # Settings belong to the spec's backend; another backend starts from its defaults.
+        spec = dataclasses.replace(spec, solver=name, solver_settings={})
+    return spec

@@ -70,11 +70,11 @@ from .kinematics import analyze_jacobian as analyze_jacobian
 from .kinematics import dh_model as dh_model
 from .kinematics import load_dh_table as load_dh_table
 from .model.frames import FrameKind as FrameKind
-from .model.robot import FootInfo as FootInfo
+from .model.metadata import FootInfo as FootInfo
+from .model.metadata import RobotMetadata as RobotMetadata
 from .model.robot import FreeJoint as FreeJoint
 from .model.robot import LimitedJoint as LimitedJoint
 from .model.robot import Robot as Robot
-from .model.robot import RobotMetadata as RobotMetadata
 from .model.robot import load_model as load_model
 from .model.robot import load_robot as load_robot
 from .model.robot import model_fingerprint as model_fingerprint

@@ -5,7 +5,7 @@ the whole tick in one native call) -> solve and check (the graded fallback,
 :mod:`qpik.ik.control.recovery`, takes over when the fast path fails) -> strict levels
 (:mod:`qpik.ik.control.hierarchy`) -> integrate (:mod:`qpik.ik.control.commit`) ->
 report (the ledger across ticks, :mod:`qpik.ik.control.ledger`). One
-:class:`~qpik.ik.control.ledger.TickRecord` carries a tick's facts between the stages.
+:class:`~qpik.ik.control.ledger.TickState` carries a tick's facts between the stages.
 Runtime faults (infeasible QP, backend failure, non-finite or out-of-bounds solution)
 are returned as a :class:`~qpik.Status` with a zero velocity and the configuration left
 unchanged; programming errors raise at construction or in the setter.
@@ -37,7 +37,7 @@ from ..qp.kernels import Outcome
 from .binding import Binding
 from .commit import NONFINITE_STEP, Commit
 from .hierarchy import Hierarchy, LevelOutcome
-from .ledger import Ledger, TickClock, TickRecord, outcomes
+from .ledger import Ledger, TickClock, TickState, outcomes
 from .recovery import Recovery
 from .result import _NO_INFO, StepResult
 from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
@@ -209,7 +209,7 @@ class Controller:
             strict=self.strict,
         )
         self._stall = StallJudge(self.tasks, self.priorities, self.stuck_tolerance)
-        self._tick = TickRecord()
+        self._tick = TickState()
         self._levels_out: LevelOutcome | None = None
         # 1: the strict levels' native call integrates q too (nothing needed after it).
         self._commit_levels = float(not self._commit.clamp_needed and not self._commit.neq)
@@ -360,7 +360,7 @@ class Controller:
             self._lower_levels(levels, qp, tick)  # in the freedom the higher levels leave
         return self._integrate(qp, tick)
 
-    def _all_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickRecord) -> bool:
+    def _all_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickState) -> bool:
         """Strict levels all in one native call if it can (then ``_levels_out`` is set):
         True when that call also integrated q (as the one-call tick does). Otherwise,
         or where it stops, level 0 is solved on the general path."""
@@ -372,7 +372,7 @@ class Controller:
         tick.solved(out.velocity, -1.0, out.solve_time, out.iterations, self.solver)
         return out.committed
 
-    def _lower_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickRecord) -> None:
+    def _lower_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickState) -> None:
         """The levels below 0, each in the freedom the higher ones leave."""
         assert tick.v is not None
         self._levels_out = out = hierarchy.solve_lower(qp, tick.v)
@@ -380,7 +380,7 @@ class Controller:
         spent, iters = tick.solve_time + out.solve_time, tick.iterations + out.iterations
         tick.solved(out.velocity, -1.0, spent, iters, tick.backend)
 
-    def _assemble(self, qp: Assembler, tick: TickRecord) -> int:
+    def _assemble(self, qp: Assembler, tick: TickState) -> int:
         """The one native call (assembly, solve, check, integration, kinematics) on the
         one-call path, else the assembly alone. Returns the native call's outcome
         (``Outcome.COMMITTED``: q and its kinematics are the new ones), or -1."""
@@ -410,7 +410,7 @@ class Controller:
             ) from err
         return -1
 
-    def _solve(self, qp: Assembler, tick: TickRecord) -> StepResult | None:
+    def _solve(self, qp: Assembler, tick: TickState) -> StepResult | None:
         """The command into ``tick``: the primary backend's answer on the fast path (no
         joint out of range, no exact constraints), else the graded fallback's; None, or
         the hold when there is no command."""
@@ -428,7 +428,7 @@ class Controller:
         tick.solved(rec.velocity, -1.0, rec.solve_time, rec.iterations, rec.backend)
         return None
 
-    def _integrate(self, qp: Assembler, tick: TickRecord) -> StepResult:
+    def _integrate(self, qp: Assembler, tick: TickState) -> StepResult:
         """Commit the tick's command (all or nothing, :class:`Commit`) and report."""
         q_prev = self._q_good
         assert tick.v is not None
@@ -437,7 +437,7 @@ class Controller:
             return self._hold(tick, *failure, keep_solve=True)
         return self._advanced(qp, tick, q_prev)
 
-    def _advanced(self, qp: Assembler, tick: TickRecord, q_prev: np.ndarray) -> StepResult:
+    def _advanced(self, qp: Assembler, tick: TickState, q_prev: np.ndarray) -> StepResult:
         """After the configuration advanced (q and its kinematics are the new ones): stall
         detection and the report; rolled back to ``q_prev`` on any exception (a strict
         controller that raises here commits nothing)."""
@@ -458,7 +458,7 @@ class Controller:
             self._commit.rollback(q_prev)
             raise
 
-    def _hold_non_finite(self, qp: Assembler, tick: TickRecord) -> StepResult:
+    def _hold_non_finite(self, qp: Assembler, tick: TickState) -> StepResult:
         """Hold on a non-finite QP; restore a corrupted configuration."""
         source = qp.describe_non_finite()
         if not math.isfinite(self._data.qpos.dot(self._data.qpos)):
@@ -467,7 +467,7 @@ class Controller:
         return self._hold(tick, Status.INVALID_STATE, f"the QP has non-finite entries: {source}")
 
     def _hold(
-        self, tick: TickRecord, status: Status, message: str, *, keep_solve: bool = False
+        self, tick: TickState, status: Status, message: str, *, keep_solve: bool = False
     ) -> StepResult:
         """Hold: zero velocity, q unchanged; count the failure (and latch). The solve's
         time and iterations stay in the record when it ran (``keep_solve``, or a
@@ -491,7 +491,7 @@ class Controller:
         return self._report(tick, message, self._binding.qp.error_spec())
 
     def _report(
-        self, tick: TickRecord, message: str, errors: tuple[slice | np.ndarray, ...]
+        self, tick: TickState, message: str, errors: tuple[slice | np.ndarray, ...]
     ) -> StepResult:
         """The tick's StepResult (``tick.v`` None: the tick held); the overrun, the
         status log and strict mode."""

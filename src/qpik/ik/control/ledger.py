@@ -1,6 +1,6 @@
 """What a controller remembers from tick to tick, and the record of one tick.
 
-:class:`TickRecord` carries one tick's facts from stage to stage (its period, its clock,
+:class:`TickState` carries one tick's facts from stage to stage (its period, its clock,
 the command, the status, the solve's time and iterations, the backend, the fallback's
 outcome): one object per controller, rewritten by each tick. :class:`Ledger` keeps what
 outlives a tick: consecutive failures and the latch, the stall count, overruns, the
@@ -22,12 +22,12 @@ from .hierarchy import LevelOutcome
 from .recovery import Recovered
 from .stall import StallJudge
 
-__all__ = ["Ledger", "TickClock", "TickRecord", "outcomes"]
+__all__ = ["Ledger", "TickClock", "TickState", "outcomes"]
 
 _log = logging.getLogger("qpik")
 
 
-class TickRecord:
+class TickState:
     """One tick's facts, handed from stage to stage.
 
     Attributes:

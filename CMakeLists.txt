@@ -53,6 +53,8 @@ nanobind_add_module(_native NB_STATIC
   src/native/mj.cpp
   src/native/qp.cpp
   src/native/tick.cpp
+  src/native/layout.cpp
+  src/native/bind_kernels.cpp
   src/native/collision.cpp
   src/native/hierarchy.cpp)
 target_include_directories(_native PRIVATE "${QPIK_MUJOCO_DIR}/include" src/native)

@@ -31,7 +31,9 @@
 
 #include "args.hpp"
 #include "mj.hpp"
+#include "numeric.hpp"
 #include "qp.hpp"
+#include "tick.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -45,13 +47,8 @@ using args::CArr;
 using args::CIdx;
 using args::expect;
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
-
-inline double dot(const double* a, const double* b, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) s += a[i] * b[i];
-  return s;
-}
+using num::dot;
+using num::kInf;
 
 // The inputs of one solve (the assembled workspace's arrays), checked by the binding.
 struct In {
@@ -67,11 +64,13 @@ struct In {
   double bound_tol, tol2;
 };
 
-// What a solve did. code 0: every level solved (or decided); 2: level `level`'s QP failed
-// with `qp_status`; 3: its answer failed the check `check` (1 bounds, 2 inequality rows, 3
-// equality rows) by `excess`.
+// What a solve did. code (an Outcome, tick.hpp) 0 kCommitted: every level solved (or
+// decided); 2 kNotSolved: level `level`'s QP failed with `qp_status`; 3 kCheckFailed: its
+// answer failed the check `check` (1 bounds, 2 inequality rows, 3 equality rows) by
+// `excess`.
 struct Out {
-  int code = 0, level = -1, qp_status = 0, iterations = 0, check = 0, solved = 0;
+  Outcome code = Outcome::kCommitted;
+  int level = -1, qp_status = 0, iterations = 0, check = 0, solved = 0;
   double excess = 0.0, solve_time = 0.0;
 };
 
@@ -130,14 +129,14 @@ class Levels {
                                             Aeq, beq, peq, x_.data());
       out.iterations += qp.iterations();
       if (st != QPStatus::kSolved) {
-        out.code = 2;
+        out.code = Outcome::kNotSolved;
         out.level = k;
         out.qp_status = static_cast<int>(st);
         out.excess = qp.violation();
         break;
       }
       if (!check(in, Aeq, beq, peq, out)) {
-        out.code = 3;
+        out.code = Outcome::kCheckFailed;
         out.level = k;
         break;
       }
@@ -412,9 +411,7 @@ bool commit(BoundLevels& self, double dt) {
   const size_t nq = static_cast<size_t>(self.m->nq);
   std::memcpy(self.q_old.data(), self.d->qpos, nq * sizeof(double));
   api.integrate_pos(self.m, self.d->qpos, self.v, dt);
-  double qq = 0.0;
-  for (size_t i = 0; i < nq; ++i) qq += self.d->qpos[i] * self.d->qpos[i];
-  if (!(qq < kInf)) {
+  if (!num::norm2_finite(self.d->qpos, nq)) {
     std::memcpy(self.d->qpos, self.q_old.data(), nq * sizeof(double));
     return false;
   }
@@ -437,7 +434,7 @@ nb::tuple levels_run(BoundLevels& self, double mu, int start, double bound_tol, 
   {
     nb::gil_scoped_release release;
     out = self.levels.solve(in, start, self.v, self.residuals);
-    if (out.code == 0 && dt > 0.0) committed = commit(self, dt);
+    if (out.code == Outcome::kCommitted && dt > 0.0) committed = commit(self, dt);
   }
   return nb::make_tuple(out.code, out.level, out.qp_status, out.iterations, out.solve_time,
                         out.check, out.excess, committed);
@@ -481,9 +478,10 @@ void bind_hierarchy(nb::module_& m) {
       .def("run", &levels_run, "mu"_a, "start"_a, "bound_tol"_a, "dt"_a = 0.0,
            "The priority levels from `start` (v holding level start-1's command when start "
            "> 0) into v, every level's residual |F_k v + r_k| into residuals. Returns "
-           "(code, level, qp_status, iterations, solve_time [s], check, excess): code 0 "
-           "every level solved or decided; 2 level `level`'s QP failed with qp_status "
-           "(excess: the violation that proved infeasibility); 3 its answer failed check "
+           "(outcome, level, qp_status, iterations, solve_time [s], check, excess): outcome "
+           "an Outcome: COMMITTED every level solved or decided; NOT_SOLVED level `level`'s "
+           "QP failed with qp_status (excess: the violation that proved infeasibility); "
+           "CHECK_FAILED its answer failed check "
            "(1 bounds, 2 rows, 3 equalities) by excess, committed). On failure v holds "
            "the level above's command. With dt > 0 (after bind_model), when every level "
            "solved: q integrated by v dt and its kinematics updated (committed True; "

@@ -3,7 +3,9 @@
 // * kinematics(): mj_kinematics + mj_comPos + frame Jacobians through MuJoCo's C API, on
 //   the mujoco package's own MjModel/MjData (same libmujoco, bound at import).
 // * DenseQP: an exact dense QP solver (Goldfarb-Idnani), preallocated workspace.
-// * SE(3) operations of mink's frame task, and frame_rows (the frame-task rows).
+// * the tick (Tick, Outcome: tick.cpp), the free kernels (bind_kernels.cpp: assemble,
+//   frame_rows, the SE(3) operations of mink's frame task, ...), the priority levels
+//   (hierarchy.cpp), the collision rows (collision.cpp) and solve_pose's search (pose.cpp).
 //
 // Arrays are taken without conversion (float64 / int64, C-contiguous, CPU): a wrong dtype
 // or layout is a TypeError from nanobind, a wrong shape a ValueError from here.
@@ -22,7 +24,6 @@
 #include "kernels.hpp"
 #include "mj.hpp"
 #include "qp.hpp"
-#include "se3.hpp"
 #include "tick.hpp"
 
 namespace nb = nanobind;
@@ -111,61 +112,6 @@ int qp_solve(qpik::DenseQP& qp, CArr H, CArr c, CArr lb, CArr ub, CArr G, CArr h
                                    x.data()));
 }
 
-// --- SE(3) -------------------------------------------------------------------------------
-
-void frame_rows_check(int64_t nf, int64_t nv, const CArr& xmat, const CArr& xpos,
-                      const CIdx& ids, const CArr& targets, const CArr& jac, const CArr& cost,
-                      const CArr& gain_lm, const Arr& W, const Arr& r, const Arr& E) {
-  expect(xmat, "xmat", {-1, 9});
-  expect(xpos, "xpos", {static_cast<int64_t>(xmat.shape(0)), 3});
-  expect(targets, "targets", {nf, 7});
-  expect(jac, "jac", {nf, 6, nv});
-  expect(cost, "cost", {nf, 6});
-  expect(gain_lm, "gain_lm", {nf, 2});
-  expect(W, "W", {6 * nf, nv});
-  expect(r, "r", {6 * nf});
-  expect(E, "E", {nf, 6});
-  const int64_t nobj = static_cast<int64_t>(xmat.shape(0));
-  for (int64_t f = 0; f < nf; ++f) {
-    if (ids.data()[f] < 0 || ids.data()[f] >= nobj)
-      throw nb::value_error(("ids[" + std::to_string(f) + "] out of range").c_str());
-  }
-}
-
-// Rows of nf frame tasks (mink's FrameTask) in velocity units; see kernels.frame_rows.
-double frame_rows(CArr xmat, CArr xpos, CIdx ids, CArr targets, CArr jac, CArr cost,
-                  CArr gain_lm, double scale, Arr W, Arr r, Arr E) {
-  const int64_t nf = static_cast<int64_t>(ids.shape(0));
-  const int64_t nv = jac.ndim() == 3 ? static_cast<int64_t>(jac.shape(2)) : -1;
-  frame_rows_check(nf, nv, xmat, xpos, ids, targets, jac, cost, gain_lm, W, r, E);
-  std::vector<double> jb(6 * static_cast<size_t>(nv > 0 ? nv : 1));
-  return qpik::kern::frame_rows(xmat.data(), xpos.data(), ids.data(), nf, targets.data(),
-                                jac.data(), cost.data(), gain_lm.data(), scale, W.data(),
-                                r.data(), E.data(), nv, jb.data());
-}
-
-void se3_ops(CArr xmat, CArr xpos, CArr target, Arr pose, Arr err, Arr jl) {
-  expect(xmat, "xmat", {9});
-  expect(xpos, "xpos", {3});
-  expect(target, "target", {7});
-  expect(pose, "pose", {7});
-  expect(err, "err", {6});
-  expect(jl, "jl", {6, 6});
-  double* P = pose.data();
-  qpik::se3::mat_to_quat(xmat.data(), P);
-  for (int i = 0; i < 3; ++i) P[4 + i] = xpos.data()[i];
-  double tmp[7];
-  qpik::se3::inverse_multiply(P, target.data(), tmp);
-  qpik::se3::log(tmp, err.data());
-  qpik::se3::inverse_multiply(target.data(), P, tmp);
-  qpik::se3::jlog(tmp, jl.data());
-}
-
-void copy3(const double in[3][3], double* out) {
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) out[3 * i + j] = in[i][j];
-}
-
 }  // namespace
 
 NB_MODULE(_native, mod) {
@@ -252,67 +198,7 @@ NB_MODULE(_native, mod) {
   mod.def("status_name", [](int s) { return qpik::status_name(static_cast<qpik::QPStatus>(s)); });
 
   qpik::bind_tick(mod);
+  qpik::bind_kernels(mod);
   qpik::bind_collision(mod);
   qpik::bind_hierarchy(mod);
-
-  mod.def("frame_rows", &frame_rows, "xmat"_a.noconvert(), "xpos"_a.noconvert(),
-          "ids"_a.noconvert(), "targets"_a.noconvert(), "jac"_a.noconvert(),
-          "cost"_a.noconvert(), "gain_lm"_a.noconvert(), "scale"_a, "W"_a.noconvert(),
-          "r"_a.noconvert(), "E"_a.noconvert());
-  mod.def("se3_ops", &se3_ops, "xmat"_a.noconvert(), "xpos"_a.noconvert(),
-          "target"_a.noconvert(), "pose"_a.noconvert(), "err"_a.noconvert(),
-          "jl"_a.noconvert());
-  mod.def(
-      "se3_log",
-      [](CArr T, Arr out) {
-        expect(T, "T", {7});
-        expect(out, "out", {6});
-        qpik::se3::log(T.data(), out.data());
-      },
-      "T"_a.noconvert(), "out"_a.noconvert());
-  mod.def(
-      "se3_jlog",
-      [](CArr T, Arr out) {
-        expect(T, "T", {7});
-        expect(out, "out", {6, 6});
-        qpik::se3::jlog(T.data(), out.data());
-      },
-      "T"_a.noconvert(), "out"_a.noconvert());
-  mod.def(
-      "se3_inverse_multiply",
-      [](CArr a, CArr b, Arr out) {
-        expect(a, "a", {7});
-        expect(b, "b", {7});
-        expect(out, "out", {7});
-        qpik::se3::inverse_multiply(a.data(), b.data(), out.data());
-      },
-      "a"_a.noconvert(), "b"_a.noconvert(), "out"_a.noconvert());
-  mod.def(
-      "mat_to_quat",
-      [](CArr R, Arr out) {
-        expect(R, "R", {9});
-        expect(out, "out", {4});
-        qpik::se3::mat_to_quat(R.data(), out.data());
-      },
-      "R"_a.noconvert(), "out"_a.noconvert());
-  mod.def(
-      "so3_ljacinv",
-      [](CArr w, Arr out) {
-        expect(w, "omega", {3});
-        expect(out, "out", {3, 3});
-        double M[3][3];
-        qpik::se3::ljacinv(w.data()[0], w.data()[1], w.data()[2], M);
-        copy3(M, out.data());
-      },
-      "omega"_a.noconvert(), "out"_a.noconvert());
-  mod.def(
-      "se3_q_matrix",
-      [](CArr c, Arr out) {
-        expect(c, "c", {6});
-        expect(out, "out", {3, 3});
-        double M[3][3];
-        qpik::se3::q_matrix(c.data(), M);
-        copy3(M, out.data());
-      },
-      "c"_a.noconvert(), "out"_a.noconvert());
 }

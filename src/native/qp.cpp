@@ -4,41 +4,16 @@
 #include <cmath>
 #include <limits>
 
+#include "numeric.hpp"
+
 namespace qpik {
 
 namespace {
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using num::kInf;
 constexpr double kEps = std::numeric_limits<double>::epsilon();
 
-// A contiguous dot product with four partial sums (independent add chains; the rounding
-// differs from a left-to-right sum by a few ulps, deterministic for a given n).
-inline double dot(const double* a, const double* b, int n) {
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  int i = 0;
-  for (; i + 4 <= n; i += 4) {
-    s0 += a[i] * b[i];
-    s1 += a[i + 1] * b[i + 1];
-    s2 += a[i + 2] * b[i + 2];
-    s3 += a[i + 3] * b[i + 3];
-  }
-  for (; i < n; ++i) s0 += a[i] * b[i];
-  return (s0 + s1) + (s2 + s3);
-}
-
-// v * 0 is 0 for every finite v and NaN for inf or NaN: four independent sums, no branch.
-inline bool finite_all(const double* v, std::size_t len) {
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  std::size_t i = 0;
-  for (; i + 4 <= len; i += 4) {
-    s0 += v[i] * 0.0;
-    s1 += v[i + 1] * 0.0;
-    s2 += v[i + 2] * 0.0;
-    s3 += v[i + 3] * 0.0;
-  }
-  for (; i < len; ++i) s0 += v[i] * 0.0;
-  const double s = (s0 + s1) + (s2 + s3);
-  return s == s;
-}
+using num::dot;
+using num::finite_all;
 }  // namespace
 
 const char* status_name(QPStatus s) {

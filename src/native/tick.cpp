@@ -1,21 +1,26 @@
-// Bindings of the tick's kernels (kernels.hpp): every shape, layout offset and index is
-// checked here, before a kernel reads or writes anything (ValueError); dtypes and
-// contiguity are checked by nanobind (TypeError, arrays are never converted).
+// qpik._native.Tick: the usual tick in one call (Jacobians, assembly, the constraints'
+// rows, solve, check, integration, the next kinematics) on the mjData it was built with,
+// and qpik._native.Outcome, what a step did. The layout checks are layout.cpp's, the
+// arithmetic kernels.hpp's and constraints.hpp's.
 #include "tick.hpp"
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "args.hpp"
 #include "constraints.hpp"
 #include "kernels.hpp"
+#include "layout.hpp"
 #include "mj.hpp"
+#include "numeric.hpp"
 #include "qp.hpp"
 
 namespace nb = nanobind;
@@ -29,131 +34,6 @@ using args::CIdx;
 using args::expect;
 
 namespace {
-
-using Idx = nb::ndarray<int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-
-[[noreturn]] void bad(const std::string& msg) { throw nb::value_error(msg.c_str()); }
-
-int64_t len(const CArr& a) { return a.ndim() == 0 ? 1 : static_cast<int64_t>(a.shape(0)); }
-
-void check_indices(const int64_t* idx, int64_t n, int64_t lo, int64_t hi, const char* name) {
-  for (int64_t i = 0; i < n; ++i)
-    if (idx[i] < lo || idx[i] >= hi)
-      bad(std::string(name) + "[" + std::to_string(i) + "] = " + std::to_string(idx[i]) +
-          " out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + ")");
-}
-
-// 6 x nv scratch for frame_rows: on the stack for small nv.
-struct Scratch {
-  double stack[6 * 64];
-  std::vector<double> heap;
-  double* get(int64_t nv) {
-    if (nv <= 64) return stack;
-    heap.resize(6 * static_cast<size_t>(nv));
-    return heap.data();
-  }
-};
-
-// Validated view of the workspace's layout (see qpik/ik/qp/workspace.py).
-struct Layout {
-  int64_t nv, k, nb, nf, mode, nfree, ncom, comrow;
-  const int64_t* lay;
-};
-
-Layout check_layout(const Arr& ws, const CIdx& iw, const CIdx& lay) {
-  if (static_cast<int64_t>(lay.shape(0)) != L_SIZE)
-    bad("lay has " + std::to_string(lay.shape(0)) + " slots, expected " +
-        std::to_string(L_SIZE) + " (qpik/ik/qp/workspace.py and src/native/tick.hpp disagree)");
-  if (ws.ndim() != 1) bad("ws must be 1-D");
-  const int64_t* L = lay.data();
-  Layout o{L[L_NV], L[L_K], L[L_NB], L[L_NF], L[L_MODE], L[L_NFREE], L[L_NCOM], L[L_COMROW], L};
-  if (o.nv < 1 || o.k < 0 || o.nf < 0 || o.nfree < 0 || o.nb < o.nv)
-    bad("lay: bad counts (nv=" + std::to_string(o.nv) + ", k=" + std::to_string(o.k) +
-        ", nb=" + std::to_string(o.nb) + ", nf=" + std::to_string(o.nf) + ")");
-  if (o.mode < 0 || o.mode > 2) bad("lay: posture mode must be 0, 1 or 2");
-  if (o.ncom != 0 && o.ncom != 1) bad("lay: the CoM count must be 0 or 1");
-  if (6 * o.nf > o.k) bad("lay: the frame rows do not fit in W");
-  if (o.ncom && (o.comrow < 0 || o.comrow + 3 > o.k)) bad("lay: the CoM rows do not fit in W");
-  if (6 * o.nfree > o.nb - o.nv) bad("lay: the floating-base rows do not fit in upper/lower");
-  const int64_t nv = o.nv, nf = o.nf;
-  const int64_t pe = o.mode ? nv : 0;
-  const struct {
-    int slot;
-    int64_t size;
-  } regions[] = {
-      {L_W, o.k * nv},   {L_R, o.k},          {L_UP, o.nb},        {L_LO, o.nb},
-      {L_E, 6 * nf},     {L_CE, 3 * o.ncom},  {L_PE, pe},          {L_H, nv * nv},
-      {L_C, nv},         {L_DADD, nv},        {L_CADD, nv},        {L_COEF, nv},
-      {L_MASK, nv},      {L_D2P, nv},         {L_CPOST, nv},       {L_HI, nv},
-      {L_LOW, nv},       {L_PGAIN, nv},       {L_VMAX, nv},        {L_TGT, 7 * nf},
-      {L_COST, 6 * nf},  {L_GL, 2 * nf},      {L_CIN, 8 * o.ncom}, {L_JAC, 6 * nf * nv},
-      {L_SRD, 4 * nf},
-      {L_G, (o.nb - nv) * nv},
-  };
-  const int64_t size = static_cast<int64_t>(ws.shape(0));
-  for (const auto& r : regions)
-    if (L[r.slot] < 0 || L[r.slot] + r.size > size)
-      bad("lay: region " + std::to_string(r.slot) + " [" + std::to_string(L[r.slot]) + ", +" +
-          std::to_string(r.size) + ") outside ws (" + std::to_string(size) + ")");
-  const int64_t isize = static_cast<int64_t>(iw.shape(0));
-  if (L[L_IDS] < 0 || L[L_IDS] + nf > isize || L[L_QADR] < 0 || L[L_QADR] + nv > isize ||
-      L[L_FB] < 0 || L[L_FB] + 2 * o.nfree > isize)
-    bad("lay: an index region lies outside iw (" + std::to_string(isize) + ")");
-  return o;
-}
-
-nb::tuple assemble_checked(const Layout& o, Arr& ws, const CIdx& iw, const CArr& xmat,
-                           const CArr& xpos, const CArr& qpos, const CArr& q_target,
-                           const CArr& body_xmat, const CArr& subtree_com, double scale,
-                           double mu_extra, double post_lm) {
-  const int64_t nv = o.nv, nf = o.nf, nfree = o.nfree;
-  const int64_t* L = o.lay;
-  const int64_t* I = iw.data();
-  expect(qpos, "qpos", {-1});
-  if (nf) {
-    expect(xmat, "xmat", {-1, 9});
-    expect(xpos, "xpos", {static_cast<int64_t>(xmat.shape(0)), 3});
-    check_indices(I + L[L_IDS], nf, 0, static_cast<int64_t>(xmat.shape(0)), "frame ids");
-  }
-  if (o.ncom) {
-    expect(subtree_com, "subtree_com", {-1, 3});
-    if (subtree_com.shape(0) < 2) bad("subtree_com needs the row of body 1");
-  }
-  if (o.mode == POSTURE_PLAIN) {
-    if (len(qpos) < nv) bad("qpos is shorter than nv");
-    expect(q_target, "q_target", {-1});
-    if (len(q_target) < nv) bad("q_target is shorter than nv");
-  }
-  const double* hi = ws.data() + L[L_HI];
-  const double* lo = ws.data() + L[L_LOW];
-  const int64_t* qadr = I + L[L_QADR];
-  const int64_t nq = len(qpos);
-  for (int64_t i = 0; i < nv; ++i)
-    if (!(hi[i] == kern::kInf && lo[i] == -kern::kInf) && (qadr[i] < 0 || qadr[i] >= nq))
-      bad("qpos address of dof " + std::to_string(i) + " out of range");
-  if (nfree) {
-    expect(body_xmat, "body_xmat", {-1, 9});
-    check_indices(I + L[L_FB], nfree, 0, static_cast<int64_t>(body_xmat.shape(0)),
-                  "floating-base bodies");
-    check_indices(I + L[L_FB] + nfree, nfree, 0, nv - 2, "floating-base first dofs");
-  }
-  double mu, c_norm2, margin;
-  {
-    nb::gil_scoped_release nogil;
-    Scratch scratch;
-    assemble_core(ws.data(), I, L, xmat.data(), xpos.data(), qpos.data(), nq, q_target.data(),
-                  body_xmat.data(), subtree_com.data(), scale, mu_extra, post_lm,
-                  scratch.get(nv), &mu, &c_norm2, &margin);
-  }
-  return nb::make_tuple(mu, c_norm2, margin);
-}
-
-nb::tuple assemble(Arr ws, CIdx iw, CIdx lay, CArr xmat, CArr xpos, CArr qpos, CArr q_target,
-                   CArr body_xmat, CArr subtree_com, double scale, double mu_extra,
-                   double post_lm) {
-  return assemble_checked(check_layout(ws, iw, lay), ws, iw, xmat, xpos, qpos, q_target,
-                          body_xmat, subtree_com, scale, mu_extra, post_lm);
-}
 
 // The usual tick in one call: the world Jacobians of the core frame batch (into the
 // workspace's frame Jacobians) and of the CoM task (into its rows of W), through MuJoCo's
@@ -332,13 +212,10 @@ class Tick {
   // bind() fixes the workspace and the solver once (their layout and indices checked
   // then); step() runs Jacobians -> assembly -> solve -> check -> integration -> the next
   // tick's kinematics, all on the mjData the Tick was built with, and stops at the first
-  // stage that needs Python (returning which):
-  //   0 committed: q integrated, kinematics updated, v in `out`
-  //   1 the QP is not finite or a joint is outside its range (nothing solved)
-  //   2 the solver did not solve it (status in the result)
-  //   3 the solution failed the check (bounds or rows)
-  //   4 the integrated configuration was not finite (the old one is restored)
-  // On 1-4 the configuration is untouched and the workspace holds the assembled QP.
+  // stage that needs Python, returning which as an Outcome (tick.hpp): kCommitted (q
+  // integrated, kinematics updated, v in `out`), kNotFinite, kNotSolved, kCheckFailed,
+  // kNonFiniteStep. On all but kCommitted the configuration is untouched and the
+  // workspace holds the assembled QP.
   void bind(Arr ws, CIdx iw, CIdx lay, DenseQP* qp) {
     if (qp == nullptr) throw nb::type_error("qp must be a DenseQP");
     const Layout o = check_layout(ws, iw, lay);
@@ -370,6 +247,35 @@ class Tick {
 
   nb::tuple step(Arr out, CArr q_target, double scale, double mu_extra, double post_lm,
                  double dt, double tol2, double bound_tol, CArr v_prev) {
+    if (!timing_) {
+      NoTimer none;
+      return step_impl(none, out, q_target, scale, mu_extra, post_lm, dt, tol2, bound_tol,
+                       v_prev);
+    }
+    StageTimer timer{stage_s_, stage_n_};
+    return step_impl(timer, out, q_target, scale, mu_extra, post_lm, dt, tol2, bound_tol,
+                     v_prev);
+  }
+
+  // The stage timer (off by default; off, step() is compiled without it).
+  bool timing() const { return timing_; }
+  void set_timing(bool on) { timing_ = on; }
+  void reset_stage_times() {
+    for (int s = 0; s < S_COUNT; ++s) stage_s_[s] = 0.0, stage_n_[s] = 0;
+  }
+  // name -> (total time [s], times the stage ran) since the last reset.
+  nb::dict stage_times() const {
+    static const char* const names[S_COUNT] = {"jacobians", "rows",  "gram",      "bounds",
+                                               "solve",     "check", "integrate", "kinematics"};
+    nb::dict out;
+    for (int s = 0; s < S_COUNT; ++s) out[names[s]] = nb::make_tuple(stage_s_[s], stage_n_[s]);
+    return out;
+  }
+
+  template <class Timer>
+  nb::tuple step_impl(Timer& timer, Arr& out, const CArr& q_target, double scale,
+                      double mu_extra, double post_lm, double dt, double tol2, double bound_tol,
+                      const CArr& v_prev) {
     if (!bound_) throw nb::value_error("Tick.step before Tick.bind");
     const Layout& o = o_;
     const int64_t nv = o.nv;
@@ -387,28 +293,34 @@ class Tick {
     const double* xpos = kind_ == mjOBJ_BODY ? d_->xpos : kind_ == mjOBJ_GEOM ? d_->geom_xpos
                                                                                : d_->site_xpos;
     double mu = 0.0, c_norm2 = 0.0, margin = 0.0, solve_time = 0.0, norm2 = 0.0;
-    int code = 0, qp_status = 0, relaxed = -1;
+    Outcome code = Outcome::kCommitted;
+    int qp_status = 0, relaxed = -1;
     {
       nb::gil_scoped_release nogil;
+      timer.start();
       jacobians(ws, L);
+      timer.lap(S_JACOBIANS);
       Scratch scratch;
       assemble_core(ws, I, L, xmat, xpos, d_->qpos, m_->nq, q_target.data(), d_->xmat,
                     d_->subtree_com, scale, mu_extra, post_lm, scratch.get(nv), &mu, &c_norm2,
-                    &margin);
+                    &margin, timer);
       if (c_rows_ || s_rows_) {
         if (!(extra_rows(scale) < kern::kInf)) c_norm2 = kern::kInf;
+        timer.lap(S_ROWS);
       }
       if (!(c_norm2 < kern::kInf) || margin != margin || margin < -1e-9) {
-        code = 1;
+        code = Outcome::kNotFinite;
       } else {
         const int m = static_cast<int>(o.nb - nv);
         double* upper = ws + L[L_UP];
         double* lower = ws + L[L_LO];
         const double* G = ws + L[L_G];
-        if (a_on_)
+        if (a_on_) {
           relaxed = kern::command_bounds(d_->qpos, I + L[L_QADR], ws + L[L_HI], ws + L[L_LOW],
                                          ws + L[L_PGAIN], a_max_.data(), v_prev.data(), dt,
                                          a_give_tol_, upper, lower, a_relaxed_.data(), nv);
+          timer.lap(S_BOUNDS);
+        }
         const double* A = c_rows_ ? c_A_.data() : nullptr;
         const double* b = c_rows_ ? c_b_.data() : nullptr;
         const auto t0 = std::chrono::steady_clock::now();
@@ -416,16 +328,19 @@ class Tick {
                                                 upper + nv, m, A, b, static_cast<int>(c_rows_),
                                                 x_.data()));
         solve_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        timer.lap(S_SOLVE);
         if (qp_status != 0) {
-          code = 2;
+          code = Outcome::kNotSolved;
         } else {
           const kern::Check r = kern::check_solution(x_.data(), lower, upper, out.data(), G,
                                                      upper + nv, nv, m);
           norm2 = r.norm2;
-          if (!(r.moved2 <= tol2 &&
-                (r.excess <= bound_tol || r.excess <= bound_tol * (1.0 + r.h_max)) &&
-                equalities_met(out.data(), bound_tol))) {
-            code = 3;
+          const bool ok = r.moved2 <= tol2 &&
+                          (r.excess <= bound_tol || r.excess <= bound_tol * (1.0 + r.h_max)) &&
+                          equalities_met(out.data(), bound_tol);
+          timer.lap(S_CHECK);
+          if (!ok) {
+            code = Outcome::kCheckFailed;
           } else {
             // A checked command is finite, but an unbounded dof's could still carry q
             // past the largest double: keep the old q and restore it then.
@@ -433,14 +348,15 @@ class Tick {
             const size_t nq = static_cast<size_t>(m_->nq);
             std::memcpy(q_old_.data(), d_->qpos, nq * sizeof(double));
             api.integrate_pos(m_, d_->qpos, out.data(), dt);
-            double qq = 0.0;
-            for (size_t i = 0; i < nq; ++i) qq += d_->qpos[i] * d_->qpos[i];
-            if (!(qq < kern::kInf)) {
+            const bool finite = num::norm2_finite(d_->qpos, nq);
+            timer.lap(S_INTEGRATE);
+            if (!finite) {
               std::memcpy(d_->qpos, q_old_.data(), nq * sizeof(double));
-              code = 4;
+              code = Outcome::kNonFiniteStep;
             } else {
               api.kinematics(m_, d_);
               api.com_pos(m_, d_);
+              timer.lap(S_KINEMATICS);
             }
           }
         }
@@ -615,90 +531,27 @@ class Tick {
   Arr a_relaxed_;
   double a_give_tol_ = 0.0;
   bool a_on_ = false;
+  // the stage timer
+  bool timing_ = false;
+  double stage_s_[S_COUNT] = {};
+  int64_t stage_n_[S_COUNT] = {};
 };
 
 }  // namespace
 
-void assemble_core(double* ws, const int64_t* I, const int64_t* L, const double* xmat,
-                   const double* xpos, const double* qpos, int64_t nq, const double* q_target,
-                   const double* body_xmat, const double* subtree_com, double scale,
-                   double mu_extra, double post_lm, double* jb, double* mu_out,
-                   double* c_norm2_out, double* margin_out) {
-  const int64_t nv = L[L_NV], k = L[L_K], nb = L[L_NB], nf = L[L_NF];
-  (void)nb;
-  double* W = ws + L[L_W];
-  double* r = ws + L[L_R];
-  double mu = mu_extra;
-  if (nf) {
-    double srd_total = 0.0;
-    mu += kern::frame_rows(xmat, xpos, I + L[L_IDS], nf, ws + L[L_TGT], ws + L[L_JAC],
-                           ws + L[L_COST], ws + L[L_GL], scale, W, r, ws + L[L_E], nv, jb,
-                           ws + L[L_SRD], &srd_total);
-    mu += srd_total;
-  }
-  if (L[L_NCOM]) {
-    const int64_t o = L[L_COMROW];
-    const double* cin = ws + L[L_CIN];
-    double* ce = ws + L[L_CE];
-    for (int i = 0; i < 3; ++i) ce[i] = subtree_com[3 + i] - cin[i];
-    const double ss = kern::scale_rows(W + o * nv, r + o, ce, cin + 3, cin[6] * scale, 3, nv);
-    mu += cin[7] * ss / (scale * scale);
-  }
-  double* H = ws + L[L_H];
-  double* c = ws + L[L_C];
-  const double* d_add = ws + L[L_DADD];
-  const double* c_add = ws + L[L_CADD];
-  const int64_t mode = L[L_MODE];
-  const double* d2p = ws + L[L_D2P];
-  double* c_post = ws + L[L_CPOST];
-  if (mode) {
-    double* pe = ws + L[L_PE];
-    const double* coef = ws + L[L_COEF];
-    double ss;
-    if (mode == POSTURE_PLAIN)
-      ss = kern::posture_diag_plain(qpos, q_target, pe, d2p, coef, c_post, nv);
-    else
-      ss = kern::posture_diag(pe, ws + L[L_MASK], d2p, coef, c_post, nv);
-    mu += post_lm * ss;
-  }
-  kern::gram(W, r, k, nv, H, c);
-  double c_norm2 = 0.0;
-  for (int64_t i = 0; i < nv; ++i) {
-    double ci = c[i] + c_add[i];
-    if (mode) {
-      H[i * nv + i] += d_add[i] + d2p[i] + mu;
-      ci += c_post[i];
-    } else {
-      H[i * nv + i] += d_add[i] + mu;
-    }
-    c[i] = ci;
-    c_norm2 += ci * ci;
-  }
-  double* upper = ws + L[L_UP];
-  double* lower = ws + L[L_LO];
-  const double margin =
-      kern::box_bounds(qpos, nq, I + L[L_QADR], ws + L[L_HI], ws + L[L_LOW], ws + L[L_PGAIN],
-                       ws + L[L_VMAX], scale, upper, lower, nv);
-  const int64_t nfree = L[L_NFREE];
-  if (nfree) kern::free_rows(body_xmat, I + L[L_FB], I + L[L_FB] + nfree, nfree, ws + L[L_G], nv);
-  *mu_out = mu;
-  *c_norm2_out = c_norm2;
-  *margin_out = margin;
-}
-
 void bind_tick(nb::module_& m) {
-  m.def("compiled_slots", [] {
-    nb::list out;
-    for (int i = 0; i <= L_SIZE; ++i) out.append(i);
-    return nb::tuple(out);
-  }, "The layout slots (L_NV ... L_SIZE) as this build numbers them.");
-
-  m.def("assemble", &assemble, "ws"_a.noconvert(), "iw"_a.noconvert(), "lay"_a.noconvert(),
-        "xmat"_a.noconvert(), "xpos"_a.noconvert(), "qpos"_a.noconvert(),
-        "q_target"_a.noconvert(), "body_xmat"_a.noconvert(), "subtree_com"_a.noconvert(),
-        "scale"_a, "mu_extra"_a, "post_lm"_a,
-        "One tick's QP in the workspace (see qpik.ik.qp.kernels.assemble); returns (mu, "
-        "|c|^2, position margin).");
+  nb::enum_<Outcome>(m, "Outcome", nb::is_arithmetic(),
+                     "What a native step (Tick.step) or priority run (Levels.run) did; an "
+                     "IntEnum (equal to its int code).")
+      .value("COMMITTED", Outcome::kCommitted,
+             "Tick: q integrated and its kinematics updated. Levels: every level solved.")
+      .value("NOT_FINITE", Outcome::kNotFinite,
+             "The QP is not finite or a joint is outside its range: nothing solved.")
+      .value("NOT_SOLVED", Outcome::kNotSolved, "The QP solver did not solve it.")
+      .value("CHECK_FAILED", Outcome::kCheckFailed,
+             "The solution failed the check (bounds, rows or equalities).")
+      .value("NONFINITE_STEP", Outcome::kNonFiniteStep,
+             "The integrated configuration was not finite (q restored).");
 
   nb::class_<Tick>(m, "Tick")
       .def(nb::init<nb::handle, nb::handle, int64_t, CIdx, bool>(), "model"_a, "data"_a,
@@ -730,157 +583,17 @@ void bind_tick(nb::module_& m) {
            "mu_extra"_a, "post_lm"_a, "dt"_a, "tol2"_a, "bound_tol"_a,
            "v_prev"_a.noconvert(),
            "The usual tick in one call: Jacobians, assembly, solve, check, integration of "
-           "the data's qpos and its kinematics (mj_kinematics, mj_comPos). Returns (code, "
+           "the data's qpos and its kinematics (mj_kinematics, mj_comPos). Returns (outcome, "
            "mu, |c|^2, position margin, iterations, solve time [s], |v|^2, active set size, "
-           "dofs relaxed by the acceleration limit or -1 when it was not applied); "
-           "code 0: committed, 1: not finite or outside the range, 2: not solved, 3: "
-           "check failed, 4: non-finite integration (1-4 leave qpos untouched).");
-
-  m.def(
-      "singular_damping",
-      [](CArr xmat, CIdx ids, CArr jac, CArr cost, Arr srd) {
-        expect(srd, "srd", {-1, 4});
-        const int64_t nf = static_cast<int64_t>(srd.shape(0));
-        expect(ids, "ids", {nf});
-        expect(xmat, "xmat", {-1, 9});
-        expect(jac, "jac", {nf, 6, -1});
-        expect(cost, "cost", {nf, 6});
-        check_indices(ids.data(), nf, 0, static_cast<int64_t>(xmat.shape(0)), "ids");
-        return kern::singular_damping(xmat.data(), ids.data(), jac.data(), cost.data(), nf,
-                                      static_cast<int64_t>(jac.shape(2)), srd.data());
-      },
-      "xmat"_a.noconvert(), "ids"_a.noconvert(), "jac"_a.noconvert(), "cost"_a.noconvert(),
-      "srd"_a.noconvert(),
-      "Singularity-robust damping of nf frame tasks (see kernels.hpp): writes sigma_min "
-      "and lambda^2 into srd (nf, 4) and returns the term for H's diagonal.");
-
-  m.def(
-      "scale_rows",
-      [](Arr W, Arr r, CArr e, CArr cost, double g) {
-        expect(W, "W", {-1, -1});
-        const int64_t n = static_cast<int64_t>(W.shape(0));
-        expect(r, "r", {n});
-        expect(e, "e", {n});
-        expect(cost, "cost", {n});
-        return kern::scale_rows(W.data(), r.data(), e.data(), cost.data(), g, n,
-                                static_cast<int64_t>(W.shape(1)));
-      },
-      "W"_a.noconvert(), "r"_a.noconvert(), "e"_a.noconvert(), "cost"_a.noconvert(), "g"_a);
-
-  m.def(
-      "posture_diag",
-      [](Arr e, CArr mask, CArr d2, CArr coef, Arr c_add) {
-        expect(e, "e", {-1});
-        const int64_t n = static_cast<int64_t>(e.shape(0));
-        expect(mask, "mask", {n});
-        expect(d2, "d2", {n});
-        expect(coef, "coef", {n});
-        expect(c_add, "c_add", {n});
-        return kern::posture_diag(e.data(), mask.data(), d2.data(), coef.data(), c_add.data(),
-                                  n);
-      },
-      "e"_a.noconvert(), "mask"_a.noconvert(), "d2"_a.noconvert(), "coef"_a.noconvert(),
-      "c_add"_a.noconvert());
-
-  m.def(
-      "posture_diag_plain",
-      [](CArr q, CArr target, Arr e, CArr d2, CArr coef, Arr c_add) {
-        expect(e, "e", {-1});
-        const int64_t n = static_cast<int64_t>(e.shape(0));
-        expect(q, "q", {-1});
-        expect(target, "target", {-1});
-        if (len(q) < n || len(target) < n) bad("q and target must have at least len(e) entries");
-        expect(d2, "d2", {n});
-        expect(coef, "coef", {n});
-        expect(c_add, "c_add", {n});
-        return kern::posture_diag_plain(q.data(), target.data(), e.data(), d2.data(),
-                                        coef.data(), c_add.data(), n);
-      },
-      "q"_a.noconvert(), "target"_a.noconvert(), "e"_a.noconvert(), "d2"_a.noconvert(),
-      "coef"_a.noconvert(), "c_add"_a.noconvert());
-
-  m.def(
-      "box_bounds",
-      [](CArr q, CIdx qadr, CArr hi, CArr lo, CArr pgain, CArr vmax, double scale, Arr ub,
-         Arr lb) {
-        expect(ub, "ub", {-1});
-        const int64_t n = static_cast<int64_t>(ub.shape(0));
-        expect(q, "q", {-1});
-        expect(qadr, "qadr", {n});
-        expect(hi, "hi", {n});
-        expect(lo, "lo", {n});
-        expect(pgain, "pgain", {n});
-        expect(vmax, "vmax", {n});
-        expect(lb, "lb", {n});
-        const int64_t nq = len(q);
-        for (int64_t i = 0; i < n; ++i)
-          if (!(hi.data()[i] == kern::kInf && lo.data()[i] == -kern::kInf) &&
-              (qadr.data()[i] < 0 || qadr.data()[i] >= nq))
-            bad("qadr[" + std::to_string(i) + "] out of range");
-        return kern::box_bounds(q.data(), nq, qadr.data(), hi.data(), lo.data(), pgain.data(),
-                                vmax.data(), scale, ub.data(), lb.data(), n);
-      },
-      "q"_a.noconvert(), "qadr"_a.noconvert(), "hi"_a.noconvert(), "lo"_a.noconvert(),
-      "pgain"_a.noconvert(), "vmax"_a.noconvert(), "scale"_a, "ub"_a.noconvert(),
-      "lb"_a.noconvert());
-
-  m.def(
-      "bound_deviation",
-      [](CArr x, CArr lb, CArr ub, Arr out) {
-        expect(x, "x", {-1});
-        const int64_t n = static_cast<int64_t>(x.shape(0));
-        expect(lb, "lb", {n});
-        expect(ub, "ub", {n});
-        expect(out, "out", {n});
-        return kern::bound_deviation(x.data(), lb.data(), ub.data(), out.data(), n);
-      },
-      "x"_a.noconvert(), "lb"_a.noconvert(), "ub"_a.noconvert(), "out"_a.noconvert());
-
-  m.def(
-      "free_rows",
-      [](CArr xmat, CIdx bodies, CIdx dof0, Arr G) {
-        expect(xmat, "xmat", {-1, 9});
-        const int64_t n = static_cast<int64_t>(bodies.shape(0));
-        expect(dof0, "dof0", {n});
-        expect(G, "G", {-1, -1});
-        const int64_t nv = static_cast<int64_t>(G.shape(1));
-        if (static_cast<int64_t>(G.shape(0)) < 6 * n) bad("G has fewer than 6 rows per base");
-        check_indices(bodies.data(), n, 0, static_cast<int64_t>(xmat.shape(0)), "bodies");
-        check_indices(dof0.data(), n, 0, nv - 2, "dof0");
-        kern::free_rows(xmat.data(), bodies.data(), dof0.data(), n, G.data(), nv);
-      },
-      "xmat"_a.noconvert(), "bodies"_a.noconvert(), "dof0"_a.noconvert(), "G"_a.noconvert());
-
-  m.def(
-      "row_excess",
-      [](CArr G, CArr h, CArr x) {
-        expect(x, "x", {-1});
-        const int64_t n = static_cast<int64_t>(x.shape(0));
-        expect(G, "G", {-1, n});
-        const int64_t rows = static_cast<int64_t>(G.shape(0));
-        expect(h, "h", {rows});
-        return kern::row_excess(G.data(), h.data(), x.data(), rows, n);
-      },
-      "G"_a.noconvert(), "h"_a.noconvert(), "x"_a.noconvert());
-
-  m.def(
-      "check_solution",
-      [](CArr x, CArr lb, CArr ub, Arr out, CArr G, CArr h) {
-        expect(x, "x", {-1});
-        const int64_t n = static_cast<int64_t>(x.shape(0));
-        expect(lb, "lb", {n});
-        expect(ub, "ub", {n});
-        expect(out, "out", {n});
-        expect(G, "G", {-1, n});
-        const int64_t rows = static_cast<int64_t>(G.shape(0));
-        expect(h, "h", {rows});
-        const kern::Check r = kern::check_solution(x.data(), lb.data(), ub.data(), out.data(),
-                                                   G.data(), h.data(), n, rows);
-        return nb::make_tuple(r.moved2, r.norm2, r.excess, r.h_max);
-      },
-      "x"_a.noconvert(), "lb"_a.noconvert(), "ub"_a.noconvert(), "out"_a.noconvert(),
-      "G"_a.noconvert(), "h"_a.noconvert(),
-      "(|x - clip(x)|^2, |clip(x)|^2, max(G clip(x) - h), max finite |h|); clip(x) into out.");
+           "dofs relaxed by the acceleration limit or -1 when it was not applied); outcome "
+           "an Outcome (all but COMMITTED leave qpos untouched).")
+      .def_prop_rw("timing", &Tick::timing, &Tick::set_timing,
+                   "Time each stage of step() (off by default: step() then runs without "
+                   "the timer).")
+      .def("stage_times", &Tick::stage_times,
+           "Per stage of step() (jacobians, rows, gram, bounds, solve, check, integrate, "
+           "kinematics): (total time [s], times it ran) since the last reset, while timing.")
+      .def("reset_stage_times", &Tick::reset_stage_times, "Zero the stage times.");
 }
 
 }  // namespace qpik

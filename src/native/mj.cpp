@@ -46,7 +46,16 @@ std::string bind_mujoco(const std::string& path) {
       !sym(handle, "mju_normalize3", api.normalize3, err) ||
       !sym(handle, "mju_subFrom", api.sub_from, err) ||
       !sym(handle, "mju_mulMatTVec", api.mul_mat_t_vec, err) ||
-      !sym(handle, "mju_scl", api.scl, err)) {
+      !sym(handle, "mju_scl", api.scl, err) || !sym(handle, "mju_norm3", api.norm3, err) ||
+      !sym(handle, "mju_mat2Quat", api.mat2quat, err) ||
+      !sym(handle, "mju_negQuat", api.neg_quat, err) ||
+      !sym(handle, "mju_mulQuat", api.mul_quat, err) ||
+      !sym(handle, "mju_quat2Vel", api.quat2vel, err) ||
+      !sym(handle, "mju_addToScl", api.add_to_scl, err) ||
+      !sym(handle, "mju_mulMatMatT", api.mul_mat_mat_t, err) ||
+      !sym(handle, "mju_mulMatTMat", api.mul_mat_t_mat, err) ||
+      !sym(handle, "mju_cholFactor", api.chol_factor, err) ||
+      !sym(handle, "mju_cholSolve", api.chol_solve, err)) {
     return err;
   }
   api.library_path = path;

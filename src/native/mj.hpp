@@ -26,6 +26,17 @@ struct MjApi {
   void (*sub_from)(mjtNum*, const mjtNum*, int) = nullptr;
   void (*mul_mat_t_vec)(mjtNum*, const mjtNum*, const mjtNum*, int, int) = nullptr;
   void (*scl)(mjtNum*, const mjtNum*, mjtNum, int) = nullptr;
+  // solve_pose's search (pose.cpp): the same routines qpik/ik/pose.py calls.
+  mjtNum (*norm3)(const mjtNum*) = nullptr;
+  void (*mat2quat)(mjtNum*, const mjtNum*) = nullptr;
+  void (*neg_quat)(mjtNum*, const mjtNum*) = nullptr;
+  void (*mul_quat)(mjtNum*, const mjtNum*, const mjtNum*) = nullptr;
+  void (*quat2vel)(mjtNum*, const mjtNum*, mjtNum) = nullptr;
+  void (*add_to_scl)(mjtNum*, const mjtNum*, mjtNum, int) = nullptr;
+  void (*mul_mat_mat_t)(mjtNum*, const mjtNum*, const mjtNum*, int, int, int) = nullptr;
+  void (*mul_mat_t_mat)(mjtNum*, const mjtNum*, const mjtNum*, int, int, int) = nullptr;
+  int (*chol_factor)(mjtNum*, int, mjtNum) = nullptr;
+  void (*chol_solve)(mjtNum*, const mjtNum*, const mjtNum*, int) = nullptr;
   std::string library_path;
 };
 

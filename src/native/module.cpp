@@ -23,6 +23,7 @@
 #include "hierarchy.hpp"
 #include "kernels.hpp"
 #include "mj.hpp"
+#include "pose.hpp"
 #include "qp.hpp"
 #include "tick.hpp"
 
@@ -201,4 +202,5 @@ NB_MODULE(_native, mod) {
   qpik::bind_kernels(mod);
   qpik::bind_collision(mod);
   qpik::bind_hierarchy(mod);
+  qpik::bind_pose(mod);
 }

@@ -775,6 +775,11 @@ def _solve(
     seed: int | np.random.Generator | None,
     start: float,
 ) -> PoseResult:
+    from ._pose_native import search  # every search in one native call, when it applies
+
+    found = search(p, targets, q_init, s, seed, start)
+    if found is not None:
+        return found
     err = p.errors
     for i, t in enumerate(targets):
         if t.position is not None:

@@ -1,0 +1,172 @@
+"""``solve_pose``'s search in one native call (``qpik._native.PoseSearch``, src/native/pose.cpp).
+
+The native search runs the iterations of :mod:`qpik.ik.pose` (the same frame errors, the
+same damped step with the joint limits as bounds, the same stall and restart rules, the
+same MuJoCo routines in the same order) for the whole solve, restarts included, without
+the GIL. The bounded steps are solved exactly by qpik's ``DenseQP`` (as daqp solves them
+on the Python path). The restarts draw from numpy's PCG64 stream: the generator's state
+goes in and comes back advanced, so a seed (or a ``numpy.random.Generator``) gives the
+same draws as on the Python path, whatever thread runs the solve.
+
+:func:`search` is the one entry point; it returns None when the native search does not
+apply (no built extension, a QP backend other than daqp / native asked for, a
+``Generator`` on a bit generator other than PCG64), and the caller then runs the Python
+search.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import time
+import weakref
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .pose import Method, PoseResult, _Problem, _Settings, _Target
+
+__all__ = ["search"]
+
+_native: Any
+try:
+    _native = importlib.import_module("qpik._native")
+    _native.PoseSearch  # noqa: B018  (a stale build without it: the Python search)
+except (ImportError, AttributeError):
+    _native = None
+
+_KIND = {
+    "site": int(mujoco.mjtObj.mjOBJ_SITE),
+    "body": int(mujoco.mjtObj.mjOBJ_BODY),
+    "geom": int(mujoco.mjtObj.mjOBJ_GEOM),
+}
+_METHOD = {Method.NR: 0, Method.DLS: 1, Method.LM: 2}
+_EXACT_BACKENDS = frozenset({"daqp", "native"})
+"""The backends whose bounded steps the native search reproduces (exact active-set QP
+solvers); with any other the Python search runs, so the choice is honoured."""
+_TIME = 3  # PoseSearch's stop code for the time limit
+
+_SEARCHES: weakref.WeakKeyDictionary[mujoco.MjData, Any] = weakref.WeakKeyDictionary()
+"""Per problem (keyed by its private MjData): its PoseSearch."""
+
+
+@functools.lru_cache(maxsize=64)
+def _seed_state(seed: int) -> tuple[int, int, int, int]:
+    """PCG64's state of ``numpy.random.default_rng(seed)`` as four uint64."""
+    return _words(np.random.default_rng(seed).bit_generator)
+
+
+def _words(bit_generator: Any) -> tuple[int, int, int, int]:
+    st = bit_generator.state["state"]
+    s, inc = int(st["state"]), int(st["inc"])
+    mask = (1 << 64) - 1
+    return s >> 64, s & mask, inc >> 64, inc & mask
+
+
+def _make(p: _Problem) -> Any:
+    frames = p.frames
+    return _native.PoseSearch(
+        p.model,
+        p.data,
+        np.array([_KIND[f[1]] for f in frames], dtype=np.int64),
+        np.array([f[2] for f in frames], dtype=np.int64),
+        np.array([int(f[3]) for f in frames], dtype=np.int64),
+        np.array([int(f[4]) for f in frames], dtype=np.int64),
+        p.simple,
+        np.ascontiguousarray(p.lower, dtype=np.float64),
+        np.ascontiguousarray(p.upper, dtype=np.float64),
+        np.ascontiguousarray(p.dof, dtype=np.int64),
+        np.ascontiguousarray(p.adr, dtype=np.int64),
+        np.ascontiguousarray(p.sample_adr, dtype=np.int64),
+        np.ascontiguousarray(p.sample_lo, dtype=np.float64),
+        np.ascontiguousarray(p.sample_hi, dtype=np.float64),
+    )
+
+
+def search(
+    p: _Problem,
+    targets: Sequence[_Target],
+    q_init: np.ndarray,
+    s: _Settings,
+    seed: int | np.random.Generator | None,
+    start: float,
+) -> PoseResult | None:
+    """:func:`qpik.ik.pose._solve` in one native call, or None when it does not apply.
+
+    Args:
+        p: The cached problem.
+        targets: The resolved targets (positions [m], unit quaternions wxyz).
+        q_init: The initial guess (nq,) (clipped into the limits by the search).
+        s: The validated settings.
+        seed: Seed or generator of the restarts (see :func:`qpik.solve_pose`).
+        start: ``time.perf_counter()`` at the start of the solve [s].
+    """
+    name = getattr(p.backend, "name", None)
+    if _native is None or str(getattr(name, "value", name)) not in _EXACT_BACKENDS:
+        return None
+    generator: np.random.Generator | None = None
+    if isinstance(seed, np.random.Generator):
+        if type(seed.bit_generator) is not np.random.PCG64:
+            return None
+        generator = seed
+        words = _words(seed.bit_generator)
+    elif seed is None:
+        words = _words(np.random.default_rng().bit_generator)
+    else:
+        words = _seed_state(int(seed))
+    ps = _SEARCHES.get(p.data)
+    if ps is None:
+        ps = _SEARCHES[p.data] = _make(p)
+    err = p.errors
+    for i, t in enumerate(targets):
+        if t.position is not None:
+            err.positions[i] = t.position
+        if t.quat is not None:
+            err.quats[i] = t.quat
+    rng = np.array(words, dtype=np.uint64)
+    q = np.empty(p.model.nq)
+    converged, stop, iterations, restarts, pos, rot, backend_failed, draws = ps.solve(
+        q_init,
+        err.positions,
+        err.quats,
+        _METHOD[s.method],
+        s.position_tolerance,
+        s.orientation_tolerance,
+        s.max_iterations,
+        s.max_restarts,
+        s.time_limit - (time.perf_counter() - start),
+        s.damping,
+        s.lm_gain,
+        s.stall_window,
+        s.stall_ratio,
+        rng,
+        q,
+    )
+    if generator is not None and draws:
+        state = generator.bit_generator.state
+        state["state"]["state"] = (int(rng[0]) << 64) | int(rng[1])
+        generator.bit_generator.state = state
+    if converged:
+        message = f"converged after {iterations} iterations and {restarts} restarts"
+    else:
+        why = (
+            f"time limit {s.time_limit:g} s reached after {restarts} restarts"
+            if stop == _TIME
+            else f"no convergence in {s.max_restarts + 1} searches of at most "
+            f"{s.max_iterations} iterations"
+        )
+        failed = "the QP backend failed in a search; " if backend_failed else ""
+        message = f"{failed}{why}; best errors {pos:.3g} m, {rot:.3g} rad"
+    q.flags.writeable = False
+    return PoseResult(
+        success=bool(converged),
+        q=q,
+        iterations=iterations,
+        restarts=restarts,
+        position_error=pos,
+        orientation_error=rot,
+        time=time.perf_counter() - start,
+        message=message,
+    )

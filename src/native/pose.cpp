@@ -48,8 +48,6 @@ using args::CArr;
 using args::CIdx;
 using args::expect;
 
-using U64 = nb::ndarray<uint64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-
 [[noreturn]] void bad(const std::string& msg) { throw nb::value_error(msg.c_str()); }
 
 constexpr double kNrDamping = 1e-10;  // pose.py's _NR_DAMPING
@@ -185,44 +183,52 @@ class PoseSearch {
 
   int rows() const { return rows_; }
 
-  // One solve; see the file's comment. Returns (converged, stop of the last search,
-  // iterations, restarts, best position error [m], best orientation error [rad], a search
-  // ended on a QP failure, numbers drawn); the best configuration into q_out.
-  nb::tuple solve(CArr q_init, CArr positions, CArr quats, int method, double ptol, double rtol,
-                  int max_iterations, int max_restarts, double time_limit, double damping,
-                  double lm_gain, int stall_window, double stall_ratio, U64 rng, Arr q_out) {
+  // The settings of the next solves (method 0 NR / 1 DLS / 2 LM, tolerances [m], [rad],
+  // iteration and restart counts, damping, LM gain, stall window and ratio).
+  void configure(int method, double ptol, double rtol, int max_iterations, int max_restarts,
+                 double damping, double lm_gain, int stall_window, double stall_ratio) {
+    if (method < NR || method > LM) bad("method must be 0 (NR), 1 (DLS) or 2 (LM)");
+    if (max_iterations < 1 || max_restarts < 0 || stall_window < 1)
+      bad("max_iterations and stall_window must be >= 1, max_restarts >= 0");
+    if (!(ptol > 0.0) || !(rtol > 0.0)) bad("the tolerances must be > 0");
+    std::lock_guard<std::mutex> lock(busy_);
+    s_ = Settings{method, ptol, rtol, max_iterations, max_restarts, damping, lm_gain,
+                  stall_window, stall_ratio};
+  }
+
+  // One solve with the configured settings; see the file's comment. time_limit [s] from
+  // now; the restarts draw from the PCG64 state (state, inc) given as 64-bit halves.
+  // Returns (q: the best configuration (nq,), read-only; converged; the last search's
+  // stop; iterations; restarts; position error [m]; orientation error [rad]; a search
+  // ended on a QP failure; numbers drawn; the state's high and low halves after them).
+  nb::tuple solve(CArr q_init, CArr positions, CArr quats, double time_limit,
+                  uint64_t state_hi, uint64_t state_lo, uint64_t inc_hi, uint64_t inc_lo) {
     const int64_t nf = static_cast<int64_t>(frames_.size());
     expect(q_init, "q_init", {nq_});
     expect(positions, "positions", {nf, 3});
     expect(quats, "quats", {nf, 4});
-    expect(q_out, "q_out", {nq_});
-    if (rng.shape(0) != 4) bad("rng must hold 4 uint64 (state high, low, inc high, low)");
-    if (method < NR || method > LM) bad("method must be 0 (NR), 1 (DLS) or 2 (LM)");
-    if (max_iterations < 1 || max_restarts < 0 || stall_window < 1)
-      bad("max_iterations and stall_window must be >= 1, max_restarts >= 0");
-    Settings s{method, ptol, rtol, max_iterations, max_restarts, damping, lm_gain,
-               stall_window, stall_ratio};
     Pcg64 gen;
-    const uint64_t* r = rng.data();
-    gen.state = (static_cast<__uint128_t>(r[0]) << 64) | r[1];
-    gen.inc = (static_cast<__uint128_t>(r[2]) << 64) | r[3];
+    gen.state = (static_cast<__uint128_t>(state_hi) << 64) | state_lo;
+    gen.inc = (static_cast<__uint128_t>(inc_hi) << 64) | inc_lo;
+    const size_t nq = static_cast<size_t>(nq_);
+    double* q = new double[nq];
+    nb::capsule owner(q, [](void* p) noexcept { delete[] static_cast<double*>(p); });
     Result out;
     {
       nb::gil_scoped_release nogil;
       std::lock_guard<std::mutex> lock(busy_);  // the problem's mjData is the iterate
-      std::memcpy(q_init_.data(), q_init.data(), static_cast<size_t>(nq_) * sizeof(double));
+      std::memcpy(q_init_.data(), q_init.data(), nq * sizeof(double));
       std::memcpy(targets_p_.data(), positions.data(), 3 * nf * sizeof(double));
       std::memcpy(targets_q_.data(), quats.data(), 4 * nf * sizeof(double));
-      out = run(s, time_limit, gen);
-      std::memcpy(q_out.data(), best_q_.data(), static_cast<size_t>(nq_) * sizeof(double));
+      out = run(s_, time_limit, gen);
+      std::memcpy(q, best_q_.data(), nq * sizeof(double));
     }
-    if (out.draws) {
-      uint64_t* w = rng.data();
-      w[0] = static_cast<uint64_t>(gen.state >> 64);
-      w[1] = static_cast<uint64_t>(gen.state);
-    }
-    return nb::make_tuple(out.converged, static_cast<int>(out.stop), out.iterations,
-                          out.restarts, best_pos_, best_rot_, out.backend_failed, out.draws);
+    const size_t shape[1] = {nq};
+    nb::ndarray<nb::numpy, const double, nb::ndim<1>> q_arr(q, 1, shape, owner);
+    return nb::make_tuple(q_arr, out.converged, static_cast<int>(out.stop), out.iterations,
+                          out.restarts, best_pos_, best_rot_, out.backend_failed, out.draws,
+                          static_cast<uint64_t>(gen.state >> 64),
+                          static_cast<uint64_t>(gen.state));
   }
 
  private:
@@ -467,6 +473,7 @@ class PoseSearch {
   std::unique_ptr<DenseQP> qp_;
   double pos_ = 0.0, rot_ = 0.0, norm2_ = 0.0;
   double best_cost_ = 0.0, best_pos_ = 0.0, best_rot_ = 0.0;
+  Settings s_{LM, 1e-5, 1e-4, 100, 50, 1e-6, 0.1, 5, 0.5};  // solve_pose's defaults
   std::mutex busy_;
 };
 
@@ -485,18 +492,22 @@ void bind_pose(nb::module_& m) {
            "+-inf; else the limited joints' dof, qpos address and bounds) and the restarts' "
            "sampled qpos addresses and ranges. data.qpos is the iterate.")
       .def_prop_ro("rows", &PoseSearch::rows, "Rows of the error vector (3 per target kind).")
+      .def("configure", &PoseSearch::configure, "method"_a, "position_tolerance"_a,
+           "orientation_tolerance"_a, "max_iterations"_a, "max_restarts"_a, "damping"_a,
+           "lm_gain"_a, "stall_window"_a, "stall_ratio"_a,
+           "The settings of the next solves: method 0 NR / 1 DLS / 2 LM, tolerances [m] "
+           "and [rad], iterations per search, restarts, damping, LM gain, stall window and "
+           "ratio (solve_pose's meanings).")
       .def("solve", &PoseSearch::solve, "q_init"_a.noconvert(), "positions"_a.noconvert(),
-           "quats"_a.noconvert(), "method"_a, "position_tolerance"_a,
-           "orientation_tolerance"_a, "max_iterations"_a, "max_restarts"_a, "time_limit"_a,
-           "damping"_a, "lm_gain"_a, "stall_window"_a, "stall_ratio"_a, "rng"_a.noconvert(),
-           "q_out"_a.noconvert(),
+           "quats"_a.noconvert(), "time_limit"_a, "state_hi"_a, "state_lo"_a, "inc_hi"_a,
+           "inc_lo"_a,
            "Every search of one solve without the GIL: from q_init (nq,), targets "
-           "positions (nf, 3) [m] and unit quats (nf, 4) wxyz, method 0 NR / 1 DLS / 2 LM, "
-           "time_limit [s] from now; restarts draw from the PCG64 state rng (4,) uint64 "
-           "(advanced in place when drawn from). Returns (converged, last stop: 0 "
+           "positions (nf, 3) [m] and unit quats (nf, 4) wxyz, time_limit [s] from now; "
+           "the restarts draw from numpy's PCG64 state (state, inc as 64-bit halves). "
+           "Returns (q (nq,) read-only: the best configuration, converged, last stop: 0 "
            "converged, 1 iteration limit, 2 stalled, 3 time limit, 4 QP failure, "
            "iterations, restarts, position error [m], orientation error [rad], a QP "
-           "failed, numbers drawn); the best configuration into q_out.");
+           "failed, numbers drawn, state high and low halves after them).");
 }
 
 }  // namespace qpik

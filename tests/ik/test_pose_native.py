@@ -270,26 +270,22 @@ def test_unreachable_target_and_time_limit(monkeypatch: pytest.MonkeyPatch) -> N
     assert _in_limits(model, res.q)
 
 
-def test_other_backends_run_the_python_search(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = []
-    real = _pose_native._make
-
-    def spy(p: object) -> object:
-        calls.append(p)
-        return real(p)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(_pose_native, "_make", spy)
+def test_other_backends_run_the_python_search() -> None:
     _pose_native._SEARCHES.clear()
     model = qpik.load_model("panda")
-    res = qpik.solve_pose(model, {"tcp": np.array([0.4, 0.1, 0.5])}, solver="native")
-    assert res.success
-    assert len(calls) == 1
+    target = {"tcp": np.array([0.4, 0.1, 0.5])}
+    assert qpik.solve_pose(model, target, solver="native").success
+    entries = list(_pose_native._SEARCHES.values())
+    assert len(entries) == 1
+    assert entries[0] is not None
     installed = [str(getattr(n, "value", n)) for n in backend_names(installed=True)]
     other = next((n for n in installed if n not in ("daqp", "native")), None)
     if other is None:
         pytest.skip("no QP backend besides daqp and native is installed")
-    qpik.solve_pose(model, {"tcp": np.array([0.4, 0.1, 0.5])}, solver=other)
-    assert len(calls) == 1  # the Python search, with the backend asked for
+    assert qpik.solve_pose(model, target, solver=other).success
+    entries = list(_pose_native._SEARCHES.values())
+    assert len(entries) == 2
+    assert entries[1] is None  # the Python search, with the backend asked for
 
 
 def test_native_arguments_are_checked() -> None:
@@ -316,11 +312,15 @@ def test_native_arguments_are_checked() -> None:
             model, data, site, i64, ones, ones, True, hi, lo, empty_i, empty_i, empty_i,
             np.zeros(0), np.zeros(0),
         )  # fmt: skip
-    rng = np.zeros(4, dtype=np.uint64)
+    with pytest.raises(ValueError, match="method"):
+        ps.configure(7, 1e-5, 1e-4, 100, 5, 1e-6, 0.1, 5, 0.5)
+    with pytest.raises(ValueError, match="max_iterations"):
+        ps.configure(2, 1e-5, 1e-4, 0, 5, 1e-6, 0.1, 5, 0.5)
     q = np.zeros(model.nq)
     with pytest.raises(ValueError, match="positions"):
-        ps.solve(q, np.zeros((2, 3)), np.zeros((1, 4)), 2, 1e-5, 1e-4, 100, 5, 1.0, 1e-6,
-                 0.1, 5, 0.5, rng, q)  # fmt: skip
-    with pytest.raises(ValueError, match="method"):
-        ps.solve(q, np.zeros((1, 3)), np.ones((1, 4)), 7, 1e-5, 1e-4, 100, 5, 1.0, 1e-6,
-                 0.1, 5, 0.5, rng, q)  # fmt: skip
+        ps.solve(q, np.zeros((2, 3)), np.ones((1, 4)), 1.0, 0, 0, 0, 1)
+    with pytest.raises(TypeError):  # arrays are taken as they are: float64 only
+        ps.solve(q.astype(np.float32), np.zeros((1, 3)), np.ones((1, 4)), 1.0, 0, 0, 0, 1)
+    out = ps.solve(q, np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), 1.0, 0, 0, 0, 1)
+    assert out[0].shape == (model.nq,)
+    assert not out[0].flags.writeable

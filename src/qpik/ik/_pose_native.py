@@ -48,13 +48,26 @@ _EXACT_BACKENDS = frozenset({"daqp", "native"})
 solvers); with any other the Python search runs, so the choice is honoured."""
 _TIME = 3  # PoseSearch's stop code for the time limit
 
-_SEARCHES: weakref.WeakKeyDictionary[mujoco.MjData, Any] = weakref.WeakKeyDictionary()
-"""Per problem (keyed by its private MjData): its PoseSearch."""
+
+class _Entry:
+    """A problem's PoseSearch and the settings it was last configured with."""
+
+    __slots__ = ("search", "settings")
+
+    def __init__(self, search: Any) -> None:
+        self.search = search
+        self.settings: _Settings | None = None
+
+
+_SEARCHES: weakref.WeakKeyDictionary[mujoco.MjData, _Entry | None] = weakref.WeakKeyDictionary()
+"""Per problem (keyed by its private MjData): its PoseSearch, or None when its backend is
+not one the native search reproduces."""
 
 
 @functools.lru_cache(maxsize=64)
 def _seed_state(seed: int) -> tuple[int, int, int, int]:
-    """PCG64's state of ``numpy.random.default_rng(seed)`` as four uint64."""
+    """PCG64's state of ``numpy.random.default_rng(seed)`` as four uint64 (state high,
+    low, increment high, low)."""
     return _words(np.random.default_rng(seed).bit_generator)
 
 
@@ -65,23 +78,28 @@ def _words(bit_generator: Any) -> tuple[int, int, int, int]:
     return s >> 64, s & mask, inc >> 64, inc & mask
 
 
-def _make(p: _Problem) -> Any:
+def _entry(p: _Problem) -> _Entry | None:
+    name = getattr(p.backend, "name", None)
+    if str(getattr(name, "value", name)) not in _EXACT_BACKENDS:
+        return None
     frames = p.frames
-    return _native.PoseSearch(
-        p.model,
-        p.data,
-        np.array([_KIND[f[1]] for f in frames], dtype=np.int64),
-        np.array([f[2] for f in frames], dtype=np.int64),
-        np.array([int(f[3]) for f in frames], dtype=np.int64),
-        np.array([int(f[4]) for f in frames], dtype=np.int64),
-        p.simple,
-        np.ascontiguousarray(p.lower, dtype=np.float64),
-        np.ascontiguousarray(p.upper, dtype=np.float64),
-        np.ascontiguousarray(p.dof, dtype=np.int64),
-        np.ascontiguousarray(p.adr, dtype=np.int64),
-        np.ascontiguousarray(p.sample_adr, dtype=np.int64),
-        np.ascontiguousarray(p.sample_lo, dtype=np.float64),
-        np.ascontiguousarray(p.sample_hi, dtype=np.float64),
+    return _Entry(
+        _native.PoseSearch(
+            p.model,
+            p.data,
+            np.array([_KIND[f[1]] for f in frames], dtype=np.int64),
+            np.array([f[2] for f in frames], dtype=np.int64),
+            np.array([int(f[3]) for f in frames], dtype=np.int64),
+            np.array([int(f[4]) for f in frames], dtype=np.int64),
+            p.simple,
+            np.ascontiguousarray(p.lower, dtype=np.float64),
+            np.ascontiguousarray(p.upper, dtype=np.float64),
+            np.ascontiguousarray(p.dof, dtype=np.int64),
+            np.ascontiguousarray(p.adr, dtype=np.int64),
+            np.ascontiguousarray(p.sample_adr, dtype=np.int64),
+            np.ascontiguousarray(p.sample_lo, dtype=np.float64),
+            np.ascontiguousarray(p.sample_hi, dtype=np.float64),
+        )
     )
 
 
@@ -103,51 +121,53 @@ def search(
         seed: Seed or generator of the restarts (see :func:`qpik.solve_pose`).
         start: ``time.perf_counter()`` at the start of the solve [s].
     """
-    name = getattr(p.backend, "name", None)
-    if _native is None or str(getattr(name, "value", name)) not in _EXACT_BACKENDS:
+    if _native is None:
         return None
-    generator: np.random.Generator | None = None
+    try:
+        entry = _SEARCHES[p.data]
+    except KeyError:
+        entry = _SEARCHES[p.data] = _entry(p)
+    if entry is None:
+        return None
     if isinstance(seed, np.random.Generator):
         if type(seed.bit_generator) is not np.random.PCG64:
             return None
-        generator = seed
         words = _words(seed.bit_generator)
     elif seed is None:
         words = _words(np.random.default_rng().bit_generator)
     else:
         words = _seed_state(int(seed))
-    ps = _SEARCHES.get(p.data)
-    if ps is None:
-        ps = _SEARCHES[p.data] = _make(p)
+    ps = entry.search
+    if entry.settings is not s:
+        ps.configure(
+            _METHOD[s.method],
+            s.position_tolerance,
+            s.orientation_tolerance,
+            s.max_iterations,
+            s.max_restarts,
+            s.damping,
+            s.lm_gain,
+            s.stall_window,
+            s.stall_ratio,
+        )
+        entry.settings = s
     err = p.errors
     for i, t in enumerate(targets):
         if t.position is not None:
             err.positions[i] = t.position
         if t.quat is not None:
             err.quats[i] = t.quat
-    rng = np.array(words, dtype=np.uint64)
-    q = np.empty(p.model.nq)
-    converged, stop, iterations, restarts, pos, rot, backend_failed, draws = ps.solve(
+    q, converged, stop, iterations, restarts, pos, rot, backend_failed, draws, hi, lo = ps.solve(
         q_init,
         err.positions,
         err.quats,
-        _METHOD[s.method],
-        s.position_tolerance,
-        s.orientation_tolerance,
-        s.max_iterations,
-        s.max_restarts,
         s.time_limit - (time.perf_counter() - start),
-        s.damping,
-        s.lm_gain,
-        s.stall_window,
-        s.stall_ratio,
-        rng,
-        q,
+        *words,
     )
-    if generator is not None and draws:
-        state = generator.bit_generator.state
-        state["state"]["state"] = (int(rng[0]) << 64) | int(rng[1])
-        generator.bit_generator.state = state
+    if draws and isinstance(seed, np.random.Generator):  # advance the caller's generator
+        state = seed.bit_generator.state
+        state["state"]["state"] = (hi << 64) | lo
+        seed.bit_generator.state = state
     if converged:
         message = f"converged after {iterations} iterations and {restarts} restarts"
     else:
@@ -159,7 +179,6 @@ def search(
         )
         failed = "the QP backend failed in a search; " if backend_failed else ""
         message = f"{failed}{why}; best errors {pos:.3g} m, {rot:.3g} rad"
-    q.flags.writeable = False
     return PoseResult(
         success=bool(converged),
         q=q,

@@ -8,10 +8,11 @@ on the Python path). The restarts draw from numpy's PCG64 stream: the generator'
 goes in and comes back advanced, so a seed (or a ``numpy.random.Generator``) gives the
 same draws as on the Python path, whatever thread runs the solve.
 
-:func:`search` is the one entry point; it returns None when the native search does not
-apply (no built extension, a QP backend other than daqp / native asked for, a
-``Generator`` on a bit generator other than PCG64), and the caller then runs the Python
-search.
+:func:`search` is the one entry point (called by :func:`qpik.ik.pose._solve`, whose
+objects it reads: this module imports nothing from :mod:`qpik.ik.pose`); it returns None
+when the native search does not apply (no built extension, a QP backend other than daqp /
+native asked for, a ``Generator`` on a bit generator other than PCG64), and the caller
+then runs the Python search.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .pose import Method, PoseResult, _Problem, _Settings, _Target
+from ..model.frames import KINDS
 
 __all__ = ["search"]
 
@@ -37,12 +38,8 @@ try:
 except (ImportError, AttributeError):
     _native = None
 
-_KIND = {
-    "site": int(mujoco.mjtObj.mjOBJ_SITE),
-    "body": int(mujoco.mjtObj.mjOBJ_BODY),
-    "geom": int(mujoco.mjtObj.mjOBJ_GEOM),
-}
-_METHOD = {Method.NR: 0, Method.DLS: 1, Method.LM: 2}
+_METHOD = {"nr": 0, "dls": 1, "lm": 2}
+"""pose.Method's values -> PoseSearch's method codes."""
 _EXACT_BACKENDS = frozenset({"daqp", "native"})
 """The backends whose bounded steps the native search reproduces (exact active-set QP
 solvers); with any other the Python search runs, so the choice is honoured."""
@@ -56,7 +53,7 @@ class _Entry:
 
     def __init__(self, search: Any) -> None:
         self.search = search
-        self.settings: _Settings | None = None
+        self.settings: Any = None  # pose._Settings
 
 
 _SEARCHES: weakref.WeakKeyDictionary[mujoco.MjData, _Entry | None] = weakref.WeakKeyDictionary()
@@ -78,7 +75,7 @@ def _words(bit_generator: Any) -> tuple[int, int, int, int]:
     return s >> 64, s & mask, inc >> 64, inc & mask
 
 
-def _entry(p: _Problem) -> _Entry | None:
+def _entry(p: Any) -> _Entry | None:
     name = getattr(p.backend, "name", None)
     if str(getattr(name, "value", name)) not in _EXACT_BACKENDS:
         return None
@@ -87,7 +84,7 @@ def _entry(p: _Problem) -> _Entry | None:
         _native.PoseSearch(
             p.model,
             p.data,
-            np.array([_KIND[f[1]] for f in frames], dtype=np.int64),
+            np.array([int(KINDS[f[1]].obj) for f in frames], dtype=np.int64),
             np.array([f[2] for f in frames], dtype=np.int64),
             np.array([int(f[3]) for f in frames], dtype=np.int64),
             np.array([int(f[4]) for f in frames], dtype=np.int64),
@@ -104,22 +101,23 @@ def _entry(p: _Problem) -> _Entry | None:
 
 
 def search(
-    p: _Problem,
-    targets: Sequence[_Target],
-    q_init: np.ndarray,
-    s: _Settings,
-    seed: int | np.random.Generator | None,
-    start: float,
-) -> PoseResult | None:
+    p: Any, targets: Sequence[Any], q_init: np.ndarray, s: Any, seed: Any, start: float
+) -> tuple[bool, np.ndarray, int, int, float, float, str] | None:
     """:func:`qpik.ik.pose._solve` in one native call, or None when it does not apply.
 
     Args:
-        p: The cached problem.
-        targets: The resolved targets (positions [m], unit quaternions wxyz).
+        p: The cached problem (``pose._Problem``).
+        targets: The resolved targets (``pose._Target``: positions [m], unit quaternions
+            wxyz).
         q_init: The initial guess (nq,) (clipped into the limits by the search).
-        s: The validated settings.
-        seed: Seed or generator of the restarts (see :func:`qpik.solve_pose`).
+        s: The validated settings (``pose._Settings``).
+        seed: Seed (int, None) or numpy Generator of the restarts (see
+            :func:`qpik.solve_pose`); a Generator is advanced by the numbers drawn.
         start: ``time.perf_counter()`` at the start of the solve [s].
+
+    Returns:
+        ``PoseResult``'s fields but its time: (success, q (nq,) read-only, iterations,
+        restarts, position error [m], orientation error [rad], message); or None.
     """
     if _native is None:
         return None
@@ -140,7 +138,7 @@ def search(
     ps = entry.search
     if entry.settings is not s:
         ps.configure(
-            _METHOD[s.method],
+            _METHOD[s.method.value],
             s.position_tolerance,
             s.orientation_tolerance,
             s.max_iterations,
@@ -179,13 +177,4 @@ def search(
         )
         failed = "the QP backend failed in a search; " if backend_failed else ""
         message = f"{failed}{why}; best errors {pos:.3g} m, {rot:.3g} rad"
-    return PoseResult(
-        success=bool(converged),
-        q=q,
-        iterations=iterations,
-        restarts=restarts,
-        position_error=pos,
-        orientation_error=rot,
-        time=time.perf_counter() - start,
-        message=message,
-    )
+    return bool(converged), q, iterations, restarts, pos, rot, message

@@ -59,6 +59,7 @@ from numpy.typing import NDArray
 
 from .._errors import FrameNotFound, InvalidInput, InvalidState, InvalidTarget, did_you_mean
 from ..model.frames import KINDS, frame_names, kinds_named, resolve_frame
+from . import _pose_native
 from .backends.base import Backend
 from .backends.registry import make_backend, resolve_name
 
@@ -775,11 +776,9 @@ def _solve(
     seed: int | np.random.Generator | None,
     start: float,
 ) -> PoseResult:
-    from ._pose_native import search  # every search in one native call, when it applies
-
-    found = search(p, targets, q_init, s, seed, start)
+    found = _pose_native.search(p, targets, q_init, s, seed, start)  # one native call
     if found is not None:
-        return found
+        return PoseResult(*found[:6], time=time.perf_counter() - start, message=found[6])
     err = p.errors
     for i, t in enumerate(targets):
         if t.position is not None:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik import _pose_native
+from qpik.ik import _pose_native, pose
 from qpik.ik.backends.registry import backend_names
 
 native = pytest.importorskip("qpik._native", reason="qpik._native is not built")
@@ -71,12 +71,20 @@ def _in_limits(model: mujoco.MjModel, q: np.ndarray) -> bool:
     return True
 
 
+def _entries(model: mujoco.MjModel) -> list[object]:
+    """The native search entries of the model's cached problems (None: Python search)."""
+    problems = pose._CACHE.get(model, {}).values()
+    return [p.__dict__[_pose_native._ATTR] for p in problems if _pose_native._ATTR in p.__dict__]
+
+
 def test_the_native_search_runs_by_default() -> None:
     model = qpik.load_model("panda")
-    _pose_native._SEARCHES.clear()
+    pose.clear_cache()
     res = qpik.solve_pose(model, {"tcp": np.array([0.4, 0.1, 0.5])})
     assert res.success
-    assert len(_pose_native._SEARCHES) == 1
+    entries = _entries(model)
+    assert len(entries) == 1
+    assert entries[0] is not None
 
 
 @pytest.mark.parametrize("robot", sorted(ARMS))
@@ -271,11 +279,11 @@ def test_unreachable_target_and_time_limit(monkeypatch: pytest.MonkeyPatch) -> N
 
 
 def test_other_backends_run_the_python_search() -> None:
-    _pose_native._SEARCHES.clear()
+    pose.clear_cache()
     model = qpik.load_model("panda")
     target = {"tcp": np.array([0.4, 0.1, 0.5])}
     assert qpik.solve_pose(model, target, solver="native").success
-    entries = list(_pose_native._SEARCHES.values())
+    entries = _entries(model)
     assert len(entries) == 1
     assert entries[0] is not None
     installed = [str(getattr(n, "value", n)) for n in backend_names(installed=True)]
@@ -283,7 +291,7 @@ def test_other_backends_run_the_python_search() -> None:
     if other is None:
         pytest.skip("no QP backend besides daqp and native is installed")
     assert qpik.solve_pose(model, target, solver=other).success
-    entries = list(_pose_native._SEARCHES.values())
+    entries = _entries(model)
     assert len(entries) == 2
     assert entries[1] is None  # the Python search, with the backend asked for
 

@@ -20,11 +20,9 @@ from __future__ import annotations
 import functools
 import importlib
 import time
-import weakref
 from collections.abc import Sequence
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from ..model.frames import KINDS
@@ -56,9 +54,11 @@ class _Entry:
         self.settings: Any = None  # pose._Settings
 
 
-_SEARCHES: weakref.WeakKeyDictionary[mujoco.MjData, _Entry | None] = weakref.WeakKeyDictionary()
-"""Per problem (keyed by its private MjData): its PoseSearch, or None when its backend is
-not one the native search reproduces."""
+_ATTR = "_native_search"
+"""Where a problem (``pose._Problem``) keeps its _Entry (or None when its backend is not one
+the native search reproduces): on the problem itself, so that it lives as long as the
+problem, and the PoseSearch's references to the model and data with it."""
+_UNSET = object()
 
 
 @functools.lru_cache(maxsize=64)
@@ -121,10 +121,9 @@ def search(
     """
     if _native is None:
         return None
-    try:
-        entry = _SEARCHES[p.data]
-    except KeyError:
-        entry = _SEARCHES[p.data] = _entry(p)
+    entry = p.__dict__.get(_ATTR, _UNSET)
+    if entry is _UNSET:
+        entry = p.__dict__[_ATTR] = _entry(p)
     if entry is None:
         return None
     if isinstance(seed, np.random.Generator):

@@ -243,9 +243,12 @@ class PoseSearch {
 
   // pose.py's _solve.
   Result run(const Settings& s, double time_limit, Pcg64& gen) {
+    // Clamped to [0, 1e9 s]: a longer budget (any finite one solve_pose accepts) would
+    // overflow the clock's nanoseconds; 30 years is no limit in practice.
+    const double budget = time_limit > 0.0 ? (time_limit < 1e9 ? time_limit : 1e9) : 0.0;
     const Clock::time_point deadline =
-        Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                           std::chrono::duration<double>(time_limit > 0 ? time_limit : 0.0));
+        Clock::now() +
+        std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(budget));
     double* q = d_->qpos;
     const size_t nq = static_cast<size_t>(nq_);
     std::memcpy(q, q_init_.data(), nq * sizeof(double));

@@ -276,6 +276,9 @@ def test_unreachable_target_and_time_limit(monkeypatch: pytest.MonkeyPatch) -> N
     assert "time limit 0.001 s reached" in res.message
     assert res.restarts < 1000
     assert _in_limits(model, res.q)
+    # Any finite budget is a budget (a very long one is not a clock overflow).
+    near = np.array([0.4, 0.1, 0.5])
+    assert qpik.solve_pose(model, {"tcp": near}, time_limit=1e300).success
 
 
 def test_other_backends_run_the_python_search() -> None:

@@ -177,6 +177,15 @@ def test_a_seed_reproduces_the_solve() -> None:
         np.testing.assert_array_equal(a.q, b.q)
 
 
+def test_a_seed_numpy_rejects_behaves_as_before() -> None:
+    # The Python search makes its generator at the first restart only: a negative seed
+    # fails only when a restart is needed.
+    model = qpik.load_model("panda")
+    assert qpik.solve_pose(model, {"tcp": np.array([0.4, 0.1, 0.5])}, seed=-1).success
+    with pytest.raises(ValueError):
+        qpik.solve_pose(model, {"tcp": np.array([3.0, 0.0, 0.5])}, seed=-1, max_restarts=1)
+
+
 def test_the_same_results_whatever_thread_runs_them() -> None:
     targets = _targets(qpik.load_model("panda"), "tcp", 20, seed=51)
 

@@ -133,7 +133,10 @@ def search(
     elif seed is None:
         words = _words(np.random.default_rng().bit_generator)
     else:
-        words = _seed_state(int(seed))
+        try:
+            words = _seed_state(int(seed))
+        except (ValueError, TypeError):  # numpy rejects it (a negative seed): the Python
+            return None  # search raises as before, at its first restart only
     ps = entry.search
     if entry.settings is not s:
         ps.configure(

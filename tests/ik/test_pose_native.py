@@ -159,7 +159,7 @@ def test_steps_inside_the_limits_are_the_python_search_bit_for_bit(
         _python(monkeypatch, python)
         out[python] = [qpik.solve_pose(model, {"tool": T}, seed=1) for T in targets]
     same = sum(np.array_equal(a.q, b.q) for a, b in zip(out[True], out[False], strict=True))
-    assert same >= 36  # measured: 290 of 300
+    assert same >= 36  # measured: 40 of 40 (290 of 300 poses of another draw)
 
 
 def test_a_seed_reproduces_the_solve() -> None:

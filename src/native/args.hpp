@@ -26,6 +26,9 @@ inline std::string shape_of(const nb::ndarray<>& a) {
   return s + ")";
 }
 
+// A ValueError with this message (a wrong shape, index or layout).
+[[noreturn]] inline void bad(const std::string& msg) { throw nb::value_error(msg.c_str()); }
+
 template <typename A>
 inline void expect(const A& a, const char* name, std::initializer_list<int64_t> shape) {
   bool ok = a.ndim() == shape.size();

@@ -13,6 +13,7 @@
 
 #include "args.hpp"
 #include "mj.hpp"
+#include "numeric.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -26,9 +27,8 @@ using args::CArr;
 using args::CIdx;
 using args::expect;
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
-
-[[noreturn]] void bad(const std::string& msg) { throw nb::value_error(msg.c_str()); }
+using args::bad;
+using num::kInf;
 
 class CollisionKernel {
  public:

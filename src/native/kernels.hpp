@@ -14,12 +14,13 @@
 #include <limits>
 #include <vector>
 
+#include "numeric.hpp"
 #include "se3.hpp"
 
 namespace qpik::kern {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+using num::kInf;
+using num::kNaN;
 
 // Python's min/max on two floats (numba's): min(a, b) = b if b < a else a.
 inline double pymin(double a, double b) { return b < a ? b : a; }

@@ -13,7 +13,7 @@
 
 namespace qpik {
 
-[[noreturn]] inline void bad(const std::string& msg) { throw nanobind::value_error(msg.c_str()); }
+using args::bad;
 
 // Length of a 0-d or 1-d array.
 inline int64_t len(const args::CArr& a) {

@@ -48,7 +48,7 @@ using args::CArr;
 using args::CIdx;
 using args::expect;
 
-[[noreturn]] void bad(const std::string& msg) { throw nb::value_error(msg.c_str()); }
+using args::bad;
 
 constexpr double kNrDamping = 1e-10;  // pose.py's _NR_DAMPING
 

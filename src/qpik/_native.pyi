@@ -105,3 +105,64 @@ class Tick:
         mu_extra: float,
         post_lm: float,
     ) -> tuple[float, float, float]: ...
+    @property
+    def timing(self) -> bool: ...
+    @timing.setter
+    def timing(self, on: bool) -> None: ...
+    def stage_times(self) -> dict[str, tuple[float, int]]: ...
+    def reset_stage_times(self) -> None: ...
+
+class Outcome(enum.IntEnum):
+    """What a native step (Tick.step) or priority run (Levels.run) did (src/native/tick.hpp)."""
+
+    COMMITTED = 0
+    NOT_FINITE = 1
+    NOT_SOLVED = 2
+    CHECK_FAILED = 3
+    NONFINITE_STEP = 4
+
+class PoseSearch:
+    """solve_pose's search in one call (src/native/pose.cpp; qpik/ik/_pose_native.py)."""
+
+    def __init__(
+        self,
+        model: object,
+        data: object,
+        kinds: _I,
+        ids: _I,
+        has_p: _I,
+        has_r: _I,
+        simple: bool,
+        lower: _F,
+        upper: _F,
+        dof: _I,
+        adr: _I,
+        sample_adr: _I,
+        sample_lo: _F,
+        sample_hi: _F,
+    ) -> None: ...
+    @property
+    def rows(self) -> int: ...
+    def configure(
+        self,
+        method: int,
+        position_tolerance: float,
+        orientation_tolerance: float,
+        max_iterations: int,
+        max_restarts: int,
+        damping: float,
+        lm_gain: float,
+        stall_window: int,
+        stall_ratio: float,
+    ) -> None: ...
+    def solve(
+        self,
+        q_init: _F,
+        positions: _F,
+        quats: _F,
+        time_limit: float,
+        state_hi: int,
+        state_lo: int,
+        inc_hi: int,
+        inc_lo: int,
+    ) -> tuple[_F, bool, int, int, int, float, float, bool, int, int, int]: ...

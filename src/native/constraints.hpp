@@ -1,5 +1,5 @@
 // Kernels of the constraints the one-call tick assembles besides the tasks: the support
-// polygon's rows (qpik/ik/support.py), and the velocity box's bounds from the previous
+// polygon's rows (qpik/ik/problem/support.py), and the velocity box's bounds from the previous
 // command with braking near the position limits (qpik/ik/qp/native_rows.py,
 // CommandBounds.apply). Same formulas and the same order of
 // operations as the Python they replace (tests compare them); arrays are checked by the
@@ -18,7 +18,7 @@ namespace qpik::kern {
 
 // Counter-clockwise hull of the n points xy (2 n) into out (2 h), h returned: Andrew's
 // monotone chain with an exact turn test on the points sorted and deduplicated, then the
-// vertices within tol of the chord of their neighbours dropped (qpik.ik.support.convex_hull).
+// vertices within tol of the chord of their neighbours dropped (qpik.ik.problem.support.convex_hull).
 inline int convex_hull(const double* xy, int n, double tol, std::vector<std::pair<double, double>>& pts,
                        std::vector<std::pair<double, double>>& hull, double* out) {
   pts.clear();

@@ -1,5 +1,5 @@
 // Strict priority levels in one native call: the lexicographic solve of
-// qpik/ik/hierarchy.py (docs/priorities.md) over the tick's assembled workspace.
+// qpik/ik/control/hierarchy.py (docs/priorities.md) over the tick's assembled workspace.
 //
 // Level k (from `start`) solves
 //

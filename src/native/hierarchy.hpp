@@ -1,4 +1,4 @@
-// Strict priority levels in one native call (qpik/ik/hierarchy.py, docs/priorities.md):
+// Strict priority levels in one native call (qpik/ik/control/hierarchy.py, docs/priorities.md):
 // the lexicographic sequence of QPs over an assembled workspace.
 #pragma once
 

@@ -26,7 +26,7 @@ struct MjApi {
   void (*sub_from)(mjtNum*, const mjtNum*, int) = nullptr;
   void (*mul_mat_t_vec)(mjtNum*, const mjtNum*, const mjtNum*, int, int) = nullptr;
   void (*scl)(mjtNum*, const mjtNum*, mjtNum, int) = nullptr;
-  // solve_pose's search (pose.cpp): the same routines qpik/ik/pose.py calls.
+  // solve_pose's search (pose.cpp): the same routines qpik/ik/solve/pose_search.py calls.
   mjtNum (*norm3)(const mjtNum*) = nullptr;
   void (*mat2quat)(mjtNum*, const mjtNum*) = nullptr;
   void (*neg_quat)(mjtNum*, const mjtNum*) = nullptr;

@@ -1,5 +1,5 @@
 // qpik.solve_pose's search in one native call (qpik._native.PoseSearch; the Python glue is
-// qpik/ik/_pose_native.py, the reference qpik/ik/pose.py): every search and restart of a
+// qpik/ik/solve/pose_native.py, the reference qpik/ik/solve/pose_search.py): every search and restart of a
 // solve without the GIL and without per-iteration Python.
 //
 // Each iteration, at q (the problem's mjData.qpos), as pose.py's _Errors.update and

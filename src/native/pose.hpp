@@ -1,4 +1,4 @@
-// qpik.solve_pose's search in one native call (qpik/ik/_pose_native.py drives it).
+// qpik.solve_pose's search in one native call (qpik/ik/solve/pose_native.py drives it).
 #pragma once
 
 #include <nanobind/nanobind.h>

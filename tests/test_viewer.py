@@ -410,6 +410,126 @@ def test_two_clients_see_the_same_state_and_one_leaving_changes_nothing(
         b.close()
 
 
+def _browser(port: int) -> Any:
+    """A stand-in browser: viser's websocket protocol, connected as a page connects (it
+    reports its camera)."""
+    viser = _viser()
+    import msgspec
+    from viser import _messages
+    from websockets.sync.client import connect
+
+    ws = connect(
+        f"ws://127.0.0.1:{port}",
+        subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+        max_size=None,
+        close_timeout=1.0,
+    )
+    camera = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0),
+        position=(2.0, 0.0, 1.0),
+        fov=1.0,
+        near=0.01,
+        far=100.0,
+        image_height=480,
+        image_width=640,
+        look_at=(0.0, 0.0, 0.5),
+        up_direction=(0.0, 0.0, 1.0),
+    )
+    ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+    return ws
+
+
+def _send(ws: Any, message: Any) -> None:
+    import msgspec
+
+    ws.send(msgspec.msgpack.encode(message.as_serializable_dict()))
+
+
+def _drag_message(server: ViewerServer, position: np.ndarray) -> Any:
+    from viser import _messages
+
+    name = server.session.draggables[0].name
+    return _messages.TransformControlsUpdateMessage(
+        name=f"/targets/{name}", wxyz=(0.0, 1.0, 0.0, 0.0), position=tuple(position)
+    )
+
+
+def test_off_loopback_a_browser_without_the_token_can_watch_but_not_steer(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Bound beyond loopback, the server makes a control token and prints it; a browser
+    that has not entered it moves no target and presses no button (the panel says why);
+    after it enters the token, its drag holds the target."""
+    _viser()
+    from viser import _messages
+
+    v = serve(SPEC, port=0, host="0.0.0.0", block=False)
+    try:
+        out, _ = capsys.readouterr()
+        token = out.split("control token ")[1].split()[0]
+        assert v.access.token == token
+        assert len(token) >= 20
+        a = _browser(v.port)
+        b = _browser(v.port)
+        try:
+            assert _wait(lambda: v.state()["clients"] == 2)
+            target = v.session.exp.tasks[0]
+            before = target.transform_target_to_world.translation().copy()
+            goal = before + np.array([0.0, 0.0, 0.05])
+            _send(a, _drag_message(v, goal))
+            assert _wait(lambda: "only watch" in v.panels.warning.content)
+            time.sleep(0.3)
+            assert not v.session.snapshot.held[0]
+            # A wrong token grants nothing.
+            _send(a, _messages.GuiUpdateMessage(v.panels.token._impl.uuid, {"value": "nope"}))
+            assert _wait(lambda: "wrong control token" in v.panels.warning.content)
+            _send(a, _drag_message(v, goal))
+            time.sleep(0.3)
+            assert not v.session.snapshot.held[0]
+            # The token grants control to that browser only.
+            _send(a, _messages.GuiUpdateMessage(v.panels.token._impl.uuid, {"value": token}))
+            assert _wait(lambda: v.access.allows(next(iter(v.access._granted), None)))
+            _send(a, _drag_message(v, goal))
+            assert _wait(lambda: v.session.snapshot.held[0])
+            np.testing.assert_allclose(
+                target.transform_target_to_world.translation(), goal, atol=1e-9
+            )
+            assert len(v.access._granted) == 1  # b still watches only
+        finally:
+            a.close()
+            b.close()
+    finally:
+        v.stop()
+
+
+def test_a_read_only_server_refuses_every_change() -> None:
+    _viser()
+    v = serve(SPEC, port=0, block=False, quiet=True, read_only=True)
+    try:
+        a = _browser(v.port)
+        try:
+            assert _wait(lambda: v.state()["clients"] == 1)
+            _send(a, _drag_message(v, np.array([0.4, 0.1, 0.5])))
+            assert _wait(lambda: "read-only" in v.panels.warning.content)
+            assert not v.session.snapshot.held[0]
+        finally:
+            a.close()
+    finally:
+        v.stop()
+
+
+def test_a_loopback_server_lets_every_browser_steer(server: ViewerServer) -> None:
+    assert server.access.open
+    a = _browser(server.port)
+    try:
+        assert _wait(lambda: server.state()["clients"] == 1)
+        goal = server.session.exp.tasks[0].transform_target_to_world.translation() + 0.02
+        _send(a, _drag_message(server, goal))
+        assert _wait(lambda: server.session.snapshot.held[0])
+    finally:
+        a.close()
+
+
 # ----------------------------------------------------------------------------------------
 # A real browser
 # ----------------------------------------------------------------------------------------

@@ -170,7 +170,16 @@ def _configure_serve(p: argparse.ArgumentParser) -> None:
         "--host",
         default="127.0.0.1",
         help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 serves every "
-        "network interface: anyone who reaches the machine can move the targets)",
+        "network interface, and then a browser needs the control token to change anything)",
+    )
+    p.add_argument(
+        "--token",
+        default=None,
+        help="the control token browsers must enter to change anything (default: none on "
+        "loopback, a random one printed at start on any other address)",
+    )
+    p.add_argument(
+        "--read-only", action="store_true", help="browsers can watch but not change anything"
     )
     from .experiment.specfile import Mode
 
@@ -202,6 +211,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             mode=args.mode,
             solver=args.solver,
             autostart=not args.paused,
+            token=args.token,
+            read_only=args.read_only,
         )
     except KeyboardInterrupt:  # the usual way to stop a server
         print("qpik serve: stopped", file=sys.stderr)

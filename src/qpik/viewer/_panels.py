@@ -4,11 +4,13 @@ time, and sliders for the task costs and gains (shared by every connected browse
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from ..experiment.specfile.schema import CHANNEL_UNITS
+from ._access import Access
 from ._session import ControlSession
 from ._state import Snapshot
 
@@ -25,11 +27,20 @@ class Panels:
         server: The ``viser.ViserServer``.
         session: The control session the buttons and sliders drive.
         mode: The experiment's mode (shown).
+        access: Who may press, slide and drag (:class:`~._access.Access`); a refused
+            browser's input is undone and the panel says why.
     """
 
-    def __init__(self, server: Any, session: ControlSession, *, mode: str) -> None:
+    def __init__(self, server: Any, session: ControlSession, *, mode: str, access: Access) -> None:
         gui = server.gui
         self._session = session
+        self._access = access
+        if not access.open:
+            with gui.add_folder("Control"):
+                self.token = gui.add_text(
+                    "control token", initial_value="", disabled=access.read_only
+                )
+                self.token.on_update(self._on_token)
         self._mode = mode
         self._generation = 0
         self._shown: tuple[object, ...] = ()
@@ -39,11 +50,11 @@ class Panels:
             self.step = gui.add_button("Step")
             self.reset = gui.add_button("Reset")
             self.resume = gui.add_button("Targets back on their trajectories")
-        self.start.on_click(lambda _: session.start())
-        self.pause.on_click(lambda _: session.pause())
-        self.step.on_click(lambda _: session.step())
-        self.reset.on_click(lambda _: session.reset())
-        self.resume.on_click(lambda _: session.release(None))
+        self.start.on_click(self._guarded(session.start))
+        self.pause.on_click(self._guarded(session.pause))
+        self.step.on_click(self._guarded(session.step))
+        self.reset.on_click(self._guarded(session.reset))
+        self.resume.on_click(self._guarded(lambda: session.release(None)))
         self.status = gui.add_markdown("starting...")
         self.warning = gui.add_markdown("")
         self._t: deque[float] = deque(maxlen=_HISTORY)
@@ -89,8 +100,36 @@ class Panels:
                     step=tun.maximum / 200.0,
                     initial_value=tun.value,
                 )
-                slider.on_update(_slider_callback(session, i, slider))
+                slider.on_update(_slider_callback(session, i, slider, access))
                 self.sliders.append(slider)
+
+    def _guarded(self, action: Callable[[], None]) -> Callable[[Any], None]:
+        """A button's callback: ``action`` for a browser that may control."""
+
+        def callback(event: Any) -> None:
+            if self._access.allows(getattr(event, "client_id", None)):
+                action()
+            else:
+                self._session.report(self._access.refusal())
+
+        return callback
+
+    def _on_token(self, event: Any) -> None:
+        client = getattr(event, "client_id", None)
+        text = str(self.token.value)
+        if not text:
+            return
+        if self._access.submit(client, text):
+            self._session.report("")
+            if event.client is not None:
+                event.client.add_notification(
+                    "Control granted",
+                    "this browser may now steer the robot",
+                    auto_close_seconds=4.0,
+                )
+        else:
+            self._session.report("wrong control token")
+        self.token.value = ""  # never shown to the other browsers
 
     def update(self, snap: Snapshot, *, viewer_time: float, dropped: int, plots: bool) -> None:
         """Show ``snap``; ``viewer_time`` is the last scene update's wall time [s]."""
@@ -141,8 +180,12 @@ def _unit(channel: str) -> str:
     return f"[m{unit}]" if unit else "[x 1e-3]"
 
 
-def _slider_callback(session: ControlSession, index: int, slider: Any) -> Any:
-    def callback(_event: Any) -> None:
+def _slider_callback(session: ControlSession, index: int, slider: Any, access: Access) -> Any:
+    def callback(event: Any) -> None:
+        if not access.allows(getattr(event, "client_id", None)):
+            slider.value = session.tunables[index].value  # undone, for every browser
+            session.report(access.refusal())
+            return
         session.set_value(index, float(slider.value))
 
     return callback

@@ -81,7 +81,8 @@ class Scene:
         server: The ``viser.ViserServer``.
         model: The rendered model (the plant's: the robot's scene when it has one).
         draggables: The targets to give a gizmo.
-        on_drag: Called with (draggable index, position, wxyz) when a gizmo moves.
+        on_drag: Called with (draggable index, position, wxyz, the browser's event) when a
+            gizmo moves.
     """
 
     def __init__(
@@ -89,7 +90,7 @@ class Scene:
         server: Any,
         model: mujoco.MjModel,
         draggables: tuple[Draggable, ...],
-        on_drag: Callable[[int, np.ndarray, np.ndarray], None],
+        on_drag: Callable[[int, np.ndarray, np.ndarray, Any], None],
     ) -> None:
         self._server = server
         scene = server.scene
@@ -215,9 +216,9 @@ class Scene:
 
 
 def _gizmo_callback(
-    index: int, gizmo: Any, on_drag: Callable[[int, np.ndarray, np.ndarray], None]
+    index: int, gizmo: Any, on_drag: Callable[[int, np.ndarray, np.ndarray, Any], None]
 ) -> Callable[[Any], None]:
-    def callback(_event: Any) -> None:
-        on_drag(index, np.asarray(gizmo.position), np.asarray(gizmo.wxyz))
+    def callback(event: Any) -> None:
+        on_drag(index, np.asarray(gizmo.position), np.asarray(gizmo.wxyz), event)
 
     return callback

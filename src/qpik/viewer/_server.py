@@ -22,6 +22,7 @@ import numpy as np
 from .._errors import InvalidInput, QpikError
 from ..experiment.experiment import Experiment
 from ..experiment.specfile import Mode, Spec, load_spec, spec_error
+from ._access import Access, new_token
 from ._panels import Panels
 from ._scene import Scene
 from ._session import ControlSession
@@ -131,6 +132,9 @@ class ViewerServer:
         port: TCP port (0: any free one).
         fps: Viewer frames per second.
         autostart: Start ticking at once (else paused).
+        token: The control token a browser must enter before it may change anything, or
+            None (every browser controls: for loopback).
+        read_only: No browser may change anything.
         frame_delay: Extra time [s] each viewer frame takes (tests: a slow viewer).
     """
 
@@ -142,10 +146,13 @@ class ViewerServer:
         port: int,
         fps: float,
         autostart: bool,
+        token: str | None = None,
+        read_only: bool = False,
         frame_delay: float = 0.0,
     ) -> None:
         viser = _import_viser()
         check_port(host, port)
+        self.access = Access(token=token, read_only=read_only)
         first: list[Experiment] = [exp]
 
         def make() -> Experiment:
@@ -160,6 +167,7 @@ class ViewerServer:
         if port and self.port != port:
             self.server.stop()
             raise InvalidInput(f"port {port} on {host} is not available; choose another")
+        self.server.on_client_disconnect(lambda client: self.access.forget(client.client_id))
         try:
             self._build_page(exp)
         except BaseException:
@@ -192,16 +200,20 @@ class ViewerServer:
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.add_light_hemisphere("/light", intensity=1.5)
         self.scene = Scene(self.server, model, self.session.draggables, self.on_drag)
-        self.panels = Panels(self.server, self.session, mode=exp.mode.value)
+        self.panels = Panels(self.server, self.session, mode=exp.mode.value, access=self.access)
 
     @property
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}"
 
-    def on_drag(self, index: int, position: Any, wxyz: Any) -> None:
+    def on_drag(self, index: int, position: Any, wxyz: Any, event: Any = None) -> None:
         """What a browser's gizmo sends: hold draggable ``index``'s target at ``position``
-        [m] and ``wxyz``; a non-finite one is ignored with a warning in the panel."""
+        [m] and ``wxyz``; a non-finite one is ignored with a warning in the panel, and so
+        is a browser that may not control (``event.client_id`` without the token)."""
+        if event is not None and not self.access.allows(getattr(event, "client_id", None)):
+            self.session.report(self.access.refusal())
+            return
         self.session.drag(index, position, wxyz)
 
     def _loop(self) -> None:
@@ -301,20 +313,26 @@ def serve(
     autostart: bool = True,
     block: bool = True,
     quiet: bool = False,
+    token: str | None = None,
+    read_only: bool = False,
 ) -> ViewerServer:
     """Serve a spec to the browser: the robot, draggable targets and live panels.
 
     Args:
         spec: A :class:`Spec`, a spec file, or the name of a shipped spec.
         port: TCP port (0: any free port; read it back from ``.port``).
-        host: Address to bind; loopback by default. ``"0.0.0.0"`` serves every network
-            interface: anyone who can reach this machine can then drive the robot's targets.
+        host: Address to bind; loopback by default. Any other address (``"0.0.0.0"``:
+            every network interface) needs a control token: anyone who reaches the port
+            can watch, only a browser that entered the token can change anything.
         mode: ``"kinematic"`` or ``"physics"``; default the spec's mode.
         solver: QP backend overriding the spec's.
         fps: Viewer frames per second (the control loop runs at the spec's rate).
         autostart: Start ticking at once (else paused until Start).
         block: Serve until Ctrl-C (else return the running server).
         quiet: Print nothing.
+        token: The control token; default: none on loopback, a random one (printed)
+            elsewhere. Given on loopback, it is required there too.
+        read_only: Watching only: no browser may change anything.
 
     Returns:
         The :class:`ViewerServer` (when ``block`` is False, running).
@@ -328,13 +346,28 @@ def serve(
     _import_viser()
     if not fps > 0:
         raise InvalidInput(f"fps must be > 0, got {fps!r}")
-    viewer = ViewerServer(exp, host=host, port=port, fps=fps, autostart=autostart)
+    if token is not None and not (isinstance(token, str) and token.strip()):
+        raise InvalidInput("token must be a non-empty string")
+    if token is None and not read_only and not is_loopback(host):
+        token = new_token()
+    viewer = ViewerServer(
+        exp,
+        host=host,
+        port=port,
+        fps=fps,
+        autostart=autostart,
+        token=token,
+        read_only=read_only,
+    )
     if not quiet:
         print(f"qpik serve: {exp.spec.name} ({exp.mode.value}, {1 / exp.dt:g} Hz) at {viewer.url}")
-        if not is_loopback(host):
+        if read_only:
+            print("qpik serve: read-only: browsers can watch, not change anything")
+        elif token is not None:
+            where = "" if is_loopback(host) else f"listening on {host}, not only on loopback; "
             print(
-                f"qpik serve: listening on {host}, not only on loopback: anyone who can "
-                "reach this machine can open the page and move the targets"
+                f"qpik serve: {where}control token {token} (enter it in the page's Control "
+                "panel; without it a browser can only watch)"
             )
     if block:
         viewer.wait()

@@ -58,16 +58,37 @@ def run_loop(
     """
     rec = Recorder(exp, n_ticks)
     every = max(1, n_ticks // 200)
-    for k in range(n_ticks):
-        record = exp.tick()
-        rec.add(record)
-        if on_tick is not None:
-            on_tick(record)
-        if progress is not None and (k + 1) % every == 0:
-            progress(k + 1)
+    try:
+        for k in range(n_ticks):
+            record = exp.tick()
+            rec.add(record)
+            if on_tick is not None:
+                on_tick(record)
+            if progress is not None and (k + 1) % every == 0:
+                progress(k + 1)
+    except KeyboardInterrupt:
+        # The ticks recorded so far are a valid series (the interrupted tick left none).
+        raise RunInterrupted(rec.series(exp), n_ticks) from None
     if progress is not None:
         progress(n_ticks)
     return rec.series(exp)
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) during :func:`run_loop`: the series of the ticks done so far.
+
+    A ``KeyboardInterrupt``, so a caller that does not look for it stops as before;
+    :func:`run` writes the run directory from ``series`` (marked interrupted) first.
+
+    Attributes:
+        series: The :class:`TimeSeries` of the completed ticks.
+        planned: The ticks the run was to take.
+    """
+
+    def __init__(self, series: TimeSeries, planned: int) -> None:
+        super().__init__(f"interrupted after {len(series.t)} of {planned} ticks")
+        self.series = series
+        self.planned = planned
 
 
 def run(
@@ -104,6 +125,9 @@ def run(
 
     Raises:
         SpecError: The spec is malformed or cannot be built.
+        RunInterrupted: Ctrl-C during the run (a ``KeyboardInterrupt``), after the run
+            directory was written with the ticks so far, marked interrupted in
+            ``metrics.json`` (``interrupted``; the acceptance does not pass).
     """
     from rich.console import Console
 
@@ -138,18 +162,40 @@ def run(
         )
     on_tick, finish_video = capture(exp, out_dir, video=video, console=console)
     started = time.perf_counter()
-    if progress:
-        ts = _run_with_progress_bar(exp, n, on_tick=on_tick, console=console)
-    else:
-        ts = run_loop(exp, n, on_tick=on_tick)
-    wall = time.perf_counter() - started
+    stopped: RunInterrupted | None = None
     try:
-        result = write_outputs(exp, ts, out_dir, wall=wall, video=finish_video(), plots=plots)
+        if progress:
+            ts = _run_with_progress_bar(exp, n, on_tick=on_tick, console=console)
+        else:
+            ts = run_loop(exp, n, on_tick=on_tick)
+    except RunInterrupted as stop:
+        stopped, ts = stop, stop.series
+    wall = time.perf_counter() - started
+    interrupted = None if stopped is None else {"ticks": len(ts.t), "planned": n}
+    try:
+        result = write_outputs(
+            exp,
+            ts,
+            out_dir,
+            wall=wall,
+            video=finish_video(),
+            plots=plots and stopped is None,
+            interrupted=interrupted,
+        )
     except OSError as err:
         raise InvalidInput(
             f"run directory {shorten(str(out_dir), 120)}: cannot write the outputs: "
             f"{err.strerror or err}"
         ) from None
+    if stopped is not None:
+        # The directory holds the ticks so far, marked interrupted; the caller stops.
+        console.print(
+            f"{spec.name}: {stopped}; outputs (marked interrupted) in {out_dir}",
+            soft_wrap=True,
+            markup=False,
+            highlight=False,
+        )
+        raise stopped
     if progress:
         console.print(summary_table(result))
         console.print(f"outputs in {out_dir}")

@@ -52,6 +52,7 @@ def write_outputs(
     wall: float,
     video: Path | None,
     plots: bool = True,
+    interrupted: dict[str, int] | None = None,
 ) -> RunResult:
     """Compute the metrics of a finished run and write every output file into ``out_dir``.
 
@@ -62,6 +63,8 @@ def write_outputs(
         wall: Wall-clock time of the loop [s].
         video: The video file written during the run, or None.
         plots: Write the PNG plots.
+        interrupted: ``{"ticks": done, "planned": n}`` when the run was interrupted:
+            ``metrics.json`` says so and its acceptance does not pass.
     """
     spec = exp.spec
     n = len(ts.t)
@@ -89,6 +92,13 @@ def write_outputs(
     metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
     if video is not None:
         metrics["video"] = video.name
+    if interrupted is not None:
+        metrics["interrupted"] = dict(interrupted)
+        acceptance = metrics["acceptance"]
+        acceptance["passed"] = False
+        acceptance["reason"] = (
+            f"interrupted after {interrupted['ticks']} of {interrupted['planned']} ticks"
+        )
     files: dict[str, Path] = {}
     ts.save(out_dir / TIMESERIES_FILE)
     write_metrics(metrics, out_dir / METRICS_FILE)

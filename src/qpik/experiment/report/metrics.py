@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..._errors import InvalidInput
+from ..._files import atomic_write
 from ..._status import Status
 from ..specfile import CHANNEL_UNITS, Criteria
 from .balance import balance_metrics
@@ -488,8 +489,9 @@ class RunResult:
 
 
 def write_metrics(metrics: Mapping[str, Any], path: Path) -> None:
-    """Write ``metrics.json`` (NaN and inf become null, so any JSON reader accepts it)."""
-    path.write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n", "utf-8")
+    """Write ``metrics.json`` atomically (NaN and inf become null, so any JSON reader
+    accepts it)."""
+    atomic_write(path, json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n")
 
 
 def _jsonable(x: Any) -> Any:

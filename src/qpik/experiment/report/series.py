@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from ..._errors import InvalidInput
+from ..._files import atomic_file
 from ..._status import Status
 from .balance import BalanceSeries
 
@@ -156,7 +157,7 @@ class TimeSeries:
         return [Status(STATUS_NAMES[int(c)]) for c in self.status]
 
     def save(self, path: str | Path) -> None:
-        """Write the series to an ``.npz`` file (no pickles)."""
+        """Write the series to an ``.npz`` file (no pickles), atomically."""
         j = self.joints
         arrays: dict[str, Any] = {
             "t": self.t,
@@ -185,7 +186,8 @@ class TimeSeries:
             arrays["joint_amax"] = j.amax
         if self.balance is not None:
             arrays.update(self.balance.arrays())
-        np.savez_compressed(path, **arrays)
+        with atomic_file(Path(path)) as f:
+            np.savez_compressed(f, **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> TimeSeries:

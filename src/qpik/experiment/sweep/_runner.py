@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..._errors import shorten
+from ..._files import atomic_write
 from ..._status import Status
 
 ROW_FILE = "sweep_row.json"
@@ -117,11 +118,3 @@ def metrics_row(metrics: Mapping[str, Any]) -> dict[str, Any]:
     row["solver"] = metrics.get("solver")
     row["loop_time"] = metrics.get("wall_time")
     return row
-
-
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename (readers see the
-    old file or the new one, never half of one)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)

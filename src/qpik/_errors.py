@@ -179,3 +179,13 @@ class NativeExtensionError(QpikError, ImportError):
     """qpik's compiled extension (``qpik._native``) cannot be used: it was built for another
     MuJoCo than the one the ``mujoco`` package loaded, or that library cannot be found.
     The message names both versions."""
+
+
+class MotionError(QpikError, ValueError):
+    """A motion file (BVH or keypoint ``.npz``) or a retargeting map is malformed, or the
+    two do not fit (a joint the map names that the motion lacks). The message names the
+    file and the line, joint or key; it is one line of at most :data:`MESSAGE_LIMIT`
+    characters."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(shorten(message))

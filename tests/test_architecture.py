@@ -24,6 +24,7 @@ LAYERS = {
     "kinematics": 2,
     "ik": 3,
     "experiment": 4,
+    "retarget": 4,
     "viewer": 5,
     "cli": 6,
     "facade": 7,
@@ -43,7 +44,7 @@ def _layer(module: str) -> str:
     if len(parts) == 1 or parts[1] in ("__main__",):
         return "facade"
     top = parts[1]
-    if top in ("model", "kinematics", "ik", "experiment", "viewer", "cli"):
+    if top in ("model", "kinematics", "ik", "experiment", "retarget", "viewer", "cli"):
         return top
     return "base"  # _errors, _status, _gl: imported by every layer
 

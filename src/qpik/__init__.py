@@ -16,6 +16,7 @@ from ._errors import InvalidState as InvalidState
 from ._errors import InvalidTarget as InvalidTarget
 from ._errors import ModelError as ModelError
 from ._errors import ModelMismatch as ModelMismatch
+from ._errors import MotionError as MotionError
 from ._errors import NotWithinLimits as NotWithinLimits
 from ._errors import QpikError as QpikError
 from ._errors import SolverError as SolverError
@@ -79,6 +80,10 @@ from .model.robot import load_model as load_model
 from .model.robot import load_robot as load_robot
 from .model.robot import model_fingerprint as model_fingerprint
 from .model.robot import shipped_models as shipped_models
+from .retarget import Motion as Motion
+from .retarget import RetargetResult as RetargetResult
+from .retarget import load_motion as load_motion
+from .retarget import retarget as retarget
 from .viewer import ViewerServer as ViewerServer
 from .viewer import serve as serve
 
@@ -115,6 +120,8 @@ __all__ = [
     "LimitedJoint",
     "ModelError",
     "ModelMismatch",
+    "Motion",
+    "MotionError",
     "NotWithinLimits",
     "PhysicsPlant",
     "PoseResult",
@@ -122,6 +129,7 @@ __all__ = [
     "QPData",
     "QpikError",
     "RelativeFrameTask",
+    "RetargetResult",
     "Robot",
     "RobotMetadata",
     "RunResult",
@@ -143,12 +151,14 @@ __all__ = [
     "dh_model",
     "load_dh_table",
     "load_model",
+    "load_motion",
     "load_robot",
     "load_spec",
     "loads_spec",
     "make_backend",
     "model_fingerprint",
     "register_backend",
+    "retarget",
     "run",
     "serve",
     "shipped_models",

@@ -185,10 +185,11 @@ def walk(frames: int = 480, fps: float = 120.0, gait: Gait | None = None) -> dic
     for s in "lr":
         hip = hips + np.einsum("tij,j->ti", R_hips, off[s])
         R[f"{s}_hip"], R[f"{s}_knee"] = _two_link(hip, ankles[s])
-        # flat in stance; in swing the toes drop (up to about 25 deg after toe-off) and
-        # come back level for the landing
+        # flat in stance; in swing the toes drop (up to about 15 deg, in early swing) and
+        # come back level for the landing, always above the floor (the drop grows with
+        # the square of the swing's progress, as the ankle's lift does, but slower)
         sw = _swing(t, 0.0 if s == "l" else 0.5, g)
-        R[f"{s}_ankle"] = _rot("x", np.deg2rad(45.0) * np.sin(np.pi * sw) * (1.0 - sw))
+        R[f"{s}_ankle"] = _rot("x", 0.5 * np.sin(np.pi * sw) ** 2 * (1.0 - sw))
         R[f"{s}_toe"] = R[f"{s}_ankle"]
     counter = _rot("y", -0.7 * yaw)
     R["spine"] = R_hips @ counter

@@ -30,6 +30,15 @@ A map is a TOML file (shipped ones: ``models/<robot>/retarget_<naming>.toml``)::
     orientation_cost = 1.0    # [1/rad]
     rotation_offset = "rest"  # "rest", or [w, x, y, z]: R_joint_frame
     flat = true               # orientation target: the yaw only (feet)
+    [frames.left_wrist_pitch_link]
+    joint = "LeftHand"
+    limb = { human = ["LeftArm", "LeftForeArm", "LeftHand"], robot = ["left_shoulder_pitch_link", "left_elbow_link", "left_wrist_pitch_link"] }
+
+A ``limb`` rescales the target along the limb: ``p' = p'_root + r (p' - p'_root)`` with
+``p'_root`` the (scaled) limb's first joint and ``r`` the robot's limb length (its bodies at
+``qpos0``) over the scaled human's (its joints in the rest pose). Without it an arm longer
+than the robot's (after the leg-based scale) asks for a hand the robot cannot reach, which
+stretches the arm into its singular straight pose.
 
 ``rotation_offset = "rest"`` takes ``R_joint_frame`` from the two rest poses (the human's
 rest pose, the robot at ``qpos0``): right for frames whose rest poses agree (pelvis, torso,
@@ -48,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import MotionError, did_you_mean
+from ..model.frames import FrameKind
 from ..model.resources import data_dir
 
 if sys.version_info >= (3, 11):
@@ -55,7 +65,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-_KINDS = ("site", "body", "geom")
+_KINDS = tuple(k.value for k in FrameKind)
 _TOP = {"scale", "human", "robot", "feet", "stance", "limits", "frames"}
 _TABLES: dict[str, set[str]] = {
     "human": {"left_hip", "right_hip", "leg"},
@@ -72,6 +82,8 @@ _FRAME_KEYS = {
     "orientation_cost",
     "rotation_offset",
     "flat",
+    "limb",
+    "priority",
 }
 
 
@@ -87,6 +99,10 @@ class FrameMap:
         orientation_cost: [1/rad] (0: position only).
         rotation_offset: ``R_joint_frame`` as wxyz, or None for "rest".
         flat: Follow only the yaw of the joint's orientation.
+        limb: (human joints, robot bodies) of the limb the frame ends, or None: the target
+            is then rescaled along the limb from its first joint to the robot's limb length.
+        priority: 0 (the first level) or 1 (a strict lower level, solved in the freedom
+            the first leaves, with the posture task).
     """
 
     frame: str
@@ -96,6 +112,8 @@ class FrameMap:
     orientation_cost: float
     rotation_offset: np.ndarray | None
     flat: bool
+    limb: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+    priority: int = 0
 
 
 @dataclass(frozen=True)
@@ -211,7 +229,20 @@ def _frame(r: _Reader, name: str, t: Any) -> FrameMap:
     flat = t.get("flat", False)
     if not isinstance(flat, bool):
         raise r.error(f"{where}.flat", f"must be true or false, got {flat!r}")
+    limb = None
+    if "limb" in t:
+        lt = t["limb"]
+        if not isinstance(lt, dict) or set(lt) != {"human", "robot"}:
+            raise r.error(f"{where}.limb", "must be {{ human = [joints...], robot = [bodies...] }}")
+        h = r.names(lt["human"], f"{where}.limb.human", n=(2, 6))
+        b = r.names(lt["robot"], f"{where}.limb.robot", n=(2, 6))
+        limb = (h, b)
+    priority = t.get("priority", 0)
+    if priority not in (0, 1) or isinstance(priority, bool):
+        raise r.error(f"{where}.priority", f"must be 0 or 1, got {priority!r}")
     return FrameMap(
+        priority=priority,
+        limb=limb,
         frame=name,
         kind=kind,
         joints=joints,

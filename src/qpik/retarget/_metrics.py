@@ -26,8 +26,9 @@ import numpy as np
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 LIMIT_TOL = 1e-6
 """Excess over a position [rad, m] or velocity limit counted as a violation."""
-SIGN_DEADBAND = 1e-2
-"""Commands smaller than this [rad/s] are neither sign [rad/s]."""
+SIGN_DEADBAND = 0.05
+"""Commands smaller than this [rad/s] have no sign: about 3 deg/s, below which a joint
+is at rest (its command is solver-level noise around zero, not a reversal)."""
 
 
 def sign_changes(v: np.ndarray, deadband: float = SIGN_DEADBAND) -> np.ndarray:

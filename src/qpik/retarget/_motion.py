@@ -176,7 +176,7 @@ def load_keypoints(path: str | Path) -> Motion:
         norm = np.linalg.norm(wxyz, axis=2)
         if (norm < 1e-9).any():
             t, k = np.argwhere(norm < 1e-9)[0]
-            raise MotionError(f"{path}: orientations: zero quaternion at frame {t}, keypoint {names[k]!r}")
+            raise MotionError(f"{path}: orientations: zero quaternion at frame {t}, keypoint {str(names[k])!r}")
         wxyz = wxyz / norm[..., None]
     uniq = [str(n) for n in names]
     if len(set(uniq)) != len(uniq):

@@ -26,21 +26,27 @@ from scipy.spatial.transform import Rotation
 
 from .. import _errors
 from .._errors import InvalidInput, MotionError
+# The ik layer's public classes (qpik.Controller, qpik.FrameTask, ... re-export these;
+# the facade itself is above this layer). One block, for the modules' moves of issue 24.
+from ..ik.acceleration import AccelerationLimit
+from ..ik.contacts import Contact
+from ..ik.controller import Controller
+from ..ik.limits import default_limits
+from ..ik.tasks import FrameTask, PostureTask
 from ..model.frames import kind_info, resolve_frame
 from ..model.robot import load_robot
 from ._mapping import Mapping, load_mapping
 from ._motion import Motion, Unit, Up, load_motion
 from ._targets import Targets, build_targets
+from ._tasks import PointTask
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 WARMUP_TICKS = 200
 """Ticks spent converging to the first frame before the motion starts."""
 WARMUP_DT = 0.02
 """Period of the warm-up ticks [s]."""
-RELEASE_TIME = 0.1
-"""After a stance, a foot's target goes from where the contact held it to its keypoint
-over this long [s] (a smoothstep), so the accumulated difference between the two (the
-human's foot sliding, or rising before the stance ends) is not closed in one tick."""
+TASK_GAIN = 1.0
+POSTURE_GAIN = 1.0
 LM_DAMPING = 1e-3
 """Levenberg-Marquardt damping of the frame tasks: small, since the targets are mostly
 reachable and the posture task regularises."""
@@ -227,34 +233,35 @@ def _start_pose(robot: Any, mapping: Mapping, floor_pts: FloorLimit) -> np.ndarr
 def _build_controller(
     robot: Any, mapping: Mapping, q0: np.ndarray, floor: FloorLimit, *, solver: str
 ) -> tuple[Any, list[Any], list[Any]]:
-    import qpik  # the public API (this package sits above it)
-
-    tasks = [
-        qpik.FrameTask(
+    tasks: list[Any] = [
+        FrameTask(
             f.frame,
             f.kind,
             position_cost=f.position_cost,
             orientation_cost=f.orientation_cost,
+            gain=TASK_GAIN,
             lm_damping=LM_DAMPING,
         )
+        if f.orientation_cost > 0.0
+        else PointTask(f.frame, f.kind, cost=f.position_cost, gain=TASK_GAIN, lm_damping=LM_DAMPING)
         for f in mapping.frames
     ]
-    posture = qpik.PostureTask(robot.model, cost=mapping.posture_cost)
+    posture = PostureTask(robot.model, cost=mapping.posture_cost, gain=POSTURE_GAIN)
     contacts = [
-        qpik.Contact(mapping.frame(n).frame, frame_type=mapping.frame(n).kind, active=False)
+        Contact(mapping.frame(n).frame, frame_type=mapping.frame(n).kind, active=False)
         for n in mapping.feet
     ]
-    limits: list[Any] = qpik.default_limits(
+    limits: list[Any] = default_limits(
         robot.model,
         velocity_limits=_velocity_limits(robot, mapping),
         free_joint_velocity_limit=(mapping.base_linear, mapping.base_angular),
     )
     limits.append(floor)
     if mapping.acceleration is not None:
-        limits.append(qpik.AccelerationLimit(robot.model, mapping.acceleration))
-    ctrl = qpik.Controller(
+        limits.append(AccelerationLimit(robot.model, mapping.acceleration))
+    ctrl = Controller(
         robot,
-        tasks=[*tasks, posture],
+        tasks=_levels(mapping, tasks, posture),
         limits=limits,
         constraints=contacts,
         solver=solver,
@@ -263,6 +270,15 @@ def _build_controller(
     )
     posture.set_target(q0)
     return ctrl, tasks, contacts
+
+
+def _levels(mapping: Mapping, tasks: list[Any], posture: Any) -> Any:
+    """One weighted level, or (frames with ``priority = 1`` in the map) two strict levels."""
+    low = [t for f, t in zip(mapping.frames, tasks, strict=True) if f.priority > 0]
+    if not low:
+        return [*tasks, posture]
+    high = [t for f, t in zip(mapping.frames, tasks, strict=True) if f.priority == 0]
+    return [high, [*low, posture]]
 
 
 def _anchor(ctrl: Any, contact: Any, floor: float) -> mink.SE3:
@@ -330,21 +346,17 @@ def retarget(
     return result
 
 
-def _set_targets(
-    tasks: list[Any], targets: Targets, t: int, free_rotation: list[tuple[int, Any]]
-) -> None:
-    """Targets of frame ``t``. A frame without an orientation cost gets its current
-    orientation as its target (``free_rotation``: (task index, its ``xmat`` row)): mink's
-    frame error is the SE(3) logarithm, whose translation part depends on the rotation
-    error, so an arbitrary orientation target would let the frame's rotation "reduce"
-    its position error (a wrist spinning to move a point it does not move)."""
-    wxyz = targets.wxyz[t].copy()
-    for k, xmat in free_rotation:
-        mujoco.mju_mat2Quat(wxyz[k], xmat)
+def _set_targets(tasks: list[Any], targets: Targets, t: int) -> None:
+    """Targets of frame ``t`` (a :class:`PointTask` takes the position only)."""
     for k, task in enumerate(tasks):
-        task.set_target(
-            mink.SE3.from_rotation_and_translation(mink.SO3(wxyz[k]), targets.positions[t, k])
-        )
+        if isinstance(task, PointTask):
+            task.set_target(targets.positions[t, k])
+        else:
+            task.set_target(
+                mink.SE3.from_rotation_and_translation(
+                    mink.SO3(targets.wxyz[t, k]), targets.positions[t, k]
+                )
+            )
 
 
 def _run(
@@ -363,13 +375,8 @@ def _run(
     dt = 1.0 / motion.fps / iterations
     data = ctrl.configuration.data
     frame_ids = [(resolve_frame(model, f.frame, f.kind), kind_info(f.kind)) for f in mapping.frames]
-    free_rotation = [
-        (k, getattr(data, info.xmat)[fid])
-        for k, ((fid, info), f) in enumerate(zip(frame_ids, mapping.frames, strict=True))
-        if f.orientation_cost == 0.0
-    ]
     for _ in range(WARMUP_TICKS):
-        _set_targets(tasks, targets, 0, free_rotation)
+        _set_targets(tasks, targets, 0)
         ctrl.step(dt=WARMUP_DT)
     qpos = np.empty((T, model.nq))
     vel = np.zeros((T, model.nv))
@@ -378,34 +385,17 @@ def _run(
     pts = np.empty((T, len(contacts), *floor.points(data).shape[1:]))
     statuses: list[str] = []
     in_stance = [False] * len(contacts)
-    foot_task = [mapping.frames.index(mapping.frame(n)) for n in mapping.feet]
-    released: list[tuple[int, np.ndarray] | None] = [None] * len(contacts)
-    blend = max(1, round(RELEASE_TIME * motion.fps))
     start = time.perf_counter()
     for t in range(T):
-        _set_targets(tasks, targets, t, free_rotation)
+        _set_targets(tasks, targets, t)
         for i, contact in enumerate(contacts):
             now = bool(targets.stance[t, i])
             if now and not in_stance[i]:
                 contact.active = True
                 contact.set_anchor(_anchor(ctrl, contact, mapping.floor_height))
-                released[i] = None
             elif not now and in_stance[i]:
-                anchor = contact.anchor
                 contact.active = False
-                if anchor is not None:
-                    released[i] = (t, anchor.translation().copy())
             in_stance[i] = floor.held[i] = now
-            if released[i] is not None:
-                t0, p0 = released[i]  # type: ignore[misc]
-                a = (t - t0 + 1) / blend
-                if a >= 1.0:
-                    released[i] = None
-                else:
-                    k = foot_task[i]
-                    w = a * a * (3.0 - 2.0 * a)
-                    p = p0 + w * (targets.positions[t, k] - p0)
-                    tasks[k].set_target(position=p)
         v = np.zeros(model.nv)
         res = None
         for _ in range(iterations):

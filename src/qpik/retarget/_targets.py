@@ -22,6 +22,7 @@ does not release or plant a foot.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -104,6 +105,31 @@ def auto_scale(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> float
     return robot / human
 
 
+def _rescale_limb(
+    motion: Motion,
+    mapping: Mapping,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    f: Any,
+    skeleton: np.ndarray,
+    target: np.ndarray,
+    scale: float,
+) -> np.ndarray:
+    """``target`` (T, 3) moved along the limb from its root to the robot's limb length."""
+    human, robot = f.limb
+    where = f"{mapping.source}: frames.{f.frame}.limb: "
+    ids = [motion.index(j, where=where) for j in human]
+    bodies = []
+    for name in robot:
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if bid < 0:
+            raise MotionError(f"{where}the robot has no body {name!r}")
+        bodies.append(bid)
+    ratio = _chain_length(data.xpos[bodies]) / (scale * _chain_length(motion.rest[ids]))
+    root = skeleton[:, ids[0]]
+    return root + ratio * (target - root)
+
+
 def _frame_pose(model: mujoco.MjModel, data: mujoco.MjData, name: str, kind: str) -> np.ndarray:
     """``R_world_frame`` (3, 3) of a robot frame."""
     info = kind_info(kind)
@@ -149,6 +175,12 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
     positions = scale * (pts - origin) @ Rz.T + lift
     positions[:, feet, 2] -= scale * ankle
     skeleton = scale * (P - origin) @ Rz.T + lift
+    data0 = robot_rest(model)
+    for k, f in enumerate(mapping.frames):
+        if f.limb is not None:
+            positions[:, k] = _rescale_limb(
+                motion, mapping, model, data0, f, skeleton, positions[:, k], scale
+            )
 
     T, F = pts.shape[:2]
     wxyz = np.tile([1.0, 0.0, 0.0, 0.0], (T, F, 1))

@@ -41,8 +41,9 @@ from ._targets import Targets, build_targets
 from ._tasks import PointTask
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-WARMUP_TICKS = 200
-"""Ticks spent converging to the first frame before the motion starts."""
+WARMUP_TICKS = 80
+"""Ticks spent converging to the first frame before the motion starts (fewer than the
+controller's stall detection needs to report STUCK on a target that does not move)."""
 WARMUP_DT = 0.02
 """Period of the warm-up ticks [s]."""
 TASK_GAIN = 1.0

@@ -38,7 +38,6 @@ from ..model.robot import load_robot
 from ._mapping import Mapping, load_mapping
 from ._motion import Motion, Unit, Up, load_motion
 from ._targets import Targets, build_targets
-from ._tasks import PointTask
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 WARMUP_TICKS = 80
@@ -89,6 +88,7 @@ class FloorLimit(mink.Limit):
         self._G = np.zeros((n, model.nv))
         self._h = np.zeros(n)
         self._jacp = np.zeros((3, model.nv))
+        self._jacr = np.zeros((3, model.nv))
         self.held = [False] * len(self._frames)
         """Per foot: held by a contact (its rows are inactive)."""
 
@@ -102,20 +102,27 @@ class FloorLimit(mink.Limit):
         return np.array(out)
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Any:
-        """``G dq <= h``: ``-J_z dq <= z - floor`` for every point."""
+        """``G dq <= h``: ``-J_z dq <= z - floor`` for every point (a held foot's rows:
+        ``0 dq <= 1``). A point ``r`` off the body's origin moves at ``v + w x r``, so one
+        body Jacobian per foot gives all its points' rows."""
         del dt
         model, data = self.model, configuration.data
-        row = 0
-        for body, pts, held in zip(self._bodies, self.points(data), self.held, strict=True):
-            for p in pts:
-                if held:
-                    self._G[row] = 0.0
-                    self._h[row] = 1.0
-                else:
-                    mujoco.mj_jac(model, data, self._jacp, None, p, body)
-                    self._G[row] = -self._jacp[2]
-                    self._h[row] = p[2] - self.floor
-                row += 1
+        n = len(self._local)
+        for i, (body, pts, held) in enumerate(
+            zip(self._bodies, self.points(data), self.held, strict=True)
+        ):
+            rows = slice(i * n, (i + 1) * n)
+            if held:
+                self._G[rows] = 0.0
+                self._h[rows] = 1.0
+                continue
+            mujoco.mj_jacBody(model, data, self._jacp, self._jacr, body)
+            r = pts - data.xpos[body]
+            # z of (v + w x r) = v_z + w_x r_y - w_y r_x
+            self._G[rows] = -(
+                self._jacp[2] + np.outer(r[:, 1], self._jacr[0]) - np.outer(r[:, 0], self._jacr[1])
+            )
+            self._h[rows] = pts[:, 2] - self.floor
         return mink.Constraint(G=self._G.copy(), h=self._h.copy())
 
 
@@ -243,8 +250,6 @@ def _build_controller(
             gain=TASK_GAIN,
             lm_damping=LM_DAMPING,
         )
-        if f.orientation_cost > 0.0
-        else PointTask(f.frame, f.kind, cost=f.position_cost, gain=TASK_GAIN, lm_damping=LM_DAMPING)
         for f in mapping.frames
     ]
     posture = PostureTask(robot.model, cost=mapping.posture_cost, gain=POSTURE_GAIN)
@@ -347,17 +352,47 @@ def retarget(
     return result
 
 
-def _set_targets(tasks: list[Any], targets: Targets, t: int) -> None:
-    """Targets of frame ``t`` (a :class:`PointTask` takes the position only)."""
-    for k, task in enumerate(tasks):
-        if isinstance(task, PointTask):
-            task.set_target(targets.positions[t, k])
-        else:
-            task.set_target(
-                mink.SE3.from_rotation_and_translation(
-                    mink.SO3(targets.wxyz[t, k]), targets.positions[t, k]
-                )
-            )
+class _TargetSetter:
+    """Sets the frame tasks' targets of a motion frame.
+
+    The targets were checked finite when they were built (:func:`build_targets`), so they
+    are written into each task's own target pose in place (set once through mink's
+    ``FrameTask.set_target``), not through qpik's validating setter, whose checks cost
+    more than the solve here. A frame without an orientation
+    cost gets its current orientation as its rotation target: mink's frame error is the
+    SE(3) logarithm, whose translation part depends on the rotation error, so an
+    arbitrary rotation target would let the frame's rotation seem to move its origin.
+    """
+
+    def __init__(
+        self,
+        tasks: list[Any],
+        targets: Targets,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        mapping: Mapping,
+    ) -> None:
+        self.tasks = tasks
+        self.targets = targets
+        self.free = [
+            (k, getattr(data, kind_info(f.kind).xmat)[resolve_frame(model, f.frame, f.kind)])
+            for k, f in enumerate(mapping.frames)
+            if f.orientation_cost == 0.0
+        ]
+        self._pose = np.empty((len(tasks), 7))
+
+    def __call__(self, t: int) -> None:
+        pose = self._pose
+        pose[:, :4] = self.targets.wxyz[t]
+        pose[:, 4:] = self.targets.positions[t]
+        for k, xmat in self.free:
+            mujoco.mju_mat2Quat(pose[k, :4], xmat)
+        for k, task in enumerate(self.tasks):
+            target = task.transform_target_to_world
+            if target is None:  # first call: the task gets its own SE3, written in place after
+                mink.FrameTask.set_target(task, mink.SE3(pose[k].copy()))
+            else:
+                target.wxyz_xyz[:] = pose[k]
 
 
 def _run(
@@ -376,8 +411,9 @@ def _run(
     dt = 1.0 / motion.fps / iterations
     data = ctrl.configuration.data
     frame_ids = [(resolve_frame(model, f.frame, f.kind), kind_info(f.kind)) for f in mapping.frames]
+    set_targets = _TargetSetter(tasks, targets, model, data, mapping)
     for _ in range(WARMUP_TICKS):
-        _set_targets(tasks, targets, 0)
+        set_targets(0)
         ctrl.step(dt=WARMUP_DT)
     qpos = np.empty((T, model.nq))
     vel = np.zeros((T, model.nv))
@@ -388,7 +424,7 @@ def _run(
     in_stance = [False] * len(contacts)
     start = time.perf_counter()
     for t in range(T):
-        _set_targets(tasks, targets, t)
+        set_targets(t)
         for i, contact in enumerate(contacts):
             now = bool(targets.stance[t, i])
             if now and not in_stance[i]:
@@ -399,7 +435,9 @@ def _run(
             in_stance[i] = floor.held[i] = now
         v = np.zeros(model.nv)
         res = None
-        for _ in range(iterations):
+        for it in range(iterations):
+            if it:
+                set_targets(t)  # the free frames' rotation targets where they are now
             res = ctrl.step(dt=dt)
             v += res.velocity
         assert res is not None

@@ -38,8 +38,14 @@ import mujoco
 import numpy as np
 
 import qpik
-from qpik.retarget import FloorLimit, RetargetResult, build_targets, compute_metrics, load_mapping
-from qpik.retarget import load_motion
+from qpik.retarget import (
+    FloorLimit,
+    RetargetResult,
+    build_targets,
+    compute_metrics,
+    load_mapping,
+    load_motion,
+)
 from qpik.retarget import _solve as S
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,7 +66,13 @@ def mink_loop(motion, robot, mapping) -> RetargetResult:
     q0 = S._start_pose(robot, mapping, floor)
     cfg = mink.Configuration(model, q0)
     tasks = [
-        mink.FrameTask(f.frame, f.kind, position_cost=f.position_cost, orientation_cost=f.orientation_cost, lm_damping=S.LM_DAMPING)
+        mink.FrameTask(
+            f.frame,
+            f.kind,
+            position_cost=f.position_cost,
+            orientation_cost=f.orientation_cost,
+            lm_damping=S.LM_DAMPING,
+        )
         for f in mapping.frames
     ]
     posture = mink.PostureTask(model, cost=mapping.posture_cost)
@@ -69,7 +81,11 @@ def mink_loop(motion, robot, mapping) -> RetargetResult:
     limits = [
         mink.ConfigurationLimit(model),
         mink.VelocityLimit(model, vel),
-        mink.FreeJointVelocityLimit(model, max_linear_velocity=mapping.base_linear, max_angular_velocity=mapping.base_angular),
+        mink.FreeJointVelocityLimit(
+            model,
+            max_linear_velocity=mapping.base_linear,
+            max_angular_velocity=mapping.base_angular,
+        ),
         floor,
     ]
     all_tasks = [*tasks, posture]
@@ -106,7 +122,9 @@ def mink_loop(motion, robot, mapping) -> RetargetResult:
                     p = T_foot.translation().copy()
                     p[2] = mapping.floor_height
                     yaw = float(np.arctan2(R[1, 0], R[0, 0]))
-                    anchors[i] = mink.SE3.from_rotation_and_translation(mink.SO3.from_rpy_radians(0, 0, yaw), p)
+                    anchors[i] = mink.SE3.from_rotation_and_translation(
+                        mink.SO3.from_rpy_radians(0, 0, yaw), p
+                    )
                     tasks[k].set_position_cost(STANCE_BOOST * f.position_cost)
                     tasks[k].set_orientation_cost(STANCE_BOOST * f.orientation_cost)
                 tasks[k].set_target(anchors[i])
@@ -129,16 +147,33 @@ def mink_loop(motion, robot, mapping) -> RetargetResult:
     for name, value in vel.items():
         vmax[model.jnt_dofadr[model.joint(name).id]] = value
     result = RetargetResult(
-        qpos=qpos, velocity=velocity, fps=motion.fps, qpos_names=S.qpos_names(model),
+        qpos=qpos,
+        velocity=velocity,
+        fps=motion.fps,
+        qpos_names=S.qpos_names(model),
         joint_names=[model.joint(j).name for j in range(model.njnt)],
-        frames=[f.frame for f in mapping.frames], feet=list(mapping.feet),
-        targets=targets.positions, achieved=achieved, target_wxyz=targets.wxyz,
-        achieved_wxyz=Rotation.from_matrix(achieved_R.reshape(-1, 3, 3)).as_quat(scalar_first=True).reshape(T, F, 4),
+        frames=[f.frame for f in mapping.frames],
+        feet=list(mapping.feet),
+        targets=targets.positions,
+        achieved=achieved,
+        target_wxyz=targets.wxyz,
+        achieved_wxyz=Rotation.from_matrix(achieved_R.reshape(-1, 3, 3))
+        .as_quat(scalar_first=True)
+        .reshape(T, F, 4),
         costs=np.array([[f.position_cost, f.orientation_cost] for f in mapping.frames]),
-        stance=targets.stance, foot_points=pts, statuses=["OK"] * T, scale=targets.scale,
-        skeleton=targets.skeleton, human_names=list(motion.names), parents=None,
-        solve_time=elapsed, floor_height=mapping.floor_height, model=model,
-        lower=lower, upper=upper, vmax=vmax,
+        stance=targets.stance,
+        foot_points=pts,
+        statuses=["OK"] * T,
+        scale=targets.scale,
+        skeleton=targets.skeleton,
+        human_names=list(motion.names),
+        parents=None,
+        solve_time=elapsed,
+        floor_height=mapping.floor_height,
+        model=model,
+        lower=lower,
+        upper=upper,
+        vmax=vmax,
     )
     compute_metrics(result)
     return result
@@ -164,11 +199,26 @@ def main() -> None:
     bvh = write_walk_bvh(tmp, naming="upleg")
     robots = [("humanoid", "humanoid", ROOT / "models/humanoid/retarget_cmu_upleg.toml")]
     if G1.is_file() and not args.quick:
-        robots.append(("G1 (Menagerie)", str(G1), ROOT / "models/g1_29dof/retarget_cmu_upleg.toml"))
-    print(f"# bench_retarget: {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-          f"qpik {qpik.__version__}, mink {getattr(mink, '__version__', '?')}, mujoco {mujoco.__version__}")
+        g1_map = ROOT / "models/g1_29dof/retarget_cmu_upleg.toml"
+        robots.append(("G1 (Menagerie)", str(G1), g1_map))
+    cpu = platform.processor() or platform.machine()
+    print(
+        f"# bench_retarget: {cpu}, Python {platform.python_version()}, qpik {qpik.__version__}, "
+        f"mink {getattr(mink, '__version__', '?')}, mujoco {mujoco.__version__}"
+    )
     print(f"walk: 480 frames at 120 Hz; {repeats} alternating repeats, medians of frames/s\n")
-    print("| robot / loop | frames/s | stance skating max [cm/s] | penetration max [mm] | limit violations | sign changes max [1/s] | keypoint rms mean [cm] | pelvis rms [cm] | left foot rms [cm] |")
+    columns = [
+        "robot / loop",
+        "frames/s",
+        "stance skating max [cm/s]",
+        "penetration max [mm]",
+        "limit violations",
+        "sign changes max [1/s]",
+        "keypoint rms mean [cm]",
+        "pelvis rms [cm]",
+        "left foot rms [cm]",
+    ]
+    print("| " + " | ".join(columns) + " |")
     print("|---|---|---|---|---|---|---|---|---|")
     try:
         for label, robot_name, map_path in robots:
@@ -184,7 +234,8 @@ def main() -> None:
             ratios = [a / b for a, b in zip(fq, fm, strict=True)]
             print(_row(f"{label} qpik", fq, rq.metrics))
             print(_row(f"{label} mink", fm, rm.metrics))
-            print(f"| {label} qpik/mink speed | {statistics.median(ratios):.2f}x (paired median) | | | | | | | |")
+            speed = statistics.median(ratios)
+            print(f"| {label} qpik/mink speed | {speed:.2f}x (paired median) |" + " |" * 7)
     finally:
         tmp.unlink(missing_ok=True)
 

@@ -3,12 +3,12 @@ keypoint files, and the one-line errors of malformed files."""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 from walk_bvh import write_walk_bvh
 
-import mujoco
 import qpik
 from qpik.retarget import forward_kinematics, load_bvh, load_keypoints, load_motion, parse_bvh
 
@@ -87,15 +87,19 @@ def _mujoco_reference(rows: np.ndarray) -> np.ndarray:
             out.append(f'<joint name="{name}_{c}" type="{kind}" axis="{ax[c[0]]}"/>')
         return "".join(out)
 
+    hips = joints("Yrotation Xposition Zrotation Yposition Zposition Xrotation", "Hips")
+    spine = joints("Xrotation Yrotation Zrotation", "Spine")
+    head = joints("Xposition Yposition Zposition Zrotation Xrotation Yrotation", "Head")
+    leg = joints("Zrotation Yrotation Xrotation", "Leg")
     xml = f"""<mujoco><worldbody>
-      <body name="Hips" pos="0 0 0">{joints("Yrotation Xposition Zrotation Yposition Zposition Xrotation", "Hips")}
+      <body name="Hips" pos="0 0 0">{hips}
         <geom size="0.1"/>
-        <body name="Spine" pos="0 10 1">{joints("Xrotation Yrotation Zrotation", "Spine")}<geom size="0.1"/>
-          <body name="Head" pos="0 0 0">{joints("Xposition Yposition Zposition Zrotation Xrotation Yrotation", "Head")}<geom size="0.1"/>
+        <body name="Spine" pos="0 10 1">{spine}<geom size="0.1"/>
+          <body name="Head" pos="0 0 0">{head}<geom size="0.1"/>
             <body name="Head_end" pos="0 5 0"><geom size="0.1"/></body>
           </body>
         </body>
-        <body name="Leg" pos="4 -9 0.5">{joints("Zrotation Yrotation Xrotation", "Leg")}<geom size="0.1"/>
+        <body name="Leg" pos="4 -9 0.5">{leg}<geom size="0.1"/>
           <body name="Leg_end" pos="0 -40 3"><geom size="0.1"/></body>
         </body>
       </body></worldbody></mujoco>"""
@@ -110,7 +114,9 @@ def _mujoco_reference(rows: np.ndarray) -> np.ndarray:
             chans = _channel_names()[start : start + n]
             vals = row[start : start + n]
             order = sorted(range(n), key=lambda i: not chans[i].endswith("position"))
-            qpos += [vals[i] if chans[i].endswith("position") else np.deg2rad(vals[i]) for i in order]
+            qpos += [
+                vals[i] if chans[i].endswith("position") else np.deg2rad(vals[i]) for i in order
+            ]
             start += n
         data.qpos[:] = qpos
         mujoco.mj_kinematics(model, data)
@@ -120,12 +126,26 @@ def _mujoco_reference(rows: np.ndarray) -> np.ndarray:
 
 
 def _channel_names() -> list[str]:
-    return (
-        "Yrotation Xposition Zrotation Yposition Zposition Xrotation "
-        "Xrotation Yrotation Zrotation "
-        "Xposition Yposition Zposition Zrotation Xrotation Yrotation "
-        "Zrotation Yrotation Xrotation"
-    ).split()
+    return [
+        "Yrotation",
+        "Xposition",
+        "Zrotation",
+        "Yposition",
+        "Zposition",
+        "Xrotation",
+        "Xrotation",
+        "Yrotation",
+        "Zrotation",
+        "Xposition",
+        "Yposition",
+        "Zposition",
+        "Zrotation",
+        "Xrotation",
+        "Yrotation",
+        "Zrotation",
+        "Yrotation",
+        "Xrotation",
+    ]
 
 
 def test_forward_kinematics_matches_mujoco_for_any_channel_order(small_bvh):
@@ -267,24 +287,40 @@ def test_malformed_bvh_is_one_line_error(tmp_path, case):
     with pytest.raises(qpik.MotionError) as info:
         load_motion(path)
     message = str(info.value)
-    assert "\n" not in message and str(path) in message
+    assert "\n" not in message
+    assert str(path) in message
     for w in words:
         assert w in message, (w, message)
     assert isinstance(info.value, ValueError)
 
 
 MALFORMED_NPZ = {
-    "missing-positions": (dict(names=np.array(["a"]), fps=30.0), "missing array 'positions'"),
-    "shape": (dict(names=np.array(["a", "b"]), positions=np.zeros((4, 3, 3)), fps=30.0), "(T, 2, 3)"),
+    "missing-positions": ({"names": np.array(["a"]), "fps": 30.0}, "missing array 'positions'"),
+    "shape": (
+        {"names": np.array(["a", "b"]), "positions": np.zeros((4, 3, 3)), "fps": 30.0},
+        "(T, 2, 3)",
+    ),
     "nan": (
-        dict(names=np.array(["a", "b"]), positions=np.where(np.arange(24).reshape(4, 2, 3) == 10, np.nan, 0.0), fps=30.0),
+        {
+            "names": np.array(["a", "b"]),
+            "positions": np.where(np.arange(24).reshape(4, 2, 3) == 10, np.nan, 0.0),
+            "fps": 30.0,
+        },
         "non-finite value at frame 1, keypoint 'b'",
     ),
     "zero-quaternion": (
-        dict(names=np.array(["a"]), positions=np.zeros((2, 1, 3)), orientations=np.zeros((2, 1, 4)), fps=30.0),
+        {
+            "names": np.array(["a"]),
+            "positions": np.zeros((2, 1, 3)),
+            "orientations": np.zeros((2, 1, 4)),
+            "fps": 30.0,
+        },
         "zero quaternion at frame 0, keypoint 'a'",
     ),
-    "fps": (dict(names=np.array(["a"]), positions=np.zeros((2, 1, 3)), fps=-1.0), "'fps' must be positive"),
+    "fps": (
+        {"names": np.array(["a"]), "positions": np.zeros((2, 1, 3)), "fps": -1.0},
+        "'fps' must be positive",
+    ),
 }
 
 
@@ -295,4 +331,5 @@ def test_malformed_keypoints_is_one_line_error(tmp_path, case):
     np.savez(path, **arrays)
     with pytest.raises(qpik.MotionError) as info:
         load_motion(path)
-    assert "\n" not in str(info.value) and words in str(info.value)
+    assert "\n" not in str(info.value)
+    assert words in str(info.value)

@@ -6,6 +6,7 @@ Plus the map's and the command line's one-line errors."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -80,7 +81,8 @@ CASES = [("humanoid", "upleg"), ("humanoid", "hipknee"), ("g1", "upleg"), ("g1",
 @pytest.mark.parametrize(("robot", "naming"), CASES)
 def test_walk_retargets_without_skating_sinking_or_limit_violations(walks, robot, naming):
     r = _result(walks, robot, naming)
-    assert r.qpos.shape == (480, r.model.nq) and np.isfinite(r.qpos).all()
+    assert r.qpos.shape == (480, r.model.nq)
+    assert np.isfinite(r.qpos).all()
     assert set(r.statuses) == {"OK"}
     corners, feet = _replay(r)
     # the source has stance: each foot planted about 60 % of the time
@@ -99,7 +101,8 @@ def test_walk_retargets_without_skating_sinking_or_limit_violations(walks, robot
         if m.jnt_limited[j] and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE:
             q = r.qpos[:, m.jnt_qposadr[j]]
             lo, hi = m.jnt_range[j]
-            assert lo - 1e-6 <= q.min() and q.max() <= hi + 1e-6, m.joint(j).name
+            assert lo - 1e-6 <= q.min(), m.joint(j).name
+            assert q.max() <= hi + 1e-6, m.joint(j).name
     dq = np.diff(r.qpos[:, 7:], axis=0) * r.fps  # hinges: qpos rate is the joint speed
     assert (np.abs(dq) <= r.vmax[6:] * (1 + 1e-6) + 1e-9).all()
     # the metrics agree with this replay
@@ -108,7 +111,8 @@ def test_walk_retargets_without_skating_sinking_or_limit_violations(walks, robot
     # the feet and the pelvis follow their scaled keypoints closely (the knees and elbows
     # less: the robot's limb proportions differ; every figure is in metrics.json)
     kp = r.metrics["keypoints"]
-    assert kp["left_foot"]["rms"] < 0.01 and kp["right_foot"]["rms"] < 0.01, kp
+    assert kp["left_foot"]["rms"] < 0.01, kp
+    assert kp["right_foot"]["rms"] < 0.01, kp
     assert kp["pelvis"]["rms"] < 0.02, kp["pelvis"]
 
 
@@ -141,8 +145,15 @@ def test_scale_auto_is_the_leg_length_ratio(walks):
     model = r.model
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    x = [data.body(b).xpos for b in ("pelvis", "left_hip_pitch_link", "left_knee_link", "left_ankle_roll_link")]
-    robot = sum(np.linalg.norm(b - a) for a, b in zip(x[:-1], x[1:])) + x[-1][2] - data.site("left_foot").xpos[2]
+    x = [
+        data.body(b).xpos
+        for b in ("pelvis", "left_hip_pitch_link", "left_knee_link", "left_ankle_roll_link")
+    ]
+    robot = (
+        sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(x))
+        + x[-1][2]
+        - data.site("left_foot").xpos[2]
+    )
     assert r.scale == pytest.approx(robot / (human / 100), rel=1e-9)
 
 
@@ -156,9 +167,15 @@ def test_shipped_maps_load():
 MAP = (MODELS / "humanoid" / "retarget_cmu_upleg.toml").read_text()
 
 BAD_MAPS = {
-    "unknown-key": (MAP.replace("position_cost = 5.0", "postion_cost = 5.0"), "did you mean 'position_cost'"),
+    "unknown-key": (
+        MAP.replace("position_cost = 5.0", "postion_cost = 5.0"),
+        "did you mean 'position_cost'",
+    ),
     "negative-cost": (MAP.replace("position_cost = 5.0", "position_cost = -5.0"), "must be >= 0"),
-    "no-feet": (MAP.replace('frames = ["left_foot", "right_foot"]', 'frames = ["left_toe"]'), "has no [frames.left_toe]"),
+    "no-feet": (
+        MAP.replace('frames = ["left_foot", "right_foot"]', 'frames = ["left_toe"]'),
+        "has no [frames.left_toe]",
+    ),
     "bad-toml": (MAP + "\n[[[", "not valid TOML"),
 }
 
@@ -168,14 +185,18 @@ def test_malformed_map_is_one_line_error(case):
     text, words = BAD_MAPS[case]
     with pytest.raises(qpik.MotionError) as info:
         loads_mapping(text, source="m.toml")
-    assert "\n" not in str(info.value) and words in str(info.value) and "m.toml" in str(info.value)
+    assert "\n" not in str(info.value)
+    assert words in str(info.value)
+    assert "m.toml" in str(info.value)
 
 
 def test_map_naming_joints_the_motion_lacks(walks):
     with pytest.raises(qpik.MotionError) as info:
         qpik.retarget(walks["upleg"], "humanoid", MODELS / "humanoid" / "retarget_cmu_hipknee.toml")
     msg = str(info.value)
-    assert "\n" not in msg and "unknown joint" in msg and "frames." in msg
+    assert "\n" not in msg
+    assert "unknown joint" in msg
+    assert "frames." in msg
 
 
 def _cli(*args: str):
@@ -187,16 +208,35 @@ def _cli(*args: str):
 @pytest.mark.slow
 def test_cli_writes_the_motion_and_its_metrics(walks, tmp_path):
     out = tmp_path / "out"
-    p = _cli("retarget", str(walks["upleg"]), "--robot", "humanoid", "--map", "cmu_upleg", "--out", str(out), "--quiet")
+    p = _cli(
+        "retarget",
+        str(walks["upleg"]),
+        "--robot",
+        "humanoid",
+        "--map",
+        "cmu_upleg",
+        "--out",
+        str(out),
+        "--quiet",
+    )
     assert p.returncode == 0, p.stderr
     with np.load(out / "motion.npz") as z:
-        assert z["qpos"].shape == (480, 36) and float(z["fps"]) == pytest.approx(120.0, rel=1e-4)
-        assert list(z["qpos_names"][:7]) == [f"floating_base:{c}" for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+        assert z["qpos"].shape == (480, 36)
+        assert float(z["fps"]) == pytest.approx(120.0, rel=1e-4)
+        assert list(z["qpos_names"][:7]) == [
+            f"floating_base:{c}" for c in ("x", "y", "z", "qw", "qx", "qy", "qz")
+        ]
         assert "left_knee_joint" in list(z["joint_names"])
     csv = np.loadtxt(out / "motion.csv", delimiter=",", skiprows=1)
     assert csv.shape == (480, 37)
     metrics = json.loads((out / "metrics.json").read_text())
-    for key in ("keypoints", "stance_skating", "floor_penetration", "joint_limit_violations", "command_sign_changes_per_s"):
+    for key in (
+        "keypoints",
+        "stance_skating",
+        "floor_penetration",
+        "joint_limit_violations",
+        "command_sign_changes_per_s",
+    ):
         assert key in metrics
     for png in ("keypoint_error.png", "feet.png", "joints.png"):
         assert (out / png).stat().st_size > 1000
@@ -206,16 +246,31 @@ def test_cli_writes_the_motion_and_its_metrics(walks, tmp_path):
     ("text", "words"),
     [
         ("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n", "file ends inside joint 'Hips'"),
-        ("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 2 Xposition\n}\n", "says 2 channels but lists 1"),
+        (
+            "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 2 Xposition\n}\n",
+            "says 2 channels but lists 1",
+        ),
     ],
 )
 def test_cli_malformed_motion_exits_2_with_one_line(tmp_path, text, words):
     path = tmp_path / "bad.bvh"
     path.write_text(text)
-    p = _cli("retarget", str(path), "--robot", "humanoid", "--map", "cmu_upleg", "--out", str(tmp_path / "o"), "--quiet")
+    p = _cli(
+        "retarget",
+        str(path),
+        "--robot",
+        "humanoid",
+        "--map",
+        "cmu_upleg",
+        "--out",
+        str(tmp_path / "o"),
+        "--quiet",
+    )
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and words in lines[0] and lines[0].startswith("qpik retarget: error:")
+    assert len(lines) == 1
+    assert words in lines[0]
+    assert lines[0].startswith("qpik retarget: error:")
 
 
 def test_cli_nan_keypoints_and_unknown_map_joint_exit_2(walks, tmp_path):
@@ -223,8 +278,22 @@ def test_cli_nan_keypoints_and_unknown_map_joint_exit_2(walks, tmp_path):
     pos = np.zeros((5, 2, 3))
     pos[3, 1, 2] = np.nan
     np.savez(bad, names=np.array(["Hips", "LeftFoot"]), positions=pos, fps=30.0)
-    for motion, words in ((bad, "non-finite value at frame 3, keypoint 'LeftFoot'"), (walks["upleg"], "unknown joint 'Chest2'")):
-        p = _cli("retarget", str(motion), "--robot", "humanoid", "--map", "cmu_hipknee", "--out", str(tmp_path / "o"), "--quiet")
+    for motion, words in (
+        (bad, "non-finite value at frame 3, keypoint 'LeftFoot'"),
+        (walks["upleg"], "unknown joint 'Chest2'"),
+    ):
+        p = _cli(
+            "retarget",
+            str(motion),
+            "--robot",
+            "humanoid",
+            "--map",
+            "cmu_hipknee",
+            "--out",
+            str(tmp_path / "o"),
+            "--quiet",
+        )
         assert p.returncode == 2, p.stderr
         lines = p.stderr.strip().splitlines()
-        assert len(lines) == 1 and words in lines[0], lines
+        assert len(lines) == 1, lines
+        assert words in lines[0], lines

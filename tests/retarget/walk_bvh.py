@@ -3,13 +3,14 @@ skeleton namings of the CMU motion database's BVH conversions.
 
 The gait is built from the feet up, so the source itself does not skate: each ankle is
 planted on the floor for 60 % of the cycle and swings forward (a cosine profile, 9 cm
-of clearance) for the rest; the pelvis moves forward at a constant speed, sways sideways,
-yaws and rolls a little, and its height is the highest the legs reach (a soft minimum),
-which gives the walk's bob; the legs are solved by two-link IK in the leg's plane with
-the feet flat in stance and the toes dropping in swing; the arms hang from a T-pose rest and swing against the legs. Joint
-rotations are written as Euler angles in each joint's channel order (different orders
-on different joints), so reading the file exercises the channel-order handling, and the
-whole walk heads at ``heading`` [deg] from the file's +z axis.
+of clearance) for the rest; the pelvis moves forward at a constant speed, sways
+sideways, yaws and rolls a little, and bobs 2 cm twice per cycle as high as the legs
+reach; the legs are solved by two-link IK in the leg's plane with the feet flat in
+stance and the toes dropping in swing; the arms hang from a T-pose rest and swing
+against the legs. Joint rotations are written as Euler angles in each joint's channel
+order (different orders on different joints), so reading the file exercises the
+channel-order handling, and the whole walk heads at ``heading`` [deg] from the file's
++z axis.
 """
 
 from __future__ import annotations
@@ -95,7 +96,13 @@ _SKELETON: list[tuple[str, str | None, tuple[float, float, float], str]] = [
     ("r_elbow", "r_shoulder", (-28, 0, 0), "ZXY"),
     ("r_wrist", "r_elbow", (-25, 0, 0), "ZXY"),
 ]
-_END_SITES = {"l_toe": (0, -2, 5), "r_toe": (0, -2, 5), "head": (0, 15, 0), "l_wrist": (9, 0, 0), "r_wrist": (-9, 0, 0)}
+_END_SITES = {
+    "l_toe": (0, -2, 5),
+    "r_toe": (0, -2, 5),
+    "head": (0, 15, 0),
+    "l_wrist": (9, 0, 0),
+    "r_wrist": (-9, 0, 0),
+}
 
 
 @dataclass(frozen=True)
@@ -246,7 +253,14 @@ def write_walk_bvh(
             emit(c, depth + 1)
         if joint in _END_SITES:
             e = _END_SITES[joint]
-            lines.extend([f"{pad}  End Site", pad + "  {", f"{pad}    OFFSET {e[0]} {e[1]} {e[2]}", pad + "  }"])
+            lines.extend(
+                [
+                    f"{pad}  End Site",
+                    pad + "  {",
+                    f"{pad}    OFFSET {e[0]} {e[1]} {e[2]}",
+                    pad + "  }",
+                ]
+            )
         lines.append(pad + "}")
 
     emit(0, 0)

@@ -262,9 +262,7 @@ def _motion_data(
     rows = lines.items[lines.i :]
     if len(rows) < count:
         last = rows[-1][0] if rows else lines.items[lines.i - 1][0]
-        raise lines.error(
-            last, f"file ends after {len(rows)} of {count} frames (truncated?)"
-        )
+        raise lines.error(last, f"file ends after {len(rows)} of {count} frames (truncated?)")
     if len(rows) > count:
         raise lines.error(rows[count][0], f"more motion lines than the {count} frames declared")
     out = np.empty((count, width))

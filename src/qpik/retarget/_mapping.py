@@ -32,7 +32,8 @@ A map is a TOML file (shipped ones: ``models/<robot>/retarget_<naming>.toml``)::
     flat = true               # orientation target: the yaw only (feet)
     [frames.left_wrist_pitch_link]
     joint = "LeftHand"
-    limb = { human = ["LeftArm", "LeftForeArm", "LeftHand"], robot = ["left_shoulder_pitch_link", "left_elbow_link", "left_wrist_pitch_link"] }
+    limb.human = ["LeftArm", "LeftForeArm", "LeftHand"]
+    limb.robot = ["left_shoulder_pitch_link", "left_elbow_link", "left_wrist_pitch_link"]
 
 A ``limb`` rescales the target along the limb: ``p' = p'_root + r (p' - p'_root)`` with
 ``p'_root`` the (scaled) limb's first joint and ``r`` the robot's limb length (its bodies at
@@ -180,7 +181,9 @@ class _Reader:
             raise self.error(key, f"must be a number, got {value!r}")
         x = float(value)
         if not math.isfinite(x) or x < 0.0 or (positive and x == 0.0):
-            raise self.error(key, f"must be {'positive' if positive else '>= 0'} and finite, got {value!r}")
+            raise self.error(
+                key, f"must be {'positive' if positive else '>= 0'} and finite, got {value!r}"
+            )
         return x
 
     def name(self, value: Any, key: str) -> str:
@@ -220,7 +223,9 @@ def _frame(r: _Reader, name: str, t: Any) -> FrameMap:
     wxyz = None
     if offset != "rest":
         if not (isinstance(offset, list) and len(offset) == 4):
-            raise r.error(f"{where}.rotation_offset", f"must be 'rest' or [w, x, y, z], got {offset!r}")
+            raise r.error(
+                f"{where}.rotation_offset", f"must be 'rest' or [w, x, y, z], got {offset!r}"
+            )
         wxyz = np.array([r.number(abs(v), f"{where}.rotation_offset") * np.sign(v) for v in offset])
         norm = float(np.linalg.norm(wxyz))
         if norm < 1e-9:

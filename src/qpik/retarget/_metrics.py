@@ -66,11 +66,7 @@ def compute_metrics(result: Any) -> dict[str, Any]:
     excess = np.maximum(result.qpos - result.upper, result.lower - result.qpos)
     excess = np.where(np.isfinite(excess), excess, -np.inf)
     vexcess = np.abs(result.velocity) - result.vmax
-    hinge = [
-        j
-        for j in range(model.njnt)
-        if int(model.jnt_type[j]) in _SCALAR_JOINTS
-    ]
+    hinge = [j for j in range(model.njnt) if int(model.jnt_type[j]) in _SCALAR_JOINTS]
     dofs = [int(model.jnt_dofadr[j]) for j in hinge]
     changes = sign_changes(result.velocity[:, dofs]) / (T / fps)
     worst = int(np.argmax(changes)) if len(changes) else 0
@@ -82,7 +78,9 @@ def compute_metrics(result: Any) -> dict[str, Any]:
         "solve_time_s": result.solve_time,
         "keypoints": keypoints,
         "keypoint_rms_mean": float(np.mean([v["rms"] for v in keypoints.values() if "rms" in v])),
-        "stance_fraction": {f: float(result.stance[:, i].mean()) for i, f in enumerate(result.feet)},
+        "stance_fraction": {
+            f: float(result.stance[:, i].mean()) for i, f in enumerate(result.feet)
+        },
         "stance_skating": {
             "max": float(skating.max()) if skating.size else 0.0,
             "mean": float(skating.mean()) if skating.size else 0.0,

@@ -8,7 +8,8 @@ known) orientation in one world frame, z up, metres. :func:`load_motion` reads
   y_file, a proper rotation that turns BVH's usual +z facing into +x; ``up="z"``: the
   axes as they are; ``unit`` "m", "cm", "mm" or "in"). ``"auto"`` guesses both from the rest
   pose: up is the one of y and z along which the skeleton is tallest, and the unit the
-  one in which the rest pose's height is that of a person (1 to 2.5 m: the ranges of the units do not overlap there);
+  one in which the rest pose's height is that of a person (1 to 2.5 m: the ranges of
+  the units do not overlap there);
 - keypoint files (``.npz``): ``names`` (K,) strings, ``positions`` (T, K, 3) [m] z up,
   optional ``orientations`` (T, K, 4) unit quaternions wxyz, ``fps`` [Hz].
 """
@@ -151,7 +152,9 @@ def load_keypoints(path: str | Path) -> Motion:
             raise MotionError(f"{path}: missing array {key!r} (has: {', '.join(arrays) or 'none'})")
     names = arrays["names"]
     if names.ndim != 1 or names.dtype.kind not in "US":
-        raise MotionError(f"{path}: 'names' must be a 1-D array of strings, got {names.dtype} {names.shape}")
+        raise MotionError(
+            f"{path}: 'names' must be a 1-D array of strings, got {names.dtype} {names.shape}"
+        )
     K = names.shape[0]
     positions = arrays["positions"]
     if positions.ndim != 3 or positions.shape[1:] != (K, 3) or positions.shape[0] < 1:
@@ -169,14 +172,17 @@ def load_keypoints(path: str | Path) -> Motion:
         wxyz = arrays["orientations"]
         if wxyz.shape != (positions.shape[0], K, 4):
             raise MotionError(
-                f"{path}: 'orientations' must be ({positions.shape[0]}, {K}, 4) wxyz, got {wxyz.shape}"
+                f"{path}: 'orientations' must be ({positions.shape[0]}, {K}, 4) wxyz, "
+                f"got {wxyz.shape}"
             )
         wxyz = wxyz.astype(float)
         _check_finite(path, "orientations", wxyz, names)
         norm = np.linalg.norm(wxyz, axis=2)
         if (norm < 1e-9).any():
             t, k = np.argwhere(norm < 1e-9)[0]
-            raise MotionError(f"{path}: orientations: zero quaternion at frame {t}, keypoint {str(names[k])!r}")
+            raise MotionError(
+                f"{path}: orientations: zero quaternion at frame {t}, keypoint {str(names[k])!r}"
+            )
         wxyz = wxyz / norm[..., None]
     uniq = [str(n) for n in names]
     if len(set(uniq)) != len(uniq):
@@ -197,7 +203,9 @@ def _check_finite(path: str | Path, key: str, values: np.ndarray, names: np.ndar
     bad = ~np.isfinite(values)
     if bad.any():
         t, k = np.argwhere(bad)[0][:2]
-        raise MotionError(f"{path}: {key}: non-finite value at frame {t}, keypoint {str(names[k])!r}")
+        raise MotionError(
+            f"{path}: {key}: non-finite value at frame {t}, keypoint {str(names[k])!r}"
+        )
 
 
 def load_motion(path: str | Path, *, up: Up = "auto", unit: Unit = "auto") -> Motion:

@@ -43,7 +43,14 @@ def write_outputs(result: Any, out: str | Path, *, video: bool = False) -> list[
         achieved=result.achieved,
     )
     header = ",".join(["time", *result.qpos_names])
-    np.savetxt(paths[1], np.column_stack([time, result.qpos]), delimiter=",", header=header, comments="", fmt="%.9g")
+    np.savetxt(
+        paths[1],
+        np.column_stack([time, result.qpos]),
+        delimiter=",",
+        header=header,
+        comments="",
+        fmt="%.9g",
+    )
     paths[2].write_text(json.dumps(result.metrics, indent=2) + "\n")
     paths += _plots(result, out, time)
     if video:
@@ -73,9 +80,22 @@ def _plots(result: Any, out: Path, time: np.ndarray) -> list[Path]:
     feet = [result.frames.index(f) for f in result.feet]
     for i, (k, name) in enumerate(zip(feet, result.feet, strict=True)):
         line = ax.plot(time, 100 * result.achieved[:, k, 2], label=f"{name} (robot)")[0]
-        ax.plot(time, 100 * result.targets[:, k, 2], "--", color=line.get_color(), lw=0.8, label=f"{name} (target)")
+        ax.plot(
+            time,
+            100 * result.targets[:, k, 2],
+            "--",
+            color=line.get_color(),
+            lw=0.8,
+            label=f"{name} (target)",
+        )
         ax.fill_between(
-            time, -0.5 * (i + 1), -0.5 * i, where=result.stance[:, i], color=line.get_color(), alpha=0.5, step="mid"
+            time,
+            -0.5 * (i + 1),
+            -0.5 * i,
+            where=result.stance[:, i],
+            color=line.get_color(),
+            alpha=0.5,
+            step="mid",
         )
     ax.axhline(100 * result.floor_height, color="k", lw=0.5)
     ax.set(xlabel="time [s]", ylabel="height [cm]", title="feet (bars: stance)")
@@ -137,8 +157,10 @@ def _video(result: Any, path: Path, *, width: int = 480, height: int = 360) -> P
             ax.set(xlim=(c[0] - 1, c[0] + 1), ylim=(c[1] - 1, c[1] + 1), zlim=(0, 2))
             ax.view_init(elev=15, azim=0)
             fig.canvas.draw()
-            human_img = np.asarray(fig.canvas.buffer_rgba())[..., :3]
-            writer.append_data(np.concatenate([robot_img, _fit(human_img, robot_img.shape)], axis=1))
+            human_img = np.asarray(fig.canvas.buffer_rgba())[..., :3]  # type: ignore[attr-defined]
+            writer.append_data(
+                np.concatenate([robot_img, _fit(human_img, robot_img.shape)], axis=1)
+            )
     finally:
         writer.close()
         renderer.close()

@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from .. import _errors
 from .._errors import InvalidInput, MotionError
+
 # The ik layer's public classes (qpik.Controller, qpik.FrameTask, ... re-export these;
 # the facade itself is above this layer). One block, for the modules' moves of issue 24.
 from ..ik.acceleration import AccelerationLimit
@@ -335,11 +336,7 @@ def retarget(
     rob = load_robot(robot) if isinstance(robot, str | Path) else robot
     robot_name = Path(str(robot)).stem if isinstance(robot, str | Path) else None
     mot = load_motion(motion, up=up, unit=unit) if not isinstance(motion, Motion) else motion
-    mp = (
-        mapping
-        if isinstance(mapping, Mapping)
-        else load_mapping(mapping, robot=robot_name)
-    )
+    mp = mapping if isinstance(mapping, Mapping) else load_mapping(mapping, robot=robot_name)
     model = rob.model
     targets = build_targets(mot, mp, model)
     foot_frames = [(mp.frame(n).frame, mp.frame(n).kind) for n in mp.feet]

@@ -21,6 +21,7 @@ does not release or plant a foot.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,10 +99,14 @@ def auto_scale(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> float
             raise MotionError(f"{mapping.source}: robot.leg: the robot has no body {name!r}")
         ids.append(bid)
     foot = mapping.frame(mapping.feet[0])
-    sole_z = getattr(data, kind_info(foot.kind).xpos)[resolve_frame(model, foot.frame, foot.kind)][2]
+    sole_z = getattr(data, kind_info(foot.kind).xpos)[resolve_frame(model, foot.frame, foot.kind)][
+        2
+    ]
     robot = _chain_length(data.xpos[ids]) + data.xpos[ids[-1], 2] - sole_z
     if human <= 1e-6 or robot <= 1e-6:
-        raise MotionError(f"{mapping.source}: a leg chain of zero length (human {human}, robot {robot})")
+        raise MotionError(
+            f"{mapping.source}: a leg chain of zero length (human {human}, robot {robot})"
+        )
     return robot / human
 
 
@@ -144,8 +149,8 @@ def _stance(height: np.ndarray, speed: np.ndarray, mapping: Mapping) -> np.ndarr
         col = out[:, foot]
         for value in (True, False):  # drop short stance runs, then fill short swing gaps
             runs = np.flatnonzero(np.diff(np.r_[-1, col.astype(int), -1]) != 0)
-            for a, b in zip(runs[:-1], runs[1:], strict=True):
-                if col[a] == value and b - a < MIN_RUN and 0 < a and b < len(col):
+            for a, b in itertools.pairwise(runs):
+                if col[a] == value and b - a < MIN_RUN and a > 0 and b < len(col):
                     col[a:b] = not value
         out[:, foot] = col
     return out
@@ -160,7 +165,10 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
         FrameNotFound: The map names a robot frame the model lacks.
     """
     src = f"{mapping.source}: "
-    idx = [[motion.index(j, where=f"{src}frames.{f.frame}: ") for j in f.joints] for f in mapping.frames]
+    idx = [
+        [motion.index(j, where=f"{src}frames.{f.frame}: ") for j in f.joints]
+        for f in mapping.frames
+    ]
     left = motion.index(mapping.left_hip, where=f"{src}human.left_hip: ")
     right = motion.index(mapping.right_hip, where=f"{src}human.right_hip: ")
     scale = mapping.scale if mapping.scale is not None else auto_scale(motion, mapping, model)
@@ -197,8 +205,14 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
             )
         R_world_joint = Rotation.from_quat(motion.orientations[:, ids[0]], scalar_first=True)
         if f.rotation_offset is None:
-            rest_q = motion.rest_orientations[ids[0]] if motion.rest_orientations is not None else [1, 0, 0, 0]
-            R_rest_joint = Rotation.from_matrix(_rz(-rest_yaw)) * Rotation.from_quat(rest_q, scalar_first=True)
+            rest_q = (
+                motion.rest_orientations[ids[0]]
+                if motion.rest_orientations is not None
+                else [1, 0, 0, 0]
+            )
+            R_rest_joint = Rotation.from_matrix(_rz(-rest_yaw)) * Rotation.from_quat(
+                rest_q, scalar_first=True
+            )
             R_joint_frame = R_rest_joint.inv() * Rotation.from_matrix(R_rest_frame)
         else:
             R_joint_frame = Rotation.from_quat(f.rotation_offset, scalar_first=True)
@@ -211,7 +225,5 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
     foot_pos = positions[:, feet]
     dt = 1.0 / motion.fps
     vel = np.gradient(foot_pos, dt, axis=0) if T > 1 else np.zeros_like(foot_pos)
-    stance = _stance(
-        foot_pos[..., 2] - mapping.floor_height, np.linalg.norm(vel, axis=2), mapping
-    )
+    stance = _stance(foot_pos[..., 2] - mapping.floor_height, np.linalg.norm(vel, axis=2), mapping)
     return Targets(positions=positions, wxyz=wxyz, stance=stance, scale=scale, skeleton=skeleton)

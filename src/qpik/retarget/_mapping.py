@@ -34,12 +34,15 @@ A map is a TOML file (shipped ones: ``models/<robot>/retarget_<naming>.toml``)::
     joint = "LeftHand"
     limb.human = ["LeftArm", "LeftForeArm", "LeftHand"]
     limb.robot = ["left_shoulder_pitch_link", "left_elbow_link", "left_wrist_pitch_link"]
+    limb.via = "pelvis"       # the frame whose target pose carries the limb's root
 
-A ``limb`` rescales the target along the limb: ``p' = p'_root + r (p' - p'_root)`` with
-``p'_root`` the (scaled) limb's first joint and ``r`` the robot's limb length (its bodies at
-``qpos0``) over the scaled human's (its joints in the rest pose). Without it an arm longer
-than the robot's (after the leg-based scale) asks for a hand the robot cannot reach, which
-stretches the arm into its singular straight pose.
+A ``limb`` moves the target to ``c + r (p' - p'_root)``: ``p'_root`` is the (scaled) limb's
+first joint, ``r`` the robot's limb length (its bodies at ``qpos0``) over the scaled
+human's (its joints in the rest pose), and ``c`` where the robot's first limb body would be
+if the ``via`` frame were on its target (the body's offset from that frame at ``qpos0``).
+Without it an arm longer than the robot's (after the leg-based scale) asks for a hand the
+robot cannot reach, stretching the arm into its singular straight pose; and a hand placed
+from the human's (scaled) shoulder asks a robot with a shorter torso to bend its elbow.
 
 ``rotation_offset = "rest"`` takes ``R_joint_frame`` from the two rest poses (the human's
 rest pose, the robot at ``qpos0``): right for frames whose rest poses agree (pelvis, torso,
@@ -100,8 +103,10 @@ class FrameMap:
         orientation_cost: [1/rad] (0: position only).
         rotation_offset: ``R_joint_frame`` as wxyz, or None for "rest".
         flat: Follow only the yaw of the joint's orientation.
-        limb: (human joints, robot bodies) of the limb the frame ends, or None: the target
-            is then rescaled along the limb from its first joint to the robot's limb length.
+        limb: (human joints, robot bodies, carrier frame) of the limb the frame ends, or
+            None: the target is then rescaled along the limb from its first joint to the
+            robot's limb length, from the robot's limb root as the carrier frame's target
+            pose carries it.
         priority: 0 (the first level) or 1 (a strict lower level, solved in the freedom
             the first leaves, with the posture task).
     """
@@ -113,7 +118,7 @@ class FrameMap:
     orientation_cost: float
     rotation_offset: np.ndarray | None
     flat: bool
-    limb: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+    limb: tuple[tuple[str, ...], tuple[str, ...], str] | None = None
     priority: int = 0
 
 
@@ -204,7 +209,7 @@ class _Reader:
         return value
 
 
-def _frame(r: _Reader, name: str, t: Any) -> FrameMap:
+def _frame(r: _Reader, name: str, t: Any, doc_frames: dict[str, Any]) -> FrameMap:
     where = f"frames.{name}"
     if not isinstance(t, dict):
         raise r.error(where, "must be a table")
@@ -237,11 +242,21 @@ def _frame(r: _Reader, name: str, t: Any) -> FrameMap:
     limb = None
     if "limb" in t:
         lt = t["limb"]
-        if not isinstance(lt, dict) or set(lt) != {"human", "robot"}:
-            raise r.error(f"{where}.limb", "must be {{ human = [joints...], robot = [bodies...] }}")
+        if not isinstance(lt, dict) or not {"human", "robot"} <= set(lt) <= {
+            "human",
+            "robot",
+            "via",
+        }:
+            raise r.error(
+                f"{where}.limb",
+                "must be {{ human = [joints...], robot = [bodies...], via = frame }}",
+            )
         h = r.names(lt["human"], f"{where}.limb.human", n=(2, 6))
         b = r.names(lt["robot"], f"{where}.limb.robot", n=(2, 6))
-        limb = (h, b)
+        via = r.name(lt.get("via", next(iter(doc_frames))), f"{where}.limb.via")
+        if via not in doc_frames:
+            raise r.error(f"{where}.limb.via", f"{via!r} is not a mapped frame")
+        limb = (h, b, via)
     priority = t.get("priority", 0)
     if priority not in (0, 1) or isinstance(priority, bool):
         raise r.error(f"{where}.priority", f"must be 0 or 1, got {priority!r}")
@@ -274,7 +289,7 @@ def loads_mapping(text: str, *, source: str = "<map>") -> Mapping:
     frames_doc = doc.get("frames")
     if not isinstance(frames_doc, dict) or not frames_doc:
         raise r.error("frames", "missing: give one [frames.<robot frame>] table per frame")
-    frames = tuple(_frame(r, name, t) for name, t in frames_doc.items())
+    frames = tuple(_frame(r, name, t, frames_doc) for name, t in frames_doc.items())
     foot_names = r.names(feet["frames"], "feet.frames", n=(1, 4))
     for i, foot in enumerate(foot_names):
         if foot not in frames_doc:

@@ -118,7 +118,7 @@ def _plots(result: Any, out: Path, time: np.ndarray) -> list[Path]:
     return paths
 
 
-def _video(result: Any, path: Path, *, width: int = 480, height: int = 360) -> Path:
+def _video(result: Any, path: Path, *, width: int = 480, height: int = 368) -> Path:
     """The robot (MuJoCo's renderer) beside the scaled source skeleton (matplotlib)."""
     try:
         import imageio.v2 as imageio

@@ -377,11 +377,14 @@ class _TargetSetter:
             if f.orientation_cost == 0.0
         ]
         self._pose = np.empty((len(tasks), 7))
+        self.used = np.empty((targets.positions.shape[0], len(tasks), 3))
+        """(T, F, 3) the target positions given, limb roots included [m]."""
 
     def __call__(self, t: int) -> None:
         pose = self._pose
         pose[:, :4] = self.targets.wxyz[t]
         pose[:, 4:] = self.targets.positions[t]
+        self.used[t] = pose[:, 4:]
         for k, xmat in self.free:
             mujoco.mju_mat2Quat(pose[k, :4], xmat)
         for k, task in enumerate(self.tasks):
@@ -461,7 +464,7 @@ def _run(
         joint_names=[model.joint(j).name for j in range(model.njnt)],
         frames=[f.frame for f in mapping.frames],
         feet=list(mapping.feet),
-        targets=targets.positions,
+        targets=set_targets.used,
         achieved=achieved,
         target_wxyz=targets.wxyz,
         achieved_wxyz=Rotation.from_matrix(achieved_R.reshape(-1, 3, 3))

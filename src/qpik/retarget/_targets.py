@@ -7,6 +7,14 @@ to the floor: the robot's (the chain of bodies ``robot.leg`` at ``qpos0``, plus 
 of its last body above the foot frame) over the human's (the chain of joints ``human.leg``
 in the rest pose, plus the height of its last joint above the rest pose's lowest point).
 
+A frame with a ``limb`` (a hand, an elbow) follows its keypoint relative to the limb's
+root, rescaled to the robot's limb length, from where the robot's root body (its
+shoulder) would be with the ``via`` frame (the pelvis) on its target: the robot's torso
+is not the human's scaled, and a hand placed from the human's shoulder would ask a
+robot with a shorter torso to bend its elbow. The root is taken from the targets, not
+from the robot's state, so no target depends on the solution (a feedback that makes
+the arms jitter).
+
 A foot frame (a sole) follows its human joint (an ankle) that much lower: the ankle's
 rest height above the rest pose's lowest point, scaled. The human's floor is where the
 feet then reach their lowest over the motion. Orientations become ``Rz R_world_joint
@@ -110,18 +118,22 @@ def auto_scale(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> float
     return robot / human
 
 
-def _rescale_limb(
+def _limb(
     motion: Motion,
     mapping: Mapping,
     model: mujoco.MjModel,
     data: mujoco.MjData,
     f: Any,
     skeleton: np.ndarray,
-    target: np.ndarray,
+    positions: np.ndarray,
+    wxyz: np.ndarray,
+    k: int,
     scale: float,
 ) -> np.ndarray:
-    """``target`` (T, 3) moved along the limb from its root to the robot's limb length."""
-    human, robot = f.limb
+    """(T, 3) the target of frame ``k`` (which has a ``limb``): its keypoint relative to
+    the limb's root, rescaled to the robot's limb length, from the robot's limb root as
+    the ``via`` frame's target pose carries it (see the module docstring)."""
+    human, robot, via = f.limb
     where = f"{mapping.source}: frames.{f.frame}.limb: "
     ids = [motion.index(j, where=where) for j in human]
     bodies = []
@@ -131,8 +143,15 @@ def _rescale_limb(
             raise MotionError(f"{where}the robot has no body {name!r}")
         bodies.append(bid)
     ratio = _chain_length(data.xpos[bodies]) / (scale * _chain_length(motion.rest[ids]))
-    root = skeleton[:, ids[0]]
-    return root + ratio * (target - root)
+    v = next(i for i, g in enumerate(mapping.frames) if g.frame == via)
+    carrier = mapping.frames[v]
+    info = kind_info(carrier.kind)
+    cid = resolve_frame(model, carrier.frame, carrier.kind)
+    R_rest = np.asarray(getattr(data, info.xmat)[cid]).reshape(3, 3)
+    offset = R_rest.T @ (data.xpos[bodies[0]] - getattr(data, info.xpos)[cid])  # in via's axes
+    R_via = Rotation.from_quat(wxyz[:, v], scalar_first=True).as_matrix()
+    root = positions[:, v] + R_via @ offset
+    return root + ratio * (positions[:, k] - skeleton[:, ids[0]])
 
 
 def _frame_pose(model: mujoco.MjModel, data: mujoco.MjData, name: str, kind: str) -> np.ndarray:
@@ -183,13 +202,6 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
     positions = scale * (pts - origin) @ Rz.T + lift
     positions[:, feet, 2] -= scale * ankle
     skeleton = scale * (P - origin) @ Rz.T + lift
-    data0 = robot_rest(model)
-    for k, f in enumerate(mapping.frames):
-        if f.limb is not None:
-            positions[:, k] = _rescale_limb(
-                motion, mapping, model, data0, f, skeleton, positions[:, k], scale
-            )
-
     T, F = pts.shape[:2]
     wxyz = np.tile([1.0, 0.0, 0.0, 0.0], (T, F, 1))
     rest = robot_rest(model)
@@ -222,8 +234,19 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
             R = Rotation.from_euler("z", yaw[:, None]).as_matrix()
         wxyz[:, k] = Rotation.from_matrix(R).as_quat(scalar_first=True)
 
+    for k, f in enumerate(mapping.frames):
+        if f.limb is not None:
+            positions[:, k] = _limb(
+                motion, mapping, model, rest, f, skeleton, positions, wxyz, k, scale
+            )
     foot_pos = positions[:, feet]
     dt = 1.0 / motion.fps
     vel = np.gradient(foot_pos, dt, axis=0) if T > 1 else np.zeros_like(foot_pos)
     stance = _stance(foot_pos[..., 2] - mapping.floor_height, np.linalg.norm(vel, axis=2), mapping)
-    return Targets(positions=positions, wxyz=wxyz, stance=stance, scale=scale, skeleton=skeleton)
+    return Targets(
+        positions=positions,
+        wxyz=wxyz,
+        stance=stance,
+        scale=scale,
+        skeleton=skeleton,
+    )

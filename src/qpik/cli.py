@@ -626,7 +626,11 @@ def _configure_retarget(p: argparse.ArgumentParser) -> None:
         "--unit", choices=["auto", "m", "cm", "mm", "in"], default="auto", help="BVH length unit"
     )
     p.add_argument(
-        "--iterations", metavar="N", type=int, default=1, help="controller ticks per frame"
+        "--iterations",
+        metavar="N",
+        type=int,
+        default=None,
+        help="controller ticks per frame (default: enough for at least 120 ticks/s)",
     )
     p.add_argument("--video", action="store_true", help="also write motion.mp4 (needs imageio)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -643,7 +647,7 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
 
     from .retarget import retarget, write_outputs
 
-    if args.iterations < 1:
+    if args.iterations is not None and args.iterations < 1:
         raise InvalidInput(f"--iterations must be at least 1, got {args.iterations}")
     with Progress(
         BarColumn(),

@@ -298,3 +298,39 @@ def test_cli_nan_keypoints_and_unknown_map_joint_exit_2(walks, tmp_path):
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1, lines
         assert words in lines[0], lines
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fps", [24.0, 30.0, 240.0])
+def test_frame_rates_from_24_to_240_hz(tmp_path, fps):
+    r = qpik.retarget(
+        write_walk_bvh(tmp_path / "w.bvh", frames=int(3 * fps), fps=fps), "humanoid", "cmu_upleg"
+    )
+    assert set(r.statuses) == {"OK"}
+    _, feet = _replay(r)
+    both = r.stance[1:] & r.stance[:-1]
+    speed = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=2) * r.fps
+    assert speed[both].max() < SKATING
+    assert r.metrics["floor_penetration"]["max"] <= PENETRATION
+    assert r.metrics["joint_limit_violations"]["count"] == 0
+
+
+def test_keypoints_retarget_like_the_bvh_they_came_from(walks, tmp_path):
+    """The same motion as keypoints (positions and orientations from the BVH's forward
+    kinematics) gives the same trajectory, up to the rest pose (a keypoint file's is its
+    first frame, which only the scale and the rotation offsets read: give them as the
+    BVH run found them)."""
+    bvh = qpik.load_motion(walks["upleg"])
+    path = tmp_path / "k.npz"
+    np.savez(
+        path,
+        names=np.array(bvh.names),
+        positions=bvh.positions,
+        orientations=bvh.orientations,
+        fps=bvh.fps,
+    )
+    ref = _result(walks, "humanoid", "upleg")
+    kp = qpik.load_motion(path)
+    kp = type(kp)(**{**kp.__dict__, "rest": bvh.rest, "rest_orientations": bvh.rest_orientations})
+    got = qpik.retarget(kp, "humanoid", "cmu_upleg")
+    np.testing.assert_allclose(got.qpos, ref.qpos, atol=1e-9)

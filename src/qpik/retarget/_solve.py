@@ -13,6 +13,7 @@ controller is warm: each frame starts where the last one ended.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,6 +42,11 @@ from ._motion import Motion, Unit, Up, load_motion
 from ._targets import Targets, build_targets
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+MIN_TICK_RATE = 120.0
+"""Lowest controller tick rate [Hz] of the default number of ticks per frame: a stance
+foot's contact holds it to first order per tick, so what it drifts per tick shrinks with
+the square of the tick's motion; at 24 Hz one tick per frame lets a planted foot drift
+3.2 cm/s on the tests' walk, five ticks under 0.01 cm/s (at 120 Hz, one tick: 0.6 cm/s)."""
 WARMUP_TICKS = 80
 """Ticks spent converging to the first frame before the motion starts (fewer than the
 controller's stall detection needs to report STUCK on a target that does not move)."""
@@ -303,7 +309,7 @@ def retarget(
     robot: Any,
     mapping: str | Path | Mapping,
     *,
-    iterations: int = 1,
+    iterations: int | None = None,
     solver: str = "native",
     up: Up = "auto",
     unit: Unit = "auto",
@@ -315,7 +321,9 @@ def retarget(
         motion: A ``.bvh`` or keypoint ``.npz`` file, or a :class:`Motion`.
         robot: A shipped robot name, an MJCF path, or a ``qpik.Robot``.
         mapping: A map file, a shipped map's name (``"cmu_upleg"``), or a :class:`Mapping`.
-        iterations: Controller ticks per frame (each of period ``1 / (fps iterations)``).
+        iterations: Controller ticks per frame (each of period ``1 / (fps iterations)``);
+            None: enough for a tick rate of at least :data:`MIN_TICK_RATE` (one at 120 Hz,
+            five at 24 Hz).
         solver: The QP backend.
         up, unit: The BVH file's up axis and length unit ("auto": guessed, see
             :func:`load_motion`).
@@ -328,8 +336,10 @@ def retarget(
         MotionError: A malformed motion or map, or a map that does not fit the motion.
         FrameNotFound, ModelError: The map names frames the robot lacks, a bad robot.
     """
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        raise InvalidInput(f"iterations must be a positive integer, got {iterations!r}")
+    if iterations is not None and (
+        isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1
+    ):
+        raise InvalidInput(f"iterations must be a positive integer or None, got {iterations!r}")
     from .._version import __version__  # noqa: F401  (keeps the base layer import explicit)
     from ._metrics import compute_metrics
 
@@ -343,6 +353,8 @@ def retarget(
     floor = FloorLimit(model, foot_frames, floor=mp.floor_height, sole=mp.sole)
     q0 = _start_pose(rob, mp, floor)
     ctrl, tasks, contacts = _build_controller(rob, mp, q0, floor, solver=solver)
+    if iterations is None:
+        iterations = max(1, math.ceil(MIN_TICK_RATE / mot.fps - 1e-9))
     result = _run(ctrl, tasks, contacts, floor, targets, mot, mp, iterations, progress)
     result.model = model
     compute_metrics(result)

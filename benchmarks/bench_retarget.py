@@ -27,6 +27,7 @@ are :mod:`qpik.retarget._metrics` on each loop's trajectory.
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import platform
 import statistics
 import sys
@@ -204,7 +205,7 @@ def main() -> None:
     cpu = platform.processor() or platform.machine()
     print(
         f"# bench_retarget: {cpu}, Python {platform.python_version()}, qpik {qpik.__version__}, "
-        f"mink {getattr(mink, '__version__', '?')}, mujoco {mujoco.__version__}"
+        f"mink {importlib.metadata.version('mink')}, mujoco {mujoco.__version__}"
     )
     print(f"walk: 480 frames at 120 Hz; {repeats} alternating repeats, medians of frames/s\n")
     columns = [

@@ -334,3 +334,37 @@ def test_keypoints_retarget_like_the_bvh_they_came_from(walks, tmp_path):
     kp = type(kp)(**{**kp.__dict__, "rest": bvh.rest, "rest_orientations": bvh.rest_orientations})
     got = qpik.retarget(kp, "humanoid", "cmu_upleg")
     np.testing.assert_allclose(got.qpos, ref.qpos, atol=1e-9)
+
+
+def test_map_options_midpoint_flat_offset_and_priority(walks):
+    """``joints = [a, b]`` follows the midpoint, ``flat`` keeps only the heading, an explicit
+    ``rotation_offset`` is applied on the right, and ``priority = 1`` puts a frame on a
+    strict lower level (the run stays OK; with this elbow on the lower level the stance
+    feet drift 1.2 cm/s: the shipped maps keep one level)."""
+    from scipy.spatial.transform import Rotation
+
+    from qpik.retarget import build_targets
+
+    text = MAP.replace(
+        '[frames.pelvis]\ntype = "body"\njoint = "Hips"',
+        '[frames.pelvis]\ntype = "body"\njoints = ["LeftUpLeg", "RightUpLeg"]',
+    ).replace(
+        'joint = "LeftFoot"\nposition_cost = 10.0\norientation_cost = 2.0\nrotation_offset = "rest"',
+        'joint = "LeftFoot"\nposition_cost = 10.0\norientation_cost = 2.0\nflat = true\n'
+        "rotation_offset = [0.9238795, 0.0, 0.0, 0.3826834]",
+    )
+    text = text.replace("[frames.left_elbow_link]\n", "[frames.left_elbow_link]\npriority = 1\n")
+    mp = loads_mapping(text, source="m.toml")
+    motion = qpik.load_motion(walks["upleg"])
+    robot = qpik.load_robot("humanoid")
+    tg = build_targets(motion, mp, robot.model)
+    k = [f.frame for f in mp.frames].index("pelvis")
+    i, j = motion.index("LeftUpLeg"), motion.index("RightUpLeg")
+    np.testing.assert_allclose(tg.positions[:, k], 0.5 * (tg.skeleton[:, i] + tg.skeleton[:, j]))
+    foot = [f.frame for f in mp.frames].index("left_foot")
+    R = Rotation.from_quat(tg.wxyz[:, foot], scalar_first=True).as_matrix()
+    np.testing.assert_allclose(R[:, 2], np.tile([0.0, 0.0, 1.0], (len(R), 1)), atol=1e-12)
+    r = qpik.retarget(motion, robot, mp)
+    assert set(r.statuses) == {"OK"}
+    assert r.metrics["joint_limit_violations"]["count"] == 0
+    assert r.metrics["floor_penetration"]["max"] <= PENETRATION

@@ -349,7 +349,8 @@ def test_map_options_midpoint_flat_offset_and_priority(walks):
         '[frames.pelvis]\ntype = "body"\njoint = "Hips"',
         '[frames.pelvis]\ntype = "body"\njoints = ["LeftUpLeg", "RightUpLeg"]',
     ).replace(
-        'joint = "LeftFoot"\nposition_cost = 10.0\norientation_cost = 2.0\nrotation_offset = "rest"',
+        'joint = "LeftFoot"\nposition_cost = 10.0\norientation_cost = 2.0\n'
+        'rotation_offset = "rest"',
         'joint = "LeftFoot"\nposition_cost = 10.0\norientation_cost = 2.0\nflat = true\n'
         "rotation_offset = [0.9238795, 0.0, 0.0, 0.3826834]",
     )

@@ -23,9 +23,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from qpik.experiment.loop import Experiment, run_loop
+from qpik.experiment.experiment import Experiment
+from qpik.experiment.loop import run_loop
 from qpik.experiment.report.metrics import compute_metrics
-from qpik.experiment.spec import load_spec, shipped_specs
+from qpik.experiment.specfile import load_spec, shipped_specs
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))

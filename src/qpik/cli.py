@@ -97,7 +97,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", metavar="DIR", default=None, help="run directory (default: runs/<spec name>)"
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
     from .ik.backends.registry import backend_names
 
     p.add_argument(
@@ -172,7 +172,7 @@ def _configure_serve(p: argparse.ArgumentParser) -> None:
         help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 serves every "
         "network interface: anyone who reaches the machine can move the targets)",
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
 
     p.add_argument(
         "--mode",
@@ -247,7 +247,7 @@ def _configure_specs(p: argparse.ArgumentParser) -> None:
 
 @command("specs", help="list the shipped experiment specs", configure=_configure_specs)
 def _cmd_specs(args: argparse.Namespace) -> int:
-    from .experiment.spec import load_spec, shipped_specs
+    from .experiment.specfile import load_spec, shipped_specs
 
     specs = shipped_specs()
     if not specs:
@@ -313,7 +313,7 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
         help="run on Ray (pip install 'qpik[ray]'): 'local' (the default when ADDRESS is "
         "omitted) starts a local cluster; HOST:PORT, ray://HOST:PORT or 'auto' joins one",
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
 
     p.add_argument(
         "--mode", choices=[m.value for m in Mode], default=None, help="mode of every run"
@@ -386,7 +386,7 @@ def _configure_ik(p: argparse.ArgumentParser) -> None:
         help="world position [m], optionally with a unit quaternion (w first); three "
         "numbers: position only",
     )
-    from .ik.pose import Method
+    from .ik.solve.pose import Method
 
     p.add_argument(
         "--method",
@@ -420,7 +420,7 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     import mink
     import numpy as np
 
-    from .ik.pose import solve_pose
+    from .ik.solve.pose import solve_pose
     from .model.robot import load_model
 
     values = _parse_pose(args.pose)
@@ -611,29 +611,9 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
 
 
 def _configure_retarget(p: argparse.ArgumentParser) -> None:
-    p.add_argument("motion", metavar="MOTION", help="a .bvh file or a keypoint .npz file")
-    p.add_argument("--robot", metavar="NAME|MJCF", required=True, help="shipped robot or MJCF")
-    p.add_argument(
-        "--map",
-        metavar="MAP",
-        required=True,
-        help="retargeting map: a .toml file, or the name of one shipped with the robot "
-        "(cmu_upleg, cmu_hipknee)",
-    )
-    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
-    p.add_argument("--up", choices=["auto", "y", "z"], default="auto", help="BVH up axis")
-    p.add_argument(
-        "--unit", choices=["auto", "m", "cm", "mm", "in"], default="auto", help="BVH length unit"
-    )
-    p.add_argument(
-        "--iterations",
-        metavar="N",
-        type=int,
-        default=None,
-        help="controller ticks per frame (default: enough for at least 120 ticks/s)",
-    )
-    p.add_argument("--video", action="store_true", help="also write motion.mp4 (needs imageio)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from .retarget._command import configure
+
+    configure(p)
 
 
 @command(
@@ -642,46 +622,9 @@ def _configure_retarget(p: argparse.ArgumentParser) -> None:
     configure=_configure_retarget,
 )
 def _cmd_retarget(args: argparse.Namespace) -> int:
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+    from .retarget._command import run
 
-    from .retarget import retarget, write_outputs
-
-    if args.iterations is not None and args.iterations < 1:
-        raise InvalidInput(f"--iterations must be at least 1, got {args.iterations}")
-    with Progress(
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=Console(stderr=True),
-        disable=args.quiet,
-    ) as bar:
-        job = bar.add_task("frames", total=None)
-
-        def progress(done: int, total: int) -> None:
-            bar.update(job, completed=done, total=total)
-
-        result = retarget(
-            args.motion,
-            args.robot,
-            args.map,
-            up=args.up,
-            unit=args.unit,
-            iterations=args.iterations,
-            progress=progress,
-        )
-    files = write_outputs(result, args.out, video=args.video)
-    m = result.metrics
-    print(
-        f"{m['frames']} frames at {m['fps']:.4g} Hz, {m['frames_per_second']:.0f} frames/s; "
-        f"scale {m['scale']:.4g}; keypoint rms {100 * m['keypoint_rms_mean']:.2f} cm (mean); "
-        f"stance skating max {100 * m['stance_skating']['max']:.3f} cm/s; floor penetration "
-        f"{1000 * m['floor_penetration']['max']:.2f} mm; limit violations "
-        f"{m['joint_limit_violations']['count']}; sign changes "
-        f"{m['command_sign_changes_per_s']['max']:.2f}/s max\n"
-        f"wrote {', '.join(str(f) for f in files)}"
-    )
-    return 0
+    return run(args)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -30,11 +30,11 @@ from .._errors import InvalidInput, MotionError
 
 # The ik layer's public classes (qpik.Controller, qpik.FrameTask, ... re-export these;
 # the facade itself is above this layer). One block, for the modules' moves of issue 24.
-from ..ik.acceleration import AccelerationLimit
-from ..ik.contacts import Contact
-from ..ik.controller import Controller
-from ..ik.limits import default_limits
-from ..ik.tasks import FrameTask, PostureTask
+from ..ik.control.controller import Controller
+from ..ik.problem.acceleration import AccelerationLimit
+from ..ik.problem.contacts import Contact
+from ..ik.problem.limits import default_limits
+from ..ik.problem.tasks import FrameTask, PostureTask
 from ..model.frames import kind_info, resolve_frame
 from ..model.robot import load_robot
 from ._mapping import Mapping, load_mapping

@@ -621,6 +621,23 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     return 0
 
 
+def _configure_retarget(p: argparse.ArgumentParser) -> None:
+    from .retarget._command import configure
+
+    configure(p)
+
+
+@command(
+    "retarget",
+    help="retarget a human motion (BVH or keypoints) onto a robot, contact-aware",
+    configure=_configure_retarget,
+)
+def _cmd_retarget(args: argparse.Namespace) -> int:
+    from .retarget._command import run
+
+    return run(args)
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors are one line (exit 2), like qpik's own."""
 

@@ -115,7 +115,7 @@ def test_python_side_terms_match_mink() -> None:
         res = ctrl.step(dt=0.01)
         assert res.status is qpik.Status.OK, res.message
         worst = max(worst, float(np.abs(res.velocity - v_mink).max()))
-    assert worst < 1e-6, worst
+    assert worst < 1e-10, worst  # the README: about 1e-11 rad/s
 
 
 def test_task_errors_are_snapshots() -> None:

@@ -17,7 +17,11 @@ from scenarios import all_scenarios
 
 BACKENDS = [b.value for b in available_backends()]
 SCENARIOS = all_scenarios()
-TOL = {"daqp": 1e-6, "quadprog": 1e-6, "osqp": 1e-5, "proxqp": 1e-5, "native": 1e-6}
+TOL = {"daqp": 1e-10, "quadprog": 1e-10, "osqp": 1e-6, "proxqp": 1e-6, "native": 1e-10}
+"""The largest |v_qpik - v_mink| [rad/s] each backend is held to: the README's "about
+1e-11 rad/s" for the exact ones (asserted at 1e-10), docs/backends.md's 1e-6 for the
+iterative ones (osqp, proxqp)."""
+EXACT = TOL["daqp"]
 
 
 def _needs_menagerie(name: str) -> None:
@@ -52,7 +56,7 @@ def _closed_loop_against_mink(name: str, solver: str, ticks: int) -> tuple[float
 def test_same_velocity_as_mink_daqp(name: str) -> None:
     _needs_menagerie(name)
     worst, _, _ = _closed_loop_against_mink(name, "daqp", 500)
-    assert worst <= 1e-6, f"{name}: max |v_qpik - v_mink| = {worst:.3g} rad/s"
+    assert worst <= EXACT, f"{name}: max |v_qpik - v_mink| = {worst:.3g} rad/s"
 
 
 @pytest.mark.parametrize("solver", [b for b in BACKENDS if b != "daqp"])
@@ -78,7 +82,7 @@ def test_limits_bind_in_the_comparison() -> None:
         v_mink = mink.solve_ik(cfg, sc.tasks, 0.01, "daqp", damping=1e-12, limits=sc.limits)
         res = ctrl.step(dt=0.01)
         active += len(res.active_bounds) > 0
-        np.testing.assert_allclose(res.velocity, v_mink, atol=1e-6)
+        np.testing.assert_allclose(res.velocity, v_mink, atol=EXACT)
     assert active >= 10
 
 
@@ -194,7 +198,7 @@ def test_look_at_and_kinetic_energy_tasks_match_mink() -> None:
     tasks = [look, ke, pos, posture]
     limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, robot.velocity_limits)]
     worst = _compare_generic(model, q0, tasks, limits)
-    assert worst <= 1e-6
+    assert worst <= EXACT
 
 
 def test_collision_avoidance_limit_matches_mink() -> None:
@@ -228,7 +232,7 @@ def test_collision_avoidance_limit_matches_mink() -> None:
     limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, {"j1": 1.0, "j2": 1.0})]
     limits.append(collide)
     worst = _compare_generic(model, q0, [task], limits, ticks=150)
-    assert worst <= 1e-6
+    assert worst <= EXACT
     # The limit holds: the tip never comes closer to the wall than the margin.
     ctrl = qpik.Controller(model, tasks=[task], limits=limits, q0=q0)
     for _ in range(150):
@@ -253,7 +257,7 @@ def test_equality_constraint_is_exact() -> None:
         qp = ctrl._binding.qp
         res = ctrl.step(dt=0.01)
         assert res.status is qpik.Status.OK
-        np.testing.assert_allclose(res.velocity, v_mink, atol=1e-6)
+        np.testing.assert_allclose(res.velocity, v_mink, atol=EXACT)
         # The linearized constraint holds exactly; the feet drift only at second order.
         assert np.abs(qp.A @ res.velocity - qp.b).max() < 1e-8
         for e in res.constraint_errors:
@@ -266,7 +270,7 @@ def test_solve_ik_function_matches_mink() -> None:
     cfg = mink.Configuration(sc.model, sc.q0)
     v = qpik.solve_ik(cfg, sc.tasks, 0.01, limits=sc.limits)
     v_mink = mink.solve_ik(cfg, sc.tasks, 0.01, "daqp", damping=1e-12, limits=sc.limits)
-    np.testing.assert_allclose(v, v_mink, atol=1e-6)
+    np.testing.assert_allclose(v, v_mink, atol=EXACT)
 
 
 # ------------------------------------------------------------------ construction errors

@@ -23,6 +23,7 @@ LAYERS = {
     "model": 1,
     "kinematics": 2,
     "ik": 3,
+    "walk": 3,
     "experiment": 4,
     "viewer": 5,
     "cli": 6,
@@ -43,7 +44,7 @@ def _layer(module: str) -> str:
     if len(parts) == 1 or parts[1] in ("__main__",):
         return "facade"
     top = parts[1]
-    if top in ("model", "kinematics", "ik", "experiment", "viewer", "cli"):
+    if top in ("model", "kinematics", "ik", "walk", "experiment", "viewer", "cli"):
         return top
     return "base"  # _errors, _status, _gl: imported by every layer
 

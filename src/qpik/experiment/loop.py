@@ -59,6 +59,8 @@ from .report import (
 )
 from .sim.plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
 from .sim.probe import BalanceProbe, BalanceSample
+from .walking.driver import WalkDriver
+from .walking.report import TOP_VIEW_FILE, add_walk_metrics, write_top_view
 from .specfile import (
     Mode,
     Spec,
@@ -195,6 +197,8 @@ class Experiment:
             self.plant = KinematicPlant(self.controller, scene=self._render_scene)
         self.probe = _balance_probe(self)
         """Balance figures per tick (a spec with contacts), or None."""
+        self.walk = _walk_driver(self)
+        """The walk driver of a spec with a ``[walk]`` table, or None."""
         self.tick_count = 0
 
     @property
@@ -232,6 +236,8 @@ class Experiment:
         for b in self._bindings:
             b.update(t, first=first)
         self._config.update(q)
+        if self.walk is not None:
+            self.walk.update(self.tick_count)
         errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
         result = self.controller.step(dt=self.dt)
         # After the step, which computed the support polygon at q (the probe reuses it).
@@ -293,6 +299,20 @@ def _balance_probe(exp: Experiment) -> BalanceProbe | None:
         com_target=(lambda: com[0].reference) if com else None,
         com_channels=[f"{b.spec.name}.{ch}" for b in com for ch in b.spec.type.channels],
     )
+
+
+def _walk_driver(exp: Experiment) -> WalkDriver | None:
+    """The walk driver of a spec with a ``[walk]`` table (kinematic mode only)."""
+    if exp.spec.walk is None:
+        return None
+    if exp.mode is not Mode.KINEMATIC:
+        raise spec_error(
+            exp.spec,
+            "run.mode",
+            "walking runs in kinematic mode only (physics walking needs a stabiliser on the "
+            "measured state, not built yet)",
+        )
+    return WalkDriver(exp.spec, exp._bindings, exp._config, dt=exp.dt)
 
 
 def _levels(spec: Spec, tasks: list[Any], priorities: list[int]) -> list[list[Any]]:
@@ -669,6 +689,8 @@ def _write_outputs(
             "velocity_feedforward": spec.physics.velocity_feedforward,
         }
     metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
+    if exp.walk is not None:
+        add_walk_metrics(metrics, exp.walk, exp.model, ts)
     if video is not None:
         metrics["video"] = video.name
     files: dict[str, Path] = {}
@@ -684,6 +706,10 @@ def _write_outputs(
                 title=f"{spec.name} ({exp.mode.value})",
                 height_band=spec.criteria(exp.mode).pelvis_height,
             )
+        )
+    if plots and exp.walk is not None:
+        files["walk"] = write_top_view(
+            exp.walk, exp.model, ts, out_dir / TOP_VIEW_FILE, title=f"{spec.name}: top view"
         )
     if spec.source is not None and spec.source.is_file():
         shutil.copyfile(spec.source, out_dir / "spec.toml")

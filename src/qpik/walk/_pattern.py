@@ -92,7 +92,7 @@ def plan_walk(
     step_height: float,
     sole: Sequence[float],
     ground_height: float = 0.0,
-    com_start: Sequence[float] | None = None,
+    com_start: Sequence[float] | Array | None = None,
     gravity: float = GRAVITY,
     preview_time: float = 1.6,
     transfer: float = 0.8,

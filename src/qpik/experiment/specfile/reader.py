@@ -76,6 +76,7 @@ from .values import (
     _string,
     _Table,
 )
+from .walk import read_walk
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -193,6 +194,7 @@ _TOP_KEYS = (
     "physics",
     "acceptance",
     "video",
+    "walk",
 )
 
 
@@ -226,6 +228,7 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
 
     solver, settings, damping, singular = _read_solver(ctx, top.raw("solver", {}))
     tasks = _read_tasks(ctx, top.raw("tasks"))
+    walk, tasks = read_walk(ctx, top.raw("walk", None), tasks)
     limits = _read_limits(ctx, top.raw("limits", {}))
     physics = _read_physics(ctx, top.raw("physics", {}))
     if physics.timestep is not None:
@@ -258,6 +261,7 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
         acceptance=acceptance,
         acceptance_by_mode=by_mode,
         video=video,
+        walk=walk,
     )
 
 

@@ -12,10 +12,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..._errors import SpecError, shorten, shown
 from ..targets import Target, ValueKind
+
+if TYPE_CHECKING:
+    from .walk import WalkSpec
 
 Vec3 = tuple[float, float, float]
 Cost = float | tuple[float, ...]
@@ -372,6 +375,7 @@ class Spec:
         acceptance: Criteria of every mode.
         acceptance_by_mode: Per-mode criteria overriding ``acceptance``.
         video: Video settings.
+        walk: The ``[walk]`` table, or None (``.walk``).
     """
 
     source: Path | None
@@ -393,6 +397,7 @@ class Spec:
     acceptance: Criteria
     acceptance_by_mode: Mapping[Mode, Criteria]
     video: VideoSpec
+    walk: WalkSpec | None = None
 
     @property
     def dt(self) -> float:
@@ -567,6 +572,19 @@ RANGES: dict[str, Range] = {
     "acceptance.sign_changes": Range(0.0, 1e4, "1/s"),
     "acceptance.height": Range(-1e3, 1e3, "m"),
     "acceptance.support_margin": Range(-10.0, 10.0, "m"),
+    "walk.steps": Range(1, 1000, integer=True),
+    "walk.step_length": Range(-1.0, 1.0, "m"),
+    "walk.turn": Range(-45.0, 45.0, "deg"),
+    "walk.lateral": Range(-0.5, 0.5, "m"),
+    "walk.step_height": Range(0.0, 0.5, "m"),
+    "walk.single_support": Range(0.0, 10.0, "s", lo_open=True),
+    "walk.double_support": Range(0.0, 10.0, "s", lo_open=True),
+    "walk.com_height": Range(0.0, 10.0, "m", lo_open=True),
+    "walk.acceptance.min_progress": Range(-1e3, 1e3, "m"),
+    "walk.acceptance.max_placement_error": Range(0.0, 10.0, "m", lo_open=True),
+    "walk.acceptance.max_stance_drift": Range(0.0, 10.0, "m", lo_open=True),
+    "walk.acceptance.min_zmp_margin": Range(-10.0, 10.0, "m"),
+    "walk.acceptance.max_heading_error": Range(0.0, 360.0, "deg", lo_open=True),
 }
 """Every numeric key of a spec -> its :class:`Range` (the reader names the entry of each
 key it reads; ``tasks/README.md`` and ``docs/reliability.md`` list them for users)."""

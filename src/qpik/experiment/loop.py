@@ -59,8 +59,6 @@ from .report import (
 )
 from .sim.plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
 from .sim.probe import BalanceProbe, BalanceSample
-from .walking.driver import WalkDriver
-from .walking.report import TOP_VIEW_FILE, add_walk_metrics, write_top_view
 from .specfile import (
     Mode,
     Spec,
@@ -72,6 +70,8 @@ from .specfile import (
     spec_error,
 )
 from .specfile.schema import run_length_problem, substeps_problem
+from .walking.driver import WalkDriver
+from .walking.report import TOP_VIEW_FILE, add_walk_metrics, write_top_view
 
 _STATUS_CODE = {s: i for i, s in enumerate(Status)}
 

@@ -33,7 +33,6 @@ from ..build import TaskBinding
 from ..specfile import Spec, spec_error
 from ..specfile.walk import WalkSpec
 
-
 LOWERING_TIME = 1.0
 """[s] The CoM moves from its standing height to the walking height over this time."""
 

@@ -20,6 +20,9 @@ SHIPPED = {
     "humanoid_squat",
     "humanoid_single_leg",
     "humanoid_look",
+    "humanoid_walk",
+    "humanoid_turn",
+    "humanoid_side_step",
 }
 
 
@@ -69,7 +72,10 @@ def test_shipped_spec_meets_its_acceptance(tmp_path: Path, name: str, mode: str)
         for contact, figures in balance["contacts"].items():
             assert figures["drift_position"] <= 1e-4, contact
             assert figures["drift_orientation"] <= 1e-4, contact
-        series = result.timeseries.balance
-        assert series is not None
-        assert (series.support_margin >= 0.0).all()
-        assert balance["support_margin"]["min"] >= 0.0
+        # A walk is balanced dynamically: its criterion is the planned ZMP inside the
+        # support polygon (the walk's own acceptance); the CoM leaves the stance foot.
+        if "walk" not in result.metrics:
+            series = result.timeseries.balance
+            assert series is not None
+            assert (series.support_margin >= 0.0).all()
+            assert balance["support_margin"]["min"] >= 0.0

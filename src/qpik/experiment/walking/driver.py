@@ -176,7 +176,8 @@ class WalkDriver:
                 min_width=self.sole[1] + 0.01,
             )
         except InvalidInput as err:
-            key = "walk.lateral" if "beside" in str(err) else "walk.step_length"
+            sideways = "beside" in str(err) or abs(walk.lateral) > abs(walk.step_length)
+            key = "walk.lateral" if sideways else "walk.step_length"
             raise spec_error(spec, key, f"{err} (the legs' reach, hips included)") from None
         try:
             self.schedule: ContactSchedule = plan_schedule(

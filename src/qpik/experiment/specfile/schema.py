@@ -12,13 +12,11 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..._errors import SpecError, shorten, shown
 from ..targets import Target, ValueKind
-
-if TYPE_CHECKING:
-    from .walk import WalkSpec
+from .walk_schema import WalkSpec
 
 Vec3 = tuple[float, float, float]
 Cost = float | tuple[float, ...]

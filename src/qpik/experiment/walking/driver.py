@@ -19,6 +19,7 @@ import numpy as np
 
 from ..._errors import InvalidInput
 from ...ik.problem.contacts import Contact
+from ...model.frames import FrameKind, kind_info, resolve_frame
 from ...walk import (
     SIDES,
     ContactSchedule,
@@ -31,7 +32,7 @@ from ...walk import (
 )
 from ..build import TaskBinding
 from ..specfile import Spec, spec_error
-from ..specfile.walk import WalkSpec
+from ..specfile.walk_schema import WalkSpec
 
 LOWERING_TIME = 1.0
 """[s] The CoM moves from its standing height to the walking height over this time."""
@@ -83,16 +84,16 @@ def leg_reach(
     zero = mujoco.MjData(model)
     mujoco.mj_kinematics(model, zero)
     for name, kind in frames:
-        fid = mujoco.mj_name2id(model, getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}"), name)
-        body = int(getattr(model, f"{kind}_bodyid")[fid]) if kind != "body" else fid
+        fid = resolve_frame(model, name, kind)
+        info = kind_info(kind)
+        body = fid if kind == FrameKind.BODY.value else int(getattr(model, f"{kind}_bodyid")[fid])
         chain = [body]
         while model.body_parentid[chain[-1]] != 0:
             chain.append(int(model.body_parentid[chain[-1]]))
         # The hip: the first jointed body below the root (the floating base).
         hip_body = chain[-2] if len(chain) >= 2 else chain[-1]
         j = int(model.body_jntadr[hip_body])
-        xpos = getattr(data, {"site": "site_xpos", "body": "xpos", "geom": "geom_xpos"}[kind])
-        xpos0 = getattr(zero, {"site": "site_xpos", "body": "xpos", "geom": "geom_xpos"}[kind])
+        xpos, xpos0 = getattr(data, info.xpos), getattr(zero, info.xpos)
         hips.append(np.array(data.xanchor[j]))
         heights.append(float(data.xanchor[j][2] - xpos[fid][2]))
         lengths.append(float(np.linalg.norm(zero.xanchor[j] - xpos0[fid])))

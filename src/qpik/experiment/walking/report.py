@@ -12,7 +12,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ...walk import SIDES, Side, sole_corners
+from ...model.frames import kind_info, resolve_frame
+from ...walk import SIDES, Side, polygon_margin, sole_corners
 from ..report.metrics import CriterionResult
 from ..report.series import TimeSeries
 from .driver import WalkDriver, yaw_of
@@ -51,16 +52,15 @@ def measure(driver: WalkDriver, model: mujoco.MjModel, ts: TimeSeries) -> Measur
     ids = {}
     for s in SIDES:
         name, kind = driver.feet[s].frame
-        obj = getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}")
-        ids[s] = (mujoco.mj_name2id(model, obj, name), kind)
+        ids[s] = (resolve_frame(model, name, kind), kind_info(kind))
     for k in range(n):
         data.qpos[:] = ts.q[k]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         for s in SIDES:
-            fid, kind = ids[s]
-            pos = {"site": data.site_xpos, "body": data.xpos, "geom": data.geom_xpos}[kind][fid]
-            mat = {"site": data.site_xmat, "body": data.xmat, "geom": data.geom_xmat}[kind][fid]
+            fid, info = ids[s]
+            pos = getattr(data, info.xpos)[fid]
+            mat = getattr(data, info.xmat)[fid]
             feet[s][k] = pos
             yaw[s][k] = yaw_of(mat.reshape(3, 3))
         com[k] = data.subtree_com[1]
@@ -162,8 +162,6 @@ def walk_metrics(driver: WalkDriver, model: mujoco.MjModel, ts: TimeSeries) -> d
 
 
 def _margin(point: np.ndarray, driver: WalkDriver, tick: int) -> float:
-    from ...walk import polygon_margin
-
     return polygon_margin(point, driver.pattern.support_polygon(tick))
 
 

@@ -1,0 +1,62 @@
+"""The data model of a spec's ``[walk]`` table (read by :mod:`.walk`; documented there
+and in ``tasks/README.md``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class WalkCriteria:
+    """Acceptance criteria of a walk (None: not checked).
+
+    Attributes:
+        min_progress: Smallest pelvis travel [m] along the start heading (start to end).
+        max_placement_error: Largest distance [m] of a foot at touch-down from its plan.
+        max_stance_drift: Largest drift [m] of a held foot from its contact anchor.
+        min_zmp_margin: Smallest distance [m] of the planned ZMP inside the support
+            polygon, on every tick.
+        max_heading_error: Largest difference [deg] between the pelvis's final heading
+            change and the plan's.
+    """
+
+    min_progress: float | None = None
+    max_placement_error: float | None = None
+    max_stance_drift: float | None = None
+    min_zmp_margin: float | None = None
+    max_heading_error: float | None = None
+
+
+@dataclass(frozen=True)
+class WalkSpec:
+    """The ``[walk]`` table.
+
+    Attributes:
+        feet: The (left, right) contact task names.
+        swing: The (left, right) swing frame task names.
+        com: The CoM task name.
+        pelvis: The orientation (or frame) task whose yaw follows the feet, or None.
+        steps: Advancing steps (the closing step comes on top).
+        step_length: [m] per step.
+        turn: [deg] per step.
+        lateral: [m] per step.
+        step_height: [m].
+        single_support: [s].
+        double_support: [s].
+        com_height: [m] CoM height above the soles while walking, or None (standing).
+        acceptance: The walk's criteria.
+    """
+
+    feet: tuple[str, str]
+    swing: tuple[str, str]
+    com: str
+    pelvis: str | None
+    steps: int
+    step_length: float
+    turn: float
+    lateral: float
+    step_height: float
+    single_support: float
+    double_support: float
+    com_height: float | None
+    acceptance: WalkCriteria

@@ -29,6 +29,11 @@ Inside the timer:
   support polygon with a 1 cm margin and pulled to the foot centres; feet splines). The
   footsteps are converted to placo objects before the timer.
 
+The tick's cost: ``tick_cost`` runs the shipped ``humanoid_walk`` and the same spec
+standing (its ``[walk]`` tables removed, the two swing tasks the walk adds written out
+and held), interleaved, and times every tick: the controller's own ``tick_time`` and the
+whole ``Experiment.tick`` (the walk driver's contact switches and held targets included).
+
 Planning time per step = the call's time / 11 steps (median over interleaved repeats).
 The CoM difference is the largest horizontal distance between the two CoM trajectories
 sampled every 5 ms over the walk (placo's ``get_p_world_CoM``), and the same for the
@@ -173,6 +178,70 @@ def _footstep_agreement(placo, params, plan: FootstepPlan, command: dict) -> tup
     return dp, dyaw
 
 
+_SWING_TASKS = """
+[[tasks]]
+name = "left_foot_swing"
+type = "frame"
+frame = "left_foot"
+position_cost = 10.0
+orientation_cost = 10.0
+lm_damping = 1e-3
+
+[[tasks]]
+name = "right_foot_swing"
+type = "frame"
+frame = "right_foot"
+position_cost = 10.0
+orientation_cost = 10.0
+lm_damping = 1e-3
+"""
+
+
+def _standing_text(walk_text: str) -> str:
+    """The walk spec without its ``[walk]`` tables and with the two swing tasks it adds
+    written out (held where the feet stand): the same QP, standing."""
+    head, rest = walk_text.split("[walk]", 1)
+    tasks = rest[rest.index("[[tasks]]") :]
+    return head + tasks.replace("[acceptance]", _SWING_TASKS + "\n[acceptance]", 1)
+
+
+def tick_cost(repeats: int) -> dict[str, dict[str, float]]:
+    """Per-tick cost of the shipped walk against the same spec standing, in interleaved
+    runs: the controller's tick (``StepResult.tick_time``) and the whole experiment tick
+    (``Experiment.tick``: the walk driver's contact switches and targets, the task errors,
+    the step). Medians, means and p99 over all ticks of all runs [us]."""
+    from qpik.experiment.loop import Experiment
+    from qpik.experiment.specfile import loads_spec, shipped_specs
+
+    path = shipped_specs()["humanoid_walk"]
+    text = path.read_text()
+    specs = {
+        "walk": loads_spec(text, source=path),
+        "stand": loads_spec(_standing_text(text), source=path.with_name("humanoid_stand.toml")),
+    }
+    samples: dict[str, dict[str, list[float]]] = {
+        k: {"controller": [], "experiment": []} for k in specs
+    }
+    for r in range(repeats):
+        for key in ("walk", "stand") if r % 2 == 0 else ("stand", "walk"):
+            exp = Experiment(specs[key])
+            for _ in range(exp.n_ticks()):
+                t0 = time.perf_counter()
+                rec = exp.tick()
+                samples[key]["experiment"].append(time.perf_counter() - t0)
+                samples[key]["controller"].append(rec.result.tick_time)
+    out: dict[str, dict[str, float]] = {}
+    for key, by in samples.items():
+        for what, xs in by.items():
+            a = np.asarray(xs) * 1e6
+            out[f"{key}.{what}"] = {
+                "median": float(np.median(a)),
+                "mean": float(a.mean()),
+                "p99": float(np.percentile(a, 99)),
+            }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -254,7 +323,25 @@ def main() -> None:
         "[mm] | placo ZMP margin, min [mm] (at its 50 ms knots) | placo's planner vs ours: "
         "position [m] / yaw [deg] |\n|---|---|---|---|---|---|---|---|---|\n"
     )
-    text = header + "\n".join(rows) + "\n"
+    cost = tick_cost(2 if args.quick else 4)
+    lines = [
+        "",
+        "The walking tick against the standing tick (`humanoid_walk` against the same spec "
+        "without `[walk]`, its two swing tasks written out and held: the same QP; "
+        "interleaved runs of 2600 ticks, all ticks pooled) [us]:",
+        "",
+        "| tick | standing median / mean / p99 | walking median / mean / p99 | "
+        "walk / stand (median, mean) |",
+        "|---|---|---|---|",
+    ]
+    for what in ("controller", "experiment"):
+        st, wk = cost[f"stand.{what}"], cost[f"walk.{what}"]
+        lines.append(
+            f"| {what} | {st['median']:.0f} / {st['mean']:.0f} / {st['p99']:.0f} | "
+            f"{wk['median']:.0f} / {wk['mean']:.0f} / {wk['p99']:.0f} | "
+            f"{wk['median'] / st['median']:.2f}, {wk['mean'] / st['mean']:.2f} |"
+        )
+    text = header + "\n".join(rows) + "\n" + "\n".join(lines) + "\n"
     print(text)
     if not args.quick:
         write_section("walk", text)

@@ -63,7 +63,7 @@ def test_the_walk_s_swing_tasks_are_added_and_bounded_by_the_plan() -> None:
     assert names[-2:] == ["left_foot_swing", "right_foot_swing"]
     assert spec.walk is not None
     assert spec.walk.swing == ("left_foot_swing", "right_foot_swing")
-    assert spec.walk.pelvis == "pelvis"
+    assert spec.walk.pelvis == ("pelvis", "torso")
     assert spec.walk.com == "com"
 
 

@@ -14,7 +14,8 @@ double_support = 0.2                 # [s]
 com_height = 0.64                    # [m] CoM above the soles while walking (default:
                                      # standing; lowered during the first second)
 com = "com"                          # the CoM task (default: the spec's one 'com' task)
-pelvis = "pelvis"                    # orientation task whose yaw follows the feet (optional)
+pelvis = ["pelvis", "torso"]         # orientation tasks whose yaw follows the feet
+                                     # (a name or names; default: "pelvis" if any)
 
 [walk.acceptance]
 min_progress = 1.4                   # [m] pelvis travel along the start heading
@@ -74,7 +75,7 @@ def read_walk(
 
     Raises:
         SpecError: A malformed table, ``feet`` that are not two contact tasks with a sole,
-            no CoM task, a ``pelvis`` that is not an orientation or frame task.
+            no CoM task, a ``pelvis`` name that is not an orientation or frame task.
     """
     if data is None:
         return None, tasks
@@ -118,11 +119,18 @@ def read_walk(
     com = t.string("com", coms[0] if len(coms) == 1 else _MISSING)
     if by_name.get(com) is None or by_name[com].type is not TaskType.COM:
         raise ctx.error("walk.com", f"{com!r} is not a 'com' task (com tasks: {coms or 'none'})")
-    pelvis = t.string("pelvis", "pelvis" if "pelvis" in by_name else None)
-    if pelvis is not None:
-        task = by_name.get(pelvis)
+    raw = t.raw("pelvis", ["pelvis"] if "pelvis" in by_name else [])
+    names = [raw] if isinstance(raw, str) else raw
+    if not isinstance(names, list):
+        raise ctx.error("walk.pelvis", f"expected a task name or names, got {_describe(raw)}")
+    pelvis = []
+    for i, value in enumerate(names):
+        path = "walk.pelvis" if isinstance(raw, str) else f"walk.pelvis[{i}]"
+        name = _string(ctx, path, value)
+        task = by_name.get(name)
         if task is None or task.type not in (TaskType.ORIENTATION, TaskType.FRAME):
-            raise ctx.error("walk.pelvis", f"{pelvis!r} is not an 'orientation' or 'frame' task")
+            raise ctx.error(path, f"{name!r} is not an 'orientation' or 'frame' task")
+        pelvis.append(name)
 
     swing = []
     added = []
@@ -167,7 +175,7 @@ def read_walk(
         feet=(feet[0].name, feet[1].name),
         swing=(swing[0], swing[1]),
         com=com,
-        pelvis=pelvis,
+        pelvis=tuple(pelvis),
         steps=int(number("steps", _MISSING)),
         step_length=float(number("step_length", 0.0)),
         turn=float(number("turn", 0.0)),

@@ -35,7 +35,8 @@ class WalkSpec:
         feet: The (left, right) contact task names.
         swing: The (left, right) swing frame task names.
         com: The CoM task name.
-        pelvis: The orientation (or frame) task whose yaw follows the feet, or None.
+        pelvis: The orientation (or frame) tasks whose yaw follows the feet (the pelvis,
+            the torso), possibly none.
         steps: Advancing steps (the closing step comes on top).
         step_length: [m] per step.
         turn: [deg] per step.
@@ -50,7 +51,7 @@ class WalkSpec:
     feet: tuple[str, str]
     swing: tuple[str, str]
     com: str
-    pelvis: str | None
+    pelvis: tuple[str, ...]
     steps: int
     step_length: float
     turn: float

@@ -4,7 +4,7 @@ It plans the walk once (``qpik.walk``: footsteps from the command, the contact s
 swing feet, the preview-controlled CoM) from the robot's standing state, then on every
 tick releases and re-anchors the two foot contacts on schedule and holds the targets of
 the swing tasks (the planned foot poses), of the CoM task (the planned CoM at the
-standing CoM height) and of the pelvis task (the planned yaw).
+walking CoM height) and of the pelvis and torso orientation tasks (the planned yaw).
 """
 
 from __future__ import annotations
@@ -212,14 +212,14 @@ class WalkDriver:
         t = self.pattern.time
         s_lower = np.array([_blend(min(tk / LOWERING_TIME, 1.0)) for tk in t])
         self.com_z = com0[2] + s_lower * (self.ground + self.com_height - com0[2])
-        self.pelvis = by_name[walk.pelvis] if walk.pelvis is not None else None
-        self._pelvis_T0 = (
+        self.upright = [by_name[name] for name in walk.pelvis]
+        """The tasks whose yaw follows the feet (the pelvis, the torso)."""
+        self._upright_T0 = [
             config.get_transform_frame_to_world(
-                str(self.pelvis.spec.frame), str(self.pelvis.spec.frame_type)
+                str(b.spec.frame), str(b.spec.frame_type)
             ).as_matrix()
-            if self.pelvis is not None
-            else None
-        )
+            for b in self.upright
+        ]
         self._com0 = com0
         self._yaw0 = {s: yaw_of(feet[s].T0[:3, :3]) for s in SIDES}
         self._pelvis_yaw0 = float(self.pattern.pelvis_yaw[0])
@@ -230,8 +230,8 @@ class WalkDriver:
         """Ticks of the planned walk."""
         return int(self.pattern.time.shape[0])
 
-    def _tick_targets(self, k: int) -> tuple[mink.SE3, mink.SE3, np.ndarray, mink.SE3 | None]:
-        """(left foot, right foot, CoM, pelvis) targets of tick ``k``."""
+    def _tick_targets(self, k: int) -> tuple[mink.SE3, mink.SE3, np.ndarray, list[mink.SE3]]:
+        """(left foot, right foot, CoM, upright tasks) targets of tick ``k``."""
         pat = self.pattern
         poses = []
         for side in SIDES:
@@ -242,23 +242,24 @@ class WalkDriver:
             T[:3, 3] = track.position[k]
             poses.append(mink.SE3.from_matrix(T))
         com = np.array([*pat.com.position[k], self.com_z[k]])
-        pelvis = None
-        if self._pelvis_T0 is not None:
-            T = self._pelvis_T0.copy()
-            T[:3, :3] = rot_z(float(pat.pelvis_yaw[k]) - self._pelvis_yaw0) @ T[:3, :3]
+        turn = rot_z(float(pat.pelvis_yaw[k]) - self._pelvis_yaw0)
+        upright = []
+        for T0 in self._upright_T0:
+            T = T0.copy()
+            T[:3, :3] = turn @ T0[:3, :3]
             T[:2, 3] += pat.com.position[k] - self._com0[:2]
-            pelvis = mink.SE3.from_matrix(T)
-        return poses[0], poses[1], com, pelvis
+            upright.append(mink.SE3.from_matrix(T))
+        return poses[0], poses[1], com, upright
 
     def update(self, tick: int) -> None:
         """Switch the contacts and hold the targets of tick ``tick`` (the last planned
         tick's after the walk)."""
         k = min(tick, self.n_ticks - 1)
-        left, right, com, pelvis = self._targets[k]
+        left, right, com, upright = self._targets[k]
         for side, target in (("left", left), ("right", right)):
             foot = self.feet[side]  # type: ignore[index]
             self._contacts[side].active = bool(self.pattern.feet[side].contact[k])  # type: ignore[index]
             foot.swing.hold(target)
         self.com.hold(com)
-        if self.pelvis is not None and pelvis is not None:
-            self.pelvis.hold(pelvis)
+        for binding, target in zip(self.upright, upright, strict=True):
+            binding.hold(target)

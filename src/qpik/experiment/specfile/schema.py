@@ -373,7 +373,7 @@ class Spec:
         acceptance: Criteria of every mode.
         acceptance_by_mode: Per-mode criteria overriding ``acceptance``.
         video: Video settings.
-        walk: The ``[walk]`` table, or None (``.walk``).
+        walk: The ``[walk]`` table, or None (read by ``.walk_table``).
     """
 
     source: Path | None

@@ -1,4 +1,4 @@
-"""The data model of a spec's ``[walk]`` table (read by :mod:`.walk`; documented there
+"""The data model of a spec's ``[walk]`` table (read by :mod:`.walk_table`; documented there
 and in ``tasks/README.md``)."""
 
 from __future__ import annotations

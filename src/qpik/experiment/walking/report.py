@@ -201,7 +201,8 @@ def write_top_view(
     driver: WalkDriver, model: mujoco.MjModel, ts: TimeSeries, path: Path, *, title: str
 ) -> Path:
     """The top view: planned footprints (dashed) and achieved ones at touch-down (filled),
-    the planned CoM and ZMP paths, the achieved CoM path."""
+    the reference and planned ZMP, the planned and achieved CoM, and the ZMP of the
+    achieved CoM."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -214,7 +215,7 @@ def write_top_view(
     pts = np.vstack([pat.com.zmp, *(got.feet[s][:, :2] for s in SIDES)])
     span = np.ptp(pts, axis=0) + 0.4
     width = 10.0
-    height = float(np.clip(width * span[1] / span[0], 3.0, 10.0)) + 1.5
+    height = float(np.clip(width * span[1] / span[0], 3.0, 10.0)) + 0.8
     fig = Figure(figsize=(width, height))
     ax = fig.add_subplot(1, 1, 1)
     colour = {"left": "tab:blue", "right": "tab:red"}
@@ -236,16 +237,22 @@ def write_top_view(
         pat.com.position[:m, 0], pat.com.position[:m, 1], color="k", lw=1.5, label="planned CoM"
     )
     ax.plot(got.com[:, 0], got.com[:, 1], color="tab:orange", ls=":", lw=2, label="achieved CoM")
+    if n >= 3:  # the cart-table ZMP of the achieved CoM, x - z_c / g * x_ddot
+        c = got.com[:, :2]
+        acc = (c[2:] - 2 * c[1:-1] + c[:-2]) / driver.dt**2
+        zmp = c[1:-1] - driver.com_height / pat.gains.gravity * acc
+        ax.plot(zmp[:, 0], zmp[:, 1], color="tab:purple", ls=":", lw=1, label="achieved ZMP")
     ax.plot([], [], color="0.3", ls="--", lw=1, label="planned footprints")
     ax.fill([], [], color="0.3", alpha=0.25, label="achieved footprints (touch-down)")
-    ax.set_aspect("equal")
+    ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3, fontsize=8)
-    fig.tight_layout()
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8)
+    fig.tight_layout(rect=(0.0, 0.6 / height, 1.0, 1.0))
     fig.savefig(path, dpi=90)
     return path
 

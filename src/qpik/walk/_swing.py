@@ -24,7 +24,7 @@ def _bump(tau: float) -> tuple[float, float]:
     return 64.0 * u**3, 192.0 * u**2 * (1.0 - 2.0 * tau)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SwingTrajectory:
     """A swing foot's path from lift-off to touch-down.
 

@@ -9,6 +9,7 @@ concepts the architecture gives one owner are defined once.
 from __future__ import annotations
 
 import ast
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -154,3 +155,123 @@ def test_one_definition(concept: str, names: set[str], owner: str) -> None:
             if len(strs & names) >= 2:
                 bad.append(f"{path.relative_to(REPO)}:{line}: {sorted(strs & names)}")
     assert not bad, f"{concept} listed outside {owner}:\n" + "\n".join(bad)
+
+
+# -- sizes, one-way imports inside ik/, knowledge defined once (issue 20, round two) ------
+
+MAX_MODULE_LINES = 700
+"""No Python module or C++ file longer: past it a file holds more than one concept."""
+MAX_CLASS_LINES = 500
+"""No class longer (the controller included): its stages live in their own modules."""
+
+IK_RANKS = {"inputs": 0, "problem": 1, "qp": 2, "backends": 2, "control": 3, "solve": 4}
+"""Inside ``ik/``: the one conversion module, the problem's vocabulary, the QP layer and the
+backends (independent of each other), the tick, the one-shot solvers. A sub-package may
+import only from ranks at or below its own (the same rank: only itself)."""
+
+ONE_DEFINITION = (
+    "QUAT_MIN_NORM",
+    "MIN_PERIOD",
+    "MAX_PERIOD",
+    "SINGULARITY_DAMPING",
+    "DEFAULT_STUCK_TOLERANCE",
+    "DEFAULT_POSITION_TOLERANCE",
+    "DEFAULT_ORIENTATION_TOLERANCE",
+    "CACHE_SIZE",
+)
+"""Constants that have one owner: assigned at module level in exactly one module."""
+
+
+def _sources() -> list[Path]:
+    py = sorted(SRC.rglob("*.py"))
+    cpp = sorted(
+        p for ext in ("*.cpp", "*.hpp", "*.h") for p in (REPO / "src" / "native").glob(ext)
+    )
+    return py + cpp
+
+
+def test_no_module_over_the_line_limit() -> None:
+    long = [
+        f"{p.relative_to(REPO)}: {n} lines"
+        for p in _sources()
+        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES
+    ]
+    assert not long, f"files over {MAX_MODULE_LINES} lines:\n" + "\n".join(long)
+
+
+def test_no_class_over_the_line_limit() -> None:
+    long = []
+    for path in SRC.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                n = (node.end_lineno or node.lineno) - node.lineno + 1
+                if n > MAX_CLASS_LINES:
+                    long.append(f"{path.relative_to(REPO)}:{node.lineno} {node.name}: {n} lines")
+    assert not long, f"classes over {MAX_CLASS_LINES} lines:\n" + "\n".join(long)
+
+
+def test_ik_is_sub_packages_by_concept() -> None:
+    ik = SRC / "ik"
+    plain = sorted(p.name for p in ik.glob("*.py"))
+    assert len(plain) <= 4, f"plain modules directly in ik/: {plain} (at most four)"
+    packages = sorted(p.name for p in ik.iterdir() if (p / "__init__.py").is_file())
+    assert set(packages) <= set(IK_RANKS), f"ik sub-packages without a rank: {packages}"
+
+
+def _ik_part(module: str) -> str | None:
+    parts = module.split(".")
+    if len(parts) < 3 or parts[1] != "ik":
+        return None
+    return parts[2]
+
+
+def test_ik_sub_packages_import_one_way() -> None:
+    bad = []
+    for module, path in _modules().items():
+        mine = _ik_part(module)
+        if mine is None or mine not in IK_RANKS:
+            continue
+        for target, line in _imports(module, path):
+            theirs = _ik_part(target)
+            if theirs is None or theirs == mine or theirs not in IK_RANKS:
+                continue
+            if IK_RANKS[theirs] >= IK_RANKS[mine]:
+                bad.append(f"{path.relative_to(REPO)}:{line} (ik/{mine}) imports {target}")
+    assert not bad, "\n".join(bad)
+
+
+def test_constants_defined_once() -> None:
+    owners: dict[str, list[str]] = {name: [] for name in ONE_DEFINITION}
+    for path in SRC.rglob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            targets: list[ast.expr] = []
+            if isinstance(node, ast.Assign):
+                targets = list(node.targets)
+            elif isinstance(node, ast.AnnAssign):
+                targets = [node.target]
+            for t in targets:
+                if isinstance(t, ast.Name) and t.id.lstrip("_") in owners:
+                    owners[t.id.lstrip("_")].append(f"{path.relative_to(REPO)}:{node.lineno}")
+    twice = {k: v for k, v in owners.items() if len(v) > 1}
+    missing = [k for k, v in owners.items() if not v]
+    assert not twice, f"defined more than once: {twice}"
+    assert not missing, f"no longer defined (update ONE_DEFINITION): {missing}"
+
+
+def test_no_folder_named_spec() -> None:
+    """Tools that follow RSpec/Jasmine conventions read a folder named ``spec`` as tests."""
+    found = [p for p in REPO.joinpath("src").rglob("*") if p.is_dir() and p.name == "spec"]
+    assert not found, found
+
+
+def test_one_native_dot_and_finiteness_helper() -> None:
+    """The C++ dot product and finiteness test live in one header (two dots that rounded
+    differently gave two answers to one question); an overload there forwards to it."""
+    native = REPO / "src" / "native"
+    for what, pattern in (
+        ("dot", r"^\s*(?:inline\s+|static\s+)*double\s+dot\s*\("),
+        ("finiteness helper", r"^\s*(?:inline\s+|static\s+)*bool\s+\w*finite\w*\s*\("),
+    ):
+        rx = re.compile(pattern, re.MULTILINE)
+        files = sorted({p.name for p in native.glob("*.[ch]pp") if rx.search(p.read_text())})
+        assert files == ["numeric.hpp"], f"native {what} defined in {files}"

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from . import pose_native
 from .pose_problem import NR_DAMPING, FrameErrors, Method, PoseProblem, Settings
 from .pose_targets import FloatArray, Target
 
@@ -184,6 +185,9 @@ def search(
     seed: int | np.random.Generator | None,
     start: float,
 ) -> PoseResult:
+    found = pose_native.search(p, targets, q_init, s, seed, start)  # one native call
+    if found is not None:
+        return PoseResult(*found[:6], time=time.perf_counter() - start, message=found[6])
     err = p.errors
     for i, t in enumerate(targets):
         if t.position is not None:

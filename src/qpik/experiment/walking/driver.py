@@ -93,12 +93,64 @@ def leg_reach(
         # The hip: the first jointed body below the root (the floating base).
         hip_body = chain[-2] if len(chain) >= 2 else chain[-1]
         j = int(model.body_jntadr[hip_body])
+        hip, hip0 = (d.xanchor[j] if j >= 0 else d.xpos[hip_body] for d in (data, zero))
         xpos, xpos0 = getattr(data, info.xpos), getattr(zero, info.xpos)
-        hips.append(np.array(data.xanchor[j]))
-        heights.append(float(data.xanchor[j][2] - xpos[fid][2]))
-        lengths.append(float(np.linalg.norm(zero.xanchor[j] - xpos0[fid])))
+        hips.append(np.array(hip))
+        heights.append(float(hip[2] - xpos[fid][2]))
+        lengths.append(float(np.linalg.norm(hip0 - xpos0[fid])))
     radius = min(math.sqrt(max(L * L - h * h, 0.0)) for L, h in zip(lengths, heights, strict=True))
     return float(np.linalg.norm(hips[0][:2] - hips[1][:2])) + 2.0 * radius
+
+
+def _walking_height(spec: Spec, walk: WalkSpec, standing: float) -> float:
+    """The CoM height [m] above the soles while walking (``walk.com_height`` or
+    ``standing``), checked to lie between 20% of the standing height and that height."""
+    height = standing if walk.com_height is None else walk.com_height
+    if not 0.2 * standing <= height <= standing + 1e-9:
+        raise spec_error(
+            spec,
+            "walk.com_height",
+            f"{height:g} m is not between 20% of the standing CoM height and that height "
+            f"({standing:.4f} m above the soles)",
+        )
+    return height
+
+
+def _footsteps(
+    spec: Spec,
+    walk: WalkSpec,
+    left: np.ndarray,
+    right: np.ndarray,
+    reach: float,
+    sole: tuple[float, float],
+) -> FootstepPlan:
+    """The footsteps of ``walk`` from the feet's start poses ``left``, ``right`` (4, 4),
+    steps within ``reach`` [m], feet at least the sole width plus 1 cm apart."""
+    yaw = 0.5 * (yaw_of(left[:3, :3]) + yaw_of(right[:3, :3]))
+    mid = 0.5 * (left[:2, 3] + right[:2, 3])
+    rel = rot_z(yaw)[:2, :2].T @ (left[:2, 3] - right[:2, 3])
+    if abs(rel[0]) > 1e-3 or rel[1] <= 0.0 or abs(yaw_of(left) - yaw_of(right)) > 1e-3:
+        raise spec_error(
+            spec,
+            "walk.feet",
+            f"the feet must start side by side, the left one on the left (the left foot is "
+            f"{rel[0]:+.4f} m ahead and {rel[1]:+.4f} m to the left of the right one)",
+        )
+    try:
+        return plan_footsteps(
+            steps=walk.steps,
+            step_length=walk.step_length,
+            width=float(rel[1]),
+            turn=math.radians(walk.turn),
+            lateral=walk.lateral,
+            start=(float(mid[0]), float(mid[1]), yaw),
+            max_reach=reach,
+            min_width=sole[1] + 0.01,
+        )
+    except InvalidInput as err:
+        sideways = "beside" in str(err) or abs(walk.lateral) > abs(walk.step_length)
+        key = "walk.lateral" if sideways else "walk.step_length"
+        raise spec_error(spec, key, f"{err} (the legs' reach, hips included)") from None
 
 
 class WalkDriver:
@@ -139,47 +191,14 @@ class WalkDriver:
             if not isinstance(task, Contact):
                 raise InvalidInput(f"walk foot {name!r} is not a Contact: {task!r}")
             self._contacts[side] = task
-        left, right = feet["left"].T0, feet["right"].T0
         sole = by_name[walk.feet[0]].spec.sole or (0.0, 0.0)  # the reader requires one
         self.sole = (float(sole[0]), float(sole[1]))
+        left, right = feet["left"].T0, feet["right"].T0
         self.ground = 0.5 * float(left[2, 3] + right[2, 3])
-        yaw = 0.5 * (yaw_of(left[:3, :3]) + yaw_of(right[:3, :3]))
-        mid = 0.5 * (left[:2, 3] + right[:2, 3])
-        rel = rot_z(yaw)[:2, :2].T @ (left[:2, 3] - right[:2, 3])
-        width = float(rel[1])
-        if abs(rel[0]) > 1e-3 or width <= 0.0 or abs(yaw_of(left) - yaw_of(right)) > 1e-3:
-            raise spec_error(
-                spec,
-                "walk.feet",
-                f"the feet must start side by side, the left one on the left (the left foot is "
-                f"{rel[0]:+.4f} m ahead and {rel[1]:+.4f} m to the left of the right one)",
-            )
         com0 = np.array(data.subtree_com[1])
-        standing = float(com0[2] - self.ground)
-        self.com_height = standing if walk.com_height is None else walk.com_height
-        if not 0.2 * standing <= self.com_height <= standing + 1e-9:
-            raise spec_error(
-                spec,
-                "walk.com_height",
-                f"{self.com_height:g} m is not between 20% of the standing CoM height and "
-                f"that height ({standing:.4f} m above the soles)",
-            )
+        self.com_height = _walking_height(spec, walk, float(com0[2] - self.ground))
         self.reach = leg_reach(model, data, [feet[s].frame for s in SIDES])
-        try:
-            self.plan: FootstepPlan = plan_footsteps(
-                steps=walk.steps,
-                step_length=walk.step_length,
-                width=width,
-                turn=math.radians(walk.turn),
-                lateral=walk.lateral,
-                start=(float(mid[0]), float(mid[1]), yaw),
-                max_reach=self.reach,
-                min_width=self.sole[1] + 0.01,
-            )
-        except InvalidInput as err:
-            sideways = "beside" in str(err) or abs(walk.lateral) > abs(walk.step_length)
-            key = "walk.lateral" if sideways else "walk.step_length"
-            raise spec_error(spec, key, f"{err} (the legs' reach, hips included)") from None
+        self.plan: FootstepPlan = _footsteps(spec, walk, left, right, self.reach, self.sole)
         try:
             self.schedule: ContactSchedule = plan_schedule(
                 self.plan,
@@ -190,6 +209,15 @@ class WalkDriver:
         except InvalidInput as err:
             key = "walk.single_support" if "single" in str(err) else "walk.double_support"
             raise spec_error(spec, key, str(err)) from None
+        if spec.duration + 1e-9 < self.schedule.duration:
+            first, last = self.schedule.phases[0], self.schedule.phases[-1]
+            raise spec_error(
+                spec,
+                "run.duration",
+                f"{spec.duration:g} s is shorter than the walk ({self.schedule.duration:g} s: "
+                f"{len(self.plan.steps)} steps with {(first.end - first.start) * dt:g} s of "
+                f"double support before them and {(last.end - last.start) * dt:g} s after)",
+            )
         self.pattern: WalkPattern = plan_walk(
             self.schedule,
             com_height=self.com_height,
@@ -198,14 +226,6 @@ class WalkDriver:
             ground_height=self.ground,
             com_start=com0[:2],
         )
-        if spec.duration + 1e-9 < self.schedule.duration:
-            raise spec_error(
-                spec,
-                "run.duration",
-                f"{spec.duration:g} s is shorter than the walk ({self.schedule.duration:g} s: "
-                f"{len(self.plan.steps)} steps with 2.4 s of double support at the start and "
-                "2 s at the end)",
-            )
         self.com = by_name[walk.com]
         # The CoM lowers to the walking height over the first second (while the preview
         # controller holds it still above the feet), then stays there.

@@ -49,6 +49,7 @@ from .specfile import (
     spec_error,
 )
 from .specfile.schema import substeps_problem
+from .walking.driver import WalkDriver
 
 
 @dataclass(frozen=True)
@@ -172,6 +173,8 @@ class Experiment:
             self.plant = KinematicPlant(self.controller, scene=self._render_scene)
         self.probe = _balance_probe(self)
         """Balance figures per tick (a spec with contacts), or None."""
+        self.walk = _walk_driver(self)
+        """The walk driver of a spec with a ``[walk]`` table, or None."""
         self.tick_count = 0
 
     @property
@@ -209,6 +212,8 @@ class Experiment:
         for b in self._bindings:
             b.update(t, first=first)
         self._config.update(q)
+        if self.walk is not None:
+            self.walk.update(self.tick_count)
         errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
         result = self.controller.step(dt=self.dt)
         # After the step, which computed the support polygon at q (the probe reuses it).
@@ -270,6 +275,20 @@ def _balance_probe(exp: Experiment) -> BalanceProbe | None:
         com_target=(lambda: com[0].reference) if com else None,
         com_channels=[f"{b.spec.name}.{ch}" for b in com for ch in b.spec.type.channels],
     )
+
+
+def _walk_driver(exp: Experiment) -> WalkDriver | None:
+    """The walk driver of a spec with a ``[walk]`` table (kinematic mode only)."""
+    if exp.spec.walk is None:
+        return None
+    if exp.mode is not Mode.KINEMATIC:
+        raise spec_error(
+            exp.spec,
+            "run.mode",
+            "walking runs in kinematic mode only (physics walking needs a stabiliser on the "
+            "measured state, not built yet)",
+        )
+    return WalkDriver(exp.spec, exp._bindings, exp._config, dt=exp.dt)
 
 
 def _levels(spec: Spec, tasks: list[Any], priorities: list[int]) -> list[list[Any]]:

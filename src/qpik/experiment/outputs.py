@@ -24,6 +24,7 @@ from .report import (
     write_plots,
 )
 from .sim.plant import PhysicsPlant
+from .walking.report import TOP_VIEW_FILE, add_walk_metrics, write_top_view
 
 
 def make_run_dir(out_dir: Path) -> Path:
@@ -90,6 +91,8 @@ def write_outputs(
             "velocity_feedforward": spec.physics.velocity_feedforward,
         }
     metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
+    if exp.walk is not None:
+        add_walk_metrics(metrics, exp.walk, exp.model, ts)
     if video is not None:
         metrics["video"] = video.name
     if interrupted is not None:
@@ -112,6 +115,10 @@ def write_outputs(
                 title=f"{spec.name} ({exp.mode.value})",
                 height_band=spec.criteria(exp.mode).pelvis_height,
             )
+        )
+    if plots and exp.walk is not None:
+        files["walk"] = write_top_view(
+            exp.walk, exp.model, ts, out_dir / TOP_VIEW_FILE, title=f"{spec.name}: top view"
         )
     if spec.source is not None and spec.source.is_file():
         shutil.copyfile(spec.source, out_dir / "spec.toml")

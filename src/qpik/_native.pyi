@@ -122,7 +122,7 @@ class Outcome(enum.IntEnum):
     NONFINITE_STEP = 4
 
 class PoseSearch:
-    """solve_pose's search in one call (src/native/pose.cpp; qpik/ik/_pose_native.py)."""
+    """solve_pose's search in one call (src/native/pose.cpp; qpik/ik/solve/pose_native.py)."""
 
     def __init__(
         self,

@@ -39,7 +39,7 @@ def _controller() -> tuple[qpik.Controller, Scenario]:
 def test_step_returns_an_outcome() -> None:
     ctrl, sc = _controller()
     ctrl.step(dt=0.005)  # binds the tick
-    qp = ctrl._qp
+    qp = ctrl._binding.qp
     out = np.empty(sc.model.nv)
     sc.move(0.005)
     code, *_ = qp.step_native(0.005, ctrl.damping, out, ctrl._tol2, ctrl.bound_tol)
@@ -57,7 +57,7 @@ def test_step_returns_an_outcome() -> None:
 def test_stage_timer_counts_each_stage_of_each_committed_tick() -> None:
     a, sc_a = _controller()
     b, sc_b = _controller()
-    tick = b._qp._tick
+    tick = b._binding.qp._tick
     assert all(v == (0.0, 0) for v in tick.stage_times().values())
     tick.timing = True
     n = 50

@@ -1,8 +1,8 @@
-"""solve_pose's native search (``qpik._native.PoseSearch``, ``qpik.ik._pose_native``).
+"""solve_pose's native search (``qpik._native.PoseSearch``, ``qpik.ik.solve.pose_native``).
 
 Every success is re-checked independently (MuJoCo's forward kinematics on a fresh
 MjData, the error by mink's SE(3) arithmetic), and the native search is compared with the
-Python search it replaces (``qpik.ik.pose``, run with the native search switched off):
+Python search it replaces (``qpik.ik.solve.pose_search``, run with the native search switched off):
 the same successes, iterations and restarts, the same configurations to the rounding of
 the bounded steps' QP solver, the same draws from the seed's generator.
 """
@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik import _pose_native, pose
 from qpik.ik.backends.registry import backend_names
+from qpik.ik.solve import pose_native, pose_problem
 
 native = pytest.importorskip("qpik._native", reason="qpik._native is not built")
 
@@ -28,7 +28,7 @@ POS_TOL, ROT_TOL = 1e-5, 1e-4
 
 def _python(monkeypatch: pytest.MonkeyPatch, on: bool) -> None:
     """Run the Python search (on) or the native one (off) from here on in the test."""
-    monkeypatch.setattr(_pose_native, "_native", None if on else native)
+    monkeypatch.setattr(pose_native, "_native", None if on else native)
 
 
 def _pose(model: mujoco.MjModel, data: mujoco.MjData, kind: str, name: str) -> mink.SE3:
@@ -73,13 +73,14 @@ def _in_limits(model: mujoco.MjModel, q: np.ndarray) -> bool:
 
 def _entries(model: mujoco.MjModel) -> list[object]:
     """The native search entries of the model's cached problems (None: Python search)."""
-    problems = pose._CACHE.get(model, {}).values()
-    return [p.__dict__[_pose_native._ATTR] for p in problems if _pose_native._ATTR in p.__dict__]
+    problems: list[object] = list((pose_problem._CACHE._entries.get(model) or {}).values())
+    attr = pose_native._ATTR
+    return [p.__dict__[attr] for p in problems if attr in p.__dict__]
 
 
 def test_the_native_search_runs_by_default() -> None:
     model = qpik.load_model("panda")
-    pose.clear_cache()
+    pose_problem.clear_cache()
     res = qpik.solve_pose(model, {"tcp": np.array([0.4, 0.1, 0.5])})
     assert res.success
     entries = _entries(model)
@@ -291,7 +292,7 @@ def test_unreachable_target_and_time_limit(monkeypatch: pytest.MonkeyPatch) -> N
 
 
 def test_other_backends_run_the_python_search() -> None:
-    pose.clear_cache()
+    pose_problem.clear_cache()
     model = qpik.load_model("panda")
     target = {"tcp": np.array([0.4, 0.1, 0.5])}
     assert qpik.solve_pose(model, target, solver="native").success

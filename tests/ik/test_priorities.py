@@ -1,4 +1,4 @@
-"""Strict priority levels (``Controller(tasks=[[...], [...]])``, ``qpik.ik.hierarchy``):
+"""Strict priority levels (``Controller(tasks=[[...], [...]])``, ``qpik.ik.control.hierarchy``):
 the lexicographic solve against numpy references (the textbook null-space projection and
 the regularized null-space solve), strictness with active velocity limits and a joint at
 its limit, weighted against strict, the per-tick fallback, and the input errors."""
@@ -15,7 +15,7 @@ import pytest
 
 import qpik
 from qpik.ik.backends.base import Backend
-from qpik.ik.hierarchy import _row_basis
+from qpik.ik.control.hierarchy import _row_basis
 
 DT = 0.01
 
@@ -67,7 +67,7 @@ def test_textbook_two_levels_planar_3link() -> None:
 def _reference(ctl: qpik.Controller) -> np.ndarray:
     """The lexicographic solution in numpy with no inequality: each level's regularized
     objective minimized in the null space of every higher level's rows."""
-    qp = ctl._qp
+    qp = ctl._binding.qp
     mu = qp.regularization
     nv = qp.nv
     v = np.zeros(nv)
@@ -196,7 +196,7 @@ def test_strictness_on_random_arms(seed: int) -> None:
         if strict:
             return res.level_residuals[:2]
         # Weighted: the residual of the position and orientation rows after the command.
-        qp = ctl._qp
+        qp = ctl._binding.qp
         W, r = qp.W[: qp.task_rows], qp.r[: qp.task_rows]
         return (float(np.linalg.norm(W @ res.velocity + r)),)
 
@@ -257,8 +257,8 @@ class _NativeFailsAt:
         return bool(self.real.ready(qp))
 
     def solve(self, qp: Any, start: int, dt: float = 0.0) -> Any:
-        from qpik.ik.hierarchy import _NativeRun
-        from qpik.ik.recovery import Attempt
+        from qpik.ik.control.hierarchy import _NativeRun
+        from qpik.ik.control.recovery import Attempt
 
         if start > self.level:
             return self.real.solve(qp, start, dt)
@@ -279,7 +279,7 @@ def test_a_failing_lower_level_keeps_the_higher_command(path: str) -> None:
     shift = np.array([0.05, 0.0, 0.0])
     ctl, _ = _step(robot, [[reach], [post]], q0, shift, q0 + 0.3)
     _ctl2, alone = _step(robot, [[reach]], ctl.q.copy(), shift)
-    hierarchy = ctl._hierarchy
+    hierarchy = ctl._binding.hierarchy
     assert hierarchy is not None
     assert hierarchy.native
     chain = hierarchy._chains[0]
@@ -381,7 +381,7 @@ def test_strictness_on_the_humanoid_with_exact_feet() -> None:
         assert res.status is qpik.Status.OK, res.message
         for e in res.constraint_errors:
             assert np.isfinite(e).all()
-        qp = ctl._qp
+        qp = ctl._binding.qp
         assert qp.A is not None
         assert qp.b is not None
         np.testing.assert_allclose(qp.A @ res.velocity, qp.b, rtol=0, atol=1e-6)  # feet exact
@@ -420,7 +420,8 @@ def test_an_unmet_lower_level_is_not_stuck() -> None:
 
 
 def _spec_run(text: str) -> tuple[Any, dict[str, Any]]:
-    from qpik.experiment.loop import Experiment, run_loop
+    from qpik.experiment.experiment import Experiment
+    from qpik.experiment.loop import run_loop
     from qpik.experiment.report import compute_metrics
 
     spec = qpik.loads_spec(text, source="tasks/x.toml")
@@ -433,7 +434,7 @@ def test_shipped_priorities_spec_passes_and_beats_weights() -> None:
     """``panda_priorities``: its acceptance passes with metrics per level; the same tasks
     weighted (every priority 0) pull the tool point off by centimetres."""
     from qpik.experiment.report import RunResult, summary_table
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     text = shipped_specs()["panda_priorities"].read_text()
     ts, strict = _spec_run(text)
@@ -457,7 +458,7 @@ def test_shipped_priorities_spec_passes_and_beats_weights() -> None:
 def test_shipped_humanoid_priorities_spec_passes() -> None:
     """``humanoid_priorities``: feet exact, CoM at 0, hands at 1, pelvis and posture at 2;
     its acceptance passes (the CoM within 1e-4 m) with metrics for the three levels."""
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     _, metrics = _spec_run(shipped_specs()["humanoid_priorities"].read_text())
     assert metrics["acceptance"]["passed"], metrics["acceptance"]

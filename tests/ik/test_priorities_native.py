@@ -1,6 +1,6 @@
 """Strict priority levels in one native call (``qpik._native.Levels``,
 ``src/native/hierarchy.cpp``): against the numpy reference of the same lexicographic QPs
-on random problems, against the general path (``qpik.ik.hierarchy`` with the backend
+on random problems, against the general path (``qpik.ik.control.hierarchy`` with the backend
 chain) on shipped robots, the regression of a feasible level reported infeasible at a
 degenerate vertex, and when the native call is used."""
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik.hierarchy import _row_basis
+from qpik.ik.control.hierarchy import _row_basis
 
 native = pytest.importorskip("qpik._native")
 
@@ -34,7 +34,7 @@ def _reference(
     eq: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, list[float]]:
     """The lexicographic solve written out in numpy (``H = F'F`` formed, the equality
-    basis by SVD, ``DenseQP.solve`` per level), as ``qpik.ik.hierarchy`` does."""
+    basis by SVD, ``DenseQP.solve`` per level), as ``qpik.ik.control.hierarchy`` does."""
     nv = W.shape[1]
     lb, ub = box
     G, h = rows
@@ -159,9 +159,9 @@ def test_levels_binding_checks_its_arrays() -> None:
 def _ctl_pair(make: Any) -> tuple[qpik.Controller, qpik.Controller]:
     """Two identical controllers: the native levels call and the general path."""
     a, b = make(), make()
-    assert a._hierarchy is not None
-    assert a._hierarchy.native
-    b._hierarchy._native = None
+    assert a._binding.hierarchy is not None
+    assert a._binding.hierarchy.native
+    b._binding.hierarchy._native = None
     return a, b
 
 
@@ -283,8 +283,8 @@ def test_dead_beat_posture_below_the_humanoid_never_falls_back() -> None:
     for t in ctl.tasks:
         if isinstance(t, mink.PostureTask):
             t.gain = 1.0
-    assert ctl._hierarchy is not None
-    assert ctl._hierarchy.native
+    assert ctl._binding.hierarchy is not None
+    assert ctl._binding.hierarchy.native
     for i in range(2500):
         targets(i * bench_priorities.DT)
         res = ctl.step(dt=bench_priorities.DT)
@@ -302,7 +302,7 @@ def test_the_native_call_is_the_default_with_the_native_solver() -> None:
         extra = kw.pop("extra", [])
         post = qpik.PostureTask(m, cost=1.0)
         ctl = qpik.Controller(robot, tasks=[[pos], [post, *extra]], **kw)
-        return ctl._hierarchy
+        return ctl._binding.hierarchy
 
     assert hierarchy().native
     assert hierarchy(solver_settings={"feas_tol": 1e-11}).native

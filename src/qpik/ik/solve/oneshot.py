@@ -28,8 +28,6 @@ proxqp start cold on every call, so the velocity is the one of a fresh solve.
 from __future__ import annotations
 
 import copy
-import weakref
-from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -38,12 +36,14 @@ import mink
 import numpy as np
 from mink.tasks import BaseTask
 
-from .._errors import InvalidInput, NotWithinLimits, SolverError, StepFailed
-from . import inputs
-from .backends.base import Backend, BackendName, BackendResult
-from .backends.registry import make_backend, resolve_name
-from .qp.assembler import Assembler
-from .recovery import Recovery
+from ..._errors import InvalidInput, NotWithinLimits, SolverError, StepFailed
+from .. import inputs
+from ..backends.base import Backend, BackendName, BackendResult
+from ..backends.registry import make_backend, resolve_name
+from ..control.recovery import Recovery
+from ..problem.problem import Problem
+from ..qp.assembler import Assembler
+from .cache import ProblemCache
 
 __all__ = ["CACHE_SIZE", "clear_cache", "solve_ik"]
 
@@ -62,7 +62,7 @@ _DEFAULT_LIMITS = object()
 
 
 @dataclass
-class _Problem:
+class _Cached:
     """One cached problem: the assembled QP over the configuration's data, its backend."""
 
     key: tuple[Any, ...]
@@ -76,9 +76,7 @@ class _Problem:
     solver: str
 
 
-_CACHE: weakref.WeakKeyDictionary[Any, OrderedDict[tuple[Any, ...], _Problem]] = (
-    weakref.WeakKeyDictionary()
-)
+_CACHE: ProblemCache[_Cached] = ProblemCache(CACHE_SIZE)
 
 
 def clear_cache() -> None:
@@ -88,8 +86,7 @@ def clear_cache() -> None:
 
 def cache_size(configuration: mink.Configuration) -> int:
     """Number of problems cached for ``configuration`` (for tests and diagnostics)."""
-    entries = _CACHE.get(configuration)
-    return 0 if entries is None else len(entries)
+    return _CACHE.count(configuration)
 
 
 def solve_ik(
@@ -175,7 +172,7 @@ def _problem(
     limits: Sequence[Any] | None,
     constraints: Sequence[Any] | None,
     settings: Mapping[str, Any],
-) -> _Problem:
+) -> _Cached:
     """The cached problem of this call, built (and cached) when there is none."""
     if isinstance(tasks, (BaseTask, str)) or not isinstance(tasks, Sequence):
         raise InvalidInput("tasks must be a sequence of mink tasks")
@@ -193,25 +190,11 @@ def _problem(
         damping,
         _settings_key(settings),
     )
-    try:
-        entries = _CACHE.get(configuration)
-    except TypeError:  # not weak-referenceable or not hashable: no cache
-        entries = None
-        cacheable = False
-    else:
-        cacheable = True
-    if entries is not None:
-        found = entries.get(key)
-        if found is not None:
-            entries.move_to_end(key)
-            return found
+    found = _CACHE.get(configuration, key)
+    if found is not None:
+        return found
     problem = _build(configuration, key, tasks, solver, damping, limits, constraints, settings)
-    if cacheable:
-        if entries is None:
-            entries = _CACHE.setdefault(configuration, OrderedDict())
-        entries[key] = problem
-        while len(entries) > CACHE_SIZE:
-            entries.popitem(last=False)
+    _CACHE.put(configuration, key, problem)
     return problem
 
 
@@ -224,7 +207,7 @@ def _build(
     limits: Sequence[Any] | None,
     constraints: Sequence[Any] | None,
     settings: Mapping[str, Any],
-) -> _Problem:
+) -> _Cached:
     if not isinstance(configuration, mink.Configuration):
         raise InvalidInput(
             f"configuration must be a mink.Configuration, got {type(configuration).__name__}"
@@ -244,22 +227,14 @@ def _build(
     # A shallow copy shares the user's model and MjData (the QP reads them as they are
     # at each call) but is another object: the cache's value must not hold its key.
     view = copy.copy(configuration)
-    qp = Assembler(view, tasks=tuple(tasks), limits=lims, constraints=cons)
+    problem = Problem(view, tuple(tasks), lims, cons, damping=damping_f, bound_tol=1e-6)
+    qp = Assembler(problem)
     backend = make_backend(
         name, model.nv, settings=backend_settings or None, warm_start=name in _EXACT_WARM
     )
-    recovery = Recovery(
-        [backend],
-        configuration=view,
-        tasks=qp.tasks,
-        limits=lims,
-        bound_tol=1e-6,
-        relax=False,
-        relax_cost=0.0,
-        damping=damping_f,
-    )
+    recovery = Recovery([backend], problem)
     refs = (model, configuration.data, qp.tasks, lims, cons)
-    return _Problem(
+    return _Cached(
         key, refs, configuration.data, qp, backend, backend.bind(qp), recovery, damping_f, name
     )
 

@@ -1,4 +1,5 @@
-// The free kernels' bindings, all in one place: the tick's assembly (assemble, and
+// The free kernels' bindings, all in one place: kinematics() (mj_kinematics, mj_comPos and
+// frame Jacobians on the mujoco package's MjModel/MjData), the tick's assembly (assemble, and
 // compiled_slots for the layout check at import), its pieces (scale_rows, posture_diag,
 // box_bounds, check_solution, ...), frame_rows and the SE(3) operations (se3.hpp).
 // Every shape, layout offset and index is checked here, before a kernel reads or writes
@@ -14,6 +15,7 @@
 #include "args.hpp"
 #include "kernels.hpp"
 #include "layout.hpp"
+#include "mj.hpp"
 #include "se3.hpp"
 #include "tick.hpp"
 
@@ -34,6 +36,61 @@ nb::tuple assemble(Arr ws, CIdx iw, CIdx lay, CArr xmat, CArr xpos, CArr qpos, C
                    double post_lm) {
   return assemble_checked(check_layout(ws, iw, lay), ws, iw, xmat, xpos, qpos, q_target,
                           body_xmat, subtree_com, scale, mu_extra, post_lm);
+}
+
+nb::handle g_model_type, g_data_type;  // mujoco.MjModel, mujoco.MjData (bind_kernels)
+
+// --- kinematics --------------------------------------------------------------------------
+
+void kinematics(nb::handle model, nb::handle data, CIdx kinds, CIdx ids, Arr jac) {
+  if (!nb::isinstance(model, g_model_type))
+    throw nb::type_error("model must be a mujoco.MjModel");
+  if (!nb::isinstance(data, g_data_type)) throw nb::type_error("data must be a mujoco.MjData");
+  auto* m = reinterpret_cast<const mjModel*>(nb::cast<uintptr_t>(model.attr("_address")));
+  auto* d = reinterpret_cast<mjData*>(nb::cast<uintptr_t>(data.attr("_address")));
+  const size_t dnq = nb::len(nb::object(data.attr("qpos")));
+  const size_t dnv = nb::len(nb::object(data.attr("qvel")));
+  if (dnq != static_cast<size_t>(m->nq) || dnv != static_cast<size_t>(m->nv))
+    throw nb::value_error(("data (nq=" + std::to_string(dnq) + ", nv=" + std::to_string(dnv) +
+                           ") was not made for model (nq=" + std::to_string(m->nq) +
+                           ", nv=" + std::to_string(m->nv) + ")")
+                              .c_str());
+  const int64_t nf = static_cast<int64_t>(ids.shape(0));
+  expect(kinds, "kinds", {nf});
+  expect(jac, "jac", {nf, 6, m->nv});
+  const int64_t* kp = kinds.data();
+  const int64_t* ip = ids.data();
+  for (int64_t f = 0; f < nf; ++f) {
+    int64_t count;
+    switch (kp[f]) {
+      case mjOBJ_BODY: count = m->nbody; break;
+      case mjOBJ_GEOM: count = m->ngeom; break;
+      case mjOBJ_SITE: count = m->nsite; break;
+      default:
+        throw nb::value_error(("kinds[" + std::to_string(f) + "] = " + std::to_string(kp[f]) +
+                               " is not mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE")
+                                  .c_str());
+    }
+    if (ip[f] < 0 || ip[f] >= count)
+      throw nb::value_error(("ids[" + std::to_string(f) + "] = " + std::to_string(ip[f]) +
+                             " out of range [0, " + std::to_string(count) + ")")
+                                .c_str());
+  }
+  const auto& api = mj();
+  api.kinematics(m, d);
+  api.com_pos(m, d);
+  double* out = jac.data();
+  const size_t nv = static_cast<size_t>(m->nv);
+  for (int64_t f = 0; f < nf; ++f) {
+    double* jp = out + static_cast<size_t>(f) * 6 * nv;
+    double* jr = jp + 3 * nv;
+    const int id = static_cast<int>(ip[f]);
+    switch (kp[f]) {
+      case mjOBJ_BODY: api.jac_body(m, d, jp, jr, id); break;
+      case mjOBJ_GEOM: api.jac_geom(m, d, jp, jr, id); break;
+      default: api.jac_site(m, d, jp, jr, id); break;
+    }
+  }
 }
 
 // --- SE(3) -------------------------------------------------------------------------------
@@ -94,6 +151,15 @@ void copy3(const double in[3][3], double* out) {
 }  // namespace
 
 void bind_kernels(nb::module_& m) {
+  nb::module_ mujoco = nb::module_::import_("mujoco");
+  g_model_type = mujoco.attr("MjModel").inc_ref();
+  g_data_type = mujoco.attr("MjData").inc_ref();
+  m.def("kinematics", &kinematics, "model"_a, "data"_a, "kinds"_a.noconvert(),
+          "ids"_a.noconvert(), "jac"_a.noconvert(),
+          "mj_kinematics and mj_comPos on (model, data), then the world Jacobian of each "
+          "frame (kinds[f] an mjtObj: body, geom or site; ids[f] its id) into jac[f] "
+          "(nf, 6, nv): translation rows first.");
+
   m.def("compiled_slots", [] {
     nb::list out;
     for (int i = 0; i <= L_SIZE; ++i) out.append(i);

@@ -1,7 +1,6 @@
 // qpik._native: the compiled foundation of qpik's native tick.
 //
-// * kinematics(): mj_kinematics + mj_comPos + frame Jacobians through MuJoCo's C API, on
-//   the mujoco package's own MjModel/MjData (same libmujoco, bound at import).
+// * the binding to the mujoco package's libmujoco (mj.cpp) and its version check;
 // * DenseQP: an exact dense QP solver (Goldfarb-Idnani), preallocated workspace.
 // * the tick (Tick, Outcome: tick.cpp), the free kernels (bind_kernels.cpp: assemble,
 //   frame_rows, the SE(3) operations of mink's frame task, ...), the priority levels
@@ -21,7 +20,6 @@
 
 #include "args.hpp"
 #include "hierarchy.hpp"
-#include "kernels.hpp"
 #include "mj.hpp"
 #include "pose.hpp"
 #include "qp.hpp"
@@ -36,61 +34,6 @@ using qpik::args::Arr;
 using qpik::args::CArr;
 using qpik::args::CIdx;
 using qpik::args::expect;
-
-nb::handle g_model_type, g_data_type;
-
-// --- kinematics --------------------------------------------------------------------------
-
-void kinematics(nb::handle model, nb::handle data, CIdx kinds, CIdx ids, Arr jac) {
-  if (!nb::isinstance(model, g_model_type))
-    throw nb::type_error("model must be a mujoco.MjModel");
-  if (!nb::isinstance(data, g_data_type)) throw nb::type_error("data must be a mujoco.MjData");
-  auto* m = reinterpret_cast<const mjModel*>(nb::cast<uintptr_t>(model.attr("_address")));
-  auto* d = reinterpret_cast<mjData*>(nb::cast<uintptr_t>(data.attr("_address")));
-  const size_t dnq = nb::len(nb::object(data.attr("qpos")));
-  const size_t dnv = nb::len(nb::object(data.attr("qvel")));
-  if (dnq != static_cast<size_t>(m->nq) || dnv != static_cast<size_t>(m->nv))
-    throw nb::value_error(("data (nq=" + std::to_string(dnq) + ", nv=" + std::to_string(dnv) +
-                           ") was not made for model (nq=" + std::to_string(m->nq) +
-                           ", nv=" + std::to_string(m->nv) + ")")
-                              .c_str());
-  const int64_t nf = static_cast<int64_t>(ids.shape(0));
-  expect(kinds, "kinds", {nf});
-  expect(jac, "jac", {nf, 6, m->nv});
-  const int64_t* kp = kinds.data();
-  const int64_t* ip = ids.data();
-  for (int64_t f = 0; f < nf; ++f) {
-    int64_t count;
-    switch (kp[f]) {
-      case mjOBJ_BODY: count = m->nbody; break;
-      case mjOBJ_GEOM: count = m->ngeom; break;
-      case mjOBJ_SITE: count = m->nsite; break;
-      default:
-        throw nb::value_error(("kinds[" + std::to_string(f) + "] = " + std::to_string(kp[f]) +
-                               " is not mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE")
-                                  .c_str());
-    }
-    if (ip[f] < 0 || ip[f] >= count)
-      throw nb::value_error(("ids[" + std::to_string(f) + "] = " + std::to_string(ip[f]) +
-                             " out of range [0, " + std::to_string(count) + ")")
-                                .c_str());
-  }
-  const auto& api = qpik::mj();
-  api.kinematics(m, d);
-  api.com_pos(m, d);
-  double* out = jac.data();
-  const size_t nv = static_cast<size_t>(m->nv);
-  for (int64_t f = 0; f < nf; ++f) {
-    double* jp = out + static_cast<size_t>(f) * 6 * nv;
-    double* jr = jp + 3 * nv;
-    const int id = static_cast<int>(ip[f]);
-    switch (kp[f]) {
-      case mjOBJ_BODY: api.jac_body(m, d, jp, jr, id); break;
-      case mjOBJ_GEOM: api.jac_geom(m, d, jp, jr, id); break;
-      default: api.jac_site(m, d, jp, jr, id); break;
-    }
-  }
-}
 
 // --- QP ----------------------------------------------------------------------------------
 
@@ -152,16 +95,8 @@ NB_MODULE(_native, mod) {
          "compatibility across releases: install mujoco==" + ver(mjVERSION_HEADER) +
          " or rebuild qpik against this mujoco (pip install --no-binary qpik qpik)");
   }
-  g_model_type = mujoco.attr("MjModel").inc_ref();
-  g_data_type = mujoco.attr("MjData").inc_ref();
   mod.attr("MUJOCO_VERSION") = ver(mjVERSION_HEADER);
   mod.attr("mujoco_library") = lib;
-
-  mod.def("kinematics", &kinematics, "model"_a, "data"_a, "kinds"_a.noconvert(),
-          "ids"_a.noconvert(), "jac"_a.noconvert(),
-          "mj_kinematics and mj_comPos on (model, data), then the world Jacobian of each "
-          "frame (kinds[f] an mjtObj: body, geom or site; ids[f] its id) into jac[f] "
-          "(nf, 6, nv): translation rows first.");
 
   nb::enum_<qpik::QPStatus>(mod, "QPStatus", nb::is_arithmetic())
       .value("SOLVED", qpik::QPStatus::kSolved)

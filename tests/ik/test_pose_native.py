@@ -18,7 +18,8 @@ import pytest
 
 import qpik
 from qpik.ik.backends.registry import backend_names
-from qpik.ik.solve import pose_native, pose_problem
+from qpik.ik.solve import pose, pose_problem
+from qpik.ik.solve import pose_native as _pose_native
 
 native = pytest.importorskip("qpik._native", reason="qpik._native is not built")
 
@@ -28,7 +29,7 @@ POS_TOL, ROT_TOL = 1e-5, 1e-4
 
 def _python(monkeypatch: pytest.MonkeyPatch, on: bool) -> None:
     """Run the Python search (on) or the native one (off) from here on in the test."""
-    monkeypatch.setattr(pose_native, "_native", None if on else native)
+    monkeypatch.setattr(_pose_native, "_native", None if on else native)
 
 
 def _pose(model: mujoco.MjModel, data: mujoco.MjData, kind: str, name: str) -> mink.SE3:
@@ -73,14 +74,13 @@ def _in_limits(model: mujoco.MjModel, q: np.ndarray) -> bool:
 
 def _entries(model: mujoco.MjModel) -> list[object]:
     """The native search entries of the model's cached problems (None: Python search)."""
-    problems: list[object] = list((pose_problem._CACHE._entries.get(model) or {}).values())
-    attr = pose_native._ATTR
-    return [p.__dict__[attr] for p in problems if attr in p.__dict__]
+    problems = pose_problem._CACHE.values(model)
+    return [p.__dict__[_pose_native._ATTR] for p in problems if _pose_native._ATTR in p.__dict__]
 
 
 def test_the_native_search_runs_by_default() -> None:
     model = qpik.load_model("panda")
-    pose_problem.clear_cache()
+    pose.clear_cache()
     res = qpik.solve_pose(model, {"tcp": np.array([0.4, 0.1, 0.5])})
     assert res.success
     entries = _entries(model)
@@ -292,7 +292,7 @@ def test_unreachable_target_and_time_limit(monkeypatch: pytest.MonkeyPatch) -> N
 
 
 def test_other_backends_run_the_python_search() -> None:
-    pose_problem.clear_cache()
+    pose.clear_cache()
     model = qpik.load_model("panda")
     target = {"tcp": np.array([0.4, 0.1, 0.5])}
     assert qpik.solve_pose(model, target, solver="native").success

@@ -65,6 +65,14 @@ class ProblemCache(Generic[V]):
             return 0
         return 0 if entries is None else len(entries)
 
+    def values(self, owner: Any) -> list[V]:
+        """The entries kept for ``owner`` (least recently used first)."""
+        try:
+            entries = self._entries.get(owner)
+        except TypeError:
+            return []
+        return [] if entries is None else list(entries.values())
+
     def clear(self) -> None:
         """Drop every entry."""
         self._entries.clear()

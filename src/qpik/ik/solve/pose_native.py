@@ -1,19 +1,18 @@
-"""``solve_pose``'s search in one native call (``qpik._native.PoseSearch``,
-src/native/pose.cpp).
+"""``solve_pose``'s search in one native call (``qpik._native.PoseSearch``, src/native/pose.cpp).
 
 The native search runs the iterations of :mod:`qpik.ik.solve.pose_search` (the same frame
-errors, the same damped step with the joint limits as bounds, the same stall and restart
-rules, the same MuJoCo routines in the same order) for the whole solve, restarts
-included, without the GIL. The bounded steps are solved exactly by qpik's ``DenseQP`` (as
-daqp solves them on the Python path). The restarts draw from numpy's PCG64 stream: the
-generator's state goes in and comes back advanced, so a seed (or a
-``numpy.random.Generator``) gives the same draws as on the Python path, whatever thread
-runs the solve.
+errors, the same damped step with the joint limits as bounds, the same stall and restart rules, the
+same MuJoCo routines in the same order) for the whole solve, restarts included, without
+the GIL. The bounded steps are solved exactly by qpik's ``DenseQP`` (as daqp solves them
+on the Python path). The restarts draw from numpy's PCG64 stream: the generator's state
+goes in and comes back advanced, so a seed (or a ``numpy.random.Generator``) gives the
+same draws as on the Python path, whatever thread runs the solve.
 
-:func:`search` is the one entry point (called by :func:`qpik.ik.solve.pose_search.search`
-first); it returns None when the native search does not apply (no built extension, a QP
-backend other than daqp / native asked for, a ``Generator`` on a bit generator other than
-PCG64, a seed numpy rejects), and the caller then runs the Python search.
+:func:`search` is the one entry point (called by :func:`qpik.ik.solve.pose_search.search`, whose
+objects it reads: this module imports nothing from the pose modules); it returns None
+when the native search does not apply (no built extension, a QP backend other than daqp /
+native asked for, a ``Generator`` on a bit generator other than PCG64), and the caller
+then runs the Python search.
 """
 
 from __future__ import annotations
@@ -27,8 +26,6 @@ from typing import Any
 import numpy as np
 
 from ...model.frames import KINDS
-from .pose_problem import PoseProblem, Settings
-from .pose_targets import Target
 
 __all__ = ["search"]
 
@@ -54,11 +51,11 @@ class _Entry:
 
     def __init__(self, search: Any) -> None:
         self.search = search
-        self.settings: Settings | None = None
+        self.settings: Any = None  # pose._Settings
 
 
 _ATTR = "_native_search"
-"""Where a problem (:class:`PoseProblem`) keeps its _Entry (or None when its backend is not one
+"""Where a problem (``pose._Problem``) keeps its _Entry (or None when its backend is not one
 the native search reproduces): on the problem itself, so that it lives as long as the
 problem, and the PoseSearch's references to the model and data with it."""
 _UNSET = object()
@@ -78,7 +75,7 @@ def _words(bit_generator: Any) -> tuple[int, int, int, int]:
     return s >> 64, s & mask, inc >> 64, inc & mask
 
 
-def _entry(p: PoseProblem) -> _Entry | None:
+def _entry(p: Any) -> _Entry | None:
     name = getattr(p.backend, "name", None)
     if str(getattr(name, "value", name)) not in _EXACT_BACKENDS:
         return None
@@ -104,21 +101,16 @@ def _entry(p: PoseProblem) -> _Entry | None:
 
 
 def search(
-    p: PoseProblem,
-    targets: Sequence[Target],
-    q_init: np.ndarray,
-    s: Settings,
-    seed: int | np.random.Generator | None,
-    start: float,
+    p: Any, targets: Sequence[Any], q_init: np.ndarray, s: Any, seed: Any, start: float
 ) -> tuple[bool, np.ndarray, int, int, float, float, str] | None:
-    """:func:`qpik.ik.solve.pose_search.search` in one native call, or None when it does
-    not apply.
+    """:func:`qpik.ik.solve.pose_search.search` in one native call, or None when it does not apply.
 
     Args:
-        p: The cached problem.
-        targets: The resolved targets (positions [m], unit quaternions wxyz).
+        p: The cached problem (``pose._Problem``).
+        targets: The resolved targets (``pose._Target``: positions [m], unit quaternions
+            wxyz).
         q_init: The initial guess (nq,) (clipped into the limits by the search).
-        s: The validated settings.
+        s: The validated settings (``pose._Settings``).
         seed: Seed (int, None) or numpy Generator of the restarts (see
             :func:`qpik.solve_pose`); a Generator is advanced by the numbers drawn.
         start: ``time.perf_counter()`` at the start of the solve [s].

@@ -26,15 +26,19 @@ ratio of the two sides' block medians (paired: the same samples at nearly the sa
 whose median is reported; the ratio of the overall medians; and the spread across
 repeats (min-max over passes of the ratio of that pass's medians).
 
-Seeds: :func:`seed_all` seeds numpy's legacy global generator, Python's ``random`` and
-returns a ``numpy.random.Generator`` for the benchmark's own draws. The Robotics
-Toolbox's C++ ``ik_LM`` has no seed argument: with ``q0`` given it starts there, and its
-restarts draw from ``ETS.random_q`` (numpy's global generator, seeded here) - see
-``benchmarks/bench_ik.py``.
+Seeds: :func:`seed_all` seeds numpy's legacy global generator, Python's ``random``, the C
+library's ``rand`` (``srand``) and returns a ``numpy.random.Generator`` for the
+benchmark's own draws. The Robotics Toolbox's C++ ``ik_LM`` has no seed argument: its
+random initial guesses and restarts come from Eigen's ``VectorX::Random``, i.e. the C
+library's ``std::rand``, which only ``srand`` seeds (``benchmarks/bench_ik.py`` calls
+:func:`seed_c_rand` before each solve, outside the timer, so that each pose's restarts
+are the same in every repeat).
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import random
 import statistics
 import time
@@ -47,10 +51,22 @@ import numpy as np
 Call = tuple[tuple[str, ...], Callable[[Any], Any]]
 
 
+_LIBC: Any = None
+
+
+def seed_c_rand(seed: int) -> None:
+    """``srand(seed)``: the C library's generator (``std::rand``, Eigen's ``Random``)."""
+    global _LIBC
+    if _LIBC is None:
+        _LIBC = ctypes.CDLL(ctypes.util.find_library("c"))
+    _LIBC.srand(ctypes.c_uint(seed % 2**32))
+
+
 def seed_all(seed: int) -> np.random.Generator:
     """Seed every generator a benchmark's libraries draw from; a Generator for its own."""
     random.seed(seed)
-    np.random.seed(seed)  # legacy global: RTB's random_q, anything using np.random.*
+    np.random.seed(seed)  # legacy global: anything using np.random.*
+    seed_c_rand(seed)  # std::rand: the Robotics Toolbox's C++ restarts
     return np.random.default_rng(seed)
 
 

@@ -1,44 +1,54 @@
-"""IK-to-convergence benchmark: qpik.solve_pose (NR, DLS, LM) vs the Robotics Toolbox's
-``ik_LM`` and a loop of ``mink.solve_ik``, on random reachable poses.
+"""IK to convergence: ``qpik.solve_pose`` vs the Robotics Toolbox's C++ ``ETS.ik_LM``, from
+the same start, on random reachable poses.
 
-Run from the repository root:
+Run from the repository root (``ik_LM`` needs the ``bench`` extra):
 
-    python benchmarks/bench_ik.py                    # 1000 poses per robot, writes RESULTS.md
-    python benchmarks/bench_ik.py --poses 20 --no-write   # smoke run
+    python benchmarks/bench_ik.py                           # 1000 poses, writes RESULTS.md
+    python benchmarks/bench_ik.py --poses 20 --repeats 1 --no-write   # smoke run
 
-Poses: forward kinematics of configurations drawn uniformly within the joint limits
-(``numpy.random.default_rng(seed)``, seed 0), for the shipped Panda (site ``tcp``) and UR5e
-(site ``tool``). A solve succeeds when the returned configuration is within the joint
-limits and its pose, recomputed by forward kinematics, is within 1e-5 m and 1e-4 rad of
-the target.
+Poses: forward kinematics (MuJoCo) of configurations drawn uniformly within the joint
+limits, for the shipped Panda (site ``tcp``) and UR5e (site ``tool``); 10 more poses,
+outside the sample, warm every solver up. Seeds: ``benchmarks/_harness.seed_all(seed)``
+(numpy, Python's ``random``, the C library's ``srand``); the poses and the random starts
+come from its Generator.
 
-Solvers, interleaved pose by pose so that the machine's noise hits all of them alike:
+Both solvers work on the same kinematics: the toolbox's robot is loaded from the URDF
+that ``benchmarks/_urdf.py`` writes from the MuJoCo model (``URDF_file`` + ``rtb.Robot``), its ETS to
+the same site taken once (``robot.ets(end=site)``), and its forward kinematics is checked
+against MuJoCo's on 50 random configurations before timing (the run aborts above 1e-9).
 
-- ``qpik.solve_pose`` with each method (defaults otherwise: initial guess the model's
-  keyframe, random restarts within the limits, time limit 1 s);
-- ``roboticstoolbox-python``'s ``Robot.ik_LM`` (C++) on the toolbox's own Panda model
-  (``rtb.models.Panda()``, the same joint limits), for the same joint configurations
-  (their poses by the toolbox's own forward kinematics), when the package is installed.
-  Its defaults except ``tol = 5e-11`` (its error measure is ``E = 0.5 |e|^2``, so this is
-  ``|e| <= 1e-5``, enough for both tolerances); its own random initial guesses and
-  restarts (``np.random.seed(seed)`` first);
-- a loop of ``mink.solve_ik`` (daqp) to convergence, as users write it: one FrameTask
-  (``lm_damping=0.1``) and a ``ConfigurationLimit``, ``dt = 1``, at most 200 iterations
-  from the keyframe, no restarts;
-- the same loop on a ``qpik.Controller`` (``step(dt=1)``, ``max_dt=1``): the other way to
-  build solve_pose on qpik's QP, measured to choose between them (its per-iteration time
-  against solve_pose's).
+Starts (the same for both solvers): ``home``, the model's keyframe; ``random``, one random
+in-limit configuration per pose (drawn once, shared). Restarts after a failed first search
+are each solver's own: qpik's from a ``numpy.random.Generator`` seeded with ``seed + i``
+for pose i, the toolbox's from ``std::rand`` after ``srand(seed + i)`` (both made before
+the timer), so a pose's restarts are the same in every repeat.
 
-Times are wall clock per solve around the call. Ratio: median time / ``ik_LM``'s median
-time on the same poses in the same run.
+Inside the timer (``benchmarks/_harness.py``: one ``time.perf_counter_ns`` pair):
+qpik ``solve_pose(model, {site: mink.SE3}, q0=q0, seed=generator)`` (its defaults
+otherwise: Levenberg-Marquardt, 1e-5 m / 1e-4 rad, up to 50 restarts, the joint limits as
+bounds), and ``ets.ik_LM(Tep, q0=q0, tol=tol)`` with the target a numpy 4x4 (its defaults
+otherwise: ``ilimit=30, slimit=100, joint_limits=True``, Chan's damping ``k=1``). The
+target's conversion to each library's type is made before the timer.
+
+Success, the same rule for both, judged after the timer: the returned configuration is in
+the joint limits and its pose by MuJoCo forward kinematics is within 1e-5 m and 1e-4 rad
+of the target. ``ik_LM`` stops when ``E = 0.5 (|e_p|^2 + |e_r|^2) < tol``; with
+``tol = 5e-11`` every stop has ``|e_p|, |e_r| <= 1e-5``, the loosest tolerance under which
+each of its stops meets the rule (qpik stops at 1e-5 m / 1e-4 rad); ``tol = 1e-12`` (as
+in issue 33's measurement) is run alongside.
+
+Blocks of 100 poses, one solver at a time, order rotated per block, ``--repeats`` passes.
+Ratio: qpik/ik_LM, the median of the per-block ratios of median solve times (paired), the
+ratio of the overall medians, and the range over repeats.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
-import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -53,45 +63,15 @@ import qpik
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
+from _harness import Comparison, Side, fmt_pair, seed_all, seed_c_rand  # noqa: E402
 from _results import versions  # noqa: E402
+from _urdf import mjcf_to_urdf  # noqa: E402
 
 ROBOTS = {"panda": "tcp", "ur5e": "tool"}
 POS_TOL, ROT_TOL = 1e-5, 1e-4
-MINK_ITERATIONS = 200
-RTB_TOL = 0.5 * POS_TOL**2
-
-
-@dataclass
-class Tally:
-    """One solver's record over the poses."""
-
-    label: str
-    times: list[float] = field(default_factory=list)
-    successes: int = 0
-    out_of_limits: int = 0
-    restarts: list[int] = field(default_factory=list)
-    iterations: list[int] = field(default_factory=list)
-
-    def add(self, dt: float, ok: bool, in_limits: bool, restarts: int, iterations: int) -> None:
-        self.times.append(dt)
-        self.successes += bool(ok and in_limits)
-        self.out_of_limits += not in_limits
-        self.restarts.append(restarts)
-        self.iterations.append(iterations)
-
-    def row(self) -> dict[str, Any]:
-        n = len(self.times)
-        return {
-            "label": self.label,
-            "n": n,
-            "success": self.successes / n if n else float("nan"),
-            "out_of_limits": self.out_of_limits,
-            "median": statistics.median(self.times),
-            "p95": float(np.percentile(self.times, 95)),
-            "restarts": float(np.mean(self.restarts)),
-            "iterations": float(np.mean(self.iterations)),
-            "per_iteration": sum(self.times) / max(1, sum(self.iterations)),
-        }
+RTB_TOLS = (5e-11, 1e-12)
+WARMUP = 10
+STAGES = ("solve from q0 to tolerance (restarts included)",)
 
 
 def _pose_errors(
@@ -100,143 +80,126 @@ def _pose_errors(
     """Position [m] and rotation angle [rad] between two poses (rotation matrices)."""
     pos = float(np.linalg.norm(p - p_t))
     cos = (np.trace(R.T @ R_t) - 1.0) / 2.0
-    # arccos is ill-conditioned near 0: use the skew part for small angles.
     skew = R.T @ R_t - R_t.T @ R
     sin = np.linalg.norm([skew[2, 1], skew[0, 2], skew[1, 0]]) / 2.0
     return pos, float(np.arctan2(sin, np.clip(cos, -1.0, 1.0)))
 
 
-class MujocoArm:
-    """One shipped arm: random poses, FK checks, and the MuJoCo-side solvers."""
+@dataclass
+class Tally:
+    """One solver's record over its solves."""
 
-    def __init__(self, name: str) -> None:
+    solves: int = 0
+    successes: int = 0
+    out_of_limits: int = 0
+    restarts: list[int] = field(default_factory=list)
+    iterations: list[int] = field(default_factory=list)
+
+
+class Arm:
+    """One shipped arm in MuJoCo: the poses, the starts and the success rule."""
+
+    def __init__(self, name: str, *, poses: int, seed: int) -> None:
         self.name = name
         self.frame = ROBOTS[name]
-        self.model = qpik.load_model(name)
+        self.robot = qpik.load_robot(name)
+        self.model = self.robot.model
         self.data = mujoco.MjData(self.model)
-        self.sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, self.frame)
+        self.sid = self.model.site(self.frame).id
         self.lower = self.model.jnt_range[:, 0].copy()
         self.upper = self.model.jnt_range[:, 1].copy()
-        self.q_home = self.model.key_qpos[0].copy()
+        self.home = self.model.key_qpos[0].copy()
+        self.seed = seed
+        self.poses = poses
+        rng = seed_all(seed)
+        n = poses + WARMUP
+        configs = [rng.uniform(self.lower, self.upper) for _ in range(n)]
+        self.targets = [self.fk(q) for q in configs]
+        self.random_starts = [rng.uniform(self.lower, self.upper) for _ in range(n)]
+        self.matrices = []
+        for p, R in self.targets:
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R, p
+            self.matrices.append(T)
+        self.se3 = [
+            mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(R), p)
+            for p, R in self.targets
+        ]
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self.data.qpos[:] = q
         mujoco.mj_kinematics(self.model, self.data)
-        return self.data.site_xpos[self.sid].copy(), self.data.site_xmat[self.sid].reshape(
-            3, 3
-        ).copy()
-
-    def in_limits(self, q: np.ndarray) -> bool:
-        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
-
-    def check(self, q: np.ndarray, target: tuple[np.ndarray, np.ndarray]) -> bool:
-        pos, rot = _pose_errors(*self.fk(q), *target)
-        return pos <= POS_TOL and rot <= ROT_TOL
-
-    def qpik_solver(
-        self, method: str
-    ) -> Callable[[tuple[np.ndarray, np.ndarray]], tuple[Any, ...]]:
-        rng = np.random.default_rng(1)
-
-        def solve(target: tuple[np.ndarray, np.ndarray]) -> tuple[Any, ...]:
-            T = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target[1]), target[0])
-            t0 = time.perf_counter()
-            res = qpik.solve_pose(self.model, {self.frame: T}, method=method, seed=rng)
-            dt = time.perf_counter() - t0
-            return dt, res.q, res.restarts, res.iterations
-
-        return solve
-
-    def controller_solver(self) -> Callable[[tuple[np.ndarray, np.ndarray]], tuple[Any, ...]]:
-        """qpik.Controller stepped with dt = 1 to convergence: the other way to build IK on
-        qpik's QP (measured here to choose: it pays a control tick's checks per iteration)."""
-        task = qpik.FrameTask(self.frame, "site", 1.0, 1.0, gain=1.0, lm_damping=0.1)
-        ctrl = qpik.Controller(
-            self.model,
-            tasks=[task],
-            limits=[mink.ConfigurationLimit(self.model)],
-            q0=self.q_home,
-            max_dt=1.0,
-        )
-
-        def solve(target: tuple[np.ndarray, np.ndarray]) -> tuple[Any, ...]:
-            T = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target[1]), target[0])
-            t0 = time.perf_counter()
-            ctrl.reset(q=self.q_home)
-            task.set_target(T)
-            k = 0
-            for k in range(MINK_ITERATIONS + 1):
-                err = task.compute_error(ctrl.configuration)
-                if np.linalg.norm(err[:3]) <= POS_TOL and np.linalg.norm(err[3:]) <= ROT_TOL:
-                    break
-                if k == MINK_ITERATIONS:
-                    break
-                ctrl.step(dt=1.0)
-            dt = time.perf_counter() - t0
-            return dt, ctrl.q.copy(), 0, k
-
-        return solve
-
-    def mink_solver(self) -> Callable[[tuple[np.ndarray, np.ndarray]], tuple[Any, ...]]:
-        cfg = mink.Configuration(self.model, self.q_home)
-        task = mink.FrameTask(
-            self.frame, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=0.1
-        )
-        limits = [mink.ConfigurationLimit(self.model)]
-
-        def solve(target: tuple[np.ndarray, np.ndarray]) -> tuple[Any, ...]:
-            T = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(target[1]), target[0])
-            t0 = time.perf_counter()
-            cfg.update(self.q_home)
-            task.set_target(T)
-            k = 0
-            for k in range(MINK_ITERATIONS + 1):
-                err = task.compute_error(cfg)
-                if np.linalg.norm(err[:3]) <= POS_TOL and np.linalg.norm(err[3:]) <= ROT_TOL:
-                    break
-                if k == MINK_ITERATIONS:
-                    break
-                v = mink.solve_ik(cfg, [task], 1.0, "daqp", damping=1e-12, limits=limits)
-                cfg.integrate_inplace(v, 1.0)
-            dt = time.perf_counter() - t0
-            return dt, cfg.q.copy(), 0, k
-
-        return solve
-
-
-class RtbPanda:
-    """The Robotics Toolbox's own Panda and its ``ik_LM``."""
-
-    def __init__(self, seed: int) -> None:
-        import roboticstoolbox as rtb
-
-        self.robot = rtb.models.Panda()
-        self.lower, self.upper = self.robot.qlim[0].copy(), self.robot.qlim[1].copy()
-        np.random.seed(seed)  # ik_LM draws its initial guesses from numpy's global generator
-
-    def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        T = np.asarray(self.robot.fkine(q).A)
-        return T[:3, 3].copy(), T[:3, :3].copy()
-
-    def solve(self, target: tuple[np.ndarray, np.ndarray]) -> tuple[Any, ...]:
-        Tep = np.eye(4)
-        Tep[:3, :3], Tep[:3, 3] = target[1], target[0]
-        t0 = time.perf_counter()
-        sol = self.robot.ik_LM(Tep, tol=RTB_TOL)
-        dt = time.perf_counter() - t0
         return (
-            dt,
-            np.asarray(sol.q, dtype=float),
-            max(0, int(sol.searches) - 1),
-            int(sol.iterations),
+            self.data.site_xpos[self.sid].copy(),
+            self.data.site_xmat[self.sid].reshape(3, 3).copy(),
         )
 
-    def in_limits(self, q: np.ndarray) -> bool:
-        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+    def start(self, kind: str, i: int) -> np.ndarray:
+        return self.home.copy() if kind == "home" else self.random_starts[i].copy()
 
-    def check(self, q: np.ndarray, target: tuple[np.ndarray, np.ndarray]) -> bool:
-        pos, rot = _pose_errors(*self.fk(q), *target)
-        return pos <= POS_TOL and rot <= ROT_TOL
+    def judge(self, tally: Tally, i: int, q: np.ndarray, restarts: int, iterations: int) -> None:
+        """Record solve ``i`` (the warm-up poses, ``i >= poses``, are not recorded)."""
+        if i >= self.poses:
+            return
+        q = np.asarray(q, dtype=float)
+        inside = bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+        pos, rot = _pose_errors(*self.fk(q), *self.targets[i])
+        tally.solves += 1
+        tally.successes += bool(inside and pos <= POS_TOL and rot <= ROT_TOL)
+        tally.out_of_limits += not inside
+        tally.restarts.append(restarts)
+        tally.iterations.append(iterations)
+
+
+def rtb_ets(arm: Arm, workdir: Path) -> Any:
+    """The toolbox's ETS of the same kinematics (URDF from the MjModel), checked."""
+    import roboticstoolbox as rtb
+    from roboticstoolbox.models.URDF.URDFRobot import URDF_file
+
+    urdf, _ = mjcf_to_urdf(arm.model, dict(arm.robot.velocity_limits))
+    path = workdir / f"{arm.name}.urdf"
+    path.write_text(urdf)
+    links, robot_name, _ = URDF_file(str(path))
+    ets = rtb.Robot(links, name=robot_name).ets(end=arm.frame)
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(50):
+        q = rng.uniform(arm.lower, arm.upper)
+        T = np.asarray(ets.fkine(q))
+        p, R = arm.fk(q)
+        worst = max(worst, float(np.abs(T[:3, 3] - p).max()), float(np.abs(T[:3, :3] - R).max()))
+    if worst > 1e-9:
+        raise RuntimeError(f"{arm.name}: the toolbox's kinematics differ from MuJoCo's ({worst})")
+    return ets
+
+
+def qpik_side(arm: Arm, kind: str, tally: Tally) -> Side:
+    model, frame = arm.model, arm.frame
+
+    def prepare(i: int) -> tuple[dict[str, mink.SE3], np.ndarray, np.random.Generator]:
+        return {frame: arm.se3[i]}, arm.start(kind, i), np.random.default_rng(arm.seed + i)
+
+    def solve(x: tuple[Any, ...]) -> Any:
+        return qpik.solve_pose(model, x[0], q0=x[1], seed=x[2])
+
+    def after(i: int, x: Any, res: Any) -> None:
+        arm.judge(tally, i, res.q, res.restarts, res.iterations)
+
+    return Side("qpik.solve_pose", [(STAGES, solve)], prepare, after)
+
+
+def rtb_side(arm: Arm, ets: Any, kind: str, tol: float, tally: Tally) -> Side:
+    def prepare(i: int) -> tuple[np.ndarray, np.ndarray]:
+        seed_c_rand(arm.seed + i)
+        return arm.matrices[i], arm.start(kind, i)
+
+    def solve(x: tuple[Any, ...]) -> Any:
+        return ets.ik_LM(x[0], q0=x[1], tol=tol)
+
+    def after(i: int, x: Any, sol: Any) -> None:
+        arm.judge(tally, i, sol.q, max(0, int(sol.searches) - 1), int(sol.iterations))
+
+    return Side(f"rtb ets.ik_LM tol {tol:g}", [(STAGES, solve)], prepare, after)
 
 
 def _rtb_available() -> bool:
@@ -248,72 +211,76 @@ def _rtb_available() -> bool:
 
 
 def run_robot(
-    name: str, *, poses: int, seed: int, methods: list[str], rtb: bool, with_mink: bool
+    name: str, *, poses: int, seed: int, block: int, repeats: int, rtb: bool, workdir: Path
 ) -> list[dict[str, Any]]:
-    arm = MujocoArm(name)
-    rng = np.random.default_rng(seed)
-    configs = [rng.uniform(arm.lower, arm.upper) for _ in range(poses)]
-    targets = [arm.fk(q) for q in configs]
-    solvers: list[tuple[Tally, Callable[..., tuple[Any, ...]], Any, list[Any]]] = []
-    for m in methods:
-        solvers.append((Tally(f"qpik.solve_pose {m}"), arm.qpik_solver(m), arm, targets))
-    if rtb and name == "panda":
-        tb = RtbPanda(seed)
-        tb_targets = [tb.fk(q) for q in configs]
-        solvers.append((Tally("rtb ik_LM (C++)"), tb.solve, tb, tb_targets))
-    if with_mink:
-        solvers.append((Tally("qpik.Controller loop"), arm.controller_solver(), arm, targets))
-        solvers.append((Tally("mink.solve_ik loop"), arm.mink_solver(), arm, targets))
-    # Warm up every solver (caches, first-call imports) on a pose outside the sample.
-    for _, solve, _, tg in solvers:
-        solve(tg[0])
-    for i in range(poses):
-        for tally, solve, owner, tg in solvers:
-            dt, q, restarts, iterations = solve(tg[i])
-            tally.add(dt, owner.check(q, tg[i]), owner.in_limits(q), restarts, iterations)
-    rows = [t.row() for t, _, _, _ in solvers]
-    for r in rows:
-        r["robot"] = name
+    arm = Arm(name, poses=poses, seed=seed)
+    ets = rtb_ets(arm, workdir) if rtb else None
+    rows = []
+    for kind in ("home", "random"):
+        tallies = [Tally()]
+        sides = [qpik_side(arm, kind, tallies[0])]
+        for tol in RTB_TOLS if ets is not None else ():
+            tallies.append(Tally())
+            sides.append(rtb_side(arm, ets, kind, tol, tallies[-1]))
+        comp = Comparison(sides).run(
+            range(poses), block=block, repeats=repeats, warmup=range(poses, poses + WARMUP)
+        )
+        for s, t in zip(sides, tallies, strict=True):
+            rows.append(
+                {
+                    "robot": name,
+                    "start": kind,
+                    "solver": s.name,
+                    "poses": poses,
+                    "solves": t.solves,
+                    "success": t.successes / max(1, t.solves),
+                    "out_of_limits": t.out_of_limits,
+                    "median": comp.median(s.name),
+                    "p95": comp.percentile(s.name, 95),
+                    "restarts": float(np.mean(t.restarts)),
+                    "iterations": float(np.mean(t.iterations)),
+                    "pair": None if s is sides[0] else comp.pair(sides[0].name, s.name),
+                }
+            )
     return rows
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    ref = {r["robot"]: r["median"] for r in rows if r["label"].startswith("rtb")}
-    ref_panda = ref.get("panda")
     lines = [
-        "| robot | solver | poses | success [%] | out of limits | median [µs] | p95 [µs] "
-        "| mean restarts | mean iterations | µs per iteration | median / ik_LM median (Panda) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| robot | start (same for both) | solver | poses x repeats | success [%] "
+        "| out of limits | median [µs] | p95 [µs] | mean restarts | mean iterations "
+        "| qpik/this (paired median of block ratios; ratio of medians; ranges) |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
-        ratio = f"{r['median'] / ref_panda:.2f}" if ref_panda else "-"
+        pair = "-" if r["pair"] is None else fmt_pair(r["pair"])
         lines.append(
-            f"| {r['robot']} | {r['label']} | {r['n']} | {100 * r['success']:.1f} "
-            f"| {r['out_of_limits']} | {r['median'] * 1e6:.0f} | {r['p95'] * 1e6:.0f} "
-            f"| {r['restarts']:.2f} | {r['iterations']:.1f} | {r['per_iteration'] * 1e6:.0f} "
-            f"| {ratio} |"
+            f"| {r['robot']} | {r['start']} | {r['solver']} | {r['solves']} "
+            f"| {100 * r['success']:.1f} | {r['out_of_limits']} | {r['median'] * 1e6:.0f} "
+            f"| {r['p95'] * 1e6:.0f} | {r['restarts']:.2f} | {r['iterations']:.1f} | {pair} |"
         )
     return "\n".join(lines)
 
 
 def goals(rows: list[dict[str, Any]]) -> str:
-    lm = [r for r in rows if r["label"] == "qpik.solve_pose lm"]
-    ref = [r for r in rows if r["label"].startswith("rtb")]
     out = []
-    for r in lm:
+    for r in rows:
+        if r["solver"] != "qpik.solve_pose":
+            continue
         ok = r["success"] >= 0.995 and r["out_of_limits"] == 0
         out.append(
-            f"- {r['robot']}: solve_pose (LM) success {100 * r['success']:.1f}% (goal >= 99.5%), "
-            f"{r['out_of_limits']} solutions out of limits (goal 0): {'met' if ok else 'NOT met'}"
+            f"- {r['robot']}, {r['start']} start: solve_pose success {100 * r['success']:.1f}% "
+            f"(goal >= 99.5%), {r['out_of_limits']} out of limits (goal 0): "
+            f"{'met' if ok else 'NOT met'}"
         )
-        if ref:
-            ratio = r["median"] / ref[0]["median"]
-            out.append(
-                f"- {r['robot']}: median {r['median'] * 1e6:.0f} µs = {ratio:.2f}x ik_LM's "
-                f"Panda median {ref[0]['median'] * 1e6:.0f} µs (goal <= 2x): "
-                f"{'met' if ratio <= 2 else 'NOT met'}"
-            )
-    if not ref:
+        for o in rows:
+            if (o["robot"], o["start"]) == (r["robot"], r["start"]) and o["pair"] is not None:
+                ratio = o["pair"].median_of_block_ratios
+                out.append(
+                    f"- {r['robot']}, {r['start']} start: qpik/{o['solver']} = {ratio:.2f} "
+                    f"(goal <= 1.0): {'met' if ratio <= 1.0 else 'NOT met'}"
+                )
+    if not any(r["pair"] for r in rows):
         out.append("- ik_LM: roboticstoolbox-python is not installed; no ratio measured")
     return "\n".join(out)
 
@@ -322,47 +289,52 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--poses", type=int, default=1000, help="poses per robot")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--block", type=int, default=100, help="poses per block")
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--robot", action="append", default=None, choices=sorted(ROBOTS))
-    parser.add_argument("--method", action="append", default=None, choices=["nr", "dls", "lm"])
     parser.add_argument("--no-rtb", action="store_true", help="skip the Robotics Toolbox")
-    parser.add_argument("--no-mink", action="store_true", help="skip the mink loop")
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
-    methods = args.method or ["nr", "dls", "lm"]
     rtb = not args.no_rtb and _rtb_available()
     rows: list[dict[str, Any]] = []
     started = time.perf_counter()
-    for name in args.robot or list(ROBOTS):
-        rows += run_robot(
-            name,
-            poses=args.poses,
-            seed=args.seed,
-            methods=methods,
-            rtb=rtb,
-            with_mink=not args.no_mink,
-        )
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.robot or list(ROBOTS):
+            rows += run_robot(
+                name,
+                poses=args.poses,
+                seed=args.seed,
+                block=min(args.block, args.poses),
+                repeats=args.repeats,
+                rtb=rtb,
+                workdir=Path(tmp),
+            )
     wall = time.perf_counter() - started
     text = table(rows) + "\n\n" + goals(rows)
     print(text)
     if not args.no_write:
-        sys.path.insert(0, str(ROOT))
-        import os
-
         from _results import write_section
 
         load = " ".join(f"{x:.2f}" for x in os.getloadavg())
         header = (
-            "## IK to convergence: qpik.solve_pose vs ik_LM and a mink loop\n\n"
-            f"Command: `python benchmarks/bench_ik.py --poses {args.poses} --seed {args.seed}` "
-            f"({args.poses} random reachable poses per robot; whole run {wall:.0f} s)\n\n"
-            f"Machine: 2-core shared CPU ({platform.machine()}; other work ran at the same "
-            f"time, load average at the end {load}: absolute times are noisy, the ratios of "
-            f"solvers interleaved pose by pose less so); "
-            f"{versions('mink', 'daqp', 'roboticstoolbox-python')}\n\n"
-            "Success: in the joint limits and within 1e-5 m / 1e-4 rad by forward kinematics "
-            "of the returned configuration. ik_LM runs on the toolbox's own Panda for the same "
-            "joint configurations (no UR5e row: the comparison the issue asks for is the "
-            "Panda's); the last column divides by its Panda median.\n\n"
+            "## IK to convergence: qpik.solve_pose vs the Robotics Toolbox's ets.ik_LM\n\n"
+            f"Command: `python benchmarks/bench_ik.py --poses {args.poses} --seed {args.seed} "
+            f"--repeats {args.repeats}` ({args.poses} random reachable poses per robot, "
+            f"blocks of {min(args.block, args.poses)} poses, one solver per block, order "
+            f"rotated, {args.repeats} repeats; whole run {wall:.0f} s; "
+            "`benchmarks/_harness.py`)\n\n"
+            f"Machine: 2-core shared CPU ({platform.machine()}; load average at the end "
+            f"{load}); {versions('mink', 'daqp', 'roboticstoolbox-python')}\n\n"
+            "Timed: the one solve call (`qpik.solve_pose(model, {site: mink.SE3}, q0=q0, "
+            "seed=generator)`; `ets.ik_LM(T_4x4, q0=q0, tol=tol)` on the ETS of the same "
+            "URDF-from-MJCF kinematics, held once), inputs prepared before the timer. Same "
+            "start for both (home keyframe; or one random in-limit configuration per pose), "
+            "restarts each solver's own, seeded per pose. Success, the same rule for both: in "
+            "the joint limits and within 1e-5 m / 1e-4 rad by MuJoCo forward kinematics. "
+            "What was timed before and why it was wrong: see the docstring of "
+            "`benchmarks/bench_ik.py` and issue 33 (qpik from the keyframe against ik_LM from "
+            "random guesses, through the `Robot`-level wrapper that rebuilds the ETS per call, "
+            "RTB's C++ generator unseeded, qpik's solvers warming each other's caches).\n\n"
         )
         write_section("ik", header + text + "\n")
     return 0

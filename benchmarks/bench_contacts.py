@@ -14,22 +14,30 @@ circles, CoM over the feet, pelvis upright, light posture; 4 s at 200 Hz). Varia
 - ``qpik weighted feet``: the feet as weighted frame tasks (cost 10 on position and
   orientation, gain 0.5, as the spec was before contacts), no support polygon;
 - ``mink weighted feet``: the weighted variant's tasks and targets solved by
-  ``mink.solve_ik`` (daqp, damping 1e-12) with mink's configuration and velocity limits,
-  integrated with ``Configuration.integrate_inplace``, as mink's humanoid examples do;
-  once with the feet at cost 10 and once at cost 1 (the hands' cost).
+  ``mink.solve_ik`` (daqp, damping 1e-12) with the same limit objects qpik's controller of
+  that spec has (``ConfigurationLimit``, ``VelocityLimit`` and the free joint's
+  ``FreeJointVelocityLimit``, 1 m/s, 3 rad/s), integrated with
+  ``Configuration.integrate_inplace``, as mink's humanoid examples do; once with the feet
+  at cost 10 and once at cost 1 (the hands' cost).
 
 Foot drift: the largest distance [m] and rotation angle [rad] of either foot's site from
-its start pose over the run. Tick: the wall time of one controller step (qpik's
-``StepResult.tick_time``; mink: ``solve_ik`` plus the integration), median over the run.
+its start pose over the run.
+
+Tick (``benchmarks/_harness.py``): one ``time.perf_counter_ns`` pair around the same
+stages for every variant, solve + integrate + kinematics: qpik ``Controller.step``, mink
+``solve_ik`` + ``integrate_inplace``; the spec's targets of the tick are set before the
+timer (``TaskBinding.update``, the same code for both). Blocks of 100 ticks, one variant
+at a time, order rotated per block; each round (``--rounds``) replays the run from the
+start; ratios paired per block. Before, qpik's time was its self-reported
+``StepResult.tick_time`` (a clock that stops before the result is built) against an
+external timer for mink, mink ran unpaired and without the free-joint limit qpik has.
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -41,9 +49,14 @@ from qpik.experiment.spec import load_spec, loads_spec, resolve_spec_path
 
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
+from _harness import Comparison, Side, fmt_pair, seed_all  # noqa: E402
 from _results import versions, write_section  # noqa: E402
 
 FEET = ("left_foot", "right_foot")
+TICK = ("solve", "integrate", "kinematics")
+QPIK_SUPPORT = "qpik contacts + support polygon"
+QPIK_WEIGHTED = "qpik weighted feet"
+MINK_WEIGHTED = "mink weighted feet"
 
 _WEIGHTED_FOOT = """[[tasks]]
 name = "{name}"
@@ -81,108 +94,123 @@ def _drift(cfg: mink.Configuration, start: dict[str, mink.SE3]) -> tuple[float, 
     return pos, rot
 
 
-def run_qpik_lockstep(
-    variants: dict[str, dict[str, bool]], *, ticks: int | None
-) -> dict[str, dict[str, Any]]:
-    """The qpik variants' runs advanced in lockstep, one tick of each in turn, so that
-    the machine's load at any moment falls on all of them alike (the tick times are
-    paired)."""
-    exps = {}
-    for name, kw in variants.items():
-        spec = loads_spec(_spec_text(**kw), source="humanoid_reach")
-        exps[name] = Experiment(spec)
-    n = min(e.n_ticks() for e in exps.values())
-    n = n if ticks is None else min(ticks, n)
-    out: dict[str, dict[str, Any]] = {}
-    state = {}
-    for name, exp in exps.items():
-        cfg = exp.controller.configuration
-        state[name] = (cfg, {f: cfg.get_transform_frame_to_world(f, "site") for f in FEET})
-        out[name] = {"pos": 0.0, "rot": 0.0, "times": [], "non_ok": 0, "n": n}
-    for _ in range(n):
-        for name, exp in exps.items():
-            rec = exp.tick()
-            o = out[name]
-            o["times"].append(rec.result.tick_time)
-            o["non_ok"] += rec.result.status.name != "OK"
-            cfg, start = state[name]
-            p, r = _drift(cfg, start)
-            o["pos"], o["rot"] = max(o["pos"], p), max(o["rot"], r)
-    for o in out.values():
-        o["tick"] = statistics.median(o.pop("times"))
-    return out
+class _Loop:
+    """One variant's closed loop: an Experiment for its tasks and their trajectories; the
+    tick is qpik's ``Controller.step`` or mink's ``solve_ik`` + ``integrate_inplace``."""
 
+    def __init__(self, name: str, spec_text: str, *, mink_tick: bool) -> None:
+        self.name = name
+        self.exp = exp = Experiment(loads_spec(spec_text, source="humanoid_reach"))
+        self.dt = exp.dt
+        self.n = exp.n_ticks()
+        self.k = 0
+        self.mink = mink_tick
+        if mink_tick:
+            self.cfg = mink.Configuration(exp.model, exp.q0)
+            # The same limit objects qpik's controller of this spec has (configuration,
+            # velocity and the free joint's), none of qpik's own.
+            self.limits = [
+                lim
+                for lim in exp.controller.limits
+                if isinstance(
+                    lim,
+                    (mink.ConfigurationLimit, mink.VelocityLimit, mink.FreeJointVelocityLimit),
+                )
+            ]
+        else:
+            self.cfg = exp.controller.configuration
+        self.start = {f: self.cfg.get_transform_frame_to_world(f, "site") for f in FEET}
+        self.pos = self.rot = 0.0
+        self.non_ok = 0
 
-def run_mink(*, ticks: int | None, foot_cost: float = 10.0) -> dict[str, Any]:
-    text = _spec_text(contacts=False, support=False, foot_cost=foot_cost)
-    spec = loads_spec(text, source="humanoid_reach")
-    exp = Experiment(spec)  # for its tasks and their trajectories only
-    model = exp.model
-    cfg = mink.Configuration(model, exp.q0)
-    tasks = exp.tasks
-    vel = dict(exp.vmax)
-    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, vel)]
-    start = {f: cfg.get_transform_frame_to_world(f, "site") for f in FEET}
-    n = exp.n_ticks() if ticks is None else min(ticks, exp.n_ticks())
-    dt = exp.dt
-    bindings = exp._bindings  # the spec's targets, set on the same task objects
-    pos = rot = 0.0
-    times = []
-    for k in range(n):
-        for b in bindings:
-            b.update(k * dt, first=k == 0)
-        t0 = time.perf_counter()
-        v = mink.solve_ik(cfg, tasks, dt, "daqp", damping=1e-12, limits=limits)
-        cfg.integrate_inplace(v, dt)
-        times.append(time.perf_counter() - t0)
-        p, r = _drift(cfg, start)
-        pos, rot = max(pos, p), max(rot, r)
-    return {"pos": pos, "rot": rot, "tick": statistics.median(times), "non_ok": 0, "n": n}
+    def reset(self) -> None:
+        q0 = self.exp.q0
+        if self.mink:
+            self.cfg.update(q0)
+        else:
+            self.exp.controller.reset(q0)
+        self.k = 0
+
+    def prepare(self, i: int) -> None:
+        """Untimed: the targets of this tick (a pass starts from the start, i = 0)."""
+        if i == 0:
+            self.reset()
+        first = self.k == 0
+        for b in self.exp.bindings:
+            b.update(self.k * self.dt, first=first)
+
+    def after(self, i: int, x: Any, out: Any) -> None:
+        if out is not None:
+            self.non_ok += out.status.name != "OK"
+        p, r = _drift(self.cfg, self.start)
+        self.pos, self.rot = max(self.pos, p), max(self.rot, r)
+        self.k += 1
+
+    def side(self) -> Side:
+        if not self.mink:
+            step, dt = self.exp.controller.step, self.dt
+
+            def tick(_: Any) -> Any:
+                return step(dt=dt)
+
+            return Side(self.name, [(TICK, tick)], self.prepare, self.after)
+        cfg, tasks, limits, dt = self.cfg, self.exp.tasks, self.limits, self.dt
+        state: dict[str, Any] = {}
+
+        def solve(_: Any) -> None:
+            state["v"] = mink.solve_ik(cfg, tasks, dt, "daqp", damping=1e-12, limits=limits)
+
+        def integrate(_: Any) -> None:
+            cfg.integrate_inplace(state["v"], dt)
+
+        return Side(
+            self.name,
+            [(("solve",), solve), (("integrate", "kinematics"), integrate)],
+            self.prepare,
+            self.after,
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--ticks", type=int, default=None, help="ticks per run (default: all)")
-    parser.add_argument("--rounds", type=int, default=3, help="interleaved runs per variant")
+    parser.add_argument("--rounds", type=int, default=3, help="runs per variant (repeats)")
+    parser.add_argument("--block", type=int, default=100, help="ticks per block")
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
     load_spec("humanoid_reach")  # the shipped spec is valid
-    n = args.ticks
-    qpik_variants = {
-        "qpik contacts + support polygon": {"contacts": True, "support": True},
-        "qpik contacts": {"contacts": True, "support": False},
-        "qpik weighted feet": {"contacts": False, "support": False},
-    }
-    mink_variants: list[tuple[str, Any]] = [
-        ("mink weighted feet", lambda: run_mink(ticks=n)),
-        (
+    seed_all(0)
+    loops = [
+        _Loop(QPIK_SUPPORT, _spec_text(contacts=True, support=True), mink_tick=False),
+        _Loop("qpik contacts", _spec_text(contacts=True, support=False), mink_tick=False),
+        _Loop(QPIK_WEIGHTED, _spec_text(contacts=False, support=False), mink_tick=False),
+        _Loop(MINK_WEIGHTED, _spec_text(contacts=False, support=False), mink_tick=True),
+        _Loop(
             "mink weighted feet, cost 1 (as the hands)",
-            lambda: run_mink(ticks=n, foot_cost=1.0),
+            _spec_text(contacts=False, support=False, foot_cost=1.0),
+            mink_tick=True,
         ),
     ]
-    # The qpik variants tick in lockstep (paired tick times); rounds repeat that and the
-    # mink runs, and each variant's tick is the median over its rounds' medians.
-    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in qpik_variants}
-    runs.update({name: [] for name, _ in mink_variants})
-    for _ in range(max(1, args.rounds)):
-        for name, res in run_qpik_lockstep(qpik_variants, ticks=n).items():
-            runs[name].append(res)
-        for name, run in mink_variants:
-            runs[name].append(run())
-    rows = [
-        (name, {**rs[0], "tick": statistics.median(r["tick"] for r in rs)})
-        for name, rs in runs.items()
-    ]
-    weighted = rows[2][1]["tick"]
+    n = loops[0].n if args.ticks is None else min(args.ticks, loops[0].n)
+    comp = Comparison([lp.side() for lp in loops]).run(
+        range(n),
+        block=min(args.block, n),
+        repeats=max(1, args.rounds),
+        warmup=range(1, min(20, n) + 1),
+    )
     lines = [
         "| variant | ticks | max foot drift [m] | max foot rotation [rad] | non-OK ticks "
-        "| tick median [µs] | tick / qpik weighted tick |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| tick median [µs] | tick / qpik weighted tick (paired) "
+        "| this / mink weighted feet (paired median of block ratios; ratio of medians; "
+        "ranges) |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
-    for name, r in rows:
+    for lp in loops:
+        w = comp.pair(lp.name, QPIK_WEIGHTED).median_of_block_ratios
+        m = "-" if lp.name == MINK_WEIGHTED else fmt_pair(comp.pair(lp.name, MINK_WEIGHTED))
         lines.append(
-            f"| {name} | {r['n']} | {r['pos']:.2e} | {r['rot']:.2e} | {r['non_ok']} "
-            f"| {r['tick'] * 1e6:.0f} | {r['tick'] / weighted:.2f} |"
+            f"| {lp.name} | {n} | {lp.pos:.2e} | {lp.rot:.2e} | {lp.non_ok} "
+            f"| {comp.median(lp.name) * 1e6:.0f} | {w:.2f} | {m} |"
         )
     text = "\n".join(lines)
     print(text)
@@ -194,17 +222,19 @@ def main(argv: list[str] | None = None) -> int:
         )
         header = (
             "## Contacts vs weighted feet (humanoid_reach)\n\n"
-            f"Command: `{cmd}` ({args.rounds} rounds of 4 s at 200 Hz; in each round the "
-            "three qpik variants tick in lockstep, one tick of each in turn, so their tick "
-            "times are paired; tick: the median of the rounds' medians)\n\n"
+            f"Command: `{cmd}` ({args.rounds} rounds of the 4 s run at 200 Hz, blocks of "
+            f"{min(args.block, n)} ticks, one variant per block, order rotated per block; "
+            "`benchmarks/_harness.py`: one external `perf_counter_ns` pair around solve + "
+            "integrate + kinematics for every variant, targets set before the timer; "
+            "ratios paired per block; non-OK ticks over every tick run)\n\n"
             f"Machine: 2-core shared CPU ({platform.machine()}, load from other work "
             f"varies); {versions('mink', 'daqp')}\n\n"
             "Foot drift: the largest distance and rotation of either foot site from its start "
             "pose over the run. qpik weighted feet: cost 10 [cost]/[m] and [cost]/[rad], gain "
             "0.5; mink: the same tasks and targets through `mink.solve_ik` (daqp) with "
-            "mink's configuration and velocity limits. Contacts are exact constraints (equality "
-            "rows) and the support polygon inequality rows, both written by the tick kernel: "
-            "every qpik variant runs in the one native call.\n\n"
+            "the same configuration, velocity and free-joint limits as qpik. Contacts are "
+            "exact constraints (equality rows) and the support polygon inequality rows, "
+            "both written by the tick kernel: every qpik variant runs in the one native call.\n\n"
         )
         write_section("contacts", header + text + "\n")
     return 0

@@ -13,9 +13,10 @@ outside the sample, warm every solver up. Seeds: ``benchmarks/_harness.seed_all(
 come from its Generator.
 
 Both solvers work on the same kinematics: the toolbox's robot is loaded from the URDF
-that ``benchmarks/_urdf.py`` writes from the MuJoCo model (``URDF_file`` + ``rtb.Robot``), its ETS to
-the same site taken once (``robot.ets(end=site)``), and its forward kinematics is checked
-against MuJoCo's on 50 random configurations before timing (the run aborts above 1e-9).
+that ``benchmarks/_urdf.py`` writes from the MuJoCo model (``URDF_file`` +
+``rtb.Robot``), its ETS to the same site taken once (``robot.ets(end=site)``), and its
+forward kinematics is checked against MuJoCo's on 50 random configurations before timing
+(the run aborts above 1e-9).
 
 Starts (the same for both solvers): ``home``, the model's keyframe; ``random``, one random
 in-limit configuration per pose (drawn once, shared). Restarts after a failed first search
@@ -50,7 +51,6 @@ import platform
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any

@@ -99,6 +99,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from _harness import Comparison, Side, fmt_pair, seed_all  # noqa: E402
 from _results import version, write_section  # noqa: E402
 from _urdf import check_fk, mjcf_to_urdf, q_mj_to_pin  # noqa: E402
+
 from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
 
 DT = 0.005
@@ -181,7 +182,9 @@ class _Runner:
         if column == "tick":
             return Side(self.name, self.tick_calls(), self.prepare_tick, self.after)
         return Side(
-            self.name, [(("set targets",), self.set), *self.tick_calls()], self.prepare_loop,
+            self.name,
+            [(("set targets",), self.set), *self.tick_calls()],
+            self.prepare_loop,
             self.after,
         )
 
@@ -461,9 +464,7 @@ def run(
 ) -> dict[str, Any]:
     warm = block
     per_pass = blocks * block
-    runners, fk, nv = comparisons(
-        make, ticks=warm + repeats * per_pass, workdir=workdir, libs=libs
-    )
+    runners, fk, nv = comparisons(make, ticks=warm + repeats * per_pass, workdir=workdir, libs=libs)
     out: dict[str, Any] = {"name": make().name, "nv": nv, "fk": fk, "ticks": repeats * per_pass}
     for col, rs in runners.items():
         seed_all(0)
@@ -488,9 +489,7 @@ def _table(rows: list[dict[str, Any]], libs: tuple[str, ...]) -> str:
         for n in libs:
             tr = "-" if n == "qpik" else fmt_pair(tick.pair("qpik", n))
             lr = "-" if n == "qpik" else fmt_pair(loop.pair("qpik", n))
-            rel = (
-                f"{r['err'][n] / r['err']['mink'] - 1.0:+.2%}" if "mink" in r["err"] else "-"
-            )
+            rel = f"{r['err'][n] / r['err']['mink'] - 1.0:+.2%}" if "mink" in r["err"] else "-"
             lines.append(
                 f"| {r['name']} (nv {r['nv']}) | {n} | {tick.median(n) * 1e6:.1f} | "
                 f"{tick.percentile(n, 95) * 1e6:.1f} | {tr} | {loop.median(n) * 1e6:.1f} | "
@@ -508,9 +507,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lib", action="append", choices=LIBS[1:], help="peers (default all)")
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
-    blocks, block, repeats = (
-        (4, 100, 2) if args.quick else (args.blocks, args.block, args.repeats)
-    )
+    blocks, block, repeats = (4, 100, 2) if args.quick else (args.blocks, args.block, args.repeats)
     libs = ("qpik", *(args.lib or LIBS[1:]))
     with tempfile.TemporaryDirectory() as tmp:
         rows = [

@@ -173,7 +173,10 @@ def tick_times(ticks: int, rounds: int, *, block: int = 250) -> dict[str, dict[s
             return Side(label, [(("solve", "integrate", "kinematics"), step)], prepare, after)
 
         comp = Comparison([side(v) for v in VARIANTS]).run(
-            range(ticks), block=min(block, ticks), repeats=rounds, warmup=range(1, 21)
+            range(ticks),
+            block=min(block, ticks),
+            repeats=rounds,
+            warmup=range(1, min(20, ticks) + 1),
         )
         out[motion] = {"comp": comp, "binding": binding, "peak": peak, "ticks": ticks * rounds}
     return out

@@ -189,6 +189,7 @@ def main() -> int:
     parser.add_argument(
         "--tolerances", action="store_true", help="print the tolerance study instead"
     )
+    parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args()
 
     tests = _load_test_module()
@@ -205,9 +206,13 @@ def main() -> int:
         seq = tests.mink_sequence(robot, args.ticks)
         n = seq[0]["H"].shape[0]
         for name in available_backends():
+            if name.value not in qpsolvers.available_solvers:
+                continue  # qpik's own solver ("native") has no qpsolvers counterpart
             settings = dict(make_backend(name, n).settings)
-            # qpsolvers' proxqp wrapper takes no inner-iteration cap.
+            # qpsolvers' proxqp wrapper takes no inner-iteration cap; ``refine`` (the exact
+            # refinement on the active set) is qpik's own step, not a solver setting.
             settings.pop("max_iter_in", None)
+            settings.pop("refine", None)
             with _quiet_c_stdout():
                 t_ad, e_ad = time_adapter(name.value, seq, args.repeats)
                 t_qs, e_qs = time_qpsolvers(name.value, seq, args.repeats, settings)
@@ -257,6 +262,8 @@ def main() -> int:
         f"{table}\n"
     )
     print(report)
+    if args.no_write:
+        return 0
     sys.path.insert(0, str(HERE))
     from _results import write_section
 

@@ -171,14 +171,8 @@ class _Loop:
         )
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--ticks", type=int, default=None, help="ticks per run (default: all)")
-    parser.add_argument("--rounds", type=int, default=3, help="runs per variant (repeats)")
-    parser.add_argument("--block", type=int, default=100, help="ticks per block")
-    parser.add_argument("--no-write", action="store_true", help="print only")
-    args = parser.parse_args(argv)
-    load_spec("humanoid_reach")  # the shipped spec is valid
+def compare(*, ticks: int | None, rounds: int, block: int) -> tuple[list[_Loop], Comparison]:
+    """The five variants' closed loops, timed on the harness (see the module docstring)."""
     seed_all(0)
     loops = [
         _Loop(QPIK_SUPPORT, _spec_text(contacts=True, support=True), mink_tick=False),
@@ -191,13 +185,26 @@ def main(argv: list[str] | None = None) -> int:
             mink_tick=True,
         ),
     ]
-    n = loops[0].n if args.ticks is None else min(args.ticks, loops[0].n)
+    n = loops[0].n if ticks is None else min(ticks, loops[0].n)
     comp = Comparison([lp.side() for lp in loops]).run(
         range(n),
-        block=min(args.block, n),
-        repeats=max(1, args.rounds),
+        block=min(block, n),
+        repeats=max(1, rounds),
         warmup=range(1, min(20, n) + 1),
     )
+    return loops, comp
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--ticks", type=int, default=None, help="ticks per run (default: all)")
+    parser.add_argument("--rounds", type=int, default=3, help="runs per variant (repeats)")
+    parser.add_argument("--block", type=int, default=100, help="ticks per block")
+    parser.add_argument("--no-write", action="store_true", help="print only")
+    args = parser.parse_args(argv)
+    load_spec("humanoid_reach")  # the shipped spec is valid
+    loops, comp = compare(ticks=args.ticks, rounds=args.rounds, block=args.block)
+    n = len(comp.times[loops[0].name]) // max(1, args.rounds)
     lines = [
         "| variant | ticks | max foot drift [m] | max foot rotation [rad] | non-OK ticks "
         "| tick median [µs] | tick / qpik weighted tick (paired) "

@@ -240,6 +240,7 @@ def run_robot(
                     "restarts": float(np.mean(t.restarts)),
                     "iterations": float(np.mean(t.iterations)),
                     "pair": None if s is sides[0] else comp.pair(sides[0].name, s.name),
+                    "ran": comp.ran[s.name],
                 }
             )
     return rows

@@ -38,6 +38,12 @@ of the target. ``ik_LM`` stops when ``E = 0.5 (|e_p|^2 + |e_r|^2) < tol``; with
 each of its stops meets the rule (qpik stops at 1e-5 m / 1e-4 rad); ``tol = 1e-12`` (as
 in issue 33's measurement) is run alongside.
 
+With ``--others``, from the home start only: ``solve_pose`` with NR and DLS, and loops of
+``dt = 1`` differential IK steps as users write them (one FrameTask, ``lm_damping=0.1``, a
+``ConfigurationLimit``, at most 200 iterations, no restarts) on ``qpik.Controller`` and on
+``mink.solve_ik``, as further sides of the same comparison (their ratios are qpik LM over
+them).
+
 Blocks of 100 poses, one solver at a time, order rotated per block, ``--repeats`` passes.
 Ratio: qpik/ik_LM, the median of the per-block ratios of median solve times (paired), the
 ratio of the overall medians, and the range over repeats.
@@ -71,6 +77,7 @@ ROBOTS = {"panda": "tcp", "ur5e": "tool"}
 POS_TOL, ROT_TOL = 1e-5, 1e-4
 RTB_TOLS = (5e-11, 1e-12)
 WARMUP = 10
+LOOP_ITERATIONS = 200
 STAGES = ("solve from q0 to tolerance (restarts included)",)
 
 
@@ -173,19 +180,85 @@ def rtb_ets(arm: Arm, workdir: Path) -> Any:
     return ets
 
 
-def qpik_side(arm: Arm, kind: str, tally: Tally) -> Side:
+def qpik_side(arm: Arm, kind: str, tally: Tally, method: str = "lm") -> Side:
     model, frame = arm.model, arm.frame
 
     def prepare(i: int) -> tuple[dict[str, mink.SE3], np.ndarray, np.random.Generator]:
         return {frame: arm.se3[i]}, arm.start(kind, i), np.random.default_rng(arm.seed + i)
 
     def solve(x: tuple[Any, ...]) -> Any:
-        return qpik.solve_pose(model, x[0], q0=x[1], seed=x[2])
+        return qpik.solve_pose(model, x[0], q0=x[1], seed=x[2], method=method)
 
     def after(i: int, x: Any, res: Any) -> None:
         arm.judge(tally, i, res.q, res.restarts, res.iterations)
 
-    return Side("qpik.solve_pose", [(STAGES, solve)], prepare, after)
+    name = "qpik.solve_pose" + ("" if method == "lm" else f" {method}")
+    return Side(name, [(STAGES, solve)], prepare, after)
+
+
+def loop_side(arm: Arm, kind: str, tally: Tally, *, library: str) -> Side:
+    """A loop of differential IK steps (``dt = 1``) to convergence, as users write it: one
+    FrameTask (``lm_damping=0.1``) and a ``ConfigurationLimit``, at most 200 iterations,
+    no restarts. ``library``: "mink" (``mink.solve_ik``, daqp) or "qpik"
+    (``qpik.Controller.step``). The target is set inside the timer, as ``solve_pose``
+    takes it."""
+    model, frame = arm.model, arm.frame
+    if library == "mink":
+        task: Any = mink.FrameTask(
+            frame, "site", position_cost=1.0, orientation_cost=1.0, lm_damping=0.1
+        )
+        cfg = mink.Configuration(model, arm.home)
+        limits = [mink.ConfigurationLimit(model)]
+
+        def reset(q0: np.ndarray) -> None:
+            cfg.update(q0)
+
+        def step() -> None:
+            v = mink.solve_ik(cfg, [task], 1.0, "daqp", damping=1e-12, limits=limits)
+            cfg.integrate_inplace(v, 1.0)
+
+        def q() -> np.ndarray:
+            return cfg.q.copy()
+
+        config = cfg
+    else:
+        task = qpik.FrameTask(frame, "site", 1.0, 1.0, gain=1.0, lm_damping=0.1)
+        ctrl = qpik.Controller(
+            model, tasks=[task], limits=[mink.ConfigurationLimit(model)], q0=arm.home, max_dt=1.0
+        )
+
+        def reset(q0: np.ndarray) -> None:
+            ctrl.reset(q=q0)
+
+        def step() -> None:
+            ctrl.step(dt=1.0)
+
+        def q() -> np.ndarray:
+            return np.array(ctrl.q, dtype=float)
+
+        config = ctrl.configuration
+
+    def prepare(i: int) -> tuple[mink.SE3, np.ndarray]:
+        return arm.se3[i], arm.start(kind, i)
+
+    def solve(x: tuple[Any, ...]) -> int:
+        reset(x[1])
+        task.set_target(x[0])
+        k = 0
+        for k in range(LOOP_ITERATIONS + 1):
+            err = task.compute_error(config)
+            if np.linalg.norm(err[:3]) <= POS_TOL and np.linalg.norm(err[3:]) <= ROT_TOL:
+                break
+            if k == LOOP_ITERATIONS:
+                break
+            step()
+        return k
+
+    def after(i: int, x: Any, k: int) -> None:
+        arm.judge(tally, i, q(), 0, k)
+
+    name = "mink.solve_ik loop" if library == "mink" else "qpik.Controller loop"
+    return Side(name, [(STAGES, solve)], prepare, after)
 
 
 def rtb_side(arm: Arm, ets: Any, kind: str, tol: float, tally: Tally) -> Side:
@@ -211,7 +284,15 @@ def _rtb_available() -> bool:
 
 
 def run_robot(
-    name: str, *, poses: int, seed: int, block: int, repeats: int, rtb: bool, workdir: Path
+    name: str,
+    *,
+    poses: int,
+    seed: int,
+    block: int,
+    repeats: int,
+    rtb: bool,
+    workdir: Path,
+    others: bool = False,
 ) -> list[dict[str, Any]]:
     arm = Arm(name, poses=poses, seed=seed)
     ets = rtb_ets(arm, workdir) if rtb else None
@@ -222,6 +303,13 @@ def run_robot(
         for tol in RTB_TOLS if ets is not None else ():
             tallies.append(Tally())
             sides.append(rtb_side(arm, ets, kind, tol, tallies[-1]))
+        if others and kind == "home":
+            for method in ("nr", "dls"):
+                tallies.append(Tally())
+                sides.append(qpik_side(arm, kind, tallies[-1], method))
+            for library in ("qpik", "mink"):
+                tallies.append(Tally())
+                sides.append(loop_side(arm, kind, tallies[-1], library=library))
         comp = Comparison(sides).run(
             range(poses), block=block, repeats=repeats, warmup=range(poses, poses + WARMUP)
         )
@@ -275,7 +363,8 @@ def goals(rows: list[dict[str, Any]]) -> str:
             f"{'met' if ok else 'NOT met'}"
         )
         for o in rows:
-            if (o["robot"], o["start"]) == (r["robot"], r["start"]) and o["pair"] is not None:
+            same = (o["robot"], o["start"]) == (r["robot"], r["start"])
+            if same and o["solver"].startswith("rtb"):
                 ratio = o["pair"].median_of_block_ratios
                 out.append(
                     f"- {r['robot']}, {r['start']} start: qpik/{o['solver']} = {ratio:.2f} "
@@ -294,6 +383,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--robot", action="append", default=None, choices=sorted(ROBOTS))
     parser.add_argument("--no-rtb", action="store_true", help="skip the Robotics Toolbox")
+    parser.add_argument(
+        "--others",
+        action="store_true",
+        help="from the home start also solve_pose NR and DLS and the Controller and mink loops",
+    )
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
     rtb = not args.no_rtb and _rtb_available()
@@ -309,6 +403,7 @@ def main(argv: list[str] | None = None) -> int:
                 repeats=args.repeats,
                 rtb=rtb,
                 workdir=Path(tmp),
+                others=args.others,
             )
     wall = time.perf_counter() - started
     text = table(rows) + "\n\n" + goals(rows)
@@ -320,7 +415,8 @@ def main(argv: list[str] | None = None) -> int:
         header = (
             "## IK to convergence: qpik.solve_pose vs the Robotics Toolbox's ets.ik_LM\n\n"
             f"Command: `python benchmarks/bench_ik.py --poses {args.poses} --seed {args.seed} "
-            f"--repeats {args.repeats}` ({args.poses} random reachable poses per robot, "
+            f"--repeats {args.repeats}{' --others' if args.others else ''}` "
+            f"({args.poses} random reachable poses per robot, "
             f"blocks of {min(args.block, args.poses)} poses, one solver per block, order "
             f"rotated, {args.repeats} repeats; whole run {wall:.0f} s; "
             "`benchmarks/_harness.py`)\n\n"

@@ -78,6 +78,7 @@ def _run(sc: Scenario, backend: str, blocks: int, block: int) -> dict[str, float
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short run, print only")
+    parser.add_argument("--no-write", action="store_true", help="print only")
     parser.add_argument("--blocks", type=int, default=10)
     parser.add_argument("--block", type=int, default=40)
     args = parser.parse_args()
@@ -118,7 +119,7 @@ def main() -> None:
             *rows,
         ]
     )
-    if not args.quick:
+    if not (args.quick or args.no_write):
         write_section("accuracy", text)
     print(text)
 

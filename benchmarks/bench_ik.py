@@ -327,6 +327,7 @@ def run_robot(
                     "p95": comp.percentile(s.name, 95),
                     "restarts": float(np.mean(t.restarts)),
                     "iterations": float(np.mean(t.iterations)),
+                    "per_iteration": sum(comp.times[s.name]) * 1e-9 / max(1, sum(t.iterations)),
                     "pair": None if s is sides[0] else comp.pair(sides[0].name, s.name),
                     "ran": comp.ran[s.name],
                 }
@@ -338,15 +339,17 @@ def table(rows: list[dict[str, Any]]) -> str:
     lines = [
         "| robot | start (same for both) | solver | poses x repeats | success [%] "
         "| out of limits | median [µs] | p95 [µs] | mean restarts | mean iterations "
+        "| µs per iteration "
         "| qpik/this (paired median of block ratios; ratio of medians; ranges) |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         pair = "-" if r["pair"] is None else fmt_pair(r["pair"])
         lines.append(
             f"| {r['robot']} | {r['start']} | {r['solver']} | {r['solves']} "
             f"| {100 * r['success']:.1f} | {r['out_of_limits']} | {r['median'] * 1e6:.0f} "
-            f"| {r['p95'] * 1e6:.0f} | {r['restarts']:.2f} | {r['iterations']:.1f} | {pair} |"
+            f"| {r['p95'] * 1e6:.0f} | {r['restarts']:.2f} | {r['iterations']:.1f} "
+            f"| {r['per_iteration'] * 1e6:.0f} | {pair} |"
         )
     return "\n".join(lines)
 

@@ -242,6 +242,7 @@ def _collision_table(rows: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short run; do not write results")
+    parser.add_argument("--no-write", action="store_true", help="print only")
     parser.add_argument("--blocks", type=int, default=10)
     parser.add_argument("--block", type=int, default=300)
     args = parser.parse_args(argv)
@@ -257,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     print(t1)
     print()
     print(t2)
-    if not args.quick:
+    if not (args.quick or args.no_write):
         from importlib.metadata import version
 
         machine = (

@@ -158,6 +158,7 @@ def primary_error(name: str, channel: str) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short run, print only")
+    parser.add_argument("--no-write", action="store_true", help="print only")
     parser.add_argument(
         "--tiny", action="store_true", help="a few ticks, no spec runs, print only (tests)"
     )
@@ -249,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         ]
     )
     print(text)
-    if not (args.quick or args.tiny):
+    if not (args.quick or args.tiny or args.no_write):
         write_section("priorities", text)
     return 0
 

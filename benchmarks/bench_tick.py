@@ -174,6 +174,7 @@ def _table(rows: list[dict], solver: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="short run; do not write results")
+    parser.add_argument("--no-write", action="store_true", help="print only")
     parser.add_argument("--solver", default="native", help="qpik's backend (mink: daqp)")
     parser.add_argument("--blocks", type=int, default=20)
     parser.add_argument("--block", type=int, default=250)
@@ -185,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     table = _table(rows, args.solver)
     print(table)
-    if not args.quick:
+    if not (args.quick or args.no_write):
         import daqp  # noqa: F401
 
         header = (

@@ -176,7 +176,7 @@ def test_agreement_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) ->
 
 
 def test_bench_tick_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
-    assert _main("bench_tick", ["--quick", "--blocks", "1", "--block", "3"], monkeypatch) == 0
+    assert _main("bench_tick", ["--blocks", "1", "--block", "3", "--no-write"], monkeypatch) == 0
     out = capsys.readouterr().out
     assert "| panda" in out
     assert "| humanoid" in out
@@ -262,12 +262,12 @@ def test_bench_sweep_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) 
 
 
 def test_bench_oneshot_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
-    assert _main("bench_oneshot", ["--quick", "--blocks", "1", "--block", "3"], monkeypatch) == 0
+    assert _main("bench_oneshot", ["--blocks", "1", "--block", "3", "--no-write"], monkeypatch) == 0
     assert "| panda" in capsys.readouterr().out
 
 
 def test_bench_accuracy_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
-    _main("bench_accuracy", ["--quick", "--blocks", "1", "--block", "2"], monkeypatch)
+    _main("bench_accuracy", ["--blocks", "1", "--block", "2", "--no-write"], monkeypatch)
     assert "| panda | osqp |" in capsys.readouterr().out
 
 

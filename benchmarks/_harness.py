@@ -7,8 +7,11 @@ the sample's prepared input (``for fn in side.calls: fn(x)``), and reads
 read by the side's ``prepare`` (precomputed values, in the library's own types: numpy
 4x4 for placo, ``pin.SE3`` for pink, ``mink.SE3`` for mink and qpik), and the result is
 checked after the second read by its ``after`` (success, tracking error, limits). Every
-side of a comparison goes through this same code, so the clock, the loop around the
-calls and the Python cost of one call per stage group are the same for all of them.
+side of a comparison goes through this same code, so the clock and the loop around the
+calls are the same for all of them. Measured on the development machine: an empty
+sample (one no-op call) reads about 0.1 µs, and each further call group adds about
+0.03 µs (placo's and mink's ticks are two groups, qpik's one: at most 0.5% of placo's
+5 µs Panda tick, against placo).
 
 Same stages: each side declares the stages its calls cover, as ``(stage names, callable)``
 pairs (one library call may cover several stages: qpik's ``Controller.step`` is solve +

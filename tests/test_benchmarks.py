@@ -176,7 +176,7 @@ def test_agreement_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) ->
 
 
 def test_bench_tick_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
-    assert _main("bench_tick", ["--blocks", "1", "--block", "3", "--no-write"], monkeypatch) == 0
+    assert _main("bench_tick", ["--blocks", "1", "--block", "8", "--no-write"], monkeypatch) == 0
     out = capsys.readouterr().out
     assert "| panda" in out
     assert "| humanoid" in out

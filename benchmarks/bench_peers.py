@@ -192,7 +192,10 @@ class _Runner:
 class _Qpik(_Runner):
     name = "qpik"
 
-    def __init__(self, make: Callable[[], Scenario], traj: list[list[mink.SE3]]) -> None:
+    def __init__(
+        self, make: Callable[[], Scenario], traj: list[list[mink.SE3]], **controller: Any
+    ) -> None:
+        """``controller``: keyword arguments of ``qpik.Controller`` (default: its own)."""
         super().__init__(make, traj)
         sc = self.sc
         tasks = []
@@ -213,7 +216,7 @@ class _Qpik(_Runner):
                     self.moving_tasks.append(q)
             else:
                 tasks.append(t)
-        self.ctrl = qpik.Controller(sc.model, tasks=tasks, limits=sc.limits, q0=sc.q0)
+        self.ctrl = qpik.Controller(sc.model, tasks=tasks, limits=sc.limits, q0=sc.q0, **controller)
         self.ids = [sc.model.site(n).id for n in self.moving]
         self._data = self.ctrl.configuration.data
 

@@ -12,12 +12,18 @@ Scenarios (shipped models, from tests/scenarios.py, the ones the tests compare t
   VelocityLimit and FreeJointVelocityLimit.
 
 Both controllers run the same closed loop on their own configuration (their velocities
-agree to ~1e-12 rad/s, so the trajectories are the same). They alternate in blocks of
-ticks so that machine noise hits both alike; the ratio is taken per block (paired) and
-its median reported. A mink tick is ``solve_ik`` + ``Configuration.integrate_inplace``
-(which runs the kinematics); a qpik tick is ``Controller.step`` (which does the same).
-The floor is MuJoCo's kinematics + Jacobians + the raw backend solve of the same QP,
-measured in the same run.
+agree to ~1e-12 rad/s, so the trajectories are the same), on the comparison harness
+(``benchmarks/_harness.py``): one ``time.perf_counter_ns`` pair around the same stages
+(solve + integrate + kinematics; the targets moved by ``Scenario.move`` before the
+timer), blocks of one library at a time in rotating order after a warm-up block; the
+ratio is taken per block (paired) and its median reported. A mink tick is ``solve_ik`` +
+``Configuration.integrate_inplace`` (which runs the kinematics); a qpik tick is
+``Controller.step`` (which does the same). The velocities are compared at every tick
+(before: at the end of each block only); each library runs its own closed loop, so their
+states drift apart by rounding and the difference is larger than on one state
+(``benchmarks/agreement.py`` compares both on qpik's state at every tick).
+The floor is MuJoCo's kinematics + Jacobians + the raw backend solve of the same QP
+(qpik's last one), measured right after in the same process.
 """
 
 from __future__ import annotations
@@ -40,6 +46,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _harness import Comparison, Side  # noqa: E402
+
 from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
 
 
@@ -91,66 +100,81 @@ def _floor_fn(sc: Scenario, cfg: mink.Configuration, ctrl: qpik.Controller) -> C
 
 
 def run(make: Callable[[], Scenario], *, blocks: int, block: int, solver: str, dt: float) -> dict:
+    """qpik and mink on the harness (``benchmarks/_harness.py``), then the floor."""
     # Two identical scenarios (own tasks and targets): one for qpik, one for mink.
     sc_q, sc_m = make(), make()
     cfg_m = mink.Configuration(sc_m.model, sc_m.q0)
     ctrl = qpik.Controller(
         sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, solver=solver, q0=sc_q.q0
     )
-    sc = sc_q
-    pc = time.perf_counter
-    t_q: list[float] = []
-    t_m: list[float] = []
+    v_q: dict[int, np.ndarray] = {}
+    v_m: dict[int, np.ndarray] = {}
+    k = {"qpik": 0, "mink": 0}
+
+    def prepare_q(i: int) -> None:
+        sc_q.move(k["qpik"] * dt)
+
+    def step_q(_: object) -> qpik.StepResult:
+        return ctrl.step(dt=dt)
+
+    def after_q(i: int, x: object, res: qpik.StepResult) -> None:
+        if not res.status.moves:
+            raise RuntimeError(f"qpik tick failed: {res.status} {res.message}")
+        v_q[k["qpik"]] = np.array(res.velocity)
+        k["qpik"] += 1
+
+    state: dict[str, np.ndarray] = {}
+
+    def prepare_m(i: int) -> None:
+        sc_m.move(k["mink"] * dt)
+
+    def solve_m(_: object) -> None:
+        state["v"] = mink.solve_ik(cfg_m, sc_m.tasks, dt, "daqp", damping=1e-12, limits=sc_m.limits)
+
+    def integrate_m(_: object) -> None:
+        cfg_m.integrate_inplace(state["v"], dt)
+
+    def after_m(i: int, x: object, out: object) -> None:
+        v_m[k["mink"]] = state["v"].copy()
+        k["mink"] += 1
+
+    stages = ("solve", "integrate", "kinematics")
+    comp = Comparison(
+        [
+            Side("qpik", [(stages, step_q)], prepare_q, after_q),
+            Side(
+                "mink",
+                [(("solve",), solve_m), (("integrate", "kinematics"), integrate_m)],
+                prepare_m,
+                after_m,
+            ),
+        ]
+    ).run(range(blocks * block), block=block, repeats=1, warmup=range(block))
+    common = v_q.keys() & v_m.keys()
+    max_dv = max(float(np.abs(v_q[j] - v_m[j]).max()) for j in common)
+    # The floor, on qpik's final state and QP, right after (its stages differ: not a side).
+    floor = _floor_fn(sc_q, ctrl.configuration, ctrl)
     t_f: list[float] = []
-    ratios: list[float] = []
-    max_dv = 0.0
-    k_q = k_m = 0
-    floor = None
-    for b in range(blocks + 1):  # block 0 is warm-up
-        bq: list[float] = []
-        bm: list[float] = []
-        for _ in range(block):
-            sc_q.move(k_q * dt)
-            t0 = pc()
-            res = ctrl.step(dt=dt)
-            bq.append(pc() - t0)
-            k_q += 1
-            if not res.status.moves:
-                raise RuntimeError(f"qpik tick failed: {res.status} {res.message}")
-        for _ in range(block):
-            sc_m.move(k_m * dt)
-            t0 = pc()
-            v = mink.solve_ik(cfg_m, sc_m.tasks, dt, "daqp", damping=1e-12, limits=sc_m.limits)
-            cfg_m.integrate_inplace(v, dt)
-            bm.append(pc() - t0)
-            k_m += 1
-        max_dv = max(max_dv, float(np.abs(res.velocity - v).max()))
-        if floor is None:
-            floor = _floor_fn(sc, ctrl.configuration, ctrl)
-        bf = []
-        for _ in range(block // 4):
-            t0 = pc()
-            floor()
-            bf.append(pc() - t0)
-        if b == 0:
-            continue
-        t_q += bq
-        t_m += bm
-        t_f += bf
-        ratios.append(statistics.median(bq) / statistics.median(bm))
+    pc = time.perf_counter_ns
+    for _ in range(max(1, blocks * block // 4)):
+        t0 = pc()
+        floor()
+        t_f.append((pc() - t0) * 1e-9)
+    pair = comp.pair("qpik", "mink")
     return {
-        "name": sc.name,
-        "nv": sc.model.nv,
-        "qpik_med": statistics.median(t_q),
-        "qpik_p95": float(np.percentile(t_q, 95)),
-        "mink_med": statistics.median(t_m),
-        "mink_p95": float(np.percentile(t_m, 95)),
+        "name": sc_q.name,
+        "nv": sc_q.model.nv,
+        "qpik_med": comp.median("qpik"),
+        "qpik_p95": comp.percentile("qpik", 95),
+        "mink_med": comp.median("mink"),
+        "mink_p95": comp.percentile("mink", 95),
         "floor_med": statistics.median(t_f),
-        "ratio": statistics.median(ratios),
-        "ratio_min": min(ratios),
-        "ratio_max": max(ratios),
+        "ratio": pair.median_of_block_ratios,
+        "ratio_min": pair.block_ratio_range[0],
+        "ratio_max": pair.block_ratio_range[1],
         "max_dv": max_dv,
-        "ticks": len(t_q),
+        "ticks": len(comp.times["qpik"]),
+        "comparison": comp,
     }
 
 
@@ -193,14 +217,17 @@ def main(argv: list[str] | None = None) -> int:
             "## Tick time: qpik vs mink\n\n"
             f"Command: `python benchmarks/bench_tick.py --solver {args.solver} "
             f"--blocks {blocks} --block {block}` "
-            f"({blocks} paired blocks of {block} ticks, dt = 5 ms)\n\n"
+            f"({blocks} paired blocks of {block} ticks per library, order rotated per block, "
+            "dt = 5 ms; `benchmarks/_harness.py`)\n\n"
             f"Machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
             f"{_ncpu()} cores; Python {platform.python_version()}; "
             f"mink {_ver('mink')}, mujoco {mujoco.__version__}, numpy {np.__version__}, "
             f"daqp {_ver('daqp')}, qpik {qpik.__version__}\n\n"
             "Goal: qpik/mink <= 0.25 on the Panda and <= 0.35 on the humanoid. mink solves "
             "with daqp; the floor is MuJoCo's kinematics and Jacobians plus one raw daqp "
-            "solve of the same QP, called from Python.\n\n"
+            "solve of the same QP, called from Python, timed right after. The velocity "
+            "difference is the largest over every tick of the two closed loops, each on "
+            "its own state (`benchmarks/agreement.py`: on one state).\n\n"
         )
         sys.path.insert(0, str(ROOT / "benchmarks"))
         from _results import write_section

@@ -159,6 +159,13 @@ def test_contacts_sides_run_the_same_stages() -> None:
     assert {lp.name for lp in loops} >= {"qpik weighted feet", "mink weighted feet"}
 
 
+def test_tick_sides_run_the_same_stages() -> None:
+    bench = _load("bench_tick")
+    row = bench.run(bench._panda, blocks=2, block=4, solver="native", dt=0.005)
+    _same_stages(row["comparison"], ("solve", "integrate", "kinematics"))
+    assert set(row["comparison"].ran) == {"qpik", "mink"}
+
+
 def test_acceleration_sides_run_the_same_stages() -> None:
     bench = _load("bench_acceleration")
     for rec in bench.tick_times(4, 1, block=2).values():

@@ -20,20 +20,23 @@ Run from the repository root:
    (``primal_tol = dual_tol = 1e-12``): at daqp's defaults mink's own answer is off by up
    to 4e-3 rad/s on some two-arm ticks, so the closed loops drift apart.
 
-The two sides alternate in blocks of ticks so that the noise of a shared machine hits
-both alike; the ratio is taken per block (paired) and its median reported, with the
-largest velocity difference seen.
+Both on the comparison harness (``benchmarks/_harness.py``): one ``time.perf_counter_ns``
+pair around the same stages for both sides (one-shot: the call, and in a second run the
+call + ``integrate_inplace``; collision: solve + integrate + kinematics), the targets moved
+and the accuracy checks made outside the timer, blocks of one side at a time in rotating
+order after a warm-up block; the ratio is taken per block (paired) and its median
+reported. The one-shot velocities are compared at every tick (each side on its own closed
+loop; before: at the end of each block).
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
-import statistics
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import mink
 import mujoco
@@ -45,6 +48,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from collision_scenes import A_GEOMS, ARM, B_GEOMS, TWO_ARMS  # noqa: E402
 from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _harness import Comparison, Side  # noqa: E402
 
 DT = 0.005
 
@@ -83,53 +89,65 @@ def _collision_scene(name: str) -> Scenario:
     return Scenario(name, model, q0, [task, posture], limits, move)
 
 
+def _oneshot_sides(make: Callable[[], Scenario], *, call_only: bool) -> tuple[list[Side], dict]:
+    """qpik.solve_ik and mink.solve_ik on two identical scenarios; timed: the call alone
+    (``call_only``; the integration after the timer) or the call + ``integrate_inplace``."""
+    rec: dict[str, Any] = {"v": {}}
+    sides = []
+    for name, solve_ik in (("qpik", qpik.solve_ik), ("mink", mink.solve_ik)):
+        sc = make()
+        cfg = mink.Configuration(sc.model, sc.q0)
+        state: dict[str, Any] = {"k": 0}
+        rec["v"][name] = vs = {}
+
+        def prepare(i: int, sc: Scenario = sc, state: dict[str, Any] = state) -> None:
+            sc.move(state["k"] * DT)
+
+        def solve(
+            _: Any, sc: Scenario = sc, cfg: Any = cfg, state: dict = state, f: Any = solve_ik
+        ) -> None:
+            state["v"] = f(cfg, sc.tasks, DT, "daqp", limits=sc.limits)
+
+        def integrate(_: Any, cfg: Any = cfg, state: dict = state) -> None:
+            cfg.integrate_inplace(state["v"], DT)
+
+        def after(
+            i: int, x: Any, out: Any, cfg: Any = cfg, state: dict = state, vs: dict = vs
+        ) -> None:
+            if call_only:
+                cfg.integrate_inplace(state["v"], DT)
+            vs[state["k"]] = np.array(state["v"])
+            state["k"] += 1
+
+        calls: list[Any] = [(("solve",), solve)]
+        if not call_only:
+            calls.append((("integrate", "kinematics"), integrate))
+        sides.append(Side(name, calls, prepare, after))
+    return sides, rec
+
+
 def run_oneshot(make: Callable[[], Scenario], *, blocks: int, block: int) -> dict:
-    sc_q, sc_m = make(), make()
-    cfg_q = mink.Configuration(sc_q.model, sc_q.q0)
-    cfg_m = mink.Configuration(sc_m.model, sc_m.q0)
-    pc = time.perf_counter
-    call_r, tick_r, tq, tm = [], [], [], []
-    max_dv = 0.0
-    k_q = k_m = 0
-    for b in range(blocks + 1):  # block 0 warms up
-        cq, cm, wq, wm = [], [], [], []
-        for _ in range(block):
-            sc_q.move(k_q * DT)
-            t0 = pc()
-            v = qpik.solve_ik(cfg_q, sc_q.tasks, DT, "daqp", limits=sc_q.limits)
-            t1 = pc()
-            cfg_q.integrate_inplace(v, DT)
-            t2 = pc()
-            cq.append(t1 - t0)
-            wq.append(t2 - t0)
-            k_q += 1
-        for _ in range(block):
-            sc_m.move(k_m * DT)
-            t0 = pc()
-            vm = mink.solve_ik(cfg_m, sc_m.tasks, DT, "daqp", limits=sc_m.limits)
-            t1 = pc()
-            cfg_m.integrate_inplace(vm, DT)
-            t2 = pc()
-            cm.append(t1 - t0)
-            wm.append(t2 - t0)
-            k_m += 1
-        max_dv = max(max_dv, float(np.abs(v - vm).max()))
-        if b == 0:
-            continue
-        call_r.append(statistics.median(cq) / statistics.median(cm))
-        tick_r.append(statistics.median(wq) / statistics.median(wm))
-        tq += cq
-        tm += cm
+    out: dict[str, Any] = {}
+    for column in ("call", "tick"):
+        sides, rec = _oneshot_sides(make, call_only=column == "call")
+        comp = Comparison(sides).run(range(blocks * block), block=block, warmup=range(block))
+        out[column] = comp
+        if column == "call":
+            vq, vm = rec["v"]["qpik"], rec["v"]["mink"]
+            out["max_dv"] = max(float(np.abs(vq[j] - vm[j]).max()) for j in vq.keys() & vm)
+    sc = make()
+    call = out["call"].pair("qpik", "mink")
     return {
-        "name": sc_q.name,
-        "nv": sc_q.model.nv,
-        "qpik": statistics.median(tq),
-        "mink": statistics.median(tm),
-        "call": statistics.median(call_r),
-        "call_min": min(call_r),
-        "call_max": max(call_r),
-        "tick": statistics.median(tick_r),
-        "max_dv": max_dv,
+        "name": sc.name,
+        "nv": sc.model.nv,
+        "qpik": out["call"].median("qpik"),
+        "mink": out["call"].median("mink"),
+        "call": call.median_of_block_ratios,
+        "call_min": call.block_ratio_range[0],
+        "call_max": call.block_ratio_range[1],
+        "tick": out["tick"].pair("qpik", "mink").median_of_block_ratios,
+        "max_dv": out["max_dv"],
+        "comparisons": (out["call"], out["tick"]),
     }
 
 
@@ -145,62 +163,79 @@ def run_collision(name: str, *, blocks: int, block: int) -> dict:
     cfg_s = mink.Configuration(sc_q.model, sc_q.q0)  # qpik's state, for the accuracy checks
     ours = qpik.ik.collision.CollisionRows(sc_q.limits[2], sc_q.model)
     tight = {"primal_tol": 1e-12, "dual_tol": 1e-12}
-    pc = time.perf_counter
-    ratios, tq, tm = [], [], []
-    max_dv = max_dG = max_dh = 0.0
-    same_pattern = True
-    active = 0
-    k_q = k_m = 0
-    for b in range(blocks + 1):
-        bq, bm = [], []
-        for i in range(block):
-            sc_q.move(k_q * DT)
-            if i % 10 == 0:
-                cfg_s.update(np.array(ctrl.q))
-                v_ref = mink.solve_ik(cfg_s, sc_q.tasks, DT, "daqp", limits=sc_q.limits, **tight)
-                ref = sc_q.limits[2].compute_qp_inequalities(cfg_s, DT)
-                got = ours.compute_qp_inequalities(cfg_s, DT)
-                fin = np.isfinite(ref.h)
-                same_pattern &= bool(np.array_equal(fin, np.isfinite(got.h)))
-                max_dG = max(max_dG, float(np.abs(got.G - ref.G).max(initial=0.0)))
-                max_dh = max(max_dh, float(np.abs(got.h[fin] - ref.h[fin]).max(initial=0.0)))
-            t0 = pc()
-            res = ctrl.step(dt=DT)
-            bq.append(pc() - t0)
-            k_q += 1
-            if not res.status.moves:
-                raise RuntimeError(f"qpik tick failed: {res.status} {res.message}")
-            if i % 10 == 0:
-                max_dv = max(max_dv, float(np.abs(res.velocity - v_ref).max()))
-        for _ in range(block):
-            sc_m.move(k_m * DT)
-            t0 = pc()
-            v = mink.solve_ik(cfg_m, sc_m.tasks, DT, "daqp", limits=sc_m.limits)
-            cfg_m.integrate_inplace(v, DT)
-            bm.append(pc() - t0)
-            k_m += 1
-            con = sc_m.limits[2].compute_qp_inequalities(cfg_m, DT)
-            active += int(np.isfinite(con.h).sum())
-        if b == 0:
-            continue
-        ratios.append(statistics.median(bq) / statistics.median(bm))
-        tq += bq
-        tm += bm
+    acc: dict[str, Any] = {"dv": 0.0, "dG": 0.0, "dh": 0.0, "same": True, "active": 0}
+    k = {"qpik": 0, "mink": 0}
+
+    def prepare_q(i: int) -> Any:
+        """Untimed: the target, and every 10th tick the accuracy checks on qpik's state."""
+        sc_q.move(k["qpik"] * DT)
+        if k["qpik"] % 10:
+            return None
+        cfg_s.update(np.array(ctrl.q))
+        v_ref = mink.solve_ik(cfg_s, sc_q.tasks, DT, "daqp", limits=sc_q.limits, **tight)
+        ref = sc_q.limits[2].compute_qp_inequalities(cfg_s, DT)
+        got = ours.compute_qp_inequalities(cfg_s, DT)
+        fin = np.isfinite(ref.h)
+        acc["same"] &= bool(np.array_equal(fin, np.isfinite(got.h)))
+        acc["dG"] = max(acc["dG"], float(np.abs(got.G - ref.G).max(initial=0.0)))
+        acc["dh"] = max(acc["dh"], float(np.abs(got.h[fin] - ref.h[fin]).max(initial=0.0)))
+        return v_ref
+
+    def step_q(_: Any) -> Any:
+        return ctrl.step(dt=DT)
+
+    def after_q(i: int, v_ref: Any, res: Any) -> None:
+        if not res.status.moves:
+            raise RuntimeError(f"qpik tick failed: {res.status} {res.message}")
+        if v_ref is not None:
+            acc["dv"] = max(acc["dv"], float(np.abs(res.velocity - v_ref).max()))
+        k["qpik"] += 1
+
+    state: dict[str, Any] = {}
+
+    def prepare_m(i: int) -> None:
+        sc_m.move(k["mink"] * DT)
+
+    def solve_m(_: Any) -> None:
+        state["v"] = mink.solve_ik(cfg_m, sc_m.tasks, DT, "daqp", limits=sc_m.limits)
+
+    def integrate_m(_: Any) -> None:
+        cfg_m.integrate_inplace(state["v"], DT)
+
+    def after_m(i: int, x: Any, out: Any) -> None:
+        con = sc_m.limits[2].compute_qp_inequalities(cfg_m, DT)
+        acc["active"] += int(np.isfinite(con.h).sum())
+        k["mink"] += 1
+
+    stages = ("solve", "integrate", "kinematics")
+    comp = Comparison(
+        [
+            Side("qpik", [(stages, step_q)], prepare_q, after_q),
+            Side(
+                "mink",
+                [(("solve",), solve_m), (("integrate", "kinematics"), integrate_m)],
+                prepare_m,
+                after_m,
+            ),
+        ]
+    ).run(range(blocks * block), block=block, warmup=range(block))
+    pair = comp.pair("qpik", "mink")
     return {
         "name": name,
         "solver": ctrl.solver,
-        "max_dG": max_dG,
-        "max_dh": max_dh,
-        "same_pattern": same_pattern,
+        "max_dG": acc["dG"],
+        "max_dh": acc["dh"],
+        "same_pattern": acc["same"],
         "nv": sc_q.model.nv,
         "pairs": len(sc_q.limits[2].geom_id_pairs),
-        "active": active / max(1, k_m),
-        "qpik": statistics.median(tq),
-        "mink": statistics.median(tm),
-        "ratio": statistics.median(ratios),
-        "ratio_min": min(ratios),
-        "ratio_max": max(ratios),
-        "max_dv": max_dv,
+        "active": acc["active"] / max(1, k["mink"]),
+        "qpik": comp.median("qpik"),
+        "mink": comp.median("mink"),
+        "ratio": pair.median_of_block_ratios,
+        "ratio_min": pair.block_ratio_range[0],
+        "ratio_max": pair.block_ratio_range[1],
+        "max_dv": acc["dv"],
+        "comparison": comp,
     }
 
 
@@ -273,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
         write_section(
             "oneshot",
             "## One-shot calls: qpik.solve_ik vs mink.solve_ik\n\n"
-            f"Command: {cmd} ({blocks} paired blocks of {block} ticks, dt = 5 ms)\n\n"
+            f"Command: {cmd} ({blocks} paired blocks of {block} ticks per side, order rotated "
+            "per block, after a warm-up block, dt = 5 ms; `benchmarks/_harness.py`)\n\n"
             + machine
             + "Goal: call qpik/mink <= 0.35 on the Panda and the humanoid.\n\n"
             + t1

@@ -166,6 +166,16 @@ def test_tick_sides_run_the_same_stages() -> None:
     assert set(row["comparison"].ran) == {"qpik", "mink"}
 
 
+def test_oneshot_sides_run_the_same_stages() -> None:
+    bench = _load("bench_oneshot")
+    row = bench.run_oneshot(bench.shipped_humanoid, blocks=1, block=3)
+    call, tick = row["comparisons"]
+    _same_stages(call, ("solve",))
+    _same_stages(tick, ("solve", "integrate", "kinematics"))
+    coll = bench.run_collision("two-arms", blocks=1, block=3)
+    _same_stages(coll["comparison"], ("solve", "integrate", "kinematics"))
+
+
 def test_acceleration_sides_run_the_same_stages() -> None:
     bench = _load("bench_acceleration")
     for rec in bench.tick_times(4, 1, block=2).values():

@@ -161,7 +161,7 @@ def run_collision(name: str, *, blocks: int, block: int) -> dict:
         sc_q.model, tasks=sc_q.tasks, limits=sc_q.limits, q0=sc_q.q0, singularity_damping=None
     )
     cfg_s = mink.Configuration(sc_q.model, sc_q.q0)  # qpik's state, for the accuracy checks
-    ours = qpik.ik.collision.CollisionRows(sc_q.limits[2], sc_q.model)
+    ours = qpik.ik.qp.collision_rows.CollisionRows(sc_q.limits[2], sc_q.model)
     tight = {"primal_tol": 1e-12, "dual_tol": 1e-12}
     acc: dict[str, Any] = {"dv": 0.0, "dG": 0.0, "dh": 0.0, "same": True, "active": 0}
     k = {"qpik": 0, "mink": 0}

@@ -52,22 +52,6 @@ except ImportError as err:
     _IMPORT_ERROR = err
 
 
-class Outcome(enum.IntEnum):
-    """How a native tick (``Tick.step``) or the native levels call (``Levels.run``) ended:
-    the codes the C++ returns."""
-
-    COMMITTED = 0
-    """Solved, checked, and (the one-call tick) integrated: q and its kinematics are new."""
-    NOT_FINITE = 1
-    """The assembled QP was not finite or a joint was outside its range (q untouched)."""
-    NOT_SOLVED = 2
-    """The QP solver found no solution (q untouched)."""
-    CHECK_FAILED = 3
-    """The solution failed the check of bounds, rows or equalities (q untouched)."""
-    NONFINITE_STEP = 4
-    """The integration gave a non-finite configuration; q was restored."""
-
-
 def native_error() -> NativeExtensionError | None:
     """Why the extension cannot be used (one error naming how to build it), or None."""
     err = _IMPORT_ERROR
@@ -96,7 +80,25 @@ def _missing(name: str) -> Any:
     return kernel
 
 
+class _Outcome(enum.IntEnum):
+    """The native step outcomes, for a process without the extension (it never ticks)."""
+
+    COMMITTED = 0
+    NOT_FINITE = 1
+    NOT_SOLVED = 2
+    CHECK_FAILED = 3
+    NONFINITE_STEP = 4
+
+
+Outcome: Any
+"""How a native tick (``Tick.step``) or the native levels call (``Levels.run``) ended:
+``qpik._native.Outcome``, the enum the C++ returns (``COMMITTED``: solved, checked and, on
+the one-call tick, integrated; ``NOT_FINITE``, ``NOT_SOLVED``, ``CHECK_FAILED``: q
+untouched, the general path takes over; ``NONFINITE_STEP``: the integration was not
+finite and q was restored)."""
+
 if _IMPORT_ERROR is None:
+    Outcome = _native.Outcome
     assemble = _native.assemble
     Tick = _native.Tick
     CollisionKernel = _native.CollisionKernel
@@ -111,6 +113,7 @@ if _IMPORT_ERROR is None:
     _bound_deviation = _native.bound_deviation
     _row_excess = _native.row_excess
 else:
+    Outcome = _Outcome
     assemble = _missing("assemble")
     Tick = _missing("Tick")
     CollisionKernel = _missing("CollisionKernel")

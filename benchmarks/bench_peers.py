@@ -36,8 +36,9 @@ What was timed before, and why those figures were wrong: until this version the 
 target with ``transform_target_to_world.as_matrix()`` in Python (and, for pink, built a
 ``pin.SE3``) inside the timer, while qpik's and mink's targets were moved by ``prepare()``
 outside it. placo and pink were charged for mink's Python arithmetic (on the Panda about
-20 µs of placo's 28 µs), so qpik/placo read 0.996 (Panda) and 0.893 (humanoid) where
-the same work costs qpik about 2x (Panda) and 1.1-1.3x (humanoid) placo's.
+22 µs of placo's 28 µs), so qpik/placo read 0.996 (Panda) and 0.893 (humanoid) where,
+timed alike, the same work cost qpik 2.1x (Panda) and 1.3x (humanoid) placo's when this
+harness was written (``benchmarks/RESULTS.md`` has the current figures).
 
 The peers load a URDF written from the compiled ``mujoco.MjModel`` by
 ``benchmarks/_urdf.py``; before timing, its kinematics is checked against MuJoCo through

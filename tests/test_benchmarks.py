@@ -313,3 +313,16 @@ def test_bench_viewer_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any)
     args = ["--specs", "panda_circle", "--seconds", "0.5", "--clients", "1"]
     _main("bench_viewer", args, monkeypatch)
     assert "panda_circle" in capsys.readouterr().out
+
+
+def test_bench_walk_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
+    _needs("placo")
+    assert _main("bench_walk", ["--quick"], monkeypatch) in (0, None)
+    assert "placo" in capsys.readouterr().out
+
+
+def test_bench_retarget_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
+    assert _main("bench_retarget", ["--quick"], monkeypatch) in (0, None)
+    out = capsys.readouterr().out
+    assert "qpik" in out
+    assert "mink" in out

@@ -1564,10 +1564,8 @@ def _f43(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
 
 
 def _spec_loader() -> Any:
-    loads = getattr(qpik, "loads_spec", None)
-    if loads is None:
-        pytest.skip("the spec loader (qpik.loads_spec, src/qpik/_spec.py) is not on this branch")
-    return loads
+    # Part of the public API: a rename must fail these cases, not skip them.
+    return qpik.loads_spec
 
 
 _SPEC = """

@@ -55,12 +55,15 @@ class _Count(logging.Handler):
 
 
 def _rss() -> int:
-    """Resident set size [bytes] (Linux; 0 elsewhere)."""
+    """Resident set size [bytes], from /proc (Linux). Without it the soak cannot measure
+    memory: it says so (a skip with the reason) rather than reading 0 and passing."""
     try:
         with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, IndexError):
-        return 0
+            rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError) as err:
+        pytest.skip(f"no resident-set size on this system ({err}): the soak needs /proc")
+    assert rss > 0, "resident set size read as 0"
+    return rss
 
 
 @dataclass

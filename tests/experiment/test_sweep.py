@@ -168,15 +168,23 @@ def test_pool_sweep_writes_a_row_per_run_and_plots(pool_sweep: Path) -> None:
         assert spec.solver == r["solver.name"]
         assert spec.duration == DURATION
         assert spec.tasks[0].position_cost == float(r["tasks.ee.position_cost"])
-    assert len({r["pid"] for r in rows}) == 2, "two workers"
+    # Which worker took which run depends on timing: at most the two of the pool.
+    assert 1 <= len({r["pid"] for r in rows}) <= 2, "a pool of two workers"
     assert _png(pool_sweep / "plots" / "tasks.ee.position_cost.png")
     assert _png(pool_sweep / "plots" / "solver.name.png")
-    if importlib.util.find_spec("pyarrow") is not None:
-        import pyarrow.parquet as pq
 
-        table = pq.read_table(pool_sweep / "sweep.parquet")
-        assert table.num_rows == N_POINTS
-        assert "max_error[ee.position]" in table.column_names
+
+def test_the_sweep_table_is_also_parquet(pool_sweep: Path) -> None:
+    """``sweep.parquet`` beside ``sweep.csv`` (pyarrow: the ``parquet`` extra, installed by
+    .ci/run): the same rows and columns."""
+    pq = pytest.importorskip(
+        "pyarrow.parquet", reason="sweep.parquet needs pyarrow: pip install 'qpik[parquet]'"
+    )
+    table = pq.read_table(pool_sweep / "sweep.parquet")
+    rows = _csv(pool_sweep / CSV_FILE)
+    assert table.num_rows == N_POINTS == len(rows)
+    assert "max_error[ee.position]" in table.column_names
+    assert set(rows[0]) <= set(table.column_names)
 
 
 def test_the_same_command_resumes_without_rerunning(

@@ -67,7 +67,9 @@ def test_backends_match_daqp_on_shipped_robots(name: str) -> None:
     from scenarios import all_scenarios
 
     sc = all_scenarios()[name]()
-    ref = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    # The reference is daqp itself (the default solver is native, which is among OTHERS).
+    ref = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, solver="daqp")
+    assert ref.solver == "daqp"
     ctrls = {
         b: qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0, solver=b)
         for b in OTHERS

@@ -106,7 +106,7 @@ def test_kinematics_checks_its_arguments() -> None:
     with pytest.raises(ValueError, match="is not mjOBJ_BODY"):
         native.kinematics(model, data, np.array([3], dtype=np.int64), ids, jac)
     with pytest.raises(TypeError):  # float32 output is not converted silently
-        native.kinematics(model, data, kinds, ids, jac.astype(np.float32))
+        native.kinematics(model, data, kinds, ids, np.zeros(jac.shape, dtype=np.float32))
 
 
 # --------------------------------------------------------------------------------------

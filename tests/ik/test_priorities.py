@@ -64,22 +64,26 @@ def test_textbook_two_levels_planar_3link() -> None:
     assert [len(e) for e in res.level_errors] == [1, 1]
 
 
-def _reference(ctl: qpik.Controller) -> np.ndarray:
-    """The lexicographic solution in numpy with no inequality: each level's regularized
-    objective minimized in the null space of every higher level's rows."""
-    qp = ctl._binding.qp
-    mu = qp.regularization
-    nv = qp.nv
+def _reference(cfg: mink.Configuration, levels: list[list[Any]], mu: float) -> np.ndarray:
+    """The lexicographic solution in numpy with no inequality, from mink alone: each
+    level's objective (``mink.build_ik`` on that level's tasks, in velocity units, plus
+    the controller's damping ``mu`` on the diagonal) minimized in the null space of every
+    higher level's task Jacobians (their rows of non-zero cost)."""
+    nv = cfg.model.nv
     v = np.zeros(nv)
     N = np.eye(nv)
     rows: list[np.ndarray] = []
-    for k in range(qp.n_levels):
-        H, c = qp.level_objective(k)
-        H = H + mu * np.eye(nv)
+    for tasks in levels:
+        prob = mink.build_ik(cfg, tasks, DT, damping=0.0, limits=[])
+        H = np.asarray(prob.P) + mu * np.eye(nv)
+        c = np.asarray(prob.q) / DT
         if N.shape[1]:
             z = -np.linalg.solve(N.T @ H @ N, N.T @ (H @ v + c))
             v = v + N @ z
-        rows.append(qp.level_rows(k)[0])
+        for task in tasks:
+            J = task.compute_jacobian(cfg)
+            cost = np.broadcast_to(np.asarray(task.cost, dtype=float), (J.shape[0],))
+            rows.append(J[cost != 0.0])
         Q = _row_basis(np.vstack(rows))
         N = np.linalg.svd(Q, full_matrices=True)[2][Q.shape[0] :].T if Q.shape[0] else np.eye(nv)
     return v
@@ -100,9 +104,10 @@ def test_three_levels_match_the_null_space_reference(name: str, seed: int) -> No
     pos.set_target(T)
     ori.set_target(T)
     post.set_target(q0 + 0.01 * rng.standard_normal(robot.model.nq))
+    ref = _reference(mink.Configuration(robot.model, np.array(ctl.q)), [[pos], [ori], [post]], 1e-9)
     res = ctl.step(dt=DT)
     assert res.status is qpik.Status.OK
-    np.testing.assert_allclose(res.velocity, _reference(ctl), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(res.velocity, ref, rtol=0, atol=1e-8)
 
 
 def _panda_reach(**kw: Any) -> tuple[qpik.Controller, list[Any], np.ndarray]:

@@ -123,13 +123,16 @@ def test_random_tick_is_finite_and_within_limits(name: str, p: dict[str, Any]) -
 @SETTINGS
 @given(p=problems())
 def test_random_tick_other_backends(backend: str, p: dict[str, Any]) -> None:
-    """The safety properties only: proxqp can stop at its iteration limit on a far target
-    from a joint-range corner (the tick then holds with SOLVER_ERROR)."""
+    """The safety properties, and every feasible tick solved, as with daqp; the one
+    documented exception: proxqp can stop at its iteration limit on a far target from a
+    joint-range corner (the tick then holds with SOLVER_ERROR, docs/backends.md)."""
     _robot, ctrl, lo, hi, vmax = _apply("panda", backend, p)
     q_before = ctrl.q.copy()
     res = ctrl.step(dt=p["dt"])
     _check(ctrl, res, q_before, lo, hi, vmax)
-    if not res.status.moves:
+    if backend != "proxqp":
+        assert res.status in (Status.OK, Status.STUCK), (res.status, res.message)
+    elif not res.status.moves:
         assert res.status is Status.SOLVER_ERROR, (res.status, res.message)
         assert "no backend ran" not in res.message
 

@@ -23,14 +23,54 @@ from qpik.kinematics import (
 )
 
 
+def textbook_matrix(
+    convention: Convention, a: float, alpha: float, d: float, theta: float
+) -> np.ndarray:
+    """The DH matrix written out entry by entry, as the textbooks print it (independent of
+    qpik's code): standard (Spong, Siciliano: Rot_z Trans_z Trans_x Rot_x) or modified
+    (Craig: Rot_x Trans_x Rot_z Trans_z)."""
+    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+    if convention is Convention.STANDARD:
+        return np.array(
+            [
+                [ct, -st * ca, st * sa, a * ct],
+                [st, ct * ca, -ct * sa, a * st],
+                [0.0, sa, ca, d],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
+    return np.array(
+        [
+            [ct, -st, 0.0, a],
+            [st * ca, ct * ca, -sa, -sa * d],
+            [st * sa, ct * sa, ca, ca * d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
 def literal_fk(table: DHTable, q: np.ndarray) -> list[np.ndarray]:
     """World poses of frames 0..n from the textbook product, one 4x4 at a time."""
     T = table.T_world_base.copy()
     out = [T]
-    for i in range(table.n):
-        T = T @ table.link_transform(i, q[i])
+    for i, link in enumerate(table.links):
+        theta = link.theta + (q[i] if link.revolute else 0.0)
+        d = link.d + (0.0 if link.revolute else q[i])
+        T = T @ textbook_matrix(table.convention, link.a, link.alpha, d, theta)
         out.append(T)
     return out
+
+
+@pytest.mark.parametrize("name", sorted(TABLES))
+def test_link_transform_is_the_textbook_matrix(name: str) -> None:
+    table = TABLES[name]()
+    rng = np.random.default_rng(4)
+    for i, link in enumerate(table.links):
+        for q_i in rng.uniform(-3.0, 3.0, 5):
+            theta = link.theta + (q_i if link.revolute else 0.0)
+            d = link.d + (0.0 if link.revolute else q_i)
+            ref = textbook_matrix(table.convention, link.a, link.alpha, d, theta)
+            np.testing.assert_allclose(table.link_transform(i, q_i), ref, rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("name", sorted(TABLES))

@@ -23,6 +23,7 @@ from hypothesis import settings
 import qpik
 from paths import REPO
 from qpik.ik.backends.base import Backend, BackendOutcome, BackendResult, QPData
+from qpik.ik.backends.registry import backend_names
 
 # The property tests of the default run draw the same examples on every machine, so a
 # red CI names a change, not a lucky draw; `QPIK_HYPOTHESIS=explore pytest ...` draws new
@@ -183,6 +184,17 @@ class FaultyBackend(Backend):
             raise ValueError(f"unknown FaultyBackend mode {mode!r}")
         outcome = BackendOutcome.SOLVED if found else BackendOutcome.FAILED
         return BackendResult(x, found, f"injected {mode}", 1, 1e-6, outcome)
+
+
+@pytest.fixture(autouse=True)
+def _registry_restored() -> Iterator[None]:
+    """Remove the backends a test added to qpik's global registry (``qpsolvers:NAME``
+    entries are registered on first use), so no test sees another's: the registered names
+    appear in error messages and listings, which would depend on the order of the tests."""
+    before = set(backend_names())
+    yield
+    for name in set(backend_names()) - before:
+        qpik.unregister_backend(name)
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -180,23 +181,27 @@ def test_pool_sweep_writes_a_row_per_run_and_plots(pool_sweep: Path) -> None:
 
 
 def test_the_same_command_resumes_without_rerunning(
-    pool_sweep: Path, capsys: pytest.CaptureFixture[str]
+    pool_sweep: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rows = _csv(pool_sweep / CSV_FILE)
+    # On a copy: the module's pool sweep stays as it was for the other tests, in any order.
+    sweep_dir = tmp_path / "sweep"
+    shutil.copytree(pool_sweep, sweep_dir)
+    rows = _csv(sweep_dir / CSV_FILE)
+    runs = {r["run_id"]: sweep_dir / "runs" / r["run_id"] for r in rows}
     # A sweep killed before its last run wrote its row.
-    lost = Path(rows[-1]["out"]) / ROW_FILE
+    lost = runs[rows[-1]["run_id"]] / ROW_FILE
     lost.unlink()
-    stamps = {r["run_id"]: (Path(r["out"]) / "metrics.json").stat().st_mtime_ns for r in rows}
+    stamps = {i: (run / "metrics.json").stat().st_mtime_ns for i, run in runs.items()}
     args = ["sweep", SPEC, *(a for g in GRID for a in ("--grid", g))]
-    args += ["--duration", str(DURATION), "--workers", "0", "--out", str(pool_sweep)]
+    args += ["--duration", str(DURATION), "--workers", "0", "--out", str(sweep_dir)]
     assert cli.main(args) == 0
     err = capsys.readouterr().err
     n = N_POINTS
     assert f"{n}/{n} runs ({n - 1} from an earlier sweep): {n} passed" in err
-    again = {r["run_id"]: r for r in _csv(pool_sweep / CSV_FILE)}
+    again = {r["run_id"]: r for r in _csv(sweep_dir / CSV_FILE)}
     assert set(again) == set(stamps)
     for r in rows:
-        mtime = (Path(r["out"]) / "metrics.json").stat().st_mtime_ns
+        mtime = (runs[r["run_id"]] / "metrics.json").stat().st_mtime_ns
         assert (mtime == stamps[r["run_id"]]) == (r["run_id"] != rows[-1]["run_id"])
     assert lost.is_file()
     # Run again without --no-run-plots: a normal run directory, with qpik run's plots.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import sys
 import time
 from collections.abc import Mapping
 from types import MappingProxyType
@@ -190,6 +191,10 @@ class OsqpBackend(Backend):
         if warm_start is not None:
             solver.warm_start(x=warm_start)
         t1 = time.perf_counter()
+        quiet = not self._settings.get("verbose")
+        saved = sys.stdout
+        if quiet:
+            sys.stdout = _DropPolishNotice(saved)
         try:
             # osqp >= 1.0 warns that raise_error will default to True; ask for statuses.
             res = solver.solve(raise_error=False)
@@ -208,6 +213,9 @@ class OsqpBackend(Backend):
                 setup=setup,
                 warm_started=False,
             )
+        finally:
+            if quiet:
+                sys.stdout = saved
         t2 = time.perf_counter()
         info = res.info
         status = str(info.status)
@@ -246,8 +254,28 @@ class OsqpBackend(Backend):
         )
 
 
-# --------------------------------------------------------------------------------------
-# ProxQP (proxsuite, dense)
+_POLISH_NOTICE = "Polishing not needed - no active set detected at optimal point"
+"""Printed by osqp >= 1.0 at every solve whose optimum has no active constraint, even with
+``verbose=False`` (an unguarded ``c_print`` in osqp's ``polish.c``: osqp/osqp#785)."""
+
+
+class _DropPolishNotice:
+    """A stand-in for ``sys.stdout`` during a quiet solve: drops osqp's unguarded polish
+    notice (written through ``PySys_WriteStdout``) and forwards everything else, so
+    output of other threads written meanwhile is kept."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        if text.startswith(_POLISH_NOTICE):
+            text = text[len(_POLISH_NOTICE) :].lstrip("\n")
+            if not text:
+                return len(_POLISH_NOTICE) + 1
+        return int(self._stream.write(text))
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
 
 
 @functools.cache

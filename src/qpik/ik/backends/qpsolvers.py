@@ -10,6 +10,7 @@ ones fail at construction on a 1-variable test problem.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -18,6 +19,7 @@ import numpy as np
 
 from ..._errors import BackendConfigError
 from .base import Backend, BackendOutcome, BackendResult, FloatArray, QPData, _label, _result, _Rule
+from .osqp import _DropPolishNotice
 
 PREFIX = "qpsolvers:"
 """Backend names of this adapter are ``PREFIX + <qpsolvers solver name>``."""
@@ -65,12 +67,30 @@ class QpsolversBackend(Backend):
         import qpsolvers
 
         guess = warm_start if warm_start is not None else (self._x if self.warm_start else None)
-        problem = qpsolvers.Problem(qp.H, qp.c, qp.G, qp.h, qp.A, qp.b, qp.lb, qp.ub)
+        H, G, A = qp.H, qp.G, qp.A
+        if self.solver not in qpsolvers.dense_solvers:
+            # A sparse-only solver (osqp, scs, clarabel, ...) gets sparse matrices: qpsolvers
+            # would convert them itself, with a SparseConversionWarning at every solve.
+            import scipy.sparse as sp
+
+            H = sp.csc_matrix(H)
+            G = None if G is None else sp.csc_matrix(G)
+            A = None if A is None else sp.csc_matrix(A)
+        problem = qpsolvers.Problem(H, qp.c, G, qp.h, A, qp.b, qp.lb, qp.ub)
         settings: dict[str, Any] = dict(self._settings)
+        saved = sys.stdout
+        if self.solver == "osqp":
+            # osqp >= 1.0 warns at every solve unless raise_error is given (statuses are read
+            # from the solution here), and prints its polish notice even when not verbose.
+            settings.setdefault("raise_error", False)
+            sys.stdout = _DropPolishNotice(saved)
         t1 = time.perf_counter()
-        solution = qpsolvers.solve_problem(
-            problem, solver=self.solver, initvals=guess, verbose=False, **settings
-        )
+        try:
+            solution = qpsolvers.solve_problem(
+                problem, solver=self.solver, initvals=guess, verbose=False, **settings
+            )
+        finally:
+            sys.stdout = saved
         t2 = time.perf_counter()
         found = bool(solution.found) and solution.x is not None
         x = None if solution.x is None else np.asarray(solution.x, dtype=np.float64)

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from ._errors import InvalidInput, QpikError, shorten
 
@@ -42,40 +42,31 @@ def command(name: str, help: str, *, configure: _Configure | None = None) -> Cal
     return deco
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    """Left-aligned plain-text table (stable for pipes and tests, unlike a rich table)."""
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+def _configure_models(p: argparse.ArgumentParser) -> None:
+    p.description = (
+        "Without NAME: the shipped robots, one line each (sizes, end effectors, feet, "
+        "keyframes) and their descriptions. With NAME (a shipped model or an MJCF path): "
+        "that robot's frames (sites, bodies, their roles), its joints with position and "
+        "velocity limits, and its keyframes (* the default one)."
+    )
+    p.add_argument(
+        "name", metavar="NAME", nargs="?", default=None, help="a shipped model or an MJCF path"
+    )
 
-    def line(cells: list[str]) -> str:
-        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
 
-    rule = "  ".join("-" * w for w in widths)
-    return "\n".join([line(header), rule, *(line(r) for r in rows)])
-
-
-@command("models", "List the shipped robot models (dimensions, frames, feet, keyframes).")
+@command(
+    "models",
+    "List the shipped robots, or one robot's frames, joints and keyframes.",
+    configure=_configure_models,
+)
 def _cmd_models(args: argparse.Namespace) -> int:
+    from .model._describe import describe_robot, models_table
     from .model.robot import load_robot, shipped_models
 
-    rows = []
-    for name in shipped_models():
-        robot = load_robot(name)
-        keys = [f"{k}*" if k == robot.default_keyframe else k for k in robot.keyframes]
-        rows.append(
-            [
-                name,
-                str(robot.nq),
-                str(robot.nv),
-                str(robot.nu),
-                ", ".join(robot.end_effectors) or "-",
-                ", ".join(robot.feet) or "-",
-                ", ".join(keys) or "-",
-                robot.metadata.description,
-            ]
-        )
-    header = ["model", "nq", "nv", "nu", "end effectors", "feet", "keyframes", "description"]
-    print(_table(header, rows))
-    print("\n* default keyframe. Load one with qpik.load_robot(name); frames are MuJoCo sites.")
+    if args.name is not None:
+        print(describe_robot(load_robot(args.name)))
+    else:
+        print(models_table([load_robot(name) for name in shipped_models()]))
     return 0
 
 
@@ -123,7 +114,13 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
         help="run length in seconds overriding the spec's",
     )
     p.add_argument(
-        "--video", action="store_true", help="also render video.mp4 offscreen (needs imageio)"
+        "--video",
+        action="store_true",
+        help="also render video.mp4 offscreen (needs pip install 'qpik[video]'; refused "
+        "before the run when it cannot be made)",
+    )
+    p.add_argument(
+        "--no-plots", action="store_true", help="no PNG plots (metrics and time series only)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
 
@@ -142,6 +139,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         duration=args.duration,
         video=args.video,
         progress=not args.quiet,
+        plots=not args.no_plots,
     )
     if result.passed:
         return 0
@@ -372,8 +370,10 @@ def _configure_ik(p: argparse.ArgumentParser) -> None:
     p.description = (
         "Solve inverse kinematics for one pose to convergence (qpik.solve_pose): joint "
         "limits are hard bounds, random restarts when a search stalls. Prints the result "
-        "and q; exits with 1 when the pose is not reached within the tolerances (the best "
-        "configuration found is printed all the same), 2 for usage errors."
+        "and each joint's q; exits with 1 when the pose is not reached within the "
+        "tolerances (the best configuration found is printed all the same) or the target "
+        "is out of reach (farther from the arm's base than the sum of its link offsets: "
+        "no search), 2 for usage errors."
     )
     p.add_argument("model", metavar="MODEL", help="a shipped model name or an MJCF path")
     p.add_argument(
@@ -425,6 +425,10 @@ def _cmd_ik(args: argparse.Namespace) -> int:
 
     values = _parse_pose(args.pose)
     model = load_model(args.model)
+    reason = _out_of_reach(model, args.frame, np.array(values[:3]))
+    if reason is not None:
+        print(shorten(f"qpik ik: {reason}"), file=sys.stderr)
+        return 1
     if len(values) == 3:
         target: object = np.array(values)
     else:
@@ -445,8 +449,53 @@ def _cmd_ik(args: argparse.Namespace) -> int:
         f"time: {result.time * 1e3:.2f} ms\n"
         f"message: {result.message}"
     )
-    print("q: " + " ".join(f"{x:.6f}" for x in result.q))
+    print(_joint_values(model, result.q))
     return 0 if result.success else 1
+
+
+_UNITS = {"hinge": "rad", "slide": "m", "ball": "(quaternion w, x, y, z)"}
+
+
+def _joint_values(model: Any, q: Any) -> str:
+    """``q`` one joint per line: its name, its qpos entries and their unit."""
+    import mujoco
+    import numpy as np
+
+    q = np.asarray(q)
+    rows = []
+    for j in range(model.njnt):
+        jtype = mujoco.mjtJoint(int(model.jnt_type[j])).name[len("mjJNT_") :].lower()
+        adr = int(model.jnt_qposadr[j])
+        size = {"free": 7, "ball": 4}.get(jtype, 1)
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"(joint {j})"
+        unit = _UNITS.get(jtype, "(x, y, z [m], quaternion w, x, y, z)")
+        values = " ".join(f"{x:.6f}" for x in q[adr : adr + size])
+        rows.append((name, values, unit))
+    width = max((len(r[0]) for r in rows), default=0)
+    return "q:\n" + "\n".join(f"  {n:<{width}}  {v} {u}" for n, v, u in rows)
+
+
+def _out_of_reach(model: Any, frame: str, position: Any) -> str | None:
+    """Why ``position`` (3,) [m] is out of reach of ``frame``, or None if it may not be."""
+    import numpy as np
+
+    from .kinematics._reach import reach_bound
+    from .model.frames import kinds_named
+
+    kinds = kinds_named(model, frame)
+    if not kinds:
+        return None  # solve_pose names the frames
+    bound = reach_bound(model, frame, kind=kinds[0])
+    # 1e-6 m: the target tolerance, so a pose on the rim is still tried.
+    if bound is None or not bound.out_of_reach(position, tolerance=1e-6):
+        return None
+    distance = float(np.linalg.norm(np.asarray(position) - bound.base))
+    base = ", ".join(f"{x:.4g}" for x in bound.base)
+    return (
+        f"the target is out of reach: it is {distance:.4g} m from the base of {frame}'s "
+        f"chain ({bound.joint} at {base}), and {frame} reaches at most {bound.radius:.4g} m "
+        "from there (the sum of the link offsets along the chain); no search was made"
+    )
 
 
 # ----------------------------------------------------------------------------------------
@@ -518,8 +567,10 @@ def _configure_workspace(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--kind", choices=FRAME_KINDS, default=FrameKind.SITE.value, help="frame kind (MJCF)"
     )
-    p.add_argument("--samples", metavar="N", type=int, default=100_000, help="joint samples")
-    p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed")
+    p.add_argument(
+        "--samples", metavar="N", type=int, default=100_000, help="joint samples (default 100000)"
+    )
+    p.add_argument("--seed", metavar="S", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--full-range",
         action="store_true",
@@ -600,10 +651,12 @@ def _cmd_workspace(args: argparse.Namespace) -> int:
     print(
         f"{samples.source} {samples.frame}: {len(samples.points)} samples in "
         f"{samples.seconds:.2f} s\n"
-        f"{what} {est.measure:.6g} {est.unit} (voxel {est.voxel_size:.4g} m; "
-        f"{est.voxels} voxels, raw {est.measure_raw:.6g} {est.unit})\n"
-        f"dexterous {what} {est.dexterous_measure:.6g} {est.unit} "
-        f"(coverage >= {est.dexterity_threshold:g} of {est.orientation_bins} orientation bins)\n"
+        f"{what} {est.measure:.6g} {est.unit} (2 M(h) - M(2h), voxel h {est.voxel_size:.4g} m)\n"
+        f"  raw {est.measure_raw:.6g} {est.unit} = M(h): {est.voxels} occupied voxels counted "
+        "whole, too much by those the boundary cuts\n"
+        f"dexterous {what} {est.dexterous_measure:.6g} {est.unit}: where a "
+        f"{est.dexterity_voxel_size:.4g} m voxel reaches >= {est.dexterity_threshold:.0%} of "
+        f"{est.orientation_bins} orientation bins\n"
         f"manipulability min {w.min():.4g}, mean {w.mean():.4g}, max {w.max():.4g}\n"
         f"wrote {', '.join(str(f) for f in files.values())}"
     )

@@ -141,7 +141,14 @@ class Experiment:
         model = self.robot.model
         self.model = model
         self.spec = spec = check_against_model(spec, model)
-        q0 = np.array(model.key(spec.keyframe).qpos if spec.keyframe else model.qpos0, dtype=float)
+        # No keyframe in the spec: the robot's default keyframe (``qpik models`` marks it
+        # with *), else the model's qpos0.
+        if spec.keyframe is not None:
+            q0 = np.array(model.key(spec.keyframe).qpos, dtype=float)
+        elif self.robot.default_keyframe is not None:
+            q0 = self.robot.keyframe()
+        else:
+            q0 = np.array(model.qpos0, dtype=float)
         self.q0 = q0
         self.scene: mujoco.MjModel | None = None
         if self.mode is Mode.PHYSICS:
@@ -502,7 +509,8 @@ def run(
         solver: QP backend overriding the spec's: a name of
             :func:`qpik.ik.backends.registry.backend_names` (built-in or registered).
         duration: Run length [s] overriding the spec's.
-        video: Also render an MP4 offscreen.
+        video: Also render an MP4 offscreen (refused with :class:`InvalidInput` before
+            the first tick when it cannot be made: imageio missing, no offscreen OpenGL).
         progress: Show a progress bar and the summary table (rich, on stderr).
         plots: Write the PNG plots (a sweep of many runs may leave them out: they are
             most of a short run's time).
@@ -512,9 +520,15 @@ def run(
 
     Raises:
         SpecError: The spec is malformed or cannot be built.
+        InvalidInput: The run directory cannot be made, or a video is asked for and
+            cannot be made.
     """
     from rich.console import Console
 
+    if video:
+        from .media import check_video
+
+        check_video()  # refused before anything is built or written
     if not isinstance(spec, Spec):
         spec = load_spec(spec)
     if duration is not None:
@@ -543,7 +557,7 @@ def run(
             f"[yellow]{spec.name}: control rate {spec.rate:g} Hz is not a divisor of the "
             f"physics rate; running at {1.0 / exp.dt:g} Hz[/yellow]"
         )
-    on_tick, finish_video = _capture(exp, out_dir, video=video, console=console)
+    on_tick, finish_video = _capture(exp, out_dir, video=video)
     started = time.perf_counter()
     if progress:
         ts = _run_with_progress_bar(exp, n, on_tick=on_tick, console=console)
@@ -694,7 +708,7 @@ def _write_outputs(
 
 
 def _capture(
-    exp: Experiment, out: Path, *, video: bool, console: Any
+    exp: Experiment, out: Path, *, video: bool
 ) -> tuple[Callable[[TickRecord], None] | None, Callable[[], Path | None]]:
     """Per-tick hooks for the video, and a finisher returning the video."""
     hooks: list[Callable[[TickRecord], None]] = []
@@ -702,10 +716,9 @@ def _capture(
     if video:
         from .media import VideoWriter
 
-        writer = VideoWriter.open(exp, out / "video.mp4", console=console)
-        if writer is not None:
-            hooks.append(writer.on_tick)
-            finishers.append(writer.close)
+        writer = VideoWriter.open(exp, out / "video.mp4")  # raises when it cannot
+        hooks.append(writer.on_tick)
+        finishers.append(writer.close)
 
     def on_tick(rec: TickRecord) -> None:
         for h in hooks:

@@ -2,8 +2,9 @@
 
 Video frames are rendered with :class:`mujoco.Renderer` (EGL or OSMesa when there is no
 display; see :mod:`qpik._gl`) and written with imageio + imageio-ffmpeg (the ``video``
-extra: ``pip install qpik[video]``). When either is missing the run goes on without a
-video and says why.
+extra: ``pip install qpik[video]``). A video that cannot be made (a package missing, no
+offscreen OpenGL, ffmpeg failing) is refused before the first tick: :func:`check_video`
+before anything is built, :meth:`VideoWriter.open` before the loop starts.
 """
 
 from __future__ import annotations
@@ -14,6 +15,29 @@ from typing import Any
 
 import mujoco
 import numpy as np
+
+from .._errors import InvalidInput
+
+VIDEO_HINT = "pip install 'qpik[video]' (or pip install imageio imageio-ffmpeg)"
+"""How to install what a video needs (printed as is: no rich markup)."""
+
+
+def check_video() -> None:
+    """Raise :class:`InvalidInput` with an install hint unless imageio and imageio-ffmpeg
+    import (a video was asked for and could not be written)."""
+    import importlib
+
+    missing = []
+    for module, package in (("imageio.v2", "imageio"), ("imageio_ffmpeg", "imageio-ffmpeg")):
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            missing.append(package)
+    if missing:
+        raise InvalidInput(
+            f"--video needs {' and '.join(missing)}, which {'is' if len(missing) == 1 else 'are'}"
+            f" not installed: {VIDEO_HINT}; nothing was run"
+        )
 
 
 def _camera(model: mujoco.MjModel) -> mujoco.MjvCamera:
@@ -36,16 +60,15 @@ class VideoWriter:
         self.frames = 0
 
     @classmethod
-    def open(cls, exp: Any, path: Path, *, console: Any) -> VideoWriter | None:
-        """Prepare a writer, or print why no video can be made and return None."""
-        try:
-            import imageio.v2 as imageio
-        except ImportError:
-            console.print(
-                "[yellow]video: imageio is not installed; no video written "
-                "(pip install 'qpik[video]' or pip install imageio imageio-ffmpeg)[/yellow]"
-            )
-            return None
+    def open(cls, exp: Any, path: Path) -> VideoWriter:
+        """Prepare a writer (before the first tick).
+
+        Raises:
+            InvalidInput: No video can be made here (the message says why and what to do).
+        """
+        check_video()
+        import imageio.v2 as imageio
+
         v = exp.spec.video
         model, _ = exp.plant.render_data()
         # The offscreen framebuffer bounds the image size.
@@ -55,25 +78,23 @@ class VideoWriter:
             renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as err:  # the GL stack raises many unrelated types
             gl = os.environ.get("MUJOCO_GL", "(unset)")
-            console.print(
-                f"[yellow]video: offscreen rendering is unavailable (MUJOCO_GL={gl}: "
-                f"{type(err).__name__}: {err}); no video written. On a headless machine set "
-                "MUJOCO_GL=egl (or osmesa) before Python starts.[/yellow]"
-            )
-            return None
+            raise InvalidInput(
+                f"--video: offscreen rendering is unavailable (MUJOCO_GL={gl}: "
+                f"{type(err).__name__}: {err}); on a headless machine set MUJOCO_GL=egl (or "
+                "osmesa) before Python starts; nothing was run"
+            ) from None
         rate = 1.0 / exp.dt
         every = max(1, round(rate / v.fps))
         try:
             writer = imageio.get_writer(
                 str(path), fps=rate / every, codec="libx264", macro_block_size=1
             )
-        except Exception as err:  # imageio-ffmpeg missing or ffmpeg failing
+        except Exception as err:  # ffmpeg missing or failing
             renderer.close()
-            console.print(
-                f"[yellow]video: cannot write MP4 ({type(err).__name__}: {err}); "
-                "pip install imageio-ffmpeg[/yellow]"
-            )
-            return None
+            raise InvalidInput(
+                f"--video: cannot write an MP4 ({type(err).__name__}: {err}): {VIDEO_HINT}; "
+                "nothing was run"
+            ) from None
         return cls(exp, path, renderer, writer, every)
 
     def on_tick(self, rec: Any) -> None:

@@ -100,9 +100,19 @@ def _image(
     return img.reshape(int(shape[1]), int(shape[0])), extent
 
 
-def _plots(out: Path, samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict[str, Path]:
-    """Projections of the workspace as images: the mean manipulability of the samples per
-    pixel, and the best orientation coverage of the dexterity voxels per pixel."""
+_VIEWS = {
+    (0, 1): "top view: x-y",
+    (0, 2): "side view: x-z",
+    (1, 2): "front view: y-z",
+}
+"""Titles of the projections of a spatial workspace."""
+
+
+def workspace_figures(samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict[str, Any]:
+    """The figures of ``manipulability.png`` and ``dexterity.png`` (matplotlib ``Figure``):
+    projections of the workspace as images, the mean manipulability of the samples per
+    pixel, and the best orientation coverage of the dexterity voxels along the projection
+    per pixel; every panel shows the samples' bounding box."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -112,31 +122,51 @@ def _plots(out: Path, samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict
     centres = est.dexterity_centres  # spatial: basis I and origin 0, world coordinates
     labels = ("u [m]", "v [m]") if est.planar else ("x [m]", "y [m]", "z [m]")
     views = [(0, 1)] if est.planar else [(0, 1), (0, 2), (1, 2)]
-    files = {}
+    low, high = coords.min(axis=0), coords.max(axis=0)
+    pad = 0.02 * float(np.max(high - low))
     # pixels no finer than the counting voxels (planar) or half of them (projections of a
     # volume gather more samples per pixel), so few pixels inside the workspace are empty
     fine = max(float(np.ptp(coords, axis=0).max()) / 200, est.voxel_size / (1 if est.planar else 2))
+    what = "x-axis angles" if est.planar else "approach directions"
+    coverage = (
+        f"orientation coverage [-]: share of {est.orientation_bins} {what}\n"
+        f"reached in a {est.dexterity_voxel_size:.3g} m voxel"
+        + ("" if est.planar else " (best along the view)")
+    )
+    manip = "mean manipulability w [-]" + ("" if est.planar else "\n(along the view)")
+    figures = {}
     for name, xy, values, reduce, size, clabel in (
-        ("manipulability", coords, est.manipulability, "mean", fine, "mean manipulability w"),
-        ("dexterity", centres, est.dexterity, "max", est.dexterity_voxel_size, "best coverage"),
+        ("manipulability", coords, est.manipulability, "mean", fine, manip),
+        ("dexterity", centres, est.dexterity, "max", est.dexterity_voxel_size, coverage),
     ):
-        fig = Figure(figsize=(6 * len(views), 4.8))
+        fig = Figure(figsize=(5.6 * len(views), 5.0), layout="constrained")
         for k, (i, j) in enumerate(views):
             ax = fig.add_subplot(1, len(views), k + 1)
             img, extent = _image(xy[:, [i, j]], values, size=size, reduce=reduce)
             im = ax.imshow(
                 img, origin="lower", extent=extent, cmap="viridis", interpolation="nearest"
             )
+            # The voxels of a coarse grid reach past the samples: show where samples are.
+            ax.set_xlim(low[i] - pad, high[i] + pad)
+            ax.set_ylim(low[j] - pad, high[j] + pad)
             ax.set_xlabel(labels[i])
             ax.set_ylabel(labels[j])
-            fig.colorbar(im, ax=ax, label=clabel)
+            if not est.planar:
+                ax.set_title(_VIEWS[(i, j)], fontsize=10)
+            fig.colorbar(im, ax=ax, label=clabel, shrink=0.85)
         fig.suptitle(
             f"{samples.source} {samples.frame}: {name} "
             f"({'area' if est.planar else 'volume'} {est.measure:.4g} {est.unit}, "
             f"{len(samples.points)} samples)",
             fontsize=10,
         )
-        fig.tight_layout()
+        figures[name] = fig
+    return figures
+
+
+def _plots(out: Path, samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict[str, Path]:
+    files = {}
+    for name, fig in workspace_figures(samples, est).items():
         path = out / f"{name}.png"
         fig.savefig(path, dpi=90)
         files[name] = path

@@ -34,12 +34,22 @@ def write_plots(
         height_band: ``(low, high)`` [m] of the pelvis height criterion, drawn on
             ``pelvis_height.png``.
     """
+    files: dict[str, Path] = {}
+    for name, fig in run_figures(ts, title=title, height_band=height_band).items():
+        path = out / f"{name}.png"
+        fig.savefig(path, dpi=90)
+        files[name] = path
+    return files
+
+
+def run_figures(ts: TimeSeries, *, title: str = "", height_band: Any = None) -> dict[str, Any]:
+    """The figures of :func:`write_plots` (matplotlib ``Figure`` objects), by plot name."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
-    files: dict[str, Path] = {}
+    files: dict[str, Figure] = {}
     # A plot needs no more than a couple of thousand points per line.
     stride = max(1, len(ts) // 2000)
 
@@ -48,9 +58,7 @@ def write_plots(
             fig.suptitle(f"{title}: {name.replace('_', ' ')}")
         if tight:
             fig.tight_layout()
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=90)
-        files[name] = path
+        files[name] = fig
 
     # Task errors: one panel per kind of error, so metres, radians of a frame and radians
     # of a whole posture do not share an axis.
@@ -104,15 +112,20 @@ def write_plots(
     ax = fig.add_subplot(1, 1, 1)
     tick_us = ts.tick_time * 1e6
     solve_us = ts.solve_time * 1e6
-    if len(ts):
-        hi_edge = max(float(np.percentile(tick_us, 99.5)) * 1.2, 1.0)
-        bins = np.linspace(0.0, hi_edge, 60)
-        ax.hist(np.clip(tick_us, 0, hi_edge), bins=list(bins), alpha=0.7, label="tick")
-        ax.hist(np.clip(solve_us, 0, hi_edge), bins=list(bins), alpha=0.7, label="QP solve")
+    # Log bins on a log axis: a few slow ticks (the first, a setup) would otherwise squash
+    # every other tick into the first bin.
+    positive = np.concatenate([tick_us, solve_us])
+    positive = positive[np.isfinite(positive) & (positive > 0)]
+    if positive.size:
+        bins = np.geomspace(float(positive.min()) * 0.9, float(positive.max()) * 1.1, 60)
+        ax.hist(tick_us[tick_us > 0], bins=list(bins), alpha=0.7, label="tick")
+        ax.hist(solve_us[solve_us > 0], bins=list(bins), alpha=0.7, label="QP solve")
         ax.axvline(float(np.median(tick_us)), color="k", lw=1, ls="--", label="tick median")
         ax.axvline(float(np.percentile(tick_us, 99)), color="r", lw=1, ls=":", label="tick p99")
+        ax.set_xscale("log")
+        _plain_log_ticks(ax.xaxis)
         ax.legend(fontsize=7)
-    ax.set_xlabel("time per tick [µs] (clipped at the 99.5th percentile x 1.2)")
+    ax.set_xlabel("time per tick [µs] (log scale)")
     ax.set_ylabel("ticks [count]")
     save(fig, "tick_time")
 
@@ -120,17 +133,34 @@ def write_plots(
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(ts.t, ts.sigma_min, lw=1.2)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("σ_min of weighted task Jacobian [-]")
+    ax.set_ylabel("σ_min of weighted\ntask Jacobian [-]")
     ax.grid(alpha=0.3)
     finite = ts.sigma_min[np.isfinite(ts.sigma_min)]
     if finite.size and np.all(finite > 0):
         ax.set_yscale("log")
+        _plain_log_ticks(ax.yaxis)
     save(fig, "sigma_min")
 
     b = ts.balance
     if b is not None and len(ts) and np.isfinite(b.base_height).all():
         save(pelvis_height_figure(b, ts.t, height_band), "pelvis_height")
     return files
+
+
+def _plain_log_ticks(axis: Any) -> None:
+    """Labels in plain numbers (``0.02``, ``150``) at 1, 2 and 5 of each decade when the
+    axis spans up to two decades, else at most six decades labelled, and none on the other
+    minor ticks: matplotlib's default labels every minor tick of a log axis spanning less
+    than a decade (``2x10^-2``, ``3x10^-2``, ...), and they overlap."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    lo, hi = sorted(axis.get_view_interval())
+    decades = math.log10(hi / lo) if lo > 0 and hi > lo else 0.0
+    subs = (1.0, 2.0, 5.0) if decades <= 2.0 else (1.0,)
+    axis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=7))
+    axis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.3g}"))
+    axis.set_minor_locator(LogLocator(base=10.0, subs=tuple(range(1, 10))))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def _accelerations(ts: TimeSeries, stride: int) -> Any:
@@ -183,6 +213,11 @@ def _joint_bands(
             for i in idx:
                 ax.plot(t, (values[:, i] - base[i]) / span[i], lw=1.0, label=names[i])
             ax.set_ylabel("q in joint range [-]\n(0 = lower, 1 = upper limit)", fontsize=8)
+        elif kind == "accelerations" and not np.all(np.isfinite(hi) & (hi > 0)):
+            # Without an acceleration limit for every joint there is nothing to normalize by.
+            for i in idx:
+                ax.plot(t, values[:, i], lw=1.0, label=names[i])
+            ax.set_ylabel("a [rad/s²]", fontsize=8)
         else:
             scale = np.where(np.isfinite(hi) & (hi > 0), hi, 1.0)
             ax.axhspan(-1.0, 1.0, color="C2", alpha=0.08)
@@ -190,7 +225,9 @@ def _joint_bands(
                 ax.axhline(y, color="C3", lw=0.8, ls="--")
             for i in idx:
                 ax.plot(t, values[:, i] / scale[i], lw=1.0, label=names[i])
-            ax.set_ylabel("v / velocity limit [-]", fontsize=8)
+            limit = "acceleration" if kind == "accelerations" else "velocity"
+            symbol = "a" if kind == "accelerations" else "v"
+            ax.set_ylabel(f"{symbol} / {limit} limit [-]", fontsize=8)
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))

@@ -23,7 +23,9 @@ def _limit_cells(check: Any, unit: str = "") -> tuple[str, str]:
     """The "limit" and "ok" cells of a summary row for an acceptance check (or none)."""
     if not check:
         return "", ""
-    return _fmt(check.limit, unit), "✓" if check.passed else "✗"
+    # A lower bound says so: a margin's "0 m" reads as "at least 0 m".
+    bound = ">= " if getattr(check, "lower", False) else ""
+    return bound + _fmt(check.limit, unit), "✓" if check.passed else "✗"
 
 
 def summary_table(result: RunResult) -> Any:
@@ -61,7 +63,7 @@ def summary_table(result: RunResult) -> Any:
         res = lv["residual"]
         names = ", ".join(lv["channels"]) or "(posture/damping only)"
         table.add_row(
-            f"level {lv['level']} ({names}) residual rms / max",
+            f"level {lv['level']} ({names}) residual |F v + r| rms / max",
             f"{_fmt(res['rms'], '1/s')} / {_fmt(res['max'], '1/s')}",
             "",
             "",
@@ -119,6 +121,12 @@ def summary_table(result: RunResult) -> Any:
     table.add_row("σ_min (smallest seen)", _fmt(m["sigma_min"]["min"]), "", "")
     if m.get("balance"):
         _balance_rows(table, m["balance"], checks)
+    if m.get("levels"):
+        table.caption = (
+            "level residual |F v + r|: the part of a priority level's weighted objective "
+            "(rows F, residual r) the command v leaves unmet, in task error per second "
+            "[1/s]; docs/priorities.md"
+        )
     verdict = "[green]PASS[/green]" if result.passed else "[red]FAIL[/red]"
     table.add_row("acceptance", verdict, "", "")
     return table
@@ -141,12 +149,18 @@ def _balance_rows(table: Any, b: dict[str, Any], checks: dict[str, Any]) -> None
         *_limit_cells(checks.get("max_foot_slip"), "m"),
     )
     sm = b["support_margin"]
-    req = f" (limit margin {_fmt(sm['required'], 'm')})" if sm["required"] is not None else ""
     table.add_row(
-        f"support margin min{req}",
+        "support margin min (CoM to the support polygon's edge, > 0 inside)",
         _fmt(sm["min"], "m"),
         *_limit_cells(checks.get("min_support_margin"), "m"),
     )
+    if sm["required"] is not None:
+        table.add_row(
+            "support limit's margin (the QP keeps the CoM this far inside)",
+            _fmt(sm["required"], "m"),
+            "",
+            "",
+        )
     for name, e in b["com_tracking"].items():
         table.add_row(
             f"{name} tracking rms / max", f"{_fmt(e['rms'], 'm')} / {_fmt(e['max'], 'm')}", "", ""

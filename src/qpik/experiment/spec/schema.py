@@ -356,7 +356,8 @@ class Spec:
         name: Short name (the file's stem).
         description: One-line description.
         model: Shipped robot name, or a path to an MJCF file.
-        keyframe: Initial keyframe name, or None for the model's ``qpos0``.
+        keyframe: Initial keyframe name, or None for the robot's default keyframe
+            (``default_keyframe`` of its ``robot.toml``), else the model's ``qpos0``.
         rate: Control rate [Hz].
         duration: Run length [s].
         mode: Default mode.

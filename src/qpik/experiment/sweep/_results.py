@@ -118,7 +118,28 @@ def _all_zero(rows: Sequence[Mapping[str, Any]], metric: str) -> bool:
     return all(_number(r.get(metric)) in (None, 0.0) for r in rows)
 
 
-_UNITS = {"tick_median": "[s]", "tick_p99": "[s]", "wall_time": "[s]"}
+_UNITS = {
+    "tick_median": "[s]",
+    "tick_p99": "[s]",
+    "wall_time": "[s]",
+    "non_ok_ticks": "[ticks]",
+    "joint_limit_violations": "[count]",
+    "velocity_limit_violations": "[count]",
+}
+
+
+def _unit(metric: str) -> str:
+    """``"[m]"`` for ``max_error[ee.position]`` (by the error channel), ``"[s]"`` for
+    ``tick_p99``, ``""`` when unknown."""
+    from ..spec import CHANNEL_UNITS
+
+    if metric in _UNITS:
+        return _UNITS[metric]
+    found = re.fullmatch(r"(?:max|rms)_error\[(.+)\]", metric)
+    if found:
+        unit = CHANNEL_UNITS.get(found.group(1).rsplit(".", 1)[-1])
+        return f"[{unit}]" if unit else ""
+    return ""
 
 
 def _number(value: Any) -> float | None:
@@ -130,9 +151,25 @@ def _number(value: Any) -> float | None:
 def write_sweep_plots(
     rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str], out: Path
 ) -> dict[str, Path]:
-    """One PNG per grid key in ``out/plots``: a panel per headline metric against the
-    key's values (a point per run, one colour per spec, the mean over the other keys and
-    repeats as a line). Failed runs are drawn hollow; error rows have no metrics."""
+    """One PNG per grid key in ``out/plots`` (:func:`sweep_figures`)."""
+    figures = sweep_figures(rows, grid_keys)
+    if not figures:
+        return {}
+    folder = out / PLOTS_DIR
+    folder.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    for key, fig in figures.items():
+        path = folder / f"{_file_name(key)}.png"
+        fig.savefig(path, dpi=90)
+        files[key] = path
+    return files
+
+
+def sweep_figures(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str]) -> dict[str, Any]:
+    """A matplotlib ``Figure`` per grid key with two values or more: a panel per headline
+    metric (its unit in the title) against the key's values (the x axis, labelled with the
+    key; a point per run, one colour per spec, the mean over the other keys and repeats as
+    a line). Failed runs are drawn hollow; error rows have no metrics."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -145,10 +182,8 @@ def write_sweep_plots(
     metrics = [m for m in metrics if m not in zero]
     if not rows or not metrics or not grid_keys:
         return {}
-    folder = out / PLOTS_DIR
-    folder.mkdir(parents=True, exist_ok=True)
     specs = sorted({str(r.get("spec")) for r in rows})
-    files: dict[str, Path] = {}
+    files: dict[str, Any] = {}
     for key in grid_keys:
         labels = _axis_labels([r.get(key) for r in rows])
         if len(labels) < 2:
@@ -199,7 +234,8 @@ def write_sweep_plots(
             ax.set_xlim(-0.5, len(labels) - 0.5)
             ax.ticklabel_format(axis="y", useOffset=False)
             ax.set_xticklabels(labels, rotation=30 if len(labels) > 4 else 0, fontsize=7)
-            ax.set_title(f"{metric} {_UNITS.get(metric, '')}".strip(), fontsize=8)
+            ax.set_title(f"{metric} {_unit(metric)}".strip(), fontsize=8)
+            ax.set_xlabel(key, fontsize=7)
             ax.tick_params(labelsize=7)
             ax.locator_params(axis="y", nbins=4)
             ax.grid(alpha=0.3)
@@ -209,10 +245,8 @@ def write_sweep_plots(
         if zero:
             title += "\nzero in every run: " + ", ".join(zero)
         fig.suptitle(title, fontsize=9)
-        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.1, top=0.86, wspace=0.3, hspace=0.6)
-        path = folder / f"{_file_name(key)}.png"
-        fig.savefig(path, dpi=90)
-        files[key] = path
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.12, top=0.86, wspace=0.3, hspace=0.8)
+        files[key] = fig
     return files
 
 
@@ -242,19 +276,22 @@ SUMMARY_ROWS = 40
 def summary_table(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str]) -> Any:
     """A rich table: a row per run (failed and errored first, at most
     :data:`SUMMARY_ROWS`) with its grid values, outcome, worst error, tick p99, wall."""
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title="sweep", title_justify="left")
     specs = sorted({str(r.get("spec")) for r in rows})
     if len(specs) > 1:
         table.add_column("spec")
-    table.add_column("run")
+    # The run ids and grid keys whole (no_wrap: rich would cut a key to "tasks.tcp.po…"
+    # above its short values); the other columns wrap to fit the terminal.
+    table.add_column("run", no_wrap=True)
     for key in grid_keys:
-        table.add_column(key, justify="right")
+        table.add_column(escape(key), justify="right", no_wrap=True)
     table.add_column("result")
     table.add_column("failed criteria / error", overflow="fold", max_width=60)
-    table.add_column("tick p99 [µs]", justify="right")
-    table.add_column("wall [s]", justify="right")
+    table.add_column(escape("tick p99 [µs]"), justify="right")
+    table.add_column(escape("wall [s]"), justify="right")
     order = {RunStatus.ERROR.value: 0, RunStatus.FAILED.value: 1, RunStatus.PASSED.value: 2}
     ordered = sorted(rows, key=lambda r: (order.get(str(r.get("status")), 0), str(r["run_id"])))
     style = {"passed": "green", "failed": "red", "error": "bold red"}
@@ -271,9 +308,9 @@ def summary_table(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str]) -
         table.add_row(
             *([spec] if len(specs) > 1 else []),
             short,
-            *(value_text(row.get(k)) if row.get(k) is not None else "" for k in grid_keys),
+            *(escape(value_text(row.get(k))) if row.get(k) is not None else "" for k in grid_keys),
             f"[{style.get(status, 'white')}]{status.upper()}[/]",
-            why,
+            escape(why),  # criteria such as max_error[ee.position] are not markup
             "" if p99 is None else f"{p99 * 1e6:.0f}",
             "" if wall is None else f"{wall:.2f}",
         )

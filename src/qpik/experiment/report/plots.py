@@ -148,16 +148,20 @@ def run_figures(ts: TimeSeries, *, title: str = "", height_band: Any = None) -> 
 
 
 def _plain_log_ticks(axis: Any) -> None:
-    """Labels in plain numbers (``0.02``, ``150``) at 1, 2 and 5 of each decade when the
-    axis spans up to two decades, else at most six decades labelled, and none on the other
-    minor ticks: matplotlib's default labels every minor tick of a log axis spanning less
-    than a decade (``2x10^-2``, ``3x10^-2``, ...), and they overlap."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    """Readable labels on a log axis, in plain numbers (``0.02``, ``150``): evenly spaced
+    ones when it spans up to a decade, 1, 2 and 5 of each decade up to two, else at most
+    seven decades, and none on the other minor ticks. (matplotlib's default labels every
+    minor tick of an axis spanning less than a decade, ``2.6x10^-1``, ``2.7x10^-1``, ...,
+    crowded into each other, and may label none inside a narrow span.)"""
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
     lo, hi = sorted(axis.get_view_interval())
     decades = math.log10(hi / lo) if lo > 0 and hi > lo else 0.0
-    subs = (1.0, 2.0, 5.0) if decades <= 2.0 else (1.0,)
-    axis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=7))
+    if decades <= 1.0:
+        axis.set_major_locator(MaxNLocator(nbins=5))
+    else:
+        subs = (1.0, 2.0, 5.0) if decades <= 2.0 else (1.0,)
+        axis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=7))
     axis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.3g}"))
     axis.set_minor_locator(LogLocator(base=10.0, subs=tuple(range(1, 10))))
     axis.set_minor_formatter(NullFormatter())

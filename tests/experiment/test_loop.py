@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+import numpy as np
 import pytest
 
 import qpik
@@ -102,3 +103,40 @@ def test_a_registered_backend_can_override_a_spec_s_solver(mine: str) -> None:
 def test_an_unknown_solver_lists_the_registered_ones(mine: str) -> None:
     with pytest.raises(qpik.SpecError, match=r"did you mean 'mine'.*choose from .*mine"):
         qpik.Experiment("planar_2link_reach", solver="mien")
+
+
+# ----------------------------------------------------------------------------------------
+# The start of a spec without `keyframe`
+# ----------------------------------------------------------------------------------------
+
+
+def _without_keyframe(tmp_path: Path, model: str | None = None) -> Path:
+    text = (REPO / "tasks" / "planar_2link_reach.toml").read_text()
+    assert 'keyframe = "home"\n' in text
+    text = text.replace('keyframe = "home"\n', "", 1)
+    if model is not None:
+        text = text.replace('model = "planar_2link"', f"model = {model!r}", 1)
+    path = tmp_path / "no_keyframe.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_spec_without_keyframe_starts_at_the_default_keyframe(tmp_path: Path) -> None:
+    """The keyframe `qpik models` marks with * (planar_2link's bent `home`), not qpos0
+    (the stretched arm, at the boundary singularity, where the reach is out of reach)."""
+    robot = qpik.load_robot("planar_2link")
+    assert robot.default_keyframe == "home"
+    exp = qpik.Experiment(_without_keyframe(tmp_path))
+    np.testing.assert_array_equal(exp.q0, robot.keyframe("home"))
+    assert not np.array_equal(exp.q0, robot.model.qpos0)
+    result = qpik.run(_without_keyframe(tmp_path), out=tmp_path / "run", progress=False)
+    assert result.passed, result.failures
+    np.testing.assert_array_equal(result.timeseries.q[0], robot.keyframe("home"))
+
+
+def test_a_model_without_a_default_keyframe_starts_at_qpos0(tmp_path: Path) -> None:
+    xml = tmp_path / "arm.xml"  # the MJCF alone: no robot.toml, so no default keyframe
+    xml.write_text((REPO / "models" / "planar_2link" / "planar_2link.xml").read_text())
+    exp = qpik.Experiment(_without_keyframe(tmp_path, str(xml)))
+    assert exp.robot.default_keyframe is None
+    np.testing.assert_array_equal(exp.q0, exp.model.qpos0)

@@ -3,8 +3,10 @@ on two local workers, failed and raising runs as rows, resume, the CLI, and Ray.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib.util
+import io
 import json
 import shutil
 import sys
@@ -384,3 +386,63 @@ def test_docs_and_extra_exist() -> None:
     text = (ROOT / "docs" / "sweeps.md").read_text()
     for fragment in ("qpik sweep", "ray start --head", "10^5"):
         assert fragment in text
+
+
+# ----------------------------------------------------------------------------------------
+# What the summary table and the plots say (issue 30)
+# ----------------------------------------------------------------------------------------
+
+
+def test_summary_table_shows_whole_grid_keys_and_criteria(pool_sweep: Path) -> None:
+    from rich.console import Console
+
+    from qpik.experiment.sweep._results import summary_table
+
+    rows: list[dict[str, Any]] = []
+    for r in _csv(pool_sweep / CSV_FILE):
+        row: dict[str, Any] = dict(r)
+        row["tick_p99"], row["wall_time"] = float(r["tick_p99"]), float(r["wall_time"])
+        rows.append(row)
+    rows[0]["status"] = "failed"
+    rows[0]["pass:max_error[ee.position]"] = False
+    keys = [g.split("=")[0] for g in GRID]
+
+    def shown(width: int) -> str:
+        console = Console(width=width, record=True, file=io.StringIO())
+        console.print(summary_table(rows, keys))
+        return console.export_text()
+
+    wide = shown(120)
+    for key in keys:
+        head, dot, last = key.rpartition(".")  # a long key on two lines, split at a dot
+        assert key in wide or (head + dot in wide and last in wide), wide
+    assert "max_error[ee.position]" in wide  # not eaten as rich markup
+    assert "wall [s]" in wide
+    assert "…" not in wide
+    narrow = shown(80)
+    assert max(len(line) for line in narrow.splitlines()) <= 80
+    assert "…" not in narrow  # folded where it must, never cut
+    assert "tasks.ee." in narrow
+    assert "position_cost" in narrow
+
+
+def test_sweep_plots_label_the_grid_key_and_the_units(pool_sweep: Path) -> None:
+    from qpik.experiment.sweep._results import sweep_figures
+
+    rows: list[dict[str, Any]] = []
+    for r in _csv(pool_sweep / CSV_FILE):
+        row: dict[str, Any] = dict(r)
+        for k, v in r.items():
+            with contextlib.suppress(ValueError):
+                row[k] = float(v)
+        row["solver.name"] = r["solver.name"]
+        rows.append(row)
+    keys = [g.split("=")[0] for g in GRID]
+    figures = sweep_figures(rows, keys)
+    assert set(figures) == set(keys)
+    for key, fig in figures.items():
+        titles = {ax.get_title(): ax for ax in fig.axes}
+        for ax in fig.axes:
+            assert ax.get_xlabel() == key
+        assert "max_error[ee.position] [m]" in titles, list(titles)
+        assert "tick_p99 [s]" in titles

@@ -283,13 +283,15 @@ def summary_table(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str]) -
     specs = sorted({str(r.get("spec")) for r in rows})
     if len(specs) > 1:
         table.add_column("spec")
-    # The run ids and grid keys whole (no_wrap: rich would cut a key to "tasks.tcp.po…"
-    # above its short values); the other columns wrap to fit the terminal.
+    # Short cells are never cut; a long grid key is shown on two lines, split at its last
+    # dot, rather than cut to "tasks.tcp.po…" above its short values.
     table.add_column("run", no_wrap=True)
     for key in grid_keys:
-        table.add_column(escape(key), justify="right", no_wrap=True)
-    table.add_column("result")
-    table.add_column("failed criteria / error", overflow="fold", max_width=60)
+        head, dot, last = key.rpartition(".")
+        header = f"{escape(head + dot)}\n{escape(last)}" if len(key) > 14 and dot else escape(key)
+        table.add_column(header, justify="right", no_wrap=True)
+    table.add_column("result", no_wrap=True)
+    table.add_column("failed criteria / error", overflow="fold", min_width=10, max_width=60)
     table.add_column(escape("tick p99 [µs]"), justify="right")
     table.add_column(escape("wall [s]"), justify="right")
     order = {RunStatus.ERROR.value: 0, RunStatus.FAILED.value: 1, RunStatus.PASSED.value: 2}

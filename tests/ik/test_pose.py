@@ -304,8 +304,9 @@ def test_cli_ik(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["ik", "panda", "--frame", "tcp", "--pose", pose]) == 0
     out = capsys.readouterr().out
     assert "success: True" in out
-    line = next(ln for ln in out.splitlines() if ln.startswith("q: "))
-    q = np.array([float(v) for v in line[3:].split()])
+    rows = out.split("q:\n", 1)[1].splitlines()  # "  joint1  0.123456 rad", by joint
+    assert [r.split()[0] for r in rows] == [model.joint(j).name for j in range(model.njnt)]
+    q = np.array([float(r.split()[1]) for r in rows])
     assert q.shape == (7,)
     assert _within_limits(model, q)
     pos, rot = _errors(_fk(model, "tcp", q), T)
@@ -314,13 +315,18 @@ def test_cli_ik(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_cli_ik_failures(capsys: pytest.CaptureFixture[str]) -> None:
-    assert (
-        cli.main(["ik", "panda", "--frame", "tcp", "--pose", "3,0,0.5", "--time-limit", "0.05"])
-        == 1
-    )
+    # Within the reach bound (1.09 m from joint1) but beyond the arm: searched, not reached.
+    argv = ["ik", "panda", "--frame", "tcp", "--pose", "1.05,0,0.333", "--time-limit", "0.05"]
+    assert cli.main(argv) == 1
     out = capsys.readouterr().out
     assert "success: False" in out
-    assert "q: " in out
+    assert "q:\n  joint1 " in out
+    # Beyond the bound: out of reach, no search.
+    argv = ["ik", "panda", "--frame", "tcp", "--pose", "3,0,0.5", "--time-limit", "0.05"]
+    assert cli.main(argv) == 1
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert "out of reach" in err
     assert cli.main(["ik", "panda", "--frame", "nope", "--pose", "0.5,0,0.4"]) == 2
     assert "frame 'nope' not found in the model" in capsys.readouterr().err
     assert cli.main(["ik", "panda", "--frame", "tcp", "--pose", "0.5,0,0.4,0,0,0,0"]) == 2

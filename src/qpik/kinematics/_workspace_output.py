@@ -133,7 +133,8 @@ def workspace_figures(samples: WorkspaceSamples, est: WorkspaceEstimate) -> dict
         f"reached in a {est.dexterity_voxel_size:.3g} m voxel"
         + ("" if est.planar else " (best along the view)")
     )
-    manip = "mean manipulability w [-]" + ("" if est.planar else "\n(along the view)")
+    d = 2 if est.planar else 3
+    manip = f"mean manipulability w [m^{d}/rad^{d}]" + ("" if est.planar else "\n(along the view)")
     figures = {}
     for name, xy, values, reduce, size, clabel in (
         ("manipulability", coords, est.manipulability, "mean", fine, manip),

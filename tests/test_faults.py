@@ -1663,7 +1663,7 @@ def _spec_file(request: Any, text: str, name: str = "x.toml") -> str:
 
 
 def _shipped_text(name: str) -> str:
-    from qpik.experiment.spec import shipped_specs
+    from qpik.experiment.specfile import shipped_specs
 
     return shipped_specs()[name].read_text()
 
@@ -1711,7 +1711,7 @@ def _f49(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     """An absurd duration (1e300 s, or 1e5 s, or more than MAX_TICKS ticks) is refused
     before any tick (was a numpy 'Maximum allowed dimension exceeded' in the recorder, or
     6 GB reserved up front); the recorder grows in chunks, whatever the duration."""
-    from qpik.experiment.spec.schema import DAY, MAX_TICKS
+    from qpik.experiment.specfile.schema import DAY, MAX_TICKS
 
     loads = _spec_loader()
     if variant == "spec":
@@ -1731,14 +1731,14 @@ def _f49(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         with pytest.raises(qpik.SpecError, match=rf"at most {MAX_TICKS:,} ticks"):
             loads(text, source="tasks/x.toml")
     else:
-        from qpik.experiment import loop
+        from qpik.experiment import loop, recorder
 
         exp = qpik.Experiment(loads(_SPEC, source="tasks/x.toml"))
-        rec = loop._Recorder(exp, MAX_TICKS)
-        assert rec.capacity == loop._Recorder.CHUNK
+        rec = recorder.Recorder(exp, MAX_TICKS)
+        assert rec.capacity == recorder.Recorder.CHUNK
         ts = loop.run_loop(exp, 3)
         assert len(ts.t) == 3
-        small = loop._Recorder(exp, 2)
+        small = recorder.Recorder(exp, 2)
         for _ in range(5):  # more ticks than asked for still fit (growth)
             small.add(exp.tick())
         assert small.n == 5
@@ -1771,7 +1771,7 @@ def _f51(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
     at validation, also when the time step is the model's own."""
     import dataclasses
 
-    from qpik.experiment.spec.schema import MAX_SUBSTEPS, PhysicsSpec
+    from qpik.experiment.specfile.schema import MAX_SUBSTEPS, PhysicsSpec
 
     loads = _spec_loader()
     panda = _shipped_text("panda_circle")
@@ -1788,7 +1788,7 @@ def _f51(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         ):
             loads(text_with("1e-6"), source="tasks/x.toml")
     else:
-        from qpik.experiment import loop
+        from qpik.experiment import experiment as loop
 
         spec = loads(_shipped_text("panda_circle"), source="tasks/x.toml")
         spec = dataclasses.replace(spec, rate=1.0, physics=PhysicsSpec(timestep=None))
@@ -2043,7 +2043,7 @@ def test_every_checklist_id_has_a_case() -> None:
 
 def _shipped_specs() -> list[str]:
     try:
-        from qpik.experiment.spec import shipped_specs
+        from qpik.experiment.specfile import shipped_specs
     except ImportError:
         return []
     return sorted(shipped_specs())

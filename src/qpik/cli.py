@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, NoReturn
+from typing import NoReturn
 
 from ._errors import InvalidInput, QpikError, shorten
 
@@ -88,7 +88,7 @@ def _configure_run(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", metavar="DIR", default=None, help="run directory (default: runs/<spec name>)"
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
     from .ik.backends.registry import backend_names
 
     p.add_argument(
@@ -170,7 +170,7 @@ def _configure_serve(p: argparse.ArgumentParser) -> None:
         help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 serves every "
         "network interface: anyone who reaches the machine can move the targets)",
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
 
     p.add_argument(
         "--mode",
@@ -245,7 +245,7 @@ def _configure_specs(p: argparse.ArgumentParser) -> None:
 
 @command("specs", help="list the shipped experiment specs", configure=_configure_specs)
 def _cmd_specs(args: argparse.Namespace) -> int:
-    from .experiment.spec import load_spec, shipped_specs
+    from .experiment.specfile import load_spec, shipped_specs
 
     specs = shipped_specs()
     if not specs:
@@ -311,7 +311,7 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
         help="run on Ray (pip install 'qpik[ray]'): 'local' (the default when ADDRESS is "
         "omitted) starts a local cluster; HOST:PORT, ray://HOST:PORT or 'auto' joins one",
     )
-    from .experiment.spec import Mode
+    from .experiment.specfile import Mode
 
     p.add_argument(
         "--mode", choices=[m.value for m in Mode], default=None, help="mode of every run"
@@ -386,7 +386,7 @@ def _configure_ik(p: argparse.ArgumentParser) -> None:
         help="world position [m], optionally with a unit quaternion (w first); three "
         "numbers: position only",
     )
-    from .ik.pose import Method
+    from .ik.solve.pose import Method
 
     p.add_argument(
         "--method",
@@ -420,12 +420,14 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     import mink
     import numpy as np
 
-    from .ik.pose import solve_pose
+    from .ik.solve.pose import solve_pose
+    from .kinematics._reach import out_of_reach
+    from .model._describe import joint_values
     from .model.robot import load_model
 
     values = _parse_pose(args.pose)
     model = load_model(args.model)
-    reason = _out_of_reach(model, args.frame, np.array(values[:3]))
+    reason = out_of_reach(model, args.frame, np.array(values[:3]))
     if reason is not None:
         print(shorten(f"qpik ik: {reason}"), file=sys.stderr)
         return 1
@@ -449,53 +451,8 @@ def _cmd_ik(args: argparse.Namespace) -> int:
         f"time: {result.time * 1e3:.2f} ms\n"
         f"message: {result.message}"
     )
-    print(_joint_values(model, result.q))
+    print(joint_values(model, result.q))
     return 0 if result.success else 1
-
-
-_UNITS = {"hinge": "rad", "slide": "m", "ball": "(quaternion w, x, y, z)"}
-
-
-def _joint_values(model: Any, q: Any) -> str:
-    """``q`` one joint per line: its name, its qpos entries and their unit."""
-    import mujoco
-    import numpy as np
-
-    q = np.asarray(q)
-    rows = []
-    for j in range(model.njnt):
-        jtype = mujoco.mjtJoint(int(model.jnt_type[j])).name[len("mjJNT_") :].lower()
-        adr = int(model.jnt_qposadr[j])
-        size = {"free": 7, "ball": 4}.get(jtype, 1)
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"(joint {j})"
-        unit = _UNITS.get(jtype, "(x, y, z [m], quaternion w, x, y, z)")
-        values = " ".join(f"{x:.6f}" for x in q[adr : adr + size])
-        rows.append((name, values, unit))
-    width = max((len(r[0]) for r in rows), default=0)
-    return "q:\n" + "\n".join(f"  {n:<{width}}  {v} {u}" for n, v, u in rows)
-
-
-def _out_of_reach(model: Any, frame: str, position: Any) -> str | None:
-    """Why ``position`` (3,) [m] is out of reach of ``frame``, or None if it may not be."""
-    import numpy as np
-
-    from .kinematics._reach import reach_bound
-    from .model.frames import kinds_named
-
-    kinds = kinds_named(model, frame)
-    if not kinds:
-        return None  # solve_pose names the frames
-    bound = reach_bound(model, frame, kind=kinds[0])
-    # 1e-6 m: the target tolerance, so a pose on the rim is still tried.
-    if bound is None or not bound.out_of_reach(position, tolerance=1e-6):
-        return None
-    distance = float(np.linalg.norm(np.asarray(position) - bound.base))
-    base = ", ".join(f"{x:.4g}" for x in bound.base)
-    return (
-        f"the target is out of reach: it is {distance:.4g} m from the base of {frame}'s "
-        f"chain ({bound.joint} at {base}), and {frame} reaches at most {bound.radius:.4g} m "
-        "from there (the sum of the link offsets along the chain); no search was made"
-    )
 
 
 # ----------------------------------------------------------------------------------------

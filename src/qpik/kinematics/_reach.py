@@ -93,3 +93,24 @@ def reach_bound(
     radius = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) + travel
     name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, joints[0]) or f"joint {joints[0]}"
     return ReachBound(base=np.array(points[0]), joint=name, radius=radius)
+
+
+def out_of_reach(model: mujoco.MjModel, frame: str, position: np.ndarray) -> str | None:
+    """Why world point ``position`` (3,) [m] is out of reach of ``frame`` (a site, body or
+    geom, looked up in that order), or None when it may be in reach (or has no bound)."""
+    from ..model.frames import kinds_named
+
+    kinds = kinds_named(model, frame)
+    if not kinds:
+        return None  # the solver names the frames
+    bound = reach_bound(model, frame, kind=kinds[0])
+    # 1e-6 m: the target tolerance, so a pose on the rim is still tried.
+    if bound is None or not bound.out_of_reach(position, tolerance=1e-6):
+        return None
+    distance = float(np.linalg.norm(np.asarray(position, dtype=float) - bound.base))
+    base = ", ".join(f"{x:.4g}" for x in bound.base)
+    return (
+        f"the target is out of reach: it is {distance:.4g} m from the base of {frame}'s "
+        f"chain ({bound.joint} at {base}), and {frame} reaches at most {bound.radius:.4g} m "
+        "from there (the sum of the link offsets along the chain); no search was made"
+    )

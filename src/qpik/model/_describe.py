@@ -10,6 +10,7 @@ import textwrap
 from collections.abc import Sequence
 
 import mujoco
+import numpy as np
 
 from .robot import Robot
 
@@ -150,3 +151,25 @@ def describe_robot(robot: Robot) -> str:
     if robot.default_keyframe is not None:
         lines.append("* default keyframe: where a spec without `keyframe` starts")
     return "\n".join(lines)
+
+
+_UNITS = {
+    mujoco.mjtJoint.mjJNT_FREE: "(x, y, z [m], quaternion w, x, y, z)",
+    mujoco.mjtJoint.mjJNT_BALL: "(quaternion w, x, y, z)",
+    mujoco.mjtJoint.mjJNT_SLIDE: "m",
+    mujoco.mjtJoint.mjJNT_HINGE: "rad",
+}
+_QPOS_SIZE = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}
+
+
+def joint_values(model: mujoco.MjModel, q: np.ndarray) -> str:
+    """``q:`` then one line per joint: its name, its qpos entries and their unit."""
+    rows = []
+    for j in range(model.njnt):
+        jtype = mujoco.mjtJoint(int(model.jnt_type[j]))
+        adr = int(model.jnt_qposadr[j])
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"(joint {j})"
+        values = " ".join(f"{float(x):.6f}" for x in q[adr : adr + _QPOS_SIZE.get(jtype, 1)])
+        rows.append((name, values, _UNITS[jtype]))
+    width = max((len(r[0]) for r in rows), default=0)
+    return "q:\n" + "\n".join(f"  {n:<{width}}  {v} {u}" for n, v, u in rows)

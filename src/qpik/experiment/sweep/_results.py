@@ -131,7 +131,7 @@ _UNITS = {
 def _unit(metric: str) -> str:
     """``"[m]"`` for ``max_error[ee.position]`` (by the error channel), ``"[s]"`` for
     ``tick_p99``, ``""`` when unknown."""
-    from ..spec import CHANNEL_UNITS
+    from ..specfile import CHANNEL_UNITS
 
     if metric in _UNITS:
         return _UNITS[metric]

@@ -27,6 +27,7 @@ Conventions as in mink: quaternions are (w, x, y, z), poses ``wxyz_xyz`` (7,), t
 
 from __future__ import annotations
 
+import enum
 import importlib
 from typing import Any
 
@@ -79,7 +80,25 @@ def _missing(name: str) -> Any:
     return kernel
 
 
+class _Outcome(enum.IntEnum):
+    """The native step outcomes, for a process without the extension (it never ticks)."""
+
+    COMMITTED = 0
+    NOT_FINITE = 1
+    NOT_SOLVED = 2
+    CHECK_FAILED = 3
+    NONFINITE_STEP = 4
+
+
+Outcome: Any
+"""How a native tick (``Tick.step``) or the native levels call (``Levels.run``) ended:
+``qpik._native.Outcome``, the enum the C++ returns (``COMMITTED``: solved, checked and, on
+the one-call tick, integrated; ``NOT_FINITE``, ``NOT_SOLVED``, ``CHECK_FAILED``: q
+untouched, the general path takes over; ``NONFINITE_STEP``: the integration was not
+finite and q was restored)."""
+
 if _IMPORT_ERROR is None:
+    Outcome = _native.Outcome
     assemble = _native.assemble
     Tick = _native.Tick
     CollisionKernel = _native.CollisionKernel
@@ -94,6 +113,7 @@ if _IMPORT_ERROR is None:
     _bound_deviation = _native.bound_deviation
     _row_excess = _native.row_excess
 else:
+    Outcome = _Outcome
     assemble = _missing("assemble")
     Tick = _missing("Tick")
     CollisionKernel = _missing("CollisionKernel")
@@ -126,7 +146,7 @@ else:
 #     body 1) into its rows of ``W``, through MuJoCo's C API, then ``assemble``.
 # CollisionKernel(model, data, g1, g2, sphere, gain, min_dist, distmax, relaxation,
 #     prefilter).fill(G, h, dt, scale) -> (finite, active): mink.CollisionAvoidanceLimit's
-#     rows of the pairs (g1[i], g2[i]) into G, h (h times scale); see qpik.ik.collision.
+#     rows of the pairs (g1[i], g2[i]) into G, h (h times scale); see qpik.ik.problem.collision.
 # check_solution(x, lb, ub, out, G, h) -> (|x - out|^2, |out|^2, max(G out - h), max
 #     finite |h|), ``out = clip(x, lb, ub)``; the first inf when x is not finite.
 # frame_rows(xmat, xpos, ids, targets, jac, cost, gain_lm, scale, W, r, E) -> LM term

@@ -119,7 +119,14 @@ class Experiment:
         model = self.robot.model
         self.model = model
         self.spec = spec = check_against_model(spec, model)
-        q0 = np.array(model.key(spec.keyframe).qpos if spec.keyframe else model.qpos0, dtype=float)
+        # No keyframe in the spec: the robot's default keyframe (``qpik models`` marks it
+        # with *), else the model's qpos0.
+        if spec.keyframe is not None:
+            q0 = np.array(model.key(spec.keyframe).qpos, dtype=float)
+        elif self.robot.default_keyframe is not None:
+            q0 = self.robot.keyframe()
+        else:
+            q0 = np.array(model.qpos0, dtype=float)
         self.q0 = q0
         self.scene: mujoco.MjModel | None = None
         if self.mode is Mode.PHYSICS:

@@ -115,7 +115,8 @@ def run(
         solver: QP backend overriding the spec's: a name of
             :func:`qpik.ik.backends.registry.backend_names` (built-in or registered).
         duration: Run length [s] overriding the spec's.
-        video: Also render an MP4 offscreen.
+        video: Also render an MP4 offscreen (refused with :class:`InvalidInput` before
+            the first tick when it cannot be made: imageio missing, no offscreen OpenGL).
         progress: Show a progress bar and the summary table (rich, on stderr).
         plots: Write the PNG plots (a sweep of many runs may leave them out: they are
             most of a short run's time).
@@ -125,12 +126,18 @@ def run(
 
     Raises:
         SpecError: The spec is malformed or cannot be built.
+        InvalidInput: The run directory cannot be made, or a video is asked for and
+            cannot be made.
         RunInterrupted: Ctrl-C during the run (a ``KeyboardInterrupt``), after the run
             directory was written with the ticks so far, marked interrupted in
             ``metrics.json`` (``interrupted``; the acceptance does not pass).
     """
     from rich.console import Console
 
+    if video:
+        from .media import check_video
+
+        check_video()  # refused before anything is built or written
     if not isinstance(spec, Spec):
         # Checked against the model by the Experiment, on its one compiled robot.
         spec = load_spec(spec, check_model=False)
@@ -160,7 +167,7 @@ def run(
             f"[yellow]{spec.name}: control rate {spec.rate:g} Hz is not a divisor of the "
             f"physics rate; running at {1.0 / exp.dt:g} Hz[/yellow]"
         )
-    on_tick, finish_video = capture(exp, out_dir, video=video, console=console)
+    on_tick, finish_video = capture(exp, out_dir, video=video)
     started = time.perf_counter()
     stopped: RunInterrupted | None = None
     try:

@@ -7,7 +7,6 @@ from __future__ import annotations
 import shutil
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from .._errors import (
     InvalidInput,
@@ -129,7 +128,7 @@ def write_outputs(
 
 
 def capture(
-    exp: Experiment, out: Path, *, video: bool, console: Any
+    exp: Experiment, out: Path, *, video: bool
 ) -> tuple[Callable[[TickRecord], None] | None, Callable[[], Path | None]]:
     """Per-tick hooks for the video, and a finisher returning the video."""
     hooks: list[Callable[[TickRecord], None]] = []
@@ -137,10 +136,9 @@ def capture(
     if video:
         from .media import VideoWriter
 
-        writer = VideoWriter.open(exp, out / "video.mp4", console=console)
-        if writer is not None:
-            hooks.append(writer.on_tick)
-            finishers.append(writer.close)
+        writer = VideoWriter.open(exp, out / "video.mp4")  # raises when it cannot
+        hooks.append(writer.on_tick)
+        finishers.append(writer.close)
 
     def on_tick(rec: TickRecord) -> None:
         for h in hooks:

@@ -982,9 +982,11 @@ def _f25(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
 def _f26(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
     """A backend that takes twice the period on two ticks: flagged, counted, one warning,
     no catch-up burst."""
-    ctrl, (ft, _) = faulty_arm(h, planar, "daqp", period=0.02)
+    # Ticks of a few microseconds against a 0.25 s period: only the slowed ones overrun,
+    # however busy the machine.
+    ctrl, (ft, _) = faulty_arm(h, planar, "daqp", period=0.25)
     center = ft.transform_target_to_world.translation()
-    h.plan.mode, h.plan.at, h.plan.sleep = "slow", (3, 4), 0.04
+    h.plan.mode, h.plan.at, h.plan.sleep = "slow", (3, 4), 0.5
     results = []
     for k in range(8):
         moving_target(ft, k, center)

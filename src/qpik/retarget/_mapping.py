@@ -71,6 +71,12 @@ else:  # pragma: no cover
 
 _KINDS = tuple(k.value for k in FrameKind)
 _TOP = {"scale", "human", "robot", "feet", "stance", "limits", "frames"}
+
+MAX_VALUE = 1e6
+"""Largest accepted cost, length [m], speed [m/s or rad/s] or threshold of a map: beyond it
+no map means anything, and squares of it would overflow the solve."""
+MAX_SCALE = 100.0
+"""Largest accepted scale (robot length over human length)."""
 _TABLES: dict[str, set[str]] = {
     "human": {"left_hip", "right_hip", "leg"},
     "robot": {"leg", "keyframe", "posture_cost"},
@@ -181,7 +187,9 @@ class _Reader:
                     f"{where}{key}", f"unknown key{did_you_mean(key, sorted(allowed))}"
                 )
 
-    def number(self, value: Any, key: str, *, positive: bool = False) -> float:
+    def number(
+        self, value: Any, key: str, *, positive: bool = False, high: float = MAX_VALUE
+    ) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.error(key, f"must be a number, got {value!r}")
         x = float(value)
@@ -189,6 +197,8 @@ class _Reader:
             raise self.error(
                 key, f"must be {'positive' if positive else '>= 0'} and finite, got {value!r}"
             )
+        if x > high:
+            raise self.error(key, f"must be at most {high:g}, got {value!r}")
         return x
 
     def name(self, value: Any, key: str) -> str:
@@ -295,7 +305,11 @@ def loads_mapping(text: str, *, source: str = "<map>") -> Mapping:
         if foot not in frames_doc:
             raise r.error(f"feet.frames[{i}]", f"{foot!r} has no [frames.{foot}] table")
     scale_value = doc.get("scale", "auto")
-    scale = None if scale_value == "auto" else r.number(scale_value, "scale", positive=True)
+    scale = (
+        None
+        if scale_value == "auto"
+        else r.number(scale_value, "scale", positive=True, high=MAX_SCALE)
+    )
     human_leg = r.names(human.get("leg", []), "human.leg", n=(2, 8)) if scale is None else ()
     robot_leg = r.names(robot.get("leg", []), "robot.leg", n=(2, 8)) if scale is None else ()
     sole = None
@@ -309,8 +323,15 @@ def loads_mapping(text: str, *, source: str = "<map>") -> Mapping:
         )
     accel = r.number(limits.get("acceleration", 0.0), "limits.acceleration")
     floor = feet.get("floor_height", 0.0)
-    if isinstance(floor, bool) or not isinstance(floor, int | float) or not math.isfinite(floor):
-        raise r.error("feet.floor_height", f"must be a finite number [m], got {floor!r}")
+    if (
+        isinstance(floor, bool)
+        or not isinstance(floor, int | float)
+        or not (math.isfinite(floor) and abs(floor) <= MAX_VALUE)
+    ):
+        raise r.error(
+            "feet.floor_height",
+            f"must be a finite number [m] of at most {MAX_VALUE:g}, got {floor!r}",
+        )
     keyframe = robot.get("keyframe")
     return Mapping(
         frames=frames,

@@ -159,11 +159,16 @@ def load_keypoints(path: str | Path) -> Motion:
     positions = arrays["positions"]
     if positions.ndim != 3 or positions.shape[1:] != (K, 3) or positions.shape[0] < 1:
         raise MotionError(f"{path}: 'positions' must be (T, {K}, 3) [m], got {positions.shape}")
-    try:
-        positions = positions.astype(float)
-        fps = float(arrays["fps"])
-    except (TypeError, ValueError):
-        raise MotionError(f"{path}: 'positions' and 'fps' must be numbers") from None
+    fps_raw = arrays["fps"]
+    # Real numbers only: booleans, complex numbers, strings and objects are refused, not
+    # converted (a complex array would lose its imaginary part without a word).
+    for key, arr in (("positions", positions), ("fps", fps_raw)):
+        if arr.dtype.kind not in "iuf":
+            raise MotionError(f"{path}: {key!r} must hold real numbers, got dtype {arr.dtype}")
+    if fps_raw.size != 1:
+        raise MotionError(f"{path}: 'fps' must be one number [Hz], got shape {fps_raw.shape}")
+    positions = positions.astype(float)
+    fps = float(fps_raw.reshape(()))
     if not (np.isfinite(fps) and fps > 0.0):
         raise MotionError(f"{path}: 'fps' must be positive and finite [Hz], got {fps}")
     _check_finite(path, "positions", positions, names)
@@ -174,6 +179,10 @@ def load_keypoints(path: str | Path) -> Motion:
             raise MotionError(
                 f"{path}: 'orientations' must be ({positions.shape[0]}, {K}, 4) wxyz, "
                 f"got {wxyz.shape}"
+            )
+        if wxyz.dtype.kind not in "iuf":
+            raise MotionError(
+                f"{path}: 'orientations' must hold real numbers, got dtype {wxyz.dtype}"
             )
         wxyz = wxyz.astype(float)
         _check_finite(path, "orientations", wxyz, names)

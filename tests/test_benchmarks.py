@@ -326,3 +326,11 @@ def test_bench_retarget_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: An
     out = capsys.readouterr().out
     assert "qpik" in out
     assert "mink" in out
+
+
+def test_bench_soak_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
+    args = ["--ticks", "600", "--window", "200", "--traced", "400", "--no-write"]
+    assert _main("bench_soak", args, monkeypatch) == 0
+    out = capsys.readouterr().out
+    assert "| last / first |" in out
+    assert "contact switches" in out

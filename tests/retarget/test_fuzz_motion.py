@@ -8,7 +8,9 @@ and values retyped. Each mutant goes through the reader (and, for the ones it ac
 short retarget), asserting ``docs/reliability.md``'s contract:
 
 - the reader returns a finite motion or raises :class:`qpik.MotionError` (one line, at
-  most ``LINE_LIMIT`` characters); never another exception, never a hang;
+  most ``LINE_LIMIT`` characters); a map the reader accepts retargets or raises a qpik
+  error of one line (a frame the robot lacks: ``FrameNotFound``); never another
+  exception, never a hang;
 - an accepted motion retargets to a finite trajectory inside the joint limits.
 
 The default run tries about two hundred inputs; ``-m fuzz`` tries thousands. ``-s`` prints
@@ -75,7 +77,7 @@ def _disarm() -> None:
     signal.setitimer(signal.ITIMER_REAL, 0.0)
 
 
-def _check_refusal(category: str, err: MotionError) -> None:
+def _check_refusal(category: str, err: qpik.QpikError) -> None:
     text = str(err)
     assert "\n" not in text, text
     assert 0 < len(text) <= LINE_LIMIT, text
@@ -270,7 +272,7 @@ def test_map_files(examples: int) -> None:
                 return
             try:
                 result = qpik.retarget(motion, ROBOT, mapping, iterations=1)
-            except MotionError as err:  # a name the motion or the robot lacks
+            except qpik.QpikError as err:  # a name the motion or the robot lacks
                 _check_refusal("map", err)
                 return
         except _Hang:

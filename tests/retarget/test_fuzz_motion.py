@@ -78,9 +78,13 @@ def _disarm() -> None:
 
 
 def _check_refusal(category: str, err: qpik.QpikError) -> None:
+    """One line; a motion error at most ``LINE_LIMIT`` characters (other qpik errors may
+    list alternatives, which the command line shortens to that length)."""
     text = str(err)
     assert "\n" not in text, text
-    assert 0 < len(text) <= LINE_LIMIT, text
+    assert text
+    if isinstance(err, MotionError):
+        assert len(text) <= LINE_LIMIT, text
     TALLY[(category, "refused")] += 1
 
 

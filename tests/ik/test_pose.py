@@ -373,3 +373,29 @@ def test_unknown_backend_raises() -> None:
     model = qpik.load_model("panda")
     with pytest.raises(qpik.BackendUnavailable, match="unknown QP backend 'daqpp'"):
         qpik.solve_pose(model, {"tcp": np.array([0.4, 0.2, 0.5])}, solver="daqpp")
+
+
+def test_solve_poses_on_threads_gives_the_one_at_a_time_answers() -> None:
+    """Target i draws its restarts from child i of SeedSequence(seed): one worker, two
+    workers and solve_pose one at a time give the same results, bit for bit, in order."""
+    panda = qpik.load_model("panda")
+    targets = _random_targets(panda, "tcp", 24, seed=5)
+    one = qpik.solve_poses(panda, "tcp", targets, seed=11, progress=False)
+    two = qpik.solve_poses(panda, "tcp", targets, seed=11, workers=2, progress=False)
+    three = qpik.solve_poses(panda, "tcp", targets, seed=11, workers=3, progress=False)
+    streams = np.random.SeedSequence(11).spawn(len(targets))
+    alone = [
+        qpik.solve_pose(panda, {"tcp": t}, seed=np.random.default_rng(s))
+        for t, s in zip(targets, streams, strict=True)
+    ]
+    for a, b, c, d in zip(one, two, three, alone, strict=True):
+        for other in (b, c, d):
+            np.testing.assert_array_equal(a.q, other.q)
+            assert (a.iterations, a.restarts, a.success) == (
+                other.iterations,
+                other.restarts,
+                other.success,
+            )
+    assert sum(r.restarts for r in one) > 0  # the streams were used
+    with pytest.raises(qpik.InvalidInput, match="workers"):
+        qpik.solve_poses(panda, "tcp", targets, workers=0)

@@ -42,15 +42,18 @@ must not run concurrently (use one model per thread).
 
 from __future__ import annotations
 
+import itertools
 import sys
+import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import mujoco
 import numpy as np
 
 from ..._errors import InvalidInput
+from .. import inputs
 from ..backends.registry import resolve_name
 from .pose_problem import (
     DEFAULT_ORIENTATION_TOLERANCE,
@@ -142,12 +145,21 @@ def solve_pose(
     frames = tuple(
         (t.name, t.kind, t.fid, t.position is not None, t.quat is not None) for t in resolved
     )
-    problem = problem_for(model, frames, resolve_name(solver))
+    problem = problem_for(model, frames, resolve_name(solver), slot=_slot())
     if not (seed is None or isinstance(seed, (int, np.integer, np.random.Generator))) or (
         isinstance(seed, bool)
     ):
         raise InvalidInput(f"seed must be an int, a numpy Generator or None, got {seed!r}")
     return search(problem, resolved, initial_configuration(model, q0), settings, seed, start)
+
+
+_WORKER = threading.local()
+"""Which of ``solve_poses``' worker threads runs here: its own cached problems (each has a
+private ``MjData``), so solves in different threads never share one."""
+
+
+def _slot() -> int:
+    return int(getattr(_WORKER, "slot", 0))
 
 
 def solve_poses(
@@ -157,38 +169,104 @@ def solve_poses(
     *,
     q0: Any = None,
     seed: int | None = 0,
+    workers: int = 1,
     progress: bool | None = None,
     **options: Any,
 ) -> list[PoseResult]:
-    """:func:`solve_pose` for many targets of one frame.
+    """:func:`solve_pose` for many targets of one frame, on ``workers`` threads.
+
+    The search runs in native code without the GIL, so threads share the cores. Target
+    ``i``'s restarts draw from its own random stream, the ``i``-th child of
+    ``numpy.random.SeedSequence(seed)``: each result equals ``solve_pose(model, {frame:
+    target_i}, seed=numpy.random.default_rng(child_i), ...)``, whatever the number of
+    workers and whichever thread solves it (results stay in input order).
 
     Args:
         model: The MuJoCo model.
         frame: The frame (site, body or geom) every target is for.
         targets: Targets as :func:`solve_pose` takes them (``mink.SE3`` or 3-vectors).
         q0: Initial guess of every solve (default as in :func:`solve_pose`).
-        seed: Seed of the one random generator the solves draw their restarts from, in
-            order: the same seed and targets give the same results.
+        seed: Seed of the targets' random streams: the same seed and targets give the
+            same results; None: fresh entropy.
+        workers: Threads (>= 1; default one, the caller's). Each has its own cached
+            problem per frame; more workers than cores only add switching.
         progress: Show a progress bar on stderr; None: only for 100 targets or more and
             when stderr is a terminal.
         **options: Every other keyword of :func:`solve_pose`.
 
     Returns:
         One :class:`PoseResult` per target, in order.
+
+    Raises:
+        InvalidInput: ``workers`` not an int >= 1, or a bad option (as in
+            :func:`solve_pose`).
     """
     items = list(targets)
-    rng = np.random.default_rng(seed)
+    n_workers = inputs.count("workers", workers)
+    if isinstance(seed, bool) or not (seed is None or isinstance(seed, (int, np.integer))):
+        raise InvalidInput(f"seed must be an int or None, got {seed!r}")
+    streams = np.random.SeedSequence(seed).spawn(len(items))
     if progress is None:
         progress = len(items) >= 100 and sys.stderr.isatty()
+
+    def one(i: int) -> PoseResult:
+        rng = np.random.default_rng(streams[i])
+        return solve_pose(model, {frame: items[i]}, q0=q0, seed=rng, **options)
+
     if not progress:
-        return [solve_pose(model, {frame: t}, q0=q0, seed=rng, **options) for t in items]
+        return _map(one, len(items), n_workers, None)
     from rich.console import Console
     from rich.progress import Progress
 
-    results: list[PoseResult] = []
     with Progress(console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(f"solve_poses {frame}", total=len(items))
-        for t in items:
-            results.append(solve_pose(model, {frame: t}, q0=q0, seed=rng, **options))
-            bar.advance(task)
-    return results
+        return _map(one, len(items), n_workers, lambda: bar.advance(task))
+
+
+def _map(
+    one: Callable[[int], PoseResult],
+    n: int,
+    workers: int,
+    done: Callable[[], None] | None,
+) -> list[PoseResult]:
+    """``[one(i) for i in range(n)]`` on ``workers`` threads (each with its own slot of
+    cached problems), in order; the first error is raised after every thread stopped."""
+    workers = max(1, min(workers, n))
+    if workers == 1:
+        out = []
+        for i in range(n):
+            out.append(one(i))
+            if done is not None:
+                done()
+        return out
+    results: list[PoseResult | None] = [None] * n
+    counter = itertools.count()
+    lock = threading.Lock()
+    errors: list[BaseException] = []
+
+    def work(slot: int) -> None:
+        _WORKER.slot = slot
+        try:
+            while not errors:
+                with lock:
+                    i = next(counter)
+                if i >= n:
+                    return
+                results[i] = one(i)
+                if done is not None:
+                    with lock:
+                        done()
+        except BaseException as err:  # handed to the caller below
+            errors.append(err)
+
+    threads = [
+        threading.Thread(target=work, args=(slot,), name=f"qpik-solve_poses-{slot}")
+        for slot in range(1, workers + 1)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[0]
+    return [r for r in results if r is not None]

@@ -231,8 +231,12 @@ def clear_cache() -> None:
     FRAME_IDS.clear()
 
 
-def problem_for(model: mujoco.MjModel, frames: tuple[Frame, ...], solver: str) -> PoseProblem:
-    key = (frames, solver)
+def problem_for(
+    model: mujoco.MjModel, frames: tuple[Frame, ...], solver: str, *, slot: int = 0
+) -> PoseProblem:
+    """The cached problem of (``model``, ``frames``, ``solver``) for worker ``slot`` (each
+    slot has its own ``MjData``: solves of different slots may run concurrently)."""
+    key = (frames, solver, slot)
     found = _CACHE.get(model, key)
     if found is not None:
         return found

@@ -25,7 +25,7 @@ from ..ik.control.controller import Controller
 from ..ik.problem.acceleration import AccelerationLimit
 from ..ik.problem.contacts import Contact
 from ..ik.problem.support import SupportPolygonLimit
-from ..model.robot import Robot
+from ..model.robot import Robot, load_model
 from .build import (
     TaskBinding,
     build_limits,
@@ -36,8 +36,10 @@ from .build import (
 from .report import (
     JointTable,
 )
-from .sim.plant import KinematicPlant, PhysicsPlant, Plant, joint_actuators, robot_scene
+from .sim.actuators import classify_actuators
+from .sim.plant import KinematicPlant, PhysicsPlant, Plant, robot_scene
 from .sim.probe import BalanceProbe, BalanceSample
+from .sim.scene import floor_geoms, has_free_joint, has_ground, lowest_point, with_floor
 from .specfile import (
     Mode,
     Spec,
@@ -159,20 +161,32 @@ class Experiment:
         )
         """Priority level of each error channel's task (-1: an exact constraint)."""
         if self.scene is not None:
-            self.plant: Plant = PhysicsPlant.from_robot(
-                self.robot,
-                q0,
-                dt=self.dt,
-                scene=self.scene,
-                gravity_compensation=spec.physics.gravity_compensation,
-                velocity_feedforward=spec.physics.velocity_feedforward,
-                supports=[t for t in self.tasks if isinstance(t, Contact)],
-            )
+            self.plant: Plant = self._physics_plant()
         else:
             self.plant = KinematicPlant(self.controller, scene=self._render_scene)
         self.probe = _balance_probe(self)
         """Balance figures per tick (a spec with contacts), or None."""
         self.tick_count = 0
+
+    @property
+    def base_qadr(self) -> int | None:
+        """Index in ``q`` of the floating base's free joint, or None (a fixed base)."""
+        free = np.flatnonzero(self.model.jnt_type == int(mujoco.mjtJoint.mjJNT_FREE))
+        return int(self.model.jnt_qposadr[free[0]]) if free.size else None
+
+    @property
+    def ground_height(self) -> float:
+        """[m] The lowest point of the robot's collision geoms at the start configuration
+        (the reference of the base height's sanity check); 0 without such geoms."""
+        feet = [(str(t.frame), str(t.frame_type)) for t in self.spec.tasks if t.frame]
+        by_bits, paired = floor_geoms(self.model, feet)
+        geoms = by_bits + paired
+        if not geoms:
+            return 0.0
+        data = mujoco.MjData(self.model)
+        data.qpos[:] = self.q0
+        mujoco.mj_kinematics(self.model, data)
+        return lowest_point(self.model, data, geoms)
 
     @property
     def n_levels(self) -> int:
@@ -226,17 +240,65 @@ class Experiment:
         except (QpikError, ValueError):
             return None
 
-    def _physics_scene(self) -> mujoco.MjModel:
-        spec = self.spec
+    def _physics_plant(self) -> PhysicsPlant:
+        spec, phys = self.spec, self.spec.physics
+        assert self.scene is not None
+        gains: dict[str, Any] = {}
+        if phys.bandwidth is not None:
+            gains["bandwidth"] = phys.bandwidth
+        if phys.damping_ratio is not None:
+            gains["damping_ratio"] = phys.damping_ratio
         try:
-            scene = robot_scene(self.robot)
+            return PhysicsPlant.from_robot(
+                self.robot,
+                self.q0,
+                dt=self.dt,
+                scene=self.scene,
+                gravity_compensation=phys.gravity_compensation,
+                velocity_feedforward=phys.velocity_feedforward,
+                supports=[t for t in self.tasks if isinstance(t, Contact)],
+                kp=phys.kp,
+                kd=phys.kd,
+                **gains,
+            )
+        except QpikError as err:
+            message = str(err)
+            key = message.split(":", 1)[0] if message.startswith("physics.") else "physics"
+            raise spec_error(spec, key, message.removeprefix(f"{key}: ")) from None
+
+    def _physics_scene(self) -> mujoco.MjModel:
+        spec, phys = self.spec, self.spec.physics
+        try:
+            if phys.scene is not None:
+                base = spec.source.parent if spec.source is not None else Path.cwd()
+                scene = load_model(base / phys.scene)
+            elif phys.floor:
+                if self.robot.path is None:
+                    raise QpikError("the robot was not loaded from a file")
+                feet = [(t.frame, t.frame_type) for t in spec.tasks if t.type is TaskType.CONTACT]
+                scene, _ = with_floor(
+                    Path(self.robot.path),
+                    self.model,
+                    self.q0,
+                    [(str(f), str(k)) for f, k in feet if f is not None],
+                )
+            else:
+                scene = robot_scene(self.robot)
         except (QpikError, ValueError) as err:
-            raise spec_error(spec, "model", f"cannot load the robot's scene: {err}") from None
-        if spec.physics.timestep is not None:
-            scene.opt.timestep = spec.physics.timestep
+            key = "physics.scene" if phys.scene else "physics.floor" if phys.floor else "model"
+            raise spec_error(spec, key, f"cannot load the robot's scene: {err}") from None
+        if has_free_joint(scene) and not has_ground(scene):
+            raise spec_error(
+                spec,
+                "physics",
+                "the robot has a floating base and nothing to stand on in physics mode: set "
+                '[physics] floor = true or [physics] scene = "file.xml" (a scene with a floor)',
+            )
+        if phys.timestep is not None:
+            scene.opt.timestep = phys.timestep
         problem = substeps_problem(spec.dt, scene.opt.timestep)
         if problem is not None:
-            if spec.physics.timestep is not None:
+            if phys.timestep is not None:
                 raise spec_error(spec, "physics.timestep", problem)
             raise spec_error(spec, "run.rate", f"{problem} (the model's own time step)")
         if spec.dt < scene.opt.timestep * 0.5:
@@ -246,10 +308,12 @@ class Experiment:
                 f"control period {spec.dt:g} s is shorter than the physics time step "
                 f"{scene.opt.timestep:g} s",
             )
-        if not joint_actuators(self.robot, scene):
-            raise spec_error(
-                spec, "run.mode", "physics mode needs position actuators; the model has none"
-            )
+        try:
+            actuators = classify_actuators(scene)
+        except QpikError as err:
+            raise spec_error(spec, "run.mode", str(err)) from None
+        if not actuators:
+            raise spec_error(spec, "run.mode", "physics mode needs actuators; the model has none")
         return scene
 
 

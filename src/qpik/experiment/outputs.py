@@ -23,7 +23,9 @@ from .report import (
     write_metrics,
     write_plots,
 )
+from .report.sanity import sanity_metrics
 from .sim.plant import PhysicsPlant
+from .specfile.schema import with_sanity_defaults
 
 
 def make_run_dir(out_dir: Path) -> Path:
@@ -79,14 +81,26 @@ def write_outputs(
         "wall_time": wall,
         "real_time_factor": (n * exp.dt) / wall if wall > 0 else None,
     }
+    criteria = spec.criteria(exp.mode)
+    warnings = None
     if isinstance(exp.plant, PhysicsPlant):
+        plant = exp.plant
         info["physics"] = {
-            "timestep": exp.plant.model.opt.timestep,
-            "decimation": exp.plant.decimation,
+            "timestep": plant.model.opt.timestep,
+            "decimation": plant.decimation,
             "gravity_compensation": spec.physics.gravity_compensation,
             "velocity_feedforward": spec.physics.velocity_feedforward,
+            "scene": spec.physics.scene,
+            "floor": spec.physics.floor,
+            "actuators": plant.kinds(),
+            "pd_gains": plant.gains.as_dict() if plant.gains is not None else None,
         }
-    metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
+        warnings = plant.warnings()
+        criteria = with_sanity_defaults(criteria)
+    sanity = sanity_metrics(
+        ts, warnings=warnings, base_qadr=exp.base_qadr, ground=exp.ground_height
+    )
+    metrics = compute_metrics(ts, criteria, info=info, sanity=sanity)
     if video is not None:
         metrics["video"] = video.name
     files: dict[str, Path] = {}

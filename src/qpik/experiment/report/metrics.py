@@ -16,6 +16,7 @@ from ..._errors import InvalidInput
 from ..._status import Status
 from ..specfile import CHANNEL_UNITS, Criteria
 from .balance import balance_metrics
+from .sanity import nonfinite_ticks, sanity_criteria
 from .series import (
     METRICS_FILE,
     POSITION_TOLERANCE,
@@ -249,8 +250,16 @@ def acceleration_limit_stats(ts: TimeSeries) -> dict[str, Any]:
     return out
 
 
+NO_CRITERIA = "no criteria"
+"""The verdict of a run that has no acceptance criterion (never "PASS")."""
+
+
 def compute_metrics(
-    ts: TimeSeries, criteria: Criteria, *, info: Mapping[str, Any] | None = None
+    ts: TimeSeries,
+    criteria: Criteria,
+    *,
+    info: Mapping[str, Any] | None = None,
+    sanity: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Every figure of ``metrics.json`` from a time series, with acceptance results.
 
@@ -258,6 +267,8 @@ def compute_metrics(
         ts: The run's time series.
         criteria: The acceptance criteria of the run's mode.
         info: Extra run facts copied to the top of the metrics (spec, mode, solver...).
+        sanity: The sanity facts (``report.sanity.sanity_metrics``); default: the
+            non-finite ticks only.
     """
     settle = ts.t >= criteria.settling_time - 1e-12
     errors: dict[str, Any] = {}
@@ -311,12 +322,26 @@ def compute_metrics(
         metrics["levels"] = level_stats(ts, ts.level_residuals, errors)
     if ts.balance is not None:
         metrics["balance"] = balance_metrics(ts.balance, ts.t, ts.errors, ts.error_names)
+    metrics["sanity"] = (
+        dict(sanity)
+        if sanity is not None
+        else {"instability_warnings": None, "nonfinite_ticks": nonfinite_ticks(ts), "base": None}
+    )
     results = evaluate(metrics, criteria)
+    passed = all(r.passed for r in results)
     metrics["acceptance"] = {
-        "passed": all(r.passed for r in results),
+        "passed": passed,
+        "verdict": verdict_of(results),
         "criteria": [r.as_dict() for r in results],
     }
     return metrics
+
+
+def verdict_of(results: list[CriterionResult]) -> str:
+    """``"pass"``, ``"fail"`` or :data:`NO_CRITERIA`."""
+    if not results:
+        return NO_CRITERIA
+    return "pass" if all(r.passed for r in results) else "fail"
 
 
 def level_stats(
@@ -385,6 +410,8 @@ def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionRe
         value = math.nan if rate is None else float(rate)
         out.append(CriterionResult("max_sign_changes_per_s", value, limit, value <= limit, "1/s"))
     out.extend(_balance_criteria(metrics.get("balance"), criteria))
+    for name, value, limit, ok, unit, reason, lower in sanity_criteria(metrics, criteria):
+        out.append(CriterionResult(name, value, limit, ok, unit, reason, lower))
     return out
 
 
@@ -448,6 +475,12 @@ class RunResult:
     def passed(self) -> bool:
         """True when every acceptance criterion passed."""
         return bool(self.metrics["acceptance"]["passed"])
+
+    @property
+    def verdict(self) -> str:
+        """``"pass"``, ``"fail"`` or ``"no criteria"`` (a run with nothing to check)."""
+        acc = self.metrics["acceptance"]
+        return str(acc.get("verdict") or verdict_of(self.criteria))
 
     @property
     def criteria(self) -> list[CriterionResult]:

@@ -119,9 +119,30 @@ def summary_table(result: RunResult) -> Any:
     table.add_row("σ_min (smallest seen)", _fmt(m["sigma_min"]["min"]), "", "")
     if m.get("balance"):
         _balance_rows(table, m["balance"], checks)
-    verdict = "[green]PASS[/green]" if result.passed else "[red]FAIL[/red]"
+    _sanity_rows(table, checks)
+    verdict = {
+        "pass": "[green]PASS[/green]",
+        "fail": "[red]FAIL[/red]",
+    }.get(result.verdict, "[yellow]no criteria[/yellow] (nothing to check)")
     table.add_row("acceptance", verdict, "", "")
     return table
+
+
+_SANITY_LABELS = {
+    "max_instability_warnings": ("MuJoCo instability warnings", ""),
+    "max_nonfinite_ticks": ("ticks with a non-finite state", ""),
+    "min_base_height_ratio": ("base height min / start (min allowed)", ""),
+    "max_base_tilt": ("base tilt max", "deg"),
+    "max_non_ok_fraction": ("fraction of non-OK ticks", ""),
+}
+
+
+def _sanity_rows(table: Any, checks: dict[str, Any]) -> None:
+    """Rows of the sanity checks a run has (every physics run: see ``report.sanity``)."""
+    for key, (label, unit) in _SANITY_LABELS.items():
+        c = checks.get(key)
+        if c is not None:
+            table.add_row(f"sanity: {label}", _fmt(c.value, unit), *_limit_cells(c, unit))
 
 
 def _balance_rows(table: Any, b: dict[str, Any], checks: dict[str, Any]) -> None:

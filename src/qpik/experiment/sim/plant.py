@@ -3,16 +3,17 @@
 - :class:`KinematicPlant`: the controller integrates its own velocity (pure IK); the
   "measurement" is the controller's own configuration.
 - :class:`PhysicsPlant`: a MuJoCo simulation of the robot's ``scene.xml`` stepped with
-  ``mj_step`` at the model's time step, driven through position actuators. Every control
-  tick the controller is synced from the *measured* configuration (closed loop), and its
-  integrated ``q`` is sent to the position actuators; between two ticks the simulation runs
+  ``mj_step`` at the model's time step, driven through the model's actuators by kind
+  (position servo, velocity servo, motor with a joint-space PD). Every control tick the
+  controller is synced from the *measured* configuration (closed loop), and its command is
+  sent to the actuators; between two ticks the simulation runs
   ``decimation = round(dt / timestep)`` steps.
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -22,7 +23,16 @@ import numpy as np
 from ..._errors import QpikError
 from ...ik.problem.contacts import Contact
 from ...model.robot import Robot, load_model
+from .actuators import (
+    ActuatorKind,
+    JointActuator,
+    classify_actuators,
+    ctrl_limits,
+    kinds_count,
+)
 from .gravity import SupportedGravityCompensation
+from .scene import frame_bodies
+from .pd import DEFAULT_BANDWIDTH, DEFAULT_DAMPING_RATIO, Gain, PdGains, pd_gains
 
 
 def robot_scene(robot: Robot) -> mujoco.MjModel:
@@ -125,10 +135,20 @@ class KinematicPlant:
 
 
 class PhysicsPlant:
-    """MuJoCo simulation driven through position actuators (closed loop).
+    """MuJoCo simulation driven through the model's own actuators (closed loop).
 
-    Each control tick sets ``ctrl`` of every actuated joint to the controller's integrated
-    ``q`` and runs ``decimation`` physics steps.
+    Every actuator is classified from the model (:mod:`qpik.experiment.sim.actuators`)
+    and driven by its kind each control tick:
+
+    - position servo: ``ctrl`` = the controller's integrated ``q`` (plus the velocity
+      lead, below);
+    - velocity servo: ``ctrl`` = the commanded velocity;
+    - motor: a joint-space PD computed by the plant every physics step,
+      ``tau = kp (q_cmd - q) + kd (v_cmd - qdot) + tau_ff`` with ``tau_ff`` the gravity
+      compensation, written as ``ctrl = tau / (gain * gear)`` clipped to ``ctrlrange``
+      (:mod:`qpik.experiment.sim.pd`: gains and their model-derived defaults).
+
+    Between two ticks the simulation runs ``decimation = round(dt / timestep)`` steps.
 
     Args:
         robot_model: The controlled model (the controller's).
@@ -136,19 +156,29 @@ class PhysicsPlant:
             joint of ``robot_model`` by name. Not shared with the controller.
         q0: Initial configuration of ``robot_model``, (nq,).
         dt: Control period [s].
-        joint_actuators: Joint name -> position actuator id in ``scene``.
-        gravity_compensation: Add the bias forces (gravity, Coriolis) of the actuated
+        gravity_compensation: Add the bias forces (gravity, Coriolis) of the driven
             joints as a feedforward force. On a floating base with ``supports``, the
             forces that hold the measured state on the active supports
             (:class:`~qpik.experiment.sim.gravity.SupportedGravityCompensation`): a stance
             leg then carries the robot instead of holding itself up as if hung from a
-            fixed pelvis.
+            fixed pelvis. None (default): on for motor-driven joints (their ``tau_ff``),
+            off for servo-driven ones (applied as ``qfrc_applied``).
+        velocity_feedforward: Lead each position servo's command by ``(kv / kp) v`` so
+            that the actuator's force becomes ``kp (q_cmd - q) - kv (qdot - v)``: its
+            damping then acts on the error to the commanded velocity ``v`` instead of
+            braking all motion. It goes through the actuator, so its force range applies.
         supports: The controller's contacts, whose active ones carry the floating base
             for the gravity compensation (their frames are looked up in ``scene``).
-        velocity_feedforward: Lead each position command by ``(kv / kp) v`` so that the
-            actuator's force becomes ``kp (q_cmd - q) - kv (qdot - v)``: its damping then
-            acts on the error to the commanded velocity ``v`` instead of braking all
-            motion. It goes through the actuator, so its force range still applies.
+        kp: PD stiffness of the motor-driven joints [N m/rad or N/m]: a number, a table
+            joint name -> number, or None for the model-derived default.
+        kd: PD damping [N m s/rad or N s/m], as ``kp``.
+        bandwidth: [rad/s] bandwidth of the default gains.
+        damping_ratio: Damping ratio of the default gains.
+
+    Raises:
+        UnsupportedActuators: An actuator of ``scene`` cannot be driven (tendon, site or
+            body transmission, muscle or integrator dynamics, a mixed gain and bias).
+        InvalidInput: A gain table names a joint no motor drives, or a gain is invalid.
     """
 
     closed_loop = True
@@ -160,41 +190,71 @@ class PhysicsPlant:
         q0: np.ndarray,
         *,
         dt: float,
-        joint_actuators: Mapping[str, int],
-        gravity_compensation: bool = False,
+        gravity_compensation: bool | None = None,
         velocity_feedforward: bool = False,
         supports: Sequence[Contact] = (),
+        kp: Gain = None,
+        kd: Gain = None,
+        bandwidth: float = DEFAULT_BANDWIDTH,
+        damping_ratio: float = DEFAULT_DAMPING_RATIO,
     ) -> None:
         self.model = scene
         self.data = mujoco.MjData(scene)
         self._qmap = _qpos_map(robot_model, scene)
         self._vmap = _dof_map(robot_model, scene)
         self.decimation = max(1, round(dt / scene.opt.timestep))
-        acts, qadr, vadr, sdofs = [], [], [], []
-        for joint, aid in joint_actuators.items():
-            jid = mujoco.mj_name2id(robot_model, mujoco.mjtObj.mjOBJ_JOINT, joint)
-            sj = mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_JOINT, joint)
-            if jid < 0 or sj < 0:
-                continue
-            acts.append(aid)
-            qadr.append(int(robot_model.jnt_qposadr[jid]))
-            vadr.append(int(robot_model.jnt_dofadr[jid]))
-            sdofs.append(int(scene.jnt_dofadr[sj]))
-        self._act = np.asarray(acts, dtype=int)
-        self._act_qadr = np.asarray(qadr, dtype=int)
-        self._act_vadr = np.asarray(vadr, dtype=int)
-        self._act_dofs = np.asarray(sdofs, dtype=int)
-        # Position actuators: force = kp (ctrl - q) - kv qdot, with gainprm[0] = kp and
-        # biasprm = (0, -kp, -kv).
-        kp = np.asarray(scene.actuator_gainprm[self._act, 0], dtype=float)
-        kv = -np.asarray(scene.actuator_biasprm[self._act, 2], dtype=float)
-        self._lead = np.divide(kv, kp, out=np.zeros_like(kv), where=kp > 0)
+        driven: list[tuple[JointActuator, int, int]] = []  # (actuator, robot qadr, vadr)
+        for act in classify_actuators(scene):
+            jid = mujoco.mj_name2id(robot_model, mujoco.mjtObj.mjOBJ_JOINT, act.joint)
+            if jid >= 0:
+                driven.append(
+                    (act, int(robot_model.jnt_qposadr[jid]), int(robot_model.jnt_dofadr[jid]))
+                )
+        self.actuators: tuple[JointActuator, ...] = tuple(a for a, _, _ in driven)
+        """The actuators the plant drives (those on joints of the controlled model)."""
+
+        def group(kind: ActuatorKind) -> _Group:
+            return _Group([(a, qa, va) for a, qa, va in driven if a.kind is kind])
+
+        self._pos = group(ActuatorKind.POSITION)
+        self._vel = group(ActuatorKind.VELOCITY)
+        self._mot = group(ActuatorKind.MOTOR)
+        # Position servos: force = kp (ctrl - q) - kv qdot.
+        kp_servo = np.array([a.gain for a in self._pos.acts], dtype=float)
+        kv_servo = np.array([a.damping for a in self._pos.acts], dtype=float)
+        self._lead = np.divide(kv_servo, kp_servo, out=np.zeros_like(kv_servo), where=kp_servo > 0)
         self.gravity_compensation = gravity_compensation
         self.velocity_feedforward = velocity_feedforward
         self._support = SupportedGravityCompensation(scene, supports) if supports else None
         self.data.qpos[self._qmap] = q0
-        self.data.ctrl[self._act] = q0[self._act_qadr]
+        self.data.ctrl[self._pos.ids] = q0[self._pos.qadr]
+        self.gains: PdGains | None = None
+        """The PD gains of the motor-driven joints (None without motors)."""
+        self.implicit_damping = False
+        """The PD's damping ``-kd qdot`` is the motors' own velocity bias in ``scene``,
+        integrated implicitly by MuJoCo (the implicit and implicitfast integrators), rather
+        than computed by the plant from the state (Euler, RK4)."""
+        if self._mot.acts:
+            self.gains = pd_gains(
+                scene,
+                self.data,
+                self._mot.acts,
+                kp=kp,
+                kd=kd,
+                bandwidth=bandwidth,
+                damping_ratio=damping_ratio,
+                supports=frame_bodies(scene, [(c.frame_name, c.frame_type) for c in supports]),
+            )
+            scale = np.array([a.gain * a.gear for a in self._mot.acts], dtype=float)
+            self._scale = scale
+            lo, hi = ctrl_limits(list(self._mot.acts))
+            self._ctrl_lo, self._ctrl_hi = lo, hi
+            self.implicit_damping = int(scene.opt.integrator) in _IMPLICIT
+            if self.implicit_damping:
+                _damp_motors(scene, self._mot.acts, self.gains.kd)
         mujoco.mj_forward(scene, self.data)
+        self._q_cmd = np.array(q0[self._mot.qadr], dtype=float)
+        self._v_cmd = np.zeros(len(self._mot.acts))
 
     @classmethod
     def from_robot(
@@ -204,11 +264,15 @@ class PhysicsPlant:
         *,
         dt: float,
         scene: mujoco.MjModel | None = None,
-        gravity_compensation: bool = False,
+        gravity_compensation: bool | None = None,
         velocity_feedforward: bool = True,
         supports: Sequence[Contact] = (),
+        kp: Gain = None,
+        kd: Gain = None,
+        bandwidth: float = DEFAULT_BANDWIDTH,
+        damping_ratio: float = DEFAULT_DAMPING_RATIO,
     ) -> PhysicsPlant:
-        """The simulation of ``robot`` (its scene), driven by its position actuators.
+        """The simulation of ``robot`` (its scene), driven by its actuators.
 
         Args:
             robot: The controlled robot.
@@ -218,6 +282,10 @@ class PhysicsPlant:
             gravity_compensation: As in the class arguments.
             velocity_feedforward: As in the class arguments.
             supports: As in the class arguments.
+            kp: As in the class arguments.
+            kd: As in the class arguments.
+            bandwidth: As in the class arguments.
+            damping_ratio: As in the class arguments.
         """
         sim = robot_scene(robot) if scene is None else scene
         return cls(
@@ -225,16 +293,27 @@ class PhysicsPlant:
             sim,
             q0,
             dt=dt,
-            joint_actuators=joint_actuators(robot, sim),
             gravity_compensation=gravity_compensation,
             velocity_feedforward=velocity_feedforward,
             supports=supports,
+            kp=kp,
+            kd=kd,
+            bandwidth=bandwidth,
+            damping_ratio=damping_ratio,
         )
 
     @property
     def actuated_qadr(self) -> np.ndarray:
         """Indices in ``q`` of the joints the actuators drive."""
-        return self._act_qadr
+        return np.concatenate([self._pos.qadr, self._vel.qadr, self._mot.qadr])
+
+    def kinds(self) -> dict[str, int]:
+        """Number of driven actuators of each kind."""
+        return kinds_count(list(self.actuators))
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo's counters of the instability warnings so far (:data:`INSTABILITY`)."""
+        return {name: int(self.data.warning[int(w)].number) for name, w in INSTABILITY.items()}
 
     def measure(self) -> np.ndarray:
         return np.array(self.data.qpos[self._qmap], dtype=float)
@@ -244,21 +323,92 @@ class PhysicsPlant:
 
     def command(self, q: np.ndarray, velocity: np.ndarray) -> None:
         d = self.data
-        ctrl = q[self._act_qadr]
-        if self.velocity_feedforward:
-            ctrl = ctrl + self._lead * velocity[self._act_vadr]
-        d.ctrl[self._act] = ctrl
+        pos, vel, mot = self._pos, self._vel, self._mot
+        if pos.acts:
+            ctrl = q[pos.qadr]
+            if self.velocity_feedforward:
+                ctrl = ctrl + self._lead * velocity[pos.vadr]
+            d.ctrl[pos.ids] = ctrl
+        if vel.acts:
+            d.ctrl[vel.ids] = velocity[vel.vadr]
+        self._q_cmd = np.array(q[mot.qadr], dtype=float)
+        self._v_cmd = np.array(velocity[mot.vadr], dtype=float)
+        servo_ff = self.gravity_compensation is True and bool(pos.acts or vel.acts)
+        motor_ff = self.gravity_compensation is not False
+        servo_dofs = np.concatenate([pos.dofs, vel.dofs])
         support = self._support
         for _ in range(self.decimation):
-            if self.gravity_compensation:
+            frc = None
+            if servo_ff or (motor_ff and mot.acts):
                 # qfrc_bias (and the support Jacobians) are from the start of the previous
                 # physics step: one step of lag.
                 frc = d.qfrc_bias if support is None else support.forces(d)
-                d.qfrc_applied[self._act_dofs] = frc[self._act_dofs]
+            if servo_ff and frc is not None:
+                d.qfrc_applied[servo_dofs] = frc[servo_dofs]
+            if mot.acts:
+                self._drive_motors(None if not motor_ff else frc)
             mujoco.mj_step(self.model, d)
+
+    def _drive_motors(self, frc: np.ndarray | None) -> None:
+        """Write the motors' PD torques (plus ``frc``'s feedforward) into ``ctrl``."""
+        d, mot, g = self.data, self._mot, self.gains
+        assert g is not None
+        qdot = 0.0 if self.implicit_damping else d.qvel[mot.dofs]
+        tau = g.kp * (self._q_cmd - d.qpos[mot.sq]) + g.kd * (self._v_cmd - qdot)
+        if frc is not None:
+            tau = tau + frc[mot.dofs]
+        d.ctrl[mot.ids] = np.clip(tau / self._scale, self._ctrl_lo, self._ctrl_hi)
 
     def render_data(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         return self.model, self.data
+
+
+_IMPLICIT = {int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)}
+
+
+def _damp_motors(model: mujoco.MjModel, motors: Sequence[JointActuator], kd: np.ndarray) -> None:
+    """Give each motor of ``model`` the PD's damping as its velocity bias, so that MuJoCo's
+    implicit integrator integrates it (an explicit ``-kd qdot`` from the plant is unstable
+    on light links between stiff joints, as a humanoid's pelvis between waist and hips).
+
+    The motor's force becomes ``gain ctrl - (kd / gear^2) gear qdot``: the joint torque
+    ``gear * force`` gets ``-kd qdot``. Its total force is limited to ``gain * ctrlrange``
+    (with its own ``forcerange``), so ctrl and damping together stay within the torque
+    the actuator can give.
+    """
+    for a, k in zip(motors, kd, strict=True):
+        i = a.actuator
+        model.actuator_biastype[i] = int(mujoco.mjtBias.mjBIAS_AFFINE)
+        model.actuator_biasprm[i, :3] = (0.0, 0.0, -float(k) / a.gear**2)
+        if a.ctrlrange is not None:
+            lo, hi = sorted((a.gain * a.ctrlrange[0], a.gain * a.ctrlrange[1]))
+            if model.actuator_forcelimited[i]:
+                lo = max(lo, float(model.actuator_forcerange[i, 0]))
+                hi = min(hi, float(model.actuator_forcerange[i, 1]))
+            model.actuator_forcelimited[i] = 1
+            model.actuator_forcerange[i] = (lo, hi)
+
+
+INSTABILITY = {
+    "bad_qpos": mujoco.mjtWarning.mjWARN_BADQPOS,
+    "bad_qvel": mujoco.mjtWarning.mjWARN_BADQVEL,
+    "bad_qacc": mujoco.mjtWarning.mjWARN_BADQACC,
+    "bad_ctrl": mujoco.mjtWarning.mjWARN_BADCTRL,
+}
+"""MuJoCo's warnings of an unstable simulation (a non-finite or huge state, acceleration or
+control; MuJoCo resets the state when they fire)."""
+
+
+class _Group:
+    """The actuators of one kind with their index arrays."""
+
+    def __init__(self, rows: Sequence[tuple[JointActuator, int, int]]) -> None:
+        self.acts = tuple(a for a, _, _ in rows)
+        self.ids = np.array([a.actuator for a in self.acts], dtype=int)
+        self.sq = np.array([a.qadr for a in self.acts], dtype=int)  # scene qpos
+        self.dofs = np.array([a.dofadr for a in self.acts], dtype=int)  # scene qvel
+        self.qadr = np.array([qa for _, qa, _ in rows], dtype=int)  # robot q
+        self.vadr = np.array([va for _, _, va in rows], dtype=int)  # robot v
 
 
 def _qpos_map(src: mujoco.MjModel, dst: mujoco.MjModel) -> np.ndarray:

@@ -39,6 +39,11 @@ _CRITERIA_KEYS = (
     "pelvis_height",
     "max_foot_slip",
     "min_support_margin",
+    "max_instability_warnings",
+    "max_nonfinite_ticks",
+    "min_base_height_ratio",
+    "max_base_tilt",
+    "max_non_ok_fraction",
 )
 
 
@@ -72,6 +77,8 @@ def _read_criteria(
         "max_velocity_limit_violations",
         "max_non_ok_ticks",
         "max_acceleration_limit_violations",
+        "max_instability_warnings",
+        "max_nonfinite_ticks",
     ):
         if t.has(key):
             values[key] = t.integer(key, _MISSING, "acceptance.count")
@@ -92,6 +99,13 @@ def _read_criteria(
         values["min_support_margin"] = float(
             t.number("min_support_margin", _MISSING, "acceptance.support_margin")
         )
+    for key, entry in (
+        ("min_base_height_ratio", "acceptance.base_height_ratio"),
+        ("max_base_tilt", "acceptance.tilt_deg"),
+        ("max_non_ok_fraction", "acceptance.fraction"),
+    ):
+        if t.has(key):
+            values[key] = float(t.number(key, _MISSING, entry))
     return dataclasses.replace(base or Criteria(), **values)
 
 

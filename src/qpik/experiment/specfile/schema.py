@@ -7,6 +7,7 @@ them against a model. Users read the same schema in ``tasks/README.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Mapping
@@ -299,6 +300,13 @@ class Criteria:
             it was when the contact became active.
         min_support_margin: Smallest signed distance [m] of the CoM's horizontal
             projection inside the support polygon (no margin), on every tick.
+        max_instability_warnings: Largest number of MuJoCo's instability warnings
+            (``data.warning``: bad qpos, qvel, qacc or ctrl; physics only).
+        max_nonfinite_ticks: Largest number of ticks with a non-finite measured state.
+        min_base_height_ratio: The floating base's height above the robot's lowest point
+            at the start stays at least this fraction of its start value.
+        max_base_tilt: [deg] Largest tilt of the floating base's z axis from its start.
+        max_non_ok_fraction: Largest fraction of ticks whose status is not OK.
     """
 
     settling_time: float = 0.0
@@ -313,6 +321,27 @@ class Criteria:
     pelvis_height: tuple[float, float] | None = None
     max_foot_slip: float | None = None
     min_support_margin: float | None = None
+    max_instability_warnings: int | None = None
+    max_nonfinite_ticks: int | None = None
+    min_base_height_ratio: float | None = None
+    max_base_tilt: float | None = None
+    max_non_ok_fraction: float | None = None
+
+
+SANITY_DEFAULTS: Mapping[str, float] = {
+    "max_instability_warnings": 0,
+    "max_nonfinite_ticks": 0,
+    "min_base_height_ratio": 0.5,
+    "max_base_tilt": 60.0,
+    "max_non_ok_fraction": 0.05,
+}
+"""The sanity checks every physics run has unless its ``[acceptance]`` sets them."""
+
+
+def with_sanity_defaults(criteria: Criteria) -> Criteria:
+    """``criteria`` with :data:`SANITY_DEFAULTS` for the sanity checks it leaves unset."""
+    unset = {k: v for k, v in SANITY_DEFAULTS.items() if getattr(criteria, k) is None}
+    return dataclasses.replace(criteria, **unset)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -322,20 +351,36 @@ class PhysicsSpec:
     Attributes:
         timestep: Simulation time step [s]; None keeps the model's.
         gravity_compensation: Add the gravity and Coriolis forces (``qfrc_bias``) of the
-            actuated joints as a feedforward joint force, as a real arm's joint controller
+            driven joints as a feedforward joint force, as a real arm's joint controller
             does. A floating base with contacts gets the forces that hold it on its active
-            contacts instead (``qpik.experiment.sim.gravity``).
+            contacts instead (``qpik.experiment.sim.gravity``). None (the default): on for
+            motor-driven joints (the PD's ``tau_ff``), off for servo-driven ones.
         velocity_feedforward: Lead each position command by ``(kv / kp) v`` (the
             actuator's damping over stiffness times the commanded velocity), so the
             position actuator's damping acts on the velocity *error* instead of braking
             every motion. Without it a damped servo (time constant ``kv / kp``, 0.1 s on
             the shipped arms) cannot follow a controller that re-reads the measured state
             every tick.
+        scene: A scene file to simulate instead of the robot's own scene (relative to the
+            spec's folder); it must contain the robot's joints by name.
+        floor: Add a floor plane under the lowest collision geom of the start
+            configuration (``qpik.experiment.sim.scene``).
+        kp: PD stiffness of motor-driven joints [N m/rad or N/m]: one number, a table
+            joint -> number (others keep the default), or None (the model-derived default).
+        kd: PD damping [N m s/rad or N s/m], as ``kp``.
+        bandwidth: [rad/s] bandwidth of the default PD gains (None: the plant's default).
+        damping_ratio: Damping ratio of the default PD gains (None: the plant's default).
     """
 
     timestep: float | None = None
-    gravity_compensation: bool = False
+    gravity_compensation: bool | None = None
     velocity_feedforward: bool = True
+    scene: str | None = None
+    floor: bool = False
+    kp: float | Mapping[str, float] | None = None
+    kd: float | Mapping[str, float] | None = None
+    bandwidth: float | None = None
+    damping_ratio: float | None = None
 
 
 @dataclass(frozen=True)
@@ -559,6 +604,13 @@ RANGES: dict[str, Range] = {
     "task.sole": Range(0.0, 10.0, "m", lo_open=True),
     "task.release": _TIME,
     "physics.timestep": Range(1e-6, 0.1, "s"),
+    "physics.kp": Range(0.0, 1e9, "N m/rad or N/m"),
+    "physics.kd": Range(0.0, 1e9, "N m s/rad or N s/m"),
+    "physics.bandwidth": Range(0.0, 1e4, "rad/s", lo_open=True),
+    "physics.damping_ratio": Range(0.0, 100.0),
+    "acceptance.base_height_ratio": Range(0.0, 1.0),
+    "acceptance.tilt_deg": Range(0.0, 180.0, "deg"),
+    "acceptance.fraction": Range(0.0, 1.0),
     "video.fps": Range(0.0, 240.0, "Hz", lo_open=True),
     "video.size": Range(16, 4096, "px", integer=True),
     "acceptance.settling_time": _TIME,

@@ -145,7 +145,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     if result.passed:
         return 0
-    failed = "; ".join(c.describe() for c in result.failures)
+    # The failures that say why (a fall, an unstable simulation) first: the line is cut.
+    failures = sorted(result.failures, key=lambda c: not c.reason)
+    failed = "; ".join(c.describe() for c in failures)
     print(shorten(f"qpik run: acceptance failed: {failed}"), file=sys.stderr)
     return 1
 

@@ -78,22 +78,28 @@ def test_actuators_are_classified_from_gain_and_bias() -> None:
     )
     kinds = [a.kind for a in classify_actuators(m)]
     assert kinds == [ActuatorKind.POSITION, ActuatorKind.VELOCITY]
-    m = _mjcf(_ARM, '<motor joint="j" gear="2" ctrlrange="-5 5"/>'
-              '<general joint="k" gainprm="30" biastype="affine" biasprm="0 -30 -2"/>')
+    m = _mjcf(
+        _ARM,
+        '<motor joint="j" gear="2" ctrlrange="-5 5"/>'
+        '<general joint="k" gainprm="30" biastype="affine" biasprm="0 -30 -2"/>',
+    )
     acts = classify_actuators(m)
     assert [a.kind for a in acts] == [ActuatorKind.MOTOR, ActuatorKind.POSITION]
-    assert acts[0].gear == 2.0 and acts[0].ctrlrange == (-5.0, 5.0)
-    assert acts[1].gain == 30.0 and acts[1].damping == 2.0
+    assert acts[0].gear == 2.0
+    assert acts[0].ctrlrange == (-5.0, 5.0)
+    assert acts[1].gain == 30.0
+    assert acts[1].damping == 2.0
 
 
 @pytest.mark.parametrize(
     ("actuator", "why"),
     [
-        ('<general name="mix" joint="j" gainprm="10" biastype="affine" biasprm="0 -3 0"/>',
-         "mixed gain and bias"),
+        (
+            '<general name="mix" joint="j" gainprm="10" biastype="affine" biasprm="0 -3 0"/>',
+            "mixed gain and bias",
+        ),
         ('<motor name="sitemotor" site="s" gear="1 0 0 0 0 0"/>', "site transmission"),
-        ('<general name="int" joint="j" dyntype="integrator" gainprm="1"/>',
-         "integrator dynamics"),
+        ('<general name="int" joint="j" dyntype="integrator" gainprm="1"/>', "integrator dynamics"),
     ],
 )
 def test_undrivable_actuators_are_named(actuator: str, why: str) -> None:
@@ -128,7 +134,8 @@ def test_default_gains_follow_the_joint_inertia() -> None:
     np.testing.assert_allclose(g.kd, 2 * 0.7 * np.diag(M) * 20.0)
     np.testing.assert_allclose(joint_inertia(m, d), np.diag(M))
     g = pd_gains(m, d, motors, kp={"k": 7.0}, bandwidth=20.0, damping_ratio=1.0)
-    assert g.kp[1] == 7.0 and g.kd[1] == pytest.approx(2 * np.sqrt(7.0 * M[1, 1]))
+    assert g.kp[1] == 7.0
+    assert g.kd[1] == pytest.approx(2 * np.sqrt(7.0 * M[1, 1]))
     assert g.from_spec == ("k",)
     with pytest.raises(qpik.QpikError, match="no motor-driven joint named 'x'"):
         pd_gains(m, d, motors, kp={"x": 1.0})
@@ -184,6 +191,7 @@ def test_motor_driven_panda_tracks_the_circle(tmp_path: Path) -> None:
     assert m["physics"]["actuators"] == {"position": 0, "velocity": 0, "motor": 7}
     assert set(m["physics"]["pd_gains"]["joints"]) == {f"joint{i}" for i in range(1, 8)}
     err = m["errors"]["tcp.position"]["max_after_settling"]
+    print(f"\nPanda motors, panda_circle physics: tcp max error after settling {err * 1e3:.2f} mm")
     assert err <= 5e-3, err
     assert m["sanity"]["instability_warnings"]["total"] == 0
     assert result.verdict == "pass"
@@ -203,7 +211,8 @@ def test_floor_less_humanoid_is_refused(tmp_path: Path) -> None:
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, lines
-    assert "floor = true" in lines[0] and "scene" in lines[0]
+    assert "floor = true" in lines[0]
+    assert "scene" in lines[0]
     assert not (tmp_path / "o" / "metrics.json").exists()
 
 
@@ -214,7 +223,8 @@ def test_floor_is_added_under_the_lowest_geom() -> None:
 
     q0 = robot.model.key("home").qpos
     scene, z = with_floor(g1, robot.model, q0, [("left_foot", "site"), ("right_foot", "site")])
-    assert not has_ground(robot.model) and has_ground(scene)
+    assert not has_ground(robot.model)
+    assert has_ground(scene)
     d = mujoco.MjData(scene)
     d.qpos[:] = q0
     mujoco.mj_forward(scene, d)
@@ -225,6 +235,18 @@ def test_floor_is_added_under_the_lowest_geom() -> None:
     assert lowest_point(scene, d, feet) == pytest.approx(z, abs=1e-9)
     touching = {int(c.geom2) if c.geom1 == floor else int(c.geom1) for c in d.contact[: d.ncon]}
     assert set(feet) <= touching
+
+
+def _figures(label: str, m: dict, z: np.ndarray) -> str:
+    left, right = (
+        m["errors"][f"{h}.position"]["max_after_settling"] for h in ("left_hand", "right_hand")
+    )
+    return (
+        f"\n{label}: hands max after settling {left * 1e3:.1f} / {right * 1e3:.1f} mm, foot slip "
+        f"{m['balance']['foot_slip']['max'] * 1e3:.2f} mm, pelvis from start "
+        f"{np.abs(z - z[0]).max() * 1e3:.1f} mm, non-OK ticks {m['non_ok_ticks']}/{m['ticks']}, "
+        f"instability warnings {m['sanity']['instability_warnings']['total']}"
+    )
 
 
 def _qpik_run(spec: Path, out: Path, *args: str) -> subprocess.CompletedProcess[str]:
@@ -248,14 +270,52 @@ def test_g1_with_motors_stands_and_reaches(tmp_path: Path) -> None:
     assert m["physics"]["actuators"]["motor"] == 29
     assert m["physics"]["floor"] is True
     gains = m["physics"]["pd_gains"]["joints"]
-    assert len(gains) == 29 and all(g["kp"] > 0 and g["kd"] > 0 for g in gains.values())
+    assert len(gains) == 29
+    assert all(g["kp"] > 0 and g["kd"] > 0 for g in gains.values())
     assert m["end_time"] == pytest.approx(10.0, abs=0.01)
     for hand in ("left_hand", "right_hand"):
         assert m["errors"][f"{hand}.position"]["max_after_settling"] <= 0.02
     assert m["balance"]["foot_slip"]["max"] <= 5e-3
     z = result.timeseries.q[:, 2]
+    print(_figures("G1 motors, 10 s", m, z))
     assert np.abs(z - z[0]).max() <= 0.02
     assert m["sanity"]["instability_warnings"]["total"] == 0
+    assert m["non_ok_ticks"] == 0
+    assert result.verdict == "pass"
+
+
+@pytest.mark.slow
+def test_g1_with_its_position_servos_stands_and_reaches(tmp_path: Path) -> None:
+    """The servo path on the same robot: the G1's own position servos (kp 75 / 20), with
+    the contact-supported gravity compensation, pass the same reach."""
+    g1 = menagerie("g1_29dof.xml")
+    spec = _g1_spec(
+        tmp_path, g1, floor=True, duration=10.0, motors=False, kp="gravity_compensation = true"
+    )
+    result = qpik.run(spec, out=tmp_path / "run", progress=False)
+    m = result.metrics
+    assert m["physics"]["actuators"] == {"position": 29, "velocity": 0, "motor": 0}
+    assert m["physics"]["pd_gains"] is None
+    for hand in ("left_hand", "right_hand"):
+        assert m["errors"][f"{hand}.position"]["max_after_settling"] <= 0.02
+    z = result.timeseries.q[:, 2]
+    print(_figures("G1 servos, 10 s", m, z))
+    assert np.abs(z - z[0]).max() <= 0.02
+    assert result.verdict == "pass"
+
+
+@pytest.mark.physics
+def test_g1_with_motors_stands_a_minute(tmp_path: Path) -> None:
+    """No slow drift: the motor-driven G1 holds the reach for 60 s (feet slip at most
+    5 mm, pelvis within 2 cm of its start height, every tick OK)."""
+    g1 = menagerie("g1_29dof.xml")
+    spec = _g1_spec(tmp_path, g1, floor=True, duration=60.0)
+    result = qpik.run(spec, out=tmp_path / "run", progress=False)
+    m = result.metrics
+    assert m["balance"]["foot_slip"]["max"] <= 5e-3
+    z = result.timeseries.q[:, 2]
+    print(_figures("G1 motors, 60 s", m, z))
+    assert np.abs(z - z[0]).max() <= 0.02
     assert m["non_ok_ticks"] == 0
     assert result.verdict == "pass"
 
@@ -311,14 +371,16 @@ def _g1_spec(
 ) -> Path:
     model = to_motors(g1, tmp / "g1_motors.xml") if motors else g1
     spec = tmp / "g1_reach.toml"
-    spec.write_text(G1_REACH.format(
-        model=model.as_posix(),
-        duration=duration,
-        floor="floor = true" if floor else "",
-        kp=kp.replace("\\n", "\n"),
-        extra=extra,
-        settling=settling,
-    ))
+    spec.write_text(
+        G1_REACH.format(
+            model=model.as_posix(),
+            duration=duration,
+            floor="floor = true" if floor else "",
+            kp=kp.replace("\\n", "\n"),
+            extra=extra,
+            settling=settling,
+        )
+    )
     return spec
 
 
@@ -417,3 +479,66 @@ max_error.right_hand = 2e-2
 max_foot_slip = 5e-3
 {extra}
 """
+
+
+# ---------------------------------------------------------------------------------------
+# Spec keys
+# ---------------------------------------------------------------------------------------
+
+
+def test_scene_key_is_relative_to_the_spec(tmp_path: Path) -> None:
+    model = _panda_motors(tmp_path)
+    (tmp_path / "my_scene.xml").write_text(
+        f"""<mujoco><include file="{model.name}"/><worldbody>
+        <geom name="my_floor" type="plane" size="0 0 0.05"/></worldbody></mujoco>"""
+    )
+    spec = _circle_spec(tmp_path, model.name)
+    spec.write_text(spec.read_text().replace("[physics]\n", '[physics]\nscene = "my_scene.xml"\n'))
+    exp = qpik.Experiment(spec, mode="physics")
+    assert isinstance(exp.plant, PhysicsPlant)
+    assert exp.plant.model.geom("my_floor").id >= 0
+
+
+def test_pd_gain_keys(tmp_path: Path) -> None:
+    """kp as a number and kd as a per-joint table reach the plant; a table naming a joint
+    no motor drives is a spec error on physics.kp."""
+    model = _panda_motors(tmp_path)
+    spec = _circle_spec(tmp_path, model.name)
+    base = spec.read_text()
+    spec.write_text(base.replace("[physics]\n", "[physics]\nkp = 300.0\nkd = { joint2 = 9.0 }\n"))
+    exp = qpik.Experiment(spec, mode="physics")
+    assert isinstance(exp.plant, PhysicsPlant)
+    gains = exp.plant.gains
+    assert gains is not None
+    np.testing.assert_allclose(gains.kp, 300.0)
+    assert gains.kd[1] == 9.0
+    assert gains.kd[0] == pytest.approx(2 * np.sqrt(300.0 * gains.inertia[0]))
+    spec.write_text(base.replace("[physics]\n", "[physics]\nkp = { joint9 = 1.0 }\n"))
+    with pytest.raises(qpik.SpecError, match=r"physics\.kp: no motor-driven joint named 'joint9'"):
+        qpik.Experiment(spec, mode="physics")
+    spec.write_text(base.replace("[physics]\n", '[physics]\nfloor = true\nscene = "x.xml"\n'))
+    with pytest.raises(qpik.SpecError, match=r"physics\.floor: give either scene"):
+        qpik.load_spec(spec, check_model=False)
+
+
+def test_sanity_defaults_and_their_keys() -> None:
+    from qpik.experiment.specfile import Mode
+    from qpik.experiment.specfile.schema import SANITY_DEFAULTS, Criteria, with_sanity_defaults
+
+    c = with_sanity_defaults(Criteria())
+    assert {k: getattr(c, k) for k in SANITY_DEFAULTS} == {
+        "max_instability_warnings": 0,
+        "max_nonfinite_ticks": 0,
+        "min_base_height_ratio": 0.5,
+        "max_base_tilt": 60.0,
+        "max_non_ok_fraction": 0.05,
+    }
+    spec = qpik.loads_spec(
+        (REPO / "tasks" / "panda_circle.toml").read_text()
+        + "\n[acceptance.kinematic]\nmax_base_tilt = 90.0\nmax_non_ok_fraction = 0.2\n",
+        check_model=False,
+    )
+    tuned = with_sanity_defaults(spec.criteria(Mode.KINEMATIC))
+    assert tuned.max_base_tilt == 90.0
+    assert tuned.max_non_ok_fraction == 0.2
+    assert tuned.min_base_height_ratio == 0.5

@@ -178,7 +178,11 @@ class Experiment:
     def ground_height(self) -> float:
         """[m] The lowest point of the robot's collision geoms at the start configuration
         (the reference of the base height's sanity check); 0 without such geoms."""
-        feet = [(str(t.frame), str(t.frame_type)) for t in self.spec.tasks if t.frame]
+        feet = [
+            (str(t.frame), str(t.frame_type))
+            for t in self.spec.tasks
+            if t.type is TaskType.CONTACT and t.frame
+        ]
         by_bits, paired = floor_geoms(self.model, feet)
         geoms = by_bits + paired
         if not geoms:

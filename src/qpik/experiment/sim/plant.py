@@ -31,8 +31,8 @@ from .actuators import (
     kinds_count,
 )
 from .gravity import SupportedGravityCompensation
-from .scene import frame_bodies
 from .pd import DEFAULT_BANDWIDTH, DEFAULT_DAMPING_RATIO, Gain, PdGains, pd_gains
+from .scene import frame_bodies
 
 
 def robot_scene(robot: Robot) -> mujoco.MjModel:
@@ -47,24 +47,6 @@ def robot_scene(robot: Robot) -> mujoco.MjModel:
     if scene and robot.path is not None:
         return load_model(Path(robot.path).parent / scene)
     return copy.deepcopy(robot.model)
-
-
-def joint_actuators(robot: Robot, scene: mujoco.MjModel) -> dict[str, int]:
-    """Joint name -> id in ``scene`` of the position actuator driving that joint.
-
-    ``Robot.joint_actuators`` gives ids in the robot's own model; they are matched to the
-    scene by actuator name (a scene may add actuators of its own).
-    """
-    model = robot.model
-    out: dict[str, int] = {}
-    for joint, aid in dict(robot.joint_actuators or {}).items():
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(aid))
-        sid = mujoco.mj_name2id(scene, mujoco.mjtObj.mjOBJ_ACTUATOR, name) if name else -1
-        if sid < 0:
-            sid = int(aid) if int(aid) < scene.nu else -1
-        if sid >= 0:
-            out[str(joint)] = sid
-    return out
 
 
 class Plant(Protocol):
@@ -153,7 +135,9 @@ class PhysicsPlant:
     Args:
         robot_model: The controlled model (the controller's).
         scene: The simulated model (the robot plus a floor); its joints must include every
-            joint of ``robot_model`` by name. Not shared with the controller.
+            joint of ``robot_model`` by name. Not shared with the controller. With the
+            implicit or implicitfast integrator its motors get the PD's damping as their
+            velocity bias (``_damp_motors``): pass a model of the plant's own.
         q0: Initial configuration of ``robot_model``, (nq,).
         dt: Control period [s].
         gravity_compensation: Add the bias forces (gravity, Coriolis) of the driven

@@ -134,7 +134,12 @@ def with_floor(
     height = lowest_point(model, data, by_bits + paired)
     spec = mujoco.MjSpec.from_file(str(path))
     geoms = list(spec.geoms)
-    if len(geoms) != model.ngeom:
+    names = [
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(model.ngeom)
+    ]
+    if len(geoms) != model.ngeom or any(
+        n and g.name != n for g, n in zip(geoms, names, strict=False)
+    ):
         raise ModelError(f"{path}: the file's geoms do not match its compiled model")
     spec.worldbody.add_geom(
         name=FLOOR_NAME,

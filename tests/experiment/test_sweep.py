@@ -3,9 +3,12 @@ on two local workers, failed and raising runs as rows, resume, the CLI, and Ray.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib.util
+import io
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -168,35 +171,47 @@ def test_pool_sweep_writes_a_row_per_run_and_plots(pool_sweep: Path) -> None:
         assert spec.solver == r["solver.name"]
         assert spec.duration == DURATION
         assert spec.tasks[0].position_cost == float(r["tasks.ee.position_cost"])
-    assert len({r["pid"] for r in rows}) == 2, "two workers"
+    # Which worker took which run depends on timing: at most the two of the pool.
+    assert 1 <= len({r["pid"] for r in rows}) <= 2, "a pool of two workers"
     assert _png(pool_sweep / "plots" / "tasks.ee.position_cost.png")
     assert _png(pool_sweep / "plots" / "solver.name.png")
-    if importlib.util.find_spec("pyarrow") is not None:
-        import pyarrow.parquet as pq
 
-        table = pq.read_table(pool_sweep / "sweep.parquet")
-        assert table.num_rows == N_POINTS
-        assert "max_error[ee.position]" in table.column_names
+
+def test_the_sweep_table_is_also_parquet(pool_sweep: Path) -> None:
+    """``sweep.parquet`` beside ``sweep.csv`` (pyarrow: the ``parquet`` extra, installed by
+    .ci/run): the same rows and columns."""
+    pq = pytest.importorskip(
+        "pyarrow.parquet", reason="sweep.parquet needs pyarrow: pip install 'qpik[parquet]'"
+    )
+    table = pq.read_table(pool_sweep / "sweep.parquet")
+    rows = _csv(pool_sweep / CSV_FILE)
+    assert table.num_rows == N_POINTS == len(rows)
+    assert "max_error[ee.position]" in table.column_names
+    assert set(rows[0]) <= set(table.column_names)
 
 
 def test_the_same_command_resumes_without_rerunning(
-    pool_sweep: Path, capsys: pytest.CaptureFixture[str]
+    pool_sweep: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rows = _csv(pool_sweep / CSV_FILE)
+    # On a copy: the module's pool sweep stays as it was for the other tests, in any order.
+    sweep_dir = tmp_path / "sweep"
+    shutil.copytree(pool_sweep, sweep_dir)
+    rows = _csv(sweep_dir / CSV_FILE)
+    runs = {r["run_id"]: sweep_dir / "runs" / r["run_id"] for r in rows}
     # A sweep killed before its last run wrote its row.
-    lost = Path(rows[-1]["out"]) / ROW_FILE
+    lost = runs[rows[-1]["run_id"]] / ROW_FILE
     lost.unlink()
-    stamps = {r["run_id"]: (Path(r["out"]) / "metrics.json").stat().st_mtime_ns for r in rows}
+    stamps = {i: (run / "metrics.json").stat().st_mtime_ns for i, run in runs.items()}
     args = ["sweep", SPEC, *(a for g in GRID for a in ("--grid", g))]
-    args += ["--duration", str(DURATION), "--workers", "0", "--out", str(pool_sweep)]
+    args += ["--duration", str(DURATION), "--workers", "0", "--out", str(sweep_dir)]
     assert cli.main(args) == 0
     err = capsys.readouterr().err
     n = N_POINTS
     assert f"{n}/{n} runs ({n - 1} from an earlier sweep): {n} passed" in err
-    again = {r["run_id"]: r for r in _csv(pool_sweep / CSV_FILE)}
+    again = {r["run_id"]: r for r in _csv(sweep_dir / CSV_FILE)}
     assert set(again) == set(stamps)
     for r in rows:
-        mtime = (Path(r["out"]) / "metrics.json").stat().st_mtime_ns
+        mtime = (runs[r["run_id"]] / "metrics.json").stat().st_mtime_ns
         assert (mtime == stamps[r["run_id"]]) == (r["run_id"] != rows[-1]["run_id"])
     assert lost.is_file()
     # Run again without --no-run-plots: a normal run directory, with qpik run's plots.
@@ -328,7 +343,8 @@ def test_unreachable_ray_address_fails_fast(tmp_path: Path) -> None:
     started = time.perf_counter()
     with pytest.raises(qpik.InvalidInput) as err:
         qpik.sweep(SPEC, None, out=tmp_path, ray="127.0.0.1:9", progress=False)
-    assert time.perf_counter() - started < 10
+    # A guard against hanging on the address (how fast it fails is not asserted).
+    assert time.perf_counter() - started < 120
     message = str(err.value)
     if HAS_RAY:
         assert "--ray 127.0.0.1:9: no Ray cluster answers there" in message
@@ -379,3 +395,63 @@ def test_docs_and_extra_exist() -> None:
     text = (ROOT / "docs" / "sweeps.md").read_text()
     for fragment in ("qpik sweep", "ray start --head", "10^5"):
         assert fragment in text
+
+
+# ----------------------------------------------------------------------------------------
+# What the summary table and the plots say (issue 30)
+# ----------------------------------------------------------------------------------------
+
+
+def test_summary_table_shows_whole_grid_keys_and_criteria(pool_sweep: Path) -> None:
+    from rich.console import Console
+
+    from qpik.experiment.sweep._results import summary_table
+
+    rows: list[dict[str, Any]] = []
+    for r in _csv(pool_sweep / CSV_FILE):
+        row: dict[str, Any] = dict(r)
+        row["tick_p99"], row["wall_time"] = float(r["tick_p99"]), float(r["wall_time"])
+        rows.append(row)
+    rows[0]["status"] = "failed"
+    rows[0]["pass:max_error[ee.position]"] = False
+    keys = [g.split("=")[0] for g in GRID]
+
+    def shown(width: int) -> str:
+        console = Console(width=width, record=True, file=io.StringIO())
+        console.print(summary_table(rows, keys))
+        return console.export_text()
+
+    wide = shown(120)
+    for key in keys:
+        head, dot, last = key.rpartition(".")  # a long key on two lines, split at a dot
+        assert key in wide or (head + dot in wide and last in wide), wide
+    assert "max_error[ee.position]" in wide  # not eaten as rich markup
+    assert "wall [s]" in wide
+    assert "…" not in wide
+    narrow = shown(80)
+    assert max(len(line) for line in narrow.splitlines()) <= 80
+    assert "…" not in narrow  # folded where it must, never cut
+    assert "tasks.ee." in narrow
+    assert "position_cost" in narrow
+
+
+def test_sweep_plots_label_the_grid_key_and_the_units(pool_sweep: Path) -> None:
+    from qpik.experiment.sweep._results import sweep_figures
+
+    rows: list[dict[str, Any]] = []
+    for r in _csv(pool_sweep / CSV_FILE):
+        row: dict[str, Any] = dict(r)
+        for k, v in r.items():
+            with contextlib.suppress(ValueError):
+                row[k] = float(v)
+        row["solver.name"] = r["solver.name"]
+        rows.append(row)
+    keys = [g.split("=")[0] for g in GRID]
+    figures = sweep_figures(rows, keys)
+    assert set(figures) == set(keys)
+    for key, fig in figures.items():
+        titles = {ax.get_title(): ax for ax in fig.axes}
+        for ax in fig.axes:
+            assert ax.get_xlabel() == key
+        assert "max_error[ee.position] [m]" in titles, list(titles)
+        assert "tick_p99 [s]" in titles

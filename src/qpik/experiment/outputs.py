@@ -7,7 +7,6 @@ from __future__ import annotations
 import shutil
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from .._errors import (
     InvalidInput,
@@ -26,6 +25,7 @@ from .report import (
 from .report.sanity import sanity_metrics
 from .sim.plant import PhysicsPlant
 from .specfile.schema import with_sanity_defaults
+from .walking.report import TOP_VIEW_FILE, add_walk_metrics, write_top_view
 
 
 def make_run_dir(out_dir: Path) -> Path:
@@ -54,6 +54,7 @@ def write_outputs(
     wall: float,
     video: Path | None,
     plots: bool = True,
+    interrupted: dict[str, int] | None = None,
 ) -> RunResult:
     """Compute the metrics of a finished run and write every output file into ``out_dir``.
 
@@ -64,6 +65,8 @@ def write_outputs(
         wall: Wall-clock time of the loop [s].
         video: The video file written during the run, or None.
         plots: Write the PNG plots.
+        interrupted: ``{"ticks": done, "planned": n}`` when the run was interrupted:
+            ``metrics.json`` says so and its acceptance does not pass.
     """
     spec = exp.spec
     n = len(ts.t)
@@ -101,8 +104,21 @@ def write_outputs(
         ts, warnings=warnings, base_qadr=exp.base_qadr, ground=exp.ground_height
     )
     metrics = compute_metrics(ts, criteria, info=info, sanity=sanity)
+    if exp.walk is not None:
+        add_walk_metrics(metrics, exp.walk, exp.model, ts)
+        acceptance = metrics["acceptance"]
+        if acceptance["criteria"]:
+            acceptance["verdict"] = "pass" if acceptance["passed"] else "fail"
     if video is not None:
         metrics["video"] = video.name
+    if interrupted is not None:
+        metrics["interrupted"] = dict(interrupted)
+        acceptance = metrics["acceptance"]
+        acceptance["passed"] = False
+        acceptance["verdict"] = "fail"
+        acceptance["reason"] = (
+            f"interrupted after {interrupted['ticks']} of {interrupted['planned']} ticks"
+        )
     files: dict[str, Path] = {}
     ts.save(out_dir / TIMESERIES_FILE)
     write_metrics(metrics, out_dir / METRICS_FILE)
@@ -117,6 +133,10 @@ def write_outputs(
                 height_band=spec.criteria(exp.mode).pelvis_height,
             )
         )
+    if plots and exp.walk is not None:
+        files["walk"] = write_top_view(
+            exp.walk, exp.model, ts, out_dir / TOP_VIEW_FILE, title=f"{spec.name}: top view"
+        )
     if spec.source is not None and spec.source.is_file():
         shutil.copyfile(spec.source, out_dir / "spec.toml")
         files["spec"] = out_dir / "spec.toml"
@@ -126,7 +146,7 @@ def write_outputs(
 
 
 def capture(
-    exp: Experiment, out: Path, *, video: bool, console: Any
+    exp: Experiment, out: Path, *, video: bool
 ) -> tuple[Callable[[TickRecord], None] | None, Callable[[], Path | None]]:
     """Per-tick hooks for the video, and a finisher returning the video."""
     hooks: list[Callable[[TickRecord], None]] = []
@@ -134,10 +154,9 @@ def capture(
     if video:
         from .media import VideoWriter
 
-        writer = VideoWriter.open(exp, out / "video.mp4", console=console)
-        if writer is not None:
-            hooks.append(writer.on_tick)
-            finishers.append(writer.close)
+        writer = VideoWriter.open(exp, out / "video.mp4")  # raises when it cannot
+        hooks.append(writer.on_tick)
+        finishers.append(writer.close)
 
     def on_tick(rec: TickRecord) -> None:
         for h in hooks:

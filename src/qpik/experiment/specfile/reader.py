@@ -54,6 +54,7 @@ from .values import (
     _string,
     _Table,
 )
+from .walk_table import read_walk
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -171,6 +172,7 @@ _TOP_KEYS = (
     "physics",
     "acceptance",
     "video",
+    "walk",
 )
 
 
@@ -204,6 +206,7 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
 
     solver, settings, damping, singular = _read_solver(ctx, top.raw("solver", {}))
     tasks = read_tasks(ctx, top.raw("tasks"))
+    walk, tasks = read_walk(ctx, top.raw("walk", None), tasks)
     limits = read_limits(ctx, top.raw("limits", {}))
     physics = read_physics(ctx, top.raw("physics", {}))
     if physics.timestep is not None:
@@ -236,6 +239,7 @@ def _read_spec(ctx: _Ctx, data: dict[str, Any], *, name: str, source: Path | Non
         acceptance=acceptance,
         acceptance_by_mode=by_mode,
         video=video,
+        walk=walk,
     )
 
 

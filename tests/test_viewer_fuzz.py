@@ -169,8 +169,18 @@ def test_hostile_clients_do_not_stop_the_robot(messages: int) -> None:
         assert stats["snapshot"].seq > 0
         assert after >= 0.7 * before, (before, after)
         del during
-        # A refused value left a warning, and a well-formed drag still holds the target.
-        assert server.session.warning or server.panels.warning.content
+        # A refused value shows a warning (the fuzz may have pressed Reset, which clears
+        # the panel: send one known refusal), and a well-formed drag still holds.
+        import msgspec
+        from viser import _messages as viser_messages
+
+        uuid = server.panels.sliders[0]._impl.uuid
+        bad = viser_messages.GuiUpdateMessage(uuid, {"value": -1.0})
+        sender = _connect(server.port)
+        sender.send(msgspec.msgpack.encode(bad.as_serializable_dict()))
+        assert _wait(lambda: "refused" in server.panels.warning.content), (
+            server.panels.warning.content
+        )
         target = server.session.exp.tasks[0].transform_target_to_world.translation()
         server.on_drag(0, target + 0.01, np.array([1.0, 0.0, 0.0, 0.0]))
         assert _wait(lambda: server.session.snapshot.held[0])

@@ -163,6 +163,9 @@ def test_hostile_clients_do_not_stop_the_robot(messages: int) -> None:
             c.close()
             TALLY["churn"] += 1
         during = (server.session.snapshot.seq) / max(time.monotonic() - sent_at, 1e-9)
+        # The fuzz pressed the buttons too (Pause among them, which every browser on
+        # loopback may press): Start again, as a user would, and the rate is what it was.
+        server.session.start()
         after = _rate(server, 1.0)
         _check_robot(server)
         stats = server.state()

@@ -40,6 +40,7 @@ std::string bind_mujoco(const std::string& path) {
       !sym(handle, "mj_jacGeom", api.jac_geom, err) ||
       !sym(handle, "mj_jacSubtreeCom", api.jac_subtree_com, err) ||
       !sym(handle, "mj_integratePos", api.integrate_pos, err) ||
+      !sym(handle, "mj_differentiatePos", api.differentiate_pos, err) ||
       !sym(handle, "mj_geomDistance", api.geom_distance, err) ||
       !sym(handle, "mj_jac", api.jac, err) || !sym(handle, "mju_dist3", api.dist3, err) ||
       !sym(handle, "mju_sub3", api.sub3, err) ||

@@ -18,6 +18,8 @@ struct MjApi {
   void (*jac_geom)(const mjModel*, const mjData*, mjtNum*, mjtNum*, int) = nullptr;
   void (*jac_subtree_com)(const mjModel*, mjData*, mjtNum*, int) = nullptr;
   void (*integrate_pos)(const mjModel*, mjtNum*, const mjtNum*, mjtNum) = nullptr;
+  void (*differentiate_pos)(const mjModel*, mjtNum*, mjtNum, const mjtNum*, const mjtNum*) =
+      nullptr;
   mjtNum (*geom_distance)(const mjModel*, mjData*, int, int, mjtNum, mjtNum*) = nullptr;
   void (*jac)(const mjModel*, const mjData*, mjtNum*, mjtNum*, const mjtNum*, int) = nullptr;
   mjtNum (*dist3)(const mjtNum*, const mjtNum*) = nullptr;

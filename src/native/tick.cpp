@@ -35,6 +35,61 @@ using args::expect;
 
 namespace {
 
+// Reading the tasks' inputs from Python objects (with the GIL): n doubles from a
+// C-contiguous float64 buffer of shape (n,), a float from a number. False (the Python
+// error cleared) for anything else: the caller then gathers in Python.
+bool copy_doubles(PyObject* obj, double* dst, Py_ssize_t n) {
+  if (obj == nullptr) {
+    PyErr_Clear();
+    return false;
+  }
+  Py_buffer v;
+  if (PyObject_GetBuffer(obj, &v, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
+    PyErr_Clear();
+    Py_DECREF(obj);
+    return false;
+  }
+  const char* f = v.format;
+  const bool f64 = f != nullptr && ((f[0] == 'd' && f[1] == 0) ||
+                                    ((f[0] == '<' || f[0] == '=') && f[1] == 'd' && f[2] == 0));
+  const bool ok = f64 && v.itemsize == 8 && v.ndim == 1 && v.shape != nullptr &&
+                  v.shape[0] == n;
+  if (ok) std::memcpy(dst, v.buf, static_cast<size_t>(n) * sizeof(double));
+  PyBuffer_Release(&v);
+  Py_DECREF(obj);
+  return ok;
+}
+
+bool get_double(PyObject* obj, double* out) {
+  if (obj == nullptr) {
+    PyErr_Clear();
+    return false;
+  }
+  const double x = PyFloat_AsDouble(obj);
+  Py_DECREF(obj);
+  if (x == -1.0 && PyErr_Occurred()) {
+    PyErr_Clear();
+    return false;
+  }
+  *out = x;
+  return true;
+}
+
+// The attribute names run() reads, interned once.
+struct Names {
+  PyObject *target_world, *wxyz_xyz, *cost, *gain, *lm_damping, *target_com, *target_q;
+};
+const Names& names() {
+  static const Names n{PyUnicode_InternFromString("transform_target_to_world"),
+                       PyUnicode_InternFromString("wxyz_xyz"),
+                       PyUnicode_InternFromString("cost"),
+                       PyUnicode_InternFromString("gain"),
+                       PyUnicode_InternFromString("lm_damping"),
+                       PyUnicode_InternFromString("target_com"),
+                       PyUnicode_InternFromString("target_q")};
+  return n;
+}
+
 // The usual tick in one call: the world Jacobians of the core frame batch (into the
 // workspace's frame Jacobians) and of the CoM task (into its rows of W), through MuJoCo's
 // C API on the model/data given once, then the assembly. Holds references to the mujoco
@@ -247,14 +302,77 @@ class Tick {
 
   nb::tuple step(Arr out, CArr q_target, double scale, double mu_extra, double post_lm,
                  double dt, double tol2, double bound_tol, CArr v_prev) {
-    if (!timing_) {
-      NoTimer none;
-      return step_impl(none, out, q_target, scale, mu_extra, post_lm, dt, tol2, bound_tol,
-                       v_prev);
+    if (!bound_) throw nb::value_error("Tick.step before Tick.bind");
+    const int64_t nv = o_.nv;
+    expect(out, "out", {nv});
+    if (a_on_) expect(v_prev, "v_prev", {nv});
+    if (o_.mode == POSTURE_PLAIN) {
+      expect(q_target, "q_target", {-1});
+      if (len(q_target) < nv) bad("q_target is shorter than nv");
     }
-    StageTimer timer{stage_s_, stage_n_};
-    return step_impl(timer, out, q_target, scale, mu_extra, post_lm, dt, tol2, bound_tol,
-                     v_prev);
+    const Result res = timing_ ? core<StageTimer>(out.data(), q_target.data(), scale, mu_extra,
+                                                  post_lm, dt, tol2, bound_tol, v_prev.data())
+                               : core<NoTimer>(out.data(), q_target.data(), scale, mu_extra,
+                                               post_lm, dt, tol2, bound_tol, v_prev.data());
+    return nb::make_tuple(res.code, res.mu, res.c_norm2, res.margin, qp_->iterations(),
+                          res.solve_time, res.norm2, qp_->active(), res.relaxed);
+  }
+
+  // --- the controller's fast tick: the tasks' inputs read here, the record written ----
+  //
+  // set_sources() names the tasks whose inputs run() copies into the workspace each tick
+  // (what Assembler._prepare does in Python): the core frames' tasks (target, cost, gain,
+  // LM damping), the CoM task and the posture task (or None), and the rows of W the stall
+  // detection reads (the first `task_rows`). run() then does the whole tick and, when it
+  // commits, writes the tick's record into row `row` of `records` (rows of [v (nv) | q
+  // (nq) | the telemetry block]); it returns -1 (and touches no state but the inputs'
+  // slots of the workspace) when an input is not a float64 array of the expected size or
+  // a target is unset: the caller then gathers in Python (and raises what it raises).
+  void set_sources(nb::list frames, nb::object com, nb::object posture, int64_t task_rows) {
+    if (!bound_) throw nb::value_error("Tick.set_sources before Tick.bind");
+    if (nb::len(frames) != ids_.size()) bad("set_sources: one task per core frame");
+    if (com.is_none() == com_) bad("set_sources: a CoM task exactly when the tick has one");
+    if (posture.is_none() != (o_.mode == POSTURE_NONE))
+      bad("set_sources: a posture task exactly when the layout has one");
+    if (task_rows < 0 || task_rows > o_.k) bad("set_sources: task_rows outside W");
+    src_frames_.clear();
+    for (nb::handle h : frames) src_frames_.push_back(nb::borrow(h));
+    src_com_ = com;
+    src_posture_ = posture;
+    task_rows_ = task_rows;
+    q_tgt_.assign(static_cast<size_t>(m_->nq), 0.0);
+    p_cost_.assign(static_cast<size_t>(m_->nv), 0.0);
+    record_ = static_cast<int64_t>(o_.nv + m_->nq + o_.lay[L_H]);
+    sources_ = true;
+  }
+
+  int64_t record_width() const { return record_; }
+
+  nb::object run(double dt, double damping, double tol2, double bound_tol, Arr records,
+                 int64_t row) {
+    if (!sources_) throw nb::value_error("Tick.run before Tick.set_sources");
+    if (records.ndim() != 2 || static_cast<int64_t>(records.shape(1)) != record_)
+      bad("records must be (n, " + std::to_string(record_) + ")");
+    if (row < 0 || row >= static_cast<int64_t>(records.shape(0))) bad("row out of range");
+    if (a_on_) return nb::int_(-1);  // the acceleration box reads the previous command
+    const double scale = 1.0 / dt;
+    double post_lm = 0.0;
+    if (!gather(scale, &post_lm)) return nb::int_(-1);
+    const int64_t nv = o_.nv, nq = m_->nq;
+    double* rec = records.data() + row * record_;
+    const Result res = timing_ ? core<StageTimer>(rec, q_tgt_.data(), scale, damping, post_lm,
+                                                  dt, tol2, bound_tol, nullptr)
+                               : core<NoTimer>(rec, q_tgt_.data(), scale, damping, post_lm, dt,
+                                               tol2, bound_tol, nullptr);
+    double r2 = 0.0;
+    if (res.code == Outcome::kCommitted) {
+      const double* ws = ws_.data();
+      std::memcpy(rec + nv, d_->qpos, static_cast<size_t>(nq) * sizeof(double));
+      std::memcpy(rec + nv + nq, ws, static_cast<size_t>(o_.lay[L_H]) * sizeof(double));
+      r2 = num::dot(ws + o_.lay[L_R], ws + o_.lay[L_R], static_cast<size_t>(task_rows_));
+    }
+    return nb::make_tuple(res.code, qp_->iterations(), res.solve_time, res.norm2, r2,
+                          qp_->active(), res.mu, res.c_norm2, res.margin, res.relaxed);
   }
 
   // The stage timer (off by default; off, step() is compiled without it).
@@ -272,19 +390,21 @@ class Tick {
     return out;
   }
 
+  struct Result {
+    Outcome code;
+    double mu, c_norm2, margin, solve_time, norm2;
+    int relaxed;
+  };
+
+  // The tick on checked arguments (out (nv,), q_target (>= nv) in the plain posture mode,
+  // v_prev (nv,) when the acceleration box is on): Jacobians -> assembly -> solve ->
+  // check -> integration -> the next kinematics, without the GIL.
   template <class Timer>
-  nb::tuple step_impl(Timer& timer, Arr& out, const CArr& q_target, double scale,
-                      double mu_extra, double post_lm, double dt, double tol2, double bound_tol,
-                      const CArr& v_prev) {
-    if (!bound_) throw nb::value_error("Tick.step before Tick.bind");
+  Result core(double* out, const double* q_target, double scale, double mu_extra,
+              double post_lm, double dt, double tol2, double bound_tol, const double* v_prev) {
+    Timer timer{stage_s_, stage_n_};
     const Layout& o = o_;
     const int64_t nv = o.nv;
-    expect(out, "out", {nv});
-    if (a_on_) expect(v_prev, "v_prev", {nv});
-    if (o.mode == POSTURE_PLAIN) {
-      expect(q_target, "q_target", {-1});
-      if (len(q_target) < nv) bad("q_target is shorter than nv");
-    }
     const int64_t* L = o.lay;
     const int64_t* I = iw_.data();
     double* ws = ws_.data();
@@ -301,7 +421,7 @@ class Tick {
       jacobians(ws, L);
       timer.lap(S_JACOBIANS);
       Scratch scratch;
-      assemble_core(ws, I, L, xmat, xpos, d_->qpos, m_->nq, q_target.data(), d_->xmat,
+      assemble_core(ws, I, L, xmat, xpos, d_->qpos, m_->nq, q_target, d_->xmat,
                     d_->subtree_com, scale, mu_extra, post_lm, scratch.get(nv), &mu, &c_norm2,
                     &margin, timer);
       if (c_rows_ || s_rows_) {
@@ -317,7 +437,7 @@ class Tick {
         const double* G = ws + L[L_G];
         if (a_on_) {
           relaxed = kern::command_bounds(d_->qpos, I + L[L_QADR], ws + L[L_HI], ws + L[L_LOW],
-                                         ws + L[L_PGAIN], a_max_.data(), v_prev.data(), dt,
+                                         ws + L[L_PGAIN], a_max_.data(), v_prev, dt,
                                          a_give_tol_, upper, lower, a_relaxed_.data(), nv);
           timer.lap(S_BOUNDS);
         }
@@ -332,12 +452,12 @@ class Tick {
         if (qp_status != 0) {
           code = Outcome::kNotSolved;
         } else {
-          const kern::Check r = kern::check_solution(x_.data(), lower, upper, out.data(), G,
+          const kern::Check r = kern::check_solution(x_.data(), lower, upper, out, G,
                                                      upper + nv, nv, m);
           norm2 = r.norm2;
           const bool ok = r.moved2 <= tol2 &&
                           (r.excess <= bound_tol || r.excess <= bound_tol * (1.0 + r.h_max)) &&
-                          equalities_met(out.data(), bound_tol);
+                          equalities_met(out, bound_tol);
           timer.lap(S_CHECK);
           if (!ok) {
             code = Outcome::kCheckFailed;
@@ -347,7 +467,7 @@ class Tick {
             const auto& api = mj();
             const size_t nq = static_cast<size_t>(m_->nq);
             std::memcpy(q_old_.data(), d_->qpos, nq * sizeof(double));
-            api.integrate_pos(m_, d_->qpos, out.data(), dt);
+            api.integrate_pos(m_, d_->qpos, out, dt);
             const bool finite = num::norm2_finite(d_->qpos, nq);
             timer.lap(S_INTEGRATE);
             if (!finite) {
@@ -362,8 +482,7 @@ class Tick {
         }
       }
     }
-    return nb::make_tuple(code, mu, c_norm2, margin, qp_->iterations(), solve_time, norm2,
-                          qp_->active(), relaxed);
+    return Result{code, mu, c_norm2, margin, solve_time, norm2, relaxed};
   }
 
   // Each contact's rows meet A x = b within tol (1 + max |b| of its rows), as
@@ -390,6 +509,73 @@ class Tick {
   }
 
  private:
+  // The tasks' inputs into the workspace, as Assembler._prepare writes them in Python
+  // (frames: target, cost, gain and LM damping; CoM: target, cost, gain, LM damping;
+  // posture: cost^2 mask, cost^2 mask gain scale, its target and, off hinge-and-slide
+  // models, its error by mj_differentiatePos). False when an input is not as expected.
+  bool gather(double scale, double* post_lm) {
+    const Names& n = names();
+    double* ws = ws_.data();
+    const int64_t* L = o_.lay;
+    for (size_t f = 0; f < src_frames_.size(); ++f) {
+      PyObject* task = src_frames_[f].ptr();
+      PyObject* T = PyObject_GetAttr(task, n.target_world);
+      if (T == nullptr || T == Py_None) {
+        Py_XDECREF(T);
+        PyErr_Clear();
+        return false;
+      }
+      PyObject* a = PyObject_GetAttr(T, n.wxyz_xyz);
+      Py_DECREF(T);
+      double* gl = ws + L[L_GL] + 2 * f;
+      if (!copy_doubles(a, ws + L[L_TGT] + 7 * f, 7) ||
+          !copy_doubles(PyObject_GetAttr(task, n.cost), ws + L[L_COST] + 6 * f, 6) ||
+          !get_double(PyObject_GetAttr(task, n.gain), gl) ||
+          !get_double(PyObject_GetAttr(task, n.lm_damping), gl + 1))
+        return false;
+    }
+    if (com_) {
+      PyObject* task = src_com_.ptr();
+      PyObject* t = PyObject_GetAttr(task, n.target_com);
+      if (t == Py_None) {
+        Py_DECREF(t);
+        return false;
+      }
+      double* cin = ws + L[L_CIN];
+      if (!copy_doubles(t, cin, 3) || !copy_doubles(PyObject_GetAttr(task, n.cost), cin + 3, 3) ||
+          !get_double(PyObject_GetAttr(task, n.gain), cin + 6) ||
+          !get_double(PyObject_GetAttr(task, n.lm_damping), cin + 7))
+        return false;
+    }
+    if (o_.mode != POSTURE_NONE) {
+      PyObject* task = src_posture_.ptr();
+      const int64_t nv = o_.nv, nq = m_->nq;
+      PyObject* t = PyObject_GetAttr(task, n.target_q);
+      if (t == Py_None) {
+        Py_DECREF(t);
+        return false;
+      }
+      double gain = 0.0, lm = 0.0;
+      if (!copy_doubles(t, q_tgt_.data(), nq) ||
+          !copy_doubles(PyObject_GetAttr(task, n.cost), p_cost_.data(), nv) ||
+          !get_double(PyObject_GetAttr(task, n.gain), &gain) ||
+          !get_double(PyObject_GetAttr(task, n.lm_damping), &lm))
+        return false;
+      const double* mask = ws + L[L_MASK];
+      double* d2 = ws + L[L_D2P];
+      double* coef = ws + L[L_COEF];
+      const double gs = gain * scale;
+      for (int64_t i = 0; i < nv; ++i) {
+        const double c = p_cost_[static_cast<size_t>(i)];
+        d2[i] = (c * c) * mask[i];
+        coef[i] = d2[i] * gs;
+      }
+      if (o_.mode == POSTURE_GIVEN)
+        mj().differentiate_pos(m_, ws + L[L_PE], 1.0, q_tgt_.data(), d_->qpos);
+      *post_lm = lm * gain * gain;
+    }
+    return true;
+  }
   void check_frame(int64_t kind, int64_t id, const char* what) const {
     int64_t count = 0;
     switch (kind) {
@@ -531,6 +717,12 @@ class Tick {
   Arr a_relaxed_;
   double a_give_tol_ = 0.0;
   bool a_on_ = false;
+  // set_sources()
+  bool sources_ = false;
+  std::vector<nb::object> src_frames_;
+  nb::object src_com_, src_posture_;
+  int64_t task_rows_ = 0, record_ = 0;
+  std::vector<double> q_tgt_, p_cost_;
   // the stage timer
   bool timing_ = false;
   double stage_s_[S_COUNT] = {};
@@ -587,6 +779,19 @@ void bind_tick(nb::module_& m) {
            "mu, |c|^2, position margin, iterations, solve time [s], |v|^2, active set size, "
            "dofs relaxed by the acceleration limit or -1 when it was not applied); outcome "
            "an Outcome (all but COMMITTED leave qpos untouched).")
+      .def("set_sources", &Tick::set_sources, "frames"_a, "com"_a.none(), "posture"_a.none(),
+           "task_rows"_a,
+           "The tasks whose inputs run() reads each tick (after bind): the core frames' "
+           "tasks, the CoM task and the posture task (or None), and the task rows of W.")
+      .def_prop_ro("record_width", &Tick::record_width,
+                   "Width of a record row of run(): nv + nq + the telemetry block.")
+      .def("run", &Tick::run, "dt"_a, "damping"_a, "tol2"_a, "bound_tol"_a,
+           "records"_a.noconvert(), "row"_a,
+           "The controller's fast tick: the tasks' inputs (set_sources) read, then step()'s "
+           "whole tick; when it commits, v, q and the telemetry block into records[row]. "
+           "Returns -1 when an input needs the Python gather, else (outcome, iterations, "
+           "solve time [s], |v|^2, |r_task|^2, active set size, mu, |c|^2, position margin, "
+           "relaxed).")
       .def_prop_rw("timing", &Tick::timing, &Tick::set_timing,
                    "Time each stage of step() (off by default: step() then runs without "
                    "the timer).")

@@ -46,6 +46,8 @@ enum Stage : int {
 
 // The timer a step runs with when timing is off: every call compiles to nothing.
 struct NoTimer {
+  NoTimer() = default;
+  NoTimer(double*, int64_t*) {}
   void start() {}
   void lap(Stage) {}
 };

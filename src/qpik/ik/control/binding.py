@@ -44,6 +44,8 @@ class Binding:
         primary: The primary backend's bound solve over ``qp``'s arrays.
         hierarchy: The lexicographic solve of ``qp``'s levels, or None (one level).
         one_call: The usual tick runs whole in one native call.
+        fast_run: The one native call that also reads the tasks' inputs and writes the
+            tick's record (``Assembler.bind_sources``), or None.
         telemetry: ``qp``'s telemetry reader.
         r_task: The row tasks' residuals in ``qp`` (a view).
         stall_rows: The rows that count for STUCK (level 0's with several levels), or
@@ -67,6 +69,7 @@ class Binding:
         self._active_set = tuple(bool(c.active) for c in self._switchable)
         self._one_call_allowed = False
         self.one_call = False
+        self.fast_run: Callable[..., Any] | None = None
         nv = problem.model.nv
         self._v_shape = (nv,)
         self._no_rows, self._no_rhs = np.zeros((0, nv)), np.zeros(0)
@@ -123,8 +126,10 @@ class Binding:
             and self._one_call_allowed
             and self.hierarchy is None
         )
+        self.fast_run = None
         if one and isinstance(primary, NativeBackend):
             self.qp.bind_native(primary.make_solver())
+            self.fast_run = self.qp.bind_sources()
         return one
 
     def solve_fast(

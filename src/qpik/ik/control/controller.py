@@ -36,6 +36,7 @@ from ..qp.assembler import Assembler
 from ..qp.kernels import Outcome
 from .binding import Binding
 from .commit import NONFINITE_STEP, Commit
+from .fast import FastTick
 from .hierarchy import Hierarchy, LevelOutcome
 from .ledger import Ledger, TickClock, TickState, outcomes
 from .recovery import Recovery
@@ -220,7 +221,26 @@ class Controller:
         self._copy_v_prev = b.qp.uses_previous_command
         self._v_shape = (nv,)
         self._clock = TickClock(self.period)
-        self._q_good = mj_model.qpos0.copy()  # last committed or synced q
+        run = b.fast_run
+        self._fast = (
+            None
+            if run is None or b.switchable
+            else FastTick(
+                run,
+                b.qp,
+                ledger=self._ledger,
+                stall=self._stall,
+                commit=self._commit,
+                damping=self.damping,
+                tol2=self._tol2,
+                bound_tol=self.bound_tol,
+                backend=self.solver,
+                period=self.period,
+                strict=self.strict,
+            )
+        )
+        # The last committed or synced q (None: the fast tick's last result's q).
+        self._q_good: np.ndarray | None = mj_model.qpos0.copy()
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
 
@@ -264,6 +284,14 @@ class Controller:
 
     def _validated_q(self, q: Any) -> np.ndarray:
         return inputs.configuration(q, self.nq, self.nv, self._commit.quat_adr.tolist())
+
+    def _restore_point(self) -> np.ndarray:
+        """The last committed or synced configuration (nq,), read-only."""
+        q = self._q_good
+        if q is None:
+            assert self._fast is not None and self._fast.last is not None
+            q = self._q_good = self._fast.last.q
+        return q
 
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
@@ -330,6 +358,12 @@ class Controller:
         if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= self.max_dt):  # the usual
             dt = inputs.period(dt)
         overrun = dt > self.max_dt
+        fast = self._fast
+        if fast is not None and not overrun and not self._ledger.latched:
+            result = fast.step(dt, t_start, self._q_good)  # the one native call
+            if result is not None:
+                self._q_good = None  # result.q, made when needed
+                return result
         tick = self._tick
         tick.start(self.max_dt if overrun else dt, t_start, overrun)
         if self._ledger.latched:  # holds without counting another failure
@@ -342,7 +376,7 @@ class Controller:
         self._levels_out = None
         code = self._assemble(qp, tick)  # the usual tick: the whole tick in one native call
         if code == Outcome.COMMITTED:
-            return self._advanced(qp, tick, self._q_good)
+            return self._advanced(qp, tick, self._restore_point())
         if code == Outcome.NONFINITE_STEP:
             return self._hold(tick, Status.SOLVER_ERROR, NONFINITE_STEP)
         # The general path (or a tick the native call handed back): the QP is in place.
@@ -353,7 +387,7 @@ class Controller:
             tick.status = Status.RELAXED  # a bound from the previous command gave way
         levels = b.hierarchy
         if levels is not None and self._all_levels(levels, qp, tick):  # in one native call
-            return self._advanced(qp, tick, self._q_good)  # ... which integrated q too
+            return self._advanced(qp, tick, self._restore_point())  # ... integrated q too
         if self._levels_out is None and (held := self._solve(qp, tick)) is not None:
             return held  # no command from the fast solve and check, nor the fallback
         if levels is not None and self._levels_out is None:
@@ -384,6 +418,15 @@ class Controller:
         """The one native call (assembly, solve, check, integration, kinematics) on the
         one-call path, else the assembly alone. Returns the native call's outcome
         (``Outcome.COMMITTED``: q and its kinematics are the new ones), or -1."""
+        fast = self._fast
+        pending = None if fast is None else fast.pending
+        if pending is not None:  # the fast tick's native call did not commit
+            fast.pending = None  # type: ignore[union-attr]
+            code, iters, solve_time, _, _, _, mu, c_norm2, margin, relaxed = pending
+            qp.finish_native(tick.dt, self.damping, mu, c_norm2, margin, relaxed)
+            if code == Outcome.NONFINITE_STEP:
+                tick.solve_time, tick.iterations = solve_time, iters
+            return int(code)
         try:
             if self._binding.one_call:
                 v = np.empty(self._v_shape)
@@ -430,7 +473,7 @@ class Controller:
 
     def _integrate(self, qp: Assembler, tick: TickState) -> StepResult:
         """Commit the tick's command (all or nothing, :class:`Commit`) and report."""
-        q_prev = self._q_good
+        q_prev = self._restore_point()
         assert tick.v is not None
         failure = self._commit.integrate(qp, tick.v, tick.dt, q_prev)
         if failure is not None:
@@ -462,7 +505,7 @@ class Controller:
         """Hold on a non-finite QP; restore a corrupted configuration."""
         source = qp.describe_non_finite()
         if not math.isfinite(self._data.qpos.dot(self._data.qpos)):
-            self._commit.rollback(self._q_good)
+            self._commit.rollback(self._restore_point())
             source += "; restored the last valid configuration (use sync() to set q)"
         return self._hold(tick, Status.INVALID_STATE, f"the QP has non-finite entries: {source}")
 
@@ -477,7 +520,7 @@ class Controller:
             # q was corrupted past sync() (its NaN reached only the bounds): hold at the
             # last valid configuration, never report a non-finite one.
             source = self._binding.qp.describe_non_finite()
-            self._commit.rollback(self._q_good)
+            self._commit.rollback(self._restore_point())
             status = Status.INVALID_STATE
             message = (
                 f"the configuration is not finite: {source}; restored the last valid one "
@@ -508,7 +551,7 @@ class Controller:
             message, attempts, unmet = outcomes(message, recovered, levels if moved else None)
         q = self._data.qpos.copy()
         q.flags.writeable = False  # also the restore point: nobody may write into it
-        q_start = self._q_good
+        q_start = self._restore_point()
         if v is not None:
             self._q_good = q  # also the restore point, should q be corrupted
             self._v_prev = v.copy() if self._copy_v_prev else v

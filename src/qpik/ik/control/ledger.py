@@ -107,7 +107,8 @@ class Ledger:
         self.latched = False
         self.stuck_count = 0
         self.overruns = 0
-        self._last_overrun = False
+        self.overrunning = False
+        """The last tick overran (the log is edge-triggered)."""
         self.last_status: Status | None = None
 
     def reset(self) -> None:
@@ -148,7 +149,7 @@ class Ledger:
             overrun = True
         if overrun:
             self.overruns += 1
-            if not self._last_overrun:
+            if not self.overrunning:
                 # Edge-triggered, like the status log: one record when overruns start.
                 _log.warning(
                     "qpik tick overrun: dt clamped to max_dt = %g s or tick time %.3g ms "
@@ -156,9 +157,9 @@ class Ledger:
                     self.max_dt,
                     tick_time * 1e3,
                 )
-                self._last_overrun = True
-        elif self._last_overrun:
-            self._last_overrun = False
+                self.overrunning = True
+        elif self.overrunning:
+            self.overrunning = False
         return overrun
 
     def close(

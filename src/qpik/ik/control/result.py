@@ -64,29 +64,33 @@ class StepResult:
     __slots__ = (
         "_active",
         "_errors",
+        "_info",
         "_level_residuals",
         "_levels",
         "_margin",
         "_moved",
+        "_n_active",
+        "_nvq",
+        "_q",
         "_ranges",
+        "_rec",
+        "_row",
         "_sigma_min",
         "_snap",
         "_task_errors",
         "_telemetry",
+        "_v",
         "attempts",
         "backend",
-        "backend_info",
         "constraint_errors",
         "dt",
         "iterations",
         "message",
         "overrun",
-        "q",
         "solve_time",
         "status",
         "tick_time",
         "unmet_constraints",
-        "velocity",
     )
 
     def __init__(
@@ -113,8 +117,9 @@ class StepResult:
         backend_info: Mapping[str, Any] = _NO_INFO,
     ) -> None:
         self.status = status
-        self.velocity = velocity
-        self.q = q
+        self._v = velocity
+        self._q = q
+        self._rec = None
         self.dt = dt
         self.solve_time = solve_time
         self.tick_time = tick_time
@@ -130,13 +135,47 @@ class StepResult:
         self.message = message
         self.unmet_constraints = unmet_constraints
         self.attempts = attempts
-        self.backend_info = backend_info
+        self._info = backend_info
         self._task_errors: tuple[np.ndarray, ...] | None = None
         self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
         self._margin: float | None = None
         self._levels: tuple[int, ...] | None = None
         self._level_residuals: tuple[float, ...] | None = None
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick held."""
+        v = self._v
+        if v is None:  # the controller's fast tick: a view of its record row
+            v = self._v = self._rec[self._row, : self._nvq[0]]
+        return v
+
+    @property
+    def q(self) -> np.ndarray:
+        """Configuration (nq,) after the tick (read-only)."""
+        q = self._q
+        if q is None:
+            nv, nq = self._nvq
+            q = self._rec[self._row, nv : nv + nq]
+            q.flags.writeable = False
+            self._q = q
+        return q
+
+    @property
+    def backend_info(self) -> Mapping[str, Any]:
+        """What the backend reported beyond the solution (see the class docstring)."""
+        info = self._info
+        if info is None:
+            info = self._info = MappingProxyType({"active": self._n_active})
+        return info
+
+    def _snapshot(self) -> np.ndarray:
+        snap = self._snap
+        if snap is None:
+            nv, nq = self._nvq
+            snap = self._snap = self._rec[self._row, nv + nq :]
+        return snap
 
     def set_levels(self, levels: tuple[int, ...], residuals: tuple[float, ...] | None) -> None:
         """Record the priority level of each task and each level's residual norm (None:
@@ -152,7 +191,7 @@ class StepResult:
         ``cost * (v + gain e / dt)``); with one weighted level the value is computed lazily
         over its task rows (posture and damping excluded, as for :attr:`progress`)."""
         if self._level_residuals is None:
-            tel, snap = self._telemetry, self._snap
+            tel, snap = self._telemetry, self._snapshot()
             W = tel.task_jacobian(snap)
             r = tel.task_residual(snap)
             res = W @ self.velocity + r if self._moved else r
@@ -182,7 +221,7 @@ class StepResult:
         the tick held. Computed lazily."""
         if not self._moved:
             return 1.0
-        tel, snap = self._telemetry, self._snap
+        tel, snap = self._telemetry, self._snapshot()
         W = tel.task_jacobian(snap)
         r = tel.task_residual(snap)
         e2 = float(r.dot(r))
@@ -229,7 +268,7 @@ class StepResult:
         if self._sigma_min is None:
             W = None
             if self._moved:
-                W = self._telemetry.task_jacobian(self._snap)
+                W = self._telemetry.task_jacobian(self._snapshot())
                 # Rows of zero cost (a position-only frame task's orientation) are not
                 # part of the task: they would make every sigma_min zero.
                 W = W[np.abs(W).max(axis=1) > 0.0]
@@ -246,7 +285,7 @@ class StepResult:
             if not self._moved:
                 self._active = np.zeros(0, dtype=np.intp)
             else:
-                tel, snap = self._telemetry, self._snap
+                tel, snap = self._telemetry, self._snapshot()
                 ub, lb = tel.upper_bounds(snap), tel.lower_bounds(snap)
                 v = self.velocity
                 self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
@@ -257,12 +296,57 @@ class StepResult:
         """Unweighted error vector of each task, in task order, at the start of the tick
         (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]). Read-only views."""
         if self._task_errors is None:
-            snap = self._snap
+            snap = self._snapshot()
             errs = tuple(snap[e] if type(e) is slice else e for e in self._errors)
             for e in errs:
                 e.flags.writeable = False
             self._task_errors = errs
         return self._task_errors
+
+    @classmethod
+    def committed(
+        cls,
+        status: Status,
+        dt: float,
+        solve_time: float,
+        tick_time: float,
+        iterations: int,
+        backend: str,
+        errors: tuple[slice | np.ndarray, ...],
+        telemetry: Telemetry,
+        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        records: np.ndarray,
+        row: int,
+        nvq: tuple[int, int],
+        n_active: int,
+    ) -> StepResult:
+        """The result of a tick that committed on the controller's fast path: its
+        velocity, configuration and telemetry snapshot are ``records[row]`` (``[v (nv) | q
+        (nq) | telemetry block]``, written by the native tick), its backend info the size
+        of the solver's active set; the rest at the defaults of a usual tick."""
+        self = cls.__new__(cls)
+        self.status = status
+        self.dt = dt
+        self.solve_time = solve_time
+        self.tick_time = tick_time
+        self.iterations = iterations
+        self.backend = backend
+        self._errors = errors
+        self._telemetry = telemetry
+        self._ranges = ranges
+        self._rec = records
+        self._row = row
+        self._nvq = nvq
+        self._n_active = n_active
+        self._info = None
+        self._v = self._q = self._snap = None
+        self._moved = True
+        self.constraint_errors = self.unmet_constraints = self.attempts = ()
+        self.overrun = False
+        self.message = ""
+        self._task_errors = self._active = self._sigma_min = self._margin = None
+        self._levels = self._level_residuals = None
+        return self
 
     def __repr__(self) -> str:
         return (

@@ -205,6 +205,8 @@ class Assembler(AssemblyLayout):
         scale = 1.0 / dt
         self._scale = scale
         mu = damping
+        if self.native_inputs:
+            self._forget_inputs()
         for fill, W_rows, r_rows in self._row_fill:
             mu += fill(W_rows, r_rows, scale)
         if self._py_diag:
@@ -328,6 +330,63 @@ class Assembler(AssemblyLayout):
         )
         self._finish(mu, c_norm2, margin, dt, damping, v_prev, relaxed)
         return code, iters, solve_time, norm2, active
+
+    def bind_sources(self) -> Any:
+        """The fast tick (after :meth:`bind_native`): when the tasks' inputs are all ones
+        the native tick can read itself (the core frames, the CoM and the posture task;
+        no row task, posture term, contact, support polygon or bound from the previous
+        command filled in Python), bind them and return ``Tick.run`` (``(dt, damping,
+        tol2, bound_tol, records, row)``: :meth:`step_native` with the inputs read
+        natively and the tick's record written into ``records[row]``, ``record_width``
+        wide); else None."""
+        if (
+            self._row_fill
+            or self._py_diag
+            or self._contact_rows is not None
+            or self._support_rows is not None
+            or self._cmd is not None
+            or self.uses_previous_command
+            or self.A is not None
+        ):
+            return None
+        core, com, posture = self._core_frames, self._core_com, self._core_posture
+        self._tick.set_sources(
+            [t.task for t in core.terms] if core is not None else [],
+            com.task if com is not None else None,
+            posture.task if posture is not None else None,
+            self.task_rows,
+        )
+        self.native_inputs = True
+        self.record_width = int(self._tick.record_width)
+        return self._tick.run
+
+    def _forget_inputs(self) -> None:
+        """The native tick wrote the tasks' inputs: the Python gather's caches of what it
+        last wrote (gain and LM damping, the posture's factors) no longer hold."""
+        core = self._core_frames
+        if core is not None:
+            core._seen = [None] * len(core.terms)
+        if self._core_com is not None:
+            self._core_com._seen = None
+        if self._core_posture is not None:
+            self._core_posture._key = ()
+
+    def committed(self, scale: float, mu: float, c_norm2: float, margin: float) -> None:
+        """The bookkeeping of a fast tick that committed (see :meth:`_finish`)."""
+        self._scale = scale
+        self.c_norm2 = c_norm2
+        self.regularization = mu
+        self.position_margin = margin
+        self.finite = True
+        self.limit_violation = False
+
+    def finish_native(
+        self, dt: float, damping: float, mu: float, c_norm2: float, margin: float, relaxed: int
+    ) -> None:
+        """The bookkeeping of a fast tick that did not commit: as after :meth:`step_native`
+        (the assembled QP is in place)."""
+        self._scale = 1.0 / dt
+        self._finish(mu, c_norm2, margin, dt, damping, self._zero_v, relaxed)
 
     def _return_to_range(self) -> None:
         """Outside the range the position bound can demand more than the velocity limit

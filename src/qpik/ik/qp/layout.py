@@ -116,6 +116,9 @@ class AssemblyLayout:
         self._row_terms_sorted: list[_RowTerm] = row_terms
         self.k = sum(t.k for t in row_terms)
         self.task_rows = self.k
+        self.native_inputs = False
+        """The native tick reads the tasks' inputs itself (:meth:`Assembler.bind_sources`)."""
+        self.record_width = 0
         self.c_norm2 = 0.0
         """``|c|^2`` of the last assembly (not finite when the objective is not)."""
         self.regularization = 0.0

@@ -1,0 +1,205 @@
+"""The Python around the native call: Controller.step minus its native Tick call, per tick.
+
+Run from the repository root:
+
+    python benchmarks/bench_overhead.py            # full run, writes benchmarks/RESULTS.md
+    python benchmarks/bench_overhead.py --quick    # short run, prints only
+
+Scenarios: the two of ``benchmarks/bench_tick.py`` (``tests/scenarios.py``: the Panda
+tracking a moving TCP target with a posture task; the humanoid with both feet, the CoM,
+both hands moving and a posture task), default controller (``solver="native"``, the
+one-call path), dt = 5 ms.
+
+Per tick the benchmark times ``Controller.step`` and, inside it, the one native call
+(``Tick.run`` on the fast tick, ``Tick.step`` on the one-call path without it), with
+``time.perf_counter_ns`` around each. "Python" is step minus the native call minus the
+cost of the timing wrapper itself (calibrated in the same run on a no-op call with the same
+arguments). Two controllers run the same closed loop side by side in blocks (paired):
+
+- ``fast``: the default, the fast tick (``qpik.ik.control.fast``: the tasks' inputs read by
+  the native call, the tick's record written by it, StepResult over that record);
+- ``one-call``: the same controller with the fast tick switched off, i.e. the Python
+  gather (``Assembler._prepare``) and ``Assembler.step_native``, the path before it.
+
+Their velocities are compared every tick (they must agree exactly: the same arithmetic).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import qpik
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _results import versions, write_section  # noqa: E402
+from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
+
+pc = time.perf_counter_ns
+DT = 0.005
+
+
+class _Timed:
+    """Wraps one native callable; ``ns`` is the last call's duration."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.fn = fn
+        self.ns = 0
+
+    def __call__(self, *args: Any) -> Any:
+        t0 = pc()
+        out = self.fn(*args)
+        self.ns = pc() - t0
+        return out
+
+
+def _wrapper_cost(n: int = 20000) -> float:
+    """Median extra [ns] of calling through :class:`_Timed` (outside its own timed
+    window) over a direct call of a builtin with six arguments."""
+    direct: Callable[..., Any] = max
+    wrapped = _Timed(direct)
+    args = (0.005, 1e-12, 1e-12, 1e-6, 1.0, 2.0)
+    extra = []
+    for _ in range(n):
+        t0 = pc()
+        direct(*args)
+        t1 = pc()
+        wrapped(*args)
+        t2 = pc()
+        extra.append((t2 - t1) - wrapped.ns - (t1 - t0))
+    return max(0.0, float(statistics.median(extra)))
+
+
+def _controller(sc: Scenario, *, fast: bool) -> tuple[qpik.Controller, _Timed]:
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    if not ctrl.one_call:
+        raise RuntimeError(f"{sc.name}: not on the one-call path")
+    f = ctrl._fast
+    if fast:
+        if f is None:
+            raise RuntimeError(f"{sc.name}: no fast tick")
+        timed = _Timed(f._run)
+        f._run = timed
+    else:
+        ctrl._fast = None  # the one-call path: Python gather + Assembler.step_native
+        qp = ctrl._binding.qp
+        timed = _Timed(qp._tick.step)
+
+        class _Tick:  # the same Tick, its step timed
+            def __init__(self, tick: Any) -> None:
+                self._t = tick
+                self.step = timed
+
+            def __getattr__(self, name: str) -> Any:
+                return getattr(self._t, name)
+
+        qp._tick = _Tick(qp._tick)
+    return ctrl, timed
+
+
+def run(make: Callable[[], Scenario], *, blocks: int, block: int, wrap_ns: float) -> dict:
+    sc_f, sc_o = make(), make()
+    fast, t_fast = _controller(sc_f, fast=True)
+    slow, t_slow = _controller(sc_o, fast=False)
+    tot: dict[str, list[float]] = {"fast": [], "one-call": []}
+    nat: dict[str, list[float]] = {"fast": [], "one-call": []}
+    max_dv = 0.0
+    k_f = k_o = 0
+    for b in range(blocks + 1):  # block 0 is warm-up
+        bt: dict[str, list[float]] = {"fast": [], "one-call": []}
+        bn: dict[str, list[float]] = {"fast": [], "one-call": []}
+        vf = []
+        for _ in range(block):
+            sc_f.move(k_f * DT)
+            t0 = pc()
+            r = fast.step(dt=DT)
+            bt["fast"].append(pc() - t0)
+            bn["fast"].append(t_fast.ns)
+            vf.append(r.velocity)
+            k_f += 1
+            if not r.status.moves:
+                raise RuntimeError(f"fast tick failed: {r.status} {r.message}")
+        for i in range(block):
+            sc_o.move(k_o * DT)
+            t0 = pc()
+            r = slow.step(dt=DT)
+            bt["one-call"].append(pc() - t0)
+            bn["one-call"].append(t_slow.ns)
+            k_o += 1
+            max_dv = max(max_dv, float(np.abs(r.velocity - vf[i]).max()))
+        if b == 0:
+            continue
+        for key in tot:
+            tot[key] += bt[key]
+            nat[key] += bn[key]
+    row: dict[str, Any] = {"name": sc_f.name, "nv": sc_f.model.nv, "max_dv": max_dv}
+    for key in tot:
+        py = np.array(tot[key]) - np.array(nat[key]) - wrap_ns
+        row[key] = {
+            "step": statistics.median(tot[key]) / 1e3,
+            "native": statistics.median(nat[key]) / 1e3,
+            "py_med": float(np.median(py)) / 1e3,
+            "py_p95": float(np.percentile(py, 95)) / 1e3,
+        }
+    return row
+
+
+def _table(rows: list[dict]) -> str:
+    lines = [
+        "| scenario | path | step median [us] | native call median [us] | "
+        "Python (step - native) median [us] | Python p95 [us] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        for key in ("fast", "one-call"):
+            d = r[key]
+            lines.append(
+                f"| {r['name']} (nv={r['nv']}) | {key} | {d['step']:.2f} | {d['native']:.2f} | "
+                f"**{d['py_med']:.2f}** | {d['py_p95']:.2f} |"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="short run; do not write results")
+    parser.add_argument("--blocks", type=int, default=20)
+    parser.add_argument("--block", type=int, default=250)
+    args = parser.parse_args(argv)
+    blocks, block = (4, 200) if args.quick else (args.blocks, args.block)
+    wrap_ns = _wrapper_cost()
+    rows = [
+        run(make, blocks=blocks, block=block, wrap_ns=wrap_ns)
+        for make in (lambda: shipped_arm("panda", amplitude=0.1), shipped_humanoid)
+    ]
+    table = _table(rows)
+    dv = max(r["max_dv"] for r in rows)
+    print(table)
+    print(f"timing wrapper: {wrap_ns:.0f} ns (subtracted); max |v_fast - v_one-call| = {dv:.1e}")
+    if not args.quick:
+        header = (
+            "## Python around the native call (Controller.step minus its native call)\n\n"
+            f"Command: `python benchmarks/bench_overhead.py --blocks {blocks} --block {block}` "
+            f"({blocks} paired blocks of {block} ticks, dt = 5 ms); {versions()}\n\n"
+            "Goal: at most 1.5 us of Python per tick on the one-call path. `fast`: the "
+            "default (the native call reads the tasks' inputs and writes the tick's record, "
+            "`qpik/ik/control/fast.py`); `one-call`: the same controller with it off (the "
+            "Python gather and `Assembler.step_native`, the path before). The timing "
+            f"wrapper's own cost ({wrap_ns:.0f} ns, calibrated in the run) is subtracted. "
+            f"max |v_fast - v_one-call| = {dv:.1e} rad/s.\n\n"
+        )
+        write_section("overhead", header + table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

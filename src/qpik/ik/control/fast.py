@@ -1,0 +1,139 @@
+"""The controller's fast tick: the usual tick with nothing but bookkeeping in Python.
+
+When every task's input is one the native tick can read itself (the core frame tasks,
+one CoM task, one posture task; box limits; no contacts, support polygon or bound from
+the previous command: ``Assembler.bind_sources``), one native call (``Tick.run``) reads
+the targets, costs, gains and dampings from the task objects, runs the whole tick
+(Jacobians, assembly, solve, check, integration, next kinematics) and, when it commits,
+writes the tick's record (the command, the new configuration and the telemetry block)
+into one row of a preallocated block. Python then only judges the stall, builds the
+:class:`~qpik.ik.control.result.StepResult` over that row (its arrays are views made on
+first access) and keeps the status log. Any other outcome hands the tick to the
+controller's general path with the assembled QP in place, exactly as after
+``Assembler.step_native``; an input the native side does not take (a target left unset,
+an array of another dtype) makes it gather in Python, which raises what it raises.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..._status import Status
+from ..qp.assembler import Assembler
+from ..qp.kernels import Outcome
+from .commit import Commit
+from .ledger import Ledger
+from .result import StepResult
+from .stall import StallJudge
+
+__all__ = ["FastTick"]
+
+_COMMITTED = Outcome.COMMITTED
+_OK = Status.OK
+_ROWS = 256
+"""Records per block: a block is freed when no result of its ticks is referenced."""
+
+
+class FastTick:
+    """The one-call tick with the tasks' inputs read natively (see the module).
+
+    Args:
+        run: ``Tick.run`` bound to ``qp`` (``Assembler.bind_sources``).
+        qp: The controller's assembly.
+        ledger, stall, commit: The controller's ledger, stall judge and commit.
+        damping, tol2, bound_tol: The controller's damping, check tolerances.
+        backend: The primary backend's name.
+        period: The controller's period [s] (a longer tick is an overrun), or None.
+        strict: Non-OK statuses raise (the status log runs every tick).
+
+    Attributes:
+        pending: The native outcome of the last tick that did not commit (for the
+            general path), or None.
+        last: The last committed tick's result (its ``q`` is the restore point).
+    """
+
+    def __init__(
+        self,
+        run: Any,
+        qp: Assembler,
+        *,
+        ledger: Ledger,
+        stall: StallJudge,
+        commit: Commit,
+        damping: float,
+        tol2: float,
+        bound_tol: float,
+        backend: str,
+        period: float | None,
+        strict: bool,
+    ) -> None:
+        self._run, self._qp = run, qp
+        self._ledger, self._stall, self._commit = ledger, stall, commit
+        self._damping, self._tol2, self._bound_tol = damping, tol2, bound_tol
+        self._backend = backend
+        self._check_time = period is not None
+        self._strict = strict
+        self._errors = qp.error_spec()
+        self._constant_errors = qp.error_spec() is self._errors  # the same slices each tick
+        self._telemetry = qp.telemetry
+        self._ranges = commit.ranges
+        self._nvq = (qp.nv, commit.model.nq)
+        self._width = qp.record_width
+        self._records = np.empty((_ROWS, self._width))
+        self._row = -1
+        self.pending: tuple[Any, ...] | None = None
+        self.last: StepResult | None = None
+
+    def step(self, dt: float, t_start: float, q_good: np.ndarray | None) -> StepResult | None:
+        """One tick of period ``dt`` [s] begun at ``t_start`` (``time.perf_counter()``):
+        its result when it committed, else None (``pending`` holds the native outcome,
+        or None when the inputs must be gathered in Python). ``q_good``: the controller's
+        restore point (None: ``last.q``), where a raise after the commit returns q."""
+        row = self._row + 1
+        if row == _ROWS:
+            self._records = np.empty((_ROWS, self._width))
+            row = 0
+        self._row = row
+        records = self._records
+        out = self._run(dt, self._damping, self._tol2, self._bound_tol, records, row)
+        if type(out) is not tuple:
+            self.pending = None
+            return None
+        if out[0] is not _COMMITTED:
+            self.pending = out
+            return None
+        _, iters, solve_time, v_norm2, r2, active, mu, c_norm2, margin, _ = out
+        qp = self._qp
+        qp.committed(1.0 / dt, mu, c_norm2, margin)
+        last = self.last
+        try:
+            ledger = self._ledger
+            status = ledger.moved(_OK, v_norm2, r2 * dt * dt, self._stall, qp)
+            tick_time = time.perf_counter() - t_start
+            result = StepResult.committed(
+                status,
+                dt,
+                solve_time,
+                tick_time,
+                iters,
+                self._backend,
+                self._errors if self._constant_errors else qp.error_spec(),
+                self._telemetry,
+                self._ranges,
+                records,
+                row,
+                self._nvq,
+                active,
+            )
+            if self._check_time or ledger.overrunning:
+                result.overrun = ledger.overran(False, tick_time)
+            if self._strict or status is not ledger.last_status:
+                ledger.close(status, "", result, qp, None, lambda: "")
+        except BaseException:
+            self._commit.rollback(q_good if q_good is not None or last is None else last.q)
+            raise
+        self.last = result
+        return result

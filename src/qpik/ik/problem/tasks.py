@@ -34,13 +34,10 @@ import numpy.typing as npt
 from ..._errors import InvalidInput, InvalidTarget
 from ...model.frames import kind_info
 from .. import inputs
+from .pose_setters import QUAT_UNIT_TOL, ROTATION_TOL, fast_matrix, fast_pose, fast_position
 
 _log = logging.getLogger("qpik")
 
-QUAT_UNIT_TOL = 1e-3
-"""A quaternion whose norm differs from 1 by more than this is reported when normalized."""
-ROTATION_TOL = 1e-6
-"""Largest ``max |R^T R - I|`` accepted for a rotation matrix."""
 DEFAULT_LM_DAMPING = 0.1
 """Default Levenberg-Marquardt damping of qpik's frame tasks (mink's is 0). The damping
 is ``lm_damping * |weighted error|^2``: negligible while tracking (1e-7 at 1 mm), strong
@@ -339,6 +336,11 @@ class FrameTask(_PoseCosts, _Validated, mink.FrameTask):
                 a rotation matrix that is not orthonormal or has det < 0, a wrong shape,
                 or (``strict``) a non-unit quaternion. The previous target is kept.
         """
+        if position is None and wxyz is None and rotation is None:
+            fast = fast_pose(transform_target_to_world)  # a mink.SE3 that needs no more
+            if fast is not None:
+                self.transform_target_to_world = fast
+                return
         pose = _pose_target(
             self,
             self.transform_target_to_world,
@@ -348,6 +350,42 @@ class FrameTask(_PoseCosts, _Validated, mink.FrameTask):
             rotation,
         )
         super().set_target(pose)
+
+    def set_target_matrix(self, T_world_target: npt.ArrayLike) -> None:
+        """Set the target pose from a homogeneous matrix (4, 4) (rotation, translation
+        [m]), for loops that already hold arrays; checked as :meth:`set_target` checks a
+        matrix (finite, last row ``[0, 0, 0, 1]``, an orthonormal rotation with det > 0).
+
+        Raises:
+            InvalidTarget: Not a (4, 4) matrix, or what :meth:`set_target` refuses. The
+                previous target is kept.
+        """
+        fast = fast_matrix(T_world_target)
+        if fast is not None:
+            self.transform_target_to_world = fast
+            return
+        owner = type(self).__name__
+        arr = inputs.float_array(f"{owner}: target matrix", T_world_target, InvalidTarget)
+        if arr.shape != (4, 4):
+            raise InvalidTarget(
+                f"{owner}: set_target_matrix needs a (4, 4) homogeneous matrix, got shape "
+                f"{arr.shape}"
+            )
+        self.set_target(arr)
+
+    def set_target_position(self, position: npt.ArrayLike) -> None:
+        """Set the target position (3,) [m], keeping the current target's orientation
+        (identity if none), for loops that already hold arrays; checked as
+        ``set_target(position=...)`` (finite, shape (3,)).
+
+        Raises:
+            InvalidTarget: Not finite or not of shape (3,). The previous target is kept.
+        """
+        fast = fast_position(self.transform_target_to_world, position)
+        if fast is not None:
+            self.transform_target_to_world = fast
+            return
+        self.set_target(position=position)
 
 
 class RelativeFrameTask(_PoseCosts, _Validated, mink.RelativeFrameTask):

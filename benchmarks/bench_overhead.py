@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from _results import versions, write_section  # noqa: E402
+
 from scenarios import Scenario, shipped_arm, shipped_humanoid  # noqa: E402
 
 pc = time.perf_counter_ns

@@ -38,10 +38,52 @@ namespace {
 // Reading the tasks' inputs from Python objects (with the GIL): n doubles from a
 // C-contiguous float64 buffer of shape (n,), a float from a number. False (the Python
 // error cleared) for anything else: the caller then gathers in Python.
+// The leading fields of numpy's PyArrayObject (numpy/ndarraytypes.h, the same layout in
+// numpy 1 and 2): read directly for an exact numpy.ndarray of the canonical float64 dtype,
+// which skips the buffer protocol's export (most of the cost of reading a small array).
+struct NpArrayHead {
+  PyObject_HEAD
+  char* data;
+  int nd;
+  Py_ssize_t* dimensions;
+  Py_ssize_t* strides;
+  PyObject* base;
+  PyObject* descr;
+  int flags;
+};
+constexpr int kNpContiguous = 0x0001, kNpAligned = 0x0100;
+
+struct NumpyRefs {
+  PyTypeObject* ndarray = nullptr;
+  PyObject* f64 = nullptr;
+};
+const NumpyRefs& numpy_refs() {
+  static const NumpyRefs refs = [] {
+    NumpyRefs r;
+    nb::module_ np = nb::module_::import_("numpy");
+    nb::object nd = np.attr("ndarray");
+    nb::object f64 = np.attr("dtype")("float64");  // numpy's float64 singleton
+    r.ndarray = reinterpret_cast<PyTypeObject*>(nd.release().ptr());  // kept for good
+    r.f64 = f64.release().ptr();
+    return r;
+  }();
+  return refs;
+}
+
 bool copy_doubles(PyObject* obj, double* dst, Py_ssize_t n) {
   if (obj == nullptr) {
     PyErr_Clear();
     return false;
+  }
+  const NumpyRefs& np = numpy_refs();
+  if (Py_TYPE(obj) == np.ndarray) {
+    const auto* a = reinterpret_cast<const NpArrayHead*>(obj);
+    if (a->descr == np.f64 && a->nd == 1 && a->dimensions[0] == n &&
+        (a->flags & (kNpContiguous | kNpAligned)) == (kNpContiguous | kNpAligned)) {
+      std::memcpy(dst, a->data, static_cast<size_t>(n) * sizeof(double));
+      Py_DECREF(obj);
+      return true;
+    }
   }
   Py_buffer v;
   if (PyObject_GetBuffer(obj, &v, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {

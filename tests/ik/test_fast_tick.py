@@ -20,7 +20,8 @@ def _pair(make) -> tuple[Scenario, Scenario, qpik.Controller, qpik.Controller]: 
     sa, sb = make(), make()
     fast = qpik.Controller(sa.model, tasks=sa.tasks, limits=sa.limits, q0=sa.q0)
     slow = qpik.Controller(sb.model, tasks=sb.tasks, limits=sb.limits, q0=sb.q0)
-    assert fast.one_call and fast._fast is not None
+    assert fast.one_call
+    assert fast._fast is not None
     slow._fast = None  # the one-call path with the Python gather
     return sa, sb, fast, slow
 
@@ -29,7 +30,8 @@ def _same(ra: qpik.StepResult, rb: qpik.StepResult) -> None:
     assert ra.status is rb.status
     np.testing.assert_array_equal(ra.velocity, rb.velocity)
     np.testing.assert_array_equal(ra.q, rb.q)
-    assert ra.iterations == rb.iterations and ra.backend == rb.backend
+    assert ra.iterations == rb.iterations
+    assert ra.backend == rb.backend
     assert ra.dt == rb.dt
     for ea, eb in zip(ra.task_errors, rb.task_errors, strict=True):
         np.testing.assert_array_equal(ea, eb)
@@ -47,7 +49,9 @@ def _same(ra: qpik.StepResult, rb: qpik.StepResult) -> None:
 
 
 @pytest.mark.parametrize(
-    "make", [lambda: shipped_arm("panda", amplitude=0.1), shipped_humanoid], ids=["panda", "humanoid"]
+    "make",
+    [lambda: shipped_arm("panda", amplitude=0.1), shipped_humanoid],
+    ids=["panda", "humanoid"],
 )
 def test_fast_tick_equals_the_one_call_path(make) -> None:  # type: ignore[no-untyped-def]
     sa, sb, fast, slow = _pair(make)
@@ -74,7 +78,8 @@ def test_fast_result_arrays() -> None:
     ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
     r1 = ctrl.step(dt=DT)
     r2 = ctrl.step(dt=DT)
-    assert r1.velocity.shape == (sc.model.nv,) and r1.q.shape == (sc.model.nq,)
+    assert r1.velocity.shape == (sc.model.nv,)
+    assert r1.q.shape == (sc.model.nq,)
     assert not r1.q.flags.writeable
     with pytest.raises(ValueError):
         r1.q[0] = 1.0
@@ -155,8 +160,14 @@ def test_strict_stuck_raise_commits_nothing() -> None:
     )
     far = mink.SE3.from_translation(np.array([5.0, 0.0, 0.0])) @ task.transform_target_to_world
     task.set_target(far)
-    with pytest.raises(qpik.StepFailed, match="STUCK"):
-        for _ in range(2000):
-            q_before = ctrl.q.copy()
+    raised = None
+    for _ in range(2000):
+        q_before = ctrl.q.copy()
+        try:
             ctrl.step(dt=DT)
+        except qpik.StepFailed as err:
+            raised = err
+            break
+    assert raised is not None
+    assert "STUCK" in str(raised)
     np.testing.assert_array_equal(ctrl.q, q_before)

@@ -38,11 +38,11 @@ def test_set_target_se3_stores_a_private_normalized_copy(seed: int) -> None:
     task.set_target(T)
     stored = task.transform_target_to_world
     assert isinstance(stored, mink.SE3)
-    np.testing.assert_allclose(stored.wxyz_xyz, _reference(T.wxyz_xyz), rtol=0, atol=1e-15)
-    # The same as the full check of the same pose given as a vector.
+    np.testing.assert_array_equal(stored.wxyz_xyz, _reference(T.wxyz_xyz))
+    # Bit for bit the full check of the same pose given as a vector.
     other = _task()
     other.set_target(np.array(T.wxyz_xyz))
-    np.testing.assert_allclose(stored.wxyz_xyz, other.transform_target_to_world.wxyz_xyz, atol=1e-15)
+    np.testing.assert_array_equal(stored.wxyz_xyz, other.transform_target_to_world.wxyz_xyz)
     # A private copy: the caller's array is not the task's.
     assert stored.wxyz_xyz is not T.wxyz_xyz
     T.wxyz_xyz[4] += 1.0
@@ -51,14 +51,16 @@ def test_set_target_se3_stores_a_private_normalized_copy(seed: int) -> None:
     np.testing.assert_allclose(stored.as_matrix(), mink.SE3(wxyz_xyz=stored.wxyz_xyz).as_matrix())
 
 
-def test_set_target_se3_slightly_off_unit_is_normalized_silently(caplog: pytest.LogCaptureFixture) -> None:
+def test_set_target_se3_slightly_off_unit_is_normalized_silently(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
     task = _task()
     w = _pose(1).wxyz_xyz.copy()
     w[:4] *= 1.0 + 5e-4  # within QUAT_UNIT_TOL
     with caplog.at_level(logging.WARNING, logger="qpik"):
         task.set_target(mink.SE3(wxyz_xyz=w))
     assert not caplog.records
-    np.testing.assert_allclose(task.transform_target_to_world.wxyz_xyz, _reference(w), atol=1e-15)
+    np.testing.assert_array_equal(task.transform_target_to_world.wxyz_xyz, _reference(w))
     assert abs(np.linalg.norm(task.transform_target_to_world.wxyz_xyz[:4]) - 1.0) < 1e-15
 
 
@@ -72,7 +74,7 @@ def test_set_target_se3_far_from_unit_warns_once_and_strict_raises(
         task.set_target(mink.SE3(wxyz_xyz=w))
         task.set_target(mink.SE3(wxyz_xyz=w))
     assert len([r for r in caplog.records if "normalized" in r.getMessage()]) == 1
-    np.testing.assert_allclose(task.transform_target_to_world.wxyz_xyz, _reference(w), atol=1e-15)
+    np.testing.assert_array_equal(task.transform_target_to_world.wxyz_xyz, _reference(w))
     strict = _task(strict=True)
     strict.set_target(_pose(3))
     before = strict.transform_target_to_world.wxyz_xyz.copy()
@@ -85,7 +87,9 @@ def test_set_target_se3_far_from_unit_warns_once_and_strict_raises(
     ("index", "value", "label"),
     [(0, np.nan, "qw"), (2, np.inf, "qy"), (4, np.nan, "x"), (6, -np.inf, "z")],
 )
-def test_set_target_se3_non_finite_refused_previous_kept(index: int, value: float, label: str) -> None:
+def test_set_target_se3_non_finite_refused_previous_kept(
+    index: int, value: float, label: str
+) -> None:
     task = _task()
     task.set_target(_pose(4))
     before = task.transform_target_to_world
@@ -100,7 +104,7 @@ def test_set_target_se3_zero_quaternion_refused() -> None:
     task = _task()
     task.set_target(_pose(6))
     before = task.transform_target_to_world
-    with pytest.raises(qpik.InvalidTarget, match="norm 0.0"):
+    with pytest.raises(qpik.InvalidTarget, match=r"norm 0\.0"):
         task.set_target(mink.SE3(wxyz_xyz=np.array([0.0, 0, 0, 0, 1, 2, 3])))
     assert task.transform_target_to_world is before
 
@@ -118,12 +122,12 @@ def test_set_target_matrix_matches_mink_and_the_full_check(seed: int) -> None:
     np.testing.assert_allclose(stored, ref, atol=1e-12)
     full = _task()
     full.set_target(M.tolist())  # the full check of a matrix
-    np.testing.assert_allclose(full.transform_target_to_world.wxyz_xyz, stored, atol=1e-15)
+    np.testing.assert_array_equal(full.transform_target_to_world.wxyz_xyz, stored)
     np.testing.assert_allclose(task.transform_target_to_world.as_matrix(), M, atol=1e-12)
     # A list or a float32 array goes through the full check, with the same result.
     listed = _task()
     listed.set_target_matrix(M.tolist())
-    np.testing.assert_allclose(listed.transform_target_to_world.wxyz_xyz, stored, atol=1e-15)
+    np.testing.assert_array_equal(listed.transform_target_to_world.wxyz_xyz, stored)
 
 
 def _refuses_matrix(M: object, match: str) -> None:
@@ -182,7 +186,7 @@ def test_set_target_position_keeps_the_orientation() -> None:
     full = _task()
     full.set_target(T)
     full.set_target(position=p)
-    np.testing.assert_allclose(full.transform_target_to_world.wxyz_xyz, stored, atol=1e-15)
+    np.testing.assert_array_equal(full.transform_target_to_world.wxyz_xyz, stored)
     p[0] = 9.0  # a private copy
     assert stored[4] == -0.4
     task.set_target_position([1.0, 2.0, 3.0])  # a list goes through the full check
@@ -228,5 +232,6 @@ def test_fast_setters_drive_a_controller_as_set_target_does() -> None:
         a_task.set_target(T)
         b_task.set_target_matrix(T.as_matrix())
         ra, rb = ctrls[0].step(dt=0.01), ctrls[1].step(dt=0.01)
-        assert ra.status is qpik.Status.OK and rb.status is qpik.Status.OK
+        assert ra.status is qpik.Status.OK
+        assert rb.status is qpik.Status.OK
         np.testing.assert_allclose(ra.velocity, rb.velocity, atol=1e-9)

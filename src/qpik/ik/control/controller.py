@@ -52,6 +52,8 @@ below ``sigma_min = 0.04`` (a Panda's TCP about 4 cm from the stretched boundary
 wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough to stop the
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
 _NONE = (None, None, -1.0)
+_MIN_PERIOD = inputs.MIN_PERIOD
+_perf_counter = time.perf_counter
 _LATCHED = "controller latched after repeated failures; call reset()"
 
 
@@ -289,7 +291,8 @@ class Controller:
         """The last committed or synced configuration (nq,), read-only."""
         q = self._q_good
         if q is None:
-            assert self._fast is not None and self._fast.last is not None
+            assert self._fast is not None
+            assert self._fast.last is not None
             q = self._q_good = self._fast.last.q
         return q
 
@@ -352,10 +355,10 @@ class Controller:
             StepFailed: With ``strict=True``, when the status is not OK (the tick then
                 commits nothing).
         """
-        t_start = time.perf_counter()
+        t_start = _perf_counter()
         if t is not None:  # validate
             dt = self._clock.dt(t, dt)
-        if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= self.max_dt):  # the usual
+        if not (type(dt) is float and _MIN_PERIOD <= dt <= self.max_dt):  # the usual
             dt = inputs.period(dt)
         overrun = dt > self.max_dt
         fast = self._fast

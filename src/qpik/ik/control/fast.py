@@ -32,6 +32,8 @@ from .stall import StallJudge
 __all__ = ["FastTick"]
 
 _COMMITTED = Outcome.COMMITTED
+_committed = StepResult.committed
+_perf_counter = time.perf_counter
 _OK = Status.OK
 _ROWS = 256
 """Records per block: a block is freed when no result of its ticks is referenced."""
@@ -109,11 +111,15 @@ class FastTick:
         qp = self._qp
         qp.committed(1.0 / dt, mu, c_norm2, margin)
         last = self.last
+        ledger = self._ledger
         try:
-            ledger = self._ledger
-            status = ledger.moved(_OK, v_norm2, r2 * dt * dt, self._stall, qp)
-            tick_time = time.perf_counter() - t_start
-            result = StepResult.committed(
+            if v_norm2 < ledger.stuck_v2 and r2 * dt * dt > ledger.stuck_e2:  # a stall?
+                status = ledger.moved(_OK, v_norm2, r2 * dt * dt, self._stall, qp)
+            else:  # what Ledger.moved does then
+                status = _OK
+                ledger.stuck_count = ledger.fail_count = 0
+            tick_time = _perf_counter() - t_start
+            result = _committed(
                 status,
                 dt,
                 solve_time,
@@ -133,7 +139,10 @@ class FastTick:
             if self._strict or status is not ledger.last_status:
                 ledger.close(status, "", result, qp, None, lambda: "")
         except BaseException:
-            self._commit.rollback(q_good if q_good is not None or last is None else last.q)
+            if q_good is None and last is not None:
+                q_good = last.q
+            if q_good is not None:
+                self._commit.rollback(q_good)
             raise
         self.last = result
         return result

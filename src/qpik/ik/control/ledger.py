@@ -101,7 +101,9 @@ class Ledger:
         strict: bool,
     ) -> None:
         self.latch_after, self.stuck_ticks = latch_after, stuck_ticks
-        self._stuck_v2, self._stuck_e2 = stuck_speed**2, stuck_error**2
+        self.stuck_v2, self.stuck_e2 = stuck_speed**2, stuck_error**2
+        """``stuck_speed^2`` [(rad/s)^2], ``stuck_error^2``: a tick below the first and above
+        the second may be a stall."""
         self.max_dt, self.period, self.strict = max_dt, period, strict
         self.fail_count = 0
         self.latched = False
@@ -125,7 +127,7 @@ class Ledger:
         times ``dt^2``, and ``stall``'s judgement of the assembly ``qp``: some task of the
         highest level beyond its tolerance); the failure count starts again. Returns the
         status (``STUCK`` after ``stuck_ticks`` stalled ticks)."""
-        if v_norm2 < self._stuck_v2 and r2_dt2 > self._stuck_e2 and stall.unmet(qp):
+        if v_norm2 < self.stuck_v2 and r2_dt2 > self.stuck_e2 and stall.unmet(qp):
             self.stuck_count += 1
             if self.stuck_count >= self.stuck_ticks and status is Status.OK:
                 status = Status.STUCK

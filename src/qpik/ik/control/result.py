@@ -13,6 +13,7 @@ from ..._status import Status
 from ..qp.workspace import Telemetry
 
 _NO_INFO: Mapping[str, Any] = MappingProxyType({})
+_new = object.__new__
 
 
 class StepResult:
@@ -117,9 +118,12 @@ class StepResult:
         backend_info: Mapping[str, Any] = _NO_INFO,
     ) -> None:
         self.status = status
-        self._v = velocity
-        self._q = q
-        self._rec = None
+        self._v: np.ndarray | None = velocity
+        self._q: np.ndarray | None = q
+        self._rec: np.ndarray | None = None  # the fast tick's record block (committed())
+        self._row = 0
+        self._nvq = (0, 0)
+        self._n_active = 0
         self.dt = dt
         self.solve_time = solve_time
         self.tick_time = tick_time
@@ -127,7 +131,7 @@ class StepResult:
         self.backend = backend
         self._errors = errors
         self._telemetry = telemetry
-        self._snap = snapshot
+        self._snap: np.ndarray | None = snapshot
         self._moved = moved
         self._ranges = ranges
         self.constraint_errors = constraint_errors
@@ -135,7 +139,7 @@ class StepResult:
         self.message = message
         self.unmet_constraints = unmet_constraints
         self.attempts = attempts
-        self._info = backend_info
+        self._info: Mapping[str, Any] | None = backend_info
         self._task_errors: tuple[np.ndarray, ...] | None = None
         self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
@@ -148,6 +152,7 @@ class StepResult:
         """Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick held."""
         v = self._v
         if v is None:  # the controller's fast tick: a view of its record row
+            assert self._rec is not None
             v = self._v = self._rec[self._row, : self._nvq[0]]
         return v
 
@@ -157,6 +162,7 @@ class StepResult:
         q = self._q
         if q is None:
             nv, nq = self._nvq
+            assert self._rec is not None
             q = self._rec[self._row, nv : nv + nq]
             q.flags.writeable = False
             self._q = q
@@ -174,6 +180,7 @@ class StepResult:
         snap = self._snap
         if snap is None:
             nv, nq = self._nvq
+            assert self._rec is not None
             snap = self._snap = self._rec[self._row, nv + nq :]
         return snap
 
@@ -324,7 +331,7 @@ class StepResult:
         velocity, configuration and telemetry snapshot are ``records[row]`` (``[v (nv) | q
         (nq) | telemetry block]``, written by the native tick), its backend info the size
         of the solver's active set; the rest at the defaults of a usual tick."""
-        self = cls.__new__(cls)
+        self = _new(cls)
         self.status = status
         self.dt = dt
         self.solve_time = solve_time

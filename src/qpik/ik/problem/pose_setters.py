@@ -6,9 +6,10 @@ Each function here returns the validated target as a fresh ``mink.SE3`` (a priva
 float64 array of the expected shape, a non-finite entry, a quaternion off unit norm by more
 than ``QUAT_UNIT_TOL``, a matrix that is not a rotation or whose last row is not
 ``[0, 0, 0, 1]``): the task's full check then decides, with its messages, its warning and
-its strict mode (:mod:`qpik.ik.problem.tasks`). So the accepted values and the stored
-targets are the full check's (the quaternion divided by its norm), up to the rounding of
-that norm.
+its strict mode (:mod:`qpik.ik.problem.tasks`). The stored targets are the full check's
+bit for bit (the quaternion divided by its norm computed as ``np.linalg.norm`` does,
+``sqrt(q . q)``); the acceptance tests are the full check's with a margin (a value within
+0.1% of a tolerance goes to the full check).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ ROTATION_TOL = 1e-6
 HOMOGENEOUS_TOL = 1e-9
 """Largest deviation of a homogeneous matrix's last row from ``[0, 0, 0, 1]``."""
 
+_MARGIN = 0.999  # near a tolerance the full check decides
 _F64 = np.dtype(np.float64)
 _ndarray = np.ndarray
 _new = object.__new__
@@ -52,12 +54,13 @@ def fast_pose(value: Any) -> mink.SE3 | None:
     w = value.wxyz_xyz
     if type(w) is not _ndarray or w.dtype is not _F64 or w.shape != (7,):
         return None
+    q4 = w[:4]
+    s = q4.dot(q4)  # np.linalg.norm's rounding: the full check's stored value exactly
     qw, qx, qy, qz, x, y, z = w.tolist()
-    s = qw * qw + qx * qx + qy * qy + qz * qz
     if not _isfinite(s + (x + y + z) * 0.0):  # inf * 0 and NaN propagate: NaN
         return None
     n = _sqrt(s)
-    if not abs(n - 1.0) <= QUAT_UNIT_TOL:
+    if not abs(n - 1.0) <= QUAT_UNIT_TOL * _MARGIN:
         return None
     a = w.copy()  # cheaper than a new array from floats
     if n != 1.0:
@@ -80,10 +83,11 @@ def fast_position(current: mink.SE3 | None, position: Any) -> mink.SE3 | None:
     w = current.wxyz_xyz
     if type(w) is not _ndarray or w.shape != (7,):
         return None
-    qw, qx, qy, qz = w[:4].tolist()
-    s = qw * qw + qx * qx + qy * qy + qz * qz
+    q4 = w[:4]
+    s = q4.dot(q4)
+    qw, qx, qy, qz = q4.tolist()
     n = _sqrt(s) if _isfinite(s) else math.nan
-    if not abs(n - 1.0) <= QUAT_UNIT_TOL:
+    if not abs(n - 1.0) <= QUAT_UNIT_TOL * _MARGIN:
         return None
     return make_se3((qw / n, qx / n, qy / n, qz / n, x, y, z))
 
@@ -108,13 +112,17 @@ def fast_matrix(T: Any) -> mink.SE3 | None:
         abs(r00 * r02 + r10 * r12 + r20 * r22),
         abs(r01 * r02 + r11 * r12 + r21 * r22),
     )
-    det = r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) + r02 * (r10 * r21 - r11 * r20)
-    if not (err <= ROTATION_TOL and det > 0.0):
+    det = (
+        r00 * (r11 * r22 - r12 * r21)
+        - r01 * (r10 * r22 - r12 * r20)
+        + r02 * (r10 * r21 - r11 * r20)
+    )
+    if not (err <= ROTATION_TOL * _MARGIN and det > 0.0):
         return None
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, _array((r00, r01, r02, r10, r11, r12, r20, r21, r22)))
+    n = _sqrt(quat.dot(quat))
     qw, qx, qy, qz = quat.tolist()
-    n = _sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    if not abs(n - 1.0) <= QUAT_UNIT_TOL:
+    if not abs(n - 1.0) <= QUAT_UNIT_TOL * _MARGIN:
         return None
     return make_se3((qw / n, qx / n, qy / n, qz / n, x, y, z))

@@ -53,6 +53,7 @@ nanobind_add_module(_native NB_STATIC
   src/native/mj.cpp
   src/native/qp.cpp
   src/native/tick.cpp
+  src/native/sources.cpp
   src/native/layout.cpp
   src/native/bind_kernels.cpp
   src/native/collision.cpp

@@ -37,8 +37,9 @@ from ..qp.kernels import Outcome
 from .binding import Binding
 from .commit import NONFINITE_STEP, Commit
 from .fast import FastTick
-from .hierarchy import Hierarchy, LevelOutcome
+from .hierarchy import LevelOutcome
 from .ledger import Ledger, TickClock, TickState, outcomes
+from .levels import all_levels, lower_levels
 from .recovery import Recovery
 from .result import _NO_INFO, StepResult
 from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
@@ -52,7 +53,6 @@ below ``sigma_min = 0.04`` (a Panda's TCP about 4 cm from the stretched boundary
 wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough to stop the
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
 _NONE = (None, None, -1.0)
-_MIN_PERIOD = inputs.MIN_PERIOD
 _perf_counter = time.perf_counter
 _LATCHED = "controller latched after repeated failures; call reset()"
 
@@ -223,24 +223,8 @@ class Controller:
         self._copy_v_prev = b.qp.uses_previous_command
         self._v_shape = (nv,)
         self._clock = TickClock(self.period)
-        run = b.fast_run
-        self._fast = (
-            None
-            if run is None or b.switchable
-            else FastTick(
-                run,
-                b.qp,
-                ledger=self._ledger,
-                stall=self._stall,
-                commit=self._commit,
-                damping=self.damping,
-                tol2=self._tol2,
-                bound_tol=self.bound_tol,
-                backend=self.solver,
-                period=self.period,
-                strict=self.strict,
-            )
-        )
+        tols = (self.damping, self._tol2, self.bound_tol)
+        self._fast = FastTick.build(b, self._ledger, self._stall, self._commit, tols, self.solver)
         # The last committed or synced q (None: the fast tick's last result's q).
         self._q_good: np.ndarray | None = mj_model.qpos0.copy()
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
@@ -289,12 +273,9 @@ class Controller:
 
     def _restore_point(self) -> np.ndarray:
         """The last committed or synced configuration (nq,), read-only."""
-        q = self._q_good
-        if q is None:
-            assert self._fast is not None
-            assert self._fast.last is not None
-            q = self._q_good = self._fast.last.q
-        return q
+        if self._q_good is None:  # the fast tick's last result's q, made now
+            self._q_good = self._fast.last.q  # type: ignore[union-attr]
+        return self._q_good
 
     def _set_q(self, q: np.ndarray) -> None:
         self._data.qpos[:] = q
@@ -358,15 +339,18 @@ class Controller:
         t_start = _perf_counter()
         if t is not None:  # validate
             dt = self._clock.dt(t, dt)
-        if not (type(dt) is float and _MIN_PERIOD <= dt <= self.max_dt):  # the usual
+        if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= self.max_dt):  # the usual
             dt = inputs.period(dt)
         overrun = dt > self.max_dt
         fast = self._fast
-        if fast is not None and not overrun and not self._ledger.latched:
-            result = fast.step(dt, t_start, self._q_good)  # the one native call
-            if result is not None:
-                self._q_good = None  # result.q, made when needed
-                return result
+        if (
+            fast is not None
+            and not overrun
+            and not self._ledger.latched
+            and (done := fast.step(dt, t_start, self._q_good)) is not None
+        ):
+            self._q_good = None  # the fast tick's result.q, made when needed
+            return done
         tick = self._tick
         tick.start(self.max_dt if overrun else dt, t_start, overrun)
         if self._ledger.latched:  # holds without counting another failure
@@ -389,47 +373,24 @@ class Controller:
         if qp.command_relaxed and tick.status is Status.OK:
             tick.status = Status.RELAXED  # a bound from the previous command gave way
         levels = b.hierarchy
-        if levels is not None and self._all_levels(levels, qp, tick):  # in one native call
-            return self._advanced(qp, tick, self._restore_point())  # ... integrated q too
+        if levels is not None and (
+            out := all_levels(levels, qp, tick, self._commit_levels, self.solver)
+        ):
+            self._levels_out, self._info = out, _NO_INFO  # in one native call
+            if out.committed:  # ... which integrated q too
+                return self._advanced(qp, tick, self._restore_point())
         if self._levels_out is None and (held := self._solve(qp, tick)) is not None:
             return held  # no command from the fast solve and check, nor the fallback
         if levels is not None and self._levels_out is None:
-            self._lower_levels(levels, qp, tick)  # in the freedom the higher levels leave
+            self._levels_out = lower_levels(levels, qp, tick)  # in the higher levels' freedom
         return self._integrate(qp, tick)
-
-    def _all_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickState) -> bool:
-        """Strict levels all in one native call if it can (then ``_levels_out`` is set):
-        True when that call also integrated q (as the one-call tick does). Otherwise,
-        or where it stops, level 0 is solved on the general path."""
-        out = hierarchy.solve_all(qp, tick.dt * self._commit_levels)
-        if not out:
-            return False
-        self._levels_out, self._info = out, _NO_INFO
-        tick.status = out.tick_status(tick.status)
-        tick.solved(out.velocity, -1.0, out.solve_time, out.iterations, self.solver)
-        return out.committed
-
-    def _lower_levels(self, hierarchy: Hierarchy, qp: Assembler, tick: TickState) -> None:
-        """The levels below 0, each in the freedom the higher ones leave."""
-        assert tick.v is not None
-        self._levels_out = out = hierarchy.solve_lower(qp, tick.v)
-        tick.status = out.tick_status(tick.status)
-        spent, iters = tick.solve_time + out.solve_time, tick.iterations + out.iterations
-        tick.solved(out.velocity, -1.0, spent, iters, tick.backend)
 
     def _assemble(self, qp: Assembler, tick: TickState) -> int:
         """The one native call (assembly, solve, check, integration, kinematics) on the
         one-call path, else the assembly alone. Returns the native call's outcome
         (``Outcome.COMMITTED``: q and its kinematics are the new ones), or -1."""
-        fast = self._fast
-        pending = None if fast is None else fast.pending
-        if pending is not None:  # the fast tick's native call did not commit
-            fast.pending = None  # type: ignore[union-attr]
-            code, iters, solve_time, _, _, _, mu, c_norm2, margin, relaxed = pending
-            qp.finish_native(tick.dt, self.damping, mu, c_norm2, margin, relaxed)
-            if code == Outcome.NONFINITE_STEP:
-                tick.solve_time, tick.iterations = solve_time, iters
-            return int(code)
+        if self._fast is not None and self._fast.pending is not None:
+            return self._fast.resume(tick)  # its native call did not commit
         try:
             if self._binding.one_call:
                 v = np.empty(self._v_shape)

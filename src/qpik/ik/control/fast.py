@@ -24,8 +24,9 @@ import numpy as np
 from ..._status import Status
 from ..qp.assembler import Assembler
 from ..qp.kernels import Outcome
+from .binding import Binding
 from .commit import Commit
-from .ledger import Ledger
+from .ledger import Ledger, TickState
 from .result import StepResult
 from .stall import StallJudge
 
@@ -88,6 +89,49 @@ class FastTick:
         self._row = -1
         self.pending: tuple[Any, ...] | None = None
         self.last: StepResult | None = None
+
+    @classmethod
+    def build(
+        cls,
+        binding: Binding,
+        ledger: Ledger,
+        stall: StallJudge,
+        commit: Commit,
+        tols: tuple[float, float, float],
+        backend: str,
+    ) -> FastTick | None:
+        """The fast tick of a controller's binding, or None when it has none (its
+        ``fast_run`` is None, or a contact can switch: the assembly may be rebuilt).
+        ``tols``: (damping, tol2, bound_tol)."""
+        run = binding.fast_run
+        if run is None or binding.switchable:
+            return None
+        damping, tol2, bound_tol = tols
+        return cls(
+            run,
+            binding.qp,
+            ledger=ledger,
+            stall=stall,
+            commit=commit,
+            damping=damping,
+            tol2=tol2,
+            bound_tol=bound_tol,
+            backend=backend,
+            period=ledger.period,
+            strict=ledger.strict,
+        )
+
+    def resume(self, tick: TickState) -> int:
+        """After a tick whose native call did not commit (``pending``): the assembly's
+        bookkeeping as after ``Assembler.step_native``, and the outcome's code for the
+        controller's general path (the QP is in place)."""
+        pending, self.pending = self.pending, None
+        assert pending is not None
+        code, iters, solve_time, _, _, _, mu, c_norm2, margin, relaxed = pending
+        self._qp.finish_native(tick.dt, self._damping, mu, c_norm2, margin, relaxed)
+        if code == Outcome.NONFINITE_STEP:
+            tick.solve_time, tick.iterations = solve_time, iters
+        return int(code)
 
     def step(self, dt: float, t_start: float, q_good: np.ndarray | None) -> StepResult | None:
         """One tick of period ``dt`` [s] begun at ``t_start`` (``time.perf_counter()``):

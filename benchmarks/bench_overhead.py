@@ -34,6 +34,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import mink
 import numpy as np
 
 import qpik
@@ -154,6 +155,104 @@ def run(make: Callable[[], Scenario], *, blocks: int, block: int, wrap_ns: float
     return row
 
 
+def setters(*, repeat: int, number: int) -> list[tuple[str, float, float]]:
+    """Median time [us] per call of the target setters, interleaved: qpik's fast
+    ``FrameTask.set_target(SE3)``, ``set_target_matrix``, ``set_target_position`` against
+    the full check they skip (``tasks._pose_target``, the path before) and mink's
+    unchecked ``mink.FrameTask.set_target``."""
+    import timeit
+
+    from qpik.ik.problem import tasks as _tasks
+
+    task = qpik.FrameTask("ee", "site", 1.0, 1.0)
+    plain = mink.FrameTask("ee", "site", 1.0, 1.0)
+    T = mink.SE3.from_rotation_and_translation(
+        mink.SO3.from_rpy_radians(0.1, 0.2, 0.3), np.array([0.3, 0.1, 0.5])
+    )
+    M, p = T.as_matrix(), np.array([0.3, 0.1, 0.5])
+
+    def full(target: object = None, position: object = None) -> None:
+        pose = _tasks._pose_target(
+            task, task.transform_target_to_world, target, position, None, None
+        )
+        mink.FrameTask.set_target(task, pose)
+
+    calls = {
+        "set_target(SE3)": lambda: task.set_target(T),
+        "full check of an SE3 (before)": lambda: full(T),
+        "mink.FrameTask.set_target (no check)": lambda: plain.set_target(T),
+        "set_target_matrix(T 4x4)": lambda: task.set_target_matrix(M),
+        "full check of a 4x4 (set_target(T 4x4))": lambda: full(M),
+        "set_target_position(p)": lambda: task.set_target_position(p),
+        "full check of a position (set_target(position=p))": lambda: full(None, p),
+    }
+    times: dict[str, list[float]] = {k: [] for k in calls}
+    for _ in range(repeat):
+        for name, fn in calls.items():
+            times[name].append(timeit.timeit(fn, number=number) / number)
+    med = {k: statistics.median(v) * 1e6 for k, v in times.items()}
+    base = med["full check of an SE3 (before)"]
+    return [(k, v, v / base) for k, v in med.items()]
+
+
+def _setter_table(rows: list[tuple[str, float, float]]) -> str:
+    lines = ["| call | median [us] | / full check of an SE3 |", "|---|---|---|"]
+    lines += [f"| `{k}` | **{v:.2f}** | {r:.2f} |" for k, v, r in rows]
+    return "\n".join(lines)
+
+
+STAGES = ("jacobians", "rows", "gram", "bounds", "solve", "check", "integrate", "kinematics")
+
+
+def stages(make: Callable[[], Scenario], *, ticks: int) -> dict[str, Any]:
+    """Per-tick median of each native stage (``Tick.timing``), the whole step, and
+    bench_tick.py's floor (MuJoCo's kinematics and Jacobians plus the raw daqp solve of
+    the same QP), all in one run on one controller."""
+    from bench_tick import _floor_fn
+
+    sc = make()
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    tick = ctrl._binding.qp._tick
+    for k in range(200):
+        sc.move(k * DT)
+        ctrl.step(dt=DT)
+    floor = _floor_fn(sc, ctrl.configuration, ctrl)
+    per: dict[str, list[float]] = {name: [] for name in (*STAGES, "step", "floor")}
+    for k in range(200, 200 + ticks):
+        sc.move(k * DT)
+        tick.timing = True
+        tick.reset_stage_times()
+        ctrl.step(dt=DT)
+        for name, (total, _) in tick.stage_times().items():
+            per[name].append(total)
+        tick.timing = False
+        sc.move((k + 0.5) * DT)
+        t0 = pc()
+        ctrl.step(dt=DT)
+        per["step"].append((pc() - t0) * 1e-9)
+        t0 = pc()
+        floor()
+        per["floor"].append((pc() - t0) * 1e-9)
+    med = {name: statistics.median(v) * 1e6 for name, v in per.items()}
+    return {"name": sc.name, "nv": sc.model.nv, **med}
+
+
+def _stage_table(rows: list[dict[str, Any]]) -> str:
+    head = " | ".join(STAGES)
+    lines = [
+        f"| scenario | {head} | sum of stages | step (untimed tick) | floor | step / floor |",
+        "|---|" + "---|" * (len(STAGES) + 4),
+    ]
+    for r in rows:
+        cells = " | ".join(f"{r[name]:.2f}" for name in STAGES)
+        total = sum(r[name] for name in STAGES)
+        lines.append(
+            f"| {r['name']} (nv={r['nv']}) | {cells} | {total:.2f} | {r['step']:.2f} | "
+            f"{r['floor']:.2f} | **{r['step'] / r['floor']:.2f}** |"
+        )
+    return "\n".join(lines)
+
+
 def _table(rows: list[dict]) -> str:
     lines = [
         "| scenario | path | step median [us] | native call median [us] | "
@@ -184,7 +283,12 @@ def main(argv: list[str] | None = None) -> int:
     ]
     table = _table(rows)
     dv = max(r["max_dv"] for r in rows)
+    set_rows = setters(repeat=5 if args.quick else 21, number=2000)
+    makes = (lambda: shipped_arm("panda", amplitude=0.1), shipped_humanoid)
+    stage_rows = [stages(make, ticks=500 if args.quick else 3000) for make in makes]
     print(table)
+    print(_setter_table(set_rows))
+    print(_stage_table(stage_rows))
     print(f"timing wrapper: {wrap_ns:.0f} ns (subtracted); max |v_fast - v_one-call| = {dv:.1e}")
     if not args.quick:
         header = (
@@ -198,7 +302,28 @@ def main(argv: list[str] | None = None) -> int:
             f"wrapper's own cost ({wrap_ns:.0f} ns, calibrated in the run) is subtracted. "
             f"max |v_fast - v_one-call| = {dv:.1e} rad/s.\n\n"
         )
-        write_section("overhead", header + table + "\n")
+        header2 = (
+            "\n\nTarget setters (the same run; each the median over 21 repeats of 2000 "
+            "calls, interleaved). Goal: `set_target(SE3)` at most 0.7 us with its checks "
+            "kept; the full check is the path `set_target` took before "
+            "(`qpik/ik/problem/tasks.py: _pose_target`), mink's call has no check.\n\n"
+        )
+        header3 = (
+            "\n\nThe native tick's stages (the same run; per-tick medians [us] with "
+            "`Tick.timing` on, every other tick; the step and bench_tick.py's floor, MuJoCo's "
+            "kinematics and Jacobians plus one raw daqp solve of the same QP called from "
+            "Python, on the ticks in between). Goal: step / floor at most 1.5.\n\n"
+        )
+        write_section(
+            "overhead",
+            header
+            + table
+            + header2
+            + _setter_table(set_rows)
+            + header3
+            + _stage_table(stage_rows)
+            + "\n",
+        )
     return 0
 
 

@@ -407,59 +407,34 @@ inline Check check_solution(const double* x, const double* lb, const double* ub,
   return {moved2, norm2, row_excess(G, h, out, m, n), h_max};
 }
 
-// H = W'W (nv, nv) and c = r W (nv,) for W (k, nv), the upper triangle mirrored (H exactly
-// symmetric). Zero entries of W are skipped (a tree's Jacobians are mostly zeros; NaN counts
-// as non-zero, so a non-finite entry still reaches H's diagonal and c): consecutive rows
-// with the same non-zero columns (a frame task's 6 rows, the CoM's 3) are one block, whose
-// entries are gathered into a dense (rows, cnt) panel and multiplied there (contiguous,
-// vectorizable), then added to H. c stays dense, so a non-finite r or W entry reaches it.
+// H = W'W (nv, nv) and c = r W (nv,) for W (k, nv): sums over the rows in row order, the
+// upper triangle mirrored (H exactly symmetric). Zero entries of W are skipped (a tree's
+// Jacobians are mostly zeros): a non-finite entry still reaches H's diagonal and c.
 inline void gram(const double* W, const double* r, int64_t k, int64_t nv, double* H, double* c) {
   const size_t n = static_cast<size_t>(nv);
   std::fill(H, H + n * n, 0.0);
   std::fill(c, c + n, 0.0);
-  thread_local std::vector<size_t> nz, nz_row;
-  thread_local std::vector<double> panel, acc;
+  // H's update visits only the row's non-zero entries (NaN counts as non-zero): each H
+  // entry receives the same products in the same row order as the dense loop, whose
+  // extra terms are exact zeros. c stays dense, so a non-finite r or W entry reaches it.
+  thread_local std::vector<size_t> nz;
   nz.resize(n);
-  nz_row.resize(n);
-  acc.resize(n);
-  panel.resize(static_cast<size_t>(k > 0 ? k : 1) * n);
-  size_t cnt = 0, rows = 0;
-  // The block's panel times itself, into H's upper triangle on the block's columns.
-  auto flush = [&]() {
-    for (size_t p = 0; p < cnt; ++p) {
-      double* a = acc.data();
-      for (size_t q = p; q < cnt; ++q) a[q] = 0.0;
-      for (size_t rr = 0; rr < rows; ++rr) {
-        const double* row = panel.data() + rr * cnt;
-        const double x = row[p];
-        for (size_t q = p; q < cnt; ++q) a[q] += x * row[q];
-      }
-      double* Hi = H + nz[p] * n;
-      for (size_t q = p; q < cnt; ++q) Hi[nz[q]] += a[q];
-    }
-    rows = 0;
-  };
   for (int64_t row = 0; row < k; ++row) {
     const double* w = W + static_cast<size_t>(row) * n;
     const double rr = r[row];
-    size_t m = 0;
+    size_t cnt = 0;
     for (size_t i = 0; i < n; ++i) {
       const double a = w[i];
       c[i] += rr * a;
-      if (a != 0.0 || a != a) nz_row[m++] = i;
+      if (a != 0.0 || a != a) nz[cnt++] = i;
     }
-    bool same = rows > 0 && m == cnt;
-    for (size_t p = 0; same && p < m; ++p) same = nz_row[p] == nz[p];
-    if (!same) {
-      if (rows) flush();
-      cnt = m;
-      std::copy(nz_row.begin(), nz_row.begin() + static_cast<std::ptrdiff_t>(m), nz.begin());
+    for (size_t p = 0; p < cnt; ++p) {
+      const size_t i = nz[p];
+      const double a = w[i];
+      double* Hi = H + i * n;
+      for (size_t q = p; q < cnt; ++q) Hi[nz[q]] += a * w[nz[q]];
     }
-    double* dst = panel.data() + rows * cnt;
-    for (size_t p = 0; p < cnt; ++p) dst[p] = w[nz[p]];
-    ++rows;
   }
-  if (rows) flush();
   for (size_t i = 0; i < n; ++i)
     for (size_t j = i + 1; j < n; ++j) H[j * n + i] = H[i * n + j];
 }

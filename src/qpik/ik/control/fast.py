@@ -153,7 +153,9 @@ class FastTick:
             return None
         _, iters, solve_time, v_norm2, r2, active, mu, c_norm2, margin, _ = out
         qp = self._qp
-        qp.committed(1.0 / dt, mu, c_norm2, margin)
+        qp.c_norm2, qp.regularization, qp.position_margin = c_norm2, mu, margin
+        if qp.limit_violation or not qp.finite:  # after a tick that did not commit
+            qp.finite, qp.limit_violation = True, False
         last = self.last
         ledger = self._ledger
         try:

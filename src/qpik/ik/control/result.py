@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -14,6 +14,7 @@ from ..qp.workspace import Telemetry
 
 _NO_INFO: Mapping[str, Any] = MappingProxyType({})
 _new = object.__new__
+_get = getattr
 
 
 class StepResult:
@@ -150,7 +151,7 @@ class StepResult:
     @property
     def velocity(self) -> np.ndarray:
         """Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick held."""
-        v = self._v
+        v = _get(self, "_v", None)
         if v is None:  # the controller's fast tick: a view of its record row
             assert self._rec is not None
             v = self._v = self._rec[self._row, : self._nvq[0]]
@@ -159,7 +160,7 @@ class StepResult:
     @property
     def q(self) -> np.ndarray:
         """Configuration (nq,) after the tick (read-only)."""
-        q = self._q
+        q = _get(self, "_q", None)
         if q is None:
             nv, nq = self._nvq
             assert self._rec is not None
@@ -171,13 +172,13 @@ class StepResult:
     @property
     def backend_info(self) -> Mapping[str, Any]:
         """What the backend reported beyond the solution (see the class docstring)."""
-        info = self._info
+        info = _get(self, "_info", None)
         if info is None:
             info = self._info = MappingProxyType({"active": self._n_active})
         return info
 
     def _snapshot(self) -> np.ndarray:
-        snap = self._snap
+        snap = _get(self, "_snap", None)
         if snap is None:
             nv, nq = self._nvq
             assert self._rec is not None
@@ -197,20 +198,20 @@ class StepResult:
         held. With several levels the rows of every task count (posture and damping as
         ``cost * (v + gain e / dt)``); with one weighted level the value is computed lazily
         over its task rows (posture and damping excluded, as for :attr:`progress`)."""
-        if self._level_residuals is None:
+        if _get(self, "_level_residuals", None) is None:
             tel, snap = self._telemetry, self._snapshot()
             W = tel.task_jacobian(snap)
             r = tel.task_residual(snap)
             res = W @ self.velocity + r if self._moved else r
             self._level_residuals = (float(np.linalg.norm(res)),)
-        return self._level_residuals
+        return cast(tuple[float, ...], self._level_residuals)
 
     @property
     def level_errors(self) -> tuple[tuple[np.ndarray, ...], ...]:
         """The task errors (:attr:`task_errors`) grouped by priority level, level 0 first,
         in task order within a level."""
         errs = self.task_errors
-        levels = self._levels
+        levels = _get(self, "_levels", None)
         if levels is None:
             return (errs,)
         return tuple(
@@ -240,14 +241,14 @@ class StepResult:
     def limit_margin(self) -> float:
         """Smallest distance [rad or m] of a limited hinge/slide joint to its range in
         ``q`` (negative: outside; ``inf`` when no joint is limited). Computed lazily."""
-        if self._margin is None:
+        if _get(self, "_margin", None) is None:
             r = self._ranges
             if r is None or not len(r[0]):
                 self._margin = math.inf
             else:
                 qa = self.q[r[0]]
                 self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
-        return self._margin
+        return cast(float, self._margin)
 
     @property
     def primal_residual(self) -> float | None:
@@ -272,7 +273,7 @@ class StepResult:
         frame, relative-frame, CoM and other residual tasks with non-zero cost; posture
         and damping excluded).
         Computed on first access. ``nan`` when there are no such rows."""
-        if self._sigma_min is None:
+        if _get(self, "_sigma_min", None) is None:
             W = None
             if self._moved:
                 W = self._telemetry.task_jacobian(self._snapshot())
@@ -283,12 +284,12 @@ class StepResult:
                 self._sigma_min = math.nan
             else:
                 self._sigma_min = float(np.linalg.svd(W, compute_uv=False)[-1])
-        return self._sigma_min
+        return cast(float, self._sigma_min)
 
     @property
     def active_bounds(self) -> np.ndarray:
         """Indices of dofs whose velocity sits on a bound (within 1e-9) [computed lazily]."""
-        if self._active is None:
+        if _get(self, "_active", None) is None:
             if not self._moved:
                 self._active = np.zeros(0, dtype=np.intp)
             else:
@@ -296,19 +297,19 @@ class StepResult:
                 ub, lb = tel.upper_bounds(snap), tel.lower_bounds(snap)
                 v = self.velocity
                 self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
-        return self._active
+        return cast(np.ndarray, self._active)
 
     @property
     def task_errors(self) -> tuple[np.ndarray, ...]:
         """Unweighted error vector of each task, in task order, at the start of the tick
         (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]). Read-only views."""
-        if self._task_errors is None:
+        if _get(self, "_task_errors", None) is None:
             snap = self._snapshot()
             errs = tuple(snap[e] if type(e) is slice else e for e in self._errors)
             for e in errs:
                 e.flags.writeable = False
             self._task_errors = errs
-        return self._task_errors
+        return cast(tuple[np.ndarray, ...], self._task_errors)
 
     @classmethod
     def committed(
@@ -345,14 +346,11 @@ class StepResult:
         self._row = row
         self._nvq = nvq
         self._n_active = n_active
-        self._info = None
-        self._v = self._q = self._snap = None
         self._moved = True
         self.constraint_errors = self.unmet_constraints = self.attempts = ()
         self.overrun = False
         self.message = ""
-        self._task_errors = self._active = self._sigma_min = self._margin = None
-        self._levels = self._level_residuals = None
+        # _v, _q, _snap, _info and the lazy fields' caches stay unset: made on first access
         return self
 
     def __repr__(self) -> str:

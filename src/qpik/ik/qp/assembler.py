@@ -371,15 +371,6 @@ class Assembler(AssemblyLayout):
         if self._core_posture is not None:
             self._core_posture._key = ()
 
-    def committed(self, scale: float, mu: float, c_norm2: float, margin: float) -> None:
-        """The bookkeeping of a fast tick that committed (see :meth:`_finish`)."""
-        self._scale = scale
-        self.c_norm2 = c_norm2
-        self.regularization = mu
-        self.position_margin = margin
-        self.finite = True
-        self.limit_violation = False
-
     def finish_native(
         self, dt: float, damping: float, mu: float, c_norm2: float, margin: float, relaxed: int
     ) -> None:

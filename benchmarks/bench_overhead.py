@@ -108,6 +108,22 @@ def _controller(sc: Scenario, *, fast: bool) -> tuple[qpik.Controller, _Timed]:
     return ctrl, timed
 
 
+def _warm(ctrl: qpik.Controller, timed: _Timed, ticks: int = 4000) -> float:
+    """Median [ns] of a fast step whose native call does nothing (it returns the last
+    committed outcome again): the Python code's own cost with warm caches, without the
+    cache misses the native work leaves behind (run after the measured ticks)."""
+    fast = ctrl._fast
+    assert fast is not None
+    sc_out = fast._run(DT, fast._damping, fast._tol2, fast._bound_tol, fast._records, 0)
+    timed.fn = lambda *args: sc_out
+    per = []
+    for _ in range(ticks):
+        t0 = pc()
+        ctrl.step(dt=DT)
+        per.append(pc() - t0 - timed.ns)
+    return float(statistics.median(per[ticks // 10 :]))
+
+
 def run(make: Callable[[], Scenario], *, blocks: int, block: int, wrap_ns: float) -> dict:
     sc_f, sc_o = make(), make()
     fast, t_fast = _controller(sc_f, fast=True)
@@ -144,6 +160,7 @@ def run(make: Callable[[], Scenario], *, blocks: int, block: int, wrap_ns: float
             tot[key] += bt[key]
             nat[key] += bn[key]
     row: dict[str, Any] = {"name": sc_f.name, "nv": sc_f.model.nv, "max_dv": max_dv}
+    row["warm"] = _warm(fast, t_fast) / 1e3
     for key in tot:
         py = np.array(tot[key]) - np.array(nat[key]) - wrap_ns
         row[key] = {
@@ -256,15 +273,16 @@ def _stage_table(rows: list[dict[str, Any]]) -> str:
 def _table(rows: list[dict]) -> str:
     lines = [
         "| scenario | path | step median [us] | native call median [us] | "
-        "Python (step - native) median [us] | Python p95 [us] |",
-        "|---|---|---|---|---|---|",
+        "Python (step - native) median [us] | Python p95 [us] | Python, warm [us] |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         for key in ("fast", "one-call"):
             d = r[key]
+            warm = f"{r['warm']:.2f}" if key == "fast" else "-"
             lines.append(
                 f"| {r['name']} (nv={r['nv']}) | {key} | {d['step']:.2f} | {d['native']:.2f} | "
-                f"**{d['py_med']:.2f}** | {d['py_p95']:.2f} |"
+                f"**{d['py_med']:.2f}** | {d['py_p95']:.2f} | {warm} |"
             )
     return "\n".join(lines)
 
@@ -300,7 +318,9 @@ def main(argv: list[str] | None = None) -> int:
             "`qpik/ik/control/fast.py`); `one-call`: the same controller with it off (the "
             "Python gather and `Assembler.step_native`, the path before). The timing "
             f"wrapper's own cost ({wrap_ns:.0f} ns, calibrated in the run) is subtracted. "
-            f"max |v_fast - v_one-call| = {dv:.1e} rad/s.\n\n"
+            f'max |v_fast - v_one-call| = {dv:.1e} rad/s. "Python, warm": the fast step '
+            "with a native call that does nothing (returns the last outcome): the Python "
+            "code's own cost, without the cache misses the native work leaves behind.\n\n"
         )
         header2 = (
             "\n\nTarget setters (the same run; each the median over 21 repeats of 2000 "

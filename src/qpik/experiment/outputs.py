@@ -7,7 +7,6 @@ from __future__ import annotations
 import shutil
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from .._errors import (
     InvalidInput,
@@ -23,7 +22,10 @@ from .report import (
     write_metrics,
     write_plots,
 )
+from .report.sanity import sanity_metrics
 from .sim.plant import PhysicsPlant
+from .specfile.schema import with_sanity_defaults
+from .walking.report import TOP_VIEW_FILE, add_walk_metrics, write_top_view
 
 
 def make_run_dir(out_dir: Path) -> Path:
@@ -52,6 +54,7 @@ def write_outputs(
     wall: float,
     video: Path | None,
     plots: bool = True,
+    interrupted: dict[str, int] | None = None,
 ) -> RunResult:
     """Compute the metrics of a finished run and write every output file into ``out_dir``.
 
@@ -62,6 +65,8 @@ def write_outputs(
         wall: Wall-clock time of the loop [s].
         video: The video file written during the run, or None.
         plots: Write the PNG plots.
+        interrupted: ``{"ticks": done, "planned": n}`` when the run was interrupted:
+            ``metrics.json`` says so and its acceptance does not pass.
     """
     spec = exp.spec
     n = len(ts.t)
@@ -79,16 +84,41 @@ def write_outputs(
         "wall_time": wall,
         "real_time_factor": (n * exp.dt) / wall if wall > 0 else None,
     }
+    criteria = spec.criteria(exp.mode)
+    warnings = None
     if isinstance(exp.plant, PhysicsPlant):
+        plant = exp.plant
         info["physics"] = {
-            "timestep": exp.plant.model.opt.timestep,
-            "decimation": exp.plant.decimation,
+            "timestep": plant.model.opt.timestep,
+            "decimation": plant.decimation,
             "gravity_compensation": spec.physics.gravity_compensation,
             "velocity_feedforward": spec.physics.velocity_feedforward,
+            "scene": spec.physics.scene,
+            "floor": spec.physics.floor,
+            "actuators": plant.kinds(),
+            "pd_gains": plant.gains.as_dict() if plant.gains is not None else None,
         }
-    metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
+        warnings = plant.warnings()
+        criteria = with_sanity_defaults(criteria)
+    sanity = sanity_metrics(
+        ts, warnings=warnings, base_qadr=exp.base_qadr, ground=exp.ground_height
+    )
+    metrics = compute_metrics(ts, criteria, info=info, sanity=sanity)
+    if exp.walk is not None:
+        add_walk_metrics(metrics, exp.walk, exp.model, ts)
+        acceptance = metrics["acceptance"]
+        if acceptance["criteria"]:
+            acceptance["verdict"] = "pass" if acceptance["passed"] else "fail"
     if video is not None:
         metrics["video"] = video.name
+    if interrupted is not None:
+        metrics["interrupted"] = dict(interrupted)
+        acceptance = metrics["acceptance"]
+        acceptance["passed"] = False
+        acceptance["verdict"] = "fail"
+        acceptance["reason"] = (
+            f"interrupted after {interrupted['ticks']} of {interrupted['planned']} ticks"
+        )
     files: dict[str, Path] = {}
     ts.save(out_dir / TIMESERIES_FILE)
     write_metrics(metrics, out_dir / METRICS_FILE)
@@ -103,6 +133,10 @@ def write_outputs(
                 height_band=spec.criteria(exp.mode).pelvis_height,
             )
         )
+    if plots and exp.walk is not None:
+        files["walk"] = write_top_view(
+            exp.walk, exp.model, ts, out_dir / TOP_VIEW_FILE, title=f"{spec.name}: top view"
+        )
     if spec.source is not None and spec.source.is_file():
         shutil.copyfile(spec.source, out_dir / "spec.toml")
         files["spec"] = out_dir / "spec.toml"
@@ -112,7 +146,7 @@ def write_outputs(
 
 
 def capture(
-    exp: Experiment, out: Path, *, video: bool, console: Any
+    exp: Experiment, out: Path, *, video: bool
 ) -> tuple[Callable[[TickRecord], None] | None, Callable[[], Path | None]]:
     """Per-tick hooks for the video, and a finisher returning the video."""
     hooks: list[Callable[[TickRecord], None]] = []
@@ -120,10 +154,9 @@ def capture(
     if video:
         from .media import VideoWriter
 
-        writer = VideoWriter.open(exp, out / "video.mp4", console=console)
-        if writer is not None:
-            hooks.append(writer.on_tick)
-            finishers.append(writer.close)
+        writer = VideoWriter.open(exp, out / "video.mp4")  # raises when it cannot
+        hooks.append(writer.on_tick)
+        finishers.append(writer.close)
 
     def on_tick(rec: TickRecord) -> None:
         for h in hooks:

@@ -7,6 +7,7 @@ them against a model. Users read the same schema in ``tasks/README.md``.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Mapping
@@ -16,6 +17,7 @@ from typing import Any
 
 from ..._errors import SpecError, shorten, shown
 from ..targets import Target, ValueKind
+from .walk_schema import WalkSpec
 
 Vec3 = tuple[float, float, float]
 Cost = float | tuple[float, ...]
@@ -299,6 +301,13 @@ class Criteria:
             it was when the contact became active.
         min_support_margin: Smallest signed distance [m] of the CoM's horizontal
             projection inside the support polygon (no margin), on every tick.
+        max_instability_warnings: Largest number of MuJoCo's instability warnings
+            (``data.warning``: bad qpos, qvel, qacc or ctrl; physics only).
+        max_nonfinite_ticks: Largest number of ticks with a non-finite measured state.
+        min_base_height_ratio: The floating base's height above the robot's lowest point
+            at the start stays at least this fraction of its start value.
+        max_base_tilt: [deg] Largest tilt of the floating base's z axis from its start.
+        max_non_ok_fraction: Largest fraction of ticks whose status is not OK.
     """
 
     settling_time: float = 0.0
@@ -313,6 +322,27 @@ class Criteria:
     pelvis_height: tuple[float, float] | None = None
     max_foot_slip: float | None = None
     min_support_margin: float | None = None
+    max_instability_warnings: int | None = None
+    max_nonfinite_ticks: int | None = None
+    min_base_height_ratio: float | None = None
+    max_base_tilt: float | None = None
+    max_non_ok_fraction: float | None = None
+
+
+SANITY_DEFAULTS: Mapping[str, float] = {
+    "max_instability_warnings": 0,
+    "max_nonfinite_ticks": 0,
+    "min_base_height_ratio": 0.5,
+    "max_base_tilt": 60.0,
+    "max_non_ok_fraction": 0.05,
+}
+"""The sanity checks every physics run has unless its ``[acceptance]`` sets them."""
+
+
+def with_sanity_defaults(criteria: Criteria) -> Criteria:
+    """``criteria`` with :data:`SANITY_DEFAULTS` for the sanity checks it leaves unset."""
+    unset = {k: v for k, v in SANITY_DEFAULTS.items() if getattr(criteria, k) is None}
+    return dataclasses.replace(criteria, **unset)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -322,20 +352,36 @@ class PhysicsSpec:
     Attributes:
         timestep: Simulation time step [s]; None keeps the model's.
         gravity_compensation: Add the gravity and Coriolis forces (``qfrc_bias``) of the
-            actuated joints as a feedforward joint force, as a real arm's joint controller
+            driven joints as a feedforward joint force, as a real arm's joint controller
             does. A floating base with contacts gets the forces that hold it on its active
-            contacts instead (``qpik.experiment.sim.gravity``).
+            contacts instead (``qpik.experiment.sim.gravity``). None (the default): on for
+            motor-driven joints (the PD's ``tau_ff``), off for servo-driven ones.
         velocity_feedforward: Lead each position command by ``(kv / kp) v`` (the
             actuator's damping over stiffness times the commanded velocity), so the
             position actuator's damping acts on the velocity *error* instead of braking
             every motion. Without it a damped servo (time constant ``kv / kp``, 0.1 s on
             the shipped arms) cannot follow a controller that re-reads the measured state
             every tick.
+        scene: A scene file to simulate instead of the robot's own scene (relative to the
+            spec's folder); it must contain the robot's joints by name.
+        floor: Add a floor plane under the lowest collision geom of the start
+            configuration (``qpik.experiment.sim.scene``).
+        kp: PD stiffness of motor-driven joints [N m/rad or N/m]: one number, a table
+            joint -> number (others keep the default), or None (the model-derived default).
+        kd: PD damping [N m s/rad or N s/m], as ``kp``.
+        bandwidth: [rad/s] bandwidth of the default PD gains (None: the plant's default).
+        damping_ratio: Damping ratio of the default PD gains (None: the plant's default).
     """
 
     timestep: float | None = None
-    gravity_compensation: bool = False
+    gravity_compensation: bool | None = None
     velocity_feedforward: bool = True
+    scene: str | None = None
+    floor: bool = False
+    kp: float | Mapping[str, float] | None = None
+    kd: float | Mapping[str, float] | None = None
+    bandwidth: float | None = None
+    damping_ratio: float | None = None
 
 
 @dataclass(frozen=True)
@@ -356,7 +402,8 @@ class Spec:
         name: Short name (the file's stem).
         description: One-line description.
         model: Shipped robot name, or a path to an MJCF file.
-        keyframe: Initial keyframe name, or None for the model's ``qpos0``.
+        keyframe: Initial keyframe name, or None for the robot's default keyframe
+            (``default_keyframe`` of its ``robot.toml``), else the model's ``qpos0``.
         rate: Control rate [Hz].
         duration: Run length [s].
         mode: Default mode.
@@ -372,6 +419,7 @@ class Spec:
         acceptance: Criteria of every mode.
         acceptance_by_mode: Per-mode criteria overriding ``acceptance``.
         video: Video settings.
+        walk: The ``[walk]`` table, or None (read by ``.walk_table``).
     """
 
     source: Path | None
@@ -393,6 +441,7 @@ class Spec:
     acceptance: Criteria
     acceptance_by_mode: Mapping[Mode, Criteria]
     video: VideoSpec
+    walk: WalkSpec | None = None
 
     @property
     def dt(self) -> float:
@@ -559,6 +608,13 @@ RANGES: dict[str, Range] = {
     "task.sole": Range(0.0, 10.0, "m", lo_open=True),
     "task.release": _TIME,
     "physics.timestep": Range(1e-6, 0.1, "s"),
+    "physics.kp": Range(0.0, 1e9, "N m/rad or N/m"),
+    "physics.kd": Range(0.0, 1e9, "N m s/rad or N s/m"),
+    "physics.bandwidth": Range(0.0, 1e4, "rad/s", lo_open=True),
+    "physics.damping_ratio": Range(0.0, 100.0),
+    "acceptance.base_height_ratio": Range(0.0, 1.0),
+    "acceptance.tilt_deg": Range(0.0, 180.0, "deg"),
+    "acceptance.fraction": Range(0.0, 1.0),
     "video.fps": Range(0.0, 240.0, "Hz", lo_open=True),
     "video.size": Range(16, 4096, "px", integer=True),
     "acceptance.settling_time": _TIME,
@@ -567,6 +623,19 @@ RANGES: dict[str, Range] = {
     "acceptance.sign_changes": Range(0.0, 1e4, "1/s"),
     "acceptance.height": Range(-1e3, 1e3, "m"),
     "acceptance.support_margin": Range(-10.0, 10.0, "m"),
+    "walk.steps": Range(1, 1000, integer=True),
+    "walk.step_length": Range(-1.0, 1.0, "m"),
+    "walk.turn": Range(-45.0, 45.0, "deg"),
+    "walk.lateral": Range(-0.5, 0.5, "m"),
+    "walk.step_height": Range(0.0, 0.5, "m"),
+    "walk.single_support": Range(0.0, 10.0, "s", lo_open=True),
+    "walk.double_support": Range(0.0, 10.0, "s", lo_open=True),
+    "walk.com_height": Range(0.0, 10.0, "m", lo_open=True),
+    "walk.acceptance.min_progress": Range(-1e3, 1e3, "m"),
+    "walk.acceptance.max_placement_error": Range(0.0, 10.0, "m", lo_open=True),
+    "walk.acceptance.max_stance_drift": Range(0.0, 10.0, "m", lo_open=True),
+    "walk.acceptance.min_zmp_margin": Range(-10.0, 10.0, "m"),
+    "walk.acceptance.max_heading_error": Range(0.0, 360.0, "deg", lo_open=True),
 }
 """Every numeric key of a spec -> its :class:`Range` (the reader names the entry of each
 key it reads; ``tasks/README.md`` and ``docs/reliability.md`` list them for users)."""

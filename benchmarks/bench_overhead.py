@@ -4,6 +4,7 @@ Run from the repository root:
 
     python benchmarks/bench_overhead.py            # full run, writes benchmarks/RESULTS.md
     python benchmarks/bench_overhead.py --quick    # short run, prints only
+    python benchmarks/bench_overhead.py --blocks 1 --block 8 --no-write   # smoke run
 
 Scenarios: the two of ``benchmarks/bench_tick.py`` (``tests/scenarios.py``: the Panda
 tracking a moving TCP target with a posture task; the humanoid with both feet, the CoM,
@@ -292,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="short run; do not write results")
     parser.add_argument("--blocks", type=int, default=20)
     parser.add_argument("--block", type=int, default=250)
+    parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args(argv)
     blocks, block = (4, 200) if args.quick else (args.blocks, args.block)
     wrap_ns = _wrapper_cost()
@@ -301,14 +303,15 @@ def main(argv: list[str] | None = None) -> int:
     ]
     table = _table(rows)
     dv = max(r["max_dv"] for r in rows)
-    set_rows = setters(repeat=5 if args.quick else 21, number=2000)
+    repeat, number = max(3, min(21, blocks + 1)), min(2000, 50 * block)
+    set_rows = setters(repeat=repeat, number=number)
     makes = (lambda: shipped_arm("panda", amplitude=0.1), shipped_humanoid)
-    stage_rows = [stages(make, ticks=500 if args.quick else 3000) for make in makes]
+    stage_rows = [stages(make, ticks=min(3000, 12 * block)) for make in makes]
     print(table)
     print(_setter_table(set_rows))
     print(_stage_table(stage_rows))
     print(f"timing wrapper: {wrap_ns:.0f} ns (subtracted); max |v_fast - v_one-call| = {dv:.1e}")
-    if not args.quick:
+    if not (args.quick or args.no_write):
         header = (
             "## Python around the native call (Controller.step minus its native call)\n\n"
             f"Command: `python benchmarks/bench_overhead.py --blocks {blocks} --block {block}` "
@@ -323,8 +326,8 @@ def main(argv: list[str] | None = None) -> int:
             "code's own cost, without the cache misses the native work leaves behind.\n\n"
         )
         header2 = (
-            "\n\nTarget setters (the same run; each the median over 21 repeats of 2000 "
-            "calls, interleaved). Goal: `set_target(SE3)` at most 0.7 us with its checks "
+            f"\n\nTarget setters (the same run; each the median over {repeat} repeats of "
+            f"{number} calls, interleaved). Goal: `set_target(SE3)` at most 0.7 us with its checks "
             "kept; the full check is the path `set_target` took before "
             "(`qpik/ik/problem/tasks.py: _pose_target`), mink's call has no check.\n\n"
         )

@@ -199,6 +199,16 @@ def test_bench_tick_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -
     assert "| humanoid" in out
 
 
+def test_bench_overhead_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
+    args = ["--blocks", "1", "--block", "8", "--no-write"]
+    assert _main("bench_overhead", args, monkeypatch) == 0
+    out = capsys.readouterr().out
+    assert "| panda (nv=7) | fast |" in out
+    assert "| humanoid (nv=35) | one-call |" in out
+    assert "`set_target(SE3)`" in out
+    assert "max |v_fast - v_one-call| = 0.0e+00" in out  # the same ticks, bit for bit
+
+
 def test_bench_peers_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
     _needs("placo", "pink", "pinocchio")
     args = ["--blocks", "1", "--block", "3", "--repeats", "1", "--no-write"]

@@ -101,13 +101,16 @@ class Ledger:
         strict: bool,
     ) -> None:
         self.latch_after, self.stuck_ticks = latch_after, stuck_ticks
-        self._stuck_v2, self._stuck_e2 = stuck_speed**2, stuck_error**2
+        self.stuck_v2, self.stuck_e2 = stuck_speed**2, stuck_error**2
+        """``stuck_speed^2`` [(rad/s)^2], ``stuck_error^2``: a tick below the first and above
+        the second may be a stall."""
         self.max_dt, self.period, self.strict = max_dt, period, strict
         self.fail_count = 0
         self.latched = False
         self.stuck_count = 0
         self.overruns = 0
-        self._last_overrun = False
+        self.overrunning = False
+        """The last tick overran (the log is edge-triggered)."""
         self.last_status: Status | None = None
 
     def reset(self) -> None:
@@ -124,7 +127,7 @@ class Ledger:
         times ``dt^2``, and ``stall``'s judgement of the assembly ``qp``: some task of the
         highest level beyond its tolerance); the failure count starts again. Returns the
         status (``STUCK`` after ``stuck_ticks`` stalled ticks)."""
-        if v_norm2 < self._stuck_v2 and r2_dt2 > self._stuck_e2 and stall.unmet(qp):
+        if v_norm2 < self.stuck_v2 and r2_dt2 > self.stuck_e2 and stall.unmet(qp):
             self.stuck_count += 1
             if self.stuck_count >= self.stuck_ticks and status is Status.OK:
                 status = Status.STUCK
@@ -148,7 +151,7 @@ class Ledger:
             overrun = True
         if overrun:
             self.overruns += 1
-            if not self._last_overrun:
+            if not self.overrunning:
                 # Edge-triggered, like the status log: one record when overruns start.
                 _log.warning(
                     "qpik tick overrun: dt clamped to max_dt = %g s or tick time %.3g ms "
@@ -156,9 +159,9 @@ class Ledger:
                     self.max_dt,
                     tick_time * 1e3,
                 )
-                self._last_overrun = True
-        elif self._last_overrun:
-            self._last_overrun = False
+                self.overrunning = True
+        elif self.overrunning:
+            self.overrunning = False
         return overrun
 
     def close(

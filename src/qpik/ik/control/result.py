@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -13,6 +13,8 @@ from ..._status import Status
 from ..qp.workspace import Telemetry
 
 _NO_INFO: Mapping[str, Any] = MappingProxyType({})
+_new = object.__new__
+_get = getattr
 
 
 class StepResult:
@@ -64,29 +66,33 @@ class StepResult:
     __slots__ = (
         "_active",
         "_errors",
+        "_info",
         "_level_residuals",
         "_levels",
         "_margin",
         "_moved",
+        "_n_active",
+        "_nvq",
+        "_q",
         "_ranges",
+        "_rec",
+        "_row",
         "_sigma_min",
         "_snap",
         "_task_errors",
         "_telemetry",
+        "_v",
         "attempts",
         "backend",
-        "backend_info",
         "constraint_errors",
         "dt",
         "iterations",
         "message",
         "overrun",
-        "q",
         "solve_time",
         "status",
         "tick_time",
         "unmet_constraints",
-        "velocity",
     )
 
     def __init__(
@@ -113,8 +119,12 @@ class StepResult:
         backend_info: Mapping[str, Any] = _NO_INFO,
     ) -> None:
         self.status = status
-        self.velocity = velocity
-        self.q = q
+        self._v: np.ndarray | None = velocity
+        self._q: np.ndarray | None = q
+        self._rec: np.ndarray | None = None  # the fast tick's record block (committed())
+        self._row = 0
+        self._nvq = (0, 0)
+        self._n_active = 0
         self.dt = dt
         self.solve_time = solve_time
         self.tick_time = tick_time
@@ -122,7 +132,7 @@ class StepResult:
         self.backend = backend
         self._errors = errors
         self._telemetry = telemetry
-        self._snap = snapshot
+        self._snap: np.ndarray | None = snapshot
         self._moved = moved
         self._ranges = ranges
         self.constraint_errors = constraint_errors
@@ -130,13 +140,50 @@ class StepResult:
         self.message = message
         self.unmet_constraints = unmet_constraints
         self.attempts = attempts
-        self.backend_info = backend_info
+        self._info: Mapping[str, Any] | None = backend_info
         self._task_errors: tuple[np.ndarray, ...] | None = None
         self._active: np.ndarray | None = None
         self._sigma_min: float | None = None
         self._margin: float | None = None
         self._levels: tuple[int, ...] | None = None
         self._level_residuals: tuple[float, ...] | None = None
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Commanded velocity (nv,) in [rad/s] / [m/s]; zeros when the tick held."""
+        v = _get(self, "_v", None)
+        if v is None:  # the controller's fast tick: a view of its record row
+            assert self._rec is not None
+            v = self._v = self._rec[self._row, : self._nvq[0]]
+        return v
+
+    @property
+    def q(self) -> np.ndarray:
+        """Configuration (nq,) after the tick (read-only)."""
+        q = _get(self, "_q", None)
+        if q is None:
+            nv, nq = self._nvq
+            assert self._rec is not None
+            q = self._rec[self._row, nv : nv + nq]
+            q.flags.writeable = False
+            self._q = q
+        return q
+
+    @property
+    def backend_info(self) -> Mapping[str, Any]:
+        """What the backend reported beyond the solution (see the class docstring)."""
+        info = _get(self, "_info", None)
+        if info is None:
+            info = self._info = MappingProxyType({"active": self._n_active})
+        return info
+
+    def _snapshot(self) -> np.ndarray:
+        snap = _get(self, "_snap", None)
+        if snap is None:
+            nv, nq = self._nvq
+            assert self._rec is not None
+            snap = self._snap = self._rec[self._row, nv + nq :]
+        return snap
 
     def set_levels(self, levels: tuple[int, ...], residuals: tuple[float, ...] | None) -> None:
         """Record the priority level of each task and each level's residual norm (None:
@@ -151,20 +198,20 @@ class StepResult:
         held. With several levels the rows of every task count (posture and damping as
         ``cost * (v + gain e / dt)``); with one weighted level the value is computed lazily
         over its task rows (posture and damping excluded, as for :attr:`progress`)."""
-        if self._level_residuals is None:
-            tel, snap = self._telemetry, self._snap
+        if _get(self, "_level_residuals", None) is None:
+            tel, snap = self._telemetry, self._snapshot()
             W = tel.task_jacobian(snap)
             r = tel.task_residual(snap)
             res = W @ self.velocity + r if self._moved else r
             self._level_residuals = (float(np.linalg.norm(res)),)
-        return self._level_residuals
+        return cast(tuple[float, ...], self._level_residuals)
 
     @property
     def level_errors(self) -> tuple[tuple[np.ndarray, ...], ...]:
         """The task errors (:attr:`task_errors`) grouped by priority level, level 0 first,
         in task order within a level."""
         errs = self.task_errors
-        levels = self._levels
+        levels = _get(self, "_levels", None)
         if levels is None:
             return (errs,)
         return tuple(
@@ -182,7 +229,7 @@ class StepResult:
         the tick held. Computed lazily."""
         if not self._moved:
             return 1.0
-        tel, snap = self._telemetry, self._snap
+        tel, snap = self._telemetry, self._snapshot()
         W = tel.task_jacobian(snap)
         r = tel.task_residual(snap)
         e2 = float(r.dot(r))
@@ -194,14 +241,14 @@ class StepResult:
     def limit_margin(self) -> float:
         """Smallest distance [rad or m] of a limited hinge/slide joint to its range in
         ``q`` (negative: outside; ``inf`` when no joint is limited). Computed lazily."""
-        if self._margin is None:
+        if _get(self, "_margin", None) is None:
             r = self._ranges
             if r is None or not len(r[0]):
                 self._margin = math.inf
             else:
                 qa = self.q[r[0]]
                 self._margin = float(min((qa - r[1]).min(), (r[2] - qa).min()))
-        return self._margin
+        return cast(float, self._margin)
 
     @property
     def primal_residual(self) -> float | None:
@@ -226,10 +273,10 @@ class StepResult:
         frame, relative-frame, CoM and other residual tasks with non-zero cost; posture
         and damping excluded).
         Computed on first access. ``nan`` when there are no such rows."""
-        if self._sigma_min is None:
+        if _get(self, "_sigma_min", None) is None:
             W = None
             if self._moved:
-                W = self._telemetry.task_jacobian(self._snap)
+                W = self._telemetry.task_jacobian(self._snapshot())
                 # Rows of zero cost (a position-only frame task's orientation) are not
                 # part of the task: they would make every sigma_min zero.
                 W = W[np.abs(W).max(axis=1) > 0.0]
@@ -237,32 +284,74 @@ class StepResult:
                 self._sigma_min = math.nan
             else:
                 self._sigma_min = float(np.linalg.svd(W, compute_uv=False)[-1])
-        return self._sigma_min
+        return cast(float, self._sigma_min)
 
     @property
     def active_bounds(self) -> np.ndarray:
         """Indices of dofs whose velocity sits on a bound (within 1e-9) [computed lazily]."""
-        if self._active is None:
+        if _get(self, "_active", None) is None:
             if not self._moved:
                 self._active = np.zeros(0, dtype=np.intp)
             else:
-                tel, snap = self._telemetry, self._snap
+                tel, snap = self._telemetry, self._snapshot()
                 ub, lb = tel.upper_bounds(snap), tel.lower_bounds(snap)
                 v = self.velocity
                 self._active = np.flatnonzero((v <= lb + 1e-9) | (v >= ub - 1e-9))
-        return self._active
+        return cast(np.ndarray, self._active)
 
     @property
     def task_errors(self) -> tuple[np.ndarray, ...]:
         """Unweighted error vector of each task, in task order, at the start of the tick
         (frame tasks: body twist [m, rad]; CoM: [m]; posture: [rad]). Read-only views."""
-        if self._task_errors is None:
-            snap = self._snap
+        if _get(self, "_task_errors", None) is None:
+            snap = self._snapshot()
             errs = tuple(snap[e] if type(e) is slice else e for e in self._errors)
             for e in errs:
                 e.flags.writeable = False
             self._task_errors = errs
-        return self._task_errors
+        return cast(tuple[np.ndarray, ...], self._task_errors)
+
+    @classmethod
+    def committed(
+        cls,
+        status: Status,
+        dt: float,
+        solve_time: float,
+        tick_time: float,
+        iterations: int,
+        backend: str,
+        errors: tuple[slice | np.ndarray, ...],
+        telemetry: Telemetry,
+        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        records: np.ndarray,
+        row: int,
+        nvq: tuple[int, int],
+        n_active: int,
+    ) -> StepResult:
+        """The result of a tick that committed on the controller's fast path: its
+        velocity, configuration and telemetry snapshot are ``records[row]`` (``[v (nv) | q
+        (nq) | telemetry block]``, written by the native tick), its backend info the size
+        of the solver's active set; the rest at the defaults of a usual tick."""
+        self = _new(cls)
+        self.status = status
+        self.dt = dt
+        self.solve_time = solve_time
+        self.tick_time = tick_time
+        self.iterations = iterations
+        self.backend = backend
+        self._errors = errors
+        self._telemetry = telemetry
+        self._ranges = ranges
+        self._rec = records
+        self._row = row
+        self._nvq = nvq
+        self._n_active = n_active
+        self._moved = True
+        self.constraint_errors = self.unmet_constraints = self.attempts = ()
+        self.overrun = False
+        self.message = ""
+        # _v, _q, _snap, _info and the lazy fields' caches stay unset: made on first access
+        return self
 
     def __repr__(self) -> str:
         return (

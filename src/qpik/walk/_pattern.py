@@ -161,7 +161,7 @@ def plan_walk(
             last = min(phase.end, phase.start + n_transfer)
         n = last - first
         for k in ticks:
-            s, _ = _blend(min(max(k - first, 0) / n, 1.0))
+            s, _ = _blend(min(max(float(k - first), 0.0) / n, 1.0))
             zmp_ref[k] = a + s * (b - a)
 
     com = preview_com(zmp_ref, gains=gains, position=start)
@@ -184,7 +184,7 @@ def plan_walk(
             )
         )
 
-    time = np.arange(K) * dt
+    time = np.asarray(np.arange(K) * dt, dtype=np.float64)
     feet: dict[Side, FootTrack] = {}
     for side in SIDES:
         pos = np.empty((K, 3))
@@ -193,12 +193,12 @@ def plan_walk(
         current = plan.initial[side]
         unwrapped = current.yaw
         for phase in schedule.phases:
-            stop = K if phase is schedule.phases[-1] else phase.end
+            stop = int(K if phase is schedule.phases[-1] else phase.end)
             if phase.kind == "single" and phase.swing == side:
                 swing = swings[phase.step]
-                for k in range(phase.start, stop):
-                    pos[k] = swing.position(k * dt)
-                    yaw[k] = unwrapped + (swing.yaw(k * dt) - swing.start_yaw)
+                for j in range(phase.start, stop):
+                    pos[j] = swing.position(j * dt)
+                    yaw[j] = unwrapped + (swing.yaw(j * dt) - swing.start_yaw)
                 contact[phase.start : stop] = False
                 unwrapped += wrap_angle(plan.steps[phase.step].yaw - current.yaw)
                 current = plan.steps[phase.step]

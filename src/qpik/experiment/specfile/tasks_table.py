@@ -155,8 +155,7 @@ def _read_task(ctx: _Ctx, path: str, data: Any) -> TaskSpec:
         )
     if values["constraint"] and kind is TaskType.KINETIC_ENERGY:
         raise ctx.error(t.at("constraint"), "a 'kinetic_energy' task cannot be a constraint")
-    default_name = values.get("frame") or kind.value
-    name = t.string("name", default_name)
+    name = t.string("name", default_task_name(values.get("frame"), kind.value))
     if not name or any(ch in name for ch in ".[] "):
         raise ctx.error(
             t.at("name"), f"must be non-empty without spaces, dots or brackets: {name!r}"
@@ -349,3 +348,9 @@ _TARGET_KEYS: dict[str, dict[ValueKind, tuple[str, ...]]] = {
     "waypoints": {ValueKind.POSE: ("points", "relative"), ValueKind.POINT: ("points", "relative")},
     "keyframe": {ValueKind.POSTURE: ("keyframe", "duration", "start_time")},
 }
+
+
+def default_task_name(frame: Any, kind: str) -> str:
+    """The name a task gets when its table has no ``name``: its frame, else its type (the
+    one rule: the reader and the sweep grid's keys both use it)."""
+    return str(frame or kind)

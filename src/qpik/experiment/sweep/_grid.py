@@ -23,6 +23,7 @@ from typing import Any
 from ..._errors import InvalidInput, SpecError, did_you_mean, listing, shorten, shown
 from ...model.robot import Robot
 from ..specfile import Spec, check_against_model, load_spec_robot, loads_spec, resolve_spec_path
+from ..specfile.tasks_table import default_task_name
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -221,10 +222,10 @@ def _task_by_name(tasks: list[Any], parts: list[str], *, label: str) -> dict[str
 
 
 def _task_name(task: Any) -> str:
-    """The name the reader gives a task: ``name``, else its frame, else its type."""
+    """The name the reader gives a task (``name``, else the reader's default name)."""
     if not isinstance(task, dict):
         return ""
-    return str(task.get("name") or task.get("frame") or task.get("type") or "")
+    return str(task.get("name") or default_task_name(task.get("frame"), task.get("type") or ""))
 
 
 def _kind(value: Any) -> str:

@@ -1,5 +1,5 @@
 """The fault checklist F01-F46 of ``../shared/RELIABILITY.md``, one case per ID, and the
-hostile-input cases F47-F60 of ``docs/reliability.md``.
+hostile-input cases F47-F61 of ``docs/reliability.md``.
 
 Every case is a function registered with :func:`fault` and run by the single
 parametrized :func:`test_fault`; test ids are ``F31-daqp-nan`` (ID, backend when the case
@@ -2022,6 +2022,32 @@ def _f60(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: An
         check_outputs(ctrl.step(dt=DT))
 
 
+@fault("F61", "free-1e308", "ball-1e308")
+def _f61(h: Harness, planar: qpik.Robot, backend: str, variant: str, request: Any) -> None:
+    """A quaternion of 1e308s written straight into ``configuration.data.qpos`` (behind
+    the controller's back, past sync's checks): its squares overflow, and integrating it
+    would make a zero quaternion. The tick holds with INVALID_STATE and a message naming
+    it, restores the last valid configuration, and the next tick is OK."""
+    if variant == "ball-1e308":
+        model = request.getfixturevalue("ball_arm")
+        adr = 0
+    else:
+        model = request.getfixturevalue("free_body")
+        adr = 3
+    ctrl = h.make(model, tasks=[qpik.PostureTask(model, cost=1.0)])
+    ctrl.tasks[0].set_target_from_configuration(ctrl.configuration)
+    check_outputs(h.step(ctrl))
+    good = ctrl.q.copy()
+    ctrl.configuration.data.qpos[adr : adr + 4] = 1e308
+    res = h.step(ctrl)
+    assert res.status is Status.INVALID_STATE, (res.status, res.message)
+    assert "|q|^2 is not finite" in res.message
+    assert not res.velocity.any()
+    np.testing.assert_array_equal(ctrl.q, good)
+    assert abs(np.linalg.norm(ctrl.q[adr : adr + 4]) - 1.0) < 1e-12
+    check_outputs(h.step(ctrl))
+
+
 @pytest.mark.parametrize(("case", "backend", "variant"), list(_params()))
 def test_fault(
     case: Case,
@@ -2035,7 +2061,7 @@ def test_fault(
 
 
 def test_every_checklist_id_has_a_case() -> None:
-    assert sorted(CASES) == [f"F{i:02d}" for i in range(1, 61)]
+    assert sorted(CASES) == [f"F{i:02d}" for i in range(1, 62)]
 
 
 # ------------------------------------------- every shipped spec, with injected faults

@@ -370,7 +370,10 @@ class Tick {
         if (!(extra_rows(scale) < kern::kInf)) c_norm2 = kern::kInf;
         timer.lap(S_ROWS);
       }
-      if (!(c_norm2 < kern::kInf) || margin != margin || margin < -1e-9) {
+      // A configuration written behind the controller's back whose |q|^2 overflows (a
+      // quaternion of 1e308s, say) would integrate into a zero quaternion: hand it back.
+      if (!(c_norm2 < kern::kInf) || margin != margin || margin < -1e-9 ||
+          !num::norm2_finite(d_->qpos, static_cast<std::size_t>(m_->nq))) {
         code = Outcome::kNotFinite;
       } else {
         const int m = static_cast<int>(o.nb - nv);

@@ -54,6 +54,11 @@ wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough 
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
 _NONE = (None, None, -1.0)
 _perf_counter = time.perf_counter
+_OVERFLOWING_Q = (
+    "the configuration was written behind the controller's back with values whose squares "
+    "overflow (|q|^2 is not finite: a quaternion of 1e308s, say); restored the last valid "
+    "one (use sync() to set q)"
+)
 _LATCHED = "controller latched after repeated failures; call reset()"
 
 
@@ -367,6 +372,9 @@ class Controller:
         if code == Outcome.NONFINITE_STEP:
             return self._hold(tick, Status.SOLVER_ERROR, NONFINITE_STEP)
         # The general path (or a tick the native call handed back): the QP is in place.
+        if _overflows(self._data.qpos):  # finite entries written behind our back
+            self._commit.rollback(self._restore_point())
+            return self._hold(tick, Status.INVALID_STATE, _OVERFLOWING_Q)
         if not (qp.finite if qp.finite_flag_is_complete else qp.is_finite()):
             return self._hold_non_finite(qp, tick)
         tick.status = Status.LIMIT_VIOLATION if qp.limit_violation else Status.OK
@@ -480,7 +488,7 @@ class Controller:
         time and iterations stay in the record when it ran (``keep_solve``, or a
         fallback's outcome)."""
         qpos = self._data.qpos
-        if not math.isfinite(qpos.dot(qpos)):
+        if not _finite_norm(qpos):
             # q was corrupted past sync() (its NaN reached only the bounds): hold at the
             # last valid configuration, never report a non-finite one.
             source = self._binding.qp.describe_non_finite()
@@ -553,3 +561,16 @@ class Controller:
                 status, message, result, qp, cause, lambda: self._commit.violation_detail(q_start)
             )
         return result
+
+
+def _overflows(q: np.ndarray) -> bool:
+    """Every entry of ``q`` is finite but ``|q|^2`` is not (a NaN or an infinity is the
+    non-finite hold's case, with its own message)."""
+    return not _finite_norm(q) and bool(np.isfinite(q).all())
+
+
+def _finite_norm(q: np.ndarray) -> bool:
+    """``|q|^2`` is finite (the rule the native tick applies too), without numpy's overflow
+    warning (an overflow is the answer here, not an accident)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return math.isfinite(q.dot(q))

@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 import qpik
+from qpik.ik.control.fast import _ROWS as ROWS
 
 WARMUP = 2_000
 TRACED = 10_000
@@ -173,12 +174,18 @@ def soak(n: int, *, robot: str = "planar_2link", traced: int = TRACED) -> SoakRe
         rss_growth = _rss() - rss0
         tracemalloc.start()
         try:
-            for k in range(100):  # let first-call caches settle under tracing
+            # The fast tick keeps its records in blocks of ROWS ticks (one is allocated
+            # when the last fills, and freed once no result of it is referenced): let two
+            # blocks cycle under tracing first, and compare at the same point of a block,
+            # so a block in flight is not read as growth.
+            settle = 2 * ROWS - (WARMUP + n) % ROWS
+            for k in range(settle):
                 one(WARMUP + n + k)
             gc.collect()
             mem0 = tracemalloc.get_traced_memory()[0]
-            for k in range(traced):
-                one(WARMUP + n + 100 + k)
+            span = -(-traced // ROWS) * ROWS  # whole blocks
+            for k in range(span):
+                one(WARMUP + n + settle + k)
             gc.collect()
             traced_growth = tracemalloc.get_traced_memory()[0] - mem0
         finally:

@@ -256,10 +256,10 @@ def _check_settling(
 
 def _read_solver(
     ctx: _Ctx, data: Any
-) -> tuple[str, dict[str, Any], float, tuple[float, float] | None]:
+) -> tuple[str, dict[str, Any], float | None, tuple[float, float] | None]:
     t = _Table(ctx, "solver", data, ("name", "damping", "settings", "singularity_damping"))
     name = resolve_solver(t.string("name", "native"), error=lambda m: ctx.error("solver.name", m))
-    damping = t.number("damping", 1e-12, "solver.damping")
+    damping = t.number("damping", None, "solver.damping")
     singular = _read_singularity_damping(ctx, t.raw("singularity_damping", True))
     raw = t.raw("settings", {})
     if not isinstance(raw, dict):

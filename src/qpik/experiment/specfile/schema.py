@@ -246,6 +246,14 @@ class AccelerationLimitSpec:
     joints: Mapping[str, float] = field(default_factory=dict)
 
 
+COMMAND_ACCELERATION = 50.0
+"""[rad/s^2 or m/s^2] The command-change bound of a spec that leaves ``[limits]
+acceleration`` out: ``|v - v_prev| <= 50 dt`` on every hinge and slide joint (with braking
+before the position limits), so a tick-to-tick reversal at a singularity or an active
+bound cannot reach the velocity limits (``docs/smoothness.md``). ``acceleration = false``
+turns it off (mink's QP), ``true`` takes the robot's metadata."""
+
+
 @dataclass(frozen=True)
 class SupportPolygonSpec:
     """``qpik.SupportPolygonLimit`` over the spec's contacts.
@@ -272,7 +280,7 @@ class LimitsSpec:
     free_joint: FreeJointLimitSpec | None = FreeJointLimitSpec()
     collision: CollisionLimitSpec | None = None
     default: bool = True
-    acceleration: AccelerationLimitSpec | None = None
+    acceleration: AccelerationLimitSpec | None = AccelerationLimitSpec(max=COMMAND_ACCELERATION)
     support_polygon: SupportPolygonSpec | None = None
 
 
@@ -363,7 +371,8 @@ class Spec:
         modes: Modes the spec supports (its acceptance criteria hold in each).
         solver: QP backend name.
         solver_settings: Backend settings merged over qpik's defaults.
-        damping: Global Levenberg-Marquardt damping of the controller.
+        damping: Global Levenberg-Marquardt damping of the controller (None: qpik's
+            relative floor, ``qpik.Controller``'s default).
         singularity_damping: The frame tasks' singularity-robust damping ``(lambda_max,
             epsilon)`` (``qpik.Controller``'s argument), None when off.
         tasks: The tasks, in order.
@@ -385,7 +394,7 @@ class Spec:
     modes: tuple[Mode, ...]
     solver: str
     solver_settings: Mapping[str, Any]
-    damping: float
+    damping: float | None
     singularity_damping: tuple[float, float] | None
     tasks: tuple[TaskSpec, ...]
     limits: LimitsSpec

@@ -45,11 +45,28 @@ from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
 __all__ = ["Controller", "StepResult"]
 
 
+def regularization_floor(hessian: np.ndarray) -> float:
+    """qpik's default damping for a tasks' Hessian (nv, nv) without damping:
+    :data:`REGULARIZATION` times its largest diagonal entry, at least 1e-12."""
+    diag = np.diag(hessian)
+    scale = float(np.max(diag)) if diag.size and np.isfinite(diag).all() else 0.0
+    return max(1e-12, REGULARIZATION * scale)
+
+
 SINGULARITY_DAMPING = (0.2, 0.04)
 """The default ``(lambda_max, epsilon)`` of the frame tasks' singularity-robust damping:
 below ``sigma_min = 0.04`` (a Panda's TCP about 4 cm from the stretched boundary, or its
 wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough to stop the
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
+REGULARIZATION = 3e-6
+"""qpik's default Hessian damping, relative: ``damping = REGULARIZATION * max_i H_ii`` (the
+tasks' Hessian at the initial configuration, at least 1e-12), which caps the QP's condition
+number near 3e5 whatever the costs' scale. It is a floor under the directions no task
+prices, or prices only through a light posture: without it a humanoid whose feet are
+contacts and whose posture costs 1e-2 (reduced-Hessian eigenvalues ~1e-4 against ~1e2 for
+the CoM) takes steps along those directions that grow ~1.8x per tick until they reverse at
+the velocity bounds every tick (``docs/smoothness.md``). On an arm tracking at cost 1 it
+is ~1e-6: below anything a task prices. ``damping=1e-12`` is mink's QP exactly."""
 _NONE = (None, None, -1.0)
 _LATCHED = "controller latched after repeated failures; call reset()"
 
@@ -80,7 +97,10 @@ class Controller:
         relax_cost: Cost [1/m or 1/rad] of relaxed constraints.
         damping: Global Levenberg-Marquardt damping added to the Hessian diagonal
             (same meaning as ``mink.solve_ik``'s ``damping``); must be >= 0 (> 0 with
-            quadprog when the tasks do not make H positive definite).
+            quadprog when the tasks do not make H positive definite). Default
+            None: qpik's floor, :data:`REGULARIZATION` times the largest diagonal entry
+            of the tasks' Hessian at ``q0`` (fixed at construction; mink's default is
+            1e-12, which a given ``damping=1e-12`` reproduces; ``docs/smoothness.md``).
         q0: Initial configuration (nq,). Default: ``configuration.q`` when ``model`` is a
             ``mink.Configuration``, else the model's ``qpos0``. A ``q0`` given wins.
         strict: Raise :class:`qpik.StepFailed` instead of returning a non-OK status.
@@ -124,7 +144,7 @@ class Controller:
         fallback: Sequence[str] = (),
         relax_constraints: bool = True,
         relax_cost: float = 1e3,
-        damping: float = 1e-12,
+        damping: float | None = None,
         q0: np.ndarray | None = None,
         strict: bool = False,
         max_dt: float = 0.1,
@@ -160,7 +180,7 @@ class Controller:
             limits=limits,
             robot=model,
             constraints=constraints,
-            damping=damping,
+            damping=1e-12 if damping is None else damping,
             singularity_damping=singularity_damping,
             bound_tol=bound_tol,
             relax=relax_constraints,
@@ -223,6 +243,8 @@ class Controller:
         self._q_good = mj_model.qpos0.copy()  # last committed or synced q
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
+        if damping is None:
+            self.damping = self._recovery.damping = regularization_floor(b.hessian(0.0))
 
     @property
     def q(self) -> np.ndarray:

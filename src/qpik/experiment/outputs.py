@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._errors import (
     InvalidInput,
     shorten,
@@ -86,7 +88,16 @@ def write_outputs(
             "gravity_compensation": spec.physics.gravity_compensation,
             "velocity_feedforward": spec.physics.velocity_feedforward,
         }
-    metrics = compute_metrics(ts, spec.criteria(exp.mode), info=info)
+    metrics = compute_metrics(
+        ts,
+        spec.criteria(exp.mode),
+        info=info,
+        channel_weights=channel_weights(exp),
+        singularity_epsilon=exp.controller.singularity_damping[1]
+        if exp.controller.singularity_damping
+        else None,
+        damping=exp.controller.damping,
+    )
     if video is not None:
         metrics["video"] = video.name
     files: dict[str, Path] = {}
@@ -137,3 +148,22 @@ def capture(
         return path
 
     return (on_tick if hooks else None), finish
+
+
+def channel_weights(exp: Experiment) -> dict[str, float]:
+    """Error channel -> its task's weight ``cost^2`` (the largest of the channel's axes),
+    for the chatter diagnosis's objective shares; exact constraints (contacts) have none."""
+    out: dict[str, float] = {}
+    for b in exp.bindings:
+        if b.spec.constraint:
+            continue
+        cost = np.atleast_1d(np.asarray(getattr(b.task, "cost", 0.0), dtype=float))
+        for ch in b.spec.type.channels:
+            part = cost
+            if cost.size == 6 and ch == "position":
+                part = cost[:3]
+            elif cost.size == 6 and ch == "orientation":
+                part = cost[3:]
+            w = float(np.max(part)) ** 2 if part.size else 0.0
+            out[f"{b.spec.name}.{ch}"] = w
+    return out

@@ -16,6 +16,7 @@ from ..._errors import InvalidInput
 from ..._status import Status
 from ..specfile import CHANNEL_UNITS, Criteria
 from .balance import balance_metrics
+from .chatter import SIGN_DEADBAND, chatter_diagnosis
 from .series import (
     METRICS_FILE,
     POSITION_TOLERANCE,
@@ -157,8 +158,6 @@ def velocity_limit_stats(ts: TimeSeries, velocity: np.ndarray) -> dict[str, Any]
     return out
 
 
-SIGN_DEADBAND = 1e-3
-"""A joint velocity below this [rad/s or m/s] has no sign (for the chatter count)."""
 ACCELERATION_TOLERANCE = 1e-6
 """A command change counts as over the acceleration limit beyond this relative excess
 (plus 1e-6 rad/s^2)."""
@@ -250,7 +249,13 @@ def acceleration_limit_stats(ts: TimeSeries) -> dict[str, Any]:
 
 
 def compute_metrics(
-    ts: TimeSeries, criteria: Criteria, *, info: Mapping[str, Any] | None = None
+    ts: TimeSeries,
+    criteria: Criteria,
+    *,
+    info: Mapping[str, Any] | None = None,
+    channel_weights: Mapping[str, float] | None = None,
+    singularity_epsilon: float | None = None,
+    damping: float | None = None,
 ) -> dict[str, Any]:
     """Every figure of ``metrics.json`` from a time series, with acceptance results.
 
@@ -258,6 +263,8 @@ def compute_metrics(
         ts: The run's time series.
         criteria: The acceptance criteria of the run's mode.
         info: Extra run facts copied to the top of the metrics (spec, mode, solver...).
+        channel_weights, singularity_epsilon, damping: For the chatter diagnosis (see
+            :func:`qpik.experiment.report.chatter.chatter_diagnosis`).
     """
     settle = ts.t >= criteria.settling_time - 1e-12
     errors: dict[str, Any] = {}
@@ -305,6 +312,12 @@ def compute_metrics(
                 ),
             },
             "acceleration_limits": acceleration_limit_stats(ts),
+            "chatter": chatter_diagnosis(
+                ts,
+                channel_weights=channel_weights,
+                singularity_epsilon=singularity_epsilon,
+                damping=damping,
+            ),
         }
     )
     if ts.level_residuals is not None:
@@ -384,6 +397,14 @@ def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionRe
         limit = float(criteria.max_sign_changes_per_s)
         value = math.nan if rate is None else float(rate)
         out.append(CriterionResult("max_sign_changes_per_s", value, limit, value <= limit, "1/s"))
+    if criteria.max_peak_acceleration is not None:
+        command = (metrics.get("smoothness") or {}).get("command") or {}
+        peak = command.get("max_peak_acceleration")
+        limit = float(criteria.max_peak_acceleration)
+        value = math.nan if peak is None else float(peak)
+        # The tolerance of the acceleration-limit count: a command on its bound passes.
+        ok = value <= limit * (1.0 + ACCELERATION_TOLERANCE) + 1e-6
+        out.append(CriterionResult("max_peak_acceleration", value, limit, ok, "rad/s^2"))
     out.extend(_balance_criteria(metrics.get("balance"), criteria))
     return out
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from .chatter import describe as describe_chatter
 from .metrics import RunResult
 
 # ----------------------------------------------------------------------------------------
@@ -108,6 +109,10 @@ def summary_table(result: RunResult) -> Any:
             _fmt(sm["max_sign_changes_per_s"], "/s"),
             *_limit_cells(check, "/s"),
         )
+    from rich.markup import escape
+
+    for k, line in enumerate(describe_chatter(m.get("chatter") or {})):
+        table.add_row("chatter (> 5 sign changes/s)" if k == 0 else "", escape(line), "", "")
     al = m.get("acceleration_limits") or {}
     c = checks.get("max_acceleration_limit_violations")
     if al.get("max_ratio") is not None or c:

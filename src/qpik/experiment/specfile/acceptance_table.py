@@ -36,6 +36,7 @@ _CRITERIA_KEYS = (
     "max_non_ok_ticks",
     "max_acceleration_limit_violations",
     "max_sign_changes_per_s",
+    "max_peak_acceleration",
     "pelvis_height",
     "max_foot_slip",
     "min_support_margin",
@@ -78,6 +79,10 @@ def _read_criteria(
     if t.has("max_sign_changes_per_s"):
         values["max_sign_changes_per_s"] = float(
             t.number("max_sign_changes_per_s", _MISSING, "acceptance.sign_changes")
+        )
+    if t.has("max_peak_acceleration"):
+        values["max_peak_acceleration"] = float(
+            t.number("max_peak_acceleration", _MISSING, "acceptance.peak_acceleration")
         )
     if t.has("pelvis_height"):
         band = t.vector("pelvis_height", _MISSING, "acceptance.height", n=2)

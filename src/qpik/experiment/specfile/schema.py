@@ -307,6 +307,9 @@ class Criteria:
             it was when the contact became active.
         min_support_margin: Smallest signed distance [m] of the CoM's horizontal
             projection inside the support polygon (no margin), on every tick.
+        max_peak_acceleration: Largest command acceleration ``|v_k - v_{k-1}| / dt``
+            [rad/s^2 or m/s^2] of any joint on any tick (the first tick from rest
+            included).
     """
 
     settling_time: float = 0.0
@@ -321,6 +324,7 @@ class Criteria:
     pelvis_height: tuple[float, float] | None = None
     max_foot_slip: float | None = None
     min_support_margin: float | None = None
+    max_peak_acceleration: float | None = None
 
 
 @dataclass(frozen=True)
@@ -574,6 +578,7 @@ RANGES: dict[str, Range] = {
     "acceptance.error": _ERROR_BOUND,
     "acceptance.count": _COUNT,
     "acceptance.sign_changes": Range(0.0, 1e4, "1/s"),
+    "acceptance.peak_acceleration": Range(0.0, 1e9, "rad/s^2 or m/s^2", lo_open=True),
     "acceptance.height": Range(-1e3, 1e3, "m"),
     "acceptance.support_margin": Range(-10.0, 10.0, "m"),
 }

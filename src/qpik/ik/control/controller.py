@@ -13,6 +13,7 @@ unchanged; programming errors raise at construction or in the setter.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -24,7 +25,7 @@ import mujoco
 import numpy as np
 from mink.tasks import BaseTask
 
-from ..._errors import InvalidInput
+from ..._errors import InvalidInput, QpikError
 from ..._status import Status
 from .. import inputs
 from ..backends.base import Backend
@@ -66,7 +67,8 @@ prices, or prices only through a light posture: without it a humanoid whose feet
 contacts and whose posture costs 1e-2 (reduced-Hessian eigenvalues ~1e-4 against ~1e2 for
 the CoM) takes steps along those directions that grow ~1.8x per tick until they reverse at
 the velocity bounds every tick (``docs/smoothness.md``). On an arm tracking at cost 1 it
-is ~1e-6: below anything a task prices. ``damping=1e-12`` is mink's QP exactly."""
+is ~1e-6: below anything a task prices. ``Controller(damping=None)`` and every spec use
+it; ``damping=1e-12`` (the Controller's default) is mink's QP exactly."""
 _NONE = (None, None, -1.0)
 _LATCHED = "controller latched after repeated failures; call reset()"
 
@@ -97,10 +99,12 @@ class Controller:
         relax_cost: Cost [1/m or 1/rad] of relaxed constraints.
         damping: Global Levenberg-Marquardt damping added to the Hessian diagonal
             (same meaning as ``mink.solve_ik``'s ``damping``); must be >= 0 (> 0 with
-            quadprog when the tasks do not make H positive definite). Default
-            None: qpik's floor, :data:`REGULARIZATION` times the largest diagonal entry
-            of the tasks' Hessian at ``q0`` (fixed at construction; mink's default is
-            1e-12, which a given ``damping=1e-12`` reproduces; ``docs/smoothness.md``).
+            quadprog when the tasks do not make H positive definite). Default 1e-12
+            (mink's). None: qpik's floor, :data:`REGULARIZATION` times the largest
+            diagonal entry of the tasks' Hessian at ``q0`` (fixed at construction, or at
+            the first tick when a target is not set yet), the default of every spec
+            (``[solver] damping``), which removes the chatter of weakly priced directions
+            (``docs/smoothness.md``).
         q0: Initial configuration (nq,). Default: ``configuration.q`` when ``model`` is a
             ``mink.Configuration``, else the model's ``qpos0``. A ``q0`` given wins.
         strict: Raise :class:`qpik.StepFailed` instead of returning a non-OK status.
@@ -144,7 +148,7 @@ class Controller:
         fallback: Sequence[str] = (),
         relax_constraints: bool = True,
         relax_cost: float = 1e3,
-        damping: float | None = None,
+        damping: float | None = 1e-12,
         q0: np.ndarray | None = None,
         strict: bool = False,
         max_dt: float = 0.1,
@@ -243,8 +247,17 @@ class Controller:
         self._q_good = mj_model.qpos0.copy()  # last committed or synced q
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
+        self._floor_pending = damping is None
+        """qpik's default damping is not set yet (a task's target was not, at construction:
+        it is set from the first tick's Hessian)."""
         if damping is None:
-            self.damping = self._recovery.damping = regularization_floor(b.hessian(0.0))
+            with contextlib.suppress(QpikError):
+                self._set_floor(b.hessian(0.0))
+
+    def _set_floor(self, hessian: np.ndarray) -> None:
+        """qpik's default damping (:func:`regularization_floor`) from ``hessian``."""
+        self.damping = self._recovery.damping = regularization_floor(hessian)
+        self._floor_pending = False
 
     @property
     def q(self) -> np.ndarray:
@@ -407,7 +420,7 @@ class Controller:
         one-call path, else the assembly alone. Returns the native call's outcome
         (``Outcome.COMMITTED``: q and its kinematics are the new ones), or -1."""
         try:
-            if self._binding.one_call:
+            if self._binding.one_call and not self._floor_pending:
                 v = np.empty(self._v_shape)
                 code, iters, solve_time, v_norm2, active = qp.step_native(
                     tick.dt, self.damping, v, self._tol2, self.bound_tol, self._v_prev
@@ -420,6 +433,8 @@ class Controller:
                     tick.solve_time, tick.iterations = solve_time, iters
                 return int(code)
             qp.assemble(tick.dt, self.damping, self._v_prev)
+            if self._floor_pending:
+                self._set_floor(qp.H)
             if qp.A is not None:
                 qp.assemble_equalities(tick.dt)
         except mink.MinkError as err:

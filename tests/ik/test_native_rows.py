@@ -289,12 +289,7 @@ def test_contact_qps_take_the_range_space_step_and_agree_with_daqp() -> None:
     from qpik import _native as native
     from qpik.ik.backends.registry import make_backend
 
-    import dataclasses
-
-    spec = qpik.load_spec("humanoid_reach")
-    # Without the specs' default command-change bound: nothing but the contacts active.
-    spec = dataclasses.replace(spec, limits=dataclasses.replace(spec.limits, acceleration=None))
-    exp = qpik.Experiment(spec)
+    exp = qpik.Experiment("humanoid_reach")
     nv = exp.model.nv
     solver = native.DenseQP(nv)
     ref = make_backend("daqp", nv, settings={"primal_tol": 1e-12, "dual_tol": 1e-12})

@@ -395,9 +395,7 @@ def build_limits(spec: Spec, robot: Robot, velocity: Mapping[str, float]) -> lis
     lim = spec.limits
     given, robot_free = robot_limit_facts(robot)
     if lim.default:
-        out = default_limits(model, velocity_limits=given, free_joint_velocity_limit=robot_free)
-        acc = acceleration_limit(spec, robot)
-        return out if acc is None else [*out, acc]
+        return default_limits(model, velocity_limits=given, free_joint_velocity_limit=robot_free)
     free = robot_free
     if lim.free_joint is not None:
         lin, ang = robot_free or DEFAULT_FREE_JOINT_VELOCITY

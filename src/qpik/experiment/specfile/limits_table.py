@@ -101,9 +101,7 @@ def read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
         )
     on, sub = toggle("acceleration")
     acceleration = None
-    if not t.has("acceleration"):
-        acceleration = LimitsSpec().acceleration
-    elif on:
+    if on:
         acc_joints: dict[str, float] = {}
         if sub and sub.has("joints"):
             acc_joints = joint_table(ctx, sub, "joints", "limits.acceleration")
@@ -116,6 +114,7 @@ def read_limits(ctx: _Ctx, data: Any) -> LimitsSpec:
         and velocity == VelocityLimitSpec()
         and free_joint == FreeJointLimitSpec()
         and collision is None
+        and acceleration is None
     )
     return LimitsSpec(
         configuration,

@@ -246,14 +246,6 @@ class AccelerationLimitSpec:
     joints: Mapping[str, float] = field(default_factory=dict)
 
 
-COMMAND_ACCELERATION = 50.0
-"""[rad/s^2 or m/s^2] The command-change bound of a spec that leaves ``[limits]
-acceleration`` out: ``|v - v_prev| <= 50 dt`` on every hinge and slide joint (with braking
-before the position limits), so a tick-to-tick reversal at a singularity or an active
-bound cannot reach the velocity limits (``docs/smoothness.md``). ``acceleration = false``
-turns it off (mink's QP), ``true`` takes the robot's metadata."""
-
-
 @dataclass(frozen=True)
 class SupportPolygonSpec:
     """``qpik.SupportPolygonLimit`` over the spec's contacts.
@@ -280,7 +272,7 @@ class LimitsSpec:
     free_joint: FreeJointLimitSpec | None = FreeJointLimitSpec()
     collision: CollisionLimitSpec | None = None
     default: bool = True
-    acceleration: AccelerationLimitSpec | None = AccelerationLimitSpec(max=COMMAND_ACCELERATION)
+    acceleration: AccelerationLimitSpec | None = None
     support_polygon: SupportPolygonSpec | None = None
 
 

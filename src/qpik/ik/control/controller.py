@@ -46,6 +46,12 @@ from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
 __all__ = ["Controller", "StepResult"]
 
 
+def _set_floor(ctrl: Controller, hessian: np.ndarray) -> bool:
+    """Set ``ctrl``'s damping to qpik's floor for ``hessian``; False (no longer pending)."""
+    ctrl.damping = ctrl._recovery.damping = regularization_floor(hessian)
+    return False
+
+
 def regularization_floor(hessian: np.ndarray) -> float:
     """qpik's default damping for a tasks' Hessian (nv, nv) without damping:
     :data:`REGULARIZATION` times its largest diagonal entry, at least 1e-12."""
@@ -61,7 +67,8 @@ wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough 
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
 REGULARIZATION = 3e-6
 """qpik's default Hessian damping, relative: ``damping = REGULARIZATION * max_i H_ii`` (the
-tasks' Hessian at the initial configuration, at least 1e-12), which caps the QP's condition
+tasks' Hessian at ``q0``, at least 1e-12; fixed at construction, or at the first tick when
+a target is not set yet), which caps the QP's condition
 number near 3e5 whatever the costs' scale. It is a floor under the directions no task
 prices, or prices only through a light posture: without it a humanoid whose feet are
 contacts and whose posture costs 1e-2 (reduced-Hessian eigenvalues ~1e-4 against ~1e2 for
@@ -100,11 +107,7 @@ class Controller:
         damping: Global Levenberg-Marquardt damping added to the Hessian diagonal
             (same meaning as ``mink.solve_ik``'s ``damping``); must be >= 0 (> 0 with
             quadprog when the tasks do not make H positive definite). Default 1e-12
-            (mink's). None: qpik's floor, :data:`REGULARIZATION` times the largest
-            diagonal entry of the tasks' Hessian at ``q0`` (fixed at construction, or at
-            the first tick when a target is not set yet), the default of every spec
-            (``[solver] damping``), which removes the chatter of weakly priced directions
-            (``docs/smoothness.md``).
+            (mink's); None: qpik's floor :data:`REGULARIZATION` (every spec's default).
         q0: Initial configuration (nq,). Default: ``configuration.q`` when ``model`` is a
             ``mink.Configuration``, else the model's ``qpos0``. A ``q0`` given wins.
         strict: Raise :class:`qpik.StepFailed` instead of returning a non-OK status.
@@ -247,17 +250,10 @@ class Controller:
         self._q_good = mj_model.qpos0.copy()  # last committed or synced q
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
-        self._floor_pending = damping is None
-        """qpik's default damping is not set yet (a task's target was not, at construction:
-        it is set from the first tick's Hessian)."""
+        self._floor_pending = damping is None  # set at the first tick if a target is not
         if damping is None:
             with contextlib.suppress(QpikError):
-                self._set_floor(b.hessian(0.0))
-
-    def _set_floor(self, hessian: np.ndarray) -> None:
-        """qpik's default damping (:func:`regularization_floor`) from ``hessian``."""
-        self.damping = self._recovery.damping = regularization_floor(hessian)
-        self._floor_pending = False
+                self._floor_pending = _set_floor(self, b.hessian(0.0))
 
     @property
     def q(self) -> np.ndarray:
@@ -434,7 +430,7 @@ class Controller:
                 return int(code)
             qp.assemble(tick.dt, self.damping, self._v_prev)
             if self._floor_pending:
-                self._set_floor(qp.H)
+                self._floor_pending = _set_floor(self, qp.H)
             if qp.A is not None:
                 qp.assemble_equalities(tick.dt)
         except mink.MinkError as err:

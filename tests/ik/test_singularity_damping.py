@@ -140,8 +140,10 @@ def test_closed_loop_through_the_boundary_stops_the_reversal() -> None:
     from qpik.experiment.specfile.reader import load_spec
 
     spec = dataclasses.replace(load_spec(REPO / "tasks" / "panda_singularity.toml"), duration=2.5)
-    # mink's damping (not the specs' floor): the singularity damping alone is compared.
-    spec = dataclasses.replace(spec, damping=1e-12)
+    # mink's QP otherwise (mink's damping, not the specs' floor; no acceleration bound):
+    # the singularity damping alone is compared (docs/smoothness.md).
+    limits = dataclasses.replace(spec.limits, acceleration=None)
+    spec = dataclasses.replace(spec, damping=1e-12, limits=limits)
     flips = {}
     for d in (spec.singularity_damping, None):
         exp = Experiment(dataclasses.replace(spec, singularity_damping=d))

@@ -22,6 +22,7 @@
 #include "mj.hpp"
 #include "numeric.hpp"
 #include "qp.hpp"
+#include "sources.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -247,14 +248,73 @@ class Tick {
 
   nb::tuple step(Arr out, CArr q_target, double scale, double mu_extra, double post_lm,
                  double dt, double tol2, double bound_tol, CArr v_prev) {
-    if (!timing_) {
-      NoTimer none;
-      return step_impl(none, out, q_target, scale, mu_extra, post_lm, dt, tol2, bound_tol,
-                       v_prev);
+    if (!bound_) throw nb::value_error("Tick.step before Tick.bind");
+    const int64_t nv = o_.nv;
+    expect(out, "out", {nv});
+    if (a_on_) expect(v_prev, "v_prev", {nv});
+    if (o_.mode == POSTURE_PLAIN) {
+      expect(q_target, "q_target", {-1});
+      if (len(q_target) < nv) bad("q_target is shorter than nv");
     }
-    StageTimer timer{stage_s_, stage_n_};
-    return step_impl(timer, out, q_target, scale, mu_extra, post_lm, dt, tol2, bound_tol,
-                     v_prev);
+    const Result res = timing_ ? core<StageTimer>(out.data(), q_target.data(), scale, mu_extra,
+                                                  post_lm, dt, tol2, bound_tol, v_prev.data())
+                               : core<NoTimer>(out.data(), q_target.data(), scale, mu_extra,
+                                               post_lm, dt, tol2, bound_tol, v_prev.data());
+    return nb::make_tuple(res.code, res.mu, res.c_norm2, res.margin, qp_->iterations(),
+                          res.solve_time, res.norm2, qp_->active(), res.relaxed);
+  }
+
+  // --- the controller's fast tick: the tasks' inputs read here, the record written ----
+  //
+  // set_sources() names the tasks whose inputs run() copies into the workspace each tick
+  // (what Assembler._prepare does in Python): the core frames' tasks (target, cost, gain,
+  // LM damping), the CoM task and the posture task (or None), and the rows of W the stall
+  // detection reads (the first `task_rows`). run() then does the whole tick and, when it
+  // commits, writes the tick's record into row `row` of `records` (rows of [v (nv) | q
+  // (nq) | the telemetry block]); it returns -1 (and touches no state but the inputs'
+  // slots of the workspace) when an input is not a float64 array of the expected size or
+  // a target is unset: the caller then gathers in Python (and raises what it raises).
+  void set_sources(nb::list frames, nb::object com, nb::object posture, int64_t task_rows) {
+    if (!bound_) throw nb::value_error("Tick.set_sources before Tick.bind");
+    if (nb::len(frames) != ids_.size()) bad("set_sources: one task per core frame");
+    if (com.is_none() == com_) bad("set_sources: a CoM task exactly when the tick has one");
+    if (posture.is_none() != (o_.mode == POSTURE_NONE))
+      bad("set_sources: a posture task exactly when the layout has one");
+    if (task_rows < 0 || task_rows > o_.k) bad("set_sources: task_rows outside W");
+    sources_.bind(frames, com, posture, m_->nq, m_->nv);
+    task_rows_ = task_rows;
+    record_ = static_cast<int64_t>(o_.nv + m_->nq + o_.lay[L_H]);
+    has_sources_ = true;
+  }
+
+  int64_t record_width() const { return record_; }
+
+  nb::object run(double dt, double damping, double tol2, double bound_tol, Arr records,
+                 int64_t row) {
+    if (!has_sources_) throw nb::value_error("Tick.run before Tick.set_sources");
+    if (records.ndim() != 2 || static_cast<int64_t>(records.shape(1)) != record_)
+      bad("records must be (n, " + std::to_string(record_) + ")");
+    if (row < 0 || row >= static_cast<int64_t>(records.shape(0))) bad("row out of range");
+    if (a_on_) return nb::int_(-1);  // the acceleration box reads the previous command
+    const double scale = 1.0 / dt;
+    double post_lm = 0.0;
+    if (!sources_.read(ws_.data(), o_.lay, o_.mode, com_, scale, m_, d_, &post_lm))
+      return nb::int_(-1);
+    const int64_t nv = o_.nv, nq = m_->nq;
+    double* rec = records.data() + row * record_;
+    const Result res = timing_ ? core<StageTimer>(rec, sources_.q_target(), scale, damping, post_lm,
+                                                  dt, tol2, bound_tol, nullptr)
+                               : core<NoTimer>(rec, sources_.q_target(), scale, damping, post_lm, dt,
+                                               tol2, bound_tol, nullptr);
+    double r2 = 0.0;
+    if (res.code == Outcome::kCommitted) {
+      const double* ws = ws_.data();
+      std::memcpy(rec + nv, d_->qpos, static_cast<size_t>(nq) * sizeof(double));
+      std::memcpy(rec + nv + nq, ws, static_cast<size_t>(o_.lay[L_H]) * sizeof(double));
+      r2 = num::dot(ws + o_.lay[L_R], ws + o_.lay[L_R], static_cast<size_t>(task_rows_));
+    }
+    return nb::make_tuple(res.code, qp_->iterations(), res.solve_time, res.norm2, r2,
+                          qp_->active(), res.mu, res.c_norm2, res.margin, res.relaxed);
   }
 
   // The stage timer (off by default; off, step() is compiled without it).
@@ -272,19 +332,21 @@ class Tick {
     return out;
   }
 
+  struct Result {
+    Outcome code;
+    double mu, c_norm2, margin, solve_time, norm2;
+    int relaxed;
+  };
+
+  // The tick on checked arguments (out (nv,), q_target (>= nv) in the plain posture mode,
+  // v_prev (nv,) when the acceleration box is on): Jacobians -> assembly -> solve ->
+  // check -> integration -> the next kinematics, without the GIL.
   template <class Timer>
-  nb::tuple step_impl(Timer& timer, Arr& out, const CArr& q_target, double scale,
-                      double mu_extra, double post_lm, double dt, double tol2, double bound_tol,
-                      const CArr& v_prev) {
-    if (!bound_) throw nb::value_error("Tick.step before Tick.bind");
+  Result core(double* out, const double* q_target, double scale, double mu_extra,
+              double post_lm, double dt, double tol2, double bound_tol, const double* v_prev) {
+    Timer timer{stage_s_, stage_n_};
     const Layout& o = o_;
     const int64_t nv = o.nv;
-    expect(out, "out", {nv});
-    if (a_on_) expect(v_prev, "v_prev", {nv});
-    if (o.mode == POSTURE_PLAIN) {
-      expect(q_target, "q_target", {-1});
-      if (len(q_target) < nv) bad("q_target is shorter than nv");
-    }
     const int64_t* L = o.lay;
     const int64_t* I = iw_.data();
     double* ws = ws_.data();
@@ -301,7 +363,7 @@ class Tick {
       jacobians(ws, L);
       timer.lap(S_JACOBIANS);
       Scratch scratch;
-      assemble_core(ws, I, L, xmat, xpos, d_->qpos, m_->nq, q_target.data(), d_->xmat,
+      assemble_core(ws, I, L, xmat, xpos, d_->qpos, m_->nq, q_target, d_->xmat,
                     d_->subtree_com, scale, mu_extra, post_lm, scratch.get(nv), &mu, &c_norm2,
                     &margin, timer);
       if (c_rows_ || s_rows_) {
@@ -317,7 +379,7 @@ class Tick {
         const double* G = ws + L[L_G];
         if (a_on_) {
           relaxed = kern::command_bounds(d_->qpos, I + L[L_QADR], ws + L[L_HI], ws + L[L_LOW],
-                                         ws + L[L_PGAIN], a_max_.data(), v_prev.data(), dt,
+                                         ws + L[L_PGAIN], a_max_.data(), v_prev, dt,
                                          a_give_tol_, upper, lower, a_relaxed_.data(), nv);
           timer.lap(S_BOUNDS);
         }
@@ -332,12 +394,12 @@ class Tick {
         if (qp_status != 0) {
           code = Outcome::kNotSolved;
         } else {
-          const kern::Check r = kern::check_solution(x_.data(), lower, upper, out.data(), G,
+          const kern::Check r = kern::check_solution(x_.data(), lower, upper, out, G,
                                                      upper + nv, nv, m);
           norm2 = r.norm2;
           const bool ok = r.moved2 <= tol2 &&
                           (r.excess <= bound_tol || r.excess <= bound_tol * (1.0 + r.h_max)) &&
-                          equalities_met(out.data(), bound_tol);
+                          equalities_met(out, bound_tol);
           timer.lap(S_CHECK);
           if (!ok) {
             code = Outcome::kCheckFailed;
@@ -347,7 +409,7 @@ class Tick {
             const auto& api = mj();
             const size_t nq = static_cast<size_t>(m_->nq);
             std::memcpy(q_old_.data(), d_->qpos, nq * sizeof(double));
-            api.integrate_pos(m_, d_->qpos, out.data(), dt);
+            api.integrate_pos(m_, d_->qpos, out, dt);
             const bool finite = num::norm2_finite(d_->qpos, nq);
             timer.lap(S_INTEGRATE);
             if (!finite) {
@@ -362,8 +424,7 @@ class Tick {
         }
       }
     }
-    return nb::make_tuple(code, mu, c_norm2, margin, qp_->iterations(), solve_time, norm2,
-                          qp_->active(), relaxed);
+    return Result{code, mu, c_norm2, margin, solve_time, norm2, relaxed};
   }
 
   // Each contact's rows meet A x = b within tol (1 + max |b| of its rows), as
@@ -531,6 +592,10 @@ class Tick {
   Arr a_relaxed_;
   double a_give_tol_ = 0.0;
   bool a_on_ = false;
+  // set_sources()
+  bool has_sources_ = false;
+  TaskSources sources_;
+  int64_t task_rows_ = 0, record_ = 0;
   // the stage timer
   bool timing_ = false;
   double stage_s_[S_COUNT] = {};
@@ -587,6 +652,19 @@ void bind_tick(nb::module_& m) {
            "mu, |c|^2, position margin, iterations, solve time [s], |v|^2, active set size, "
            "dofs relaxed by the acceleration limit or -1 when it was not applied); outcome "
            "an Outcome (all but COMMITTED leave qpos untouched).")
+      .def("set_sources", &Tick::set_sources, "frames"_a, "com"_a.none(), "posture"_a.none(),
+           "task_rows"_a,
+           "The tasks whose inputs run() reads each tick (after bind): the core frames' "
+           "tasks, the CoM task and the posture task (or None), and the task rows of W.")
+      .def_prop_ro("record_width", &Tick::record_width,
+                   "Width of a record row of run(): nv + nq + the telemetry block.")
+      .def("run", &Tick::run, "dt"_a, "damping"_a, "tol2"_a, "bound_tol"_a,
+           "records"_a.noconvert(), "row"_a,
+           "The controller's fast tick: the tasks' inputs (set_sources) read, then step()'s "
+           "whole tick; when it commits, v, q and the telemetry block into records[row]. "
+           "Returns -1 when an input needs the Python gather, else (outcome, iterations, "
+           "solve time [s], |v|^2, |r_task|^2, active set size, mu, |c|^2, position margin, "
+           "relaxed).")
       .def_prop_rw("timing", &Tick::timing, &Tick::set_timing,
                    "Time each stage of step() (off by default: step() then runs without "
                    "the timer).")

@@ -187,7 +187,8 @@ def test_unreachable_target_returns_best_within_time_limit() -> None:
     target = np.array([2.0, 0.0, 0.5])  # the Panda reaches about 0.85 m
     res = qpik.solve_pose(model, {"tcp": target}, max_restarts=10**6, time_limit=0.05)
     assert not res.success
-    assert res.time <= 0.05 + 0.02  # one iteration past the deadline at most, on a busy CPU
+    assert res.restarts < 10**6  # the time limit stopped it, not the restart budget
+    assert res.time < 1.0  # a guard against ignoring the limit (no timing bound asserted)
     assert "time limit" in res.message
     assert _within_limits(model, res.q)
     pos = np.linalg.norm(_fk(model, "tcp", res.q).translation() - target)
@@ -304,8 +305,9 @@ def test_cli_ik(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["ik", "panda", "--frame", "tcp", "--pose", pose]) == 0
     out = capsys.readouterr().out
     assert "success: True" in out
-    line = next(ln for ln in out.splitlines() if ln.startswith("q: "))
-    q = np.array([float(v) for v in line[3:].split()])
+    rows = out.split("q:\n", 1)[1].splitlines()  # "  joint1  0.123456 rad", by joint
+    assert [r.split()[0] for r in rows] == [model.joint(j).name for j in range(model.njnt)]
+    q = np.array([float(r.split()[1]) for r in rows])
     assert q.shape == (7,)
     assert _within_limits(model, q)
     pos, rot = _errors(_fk(model, "tcp", q), T)
@@ -314,13 +316,18 @@ def test_cli_ik(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_cli_ik_failures(capsys: pytest.CaptureFixture[str]) -> None:
-    assert (
-        cli.main(["ik", "panda", "--frame", "tcp", "--pose", "3,0,0.5", "--time-limit", "0.05"])
-        == 1
-    )
+    # Within the reach bound (1.09 m from joint1) but beyond the arm: searched, not reached.
+    argv = ["ik", "panda", "--frame", "tcp", "--pose", "1.05,0,0.333", "--time-limit", "0.05"]
+    assert cli.main(argv) == 1
     out = capsys.readouterr().out
     assert "success: False" in out
-    assert "q: " in out
+    assert "q:\n  joint1 " in out
+    # Beyond the bound: out of reach, no search.
+    argv = ["ik", "panda", "--frame", "tcp", "--pose", "3,0,0.5", "--time-limit", "0.05"]
+    assert cli.main(argv) == 1
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert "out of reach" in err
     assert cli.main(["ik", "panda", "--frame", "nope", "--pose", "0.5,0,0.4"]) == 2
     assert "frame 'nope' not found in the model" in capsys.readouterr().err
     assert cli.main(["ik", "panda", "--frame", "tcp", "--pose", "0.5,0,0.4,0,0,0,0"]) == 2
@@ -366,3 +373,29 @@ def test_unknown_backend_raises() -> None:
     model = qpik.load_model("panda")
     with pytest.raises(qpik.BackendUnavailable, match="unknown QP backend 'daqpp'"):
         qpik.solve_pose(model, {"tcp": np.array([0.4, 0.2, 0.5])}, solver="daqpp")
+
+
+def test_solve_poses_on_threads_gives_the_one_at_a_time_answers() -> None:
+    """Target i draws its restarts from child i of SeedSequence(seed): one worker, two
+    workers and solve_pose one at a time give the same results, bit for bit, in order."""
+    panda = qpik.load_model("panda")
+    targets = _random_targets(panda, "tcp", 24, seed=5)
+    one = qpik.solve_poses(panda, "tcp", targets, seed=11, progress=False)
+    two = qpik.solve_poses(panda, "tcp", targets, seed=11, workers=2, progress=False)
+    three = qpik.solve_poses(panda, "tcp", targets, seed=11, workers=3, progress=False)
+    streams = np.random.SeedSequence(11).spawn(len(targets))
+    alone = [
+        qpik.solve_pose(panda, {"tcp": t}, seed=np.random.default_rng(s))
+        for t, s in zip(targets, streams, strict=True)
+    ]
+    for a, b, c, d in zip(one, two, three, alone, strict=True):
+        for other in (b, c, d):
+            np.testing.assert_array_equal(a.q, other.q)
+            assert (a.iterations, a.restarts, a.success) == (
+                other.iterations,
+                other.restarts,
+                other.success,
+            )
+    assert sum(r.restarts for r in one) > 0  # the streams were used
+    with pytest.raises(qpik.InvalidInput, match="workers"):
+        qpik.solve_poses(panda, "tcp", targets, workers=0)

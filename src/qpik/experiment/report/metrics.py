@@ -13,10 +13,12 @@ from typing import Any
 import numpy as np
 
 from ..._errors import InvalidInput
+from ..._files import atomic_write
 from ..._status import Status
 from ..specfile import CHANNEL_UNITS, Criteria
 from .balance import balance_metrics
 from .chatter import SIGN_DEADBAND, chatter_diagnosis
+from .sanity import nonfinite_ticks, sanity_criteria
 from .series import (
     METRICS_FILE,
     POSITION_TOLERANCE,
@@ -248,6 +250,10 @@ def acceleration_limit_stats(ts: TimeSeries) -> dict[str, Any]:
     return out
 
 
+NO_CRITERIA = "no criteria"
+"""The verdict of a run that has no acceptance criterion (never "PASS")."""
+
+
 def compute_metrics(
     ts: TimeSeries,
     criteria: Criteria,
@@ -256,6 +262,7 @@ def compute_metrics(
     channel_weights: Mapping[str, float] | None = None,
     singularity_epsilon: float | None = None,
     damping: float | None = None,
+    sanity: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Every figure of ``metrics.json`` from a time series, with acceptance results.
 
@@ -265,6 +272,8 @@ def compute_metrics(
         info: Extra run facts copied to the top of the metrics (spec, mode, solver...).
         channel_weights, singularity_epsilon, damping: For the chatter diagnosis (see
             :func:`qpik.experiment.report.chatter.chatter_diagnosis`).
+        sanity: The sanity facts (``report.sanity.sanity_metrics``); default: the
+            non-finite ticks only.
     """
     settle = ts.t >= criteria.settling_time - 1e-12
     errors: dict[str, Any] = {}
@@ -324,12 +333,26 @@ def compute_metrics(
         metrics["levels"] = level_stats(ts, ts.level_residuals, errors)
     if ts.balance is not None:
         metrics["balance"] = balance_metrics(ts.balance, ts.t, ts.errors, ts.error_names)
+    metrics["sanity"] = (
+        dict(sanity)
+        if sanity is not None
+        else {"instability_warnings": None, "nonfinite_ticks": nonfinite_ticks(ts), "base": None}
+    )
     results = evaluate(metrics, criteria)
+    passed = all(r.passed for r in results)
     metrics["acceptance"] = {
-        "passed": all(r.passed for r in results),
+        "passed": passed,
+        "verdict": verdict_of(results),
         "criteria": [r.as_dict() for r in results],
     }
     return metrics
+
+
+def verdict_of(results: list[CriterionResult]) -> str:
+    """``"pass"``, ``"fail"`` or :data:`NO_CRITERIA`."""
+    if not results:
+        return NO_CRITERIA
+    return "pass" if all(r.passed for r in results) else "fail"
 
 
 def level_stats(
@@ -406,6 +429,8 @@ def evaluate(metrics: Mapping[str, Any], criteria: Criteria) -> list[CriterionRe
         ok = value <= limit * (1.0 + ACCELERATION_TOLERANCE) + 1e-6
         out.append(CriterionResult("max_peak_acceleration", value, limit, ok, "rad/s^2"))
     out.extend(_balance_criteria(metrics.get("balance"), criteria))
+    for name, value, limit, ok, unit, reason, lower in sanity_criteria(metrics, criteria):
+        out.append(CriterionResult(name, value, limit, ok, unit, reason, lower))
     return out
 
 
@@ -471,6 +496,12 @@ class RunResult:
         return bool(self.metrics["acceptance"]["passed"])
 
     @property
+    def verdict(self) -> str:
+        """``"pass"``, ``"fail"`` or ``"no criteria"`` (a run with nothing to check)."""
+        acc = self.metrics["acceptance"]
+        return str(acc.get("verdict") or verdict_of(self.criteria))
+
+    @property
     def criteria(self) -> list[CriterionResult]:
         """The acceptance results, one per criterion."""
         return [
@@ -509,8 +540,9 @@ class RunResult:
 
 
 def write_metrics(metrics: Mapping[str, Any], path: Path) -> None:
-    """Write ``metrics.json`` (NaN and inf become null, so any JSON reader accepts it)."""
-    path.write_text(json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n", "utf-8")
+    """Write ``metrics.json`` atomically (NaN and inf become null, so any JSON reader
+    accepts it)."""
+    atomic_write(path, json.dumps(_jsonable(metrics), indent=2, allow_nan=False) + "\n")
 
 
 def _jsonable(x: Any) -> Any:

@@ -24,7 +24,9 @@ def _limit_cells(check: Any, unit: str = "") -> tuple[str, str]:
     """The "limit" and "ok" cells of a summary row for an acceptance check (or none)."""
     if not check:
         return "", ""
-    return _fmt(check.limit, unit), "✓" if check.passed else "✗"
+    # A lower bound says so: a margin's "0 m" reads as "at least 0 m".
+    bound = ">= " if getattr(check, "lower", False) else ""
+    return bound + _fmt(check.limit, unit), "✓" if check.passed else "✗"
 
 
 def summary_table(result: RunResult) -> Any:
@@ -62,7 +64,7 @@ def summary_table(result: RunResult) -> Any:
         res = lv["residual"]
         names = ", ".join(lv["channels"]) or "(posture/damping only)"
         table.add_row(
-            f"level {lv['level']} ({names}) residual rms / max",
+            f"level {lv['level']} ({names}) residual |F v + r| rms / max",
             f"{_fmt(res['rms'], '1/s')} / {_fmt(res['max'], '1/s')}",
             "",
             "",
@@ -124,9 +126,36 @@ def summary_table(result: RunResult) -> Any:
     table.add_row("σ_min (smallest seen)", _fmt(m["sigma_min"]["min"]), "", "")
     if m.get("balance"):
         _balance_rows(table, m["balance"], checks)
-    verdict = "[green]PASS[/green]" if result.passed else "[red]FAIL[/red]"
+    _sanity_rows(table, checks)
+    if m.get("levels"):
+        table.caption = (
+            "level residual |F v + r|: the part of a priority level's weighted objective "
+            "(rows F, residual r) the command v leaves unmet, in task error per second "
+            "[1/s]; docs/priorities.md"
+        )
+    verdict = {
+        "pass": "[green]PASS[/green]",
+        "fail": "[red]FAIL[/red]",
+    }.get(result.verdict, "[yellow]no criteria[/yellow] (nothing to check)")
     table.add_row("acceptance", verdict, "", "")
     return table
+
+
+_SANITY_LABELS = {
+    "max_instability_warnings": ("MuJoCo instability warnings", ""),
+    "max_nonfinite_ticks": ("ticks with a non-finite state", ""),
+    "min_base_height_ratio": ("base height min / start (min allowed)", ""),
+    "max_base_tilt": ("base tilt max", "deg"),
+    "max_non_ok_fraction": ("fraction of non-OK ticks", ""),
+}
+
+
+def _sanity_rows(table: Any, checks: dict[str, Any]) -> None:
+    """Rows of the sanity checks a run has (every physics run: see ``report.sanity``)."""
+    for key, (label, unit) in _SANITY_LABELS.items():
+        c = checks.get(key)
+        if c is not None:
+            table.add_row(f"sanity: {label}", _fmt(c.value, unit), *_limit_cells(c, unit))
 
 
 def _balance_rows(table: Any, b: dict[str, Any], checks: dict[str, Any]) -> None:
@@ -146,12 +175,18 @@ def _balance_rows(table: Any, b: dict[str, Any], checks: dict[str, Any]) -> None
         *_limit_cells(checks.get("max_foot_slip"), "m"),
     )
     sm = b["support_margin"]
-    req = f" (limit margin {_fmt(sm['required'], 'm')})" if sm["required"] is not None else ""
     table.add_row(
-        f"support margin min{req}",
+        "support margin min (CoM to the support polygon's edge, > 0 inside)",
         _fmt(sm["min"], "m"),
         *_limit_cells(checks.get("min_support_margin"), "m"),
     )
+    if sm["required"] is not None:
+        table.add_row(
+            "support limit's margin (the QP keeps the CoM this far inside)",
+            _fmt(sm["required"], "m"),
+            "",
+            "",
+        )
     for name, e in b["com_tracking"].items():
         table.add_row(
             f"{name} tracking rms / max", f"{_fmt(e['rms'], 'm')} / {_fmt(e['max'], 'm')}", "", ""

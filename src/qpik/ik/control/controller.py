@@ -13,10 +13,9 @@ unchanged; programming errors raise at construction or in the setter.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from types import MappingProxyType
 from typing import Any
 
@@ -48,9 +47,13 @@ from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
 __all__ = ["Controller", "StepResult"]
 
 
-def _set_floor(ctrl: Controller, hessian: np.ndarray) -> bool:
-    """Set ``ctrl``'s damping to qpik's floor for ``hessian``; False (no longer pending)."""
-    ctrl.damping = ctrl._recovery.damping = regularization_floor(hessian)
+def _set_floor(ctrl: Controller, hessian: Callable[[], np.ndarray]) -> bool:
+    """Set ``ctrl``'s damping to qpik's floor for ``hessian()``; whether it is still
+    pending (a task's target is not set yet: the first tick's Hessian will do)."""
+    try:
+        ctrl.damping = ctrl._recovery.damping = regularization_floor(hessian())
+    except QpikError:
+        return True
     return False
 
 
@@ -256,10 +259,7 @@ class Controller:
         self._q_good: np.ndarray | None = mj_model.qpos0.copy()
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
-        self._floor_pending = damping is None  # set at the first tick if a target is not
-        if damping is None:
-            with contextlib.suppress(QpikError):
-                self._floor_pending = _set_floor(self, b.hessian(0.0))
+        self._floor_pending = damping is None and _set_floor(self, lambda: b.hessian(0.0))
 
     @property
     def q(self) -> np.ndarray:
@@ -436,8 +436,7 @@ class Controller:
                     tick.solve_time, tick.iterations = solve_time, iters
                 return int(code)
             qp.assemble(tick.dt, self.damping, self._v_prev)
-            if self._floor_pending:
-                self._floor_pending = _set_floor(self, qp.H)
+            self._floor_pending = self._floor_pending and _set_floor(self, lambda: qp.H)
             if qp.A is not None:
                 qp.assemble_equalities(tick.dt)
         except mink.MinkError as err:

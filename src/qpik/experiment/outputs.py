@@ -8,6 +8,8 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from .._errors import (
     InvalidInput,
     shorten,
@@ -103,7 +105,17 @@ def write_outputs(
     sanity = sanity_metrics(
         ts, warnings=warnings, base_qadr=exp.base_qadr, ground=exp.ground_height
     )
-    metrics = compute_metrics(ts, criteria, info=info, sanity=sanity)
+    metrics = compute_metrics(
+        ts,
+        criteria,
+        info=info,
+        sanity=sanity,
+        channel_weights=channel_weights(exp),
+        singularity_epsilon=exp.controller.singularity_damping[1]
+        if exp.controller.singularity_damping
+        else None,
+        damping=exp.controller.damping,
+    )
     if exp.walk is not None:
         add_walk_metrics(metrics, exp.walk, exp.model, ts)
         acceptance = metrics["acceptance"]
@@ -170,3 +182,22 @@ def capture(
         return path
 
     return (on_tick if hooks else None), finish
+
+
+def channel_weights(exp: Experiment) -> dict[str, float]:
+    """Error channel -> its task's weight ``cost^2`` (the largest of the channel's axes),
+    for the chatter diagnosis's objective shares; exact constraints (contacts) have none."""
+    out: dict[str, float] = {}
+    for b in exp.bindings:
+        if b.spec.constraint:
+            continue
+        cost = np.atleast_1d(np.asarray(getattr(b.task, "cost", 0.0), dtype=float))
+        for ch in b.spec.type.channels:
+            part = cost
+            if cost.size == 6 and ch == "position":
+                part = cost[:3]
+            elif cost.size == 6 and ch == "orientation":
+                part = cost[3:]
+            w = float(np.max(part)) ** 2 if part.size else 0.0
+            out[f"{b.spec.name}.{ch}"] = w
+    return out

@@ -301,6 +301,9 @@ class Criteria:
             it was when the contact became active.
         min_support_margin: Smallest signed distance [m] of the CoM's horizontal
             projection inside the support polygon (no margin), on every tick.
+        max_peak_acceleration: Largest command acceleration ``|v_k - v_{k-1}| / dt``
+            [rad/s^2 or m/s^2] of any joint on any tick (the first tick from rest
+            included).
         max_instability_warnings: Largest number of MuJoCo's instability warnings
             (``data.warning``: bad qpos, qvel, qacc or ctrl; physics only).
         max_nonfinite_ticks: Largest number of ticks with a non-finite measured state.
@@ -322,6 +325,7 @@ class Criteria:
     pelvis_height: tuple[float, float] | None = None
     max_foot_slip: float | None = None
     min_support_margin: float | None = None
+    max_peak_acceleration: float | None = None
     max_instability_warnings: int | None = None
     max_nonfinite_ticks: int | None = None
     min_base_height_ratio: float | None = None
@@ -410,7 +414,8 @@ class Spec:
         modes: Modes the spec supports (its acceptance criteria hold in each).
         solver: QP backend name.
         solver_settings: Backend settings merged over qpik's defaults.
-        damping: Global Levenberg-Marquardt damping of the controller.
+        damping: Global Levenberg-Marquardt damping of the controller (None: qpik's
+            relative floor, ``qpik.Controller``'s default).
         singularity_damping: The frame tasks' singularity-robust damping ``(lambda_max,
             epsilon)`` (``qpik.Controller``'s argument), None when off.
         tasks: The tasks, in order.
@@ -433,7 +438,7 @@ class Spec:
     modes: tuple[Mode, ...]
     solver: str
     solver_settings: Mapping[str, Any]
-    damping: float
+    damping: float | None
     singularity_damping: tuple[float, float] | None
     tasks: tuple[TaskSpec, ...]
     limits: LimitsSpec
@@ -621,6 +626,7 @@ RANGES: dict[str, Range] = {
     "acceptance.error": _ERROR_BOUND,
     "acceptance.count": _COUNT,
     "acceptance.sign_changes": Range(0.0, 1e4, "1/s"),
+    "acceptance.peak_acceleration": Range(0.0, 1e9, "rad/s^2 or m/s^2", lo_open=True),
     "acceptance.height": Range(-1e3, 1e3, "m"),
     "acceptance.support_margin": Range(-10.0, 10.0, "m"),
     "walk.steps": Range(1, 1000, integer=True),

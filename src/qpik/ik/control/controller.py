@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from types import MappingProxyType
 from typing import Any
 
@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 from mink.tasks import BaseTask
 
-from ..._errors import InvalidInput
+from ..._errors import InvalidInput, QpikError
 from ..._status import Status
 from .. import inputs
 from ..backends.base import Backend
@@ -47,11 +47,40 @@ from .stall import DEFAULT_STUCK_TOLERANCE, StallJudge
 __all__ = ["Controller", "StepResult"]
 
 
+def _set_floor(ctrl: Controller, hessian: Callable[[], np.ndarray]) -> bool:
+    """Set ``ctrl``'s damping to qpik's floor for ``hessian()``; whether it is still
+    pending (a task's target is not set yet: the first tick's Hessian will do)."""
+    try:
+        ctrl.damping = ctrl._recovery.damping = regularization_floor(hessian())
+    except QpikError:
+        return True
+    return False
+
+
+def regularization_floor(hessian: np.ndarray) -> float:
+    """qpik's default damping for a tasks' Hessian (nv, nv) without damping:
+    :data:`REGULARIZATION` times its largest diagonal entry, at least 1e-12."""
+    diag = np.diag(hessian)
+    scale = float(np.max(diag)) if diag.size and np.isfinite(diag).all() else 0.0
+    return max(1e-12, REGULARIZATION * scale)
+
+
 SINGULARITY_DAMPING = (0.2, 0.04)
 """The default ``(lambda_max, epsilon)`` of the frame tasks' singularity-robust damping:
 below ``sigma_min = 0.04`` (a Panda's TCP about 4 cm from the stretched boundary, or its
 wrist axes nearly aligned) the damping grows to ``lambda_max^2 = 0.04``: enough to stop the
 tick-to-tick reversal at the stretched boundary (benchmarks/bench_singularity.py)."""
+REGULARIZATION = 3e-6
+"""qpik's default Hessian damping, relative: ``damping = REGULARIZATION * max_i H_ii`` (the
+tasks' Hessian at ``q0``, at least 1e-12; fixed at construction, or at the first tick when
+a target is not set yet), which caps the QP's condition
+number near 3e5 whatever the costs' scale. It is a floor under the directions no task
+prices, or prices only through a light posture: without it a humanoid whose feet are
+contacts and whose posture costs 1e-2 (reduced-Hessian eigenvalues ~1e-4 against ~1e2 for
+the CoM) takes steps along those directions that grow ~1.8x per tick until they reverse at
+the velocity bounds every tick (``docs/smoothness.md``). On an arm tracking at cost 1 it
+is ~1e-6: below anything a task prices. ``Controller(damping=None)`` and every spec use
+it; ``damping=1e-12`` (the Controller's default) is mink's QP exactly."""
 _NONE = (None, None, -1.0)
 _perf_counter = time.perf_counter
 _OVERFLOWING_Q = (
@@ -88,7 +117,8 @@ class Controller:
         relax_cost: Cost [1/m or 1/rad] of relaxed constraints.
         damping: Global Levenberg-Marquardt damping added to the Hessian diagonal
             (same meaning as ``mink.solve_ik``'s ``damping``); must be >= 0 (> 0 with
-            quadprog when the tasks do not make H positive definite).
+            quadprog when the tasks do not make H positive definite). Default 1e-12
+            (mink's); None: qpik's floor :data:`REGULARIZATION` (every spec's default).
         q0: Initial configuration (nq,). Default: ``configuration.q`` when ``model`` is a
             ``mink.Configuration``, else the model's ``qpos0``. A ``q0`` given wins.
         strict: Raise :class:`qpik.StepFailed` instead of returning a non-OK status.
@@ -132,7 +162,7 @@ class Controller:
         fallback: Sequence[str] = (),
         relax_constraints: bool = True,
         relax_cost: float = 1e3,
-        damping: float = 1e-12,
+        damping: float | None = 1e-12,
         q0: np.ndarray | None = None,
         strict: bool = False,
         max_dt: float = 0.1,
@@ -168,7 +198,7 @@ class Controller:
             limits=limits,
             robot=model,
             constraints=constraints,
-            damping=damping,
+            damping=1e-12 if damping is None else damping,
             singularity_damping=singularity_damping,
             bound_tol=bound_tol,
             relax=relax_constraints,
@@ -234,6 +264,7 @@ class Controller:
         self._q_good: np.ndarray | None = mj_model.qpos0.copy()
         self._q0 = mj_model.qpos0.copy() if q0 is None else self._validated_q(q0)
         self._set_q(self._q0)
+        self._floor_pending = damping is None and _set_floor(self, lambda: b.hessian(0.0))
 
     @property
     def q(self) -> np.ndarray:
@@ -400,7 +431,7 @@ class Controller:
         if self._fast is not None and self._fast.pending is not None:
             return self._fast.resume(tick)  # its native call did not commit
         try:
-            if self._binding.one_call:
+            if self._binding.one_call and not self._floor_pending:
                 v = np.empty(self._v_shape)
                 code, iters, solve_time, v_norm2, active = qp.step_native(
                     tick.dt, self.damping, v, self._tol2, self.bound_tol, self._v_prev
@@ -413,6 +444,7 @@ class Controller:
                     tick.solve_time, tick.iterations = solve_time, iters
                 return int(code)
             qp.assemble(tick.dt, self.damping, self._v_prev)
+            self._floor_pending = self._floor_pending and _set_floor(self, lambda: qp.H)
             if qp.A is not None:
                 qp.assemble_equalities(tick.dt)
         except mink.MinkError as err:

@@ -127,12 +127,10 @@ class Controller:
         period: Nominal control period [s]; a tick whose wall time exceeds it is flagged.
         latch_after: Consecutive failed ticks before the controller latches
             ``FAULT_LATCHED`` (until ``reset()``).
-        stuck_ticks: Consecutive ticks with the tasks' weighted error above
-            ``stuck_error`` while ``|v| < stuck_speed``, and some task farther from its
-            target than ``stuck_tolerance``, before the status becomes ``STUCK`` (a far,
-            unreachable or singular target: the robot stalls short). With strict levels
-            only level 0's row tasks count: a lower level left unmet is the compromise
-            the hierarchy chose, not a stall (``qpik.ik.control.stall``).
+        stuck_ticks: Consecutive ticks with the weighted error above ``stuck_error``,
+            ``|v| < stuck_speed`` and some task beyond ``stuck_tolerance`` before the
+            status becomes ``STUCK``; with strict levels only level 0 counts
+            (``qpik.ik.control.stall``).
         stuck_speed: Velocity norm [rad/s] below which the robot counts as not moving.
         stuck_error: Weighted task error norm [cost * (m or rad)] above which the tasks
             count as unmet.

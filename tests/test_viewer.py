@@ -25,6 +25,7 @@ from qpik._errors import InvalidInput, SpecError
 from qpik.experiment.experiment import Experiment
 from qpik.experiment.specfile import load_spec
 from qpik.viewer import ControlSession, ViewerServer, serve
+from viewer_clients import connect_browser
 
 SPEC = "panda_circle"
 TOLERANCE = 0.002
@@ -350,30 +351,8 @@ def test_the_control_rate_is_kept_when_the_viewer_is_slow() -> None:
 def test_two_clients_see_the_same_state_and_one_leaving_changes_nothing(
     server: ViewerServer,
 ) -> None:
-    viser = _viser()
-    from websockets.sync.client import connect
-
-    url = f"ws://127.0.0.1:{server.port}"
-    protocol: Any = f"viser-v{viser.__version__}"
-    a = connect(url, subprotocols=[protocol], max_size=None, close_timeout=1.0)
-    b = connect(url, subprotocols=[protocol], max_size=None, close_timeout=1.0)
-    # viser counts a browser as connected once it reports its camera, as a page does.
-    import msgspec
-    from viser import _messages
-
-    camera = _messages.ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0),
-        position=(2.0, 0.0, 1.0),
-        fov=1.0,
-        near=0.01,
-        far=100.0,
-        image_height=480,
-        image_width=640,
-        look_at=(0.0, 0.0, 0.5),
-        up_direction=(0.0, 0.0, 1.0),
-    )
-    for ws in (a, b):
-        ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+    _viser()
+    a, b = connect_browser(server.port), connect_browser(server.port)
     try:
         assert _wait(lambda: server.state()["clients"] == 2)
 
@@ -413,32 +392,9 @@ def test_two_clients_see_the_same_state_and_one_leaving_changes_nothing(
 
 
 def _browser(port: int) -> Any:
-    """A stand-in browser: viser's websocket protocol, connected as a page connects (it
-    reports its camera)."""
-    viser = _viser()
-    import msgspec
-    from viser import _messages
-    from websockets.sync.client import connect
-
-    ws = connect(
-        f"ws://127.0.0.1:{port}",
-        subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-        max_size=None,
-        close_timeout=1.0,
-    )
-    camera = _messages.ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0),
-        position=(2.0, 0.0, 1.0),
-        fov=1.0,
-        near=0.01,
-        far=100.0,
-        image_height=480,
-        image_width=640,
-        look_at=(0.0, 0.0, 0.5),
-        up_direction=(0.0, 0.0, 1.0),
-    )
-    ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
-    return ws
+    """A stand-in browser (``viewer_clients.connect_browser``)."""
+    _viser()
+    return connect_browser(port)
 
 
 def _send(ws: Any, message: Any) -> None:

@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 from qpik.viewer import ViewerServer, serve
+from viewer_clients import connect_browser
 
 SPEC = "panda_circle"
 TALLY: Counter[str] = Counter()
@@ -36,31 +37,8 @@ def _viser() -> Any:
 
 
 def _connect(port: int) -> Any:
-    viser = _viser()
-    import msgspec
-    from viser import _messages
-    from websockets.sync.client import connect
-
-    ws = connect(
-        f"ws://127.0.0.1:{port}",
-        subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
-        max_size=None,
-        close_timeout=0.5,
-        open_timeout=10.0,
-    )
-    camera = _messages.ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0),
-        position=(2.0, 0.0, 1.0),
-        fov=1.0,
-        near=0.01,
-        far=100.0,
-        image_height=480,
-        image_width=640,
-        look_at=(0.0, 0.0, 0.5),
-        up_direction=(0.0, 0.0, 1.0),
-    )
-    ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
-    return ws
+    _viser()
+    return connect_browser(port, close_timeout=0.5)
 
 
 _VALUES: list[Any] = [

@@ -1,21 +1,8 @@
 """Collision avoidance as a limit: ``mink.CollisionAvoidanceLimit`` with qpik's checks.
 
-mink's limit loops over its geom pairs in Python: per pair one ``mj_geomDistance``, two
-``mj_jac`` calls and a few small numpy operations. :class:`CollisionRows` computes the
-same rows (mink's ``compute_qp_inequalities``, to rounding) in one native call
-(``qpik._native.CollisionKernel``, ``src/native/collision.cpp``), with:
-
-- mink's pre-filter first when there are many pairs, then a bounding-sphere test per pair
-  before the narrow phase; both only drop pairs farther apart than the detection
-  distance, whose rows are mink's ``G = 0, h = inf`` either way;
-- per remaining pair MuJoCo's C functions on preallocated buffers: ``mj_geomDistance``,
-  ``n = normalize(p2 - p1)`` (the witness points), ``mj_jac`` at both points and
-  ``row = sign * n^T (J_p2 - J_p1)`` (``mju_subFrom``, ``mju_mulMatTVec``), with
-  ``sign = -1`` when the geoms are apart and ``+1`` when they penetrate (``n`` then
-  points the other way), exactly mink's formula and order of operations.
-
-Those rows are computed in the QP layer (:mod:`qpik.ik.qp.collision_rows`): the assembler
-routes every ``mink.CollisionAvoidanceLimit`` there. :class:`CollisionAvoidanceLimit` is
+The rows of every ``mink.CollisionAvoidanceLimit`` are computed by qpik in one native call
+(mink's, to rounding) in the QP layer, :mod:`qpik.ik.qp.collision_rows`: the assembler
+routes them there. :class:`CollisionAvoidanceLimit` is
 mink's limit with qpik's checks at construction (unknown geom names with a "did you
 mean", parameters out of range).
 """

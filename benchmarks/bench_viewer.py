@@ -19,15 +19,19 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from qpik.experiment.experiment import Experiment
 from qpik.experiment.specfile import load_spec
 from qpik.viewer import ControlSession, serve
+from viewer_clients import connect_browser
 
 
 def bare_tick_time(spec: str, n: int = 500) -> float:
@@ -42,25 +46,7 @@ def bare_tick_time(spec: str, n: int = 500) -> float:
 
 def stand_in_browser(port: int, stop: threading.Event) -> threading.Thread:
     """A websocket client that says it is a viser page and reads everything it is sent."""
-    import msgspec
-    import viser
-    from viser import _messages
-    from websockets.sync.client import connect
-
-    protocol: Any = f"viser-v{viser.__version__}"
-    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[protocol], max_size=None)
-    camera = _messages.ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0),
-        position=(2.0, 0.0, 1.0),
-        fov=1.0,
-        near=0.01,
-        far=100.0,
-        image_height=480,
-        image_width=640,
-        look_at=(0.0, 0.0, 0.5),
-        up_direction=(0.0, 0.0, 1.0),
-    )
-    ws.send(msgspec.msgpack.encode(camera.as_serializable_dict()))
+    ws = connect_browser(port)
 
     def read() -> None:
         with ws:

@@ -506,7 +506,7 @@ class Controller:
     def _hold_non_finite(self, qp: Assembler, tick: TickState) -> StepResult:
         """Hold on a non-finite QP; restore a corrupted configuration."""
         source = qp.describe_non_finite()
-        if not math.isfinite(self._data.qpos.dot(self._data.qpos)):
+        if not _finite_norm(self._data.qpos):
             self._commit.rollback(self._restore_point())
             source += "; restored the last valid configuration (use sync() to set q)"
         return self._hold(tick, Status.INVALID_STATE, f"the QP has non-finite entries: {source}")

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import NoReturn
 
 from ._errors import InvalidInput, QpikError, shorten
+from .viewer import _playback
 
 _Run = Callable[[argparse.Namespace], int]
 _Configure = Callable[[argparse.ArgumentParser], None]
@@ -161,8 +162,9 @@ def _configure_serve(p: argparse.ArgumentParser) -> None:
         "otherwise. Stop with Ctrl-C."
     )
     p.add_argument(
-        "spec", metavar="SPEC", help="spec file (tasks/*.toml) or the name of a shipped spec"
+        "spec", nargs="?", metavar="SPEC", help="spec file or shipped spec (or --motion)"
     )
+    _playback.configure(p)
     p.add_argument(
         "--port", type=int, default=8080, help="TCP port (default 8080; 0: any free port)"
     )
@@ -203,6 +205,8 @@ def _configure_serve(p: argparse.ArgumentParser) -> None:
 def _cmd_serve(args: argparse.Namespace) -> int:
     from .viewer import serve
 
+    if args.motion is not None or args.spec is None:
+        return _playback.run(args)
     try:
         serve(
             args.spec,

@@ -36,7 +36,8 @@ class Clock:
 def test_the_player_steps_at_the_motion_rate_loops_pauses_and_seeks() -> None:
     clock = Clock()
     p = MotionPlayer(10, 5.0, clock=clock)
-    assert p.frame == 0 and not p.playing
+    assert p.frame == 0
+    assert not p.playing
     p.play()
     clock.t += 0.39  # 1.95 frames at 5 Hz
     assert p.frame == 1
@@ -48,7 +49,8 @@ def test_the_player_steps_at_the_motion_rate_loops_pauses_and_seeks() -> None:
     clock.t += 5.0
     assert p.frame == 2
     p.step()
-    assert p.frame == 3 and not p.playing
+    assert p.frame == 3
+    assert not p.playing
     p.seek(42)
     assert p.frame == 9
     p.step()
@@ -106,8 +108,10 @@ def test_the_server_plays_pauses_and_scrubs_the_motion(motion_file: Path) -> Non
 
     clock = Clock()
     motion = load_played_motion(motion_file)
-    assert motion.qpos.shape[0] == 60 and motion.fps == pytest.approx(30.0, rel=1e-4)
-    assert motion.stance.shape == (60, 2) and motion.feet.shape == (60, 2, 3)
+    assert motion.qpos.shape[0] == 60
+    assert motion.fps == pytest.approx(30.0, rel=1e-4)
+    assert motion.stance.shape == (60, 2)
+    assert motion.feet.shape == (60, 2, 3)
     v = PlaybackServer(motion, "humanoid", port=0, clock=clock)
     try:
         assert v.player.playing
@@ -125,7 +129,8 @@ def test_the_server_plays_pauses_and_scrubs_the_motion(motion_file: Path) -> Non
             assert _wait(lambda: not v.player.playing)
             clock.t += 1.0
             time.sleep(0.1)
-            assert v.player.frame == 15 and v.shown == 15
+            assert v.player.frame == 15
+            assert v.shown == 15
             # scrubbing: the browser moves the slider, the robot goes to that frame
             _send(ws, _messages.GuiUpdateMessage(v.slider._impl.uuid, {"value": 42}))
             assert _wait(lambda: v.shown == 42)
@@ -201,4 +206,5 @@ def test_cli_playback_errors_exit_2_with_one_line(
     )
     assert p.returncode == 2, p.stderr
     lines = [line for line in p.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and words in lines[0], p.stderr
+    assert len(lines) == 1, p.stderr
+    assert words in lines[0], p.stderr

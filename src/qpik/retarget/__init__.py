@@ -4,9 +4,12 @@
 (:func:`load_mapping`), builds the per-frame targets (scale, heading, stance), and solves
 each frame with one warm :class:`qpik.Controller` whose stance feet are exact contacts
 (``_solve.py``); :func:`write_outputs` writes ``motion.npz``, a CSV, ``metrics.json`` and
-plots. ``qpik retarget`` is the command line for it.
+plots. ``qpik retarget`` is the command line for it; :func:`retarget_many` (``qpik
+retarget FOLDER``) runs many motions on the sweep executors, one table row per motion.
 """
 
+from ._batch import BatchResult as BatchResult
+from ._batch import retarget_many as retarget_many
 from ._bvh import BvhSkeleton as BvhSkeleton
 from ._bvh import forward_kinematics as forward_kinematics
 from ._bvh import parse_bvh as parse_bvh
@@ -27,6 +30,7 @@ from ._targets import Targets as Targets
 from ._targets import build_targets as build_targets
 
 __all__ = [
+    "BatchResult",
     "BvhSkeleton",
     "FloorLimit",
     "FrameMap",
@@ -44,5 +48,6 @@ __all__ = [
     "loads_mapping",
     "parse_bvh",
     "retarget",
+    "retarget_many",
     "write_outputs",
 ]

@@ -22,8 +22,11 @@ import numpy as np
 from .._errors import InvalidInput
 
 
-def write_outputs(result: Any, out: str | Path, *, video: bool = False) -> list[Path]:
-    """Write a :class:`RetargetResult`'s files into ``out`` (created); return their paths."""
+def write_outputs(
+    result: Any, out: str | Path, *, video: bool = False, plots: bool = True
+) -> list[Path]:
+    """Write a :class:`RetargetResult`'s files into ``out`` (created); return their paths
+    (``plots=False``: no PNG plots)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     T = result.qpos.shape[0]
@@ -52,7 +55,8 @@ def write_outputs(result: Any, out: str | Path, *, video: bool = False) -> list[
         fmt="%.9g",
     )
     paths[2].write_text(json.dumps(result.metrics, indent=2) + "\n")
-    paths += _plots(result, out, time)
+    if plots:
+        paths += _plots(result, out, time)
     if video:
         paths.append(_video(result, out / "motion.mp4"))
     return paths

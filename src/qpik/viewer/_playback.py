@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import mujoco
 import numpy as np
@@ -293,7 +293,7 @@ class PlaybackServer:
             polygon=np.zeros((0, 2)),
         )
         with self.server.atomic():
-            self.scene.update(view)
+            self.scene.update(cast(Any, view))  # what Scene.update reads of a Snapshot
             self.slider.value = frame
             self.status.content = (
                 f"{Path(m.source).name}: frame {frame} / {m.qpos.shape[0] - 1}, "

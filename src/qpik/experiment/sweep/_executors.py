@@ -4,7 +4,9 @@ Every executor takes the run points and a callback, calls the callback with each
 row as the run finishes (in completion order), and shares nothing with its workers but
 the output folder: a point carries its resolved spec as text, a row comes back as a dict.
 On ``KeyboardInterrupt`` an executor stops its workers (the rows already delivered stay)
-and re-raises.
+and re-raises. ``task`` and ``error`` (default: a sweep's run and error rows) let other
+batches (``qpik retarget`` over many motions) run on the same executors: ``task(point)``
+returns a row, ``error(point, message)`` is the row of a point whose worker failed.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from ._grid import RunPoint
 from ._runner import error_row, run_point
 
 OnRow = Callable[[dict[str, Any]], None]
+Task = Callable[[Any], dict[str, Any]]
+ErrorRow = Callable[[Any, str], dict[str, Any]]
 
 RAY_CONNECT_TIMEOUT = 5.0
 """Seconds to wait for a Ray cluster's address to accept a connection [s]."""
@@ -41,10 +45,10 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_serial(points: Sequence[RunPoint], on_row: OnRow) -> None:
+def run_serial(points: Sequence[RunPoint], on_row: OnRow, *, task: Task = run_point) -> None:
     """Run every point in this process, one after the other (``workers=0``: debugging)."""
     for point in points:
-        on_row(run_point(point))
+        on_row(task(point))
 
 
 WORKER_START_TIMEOUT = 60.0
@@ -61,7 +65,14 @@ def _start_worker(barrier: Any) -> None:
         barrier.wait(WORKER_START_TIMEOUT)
 
 
-def run_pool(points: Sequence[RunPoint], on_row: OnRow, *, workers: int) -> None:
+def run_pool(
+    points: Sequence[RunPoint],
+    on_row: OnRow,
+    *,
+    workers: int,
+    task: Task = run_point,
+    error: ErrorRow = error_row,
+) -> None:
     """Run the points on ``workers`` spawned processes, rows streamed back as runs finish.
 
     A worker that dies (killed, out of memory, a crash in native code) breaks the pool:
@@ -79,7 +90,7 @@ def run_pool(points: Sequence[RunPoint], on_row: OnRow, *, workers: int) -> None
     )
     futures: dict[Future[dict[str, Any]], RunPoint] = {}
     try:
-        futures = {pool.submit(run_point, p): p for p in points}
+        futures = {pool.submit(task, p): p for p in points}
         pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -87,7 +98,7 @@ def run_pool(points: Sequence[RunPoint], on_row: OnRow, *, workers: int) -> None
                 try:
                     row = fut.result()
                 except Exception as err:
-                    row = error_row(futures[fut], f"worker failed: {type(err).__name__}: {err}")
+                    row = error(futures[fut], f"worker failed: {type(err).__name__}: {err}")
                 on_row(row)
     except BaseException:
         for fut in futures:
@@ -101,7 +112,13 @@ def run_pool(points: Sequence[RunPoint], on_row: OnRow, *, workers: int) -> None
 
 
 def run_ray(
-    points: Sequence[RunPoint], on_row: OnRow, *, address: str, workers: int | None
+    points: Sequence[RunPoint],
+    on_row: OnRow,
+    *,
+    address: str,
+    workers: int | None,
+    task: Task = run_point,
+    error: ErrorRow = error_row,
 ) -> None:
     """Run the points as Ray tasks (one per run), rows streamed back as tasks finish.
 
@@ -136,10 +153,10 @@ def run_ray(
             check_reachable(address)
             ray.init(address=address, log_to_driver=False)
         started = True
-    task = ray.remote(num_cpus=1)(run_point)
+    remote = ray.remote(num_cpus=1)(task)
     refs: dict[Any, RunPoint] = {}
     try:
-        refs = {task.remote(p): p for p in points}
+        refs = {remote.remote(p): p for p in points}
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
@@ -147,7 +164,7 @@ def run_ray(
                 try:
                     row = ray.get(ref)
                 except Exception as err:
-                    row = error_row(refs[ref], f"Ray task failed: {type(err).__name__}: {err}")
+                    row = error(refs[ref], f"Ray task failed: {type(err).__name__}: {err}")
                 on_row(row)
     except BaseException:
         for ref in refs:

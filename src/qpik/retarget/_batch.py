@@ -186,7 +186,8 @@ def metrics_row(m: dict[str, Any]) -> dict[str, Any]:
 def retarget_point(point: MotionPoint) -> dict[str, Any]:
     """Retarget one motion, write its files and its row; return the row (a motion that
     raises is an error row, never an exception)."""
-    from . import retarget, write_outputs
+    from ._output import write_outputs
+    from ._solve import retarget
 
     started = time.perf_counter()
     row = _row(point)

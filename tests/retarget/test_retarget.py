@@ -117,13 +117,6 @@ def test_walk_retargets_without_skating_sinking_or_limit_violations(walks, robot
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 29's bar of 5 command sign changes/s is not met yet: 5.75/s on the "
-    "worst joint (a knee; mean over joints 2.1-2.2/s; the source's own joints reverse up "
-    "to 4/s): the stance knee's command dips for a few frames early in the other leg's "
-    "swing, where the pelvis lags its target and then catches up (see docs/retarget.md)",
-)
 @pytest.mark.parametrize(("robot", "naming"), CASES)
 def test_walk_commands_change_sign_at_most_5_times_per_second(walks, robot, naming):
     r = _result(walks, robot, naming)

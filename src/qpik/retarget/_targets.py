@@ -16,7 +16,15 @@ from the robot's state, so no target depends on the solution (a feedback that ma
 the arms jitter).
 
 A foot frame (a sole) follows its human joint (an ankle) that much lower: the ankle's
-rest height above the rest pose's lowest point, scaled. The human's floor is where the
+rest height above the rest pose's lowest point, scaled; and, where the frame sits ahead of
+(or beside) its robot ankle (a sole-centre site on the ankle's body), that much further
+on, turned with the foot's target orientation, so that the robot's ankle, not its sole
+centre, comes over the human's ankle. Without it the robot's ankles trail the human's by
+the sole offset (3.5-4 cm on the humanoid and the G1): the trailing leg nears full
+extension at the end of each stance, its knee straightens fast toward the singular
+straight pose, the pelvis lags its target there and catches up once the foot leaves the
+floor, and the other (stance) knee's command dips through zero each step (measured:
+5.75 sign changes/s on the tests' walk against the source's 3.75; 4.0 with the offset). The human's floor is where the
 feet then reach their lowest over the motion. Orientations become ``Rz R_world_joint
 R_joint_frame``, with the map's rotation offset ``R_joint_frame`` (or the one the two rest
 poses give).
@@ -161,6 +169,26 @@ def _frame_pose(model: mujoco.MjModel, data: mujoco.MjData, name: str, kind: str
     return np.asarray(getattr(data, info.xmat)[fid]).reshape(3, 3).copy()
 
 
+def _sole_shift(model: mujoco.MjModel, rest: mujoco.MjData, f: Any, wxyz: np.ndarray) -> np.ndarray:
+    """(T, 3) horizontal offset from a foot frame (a sole site ahead of its ankle) to its
+    robot ankle (the frame's body), turned with the frame's target orientation: subtracted
+    from the frame's target, it puts the robot's ankle, not its sole centre, over the
+    human's ankle (see the module docstring)."""
+    info = kind_info(f.kind)
+    fid = resolve_frame(model, f.frame, f.kind)
+    body = fid if f.kind == "body" else int(getattr(model, f"{f.kind}_bodyid")[fid])
+    R0 = np.asarray(getattr(rest, info.xmat)[fid]).reshape(3, 3)
+    ankle = R0.T @ (rest.xpos[body] - getattr(rest, info.xpos)[fid])  # in the frame's axes
+    behind = R0 @ np.array([ankle[0], ankle[1], 0.0])  # ankle minus frame, world, at qpos0
+    if f.orientation_cost == 0.0:  # no orientation target: the heading of frame 0 (+x)
+        shift = np.tile(behind, (wxyz.shape[0], 1))
+    else:
+        R = Rotation.from_quat(wxyz, scalar_first=True).as_matrix() @ R0.T
+        shift = R @ behind
+    shift[:, 2] = 0.0
+    return shift
+
+
 def _stance(height: np.ndarray, speed: np.ndarray, mapping: Mapping) -> np.ndarray:
     raw = (height < mapping.stance_height) & (speed < mapping.stance_speed)
     out = raw.copy()
@@ -234,6 +262,8 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
             R = Rotation.from_euler("z", yaw[:, None]).as_matrix()
         wxyz[:, k] = Rotation.from_matrix(R).as_quat(scalar_first=True)
 
+    for k in feet:
+        positions[:, k] -= _sole_shift(model, rest, mapping.frames[k], wxyz[:, k])
     for k, f in enumerate(mapping.frames):
         if f.limb is not None:
             positions[:, k] = _limb(

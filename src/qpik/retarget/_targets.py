@@ -24,10 +24,10 @@ the sole offset (3.5-4 cm on the humanoid and the G1): the trailing leg nears fu
 extension at the end of each stance, its knee straightens fast toward the singular
 straight pose, the pelvis lags its target there and catches up once the foot leaves the
 floor, and the other (stance) knee's command dips through zero each step (measured:
-5.75 sign changes/s on the tests' walk against the source's 3.75; 4.0 with the offset). The human's floor is where the
-feet then reach their lowest over the motion. Orientations become ``Rz R_world_joint
-R_joint_frame``, with the map's rotation offset ``R_joint_frame`` (or the one the two rest
-poses give).
+5.75 sign changes/s on the tests' walk against the source's 3.75; 4.0 with the offset).
+The human's floor is where the feet then reach their lowest over the motion. Orientations
+become ``Rz R_world_joint R_joint_frame``, with the map's rotation offset
+``R_joint_frame`` (or the one the two rest poses give).
 
 A foot is in stance on a frame when its target is within ``stance.height`` of the floor
 and moves slower than ``stance.speed`` (central differences); runs of stance or swing

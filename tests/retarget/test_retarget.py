@@ -125,6 +125,28 @@ def test_walk_commands_change_sign_at_most_5_times_per_second(walks, robot, nami
     assert rate.max() <= SIGN_CHANGES, rate.max()
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["humanoid", "g1"])
+def test_stance_ankles_come_over_the_human_ankles(walks, robot):
+    """The robots' soles sit 3.5-4 cm ahead of their ankles: the foot targets carry that
+    offset, so that in stance the robot's ankle (not its sole centre) is over the scaled
+    human ankle (without it the trailing leg nears full extension at each lift-off, and
+    the stance knee's command reverses: docs/retarget.md)."""
+    r = _result(walks, robot, "upleg")
+    model = r.model
+    data = mujoco.MjData(model)
+    gap = []
+    for side, joint in (("left", "LeftFoot"), ("right", "RightFoot")):
+        i = r.feet.index(f"{side}_foot")
+        k = r.human_names.index(joint)
+        ankle = int(model.site_bodyid[model.site(f"{side}_foot").id])
+        for t in np.flatnonzero(r.stance[:, i]):
+            data.qpos[:] = r.qpos[t]
+            mujoco.mj_kinematics(model, data)
+            gap.append(np.linalg.norm(data.xpos[ankle][:2] - r.skeleton[t, k, :2]))
+    assert max(gap) < 0.006, max(gap)  # the sole's offset is 0.035-0.04 m
+
+
 def test_both_namings_give_the_same_trajectory(walks):
     a = _result(walks, "humanoid", "upleg")
     b = _result(walks, "humanoid", "hipknee")

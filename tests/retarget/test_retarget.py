@@ -384,3 +384,51 @@ def test_map_options_midpoint_flat_offset_and_priority(walks):
     assert set(r.statuses) == {"OK"}
     assert r.metrics["joint_limit_violations"]["count"] == 0
     assert r.metrics["floor_penetration"]["max"] <= PENETRATION
+
+
+def test_a_lift_off_is_eased_over_the_first_swing_frames():
+    from qpik.retarget._targets import RELEASE_FRAMES, Targets, release_positions
+
+    mp = load_mapping(MODELS / "humanoid" / "retarget_cmu_upleg.toml")
+    T, F = 12, len(mp.frames)
+    k = [f.frame for f in mp.frames].index("left_foot")
+    P = np.zeros((T, F, 3))
+    P[:, k, 0] = 0.01 * np.arange(T)  # the foot creeps along x, then swings
+    P[6:, k, 2] = 0.01 * np.arange(1, T - 5)
+    stance = np.zeros((T, 2), bool)
+    stance[:6, 0] = True  # left foot: stance on frames 0-5, lift-off at frame 6
+    t = Targets(positions=P, wxyz=np.zeros((T, F, 4)), stance=stance, scale=1.0, skeleton=P)
+    out = release_positions(t, mp)
+    held = np.array([0.0, 0.0, mp.floor_height])
+    offset = held - P[5, k]
+    w = 0.5 * (1 + np.cos(np.pi * np.arange(1, RELEASE_FRAMES + 1) / (RELEASE_FRAMES + 1)))
+    for j in range(RELEASE_FRAMES):
+        np.testing.assert_allclose(out[6 + j, k], P[6 + j, k] + w[j] * offset, atol=1e-15)
+    untouched = np.ones(T, bool)
+    untouched[6 : 6 + RELEASE_FRAMES] = False
+    np.testing.assert_array_equal(out[untouched], P[untouched])
+    np.testing.assert_array_equal(np.delete(out, k, axis=1), np.delete(P, k, axis=1))
+
+
+@pytest.mark.slow
+def test_on_a_slower_walk_the_knees_reverse_no_more_than_the_source(tmp_path):
+    """0.8 m/s: the source's knees reverse 5.5-5.75 times/s themselves (a bar of 5 is not
+    for this walk); the robot's no more often (each lift-off eased)."""
+    from walk_bvh import Gait
+
+    from qpik.retarget import load_motion
+
+    path = write_walk_bvh(tmp_path / "slow.bvh", gait=Gait(speed=80.0, heading=-20.0))
+    r = qpik.retarget(path, "humanoid", "cmu_upleg")
+    m = load_motion(path)
+    names = [r.model.joint(j).name for j in range(1, r.model.njnt)]
+    rate = sign_changes(r.velocity[:, 6:]) / (r.qpos.shape[0] / r.fps)
+    for side in ("Left", "Right"):
+        a, b, c = (m.index(f"{side}{j}") for j in ("UpLeg", "Leg", "Foot"))
+        u = m.positions[:, b] - m.positions[:, a]
+        v = m.positions[:, c] - m.positions[:, b]
+        cos = np.sum(u * v, axis=1) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1)
+        human = np.gradient(np.arccos(np.clip(cos, -1, 1))) * m.fps
+        source = sign_changes(human[:, None])[0] / (m.positions.shape[0] / m.fps)
+        robot = rate[names.index(f"{side.lower()}_knee_joint")]
+        assert robot <= source + 1e-9, (side, robot, source)

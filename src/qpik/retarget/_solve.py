@@ -13,6 +13,7 @@ controller is warm: each frame starts where the last one ended.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -39,7 +40,7 @@ from ..model.frames import kind_info, resolve_frame
 from ..model.robot import load_robot
 from ._mapping import Mapping, load_mapping
 from ._motion import Motion, Unit, Up, load_motion
-from ._targets import Targets, build_targets
+from ._targets import Targets, build_targets, release_positions
 
 _SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 MIN_TICK_RATE = 120.0
@@ -155,7 +156,8 @@ class RetargetResult:
         joint_names: The model's joint names (njnt,).
         frames: The mapped robot frames (F,).
         feet: The foot frames (n_feet,).
-        targets: (T, F, 3) the scaled keypoints the frames followed [m].
+        targets: (T, F, 3) the scaled keypoints the frames follow [m] (before the
+            lift-offs are eased: :func:`~qpik.retarget._targets.release_positions`).
         achieved: (T, F, 3) where the frames were [m].
         target_wxyz, achieved_wxyz: (T, F, 4) the same for orientations.
         costs: (F, 2) each frame's position [1/m] and orientation [1/rad] cost.
@@ -389,14 +391,11 @@ class _TargetSetter:
             if f.orientation_cost == 0.0
         ]
         self._pose = np.empty((len(tasks), 7))
-        self.used = np.empty((targets.positions.shape[0], len(tasks), 3))
-        """(T, F, 3) the target positions given, limb roots included [m]."""
 
     def __call__(self, t: int) -> None:
         pose = self._pose
         pose[:, :4] = self.targets.wxyz[t]
         pose[:, 4:] = self.targets.positions[t]
-        self.used[t] = pose[:, 4:]
         for k, xmat in self.free:
             mujoco.mju_mat2Quat(pose[k, :4], xmat)
         for k, task in enumerate(self.tasks):
@@ -423,7 +422,8 @@ def _run(
     dt = 1.0 / motion.fps / iterations
     data = ctrl.configuration.data
     frame_ids = [(resolve_frame(model, f.frame, f.kind), kind_info(f.kind)) for f in mapping.frames]
-    set_targets = _TargetSetter(tasks, targets, model, data, mapping)
+    followed = dataclasses.replace(targets, positions=release_positions(targets, mapping))
+    set_targets = _TargetSetter(tasks, followed, model, data, mapping)
     for _ in range(WARMUP_TICKS):
         set_targets(0)
         ctrl.step(dt=WARMUP_DT)
@@ -476,7 +476,7 @@ def _run(
         joint_names=[model.joint(j).name for j in range(model.njnt)],
         frames=[f.frame for f in mapping.frames],
         feet=list(mapping.feet),
-        targets=set_targets.used,
+        targets=targets.positions.copy(),
         achieved=achieved,
         target_wxyz=targets.wxyz,
         achieved_wxyz=Rotation.from_matrix(achieved_R.reshape(-1, 3, 3))

@@ -33,6 +33,14 @@ A foot is in stance on a frame when its target is within ``stance.height`` of th
 and moves slower than ``stance.speed`` (central differences); runs of stance or swing
 shorter than :data:`MIN_RUN` frames are merged into their neighbours, so one noisy frame
 does not release or plant a foot.
+
+A lift-off is eased (:func:`release_positions`, the targets the solve follows; the metrics
+compare with the unchanged ones): by the frame a foot leaves stance its target has already
+moved a little from where the stance held it (under the speed threshold), and the free foot
+would catch that up in one tick; over the first :data:`RELEASE_FRAMES` swing frames the
+target starts from the held position instead and reaches its own by a cosine blend. On a
+slower walk (0.8 m/s) the swing knee's command otherwise wiggles through zero at each
+lift-off (7.25 sign changes/s against the source's 5.75; 5.75 eased).
 """
 
 from __future__ import annotations
@@ -52,6 +60,8 @@ from ._motion import Motion
 
 MIN_RUN = 3
 """Shortest run of stance or swing frames kept [frames]."""
+RELEASE_FRAMES = 3
+"""Frames over which a foot's target leaves its stance position after a lift-off."""
 
 
 @dataclass(frozen=True)
@@ -280,3 +290,31 @@ def build_targets(motion: Motion, mapping: Mapping, model: mujoco.MjModel) -> Ta
         scale=scale,
         skeleton=skeleton,
     )
+
+
+def release_positions(
+    targets: Targets, mapping: Mapping, frames: int = RELEASE_FRAMES
+) -> np.ndarray:
+    """(T, F, 3) the target positions with each lift-off eased (see the module docstring):
+    on the ``j``-th swing frame after a stance (j = 0 .. ``frames`` - 1), the foot's target
+    is moved by ``w_j (p_hold - p_last)``, ``p_hold`` the stance's first target on the
+    floor, ``p_last`` its last, ``w_j = (1 + cos(pi (j + 1) / (frames + 1))) / 2``."""
+    P = targets.positions.copy()
+    T = P.shape[0]
+    w = 0.5 * (1.0 + np.cos(np.pi * np.arange(1, frames + 1) / (frames + 1)))
+    for i, name in enumerate(mapping.feet):
+        k = next(j for j, f in enumerate(mapping.frames) if f.frame == name)
+        st = targets.stance[:, i]
+        start = 0
+        for b in range(1, T):
+            if st[b] and not st[b - 1]:
+                start = b
+            elif st[b - 1] and not st[b]:
+                hold = targets.positions[start, k].copy()
+                hold[2] = mapping.floor_height
+                offset = hold - targets.positions[b - 1, k]
+                n = min(frames, T - b)
+                swing = np.flatnonzero(st[b : b + n])
+                n = int(swing[0]) if swing.size else n
+                P[b : b + n, k] += w[:n, None] * offset
+    return P

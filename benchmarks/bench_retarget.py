@@ -8,8 +8,9 @@ Run from the repository root (one core: prefix ``taskset -c 0``):
 
 The motion is the tests' procedural walk (tests/retarget/walk_bvh.py: 4 s at 120 Hz,
 BVH, Y up, centimetres) with the shipped map ``cmu_upleg``. Both loops get the same
-per-frame targets (:func:`qpik.retarget.build_targets`: scale, heading, stance), the
-same tasks (frame tasks with the map's costs, a posture task), the same limits (joint
+per-frame targets (:func:`qpik.retarget.build_targets`: scale, heading, stance; the
+lift-offs eased, :func:`~qpik.retarget._targets.release_positions`), the same tasks
+(frame tasks with the map's costs, a posture task), the same limits (joint
 position and velocity limits, the floating-base speed bound, the feet's floor limit)
 and one solve per frame warm-started from the previous one:
 
@@ -27,6 +28,7 @@ are :mod:`qpik.retarget._metrics` on each loop's trajectory.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.metadata
 import platform
 import statistics
@@ -48,6 +50,7 @@ from qpik.retarget import (
     load_motion,
 )
 from qpik.retarget import _solve as S
+from qpik.retarget._targets import release_positions
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "retarget"))
@@ -97,7 +100,8 @@ def mink_loop(motion, robot, mapping) -> RetargetResult:
         cfg.integrate_inplace(v, dt)
         return v
 
-    set_targets = S._TargetSetter(tasks, targets, model, cfg.data, mapping)
+    followed = dataclasses.replace(targets, positions=release_positions(targets, mapping))
+    set_targets = S._TargetSetter(tasks, followed, model, cfg.data, mapping)
     for _ in range(S.WARMUP_TICKS):
         set_targets(0)
         solve(S.WARMUP_DT)

@@ -37,6 +37,7 @@ from .report import (
     JointTable,
 )
 from .sim.actuators import classify_actuators
+from .sim.cop import MeasuredCop
 from .sim.plant import KinematicPlant, PhysicsPlant, Plant, robot_scene
 from .sim.probe import BalanceProbe, BalanceSample
 from .sim.scene import floor_geoms, has_free_joint, has_ground, lowest_point, with_floor
@@ -52,6 +53,7 @@ from .specfile import (
 )
 from .specfile.schema import substeps_problem
 from .walking.driver import WalkDriver
+from .walking.stabilizer import DcmStabilizer
 
 
 @dataclass(frozen=True)
@@ -342,6 +344,13 @@ def _balance_probe(exp: Experiment) -> BalanceProbe | None:
         (lim for lim in exp.controller.limits if isinstance(lim, SupportPolygonLimit)), None
     )
     com = [b for b in exp._bindings if b.spec.type is TaskType.COM]
+    cop = None
+    if isinstance(exp.plant, PhysicsPlant):
+        plant, meter = exp.plant, MeasuredCop(exp.plant.model)
+
+        def cop() -> tuple[np.ndarray, float]:
+            return meter.measure(plant.data)
+
     return BalanceProbe(
         exp.model,
         [n for n, _ in pairs],
@@ -349,21 +358,30 @@ def _balance_probe(exp: Experiment) -> BalanceProbe | None:
         support=support,
         com_target=(lambda: com[0].reference) if com else None,
         com_channels=[f"{b.spec.name}.{ch}" for b in com for ch in b.spec.type.channels],
+        cop=cop,
     )
 
 
 def _walk_driver(exp: Experiment) -> WalkDriver | None:
-    """The walk driver of a spec with a ``[walk]`` table (kinematic mode only)."""
+    """The walk driver of a spec with a ``[walk]`` table. In physics mode the IK runs on
+    its own reference state and the DCM feedback closes the loop on balance
+    (:mod:`.walking.stabilizer`)."""
     if exp.spec.walk is None:
         return None
-    if exp.mode is not Mode.KINEMATIC:
-        raise spec_error(
-            exp.spec,
-            "run.mode",
-            "walking runs in kinematic mode only (physics walking needs a stabiliser on the "
-            "measured state, not built yet)",
+    driver = WalkDriver(exp.spec, exp._bindings, exp._config, dt=exp.dt)
+    plant = exp.plant
+    if isinstance(plant, PhysicsPlant):
+        plant.closed_loop = False
+        base = exp.probe.base_body if exp.probe is not None else ""
+        body = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, base) if base else 1
+        driver.stabilizer = DcmStabilizer(
+            plant.model,
+            plant.data,
+            max(body, 1),
+            com_height=driver.com_height,
+            gain=exp.spec.walk.dcm_gain,
         )
-    return WalkDriver(exp.spec, exp._bindings, exp._config, dt=exp.dt)
+    return driver
 
 
 def _levels(spec: Spec, tasks: list[Any], priorities: list[int]) -> list[list[Any]]:

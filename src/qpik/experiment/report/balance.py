@@ -33,6 +33,10 @@ class BalanceSeries:
         required_margin: The support polygon limit's margin [m] (NaN without the limit).
         base_body: Name of the floating base's body ("" without one).
         com_channels: The error channels of CoM tasks.
+        cop: The measured centre of pressure (x, y) [m] and the floor's normal force [N]
+            (NaN x, y off the floor), (N, 3); None in kinematic mode.
+        cop_margin: Its signed distance [m] inside the active contacts' support polygon
+            (-inf off the floor), (N,); None in kinematic mode.
     """
 
     contact_names: tuple[str, ...]
@@ -44,10 +48,16 @@ class BalanceSeries:
     required_margin: float = math.nan
     base_body: str = ""
     com_channels: tuple[str, ...] = ()
+    cop: np.ndarray | None = None
+    cop_margin: np.ndarray | None = None
 
     def arrays(self) -> dict[str, Any]:
         """The ``timeseries.npz`` entries (``balance_*``)."""
+        cop = {}
+        if self.cop is not None and self.cop_margin is not None:
+            cop = {"balance_cop": self.cop, "balance_cop_margin": self.cop_margin}
         return {
+            **cop,
             "balance_contact_names": np.asarray(self.contact_names, dtype=str),
             "balance_active": self.active,
             "balance_position": self.position,
@@ -74,6 +84,8 @@ class BalanceSeries:
             required_margin=float(z["balance_required_margin"]),
             base_body=str(z["balance_base_body"]),
             com_channels=tuple(str(s) for s in z["balance_com_channels"]),
+            cop=z["balance_cop"] if "balance_cop" in z.files else None,
+            cop_margin=z["balance_cop_margin"] if "balance_cop_margin" in z.files else None,
         )
 
 
@@ -184,6 +196,37 @@ def balance_metrics(
         "first_com_target_cut_time": _first_time(t, cut),
         "com_tracking": com,
         "pelvis_height": height,
+        "measured_cop": cop_metrics(series, t),
+    }
+
+
+COP_TOLERANCE = 1e-6
+"""[m] A measured CoP this far outside the polygon still counts as inside: a foot tipping
+on an edge has its CoP on the edge, at rounding distance on either side."""
+
+
+def cop_metrics(series: BalanceSeries, t: np.ndarray) -> dict[str, Any] | None:
+    """The measured centre of pressure's figures (None in kinematic mode): the fraction of
+    ticks it lies inside the active contacts' support polygon (ticks off the floor count
+    as outside), the ticks off the floor, its smallest margin and when."""
+    if series.cop is None or series.cop_margin is None or not series.cop_margin.size:
+        return None
+    m = series.cop_margin
+    inside = m >= -COP_TOLERANCE
+    off = ~np.isfinite(series.cop[:, 0])
+    finite = np.where(np.isfinite(m), m, np.inf)
+    i = int(np.argmin(finite))
+    on = ~off
+    return {
+        "inside_fraction": float(inside.mean()),
+        "outside_ticks": int((~inside).sum()),
+        "first_outside_time": _first_time(t, ~inside),
+        "off_floor_ticks": int(off.sum()),
+        "margin_min": float(m[i]) if math.isfinite(finite[i]) else None,
+        "margin_min_time": float(t[i]) if math.isfinite(finite[i]) else None,
+        "margin_median": float(np.median(m[on])) if on.any() else None,
+        "normal_force_mean": float(np.mean(series.cop[on, 2])) if on.any() else None,
+        "tolerance": COP_TOLERANCE,
     }
 
 

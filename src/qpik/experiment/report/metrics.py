@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 from collections.abc import Mapping
@@ -464,6 +466,11 @@ def _balance_criteria(
         margin = (b.get("support_margin") or {}).get("min")
         why = "no tick had a support polygon"
         add("min_support_margin", margin, criteria.min_support_margin, lower=True, why=why)
+    if criteria.min_cop_inside_fraction is not None:
+        cop = (b.get("measured_cop") or {}).get("inside_fraction")
+        why = "no measured centre of pressure (kinematic mode)"
+        add("min_cop_inside_fraction", cop, criteria.min_cop_inside_fraction, lower=True, why=why)
+        out[-1] = dataclasses.replace(out[-1], unit="")
     return out
 
 

@@ -31,6 +31,10 @@ class BalanceSample:
     support_margin: float
     target_margin: float
     base_height: float
+    cop: np.ndarray | None = None
+    """The measured centre of pressure (x, y) [m] and normal force [N], (3,); None in
+    kinematic mode."""
+    cop_margin: float = math.nan
 
 
 class BalanceProbe:
@@ -44,6 +48,8 @@ class BalanceProbe:
         com_targets: Called each tick for the CoM task's current target (3,) [m], or
             None when the spec has no CoM task.
         com_channels: The error channels of CoM tasks.
+        cop: Called each tick for the measured centre of pressure ``(p, f_z)``
+            (:class:`~qpik.experiment.sim.cop.MeasuredCop`), or None (kinematic mode).
     """
 
     def __init__(
@@ -55,7 +61,9 @@ class BalanceProbe:
         support: SupportPolygonLimit | None,
         com_target: Any = None,
         com_channels: Sequence[str] = (),
+        cop: Any = None,
     ) -> None:
+        self._cop = cop
         self.names = tuple(names)
         self.contacts = tuple(contacts)
         self.support = support
@@ -92,13 +100,23 @@ class BalanceProbe:
             poly = support_polygon(self.contacts, config)
         target = self._com_target() if self._com_target is not None else None
         com = data.subtree_com[1]
-        margins = _margins(
-            poly.tolist(), [(com[0], com[1])] + ([] if target is None else [(target[0], target[1])])
-        )
+        points = [(com[0], com[1])] + ([] if target is None else [(target[0], target[1])])
+        cop = None
+        if self._cop is not None:
+            p, fz = self._cop()
+            cop = np.array([p[0], p[1], fz], dtype=float)
+            points.append((p[0], p[1]))
+        margins = _margins(poly.tolist(), points)
         margin = margins[0]
         target_margin = margins[1] if target is not None else math.nan
+        # Off the floor (no CoP): -inf, outside any polygon.
+        cop_margin = math.nan
+        if cop is not None:
+            cop_margin = margins[-1] if math.isfinite(cop[0]) else -math.inf
         height = math.nan if self._base_qadr < 0 else float(config.q[self._base_qadr + 2])
-        return BalanceSample(active, pos.reshape(-1, 3), margin, target_margin, height)
+        return BalanceSample(
+            active, pos.reshape(-1, 3), margin, target_margin, height, cop, cop_margin
+        )
 
     def series(self, samples: Sequence[BalanceSample]) -> BalanceSeries:
         """The recorded samples as a :class:`BalanceSeries`."""
@@ -113,6 +131,12 @@ class BalanceProbe:
             required_margin=self.support.margin if self.support is not None else math.nan,
             base_body=self.base_body,
             com_channels=self.com_channels,
+            cop=None
+            if self._cop is None
+            else np.array([s.cop for s in samples], dtype=float).reshape(-1, 3),
+            cop_margin=None
+            if self._cop is None
+            else np.array([s.cop_margin for s in samples], dtype=float),
         )
 
 

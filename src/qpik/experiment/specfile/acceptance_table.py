@@ -45,6 +45,7 @@ _CRITERIA_KEYS = (
     "min_base_height_ratio",
     "max_base_tilt",
     "max_non_ok_fraction",
+    "min_cop_inside_fraction",
 )
 
 
@@ -108,6 +109,7 @@ def _read_criteria(
         ("min_base_height_ratio", "acceptance.base_height_ratio"),
         ("max_base_tilt", "acceptance.tilt_deg"),
         ("max_non_ok_fraction", "acceptance.fraction"),
+        ("min_cop_inside_fraction", "acceptance.fraction"),
     ):
         if t.has(key):
             values[key] = float(t.number(key, _MISSING, entry))

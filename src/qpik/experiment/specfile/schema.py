@@ -311,6 +311,8 @@ class Criteria:
             at the start stays at least this fraction of its start value.
         max_base_tilt: [deg] Largest tilt of the floating base's z axis from its start.
         max_non_ok_fraction: Largest fraction of ticks whose status is not OK.
+        min_cop_inside_fraction: Physics: the measured centre of pressure inside the
+            support polygon on at least this fraction of the ticks.
     """
 
     settling_time: float = 0.0
@@ -331,6 +333,7 @@ class Criteria:
     min_base_height_ratio: float | None = None
     max_base_tilt: float | None = None
     max_non_ok_fraction: float | None = None
+    min_cop_inside_fraction: float | None = None
 
 
 SANITY_DEFAULTS: Mapping[str, float] = {
@@ -637,6 +640,7 @@ RANGES: dict[str, Range] = {
     "walk.single_support": Range(0.0, 10.0, "s", lo_open=True),
     "walk.double_support": Range(0.0, 10.0, "s", lo_open=True),
     "walk.com_height": Range(0.0, 10.0, "m", lo_open=True),
+    "walk.dcm_gain": Range(0.0, 100.0),
     "walk.acceptance.min_progress": Range(-1e3, 1e3, "m"),
     "walk.acceptance.max_placement_error": Range(0.0, 10.0, "m", lo_open=True),
     "walk.acceptance.max_stance_drift": Range(0.0, 10.0, "m", lo_open=True),

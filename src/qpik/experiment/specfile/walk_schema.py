@@ -27,6 +27,10 @@ class WalkCriteria:
     max_heading_error: float | None = None
 
 
+DEFAULT_DCM_GAIN = 2.0
+"""The DCM feedback gain of physics walking (dimensionless)."""
+
+
 @dataclass(frozen=True)
 class WalkSpec:
     """The ``[walk]`` table.
@@ -45,6 +49,8 @@ class WalkSpec:
         single_support: [s].
         double_support: [s].
         com_height: [m] CoM height above the soles while walking, or None (standing).
+        dcm_gain: Physics mode: the gain of the DCM feedback on the CoM target
+            (``experiment/walking/stabilizer.py``; 0: none).
         acceptance: The walk's criteria.
     """
 
@@ -61,3 +67,4 @@ class WalkSpec:
     double_support: float
     com_height: float | None
     acceptance: WalkCriteria
+    dcm_gain: float = DEFAULT_DCM_GAIN

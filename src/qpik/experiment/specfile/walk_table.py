@@ -16,6 +16,8 @@ com_height = 0.64                    # [m] CoM above the soles while walking (de
 com = "com"                          # the CoM task (default: the spec's one 'com' task)
 pelvis = ["pelvis", "torso"]         # orientation tasks whose yaw follows the feet
                                      # (a name or names; default: "pelvis" if any)
+dcm_gain = 2.0                       # physics mode: DCM feedback on the CoM target
+                                     # (experiment/walking/stabilizer.py; 0: none)
 
 [walk.acceptance]
 min_progress = 1.4                   # [m] pelvis travel along the start heading
@@ -36,7 +38,7 @@ from typing import Any
 
 from .schema import TaskSpec, TaskType, check_number
 from .values import _MISSING, _Ctx, _describe, _string, _Table
-from .walk_schema import WalkCriteria, WalkSpec
+from .walk_schema import DEFAULT_DCM_GAIN, WalkCriteria, WalkSpec
 
 SWING_POSITION_COST = 10.0
 """[cost] / [m] of an added swing task: ten times a unit-cost task, so the swing foot
@@ -57,6 +59,7 @@ _KEYS = (
     "com_height",
     "com",
     "pelvis",
+    "dcm_gain",
     "acceptance",
 )
 _CRITERIA = (
@@ -184,6 +187,7 @@ def read_walk(
         single_support=float(number("single_support", 0.6)),
         double_support=float(number("double_support", 0.2)),
         com_height=None if not t.has("com_height") else float(number("com_height", None)),
+        dcm_gain=float(number("dcm_gain", DEFAULT_DCM_GAIN)),
         acceptance=criteria,
     )
     return walk, (*tasks, *added)

@@ -33,6 +33,7 @@ from ...walk import (
 from ..build import TaskBinding
 from ..specfile import Spec, spec_error
 from ..specfile.walk_schema import WalkSpec
+from .stabilizer import DcmStabilizer
 
 LOWERING_TIME = 1.0
 """[s] The CoM moves from its standing height to the walking height over this time."""
@@ -244,6 +245,8 @@ class WalkDriver:
         self._yaw0 = {s: yaw_of(feet[s].T0[:3, :3]) for s in SIDES}
         self._pelvis_yaw0 = float(self.pattern.pelvis_yaw[0])
         self._targets = [self._tick_targets(k) for k in range(self.pattern.time.shape[0])]
+        self.stabilizer: DcmStabilizer | None = None
+        """Physics mode: the DCM feedback on the CoM target (set by the experiment)."""
 
     @property
     def n_ticks(self) -> int:
@@ -280,6 +283,10 @@ class WalkDriver:
             foot = self.feet[side]  # type: ignore[index]
             self._contacts[side].active = bool(self.pattern.feet[side].contact[k])  # type: ignore[index]
             foot.swing.hold(target)
+        if self.stabilizer is not None:
+            pat = self.pattern.com
+            com = com.copy()
+            com[:2] += self.stabilizer.offset(pat.position[k], pat.velocity[k])
         self.com.hold(com)
         for binding, target in zip(self.upright, upright, strict=True):
             binding.hold(target)

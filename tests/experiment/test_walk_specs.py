@@ -112,10 +112,12 @@ def test_impossible_walks_are_spec_errors(
     assert "\n" not in text
 
 
-def test_walking_in_physics_mode_is_refused_with_a_reason(tmp_path: Path) -> None:
+def test_a_walk_spec_builds_in_physics_mode(tmp_path: Path) -> None:
+    # Physics walking: tests/experiment/test_walk_physics.py.
     path = _walk_spec(tmp_path, mode="physics")
-    with pytest.raises(qpik.SpecError, match=r"run\.mode: walking runs in kinematic mode only"):
-        qpik.Experiment(path, mode="physics")
+    exp = qpik.Experiment(path, mode="physics")
+    assert exp.walk is not None
+    assert exp.walk.stabilizer is not None
 
 
 def test_the_walk_driver_switches_contacts_on_the_schedule() -> None:

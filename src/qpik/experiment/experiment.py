@@ -240,7 +240,7 @@ class Experiment:
             b.update(t, first=first)
         self._config.update(q)
         if self.walk is not None:
-            self.walk.update(self.tick_count)
+            self.walk.update(self.tick_count, self._config)
         errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
         result = self.controller.step(dt=self.dt)
         # After the step, which computed the support polygon at q (the probe reuses it).

@@ -56,6 +56,14 @@ class VideoWriter:
         self._writer = writer
         self._every = every
         self._cam = _camera(exp.plant.render_data()[0])
+        walk = getattr(exp, "walk", None)
+        if walk is not None:  # the whole walk in view
+            pts = np.array([f.position for f in walk.footprints.planned])
+            self._cam.lookat[:] = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+            self._cam.lookat[2] += 0.4
+            extent = float(np.ptp(pts[:, :2], axis=0).max())
+            self._cam.distance = max(float(self._cam.distance), 1.3 * extent + 1.0)
+            self._cam.azimuth, self._cam.elevation = 120.0, -25.0
         self._k = 0
         self.frames = 0
 
@@ -101,6 +109,11 @@ class VideoWriter:
         if self._k % self._every == 0:
             _, data = self._exp.plant.render_data()
             self._renderer.update_scene(data, camera=self._cam)
+            walk = getattr(self._exp, "walk", None)
+            if walk is not None:
+                from .walking.footprints import draw_footprints
+
+                draw_footprints(self._renderer.scene, walk.footprints)
             self._writer.append_data(np.asarray(self._renderer.render()))
             self.frames += 1
         self._k += 1

@@ -155,6 +155,45 @@ class Scene:
             gizmo.on_update(_gizmo_callback(i, gizmo, on_drag))
             self.gizmos.append(gizmo)
 
+    def show_footprints(self, footprints: Any) -> None:
+        """Draw a walk's footprints (:class:`qpik.experiment.walking.footprints.Footprints`):
+        the planned ones as outlines, the achieved ones (recorded so far) filled; call
+        again to add the new achieved ones."""
+        from ..experiment.walking.footprints import ACHIEVED_RGBA, PLANNED_RGBA
+
+        drawn = getattr(self, "_footprints_drawn", None)
+        if drawn is None or drawn[0] is not footprints:
+            for handle in getattr(self, "_footprint_handles", []):
+                handle.remove()
+            self._footprint_handles: list[Any] = []
+            segments = [(f, PLANNED_RGBA[f.side]) for f in footprints.planned]
+            for i, (f, rgba) in enumerate(segments):
+                p = f.corners(footprints.sole).astype(np.float32)
+                self._footprint_handles.append(
+                    self._server.scene.add_line_segments(
+                        f"/walk/planned{i}",
+                        points=np.stack([p, np.roll(p, -1, axis=0)], axis=1),
+                        colors=tuple(int(255 * c) for c in rgba[:3]),
+                        thickness=2.0,
+                        thickness_units="screen",
+                    )
+                )
+            drawn = (footprints, 0)
+        n = drawn[1]
+        for i, f in enumerate(footprints.achieved[n:], start=n):
+            length, width = footprints.sole
+            self._footprint_handles.append(
+                self._server.scene.add_box(
+                    f"/walk/achieved{i}",
+                    color=tuple(int(255 * c) for c in ACHIEVED_RGBA[f.side][:3]),
+                    dimensions=(length, width, 0.002),
+                    position=tuple(f.corners(footprints.sole)[:, :3].mean(axis=0)),
+                    wxyz=(float(np.cos(f.yaw / 2)), 0.0, 0.0, float(np.sin(f.yaw / 2))),
+                    opacity=0.7,
+                )
+            )
+        self._footprints_drawn = (footprints, len(footprints.achieved))
+
     def _body_frame(self, model: mujoco.MjModel, body: int) -> str:
         if body not in self.frames:
             name = f"/robot/body{body}"

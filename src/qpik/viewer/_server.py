@@ -239,6 +239,9 @@ class ViewerServer:
                 plots = start - last_plot > 0.25
                 with self.server.atomic():
                     self.scene.update(snap)
+                    walk = getattr(self.session.exp, "walk", None)
+                    if walk is not None:
+                        self.scene.show_footprints(walk.footprints)
                     self.panels.update(
                         snap, viewer_time=self.viewer_time, dropped=self.dropped, plots=plots
                     )

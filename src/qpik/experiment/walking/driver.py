@@ -33,6 +33,7 @@ from ...walk import (
 from ..build import TaskBinding
 from ..specfile import Spec, spec_error
 from ..specfile.walk_schema import WalkSpec
+from .footprints import Footprint, Footprints
 from .stabilizer import DcmStabilizer
 
 LOWERING_TIME = 1.0
@@ -245,6 +246,8 @@ class WalkDriver:
         self._yaw0 = {s: yaw_of(feet[s].T0[:3, :3]) for s in SIDES}
         self._pelvis_yaw0 = float(self.pattern.pelvis_yaw[0])
         self._targets = [self._tick_targets(k) for k in range(self.pattern.time.shape[0])]
+        self.footprints = _footprints(self)
+        """Planned and achieved footprints (for the video and the viewer)."""
         self.stabilizer: DcmStabilizer | None = None
         """Physics mode: the DCM feedback on the CoM target (set by the experiment)."""
 
@@ -274,10 +277,17 @@ class WalkDriver:
             upright.append(mink.SE3.from_matrix(T))
         return poses[0], poses[1], com, upright
 
-    def update(self, tick: int) -> None:
+    def update(self, tick: int, config: mink.Configuration | None = None) -> None:
         """Switch the contacts and hold the targets of tick ``tick`` (the last planned
-        tick's after the walk)."""
+        tick's after the walk); with the measured ``config`` (kinematics up to date),
+        record the footprint of a foot landing at this tick."""
         k = min(tick, self.n_ticks - 1)
+        if config is not None:
+            poses = {}
+            for s in SIDES:
+                T = config.get_transform_frame_to_world(*self.feet[s].frame).as_matrix()
+                poses[s] = (T[:3, 3], yaw_of(T[:3, :3]))
+            self.footprints.record(tick, poses)
         left, right, com, upright = self._targets[k]
         for side, target in (("left", left), ("right", right)):
             foot = self.feet[side]  # type: ignore[index]
@@ -290,3 +300,16 @@ class WalkDriver:
         self.com.hold(com)
         for binding, target in zip(self.upright, upright, strict=True):
             binding.hold(target)
+
+
+def _footprints(driver: WalkDriver) -> Footprints:
+    """The planned footprints of ``driver``'s walk (on the ground) and its landing ticks
+    (the end of each single support)."""
+    z = driver.ground
+    planned = [
+        Footprint(f.side, np.array([f.position[0], f.position[1], z]), float(f.yaw), True)
+        for f in (*driver.plan.initial.values(), *driver.plan.steps)
+    ]
+    singles = [p for p in driver.schedule.phases if p.kind == "single"]
+    landings = [(p.end, step.side) for p, step in zip(singles, driver.plan.steps, strict=True)]
+    return Footprints(planned, landings, driver.sole)

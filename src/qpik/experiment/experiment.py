@@ -380,6 +380,9 @@ def _walk_driver(exp: Experiment) -> WalkDriver | None:
             max(body, 1),
             com_height=driver.com_height,
             gain=exp.spec.walk.dcm_gain,
+            zmp_gain=exp.spec.walk.zmp_gain,
+            feedforward=exp.spec.walk.feedforward,
+            support=plant.support_compensation,
         )
     return driver
 

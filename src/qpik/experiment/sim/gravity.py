@@ -55,6 +55,9 @@ class SupportedGravityCompensation:
         ]
         base = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
         self._base = int(model.jnt_dofadr[base[0]]) if base else -1
+        self.acceleration = np.zeros(3)
+        """[m/s^2] The acceleration of the frame the robot is held in (world; default 0:
+        the quasi-static compensation), set by a walk's stabilizer each tick."""
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 
@@ -65,8 +68,23 @@ class SupportedGravityCompensation:
 
     def forces(self, data: mujoco.MjData) -> np.ndarray:
         """Generalized feedforward forces (nv,) at ``data``'s state (``qfrc_bias`` and the
-        contact Jacobians as of its last forward pass); the base's entries are zero."""
-        bias = np.array(data.qfrc_bias, dtype=float)
+        contact Jacobians as of its last forward pass); the base's entries are zero.
+
+        With a non-zero :attr:`acceleration` ``a`` the robot is held in a frame moving at
+        ``a``: the bias forces are those of the gravity ``g - a`` (``mj_rne``), so the
+        supports carry the inertial force ``-m a`` too (a walk's CoM acceleration, whose
+        wrench puts the centre of pressure at its ZMP rather than under the CoM)."""
+        if self.acceleration.any():
+            m = self.model
+            g0 = np.array(m.opt.gravity)
+            m.opt.gravity[:] = g0 - self.acceleration
+            try:
+                bias = np.zeros(m.nv)
+                mujoco.mj_rne(m, data, 0, bias)
+            finally:
+                m.opt.gravity[:] = g0
+        else:
+            bias = np.array(data.qfrc_bias, dtype=float)
         if not self.floating:
             return bias
         base = slice(self._base, self._base + 6)

@@ -287,6 +287,12 @@ class PhysicsPlant:
         )
 
     @property
+    def support_compensation(self) -> SupportedGravityCompensation | None:
+        """The gravity compensation on the supports (a floating base with contacts and
+        the compensation on), or None."""
+        return self._support if self.gravity_compensation is not False else None
+
+    @property
     def actuated_qadr(self) -> np.ndarray:
         """Indices in ``q`` of the joints the actuators drive."""
         return np.concatenate([self._pos.qadr, self._vel.qadr, self._mot.qadr])

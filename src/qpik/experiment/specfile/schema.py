@@ -641,6 +641,8 @@ RANGES: dict[str, Range] = {
     "walk.double_support": Range(0.0, 10.0, "s", lo_open=True),
     "walk.com_height": Range(0.0, 10.0, "m", lo_open=True),
     "walk.dcm_gain": Range(0.0, 100.0),
+    "walk.zmp_gain": Range(0.0, 100.0, "1/s"),
+    "walk.feedforward": Range(0.0, 10.0),
     "walk.acceptance.min_progress": Range(-1e3, 1e3, "m"),
     "walk.acceptance.max_placement_error": Range(0.0, 10.0, "m", lo_open=True),
     "walk.acceptance.max_stance_drift": Range(0.0, 10.0, "m", lo_open=True),

@@ -28,7 +28,12 @@ class WalkCriteria:
 
 
 DEFAULT_DCM_GAIN = 2.0
-"""The DCM feedback gain of physics walking (dimensionless)."""
+"""The DCM feedback gain of physics walking's CoM target (dimensionless)."""
+DEFAULT_ZMP_GAIN = 2.0
+"""[1/s] The DCM gain of physics walking's desired ZMP."""
+DEFAULT_FEEDFORWARD = 1.5
+"""The scale of physics walking's wrench feedforward (``experiment/walking/stabilizer.py``:
+1.5 walks the shipped humanoid, 1.0 falls at about 5 s)."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,9 @@ class WalkSpec:
         com_height: [m] CoM height above the soles while walking, or None (standing).
         dcm_gain: Physics mode: the gain of the DCM feedback on the CoM target
             (``experiment/walking/stabilizer.py``; 0: none).
+        zmp_gain: Physics mode: [1/s] the DCM gain of the desired ZMP.
+        feedforward: Physics mode: the scale of the supports' wrench feedforward (0:
+            the quasi-static gravity compensation).
         acceptance: The walk's criteria.
     """
 
@@ -68,3 +76,5 @@ class WalkSpec:
     com_height: float | None
     acceptance: WalkCriteria
     dcm_gain: float = DEFAULT_DCM_GAIN
+    zmp_gain: float = DEFAULT_ZMP_GAIN
+    feedforward: float = DEFAULT_FEEDFORWARD

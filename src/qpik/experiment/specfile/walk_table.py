@@ -18,6 +18,8 @@ pelvis = ["pelvis", "torso"]         # orientation tasks whose yaw follows the f
                                      # (a name or names; default: "pelvis" if any)
 dcm_gain = 2.0                       # physics mode: DCM feedback on the CoM target
                                      # (experiment/walking/stabilizer.py; 0: none)
+zmp_gain = 2.0                       # [1/s] physics: the desired ZMP's DCM gain
+feedforward = 1.5                    # physics: the supports' wrench feedforward (0: none)
 
 [walk.acceptance]
 min_progress = 1.4                   # [m] pelvis travel along the start heading
@@ -38,7 +40,13 @@ from typing import Any
 
 from .schema import TaskSpec, TaskType, check_number
 from .values import _MISSING, _Ctx, _describe, _string, _Table
-from .walk_schema import DEFAULT_DCM_GAIN, WalkCriteria, WalkSpec
+from .walk_schema import (
+    DEFAULT_DCM_GAIN,
+    DEFAULT_FEEDFORWARD,
+    DEFAULT_ZMP_GAIN,
+    WalkCriteria,
+    WalkSpec,
+)
 
 SWING_POSITION_COST = 10.0
 """[cost] / [m] of an added swing task: ten times a unit-cost task, so the swing foot
@@ -60,6 +68,8 @@ _KEYS = (
     "com",
     "pelvis",
     "dcm_gain",
+    "zmp_gain",
+    "feedforward",
     "acceptance",
 )
 _CRITERIA = (
@@ -188,6 +198,8 @@ def read_walk(
         double_support=float(number("double_support", 0.2)),
         com_height=None if not t.has("com_height") else float(number("com_height", None)),
         dcm_gain=float(number("dcm_gain", DEFAULT_DCM_GAIN)),
+        zmp_gain=float(number("zmp_gain", DEFAULT_ZMP_GAIN)),
+        feedforward=float(number("feedforward", DEFAULT_FEEDFORWARD)),
         acceptance=criteria,
     )
     return walk, (*tasks, *added)

@@ -294,9 +294,11 @@ class WalkDriver:
             self._contacts[side].active = bool(self.pattern.feet[side].contact[k])  # type: ignore[index]
             foot.swing.hold(target)
         if self.stabilizer is not None:
-            pat = self.pattern.com
+            pat = self.pattern
             com = com.copy()
-            com[:2] += self.stabilizer.offset(pat.position[k], pat.velocity[k])
+            com[:2] += self.stabilizer.update(
+                pat.com.position[k], pat.com.velocity[k], pat.com.zmp[k], pat.support_polygon(k)
+            )
         self.com.hold(com)
         for binding, target in zip(self.upright, upright, strict=True):
             binding.hold(target)

@@ -6,7 +6,8 @@
 - A physics run records it per tick and writes its inside fraction to ``metrics.json``.
 - A walk in physics runs its IK on its reference state with the DCM feedback on the CoM
   target (``experiment/walking/stabilizer.py``), checked against the formula.
-- Under ``-m physics``: the issue's bar on the shipped humanoid (not met: xfail).
+- Under ``-m physics``: the issue's bar on the shipped humanoid: it walks the 10 steps with
+  the CoP inside; the slip bar is not met (xfail).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import qpik
 from paths import REPO
 from qpik.experiment.sim.cop import MeasuredCop
 from qpik.experiment.sim.plant import PhysicsPlant
-from qpik.experiment.walking.stabilizer import GRAVITY, dcm
+from qpik.experiment.walking.stabilizer import GRAVITY, ZMP_MARGIN, dcm, inside
+from qpik.walk import polygon_margin
 
 WALK_PHYSICS = REPO / "benchmarks" / "walking" / "humanoid_walk_physics.toml"
 
@@ -104,33 +106,109 @@ def test_a_physics_walk_runs_its_ik_open_loop_with_dcm_feedback() -> None:
     walk, plant = exp.walk, exp.plant
     assert walk is not None
     assert walk.stabilizer is not None
+    assert isinstance(plant, PhysicsPlant)
     assert not plant.closed_loop  # the IK integrates its own reference state
     stab = walk.stabilizer
-    assert stab.gain == 2.0
+    assert (stab.gain, stab.zmp_gain, stab.feedforward) == (2.0, 2.0, 1.5)
     assert stab.omega == pytest.approx(math.sqrt(GRAVITY / walk.com_height))
-    com_binding = walk.com
-    for _ in range(30):
+    support = plant.support_compensation
+    assert support is not None
+    assert stab.support is support
+    for _ in range(500):  # into the shift onto the first support foot
         exp.tick()
-    # The CoM target of the next tick: the plan plus k (xi_ref - xi_measured).
     k = exp.tick_count
-    m, d = plant.model, plant.data  # type: ignore[attr-defined]
+    m, d = plant.model, plant.data
     mujoco.mj_subtreeVel(m, d)
     body = stab.body
     c, v = d.subtree_com[body][:2].copy(), d.subtree_linvel[body][:2].copy()
-    ref, vref = walk.pattern.com.position[k], walk.pattern.com.velocity[k]
-    expected = ref + stab.gain * ((ref + vref / stab.omega) - (c + v / stab.omega))
+    pat = walk.pattern
+    ref, vref, zref = pat.com.position[k], pat.com.velocity[k], pat.com.zmp[k]
+    w = stab.omega
+    error = (c + v / w) - (ref + vref / w)
     walk.update(k)
-    np.testing.assert_allclose(np.asarray(com_binding.reference)[:2], expected, atol=1e-12)
+    # The CoM target: the plan plus k (xi_ref - xi_measured).
+    np.testing.assert_allclose(
+        np.asarray(walk.com.reference)[:2], ref - stab.gain * error, atol=1e-12
+    )
+    # The desired ZMP (inside the polygon here) and the supports' frame acceleration.
+    zmp = zref + (1.0 + stab.zmp_gain / w) * error
+    poly = pat.support_polygon(k)
+    assert polygon_margin(zmp, poly) > ZMP_MARGIN
+    np.testing.assert_allclose(stab.zmp, zmp, atol=1e-12)
+    np.testing.assert_allclose(support.acceleration[:2], 1.5 * w * w * (c - zmp), atol=1e-9)
+    assert support.acceleration[2] == 0.0
     np.testing.assert_allclose(dcm([1.0, 2.0], [0.5, -1.0], 2.0), [1.25, 1.5])
+
+
+def test_the_desired_zmp_is_kept_inside_the_polygon() -> None:
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    p = inside(np.array([0.5, 0.5]), np.array([2.5, 0.5]), square, 0.1)
+    np.testing.assert_allclose(p, [0.9, 0.5], atol=1e-8)
+    np.testing.assert_array_equal(
+        inside(np.array([0.5, 0.5]), np.array([0.6, 0.5]), square, 0.1), [0.6, 0.5]
+    )
+
+
+def test_the_wrench_feedforward_is_the_bias_of_the_accelerated_frame() -> None:
+    """The supports' compensation with ``acceleration = a`` is the quasi-static one of the
+    gravity ``g - a``: on one foot, the sole's wrench then carries ``-m a`` too."""
+    exp = qpik.Experiment(WALK_PHYSICS, mode="physics")
+    plant = exp.plant
+    assert isinstance(plant, PhysicsPlant)
+    support = plant.support_compensation
+    assert support is not None
+    m, d = plant.model, plant.data
+    mujoco.mj_forward(m, d)
+    a = np.array([0.8, -1.2, 0.0])
+    support.acceleration[:] = a
+    moved = support.forces(d)
+    support.acceleration[:] = 0.0
+    g0 = np.array(m.opt.gravity)
+    m.opt.gravity[:] = g0 - a
+    try:
+        mujoco.mj_forward(m, d)
+        expected = support.forces(d)
+    finally:
+        m.opt.gravity[:] = g0
+        mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(moved, expected, atol=1e-9)
+    assert not np.allclose(moved, support.forces(d))
+
+
+@pytest.fixture(scope="module")
+def walked(tmp_path_factory: pytest.TempPathFactory) -> qpik.RunResult:
+    out = tmp_path_factory.mktemp("walk_physics")
+    return qpik.run(WALK_PHYSICS, mode="physics", out=out, progress=False)
+
+
+@pytest.mark.physics
+def test_the_humanoid_walks_10_steps_in_physics(walked: qpik.RunResult) -> None:
+    """Issue 28's bar, the parts met: 10 steps of 15 cm without falling (the pelvis within
+    5 cm of its standing height, 1.4 m forward), the measured CoP inside the support
+    polygon on at least 99% of the ticks, no instability, every tick OK."""
+    m = walked.metrics
+    b = m["balance"]
+    start = b["pelvis_height"]["initial"]
+    assert start - b["pelvis_height"]["min"] <= 0.05
+    assert m["walk"]["progress"] >= 1.4
+    assert len(m["walk"]["steps"]) == 11  # 10 steps and the closing one
+    assert b["measured_cop"]["inside_fraction"] >= 0.99
+    assert b["measured_cop"]["off_floor_ticks"] == 0
+    assert m["sanity"]["instability_warnings"]["total"] == 0
+    assert m["non_ok_ticks"] == 0
+    print(
+        f"\nhumanoid physics walk: pelvis min {b['pelvis_height']['min']:.4f} m (start "
+        f"{start:.4f}), progress {m['walk']['progress']:.3f} m, CoP inside "
+        f"{b['measured_cop']['inside_fraction']:.4f}, slip {b['foot_slip']['max'] * 1e3:.1f} mm"
+    )
 
 
 @pytest.mark.physics
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 28 not met: the shipped humanoid falls during the second step in physics "
-    "(pelvis below its band at about 4.5 s; the stance ankle-roll servo sags and the "
-    "lateral sway overshoots to the stance foot's outer edge)",
+    reason="issue 28 not met: a held foot moves up to 2.8 cm (bar 1 cm); each foot lands "
+    "pitched and rotates flat during its stance",
 )
-def test_the_humanoid_walks_10_steps_in_physics(tmp_path: Path) -> None:
-    result = qpik.run(WALK_PHYSICS, mode="physics", out=tmp_path, progress=False)
-    assert result.passed, [c.name for c in result.failures]
+def test_the_humanoid_s_feet_slip_at_most_1_cm_per_step(walked: qpik.RunResult) -> None:
+    assert walked.passed, [c.name for c in walked.failures]
+    assert walked.metrics["balance"]["foot_slip"]["max"] <= 0.01

@@ -4,7 +4,8 @@
 // * DenseQP: an exact dense QP solver (Goldfarb-Idnani), preallocated workspace.
 // * the tick (Tick, Outcome: tick.cpp), the free kernels (bind_kernels.cpp: assemble,
 //   frame_rows, the SE(3) operations of mink's frame task, ...), the priority levels
-//   (hierarchy.cpp), the collision rows (collision.cpp) and solve_pose's search (pose.cpp).
+//   (hierarchy.cpp), the collision rows (collision.cpp), solve_pose's search (pose.cpp) and
+//   the batch's thread pool (batch.cpp: TickBatch, PoseSearch.solve_many).
 //
 // Arrays are taken without conversion (float64 / int64, C-contiguous, CPU): a wrong dtype
 // or layout is a TypeError from nanobind, a wrong shape a ValueError from here.
@@ -19,6 +20,7 @@
 #include <vector>
 
 #include "args.hpp"
+#include "batch.hpp"
 #include "hierarchy.hpp"
 #include "mj.hpp"
 #include "pose.hpp"
@@ -138,4 +140,5 @@ NB_MODULE(_native, mod) {
   qpik::bind_collision(mod);
   qpik::bind_hierarchy(mod);
   qpik::bind_pose(mod);
+  qpik::bind_batch(mod);
 }

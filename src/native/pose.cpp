@@ -26,12 +26,14 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <atomic>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
 
 #include "args.hpp"
+#include "batch.hpp"
 #include "mj.hpp"
 #include "numeric.hpp"
 #include "qp.hpp"
@@ -230,6 +232,30 @@ class PoseSearch {
                           static_cast<uint64_t>(gen.state >> 64),
                           static_cast<uint64_t>(gen.state));
   }
+
+  // solve() for one item of a batch (solve_many), without the GIL: the best configuration
+  // into q_out (nq), (converged, stop, iterations, restarts, position error, orientation
+  // error, a QP failed, draws) into o (kPoseCols); words: (state hi, lo, inc hi, lo).
+  void solve_item(const double* q_init, const double* p, const double* quat, double time_limit,
+                  const uint64_t* words, double* q_out, double* o) {
+    Pcg64 gen;
+    gen.state = (static_cast<__uint128_t>(words[0]) << 64) | words[1];
+    gen.inc = (static_cast<__uint128_t>(words[2]) << 64) | words[3];
+    const size_t nq = static_cast<size_t>(nq_), nf = frames_.size();
+    std::lock_guard<std::mutex> lock(busy_);
+    std::memcpy(q_init_.data(), q_init, nq * sizeof(double));
+    std::memcpy(targets_p_.data(), p, 3 * nf * sizeof(double));
+    std::memcpy(targets_q_.data(), quat, 4 * nf * sizeof(double));
+    const Result out = run(s_, time_limit, gen);
+    std::memcpy(q_out, best_q_.data(), nq * sizeof(double));
+    const double vals[8] = {double(out.converged), double(out.stop),     double(out.iterations),
+                            double(out.restarts),  best_pos_,            best_rot_,
+                            double(out.backend_failed), double(out.draws)};
+    std::memcpy(o, vals, sizeof(vals));
+  }
+
+  int64_t nq() const { return nq_; }
+  int64_t frame_count() const { return static_cast<int64_t>(frames_.size()); }
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -480,6 +506,38 @@ class PoseSearch {
   std::mutex busy_;
 };
 
+constexpr int64_t kPoseCols = 8;
+using CWords = nb::ndarray<const uint64_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+// Many solves of one problem on the pool: item i from q_init[i], targets positions[i],
+// quats[i], seeded by words[i], on searches[slot] (one per thread: each its own mjData).
+void solve_many(nb::list searches, CArr q_init, CArr positions, CArr quats, double time_limit,
+                CWords words, Arr q_out, Arr out) {
+  std::vector<PoseSearch*> s;
+  for (nb::handle h : searches) s.push_back(&nb::cast<PoseSearch&>(h));
+  if (s.empty()) bad("solve_many needs at least one PoseSearch");
+  const int64_t nq = s[0]->nq(), nf = s[0]->frame_count();
+  for (const PoseSearch* p : s)
+    if (p->nq() != nq || p->frame_count() != nf) bad("solve_many: the searches differ");
+  const int64_t n = static_cast<int64_t>(q_init.shape(0));
+  expect(q_init, "q_init", {n, nq});
+  expect(positions, "positions", {n, nf, 3});
+  expect(quats, "quats", {n, nf, 4});
+  expect(words, "words", {n, 4});
+  expect(q_out, "q_out", {n, nq});
+  expect(out, "out", {n, kPoseCols});
+  std::atomic<int64_t> next{0};
+  const int workers = static_cast<int>(std::min<int64_t>(static_cast<int64_t>(s.size()), n));
+  pool_run(workers < 1 ? 1 : workers, [&](int slot) {
+    ReleaseIfHeld nogil;
+    PoseSearch* p = s[static_cast<size_t>(slot)];
+    for (int64_t i; (i = next.fetch_add(1)) < n;)
+      p->solve_item(q_init.data() + i * nq, positions.data() + i * nf * 3,
+                    quats.data() + i * nf * 4, time_limit, words.data() + i * 4,
+                    q_out.data() + i * nq, out.data() + i * kPoseCols);
+  });
+}
+
 }  // namespace
 
 void bind_pose(nb::module_& m) {
@@ -511,6 +569,15 @@ void bind_pose(nb::module_& m) {
            "converged, 1 iteration limit, 2 stalled, 3 time limit, 4 QP failure, "
            "iterations, restarts, position error [m], orientation error [rad], a QP "
            "failed, numbers drawn, state high and low halves after them).");
+  m.def("solve_many", &solve_many, "searches"_a, "q_init"_a.noconvert(),
+        "positions"_a.noconvert(), "quats"_a.noconvert(), "time_limit"_a,
+        "words"_a.noconvert(), "q_out"_a.noconvert(), "out"_a.noconvert(),
+        "PoseSearch.solve for n items on len(searches) threads of the batch pool (one search "
+        "per thread), without the GIL: item i from q_init[i] (n, nq), positions[i] (n, nf, "
+        "3), quats[i] (n, nf, 4), its PCG64 state words[i] (state hi, lo, inc hi, lo), "
+        "time_limit [s] from its start; the best q into q_out[i], (converged, stop, "
+        "iterations, restarts, position error, orientation error, QP failed, draws) into "
+        "out[i].");
 }
 
 }  // namespace qpik

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "args.hpp"
+#include "batch.hpp"
 #include "constraints.hpp"
 #include "kernels.hpp"
 #include "layout.hpp"
@@ -40,7 +41,7 @@ namespace {
 // workspace's frame Jacobians) and of the CoM task (into its rows of W), through MuJoCo's
 // C API on the model/data given once, then the assembly. Holds references to the mujoco
 // objects, so their addresses stay valid.
-class Tick {
+class Tick final : public TickRun {
  public:
   Tick(nb::handle model, nb::handle data, int64_t kind, CIdx ids, bool com) {
     nb::module_ mujoco = nb::module_::import_("mujoco");
@@ -287,7 +288,7 @@ class Tick {
     has_sources_ = true;
   }
 
-  int64_t record_width() const { return record_; }
+  int64_t record_width() const override { return record_; }
 
   nb::object run(double dt, double damping, double tol2, double bound_tol, Arr records,
                  int64_t row) {
@@ -295,26 +296,39 @@ class Tick {
     if (records.ndim() != 2 || static_cast<int64_t>(records.shape(1)) != record_)
       bad("records must be (n, " + std::to_string(record_) + ")");
     if (row < 0 || row >= static_cast<int64_t>(records.shape(0))) bad("row out of range");
-    if (a_on_) return nb::int_(-1);  // the acceleration box reads the previous command
+    if (!run_read(dt, records.data() + row * record_)) return nb::int_(-1);
+    RunOut r;
+    run_compute(dt, damping, tol2, bound_tol, r);
+    return nb::make_tuple(r.code, r.iterations, r.solve_time, r.norm2, r.r2, r.active, r.mu,
+                          r.c_norm2, r.margin, r.relaxed);
+  }
+
+  // run()'s halves (batch.hpp): the inputs with the GIL, then the tick and the record.
+  bool run_read(double dt, double* rec) override {
+    if (!has_sources_) throw nb::value_error("Tick.run before Tick.set_sources");
+    if (a_on_) return false;  // the acceleration box reads the previous command
+    rec_ = rec;
+    post_lm_ = 0.0;
+    return sources_.read(ws_.data(), o_.lay, o_.mode, com_, 1.0 / dt, m_, d_, &post_lm_);
+  }
+
+  void run_compute(double dt, double damping, double tol2, double bound_tol,
+                   RunOut& r) override {
     const double scale = 1.0 / dt;
-    double post_lm = 0.0;
-    if (!sources_.read(ws_.data(), o_.lay, o_.mode, com_, scale, m_, d_, &post_lm))
-      return nb::int_(-1);
-    const int64_t nv = o_.nv, nq = m_->nq;
-    double* rec = records.data() + row * record_;
-    const Result res = timing_ ? core<StageTimer>(rec, sources_.q_target(), scale, damping, post_lm,
+    double* rec = rec_;
+    const Result res = timing_ ? core<StageTimer>(rec, sources_.q_target(), scale, damping, post_lm_,
                                                   dt, tol2, bound_tol, nullptr)
-                               : core<NoTimer>(rec, sources_.q_target(), scale, damping, post_lm, dt,
+                               : core<NoTimer>(rec, sources_.q_target(), scale, damping, post_lm_, dt,
                                                tol2, bound_tol, nullptr);
-    double r2 = 0.0;
+    r = RunOut{res.code, qp_->iterations(), res.solve_time, res.norm2, 0.0, qp_->active(),
+               res.mu, res.c_norm2, res.margin, res.relaxed};
     if (res.code == Outcome::kCommitted) {
+      const int64_t nv = o_.nv, nq = m_->nq;
       const double* ws = ws_.data();
       std::memcpy(rec + nv, d_->qpos, static_cast<size_t>(nq) * sizeof(double));
       std::memcpy(rec + nv + nq, ws, static_cast<size_t>(o_.lay[L_H]) * sizeof(double));
-      r2 = num::dot(ws + o_.lay[L_R], ws + o_.lay[L_R], static_cast<size_t>(task_rows_));
+      r.r2 = num::dot(ws + o_.lay[L_R], ws + o_.lay[L_R], static_cast<size_t>(task_rows_));
     }
-    return nb::make_tuple(res.code, qp_->iterations(), res.solve_time, res.norm2, r2,
-                          qp_->active(), res.mu, res.c_norm2, res.margin, res.relaxed);
   }
 
   // The stage timer (off by default; off, step() is compiled without it).
@@ -358,7 +372,7 @@ class Tick {
     Outcome code = Outcome::kCommitted;
     int qp_status = 0, relaxed = -1;
     {
-      nb::gil_scoped_release nogil;
+      ReleaseIfHeld nogil;  // a batch's pool thread holds no GIL
       timer.start();
       jacobians(ws, L);
       timer.lap(S_JACOBIANS);
@@ -599,6 +613,8 @@ class Tick {
   bool has_sources_ = false;
   TaskSources sources_;
   int64_t task_rows_ = 0, record_ = 0;
+  double* rec_ = nullptr;  // run_read()'s record, for run_compute()
+  double post_lm_ = 0.0;
   // the stage timer
   bool timing_ = false;
   double stage_s_[S_COUNT] = {};
@@ -606,6 +622,8 @@ class Tick {
 };
 
 }  // namespace
+
+TickRun& tick_run(nb::handle tick) { return nb::cast<Tick&>(tick); }
 
 void bind_tick(nb::module_& m) {
   nb::enum_<Outcome>(m, "Outcome", nb::is_arithmetic(),

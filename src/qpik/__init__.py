@@ -45,6 +45,8 @@ from .ik.backends.registry import available_backends as available_backends
 from .ik.backends.registry import make_backend as make_backend
 from .ik.backends.registry import register_backend as register_backend
 from .ik.backends.registry import unregister_backend as unregister_backend
+from .ik.control.batch import BatchController as BatchController
+from .ik.control.batch import BatchResult as BatchResult
 from .ik.control.controller import Controller as Controller
 from .ik.control.result import StepResult as StepResult
 from .ik.problem.acceleration import AccelerationLimit as AccelerationLimit
@@ -100,6 +102,8 @@ __all__ = [
     "CollisionAvoidanceLimit",
     "ComTask",
     "Contact",
+    "BatchController",
+    "BatchResult",
     "Controller",
     "DHLink",
     "DHTable",

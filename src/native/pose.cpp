@@ -235,12 +235,17 @@ class PoseSearch {
 
   // solve() for one item of a batch (solve_many), without the GIL: the best configuration
   // into q_out (nq), (converged, stop, iterations, restarts, position error, orientation
-  // error, a QP failed, draws) into o (kPoseCols); words: (state hi, lo, inc hi, lo).
+  // error, a QP failed, draws, time [s]) into o (kPoseCols); words: the item's
+  // SeedSequence's generate_state(4, uint64), seeded as numpy's PCG64 seeds from it.
   void solve_item(const double* q_init, const double* p, const double* quat, double time_limit,
                   const uint64_t* words, double* q_out, double* o) {
+    // numpy's PCG64(SeedSequence) seeding from the sequence's generate_state(4, uint64).
     Pcg64 gen;
-    gen.state = (static_cast<__uint128_t>(words[0]) << 64) | words[1];
-    gen.inc = (static_cast<__uint128_t>(words[2]) << 64) | words[3];
+    const __uint128_t seed = (static_cast<__uint128_t>(words[0]) << 64) | words[1];
+    gen.inc = (((static_cast<__uint128_t>(words[2]) << 64) | words[3]) << 1) | 1u;
+    gen.state = gen.inc;  // 0 * mult + inc
+    gen.state = (gen.state + seed) * Pcg64::kMult + gen.inc;
+    const auto t0 = Clock::now();
     const size_t nq = static_cast<size_t>(nq_), nf = frames_.size();
     std::lock_guard<std::mutex> lock(busy_);
     std::memcpy(q_init_.data(), q_init, nq * sizeof(double));
@@ -248,9 +253,11 @@ class PoseSearch {
     std::memcpy(targets_q_.data(), quat, 4 * nf * sizeof(double));
     const Result out = run(s_, time_limit, gen);
     std::memcpy(q_out, best_q_.data(), nq * sizeof(double));
-    const double vals[8] = {double(out.converged), double(out.stop),     double(out.iterations),
-                            double(out.restarts),  best_pos_,            best_rot_,
-                            double(out.backend_failed), double(out.draws)};
+    const double vals[9] = {double(out.converged),      double(out.stop),
+                            double(out.iterations),     double(out.restarts),
+                            best_pos_,                  best_rot_,
+                            double(out.backend_failed), double(out.draws),
+                            std::chrono::duration<double>(Clock::now() - t0).count()};
     std::memcpy(o, vals, sizeof(vals));
   }
 
@@ -506,7 +513,7 @@ class PoseSearch {
   std::mutex busy_;
 };
 
-constexpr int64_t kPoseCols = 8;
+constexpr int64_t kPoseCols = 9;
 using CWords = nb::ndarray<const uint64_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 
 // Many solves of one problem on the pool: item i from q_init[i], targets positions[i],
@@ -574,10 +581,11 @@ void bind_pose(nb::module_& m) {
         "words"_a.noconvert(), "q_out"_a.noconvert(), "out"_a.noconvert(),
         "PoseSearch.solve for n items on len(searches) threads of the batch pool (one search "
         "per thread), without the GIL: item i from q_init[i] (n, nq), positions[i] (n, nf, "
-        "3), quats[i] (n, nf, 4), its PCG64 state words[i] (state hi, lo, inc hi, lo), "
+        "3), quats[i] (n, nf, 4), its restarts' PCG64 seeded from words[i] (its "
+        "SeedSequence's generate_state(4, uint64)), "
         "time_limit [s] from its start; the best q into q_out[i], (converged, stop, "
-        "iterations, restarts, position error, orientation error, QP failed, draws) into "
-        "out[i].");
+        "iterations, restarts, position error, orientation error, QP failed, draws, time "
+        "[s]) into out[i].");
 }
 
 }  // namespace qpik

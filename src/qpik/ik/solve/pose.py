@@ -64,6 +64,7 @@ from .pose_problem import (
     initial_configuration,
     problem_for,
 )
+from .pose_batch import solve_many
 from .pose_search import PoseResult, search
 from .pose_targets import resolve_targets
 
@@ -169,13 +170,16 @@ def solve_poses(
     *,
     q0: Any = None,
     seed: int | None = 0,
-    workers: int = 1,
+    workers: int | None = None,
     progress: bool | None = None,
     **options: Any,
 ) -> list[PoseResult]:
     """:func:`solve_pose` for many targets of one frame, on ``workers`` threads.
 
-    The search runs in native code without the GIL, so threads share the cores. Target
+    The solves run on qpik's native thread pool (:mod:`qpik.ik.solve.pose_batch`): one
+    native call for all of them, without the GIL and without Python between them (with a
+    QP backend the native search does not reproduce, Python threads run
+    :func:`solve_pose` instead). Target
     ``i``'s restarts draw from its own random stream, the ``i``-th child of
     ``numpy.random.SeedSequence(seed)``: each result equals ``solve_pose(model, {frame:
     target_i}, seed=numpy.random.default_rng(child_i), ...)``, whatever the number of
@@ -188,8 +192,8 @@ def solve_poses(
         q0: Initial guess of every solve (default as in :func:`solve_pose`).
         seed: Seed of the targets' random streams: the same seed and targets give the
             same results; None: fresh entropy.
-        workers: Threads (>= 1; default one, the caller's). Each has its own cached
-            problem per frame; more workers than cores only add switching.
+        workers: Threads (>= 1; default None: every core of the machine). Each has its
+            own cached problem per frame; more workers than cores only add switching.
         progress: Show a progress bar on stderr; None: only for 100 targets or more and
             when stderr is a terminal.
         **options: Every other keyword of :func:`solve_pose`.
@@ -202,12 +206,19 @@ def solve_poses(
             :func:`solve_pose`).
     """
     items = list(targets)
-    n_workers = inputs.count("workers", workers)
+    n_workers = _cores() if workers is None else inputs.count("workers", workers)
     if isinstance(seed, bool) or not (seed is None or isinstance(seed, (int, np.integer))):
         raise InvalidInput(f"seed must be an int or None, got {seed!r}")
     streams = np.random.SeedSequence(seed).spawn(len(items))
     if progress is None:
         progress = len(items) >= 100 and sys.stderr.isatty()
+
+    if not progress:
+        found = solve_many(
+            solve_pose, model, frame, items, q0=q0, seed=seed, workers=n_workers, options=options
+        )
+        if found is not None:
+            return found
 
     def one(i: int) -> PoseResult:
         rng = np.random.default_rng(streams[i])
@@ -220,7 +231,30 @@ def solve_poses(
 
     with Progress(console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(f"solve_poses {frame}", total=len(items))
+        found = solve_many(
+            solve_pose,
+            model,
+            frame,
+            items,
+            q0=q0,
+            seed=seed,
+            workers=n_workers,
+            options=options,
+            done=lambda k: bar.advance(task, k),
+        )
+        if found is not None:
+            return found
         return _map(one, len(items), n_workers, lambda: bar.advance(task))
+
+
+def _cores() -> int:
+    try:
+        from qpik._native import hardware_threads
+    except ImportError:  # a stale build: the machine's count as Python sees it
+        import os
+
+        return os.cpu_count() or 1
+    return int(hardware_threads())
 
 
 def _map(

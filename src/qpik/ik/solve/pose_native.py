@@ -27,7 +27,7 @@ import numpy as np
 
 from ...model.frames import KINDS
 
-__all__ = ["search"]
+__all__ = ["outcome_message", "prepared", "search"]
 
 _native: Any
 try:
@@ -100,6 +100,57 @@ def _entry(p: Any) -> _Entry | None:
     )
 
 
+def prepared(p: Any, s: Any) -> Any:
+    """The native search of problem ``p`` configured with settings ``s``
+    (``qpik._native.PoseSearch``), or None when it does not apply (no built extension, a
+    backend it does not reproduce)."""
+    if _native is None:
+        return None
+    entry = p.__dict__.get(_ATTR, _UNSET)
+    if entry is _UNSET:
+        entry = p.__dict__[_ATTR] = _entry(p)
+    if entry is None:
+        return None
+    ps = entry.search
+    if entry.settings is not s:
+        ps.configure(
+            _METHOD[s.method.value],
+            s.position_tolerance,
+            s.orientation_tolerance,
+            s.max_iterations,
+            s.max_restarts,
+            s.damping,
+            s.lm_gain,
+            s.stall_window,
+            s.stall_ratio,
+        )
+        entry.settings = s
+    return ps
+
+
+def outcome_message(
+    s: Any,
+    converged: bool,
+    stop: int,
+    iterations: int,
+    restarts: int,
+    pos: float,
+    rot: float,
+    backend_failed: bool,
+) -> str:
+    """``PoseResult.message`` of a native solve with settings ``s``."""
+    if converged:
+        return f"converged after {iterations} iterations and {restarts} restarts"
+    why = (
+        f"time limit {s.time_limit:g} s reached after {restarts} restarts"
+        if stop == _TIME
+        else f"no convergence in {s.max_restarts + 1} searches of at most "
+        f"{s.max_iterations} iterations"
+    )
+    failed = "the QP backend failed in a search; " if backend_failed else ""
+    return f"{failed}{why}; best errors {pos:.3g} m, {rot:.3g} rad"
+
+
 def search(
     p: Any, targets: Sequence[Any], q_init: np.ndarray, s: Any, seed: Any, start: float
 ) -> tuple[bool, np.ndarray, int, int, float, float, str] | None:
@@ -119,12 +170,8 @@ def search(
         ``PoseResult``'s fields but its time: (success, q (nq,) read-only, iterations,
         restarts, position error [m], orientation error [rad], message); or None.
     """
-    if _native is None:
-        return None
-    entry = p.__dict__.get(_ATTR, _UNSET)
-    if entry is _UNSET:
-        entry = p.__dict__[_ATTR] = _entry(p)
-    if entry is None:
+    ps = prepared(p, s)
+    if ps is None:
         return None
     if isinstance(seed, np.random.Generator):
         if type(seed.bit_generator) is not np.random.PCG64:
@@ -137,20 +184,6 @@ def search(
             words = _seed_state(int(seed))
         except (ValueError, TypeError):  # numpy rejects it (a negative seed): the Python
             return None  # search raises as before, at its first restart only
-    ps = entry.search
-    if entry.settings is not s:
-        ps.configure(
-            _METHOD[s.method.value],
-            s.position_tolerance,
-            s.orientation_tolerance,
-            s.max_iterations,
-            s.max_restarts,
-            s.damping,
-            s.lm_gain,
-            s.stall_window,
-            s.stall_ratio,
-        )
-        entry.settings = s
     err = p.errors
     for i, t in enumerate(targets):
         if t.position is not None:
@@ -168,15 +201,5 @@ def search(
         state = seed.bit_generator.state
         state["state"]["state"] = (hi << 64) | lo
         seed.bit_generator.state = state
-    if converged:
-        message = f"converged after {iterations} iterations and {restarts} restarts"
-    else:
-        why = (
-            f"time limit {s.time_limit:g} s reached after {restarts} restarts"
-            if stop == _TIME
-            else f"no convergence in {s.max_restarts + 1} searches of at most "
-            f"{s.max_iterations} iterations"
-        )
-        failed = "the QP backend failed in a search; " if backend_failed else ""
-        message = f"{failed}{why}; best errors {pos:.3g} m, {rot:.3g} rad"
+    message = outcome_message(s, converged, stop, iterations, restarts, pos, rot, backend_failed)
     return bool(converged), q, iterations, restarts, pos, rot, message

@@ -166,3 +166,40 @@ class PoseSearch:
         inc_hi: int,
         inc_lo: int,
     ) -> tuple[_F, bool, int, int, int, float, float, bool, int, int, int]: ...
+
+def solve_many(
+    searches: list[PoseSearch],
+    q_init: _F,
+    positions: _F,
+    quats: _F,
+    time_limit: float,
+    words: NDArray[np.uint64],
+    q_out: _F,
+    out: _F,
+) -> None:
+    """PoseSearch.solve for many items on the batch pool (src/native/pose.cpp)."""
+
+def hardware_threads() -> int:
+    """The machine's hardware threads (at least 1)."""
+
+class TickBatch:
+    """One tick of many controllers' Ticks on the batch pool (src/native/batch.cpp)."""
+
+    def __init__(self, ticks: list[Tick]) -> None: ...
+    @property
+    def size(self) -> int: ...
+    @property
+    def record_width(self) -> int: ...
+    @property
+    def times(self) -> tuple[float, float]: ...
+    def run(
+        self,
+        mask: _I,
+        records: _F,
+        out: _F,
+        dt: float,
+        damping: _F,
+        tol2: _F,
+        bound_tol: _F,
+        workers: int,
+    ) -> None: ...

@@ -167,7 +167,7 @@ class BatchController:
         self._members = members
         self.model = model
         self.n, self.nq, self.nv = len(members), model.nq, model.nv
-        self.workers = workers  # type: ignore[assignment]  (the setter validates)
+        self.workers = workers  # the setter validates
         ticks = [c._fast._run.__self__ for c in members]  # type: ignore[union-attr]
         try:
             self._batch = _native().TickBatch(ticks)

@@ -26,8 +26,10 @@ def set_task_targets(
     (InvalidInput); a member's task that refuses its row raises with the member named."""
     n = len(members)
     count = len(members[0])
-    if isinstance(task, bool) or not isinstance(task, (int, np.integer)) or not (
-        -count <= task < count
+    if (
+        isinstance(task, bool)
+        or not isinstance(task, (int, np.integer))
+        or not (-count <= task < count)
     ):
         raise InvalidInput(f"task must be an index into the members' {count} tasks, got {task!r}")
     first = members[0][int(task)]
@@ -59,7 +61,7 @@ def set_task_targets(
         )
     for i, (tasks, row) in enumerate(zip(members, rows, strict=True)):
         try:
-            tasks[int(task)].set_target(row)
+            tasks[int(task)].set_target(row)  # type: ignore[attr-defined]
         except Exception as err:
             err.add_note(f"in BatchController member {i}")
             raise

@@ -55,6 +55,7 @@ import numpy as np
 from ..._errors import InvalidInput
 from .. import inputs
 from ..backends.registry import resolve_name
+from .pose_batch import solve_many
 from .pose_problem import (
     DEFAULT_ORIENTATION_TOLERANCE,
     DEFAULT_POSITION_TOLERANCE,
@@ -64,7 +65,6 @@ from .pose_problem import (
     initial_configuration,
     problem_for,
 )
-from .pose_batch import solve_many
 from .pose_search import PoseResult, search
 from .pose_targets import resolve_targets
 

@@ -87,7 +87,9 @@ def solve_many(
     )
     first = resolve_targets(model, {frame: items[0]}, orientation_only)[0]
     positions, quats = _targets(model, frame, items, orientation_only)
-    frames = ((first.name, first.kind, first.fid, first.position is not None, first.quat is not None),)
+    frames = (
+        (first.name, first.kind, first.fid, first.position is not None, first.quat is not None),
+    )
     solver = resolve_name(a["solver"])
     n = len(items)
     slots = max(1, min(workers, n))
@@ -127,7 +129,9 @@ def solve_many(
             position_error=pos,
             orientation_error=rot,
             time=t,
-            message=message(settings, ok, stop, int(iters), int(restarts), pos, rot, failed),
+            message=message(
+                settings, bool(ok), int(stop), int(iters), int(restarts), pos, rot, bool(failed)
+            ),
         )
         for i, (ok, stop, iters, restarts, pos, rot, failed, _, t) in enumerate(out.tolist())
     ]
@@ -172,4 +176,3 @@ def _targets(
         if t.quat is not None:
             quats[i, 0] = t.quat
     return positions, quats
-

@@ -115,8 +115,9 @@ Pool& pool() {
 }
 
 // The columns of TickBatch.run's `out` rows: Tick.run's tuple, the outcome first (-1: an
-// input needs the Python gather, -2: not run, the mask's 0).
-constexpr int64_t kOutCols = 10;
+// input needs the Python gather, -2: not run, the mask's 0), then 1 where the tick needs
+// no Python (see TickBatch::bind_lazy), else 0.
+constexpr int64_t kOutCols = 11;
 
 // One tick of many members, each a Tick bound to its controller (Tick.set_sources done).
 class TickBatch {
@@ -135,10 +136,11 @@ class TickBatch {
   int64_t size() const { return static_cast<int64_t>(runs_.size()); }
   int64_t width() const { return width_; }
 
-  // Member i's tick when mask[i] != 0: its record into records[i], Tick.run's numbers into
-  // out[i] (kOutCols). damping, tol2, bound_tol: per member; dt [s] for all.
-  void run(CIdx mask, Arr records, Arr out, double dt, CArr damping, CArr tol2, CArr bound_tol,
-           int workers) {
+  // Fixes the arrays run() reads and writes (kept referenced; the caller changes their
+  // entries between runs): member i ticks when mask[i] != 0, its record into records[i]
+  // when it commits, Tick.run's numbers into out[i] (kOutCols); damping, tol2, bound_tol:
+  // per member.
+  void bind(CIdx mask, Arr records, Arr out, CArr damping, CArr tol2, CArr bound_tol) {
     const int64_t n = size();
     expect(mask, "mask", {n});
     expect(records, "records", {n, width_});
@@ -146,27 +148,82 @@ class TickBatch {
     expect(damping, "damping", {n});
     expect(tol2, "tol2", {n});
     expect(bound_tol, "bound_tol", {n});
+    mask_ = mask;
+    records_ = records;
+    out_ = out;
+    damping_ = damping;
+    tol2_ = tol2;
+    bound_tol_ = bound_tol;
+    bound_ = true;
+  }
+
+  // The lazy bookkeeping of qpik.BatchController (ik/control/batch.py): a member whose
+  // tick committed, was steady (steady[i] != 0: its controller's last status OK, nothing
+  // pending) and is no stall candidate (FastTick.step's test: |v|^2 < stuck_v2[i] and
+  // |r|^2 dt dt > stuck_e2[i]) needs no Python: its q (records[i, q_offset:][:nq]) into
+  // q_last[i], (mu, |c|^2, margin) into figures[i], stale[i] = 1, out[i, 10] = 1.
+  void bind_lazy(CIdx steady, CArr stuck_v2, CArr stuck_e2, Arr q_last, Arr figures,
+                 nb::ndarray<int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu> stale,
+                 int64_t q_offset) {
+    const int64_t n = size();
+    expect(steady, "steady", {n});
+    expect(stuck_v2, "stuck_v2", {n});
+    expect(stuck_e2, "stuck_e2", {n});
+    expect(q_last, "q_last", {n, -1});
+    expect(figures, "figures", {n, 3});
+    expect(stale, "stale", {n});
+    const int64_t nq = static_cast<int64_t>(q_last.shape(1));
+    if (q_offset < 0 || q_offset + nq > width_) bad("q_offset: q outside the record");
+    steady_ = steady;
+    stuck_v2_ = stuck_v2;
+    stuck_e2_ = stuck_e2;
+    q_last_ = q_last;
+    figures_ = figures;
+    stale_ = stale;
+    q_offset_ = q_offset;
+    nq_ = nq;
+    lazy_ = true;
+  }
+
+  // One tick of every member (bind()'s arrays) with period dt [s] on `workers` threads.
+  // Returns the members that need Python (out[i, 10] == 0).
+  int64_t run(double dt, int workers) {
+    if (!bound_ || !lazy_) throw nb::value_error("TickBatch.run before TickBatch.bind(_lazy)");
     if (workers < 1) bad("workers must be >= 1");
-    const int64_t* on = mask.data();
-    double* rec = records.data();
-    double* o = out.data();
-    const double* mu = damping.data();
-    const double* t2 = tol2.data();
-    const double* bt = bound_tol.data();
+    const int64_t n = size();
+    const int64_t* on = mask_.data();
+    double* rec = records_.data();
+    double* o = out_.data();
+    const double* mu = damping_.data();
+    const double* t2 = tol2_.data();
+    const double* bt = bound_tol_.data();
     std::vector<char> read(static_cast<size_t>(n), 0);
     const Clock::time_point t0 = Clock::now();
     auto compute = [&](int64_t i) {
       double* row = o + i * kOutCols;
       if (!on[i] || !read[static_cast<size_t>(i)]) {
         row[0] = on[i] ? -1.0 : -2.0;
+        row[10] = 0.0;
         return;
       }
       RunOut r;
       runs_[static_cast<size_t>(i)]->run_compute(dt, mu[i], t2[i], bt[i], r);
       const double vals[kOutCols] = {static_cast<double>(r.code), static_cast<double>(r.iterations),
                                      r.solve_time, r.norm2, r.r2, static_cast<double>(r.active),
-                                     r.mu, r.c_norm2, r.margin, static_cast<double>(r.relaxed)};
+                                     r.mu, r.c_norm2, r.margin, static_cast<double>(r.relaxed),
+                                     0.0};
       std::copy(vals, vals + kOutCols, row);
+      const bool stall = r.norm2 < stuck_v2_.data()[i] && r.r2 * dt * dt > stuck_e2_.data()[i];
+      if (r.code == Outcome::kCommitted && steady_.data()[i] && !stall) {
+        row[10] = 1.0;
+        std::copy(rec + i * width_ + q_offset_, rec + i * width_ + q_offset_ + nq_,
+                  q_last_.data() + i * nq_);
+        double* f = figures_.data() + 3 * i;
+        f[0] = r.mu;
+        f[1] = r.c_norm2;
+        f[2] = r.margin;
+        stale_.data()[i] = 1;
+      }
     };
     auto read_one = [&](int64_t i) {
       if (on[i]) read[static_cast<size_t>(i)] = runs_[static_cast<size_t>(i)]->run_read(dt, rec + i * width_);
@@ -179,7 +236,7 @@ class TickBatch {
       }
       read_s_ = 0.0;
       run_s_ = seconds(t0);
-      return;
+      return eager(o);
     }
     std::atomic<int64_t> next{0}, ready{0};
     std::atomic<bool> abort{false};
@@ -226,6 +283,7 @@ class TickBatch {
       drain();
     });
     run_s_ = seconds(t0);
+    return eager(o);
   }
 
   // The last run's wall times [s]: the inputs read on the caller's thread (0 with one
@@ -234,6 +292,12 @@ class TickBatch {
 
  private:
   using Clock = std::chrono::steady_clock;
+  int64_t eager(const double* o) const {
+    int64_t count = 0;
+    for (int64_t i = 0; i < size(); ++i) count += o[i * kOutCols + 10] == 0.0;
+    return count;
+  }
+
   static double seconds(Clock::time_point t0) {
     return std::chrono::duration<double>(Clock::now() - t0).count();
   }
@@ -242,6 +306,16 @@ class TickBatch {
   std::vector<nb::object> refs_;  // keep the ticks alive
   int64_t width_ = 0;
   double read_s_ = 0.0, run_s_ = 0.0;
+  bool bound_ = false;
+  CIdx mask_;
+  Arr records_, out_;
+  CArr damping_, tol2_, bound_tol_;
+  bool lazy_ = false;
+  CIdx steady_;
+  CArr stuck_v2_, stuck_e2_;
+  Arr q_last_, figures_;
+  nb::ndarray<int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu> stale_;
+  int64_t q_offset_ = 0, nq_ = 0;
 };
 
 }  // namespace
@@ -265,14 +339,23 @@ void bind_batch(nb::module_& m) {
       .def_prop_ro("times", &TickBatch::times,
                    "The last run's wall times [s]: (inputs read on the caller's thread, 0 "
                    "with one worker; the whole run).")
-      .def("run", &TickBatch::run, "mask"_a.noconvert(), "records"_a.noconvert(),
-           "out"_a.noconvert(), "dt"_a, "damping"_a.noconvert(), "tol2"_a.noconvert(),
-           "bound_tol"_a.noconvert(), "workers"_a,
-           "Tick.run of every member i with mask[i] != 0 on `workers` threads (the caller's "
-           "reads the inputs with the GIL, the ticks run without it): the record into "
-           "records[i] when it commits, Tick.run's numbers into out[i] (outcome, "
-           "iterations, solve time [s], |v|^2, |r_task|^2, active set, mu, |c|^2, position "
-           "margin, relaxed; outcome -1: an input needs the Python gather, -2: masked).");
+      .def("bind", &TickBatch::bind, "mask"_a.noconvert(), "records"_a.noconvert(),
+           "out"_a.noconvert(), "damping"_a.noconvert(), "tol2"_a.noconvert(),
+           "bound_tol"_a.noconvert(),
+           "Fix the arrays run() reads (mask (n,): tick member i when mask[i] != 0; "
+           "damping, tol2, bound_tol (n,)) and writes (records (n, record_width): a "
+           "committed member's record; out (n, 10): Tick.run's numbers, outcome first, -1: "
+           "an input needs the Python gather, -2: masked).")
+      .def("bind_lazy", &TickBatch::bind_lazy, "steady"_a.noconvert(),
+           "stuck_v2"_a.noconvert(), "stuck_e2"_a.noconvert(), "q_last"_a.noconvert(),
+           "figures"_a.noconvert(), "stale"_a.noconvert(), "q_offset"_a,
+           "Fix the arrays of the batch's lazy bookkeeping (a committed steady member that "
+           "is no stall candidate: its q into q_last, (mu, |c|^2, margin) into figures, "
+           "stale = 1, out[i, 10] = 1).")
+      .def("run", &TickBatch::run, "dt"_a, "workers"_a,
+           "Tick.run of every member i with mask[i] != 0 (bind()'s arrays) with period dt "
+           "[s] on `workers` threads: the caller's reads the inputs with the GIL, the "
+           "ticks run without it. Returns how many members need Python (out[:, 10] == 0).");
 }
 
 }  // namespace qpik

@@ -192,14 +192,17 @@ class TickBatch:
     def record_width(self) -> int: ...
     @property
     def times(self) -> tuple[float, float]: ...
-    def run(
-        self,
-        mask: _I,
-        records: _F,
-        out: _F,
-        dt: float,
-        damping: _F,
-        tol2: _F,
-        bound_tol: _F,
-        workers: int,
+    def bind(
+        self, mask: _I, records: _F, out: _F, damping: _F, tol2: _F, bound_tol: _F
     ) -> None: ...
+    def bind_lazy(
+        self,
+        steady: _I,
+        stuck_v2: _F,
+        stuck_e2: _F,
+        q_last: _F,
+        figures: _F,
+        stale: _I,
+        q_offset: int,
+    ) -> None: ...
+    def run(self, dt: float, workers: int) -> int: ...

@@ -40,8 +40,8 @@ from .result import StepResult
 
 __all__ = ["BatchController", "BatchResult"]
 
-_OUT_COLS = 10
-"""TickBatch.run's numbers per member (Tick.run's tuple)."""
+_OUT_COLS = 11
+"""TickBatch.run's numbers per member (Tick.run's tuple, then 1 where no Python is needed)."""
 _MASKED = -2
 _GATHER = -1
 
@@ -183,10 +183,25 @@ class BatchController:
         self._max_dt = np.array([c.max_dt for c in members])
         self._damping, self._tol2, self._bound_tol = np.zeros(n), np.zeros(n), np.zeros(n)
         self._native_ok = np.zeros(n, dtype=np.int64)  # run natively this tick
-        self._steady = np.zeros(n, dtype=bool)  # a commit needs no Python
-        self._stale = np.zeros(n, dtype=bool)  # lazy commits since the last flush
+        self._steady = np.zeros(n, dtype=np.int64)  # a commit needs no Python
+        self._stale = np.zeros(n, dtype=np.int64)  # lazy commits since the last flush
         self._q_last = np.empty((n, self.nq))
         self._figures = np.empty((n, 3))  # (mu, |c|^2, position margin) of the last commit
+        self._records = np.empty((n, self._width))
+        self._out = np.empty((n, _OUT_COLS))
+        self._batch.bind(
+            self._native_ok, self._records, self._out, self._damping, self._tol2, self._bound_tol
+        )
+        self._batch.bind_lazy(
+            self._steady,
+            self._stuck_v2,
+            self._stuck_e2,
+            self._q_last,
+            self._figures,
+            self._stale,
+            self.nv,
+        )
+        self._max_dt_min = float(self._max_dt.min())
         for i in range(n):
             self._refresh(i)
 
@@ -261,27 +276,32 @@ class BatchController:
                 malformed or unset raises as its ``Controller.step`` would (every other
                 member has completed its tick then; the error names the member).
         """
-        dt = inputs.period(dt)
+        if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= inputs.MAX_PERIOD):
+            dt = inputs.period(dt)
         n, nv, nq = self.n, self.nv, self.nq
-        records = np.empty((n, self._width))
-        out = np.empty((n, _OUT_COLS))
-        mask = self._native_ok
-        if dt > self._max_dt.min():
-            mask = mask * (dt <= self._max_dt)
-        self._batch.run(
-            mask, records, out, dt, self._damping, self._tol2, self._bound_tol, self._workers
-        )
-        codes = out[:, 0]
-        lazy = (codes == 0) & self._steady
-        lazy &= ~((out[:, 3] < self._stuck_v2) & (out[:, 4] * (dt * dt) > self._stuck_e2))
-        self._q_last[lazy] = records[lazy, nv : nv + nq]
-        self._figures[lazy] = out[lazy, 6:9]
-        self._stale |= lazy
+        records, out, mask = self._records, self._out, self._native_ok
+        held = None
+        if dt > self._max_dt_min:  # these members clamp dt: their Controller.step does
+            over = dt > self._max_dt
+            held = mask[over]
+            mask[over] = 0
+        try:
+            n_eager = self._batch.run(dt, self._workers)  # and the lazy members' bookkeeping
+        finally:
+            if held is not None:
+                mask[over] = held
+        velocity = records[:, :nv].copy()
+        q = records[:, nv : nv + nq].copy()
         status = [Status.OK] * n
         results: dict[int, StepResult] = {}
+        iterations = out[:, 1].astype(np.int64)
+        if not n_eager:
+            return BatchResult(status, velocity, q, np.ones(n, dtype=bool), iterations, results)
+        codes = out[:, 0]
+        lazy = out[:, 10] != 0.0
         eager = np.flatnonzero(~lazy)
-        if eager.size:  # the inputs the native side did not take last (they may raise)
-            eager = np.concatenate([eager[codes[eager] != _GATHER], eager[codes[eager] == _GATHER]])
+        # the members whose inputs the native side did not take last (they may raise)
+        eager = np.concatenate([eager[codes[eager] != _GATHER], eager[codes[eager] == _GATHER]])
         for i in eager.tolist():
             try:
                 res = self._python_tick(i, dt, codes[i], out[i], records[i])
@@ -289,18 +309,11 @@ class BatchController:
                 err.add_note(f"in BatchController member {i}")
                 raise
             results[i] = res
-            records[i, :nv] = res.velocity
-            records[i, nv : nv + nq] = res.q
+            velocity[i] = res.velocity
+            q[i] = res.q
             status[i] = res.status
             lazy[i] = res.status.moves
-        return BatchResult(
-            status,
-            records[:, :nv],
-            records[:, nv : nv + nq],
-            lazy,
-            out[:, 1].astype(np.int64),
-            results,
-        )
+        return BatchResult(status, velocity, q, lazy, iterations, results)
 
     def _python_tick(
         self, i: int, dt: float, code: float, row: np.ndarray, record: np.ndarray
@@ -351,6 +364,7 @@ class BatchController:
             fast._bound_tol,
         )
         self._max_dt[i] = ctrl.max_dt
+        self._max_dt_min = min(self._max_dt_min, ctrl.max_dt)
         self._native_ok[i] = not ledger.latched and ctrl._binding.qp is qp
         self._steady[i] = (
             ledger.last_status is Status.OK

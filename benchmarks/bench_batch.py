@@ -48,8 +48,9 @@ import qpik
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
-import batch_scenarios as bs  # noqa: E402
 from _results import versions, write_section  # noqa: E402
+
+import batch_scenarios as bs  # noqa: E402
 
 DT = 0.01
 
@@ -99,12 +100,10 @@ def _controllers(m: bs.Members, n: int, rounds: int, workers: int) -> dict[str, 
     for r in range(rounds):
         for k in range(3):
             runs[(r + k) % 3]()
-    speedup = statistics.median(a / b for a, b in zip(times["w1"], times["wall"], strict=True))
-    vs_loop = statistics.median(a / b for a, b in zip(times["loop"], times["w1"], strict=True))
     return {
         **{k: statistics.median(v) for k, v in times.items()},
-        "speedup": speedup,
-        "vs_loop": vs_loop,
+        "speedup": _paired(times["w1"], times["wall"]),
+        "vs_loop": _paired(times["loop"], times["w1"]),
     }
 
 
@@ -160,10 +159,15 @@ def _poses(n: int, rounds: int, workers: int) -> dict[str, float]:
     ok = sum(r.success for r in check["1"]) / n
     return {
         **{k: statistics.median(v) for k, v in times.items()},
-        "speedup": statistics.median(a / b for a, b in zip(times["w1"], times["wall"], strict=True)),
-        "vs_loop": statistics.median(a / b for a, b in zip(times["loop"], times["w1"], strict=True)),
+        "speedup": _paired(times["w1"], times["wall"]),
+        "vs_loop": _paired(times["loop"], times["w1"]),
         "success": ok,
     }
+
+
+def _paired(a: list[float], b: list[float]) -> float:
+    """The median of the per-round ratios a / b."""
+    return statistics.median(x / y for x, y in zip(a, b, strict=True))
 
 
 def _us(x: float) -> str:

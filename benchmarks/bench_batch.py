@@ -20,14 +20,23 @@ before it). A round times the three once each, in rotating
 order; the figures are medians over rounds, the speedup the median of per-round ratios
 (paired). ``cpu/wall`` is the process's CPU time over wall time while the batch with all
 workers ran (about the number of cores when they are free; less when other processes
-share them).
+share them: then the speedup measures the scheduler, not the pool). Two figures that do
+not depend on how much of the machine the process got: ``cpu W / cpu 1``, the CPU time
+per controller with all workers over that with one (the work the pool adds: 1.00 is
+none), and the ``GIL share``, the fraction of a one-worker ``batch.step`` spent reading
+the members' inputs (``TickBatch.times``: the part that holds the GIL, always on the
+caller's thread). The caller reads while the pool's threads run the ticks of the members
+already read, so the reads bound the speedup only past 1/W of the work: ``bound`` =
+min(W, 1 / share), the speedup W free cores could give at most.
 
 Poses: 10^4 reachable Panda end-effector poses (forward kinematics of random
 configurations; full pose targets), ``qpik.solve_poses(model, frame, targets,
 workers=...)`` with 1 worker and every core, against a Python loop of ``solve_pose``
 calls (each seeded with its SeedSequence child, so all three give the same results).
 **Inside the timer**: the one ``solve_poses`` call (targets' checks, the native solves,
-the results built), or the whole loop.
+the results built), or the whole loop. The serial share is the part of a one-worker
+call outside the native solves (1 - the sum of the results' own times over the call's):
+it does not overlap the solves, so its bound is Amdahl's, 1 / (share + (1 - share) / W).
 """
 
 from __future__ import annotations
@@ -70,7 +79,9 @@ def _controllers(m: bs.Members, n: int, rounds: int, workers: int) -> dict[str, 
     batch.step(DT)  # the first statuses (logged through Python)
     for c in loop:
         c.step(dt=DT)
-    times: dict[str, list[float]] = {"w1": [], "wall": [], "loop": [], "targets": [], "cpu": []}
+    times: dict[str, list[float]] = {
+        k: [] for k in ("w1", "wall", "loop", "targets", "cpu", "cpu1", "cpu2", "reads")
+    }
 
     def one_batch(w: int) -> None:
         nonlocal t
@@ -84,9 +95,13 @@ def _controllers(m: bs.Members, n: int, rounds: int, workers: int) -> dict[str, 
         c0, w0 = time.process_time(), time.perf_counter()
         batch.step(DT)
         wall = time.perf_counter() - w0
+        cpu = time.process_time() - c0
         times["w1" if w == 1 else "wall"].append(wall / n)
-        if w != 1:
-            times["cpu"].append((time.process_time() - c0) / wall)
+        times["cpu1" if w == 1 else "cpu2"].append(cpu / n)
+        if w == 1:
+            times["reads"].append(batch._batch.times[2] / wall)  # the share holding the GIL
+        else:
+            times["cpu"].append(cpu / wall)
         times["targets"].append((b - a) / n)
 
     def one_loop() -> None:
@@ -100,10 +115,14 @@ def _controllers(m: bs.Members, n: int, rounds: int, workers: int) -> dict[str, 
     for r in range(rounds):
         for k in range(3):
             runs[(r + k) % 3]()
+    serial = statistics.median(times["reads"])
     return {
         **{k: statistics.median(v) for k, v in times.items()},
         "speedup": _paired(times["w1"], times["wall"]),
         "vs_loop": _paired(times["loop"], times["w1"]),
+        "overhead": _paired(times["cpu2"], times["cpu1"]),
+        "serial": serial,
+        "bound": min(float(workers), 1.0 / serial),
     }
 
 
@@ -126,7 +145,7 @@ def _poses(n: int, rounds: int, workers: int) -> dict[str, float]:
     model, site, targets = _pose_targets(n)
     streams = np.random.SeedSequence(0).spawn(n)
     qpik.solve_poses(model, site, targets[:64], workers=workers, progress=False)  # warm
-    times: dict[str, list[float]] = {"w1": [], "wall": [], "loop": [], "cpu": []}
+    times: dict[str, list[float]] = {k: [] for k in ("w1", "wall", "loop", "cpu", "serial")}
     check: dict[str, list[qpik.PoseResult]] = {}
 
     def pool(w: int) -> None:
@@ -136,6 +155,8 @@ def _poses(n: int, rounds: int, workers: int) -> dict[str, float]:
         times["w1" if w == 1 else "wall"].append(wall / n)
         if w != 1:
             times["cpu"].append((time.process_time() - c0) / wall)
+        else:  # outside the native solves (each result's own time): the serial part
+            times["serial"].append(1.0 - sum(r.time for r in res) / wall)
         check[str(w)] = res
 
     def loop() -> None:
@@ -157,11 +178,13 @@ def _poses(n: int, rounds: int, workers: int) -> dict[str, float]:
     )
     assert same, "solve_poses' answers differ between worker counts or from the loop"
     ok = sum(r.success for r in check["1"]) / n
+    serial = statistics.median(times["serial"])
     return {
         **{k: statistics.median(v) for k, v in times.items()},
         "speedup": _paired(times["w1"], times["wall"]),
         "vs_loop": _paired(times["loop"], times["w1"]),
         "success": ok,
+        "bound": 1.0 / (serial + (1.0 - serial) / workers),
     }
 
 
@@ -185,11 +208,12 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     head = (
         "| robot | N | 1 worker [µs/ctrl] | "
-        f"{workers} workers [µs/ctrl] | speedup | cpu/wall | loop of Controller.step "
-        "[µs/ctrl] | loop / 1 worker | targets [µs/ctrl] |"
+        f"{workers} workers [µs/ctrl] | speedup | cpu/wall | cpu {workers} / cpu 1 | "
+        "GIL share | bound | loop of Controller.step [µs/ctrl] | loop / 1 worker | "
+        "set_targets [µs/ctrl] |"
     )
     rows.append(head)
-    rows.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    rows.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for make in (bs.panda, bs.humanoid):
         m = make()
         for n in sizes:
@@ -197,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
             f = _controllers(m, n, rounds, workers)
             row = (
                 f"| {m.name} | {n} | {_us(f['w1'])} | {_us(f['wall'])} | "
-                f"{f['speedup']:.2f}x | {f['cpu']:.2f} | {_us(f['loop'])} | "
+                f"{f['speedup']:.2f}x | {f['cpu']:.2f} | {f['overhead']:.2f} | "
+                f"{f['serial']:.3f} | {f['bound']:.2f}x | {_us(f['loop'])} | "
                 f"{f['vs_loop']:.2f}x | {_us(f['targets'])} |"
             )
             print(row, flush=True)
@@ -205,10 +230,12 @@ def main(argv: list[str] | None = None) -> int:
     p = _poses(n_poses, 3, workers)
     pose_rows = [
         f"| poses | 1 worker [µs/pose] | {workers} workers [µs/pose] | speedup | cpu/wall | "
-        "loop of solve_pose [µs/pose] | loop / 1 worker | success |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "serial share | Amdahl bound | loop of solve_pose [µs/pose] | loop / 1 worker | "
+        "success |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         f"| {n_poses} | {_us(p['w1'])} | {_us(p['wall'])} | {p['speedup']:.2f}x | "
-        f"{p['cpu']:.2f} | {_us(p['loop'])} | {p['vs_loop']:.2f}x | {p['success']:.3f} |",
+        f"{p['cpu']:.2f} | {p['serial']:.3f} | {p['bound']:.2f}x | {_us(p['loop'])} | "
+        f"{p['vs_loop']:.2f}x | {p['success']:.3f} |",
     ]
     print("\n".join(pose_rows))
     if args.quick or args.no_write:

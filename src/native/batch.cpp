@@ -225,8 +225,12 @@ class TickBatch {
         stale_.data()[i] = 1;
       }
     };
+    double inputs_s = 0.0;  // the caller's time in run_read (the part that holds the GIL)
     auto read_one = [&](int64_t i) {
-      if (on[i]) read[static_cast<size_t>(i)] = runs_[static_cast<size_t>(i)]->run_read(dt, rec + i * width_);
+      if (!on[i]) return;
+      const Clock::time_point a = Clock::now();
+      read[static_cast<size_t>(i)] = runs_[static_cast<size_t>(i)]->run_read(dt, rec + i * width_);
+      inputs_s += seconds(a);
     };
     const int w = static_cast<int>(std::min<int64_t>(workers, n));
     if (w == 1) {  // member by member on the caller's thread, as a loop of Tick.run
@@ -235,6 +239,7 @@ class TickBatch {
         compute(i);
       }
       read_s_ = 0.0;
+      inputs_s_ = inputs_s;
       run_s_ = seconds(t0);
       return eager(o);
     }
@@ -279,6 +284,7 @@ class TickBatch {
         throw;
       }
       read_s_ = seconds(t0);
+      inputs_s_ = inputs_s;
       ReleaseIfHeld nogil;
       drain();
     });
@@ -286,9 +292,10 @@ class TickBatch {
     return eager(o);
   }
 
-  // The last run's wall times [s]: the inputs read on the caller's thread (0 with one
-  // worker: read and ticks interleave), and the whole run.
-  nb::tuple times() const { return nb::make_tuple(read_s_, run_s_); }
+  // The last run's wall times [s]: until every input was read on the caller's thread (0
+  // with one worker: reads and ticks interleave), the whole run, and the time spent in the
+  // reads alone (the part of a run that holds the GIL: it does not spread over workers).
+  nb::tuple times() const { return nb::make_tuple(read_s_, run_s_, inputs_s_); }
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -305,7 +312,7 @@ class TickBatch {
   std::vector<TickRun*> runs_;
   std::vector<nb::object> refs_;  // keep the ticks alive
   int64_t width_ = 0;
-  double read_s_ = 0.0, run_s_ = 0.0;
+  double read_s_ = 0.0, run_s_ = 0.0, inputs_s_ = 0.0;
   bool bound_ = false;
   CIdx mask_;
   Arr records_, out_;
@@ -337,8 +344,8 @@ void bind_batch(nb::module_& m) {
       .def_prop_ro("size", &TickBatch::size, "Members.")
       .def_prop_ro("record_width", &TickBatch::width, "Width of a member's record row.")
       .def_prop_ro("times", &TickBatch::times,
-                   "The last run's wall times [s]: (inputs read on the caller's thread, 0 "
-                   "with one worker; the whole run).")
+                   "The last run's wall times [s]: (until every input was read on the "
+                   "caller's thread, 0 with one worker; the whole run; the reads alone).")
       .def("bind", &TickBatch::bind, "mask"_a.noconvert(), "records"_a.noconvert(),
            "out"_a.noconvert(), "damping"_a.noconvert(), "tol2"_a.noconvert(),
            "bound_tol"_a.noconvert(),

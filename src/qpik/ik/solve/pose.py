@@ -209,7 +209,6 @@ def solve_poses(
     n_workers = _cores() if workers is None else inputs.count("workers", workers)
     if isinstance(seed, bool) or not (seed is None or isinstance(seed, (int, np.integer))):
         raise InvalidInput(f"seed must be an int or None, got {seed!r}")
-    streams = np.random.SeedSequence(seed).spawn(len(items))
     if progress is None:
         progress = len(items) >= 100 and sys.stderr.isatty()
 
@@ -219,6 +218,7 @@ def solve_poses(
         )
         if found is not None:
             return found
+    streams = np.random.SeedSequence(seed).spawn(len(items))  # for solve_pose on threads
 
     def one(i: int) -> PoseResult:
         rng = np.random.default_rng(streams[i])

@@ -120,21 +120,35 @@ def solve_many(
             done(hi - lo)
     q_out.flags.writeable = False
     message = pose_native.outcome_message
-    return [
-        PoseResult(
-            success=bool(ok),
-            q=q_out[i],
+    said: dict[tuple[float, ...], str] = {}  # the converged messages differ only by counts
+    new = object.__new__
+    results = []
+    for q_i, row in zip(q_out, out.tolist(), strict=True):
+        ok, stop, iters, restarts, pos, rot, failed, _, t = row
+        if ok:
+            key = (iters, restarts)
+            text = said.get(key)
+            if text is None:
+                text = said[key] = message(
+                    settings, True, 0, int(iters), int(restarts), 0, 0, False
+                )
+        else:
+            text = message(
+                settings, False, int(stop), int(iters), int(restarts), pos, rot, failed != 0.0
+            )
+        r = new(PoseResult)  # the fields set as PoseResult's frozen __init__ sets them
+        r.__dict__.update(
+            success=ok != 0.0,
+            q=q_i,
             iterations=int(iters),
             restarts=int(restarts),
             position_error=pos,
             orientation_error=rot,
             time=t,
-            message=message(
-                settings, bool(ok), int(stop), int(iters), int(restarts), pos, rot, bool(failed)
-            ),
+            message=text,
         )
-        for i, (ok, stop, iters, restarts, pos, rot, failed, _, t) in enumerate(out.tolist())
-    ]
+        results.append(r)
+    return results
 
 
 def _targets(

@@ -202,8 +202,8 @@ class TickBatch {
     auto compute = [&](int64_t i) {
       double* row = o + i * kOutCols;
       if (!on[i] || !read[static_cast<size_t>(i)]) {
+        std::fill(row, row + kOutCols, 0.0);
         row[0] = on[i] ? -1.0 : -2.0;
-        row[10] = 0.0;
         return;
       }
       RunOut r;
@@ -277,7 +277,12 @@ class TickBatch {
           }
           if (r == n) break;
           const int64_t i = next.fetch_add(1);
-          if (i < n) compute(i);  // i < r: read (the core releases the GIL meanwhile)
+          if (i >= n) continue;  // every tick claimed: read the rest for the threads waiting
+          for (; r <= i; ++r) {  // the pool's threads may have claimed past the reads
+            read_one(r);
+            ready.store(r + 1, std::memory_order_release);
+          }
+          compute(i);  // (the core releases the GIL meanwhile)
         }
       } catch (...) {
         abort.store(true);

@@ -53,16 +53,21 @@ def test_batch_equals_separate_controllers(make, workers: int) -> None:  # type:
         assert c._binding.qp.c_norm2 == r._binding.qp.c_norm2
 
 
-def test_steady_members_need_no_python() -> None:
-    """After the first tick (every status new), the steady members' ticks stay native."""
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_steady_members_need_no_python(workers: int) -> None:
+    """After the first tick (every status new), the steady members' ticks stay native:
+    each member's inputs are read before its tick, however the threads share them out."""
     m = bs.panda()
-    batch = _batch(m, 4, 2)
+    n = 48
+    batch = _batch(m, n, workers)
     m.move_batch(batch, 0.0)
-    assert len(batch.step(DT).results) == 4  # the first status of each is logged
-    m.move_batch(batch, DT)
-    res = batch.step(DT)
-    assert res.results == {}
-    assert all(s is qpik.Status.OK for s in res.status)
+    assert len(batch.step(DT).results) == n  # the first status of each is logged
+    for k in range(1, 6):
+        m.move_batch(batch, k * DT)
+        res = batch.step(DT)
+        assert res.results == {}
+        assert all(s is qpik.Status.OK for s in res.status)
+        assert res.moved.all()
 
 
 def _nan_target(tasks: list) -> None:  # type: ignore[type-arg]

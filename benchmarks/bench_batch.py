@@ -201,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="short run, print only")
     ap.add_argument("--no-write", action="store_true", help="do not write RESULTS.md")
+    ap.add_argument("--poses-only", action="store_true", help="only the pose solves (prints)")
     args = ap.parse_args(argv)
     workers = _cores()
     sizes = (1, 16, 256) if args.quick else (1, 16, 256, 1024)
@@ -214,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     rows.append(head)
     rows.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for make in (bs.panda, bs.humanoid):
+    for make in () if args.poses_only else (bs.panda, bs.humanoid):
         m = make()
         for n in sizes:
             rounds = max(5, min(60, 4096 // n)) if not args.quick else 5
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{p['vs_loop']:.2f}x | {p['success']:.3f} |",
     ]
     print("\n".join(pose_rows))
-    if args.quick or args.no_write:
+    if args.quick or args.no_write or args.poses_only:
         return 0
     text = "\n".join(
         [

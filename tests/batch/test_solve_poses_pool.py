@@ -106,3 +106,22 @@ def test_bad_arguments_raise_before_any_solve(panda) -> None:  # type: ignore[no
         qpik.solve_poses(model, "no_such_frame", poses, workers=2, progress=False)
     with pytest.raises(TypeError):
         qpik.solve_poses(model, site, poses, workers=2, progress=False, no_such_option=1)
+
+
+def test_many_targets_in_chunks_keep_order_and_answers(panda) -> None:  # type: ignore[no-untyped-def]
+    """Past 1024 targets with several workers the results of a chunk are built while the
+    pool solves the next (a feeder thread): the same results, in order."""
+    model, site, poses = panda
+    rng = np.random.default_rng(8)
+    base = np.array([p.translation() for p in poses])
+    targets = base[rng.integers(0, len(base), 1100)] + rng.normal(0.0, 0.02, (1100, 3))
+    chunked = qpik.solve_poses(model, site, targets, seed=4, workers=2, progress=False)
+    whole = qpik.solve_poses(model, site, targets, seed=4, workers=1, progress=False)
+    assert len(chunked) == len(whole) == 1100
+    for a, b in zip(chunked, whole, strict=True):
+        _same(a, b)
+    picks = [0, 255, 256, 700, 1099]
+    streams = np.random.SeedSequence(4).spawn(1100)
+    for i in picks:
+        ref = qpik.solve_pose(model, {site: targets[i]}, seed=np.random.default_rng(streams[i]))
+        _same(chunked[i], ref)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -103,9 +104,11 @@ def solve_many(
     words = child_states(seed, n)
     q_out = np.empty((n, model.nq))
     out = np.empty((n, 9))
-    step = n if done is None else _CHUNK
-    for lo in range(0, n, step):
-        hi = min(n, lo + step)
+    pipelined = slots > 1 and n >= 4 * _CHUNK
+    step = _CHUNK if done is not None else max(_CHUNK, -(-n // 16)) if pipelined else n
+    chunks = [(lo, min(n, lo + step)) for lo in range(0, n, step)]
+
+    def solve(lo: int, hi: int) -> None:
         native(
             searches,
             q_init[lo:hi],
@@ -116,14 +119,57 @@ def solve_many(
             q_out[lo:hi],
             out[lo:hi],
         )
-        if done is not None:
-            done(hi - lo)
-    q_out.flags.writeable = False
+
+    results: list[PoseResult] = []
+    if not pipelined:
+        for lo, hi in chunks:
+            solve(lo, hi)
+            _results(settings, q_out[lo:hi], out[lo:hi], results)
+            if done is not None:
+                done(hi - lo)
+        return results
+    # With several workers the results of a chunk are built while the pool solves the
+    # next: a thread makes the native calls (each releases the GIL for its solves).
+    ready = [threading.Event() for _ in chunks]
+    failed: list[BaseException] = []
+
+    def feed() -> None:
+        try:
+            for (lo, hi), event in zip(chunks, ready, strict=True):
+                solve(lo, hi)
+                event.set()
+        except BaseException as err:  # raised by the caller below
+            failed.append(err)
+            for event in ready:
+                event.set()
+
+    feeder = threading.Thread(target=feed, name="qpik-solve_poses", daemon=True)
+    feeder.start()
+    try:
+        for (lo, hi), event in zip(chunks, ready, strict=True):
+            event.wait()
+            if failed:
+                break
+            _results(settings, q_out[lo:hi], out[lo:hi], results)
+            if done is not None:
+                done(hi - lo)
+    finally:
+        feeder.join()
+    if failed:
+        raise failed[0]
+    return results
+
+
+def _results(
+    settings: Any, q_block: np.ndarray, out: np.ndarray, results: list[PoseResult]
+) -> None:
+    """The PoseResults of one block of solves (q (k, nq), the native numbers (k, 9)),
+    appended to ``results``; ``q_block`` becomes read-only (each result's q a row)."""
+    q_block.flags.writeable = False
     message = pose_native.outcome_message
     said: dict[tuple[float, ...], str] = {}  # the converged messages differ only by counts
     new = object.__new__
-    results = []
-    for q_i, row in zip(q_out, out.tolist(), strict=True):
+    for q_i, row in zip(q_block, out.tolist(), strict=True):
         ok, stop, iters, restarts, pos, rot, failed, _, t = row
         if ok:
             key = (iters, restarts)
@@ -148,7 +194,18 @@ def solve_many(
             message=text,
         )
         results.append(r)
-    return results
+
+
+def _quaternion_norms(q: np.ndarray) -> np.ndarray:
+    """``mujoco.mju_norm`` of each row of q (n, 4), for all at once: MuJoCo sums the squares
+    as (q0^2 + q2^2) + (q1^2 + q3^2) (its vectorized dot product's order). Checked against
+    ``mju_norm`` on the first rows; row by row should they ever differ."""
+    sq = q * q
+    norms = np.sqrt((sq[:, 0] + sq[:, 2]) + (sq[:, 1] + sq[:, 3]))
+    check = min(len(q), 4)
+    if all(mujoco.mju_norm(q[i]) == norms[i] for i in range(check)):
+        return norms
+    return np.array([mujoco.mju_norm(r) for r in q])
 
 
 def _targets(
@@ -160,9 +217,13 @@ def _targets(
     n = len(items)
     positions, quats = np.zeros((n, 1, 3)), np.zeros((n, 1, 4))
     if not orientation_only and all(type(t) is mink.SE3 for t in items):
-        arr = np.array([t.wxyz_xyz for t in items], dtype=np.float64)
+        try:
+            arr = np.concatenate([t.wxyz_xyz for t in items]).astype(np.float64, copy=False)
+        except ValueError:
+            arr = np.zeros(0)
+        arr = arr.reshape(n, 7) if arr.size == 7 * n else arr
         if arr.shape == (n, 7) and np.isfinite(arr).all():
-            norms = np.array([mujoco.mju_norm(r) for r in arr[:, :4]])
+            norms = _quaternion_norms(arr[:, :4])
             if (norms >= inputs.QUAT_MIN_NORM).all():  # what _split_target's fast path does
                 quats[:, 0] = arr[:, :4] / norms[:, None]
                 positions[:, 0] = arr[:, 4:]

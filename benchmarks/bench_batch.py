@@ -42,6 +42,7 @@ it does not overlap the solves, so its bound is Amdahl's, 1 / (share + (1 - shar
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -204,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--poses-only", action="store_true", help="only the pose solves (prints)")
     args = ap.parse_args(argv)
     workers = _cores()
+    load_start = os.getloadavg()[0]
     sizes = (1, 16, 256) if args.quick else (1, 16, 256, 1024)
     n_poses = 1000 if args.quick else 10_000
     rows = []
@@ -239,13 +241,15 @@ def main(argv: list[str] | None = None) -> int:
         f"{p['vs_loop']:.2f}x | {p['success']:.3f} |",
     ]
     print("\n".join(pose_rows))
+    load = f"load average {load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"
+    print(load)
     if args.quick or args.no_write or args.poses_only:
         return 0
     text = "\n".join(
         [
             "## Batches on the native pool (`benchmarks/bench_batch.py`, issue 32)",
             "",
-            f"{versions()}; {workers} hardware threads. Per controller tick or per pose; "
+            f"{versions()}; {workers} hardware threads, {load}. Per controller tick or per pose; "
             "what is inside the timer: see the script's docstring. Medians over rounds; "
             "speedup and loop / 1 worker: medians of per-round ratios (paired).",
             "",

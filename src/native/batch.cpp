@@ -6,6 +6,7 @@
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <pthread.h>
 
 #include <algorithm>
 #include <atomic>
@@ -109,9 +110,17 @@ class Pool {
   std::exception_ptr error_;
 };
 
+// The process's pool. A child made by fork() has none of the parent's threads: it starts a
+// new pool (the parent's is abandoned there, with whatever state its locks were in).
+Pool* the_pool = nullptr;
+std::once_flag the_pool_once;
+
 Pool& pool() {
-  static Pool* p = new Pool();  // never destroyed (see Pool)
-  return *p;
+  std::call_once(the_pool_once, [] {
+    the_pool = new Pool();  // never destroyed (see Pool)
+    pthread_atfork(nullptr, nullptr, [] { the_pool = new Pool(); });
+  });
+  return *the_pool;
 }
 
 // The columns of TickBatch.run's `out` rows: Tick.run's tuple, the outcome first (-1: an

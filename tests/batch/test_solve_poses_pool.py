@@ -4,6 +4,9 @@ workers; the children's streams equal numpy's; bad arguments raise before any so
 
 from __future__ import annotations
 
+import multiprocessing
+import sys
+
 import mink
 import mujoco
 import numpy as np
@@ -125,3 +128,25 @@ def test_many_targets_in_chunks_keep_order_and_answers(panda) -> None:  # type: 
     for i in picks:
         ref = qpik.solve_pose(model, {site: targets[i]}, seed=np.random.default_rng(streams[i]))
         _same(chunked[i], ref)
+
+
+def _child_solves(model, site, targets, q) -> None:  # type: ignore[no-untyped-def]
+    res = qpik.solve_poses(model, site, targets, seed=3, workers=2, progress=False)
+    q.put([r.q.tolist() for r in res])
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="fork() is the Linux default")
+def test_a_forked_child_gets_its_own_pool(panda) -> None:  # type: ignore[no-untyped-def]
+    """The parent's pool threads do not exist in a child made by fork() (a process pool,
+    a sweep's executor): the child starts its own pool instead of waiting for them."""
+    model, site, poses = panda
+    targets = [p.translation() for p in poses]
+    here = qpik.solve_poses(model, site, targets, seed=3, workers=2, progress=False)
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    child = ctx.Process(target=_child_solves, args=(model, site, targets, q))
+    child.start()
+    child.join(60)
+    assert child.exitcode == 0
+    there = q.get(timeout=5)
+    assert there == [r.q.tolist() for r in here]

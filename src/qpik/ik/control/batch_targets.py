@@ -59,9 +59,24 @@ def set_task_targets(
         raise InvalidInput(
             f"task {task} ({type(first).__name__}) is not a frame, CoM or posture task"
         )
+    k = int(task)
     for i, (tasks, row) in enumerate(zip(members, rows, strict=True)):
+        t = tasks[k]
+        plain = _PLAIN.get(type(t))  # mink's own class: what its set_target stores
         try:
-            tasks[int(task)].set_target(row)  # type: ignore[attr-defined]
+            if plain is None:
+                t.set_target(row)  # type: ignore[attr-defined]
+            else:
+                setattr(t, plain, row.copy())
         except Exception as err:
             err.add_note(f"in BatchController member {i}")
             raise
+
+
+_PLAIN = {
+    mink.FrameTask: "transform_target_to_world",
+    mink.ComTask: "target_com",
+    mink.PostureTask: "target_q",
+}
+"""mink's task classes (exactly: not qpik's, which check more) whose ``set_target`` only
+stores a copy of a target of the checked shape: the copy is stored directly."""

@@ -5,6 +5,8 @@ Run from the repository root:
 
     python benchmarks/bench_batch.py            # full run, writes benchmarks/RESULTS.md
     python benchmarks/bench_batch.py --quick    # short run, prints only
+    python benchmarks/bench_batch.py --poses-only              # the pose solves, prints
+    python benchmarks/bench_batch.py --sizes 1 3 --poses 20 --rounds 1   # smoke run
 
 Controllers: the shipped Panda and humanoid of tests/batch_scenarios.py (the tasks and
 limits of bench_tick's scenarios; member i tracks its own phase of the moving targets),
@@ -203,11 +205,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="short run, print only")
     ap.add_argument("--no-write", action="store_true", help="do not write RESULTS.md")
     ap.add_argument("--poses-only", action="store_true", help="only the pose solves (prints)")
+    ap.add_argument("--sizes", type=int, nargs="+", help="batch sizes (default 1 16 256 1024)")
+    ap.add_argument("--poses", type=int, help="pose solves (default 10000)")
+    ap.add_argument("--rounds", type=int, help="rounds per size (default by size)")
     args = ap.parse_args(argv)
     workers = _cores()
     load_start = os.getloadavg()[0]
-    sizes = (1, 16, 256) if args.quick else (1, 16, 256, 1024)
-    n_poses = 1000 if args.quick else 10_000
+    sizes = args.sizes or ((1, 16, 256) if args.quick else (1, 16, 256, 1024))
+    n_poses = args.poses or (1000 if args.quick else 10_000)
     rows = []
     head = (
         "| robot | N | 1 worker [µs/ctrl] | "
@@ -220,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     for make in () if args.poses_only else (bs.panda, bs.humanoid):
         m = make()
         for n in sizes:
-            rounds = max(5, min(60, 4096 // n)) if not args.quick else 5
+            rounds = args.rounds or (5 if args.quick else max(5, min(60, 4096 // n)))
             f = _controllers(m, n, rounds, workers)
             row = (
                 f"| {m.name} | {n} | {_us(f['w1'])} | {_us(f['wall'])} | "
@@ -230,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             print(row, flush=True)
             rows.append(row)
-    p = _poses(n_poses, 3, workers)
+    p = _poses(n_poses, args.rounds or 3, workers)
     pose_rows = [
         f"| poses | 1 worker [µs/pose] | {workers} workers [µs/pose] | speedup | cpu/wall | "
         "serial share | Amdahl bound | loop of solve_pose [µs/pose] | loop / 1 worker | "
@@ -243,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(pose_rows))
     load = f"load average {load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end"
     print(load)
-    if args.quick or args.no_write or args.poses_only:
+    if args.quick or args.no_write or args.poses_only or args.sizes or args.poses:
         return 0
     text = "\n".join(
         [

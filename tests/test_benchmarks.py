@@ -228,6 +228,16 @@ def test_bench_ik_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> 
     assert "| ur5e | random | qpik.solve_pose |" in out
 
 
+def test_bench_batch_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
+    pytest.importorskip("qpik._native", reason="qpik._native is not built")
+    args = ["--sizes", "1", "3", "--poses", "20", "--rounds", "1", "--no-write"]
+    assert _main("bench_batch", args, monkeypatch) == 0
+    out = capsys.readouterr().out
+    assert "| panda | 3 |" in out
+    assert "| humanoid | 3 |" in out
+    assert "| 20 |" in out
+
+
 def test_bench_scaling_tiny(capsys: pytest.CaptureFixture[str], monkeypatch: Any) -> None:
     args = ["--sizes", "7", "15", "--ticks", "3", "--backend", "daqp", "--backend", "quadprog"]
     assert _main("bench_scaling", [*args, "--no-write"], monkeypatch) == 0

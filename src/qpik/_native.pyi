@@ -166,3 +166,43 @@ class PoseSearch:
         inc_hi: int,
         inc_lo: int,
     ) -> tuple[_F, bool, int, int, int, float, float, bool, int, int, int]: ...
+
+def solve_many(
+    searches: list[PoseSearch],
+    q_init: _F,
+    positions: _F,
+    quats: _F,
+    time_limit: float,
+    words: NDArray[np.uint64],
+    q_out: _F,
+    out: _F,
+) -> None:
+    """PoseSearch.solve for many items on the batch pool (src/native/pose.cpp)."""
+
+def hardware_threads() -> int:
+    """The machine's hardware threads (at least 1)."""
+
+class TickBatch:
+    """One tick of many controllers' Ticks on the batch pool (src/native/batch.cpp)."""
+
+    def __init__(self, ticks: list[Tick]) -> None: ...
+    @property
+    def size(self) -> int: ...
+    @property
+    def record_width(self) -> int: ...
+    @property
+    def times(self) -> tuple[float, float, float]: ...
+    def bind(
+        self, mask: _I, records: _F, out: _F, damping: _F, tol2: _F, bound_tol: _F
+    ) -> None: ...
+    def bind_lazy(
+        self,
+        steady: _I,
+        stuck_v2: _F,
+        stuck_e2: _F,
+        q_last: _F,
+        figures: _F,
+        stale: _I,
+        q_offset: int,
+    ) -> None: ...
+    def run(self, dt: float, workers: int) -> int: ...

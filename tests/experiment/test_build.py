@@ -44,7 +44,7 @@ def test_specs_build_qpik_s_validating_tasks_with_their_defaults() -> None:
     frame, posture = exp.tasks
     assert isinstance(frame, qpik.FrameTask)
     assert isinstance(posture, qpik.PostureTask)
-    assert frame.lm_damping == DEFAULT_LM_DAMPING == 0.1
+    assert frame.lm_damping == DEFAULT_LM_DAMPING == 2.0
     assert posture.lm_damping == 0.0
 
 

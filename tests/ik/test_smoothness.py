@@ -1,5 +1,6 @@
 """No chatter at active constraints (issue 27, docs/smoothness.md): with qpik's defaults
-(the relative damping floor, ``Controller(damping=None)``, and the specs' 50 rad/s^2
+(the relative damping floor, ``Controller(damping=None)``, the frame and CoM tasks'
+Levenberg-Marquardt damping 2.0, and the specs' 50 rad/s^2
 command-change bound), targets the robot cannot meet — a CoM target outside the support
 polygon, joints driven into their limits, frame targets out of reach — on random arms and
 on humanoids never make a joint's command alternate sign for more than a few ticks."""
@@ -11,7 +12,7 @@ from pathlib import Path
 import mink
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import qpik
@@ -23,17 +24,6 @@ MAX_ALTERNATING_TICKS = 3
 """A joint's command may reverse sign on at most this many consecutive ticks."""
 DEADBAND = 1e-3  # [rad/s] as the metrics' sign-change count
 COMMAND_ACCELERATION = 50.0  # [rad/s^2] the command-change bound the singular specs set
-_NO_SHRINK = (Phase.explicit, Phase.reuse, Phase.generate)  # a known failure stays quick
-KNOWN_ARM_GAP = (
-    "issue 27, not fixed: a random arm stretched toward a target out of reach reverses at "
-    "its velocity bounds under qpik's default frame lm_damping 0.1 (6 of 20 draws; "
-    "lm_damping = 1 removes it: test_random_arm_out_of_reach_with_lm_damping)"
-)
-KNOWN_EDGE_GAP = (
-    "issue 27, not fixed: a CoM target beyond the support polygon pins the CoM on an edge "
-    "row; the freedom left, priced only by the posture, flips between two vertices of the "
-    "velocity box every tick (docs/smoothness.md, 'What is not fixed')"
-)
 
 
 def longest_alternation(v: np.ndarray) -> int:
@@ -61,7 +51,9 @@ def test_longest_alternation_counts_consecutive_reversals() -> None:
 
 _arm_draws = {
     "seed": st.integers(0, 2**31 - 1),
-    "reach": st.floats(1.5, 4.0),  # [m] target distance: out of reach of every random arm
+    # [m] target distance: from just beyond (the residual-curvature overshoot is largest
+    # against the damping there) to far out of reach of every random arm
+    "reach": st.floats(0.3, 4.0),
     "posture_cost": st.sampled_from([1e-3, 1e-2, 1.0]),
     "into_limits": st.booleans(),
 }
@@ -69,20 +61,11 @@ _arm_draws = {
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(**_arm_draws)
-def test_random_arm_out_of_reach_with_lm_damping(
-    seed: int, reach: float, posture_cost: float, into_limits: bool
-) -> None:
-    """With the frame task's error-scaled damping at 1 (the setting the diagnosis names)."""
-    run = _arm_run(seed, reach, posture_cost, into_limits, lm_damping=1.0)
-    assert run <= MAX_ALTERNATING_TICKS
-
-
-@pytest.mark.xfail(reason=KNOWN_ARM_GAP, strict=False)
-@settings(max_examples=12, deadline=None, phases=_NO_SHRINK)
-@given(**_arm_draws)
 def test_random_arm_out_of_reach_under_defaults(
     seed: int, reach: float, posture_cost: float, into_limits: bool
 ) -> None:
+    """qpik's default frame lm_damping (2.0; 0.1 before: 12 of 100 draws 1.5-4 m out of
+    reach alternated, docs/smoothness.md mechanism 4)."""
     run = _arm_run(seed, reach, posture_cost, into_limits, lm_damping=None)
     assert run <= MAX_ALTERNATING_TICKS
 
@@ -227,11 +210,9 @@ _draw = st.fixed_dictionaries(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=KNOWN_EDGE_GAP, strict=False)
 @settings(
     max_examples=4,
     deadline=None,
-    phases=_NO_SHRINK,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 @given(draw=_draw)
@@ -241,11 +222,9 @@ def test_humanoid_com_outside_the_polygon_and_hands_out_of_reach(tmp_path: Path,
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=KNOWN_EDGE_GAP, strict=False)
 @settings(
     max_examples=3,
     deadline=None,
-    phases=_NO_SHRINK,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 @given(draw=_draw)

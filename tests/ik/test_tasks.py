@@ -62,7 +62,7 @@ def test_relative_com_posture_damping_equal_minks(
 
 def test_frame_task_defaults_to_a_safe_lm_damping() -> None:
     task = qpik.FrameTask("tcp", "site", 1.0, 1.0)
-    assert task.lm_damping == DEFAULT_LM_DAMPING == 0.1
+    assert task.lm_damping == DEFAULT_LM_DAMPING == 2.0
     assert mink.FrameTask("tcp", "site", 1.0, 1.0).lm_damping == 0.0  # mink's
 
 

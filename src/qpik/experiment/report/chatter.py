@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .peaks import describe_peak, peak_diagnosis
 from .series import TimeSeries
 
 CHATTER_RATE = 5.0
@@ -122,10 +123,13 @@ def chatter_diagnosis(
         ``active`` (``velocity_bounds``, ``position_limits``, ``acceleration_limits``,
         ``support_polygon_edge``, ``sigma_min``, ``sigma_min_elsewhere``: the run's
         median outside the episode), ``dominant_task`` with its
-        ``shares`` and a ``hint``. Empty lists when nothing chatters.
+        ``shares`` and a ``hint``. Empty lists when nothing chatters. ``peak``: the
+        largest command acceleration above 50 rad/s^2, its cause and the setting that
+        removes it (:func:`qpik.experiment.report.peaks.peak_diagnosis`), or None.
     """
     j = ts.joints
     out: dict[str, Any] = {"rate": rate, "window": window, "joints": {}, "episodes": []}
+    out["peak"] = peak_diagnosis(ts)
     if len(ts) < 2 or not j.names:
         return out
     t = ts.t
@@ -299,4 +303,4 @@ def describe(diagnosis: Mapping[str, Any], *, limit: int = 3) -> list[str]:
             f"{', '.join(parts) or 'no joint bound'}{share}"
         )
         lines.append(f"cause: {ep['hint']}")
-    return lines
+    return lines + describe_peak(diagnosis.get("peak"))

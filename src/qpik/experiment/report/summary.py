@@ -114,7 +114,7 @@ def summary_table(result: RunResult) -> Any:
     from rich.markup import escape
 
     for k, line in enumerate(describe_chatter(m.get("chatter") or {})):
-        table.add_row("chatter (> 5 sign changes/s)" if k == 0 else "", escape(line), "", "")
+        table.add_row("chatter diagnosis" if k == 0 else "", escape(line), "", "")
     al = m.get("acceleration_limits") or {}
     c = checks.get("max_acceleration_limit_violations")
     if al.get("max_ratio") is not None or c:

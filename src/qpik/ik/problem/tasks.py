@@ -14,8 +14,8 @@ set, in the style of Drake's setters:
 - costs, gain and Levenberg-Marquardt damping: non-finite or negative values, and gains
   outside ``[0, 1]``, raise :class:`~qpik.InvalidInput` naming the parameter;
 - frame types: an unknown one raises :class:`~qpik.FrameNotFound` at construction;
-- frame tasks default to ``lm_damping = 0.1`` (mink: 0), the safe default of the
-  reliability contract.
+- frame and CoM tasks default to ``lm_damping = 2.0`` (mink: 0), the safe default of
+  the reliability contract (:data:`DEFAULT_LM_DAMPING`).
 
 A rejected value leaves the task unchanged (the previous target and costs are kept).
 """
@@ -38,11 +38,18 @@ from .pose_setters import QUAT_UNIT_TOL, ROTATION_TOL, fast_matrix, fast_pose, f
 
 _log = logging.getLogger("qpik")
 
-DEFAULT_LM_DAMPING = 0.1
-"""Default Levenberg-Marquardt damping of qpik's frame tasks (mink's is 0). The damping
-is ``lm_damping * |weighted error|^2``: negligible while tracking (1e-7 at 1 mm), strong
-for a far or unreachable target, where an undamped stretched arm chatters at its velocity
-limit at the singularity instead of holding."""
+DEFAULT_LM_DAMPING = 2.0
+"""Default Levenberg-Marquardt damping of qpik's frame and CoM tasks (mink's is 0). The
+damping is ``lm_damping * |weighted error|^2``: negligible while tracking (2e-6 at 1 mm),
+strong for a far or unreachable target. There the Gauss-Newton Hessian ``J^T J`` misses
+the residual's curvature ``sum_k r_k d2p_k/dq2`` (of the order of ``|r|`` times the
+lever arm), so the undamped step overshoots the closest reachable point: on a single
+link of length ``L`` toward a target at ``D > 2 L`` the loop factor is ``1 - D / L < -1``
+and the command alternates sign every tick, held only by the velocity or acceleration
+bounds (a CoM pushed against the support polygon's edge does the same). 0.1 left 12 of
+100 random arms 1.5-4 m out of reach alternating, 1.0 none of 300 (0.3-4 m) but one
+humanoid draw (a hand target 1 m away, 5 alternating ticks); 2.0 none
+(``docs/smoothness.md``, mechanism 4)."""
 
 _POSE_LABELS = ("qw", "qx", "qy", "qz", "x", "y", "z")
 
@@ -287,7 +294,7 @@ class FrameTask(_PoseCosts, _Validated, mink.FrameTask):
         orientation_cost: Cost [1/rad], scalar or (3,), finite and >= 0.
         gain: Task gain in [0, 1].
         lm_damping: Levenberg-Marquardt damping >= 0 (default
-            :data:`DEFAULT_LM_DAMPING` = 0.1; mink's is 0).
+            :data:`DEFAULT_LM_DAMPING` = 2.0; mink's is 0).
         strict: Raise on a non-unit target quaternion instead of normalizing it.
 
     Raises:
@@ -399,7 +406,7 @@ class RelativeFrameTask(_PoseCosts, _Validated, mink.RelativeFrameTask):
         position_cost: Cost [1/m], scalar or (3,), finite and >= 0.
         orientation_cost: Cost [1/rad], scalar or (3,), finite and >= 0.
         gain: Task gain in [0, 1].
-        lm_damping: Levenberg-Marquardt damping >= 0 (default 0.1; mink's is 0).
+        lm_damping: Levenberg-Marquardt damping >= 0 (default 2.0; mink's is 0).
         strict: Raise on a non-unit target quaternion instead of normalizing it.
     """
 
@@ -455,10 +462,14 @@ class ComTask(_Validated, mink.ComTask):
     Args:
         cost: Cost [1/m], scalar or (3,), finite and >= 0.
         gain: Task gain in [0, 1].
-        lm_damping: Levenberg-Marquardt damping >= 0.
+        lm_damping: Levenberg-Marquardt damping >= 0 (default
+            :data:`DEFAULT_LM_DAMPING` = 2.0; mink's is 0: a CoM target beyond the
+            support polygon makes the undamped command alternate every tick).
     """
 
-    def __init__(self, cost: npt.ArrayLike, gain: float = 1.0, lm_damping: float = 0.0) -> None:
+    def __init__(
+        self, cost: npt.ArrayLike, gain: float = 1.0, lm_damping: float = DEFAULT_LM_DAMPING
+    ) -> None:
         self._init_validation(gain, lm_damping, False)
         super().__init__(cost, gain, lm_damping)
 

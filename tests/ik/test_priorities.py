@@ -403,10 +403,13 @@ def test_strictness_on_the_humanoid_with_exact_feet() -> None:
 def test_an_unmet_lower_level_is_not_stuck() -> None:
     """A second point of the hand (the flange) asked to be 30 cm from where the held tool
     point allows: the strict controller converges with that level unmet, which is the
-    hierarchy's answer, not a stall (no STUCK); weighted, the same tasks read STUCK."""
+    hierarchy's answer, not a stall (no STUCK); weighted, the same tasks read STUCK once
+    the compromise is reached (tick 1250 under the default lm_damping 2.0, whose
+    ``2 |e|^2`` slows the approach to a compromise of large residuals; 167 at 0.1:
+    docs/smoothness.md, mechanism 4)."""
     robot, _, q0 = _panda_reach()
 
-    def statuses(strict: bool) -> set[qpik.Status]:
+    def statuses(strict: bool, ticks: int = 300) -> set[qpik.Status]:
         tcp = qpik.FrameTask("tcp", "site", position_cost=1.0, orientation_cost=0.0)
         flange = qpik.FrameTask("flange", "site", position_cost=1.0, orientation_cost=0.0)
         tasks: Any = [[tcp], [flange]] if strict else [tcp, flange]
@@ -415,10 +418,10 @@ def test_an_unmet_lower_level_is_not_stuck() -> None:
         tcp.set_target(cfg.get_transform_frame_to_world("tcp", "site"))
         T = cfg.get_transform_frame_to_world("flange", "site")
         flange.set_target(mink.SE3.from_translation(T.translation() + np.array([0.0, 0.3, 0.0])))
-        return {ctl.step(dt=DT).status for _ in range(300)}
+        return {ctl.step(dt=DT).status for _ in range(ticks)}
 
     assert statuses(True) == {qpik.Status.OK}
-    assert qpik.Status.STUCK in statuses(False)
+    assert qpik.Status.STUCK in statuses(False, ticks=1500)
 
 
 # ------------------------------------------------------------------ specs

@@ -316,7 +316,9 @@ def test_a_stalled_level_zero_is_stuck_an_unmet_lower_level_is_not() -> None:
     ``stuck_error`` (``docs/priorities.md``): the tool point held and the flange asked 30
     cm away in the same level 0 (a compromise no lower level can change) stalls and reads
     STUCK, with a posture below it; the flange one level down (the hierarchy's converged
-    answer, level 0 met) reads OK."""
+    answer, level 0 met) reads OK. The compromise is reached slowly under the frame tasks'
+    default lm_damping 2.0 (its ``2 |e|^2`` at residuals of 15 cm; docs/smoothness.md,
+    mechanism 4), hence 1500 ticks."""
     robot = qpik.load_robot("panda")
     m = robot.model
     q0 = m.key("home").qpos.copy()
@@ -332,7 +334,7 @@ def test_a_stalled_level_zero_is_stuck_an_unmet_lower_level_is_not() -> None:
         tcp.set_target(cfg.get_transform_frame_to_world("tcp", "site"))
         T = cfg.get_transform_frame_to_world("flange", "site")
         flange.set_target(mink.SE3.from_translation(T.translation() + np.array([0.0, 0.3, 0.0])))
-        return {ctl.step(dt=0.01).status for _ in range(300)}
+        return {ctl.step(dt=0.01).status for _ in range(1500)}
 
     assert qpik.Status.STUCK in statuses(0)
     assert statuses(1) == {qpik.Status.OK}

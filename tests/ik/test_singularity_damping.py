@@ -140,10 +140,12 @@ def test_closed_loop_through_the_boundary_stops_the_reversal() -> None:
     from qpik.experiment.specfile.reader import load_spec
 
     spec = dataclasses.replace(load_spec(REPO / "tasks" / "panda_singularity.toml"), duration=2.5)
-    # mink's QP otherwise (mink's damping, not the specs' floor; no acceleration bound):
-    # the singularity damping alone is compared (docs/smoothness.md).
+    # mink's QP otherwise (mink's damping, not the specs' floor; no acceleration bound; the
+    # frame task's former lm_damping 0.1, not the default 2.0, which alone damps the
+    # out-of-reach reversal: docs/smoothness.md, mechanism 4): the singularity damping
+    # alone is compared.
     limits = dataclasses.replace(spec.limits, acceleration=None)
-    spec = dataclasses.replace(spec, damping=1e-12, limits=limits)
+    spec = dataclasses.replace(spec, damping=1e-12, limits=limits, tasks=_lm(spec, 0.1))
     flips = {}
     for d in (spec.singularity_damping, None):
         exp = Experiment(dataclasses.replace(spec, singularity_damping=d))
@@ -152,6 +154,13 @@ def test_closed_loop_through_the_boundary_stops_the_reversal() -> None:
         flips[d is not None] = int((np.diff(sign, axis=0) != 0).sum(axis=0).max())
     assert flips[False] > 100, flips
     assert flips[True] < 10, flips
+
+
+def _lm(spec, lm: float) -> tuple:
+    """The spec's tasks with the frame tasks' ``lm_damping`` set to ``lm``."""
+    return tuple(
+        dataclasses.replace(t, lm_damping=lm) if t.type.value == "frame" else t for t in spec.tasks
+    )
 
 
 @pytest.mark.parametrize(
@@ -185,6 +194,7 @@ def test_chatter_criterion_fails_without_the_damping(tmp_path) -> None:
     from qpik.experiment.specfile.reader import load_spec
 
     spec = load_spec(REPO / "tasks" / "panda_singularity.toml")
+    spec = dataclasses.replace(spec, tasks=_lm(spec, 0.1))  # as above: the former default
     assert spec.acceptance.max_sign_changes_per_s == 5.0
     for damping, passes in ((spec.singularity_damping, True), (None, False)):
         result = run(

@@ -107,7 +107,9 @@ def main() -> None:
     for name, draw in families:
         runs = draw()
         bad = sum(r > guard.MAX_ALTERNATING_TICKS for r in runs)
-        print(f"{name}: {bad} of {len(runs)} draws alternate > 3 ticks (longest {max(runs)})")
+        print(
+            f"{name}: {bad} of {len(runs)} draws alternate > 3 ticks (longest {max(runs, default=0)})"
+        )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """No chatter at active constraints (issue 27, docs/smoothness.md): with qpik's defaults
 (the relative damping floor, ``Controller(damping=None)``, the frame and CoM tasks'
-Levenberg-Marquardt damping 2.0, and the specs' 50 rad/s^2
+Levenberg-Marquardt damping 2.0 and 1.5, and the specs' 50 rad/s^2
 command-change bound), targets the robot cannot meet — a CoM target outside the support
 polygon, joints driven into their limits, frame targets out of reach — on random arms and
 on humanoids never make a joint's command alternate sign for more than a few ticks."""

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import qpik
-from qpik.ik.problem.tasks import DEFAULT_LM_DAMPING
+from qpik.ik.problem.tasks import DEFAULT_COM_LM_DAMPING, DEFAULT_LM_DAMPING
 
 
 @pytest.fixture(scope="module")
@@ -64,6 +64,8 @@ def test_frame_task_defaults_to_a_safe_lm_damping() -> None:
     task = qpik.FrameTask("tcp", "site", 1.0, 1.0)
     assert task.lm_damping == DEFAULT_LM_DAMPING == 2.0
     assert mink.FrameTask("tcp", "site", 1.0, 1.0).lm_damping == 0.0  # mink's
+    assert qpik.ComTask(cost=1.0).lm_damping == DEFAULT_COM_LM_DAMPING == 1.5
+    assert mink.ComTask(cost=1.0).lm_damping == 0.0  # mink's
 
 
 @pytest.mark.parametrize(

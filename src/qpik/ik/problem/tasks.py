@@ -14,8 +14,9 @@ set, in the style of Drake's setters:
 - costs, gain and Levenberg-Marquardt damping: non-finite or negative values, and gains
   outside ``[0, 1]``, raise :class:`~qpik.InvalidInput` naming the parameter;
 - frame types: an unknown one raises :class:`~qpik.FrameNotFound` at construction;
-- frame and CoM tasks default to ``lm_damping = 2.0`` (mink: 0), the safe default of
-  the reliability contract (:data:`DEFAULT_LM_DAMPING`).
+- frame tasks default to ``lm_damping = 2.0`` and CoM tasks to 1.5 (mink: 0), the safe
+  defaults of the reliability contract (:data:`DEFAULT_LM_DAMPING`,
+  :data:`DEFAULT_COM_LM_DAMPING`).
 
 A rejected value leaves the task unchanged (the previous target and costs are kept).
 """
@@ -39,7 +40,7 @@ from .pose_setters import QUAT_UNIT_TOL, ROTATION_TOL, fast_matrix, fast_pose, f
 _log = logging.getLogger("qpik")
 
 DEFAULT_LM_DAMPING = 2.0
-"""Default Levenberg-Marquardt damping of qpik's frame and CoM tasks (mink's is 0). The
+"""Default Levenberg-Marquardt damping of qpik's frame tasks (mink's is 0). The
 damping is ``lm_damping * |weighted error|^2``: negligible while tracking (2e-6 at 1 mm),
 strong for a far or unreachable target. There the Gauss-Newton Hessian ``J^T J`` misses
 the residual's curvature ``sum_k r_k d2p_k/dq2`` (of the order of ``|r|`` times the
@@ -50,6 +51,14 @@ bounds (a CoM pushed against the support polygon's edge does the same). 0.1 left
 100 random arms 1.5-4 m out of reach alternating, 1.0 none of 300 (0.3-4 m) but one
 humanoid draw (a hand target 1 m away, 5 alternating ticks); 2.0 none
 (``docs/smoothness.md``, mechanism 4)."""
+DEFAULT_COM_LM_DAMPING = 1.5
+"""Default Levenberg-Marquardt damping of qpik's CoM task (mink's is 0): the same
+mechanism, a CoM target beyond the support polygon (0 alternated on every humanoid draw of
+``benchmarks/smoothness/guard_draws.py``, 1.0 on 1 of 100, 1.5 on none). Lower than the
+frame tasks' because mink's term ``mu I`` damps every joint, not only the CoM's: with a
+CoM cost of 10 a measured CoM error of a few centimetres in physics mode makes it large
+enough to slow the balance, and at 2.0 ``humanoid_reach`` falls in physics mode (at 1.5
+it does not)."""
 
 _POSE_LABELS = ("qw", "qx", "qy", "qz", "x", "y", "z")
 
@@ -463,12 +472,12 @@ class ComTask(_Validated, mink.ComTask):
         cost: Cost [1/m], scalar or (3,), finite and >= 0.
         gain: Task gain in [0, 1].
         lm_damping: Levenberg-Marquardt damping >= 0 (default
-            :data:`DEFAULT_LM_DAMPING` = 2.0; mink's is 0: a CoM target beyond the
+            :data:`DEFAULT_COM_LM_DAMPING` = 1.5; mink's is 0: a CoM target beyond the
             support polygon makes the undamped command alternate every tick).
     """
 
     def __init__(
-        self, cost: npt.ArrayLike, gain: float = 1.0, lm_damping: float = DEFAULT_LM_DAMPING
+        self, cost: npt.ArrayLike, gain: float = 1.0, lm_damping: float = DEFAULT_COM_LM_DAMPING
     ) -> None:
         self._init_validation(gain, lm_damping, False)
         super().__init__(cost, gain, lm_damping)

@@ -107,9 +107,8 @@ def main() -> None:
     for name, draw in families:
         runs = draw()
         bad = sum(r > guard.MAX_ALTERNATING_TICKS for r in runs)
-        print(
-            f"{name}: {bad} of {len(runs)} draws alternate > 3 ticks (longest {max(runs, default=0)})"
-        )
+        longest = max(runs, default=0)
+        print(f"{name}: {bad} of {len(runs)} draws alternate > 3 ticks (longest {longest})")
 
 
 if __name__ == "__main__":

@@ -407,32 +407,94 @@ inline Check check_solution(const double* x, const double* lb, const double* ub,
   return {moved2, norm2, row_excess(G, h, out, m, n), h_max};
 }
 
+// One block of NB consecutive rows of W added to H's upper triangle. The block's union of
+// non-zero columns is given as runs of consecutive columns (run t: columns col[t] ..
+// col[t] + len[t] - 1, at first[t] in the panel), its entries copied into the panel P
+// (NB, cnt). Each H entry receives the block's products in row order, accumulated in a
+// register (the sums of one row at a time); the loops over a run are contiguous in H and P.
+template <int NB>
+inline void gram_block(const double* __restrict P, size_t cnt, const size_t* col,
+                       const size_t* first, const size_t* len, size_t runs, double* __restrict H,
+                       size_t n) {
+  for (size_t s = 0; s < runs; ++s)
+    for (size_t u = 0; u < len[s]; ++u) {
+      const size_t p = first[s] + u;
+      double a[NB];
+#pragma GCC unroll 8
+      for (int b = 0; b < NB; ++b) a[b] = P[b * cnt + p];
+      double* Hi = H + (col[s] + u) * n;
+      for (size_t t = s; t < runs; ++t) {
+        const size_t q0 = t == s ? u : 0;
+        const double* Pq = P + first[t];
+        double* Hq = Hi + col[t];
+        for (size_t q = q0; q < len[t]; ++q) {
+          double h = Hq[q];
+#pragma GCC unroll 8
+          for (int b = 0; b < NB; ++b) h += a[b] * Pq[b * cnt + q];
+          Hq[q] = h;
+        }
+      }
+    }
+}
+
 // H = W'W (nv, nv) and c = r W (nv,) for W (k, nv): sums over the rows in row order, the
-// upper triangle mirrored (H exactly symmetric). Zero entries of W are skipped (a tree's
-// Jacobians are mostly zeros): a non-finite entry still reaches H's diagonal and c.
+// upper triangle mirrored (H exactly symmetric). The rows go in blocks of 6 (a frame
+// task's rows; the CoM's 3): per block only the columns where one of its rows is non-zero
+// (or NaN) are visited, so each H entry receives the dense loop's products in the dense
+// loop's order but for exact zeros (a tree's Jacobians are mostly zeros), each added to
+// the entry held in a register. c stays dense, so a non-finite r or W entry reaches it.
 inline void gram(const double* W, const double* r, int64_t k, int64_t nv, double* H, double* c) {
+  constexpr int64_t kBlock = 6;
   const size_t n = static_cast<size_t>(nv);
   std::fill(H, H + n * n, 0.0);
   std::fill(c, c + n, 0.0);
-  // H's update visits only the row's non-zero entries (NaN counts as non-zero): each H
-  // entry receives the same products in the same row order as the dense loop, whose
-  // extra terms are exact zeros. c stays dense, so a non-finite r or W entry reaches it.
-  thread_local std::vector<size_t> nz;
-  nz.resize(n);
-  for (int64_t row = 0; row < k; ++row) {
-    const double* w = W + static_cast<size_t>(row) * n;
-    const double rr = r[row];
-    size_t cnt = 0;
+  thread_local std::vector<size_t> runs_v;
+  thread_local std::vector<double> panel;
+  runs_v.resize(3 * n);
+  panel.resize(kBlock * n);
+  size_t* col = runs_v.data();
+  size_t* first = col + n;
+  size_t* len = first + n;
+  double* P = panel.data();
+  for (int64_t row0 = 0; row0 < k; row0 += kBlock) {
+    const int nb = static_cast<int>(k - row0 < kBlock ? k - row0 : kBlock);
+    const double* Wb = W + static_cast<size_t>(row0) * n;
+    const double* rb = r + row0;
+    size_t cnt = 0, runs = 0;
+    bool open = false;
     for (size_t i = 0; i < n; ++i) {
-      const double a = w[i];
-      c[i] += rr * a;
-      if (a != 0.0 || a != a) nz[cnt++] = i;
+      double ci = c[i];
+      bool any = false;
+      for (int b = 0; b < nb; ++b) {
+        const double a = Wb[static_cast<size_t>(b) * n + i];
+        ci += rb[b] * a;
+        any |= a != 0.0;  // NaN too
+      }
+      c[i] = ci;
+      if (any) {
+        if (!open) {
+          col[runs] = i;
+          first[runs] = cnt;
+          len[runs++] = 0;
+          open = true;
+        }
+        ++len[runs - 1];
+        for (int b = 0; b < nb; ++b) P[static_cast<size_t>(b) * n + cnt] = Wb[static_cast<size_t>(b) * n + i];
+        ++cnt;
+      } else {
+        open = false;
+      }
     }
-    for (size_t p = 0; p < cnt; ++p) {
-      const size_t i = nz[p];
-      const double a = w[i];
-      double* Hi = H + i * n;
-      for (size_t q = p; q < cnt; ++q) Hi[nz[q]] += a * w[nz[q]];
+    // The panel's rows were written with stride n: compact them to stride cnt.
+    for (int b = 1; b < nb; ++b)
+      std::copy(P + static_cast<size_t>(b) * n, P + static_cast<size_t>(b) * n + cnt, P + static_cast<size_t>(b) * cnt);
+    switch (nb) {
+      case 6: gram_block<6>(P, cnt, col, first, len, runs, H, n); break;
+      case 5: gram_block<5>(P, cnt, col, first, len, runs, H, n); break;
+      case 4: gram_block<4>(P, cnt, col, first, len, runs, H, n); break;
+      case 3: gram_block<3>(P, cnt, col, first, len, runs, H, n); break;
+      case 2: gram_block<2>(P, cnt, col, first, len, runs, H, n); break;
+      default: gram_block<1>(P, cnt, col, first, len, runs, H, n); break;
     }
   }
   for (size_t i = 0; i < n; ++i)

@@ -205,8 +205,12 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
   const size_t nvs = static_cast<size_t>(nv);
   double pose[7], tmp[7], jl[36];
   double mu = 0.0;
-  thread_local std::vector<size_t> cols;
+  thread_local std::vector<size_t> cols, iota;
   cols.resize(nvs);
+  if (iota.size() < nvs) {
+    iota.resize(nvs);
+    for (size_t k = 0; k < nvs; ++k) iota[k] = k;
+  }
   for (int64_t f = 0; f < nf; ++f) {
     const int64_t fid = ids[f];
     const double* R = xmat + 9 * fid;
@@ -230,41 +234,52 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
     size_t cnt = 0;
     for (size_t k = 0; k < nvs; ++k) {
       bool moves = false;
-      for (int rr = 0; rr < 6; ++rr) {
-        const double v = J[rr * nvs + k];
-        moves = moves || v != 0.0 || v != v;
-      }
-      if (moves) cols[cnt++] = k;
+      for (int rr = 0; rr < 6; ++rr) moves |= J[rr * nvs + k] != 0.0;  // NaN too
+      cols[cnt] = k;
+      cnt += moves;
     }
+    // jb (6, cnt): the frame's geometric Jacobian in its own frame on the columns that
+    // move it (compact); the singularity-robust damping reads it there.
     for (int blk = 0; blk < 2; ++blk) {
       const int o = 3 * blk;
-      for (int i = 0; i < 3; ++i)
+      for (int i = 0; i < 3; ++i) {
+        double* out = jb + (o + i) * cnt;
         for (size_t p = 0; p < cnt; ++p) {
           const size_t k = cols[p];
-          jb[(o + i) * nvs + k] = R[i] * J[o * nvs + k] + R[3 + i] * J[(o + 1) * nvs + k] +
-                                  R[6 + i] * J[(o + 2) * nvs + k];
+          out[p] = R[i] * J[o * nvs + k] + R[3 + i] * J[(o + 1) * nvs + k] +
+                   R[6 + i] * J[(o + 2) * nvs + k];
         }
+      }
     }
-    // jb is the frame's geometric Jacobian in its own frame on the columns that move it:
-    // the singularity-robust damping reads it there.
     if (srd != nullptr)
-      *srd_total += srd_frame(jb, nvs, cols.data(), cnt, cost + 6 * f, srd + 4 * f);
+      *srd_total += srd_frame(jb, cnt, iota.data(), cnt, cost + 6 * f, srd + 4 * f);
     const double g = gain_lm[2 * f] * scale;
     const double lm = gain_lm[2 * f + 1];
     double ss = 0.0;
+    double* Wf = W + 6 * static_cast<size_t>(f) * nvs;
+    std::fill(Wf, Wf + 6 * nvs, 0.0);
+    // W's entry (i, cols[p]): -c_i (jl_i . jb[:, p]), the six products summed in order;
+    // per column the six rows' sums at once (independent chains, held in registers).
+    const double* cf = cost + 6 * f;
+    for (size_t p = 0; p < cnt; ++p) {
+      double b[6];
+#pragma GCC unroll 6
+      for (int mm = 0; mm < 6; ++mm) b[mm] = jb[mm * cnt + p];
+      double a[6];
+#pragma GCC unroll 6
+      for (int i = 0; i < 6; ++i) a[i] = 0.0;
+#pragma GCC unroll 6
+      for (int mm = 0; mm < 6; ++mm)
+#pragma GCC unroll 6
+        for (int i = 0; i < 6; ++i) a[i] += jl[i * 6 + mm] * b[mm];
+      const size_t k = cols[p];
+#pragma GCC unroll 6
+      for (int i = 0; i < 6; ++i) Wf[i * nvs + k] = -cf[i] * a[i];
+    }
     for (int i = 0; i < 6; ++i) {
-      const size_t row = 6 * static_cast<size_t>(f) + i;
-      const double ci = cost[6 * f + i];
-      double* Wrow = W + row * nvs;
-      std::fill(Wrow, Wrow + nvs, 0.0);
-      for (size_t p = 0; p < cnt; ++p) {
-        const size_t k = cols[p];
-        double acc = 0.0;
-        for (int mm = 0; mm < 6; ++mm) acc += jl[i * 6 + mm] * jb[mm * nvs + k];
-        Wrow[k] = -ci * acc;
-      }
+      const double ci = cf[i];
       const double ri = e[i] * (ci * g);
-      r[row] = ri;
+      r[6 * static_cast<size_t>(f) + i] = ri;
       ss += ri * ri;
     }
     mu += lm * ss;

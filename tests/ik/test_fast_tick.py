@@ -90,6 +90,23 @@ def test_fast_result_arrays() -> None:
     np.testing.assert_array_equal(r2.q, ctrl.q)
 
 
+def test_fast_result_pickles_and_copies_as_a_plain_result() -> None:
+    """A fast tick's result (its shared fields read-only) pickles and copies as the
+    StepResult of the same tick."""
+    import copy
+    import pickle
+
+    sc = shipped_arm("panda", amplitude=0.1)
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    for k in range(5):
+        sc.move(k * DT)
+        res = ctrl.step(dt=DT)
+    assert type(res) is not qpik.StepResult  # the fast tick's
+    for other in (pickle.loads(pickle.dumps(res)), copy.copy(res)):
+        assert type(other) is qpik.StepResult
+        _same(other, res)
+
+
 def test_inputs_native_cannot_read_go_through_the_python_gather() -> None:
     """A float32 target, then an unset one: the fast tick hands over to the Python gather
     (the same velocities; the same error as before); gains and costs changed

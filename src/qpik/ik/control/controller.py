@@ -30,6 +30,7 @@ from .. import inputs
 from ..backends.base import Backend
 from ..backends.quadprog import require_positive_definite
 from ..backends.registry import make_backend
+from ..inputs import MIN_PERIOD as _MIN_PERIOD
 from ..problem.problem import Problem, log_construction_facts
 from ..qp import kernels as _k
 from ..qp.assembler import Assembler
@@ -373,7 +374,7 @@ class Controller:
         t_start = _perf_counter()
         if t is not None:  # validate
             dt = self._clock.dt(t, dt)
-        if not (type(dt) is float and inputs.MIN_PERIOD <= dt <= self.max_dt):  # the usual
+        if not (type(dt) is float and _MIN_PERIOD <= dt <= self.max_dt):  # the usual
             dt = inputs.period(dt)
         overrun = dt > self.max_dt
         fast = self._fast

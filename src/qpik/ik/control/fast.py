@@ -27,13 +27,14 @@ from ..qp.kernels import Outcome
 from .binding import Binding
 from .commit import Commit
 from .ledger import Ledger, TickState
-from .result import StepResult
+from .result import CommittedResult, StepResult
 from .stall import StallJudge
 
 __all__ = ["FastTick"]
 
 _COMMITTED = Outcome.COMMITTED
-_committed = StepResult.committed
+_new = object.__new__
+_Committed = CommittedResult
 _perf_counter = time.perf_counter
 _OK = Status.OK
 _ROWS = 256
@@ -76,14 +77,11 @@ class FastTick:
         self._run, self._qp = run, qp
         self._ledger, self._stall, self._commit = ledger, stall, commit
         self._damping, self._tol2, self._bound_tol = damping, tol2, bound_tol
-        self._backend = backend
         self._check_time = period is not None
         self._strict = strict
-        self._errors = qp.error_spec()
-        self._constant_errors = qp.error_spec() is self._errors  # the same slices each tick
-        self._telemetry = qp.telemetry
-        self._ranges = commit.ranges
-        self._nvq = (qp.nv, commit.model.nq)
+        errors = qp.error_spec()
+        self._constant_errors = qp.error_spec() is errors  # the same slices each tick
+        self._ctx = (backend, errors, qp.telemetry, commit.ranges, (qp.nv, commit.model.nq))
         self._width = qp.record_width
         self._records = np.empty((_ROWS, self._width))
         self._row = -1
@@ -148,43 +146,45 @@ class FastTick:
         if type(out) is not tuple:
             self.pending = None
             return None
-        if out[0] is not _COMMITTED:
+        code, iters, solve_time, v_norm2, r2, active, mu, c_norm2, margin, _ = out
+        if code is not _COMMITTED:
             self.pending = out
             return None
-        _, iters, solve_time, v_norm2, r2, active, mu, c_norm2, margin, _ = out
         qp = self._qp
         qp.c_norm2, qp.regularization, qp.position_margin = c_norm2, mu, margin
         if qp.limit_violation or not qp.finite:  # after a tick that did not commit
             qp.finite, qp.limit_violation = True, False
-        last = self.last
         ledger = self._ledger
         try:
             if v_norm2 < ledger.stuck_v2 and r2 * dt * dt > ledger.stuck_e2:  # a stall?
                 status = ledger.moved(_OK, v_norm2, r2 * dt * dt, self._stall, qp)
             else:  # what Ledger.moved does then
                 status = _OK
-                ledger.stuck_count = ledger.fail_count = 0
-            tick_time = _perf_counter() - t_start
-            result = _committed(
-                status,
-                dt,
-                solve_time,
-                tick_time,
-                iters,
-                self._backend,
-                self._errors if self._constant_errors else qp.error_spec(),
-                self._telemetry,
-                self._ranges,
-                records,
-                row,
-                self._nvq,
-                active,
+                if ledger.stuck_count or ledger.fail_count:
+                    ledger.stuck_count = ledger.fail_count = 0
+            result = _new(_Committed)
+            result.status = status
+            result.dt = dt
+            result.solve_time = solve_time
+            result.tick_time = tick_time = _perf_counter() - t_start
+            result.iterations = iters
+            result._rec = records
+            result._row = row
+            result._n_active = active
+            if self._constant_errors:
+                result._ctx = self._ctx
+            else:
+                backend, _, telemetry, ranges, nvq = self._ctx
+                result._ctx = (backend, qp.error_spec(), telemetry, ranges, nvq)
+            result.overrun = (
+                ledger.overran(False, tick_time)
+                if self._check_time or ledger.overrunning
+                else False
             )
-            if self._check_time or ledger.overrunning:
-                result.overrun = ledger.overran(False, tick_time)
             if self._strict or status is not ledger.last_status:
                 ledger.close(status, "", result, qp, None, lambda: "")
         except BaseException:
+            last = self.last
             if q_good is None and last is not None:
                 q_good = last.q
             if q_good is not None:

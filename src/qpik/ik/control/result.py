@@ -121,7 +121,7 @@ class StepResult:
         self.status = status
         self._v: np.ndarray | None = velocity
         self._q: np.ndarray | None = q
-        self._rec: np.ndarray | None = None  # the fast tick's record block (committed())
+        self._rec: np.ndarray | None = None  # the fast tick's record block (CommittedResult)
         self._row = 0
         self._nvq = (0, 0)
         self._n_active = 0
@@ -311,50 +311,65 @@ class StepResult:
             self._task_errors = errs
         return cast(tuple[np.ndarray, ...], self._task_errors)
 
-    @classmethod
-    def committed(
-        cls,
-        status: Status,
-        dt: float,
-        solve_time: float,
-        tick_time: float,
-        iterations: int,
-        backend: str,
-        errors: tuple[slice | np.ndarray, ...],
-        telemetry: Telemetry,
-        ranges: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-        records: np.ndarray,
-        row: int,
-        nvq: tuple[int, int],
-        n_active: int,
-    ) -> StepResult:
-        """The result of a tick that committed on the controller's fast path: its
-        velocity, configuration and telemetry snapshot are ``records[row]`` (``[v (nv) | q
-        (nq) | telemetry block]``, written by the native tick), its backend info the size
-        of the solver's active set; the rest at the defaults of a usual tick."""
-        self = _new(cls)
-        self.status = status
-        self.dt = dt
-        self.solve_time = solve_time
-        self.tick_time = tick_time
-        self.iterations = iterations
-        self.backend = backend
-        self._errors = errors
-        self._telemetry = telemetry
-        self._ranges = ranges
-        self._rec = records
-        self._row = row
-        self._nvq = nvq
-        self._n_active = n_active
-        self._moved = True
-        self.constraint_errors = self.unmet_constraints = self.attempts = ()
-        self.overrun = False
-        self.message = ""
-        # _v, _q, _snap, _info and the lazy fields' caches stay unset: made on first access
-        return self
-
     def __repr__(self) -> str:
         return (
             f"StepResult(status={self.status.name}, |v|={np.linalg.norm(self.velocity):.3g}, "
             f"tick={self.tick_time * 1e6:.1f}us, backend={self.backend!r})"
         )
+
+
+def _ctx_field(i: int, name: str) -> property:
+    return property(lambda self: self._ctx[i], doc=f"The fast tick's {name} (shared).")
+
+
+class CommittedResult(StepResult):
+    """The result of a tick that committed on the controller's fast path
+    (:mod:`qpik.ik.control.fast`): a :class:`StepResult` whose velocity, configuration and
+    telemetry snapshot are ``_rec[_row]`` (``[v (nv) | q (nq) | telemetry block]``,
+    written by the native tick), whose backend info is the size of the solver's active
+    set (``_n_active``), and whose other fields are those of a usual tick: what all of a
+    controller's fast results share is one tuple, ``_ctx`` = (backend, errors,
+    telemetry, ranges, (nv, nq)), and the constants are the class's, so that a tick sets
+    ten fields (built by ``FastTick.step``, without ``__init__``)."""
+
+    __slots__ = ("_ctx",)
+    _ctx: tuple[Any, ...]
+
+    constraint_errors: tuple[np.ndarray, ...] = ()
+    unmet_constraints: tuple[str, ...] = ()
+    attempts: tuple[Any, ...] = ()
+    message: str = ""
+    _moved: bool = True
+    backend = _ctx_field(0, "backend")
+    _errors = _ctx_field(1, "task errors' places")
+    _telemetry = _ctx_field(2, "telemetry reader")
+    _ranges = _ctx_field(3, "limited joints' ranges")
+    _nvq = _ctx_field(4, "(nv, nq)")
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        """Pickled and copied as the plain :class:`StepResult` of the same tick (the shared
+        fields are read-only here)."""
+        fields = {
+            "status": self.status,
+            "velocity": self.velocity,
+            "q": self.q,
+            "dt": self.dt,
+            "solve_time": self.solve_time,
+            "tick_time": self.tick_time,
+            "iterations": self.iterations,
+            "backend": self.backend,
+            "errors": self._errors,
+            "telemetry": self._telemetry,
+            "snapshot": self._snapshot(),
+            "moved": True,
+            "ranges": self._ranges,
+            "overrun": self.overrun,
+            "backend_info": dict(self.backend_info),
+        }
+        return (_plain_result, (fields,))
+
+
+def _plain_result(fields: dict[str, Any]) -> StepResult:
+    """A :class:`StepResult` of these fields (a :class:`CommittedResult` unpickled)."""
+    info = fields.pop("backend_info")
+    return StepResult(**fields, backend_info=MappingProxyType(info))

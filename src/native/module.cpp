@@ -138,4 +138,5 @@ NB_MODULE(_native, mod) {
   qpik::bind_collision(mod);
   qpik::bind_hierarchy(mod);
   qpik::bind_pose(mod);
+  qpik::bind_targets(mod);
 }

@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "mj.hpp"
+#include "npy.hpp"
 #include "tick.hpp"
 
 namespace nb = nanobind;
@@ -15,52 +16,18 @@ namespace {
 // Reading the tasks' inputs from Python objects (with the GIL): n doubles from a
 // C-contiguous float64 buffer of shape (n,), a float from a number. False (the Python
 // error cleared) for anything else: the caller then gathers in Python.
-// The leading fields of numpy's PyArrayObject (numpy/ndarraytypes.h, the same layout in
-// numpy 1 and 2): read directly for an exact numpy.ndarray of the canonical float64 dtype,
-// which skips the buffer protocol's export (most of the cost of reading a small array).
-struct NpArrayHead {
-  PyObject_HEAD
-  char* data;
-  int nd;
-  Py_ssize_t* dimensions;
-  Py_ssize_t* strides;
-  PyObject* base;
-  PyObject* descr;
-  int flags;
-};
-constexpr int kNpContiguous = 0x0001, kNpAligned = 0x0100;
-
-struct NumpyRefs {
-  PyTypeObject* ndarray = nullptr;
-  PyObject* f64 = nullptr;
-};
-const NumpyRefs& numpy_refs() {
-  static const NumpyRefs refs = [] {
-    NumpyRefs r;
-    nb::module_ np = nb::module_::import_("numpy");
-    nb::object nd = np.attr("ndarray");
-    nb::object f64 = np.attr("dtype")("float64");  // numpy's float64 singleton
-    r.ndarray = reinterpret_cast<PyTypeObject*>(nd.release().ptr());  // kept for good
-    r.f64 = f64.release().ptr();
-    return r;
-  }();
-  return refs;
-}
-
+// An exact numpy.ndarray of the canonical float64 dtype is read from numpy's array
+// header (npy.hpp), which skips the buffer protocol's export (most of the cost of reading
+// a small array).
 bool copy_doubles(PyObject* obj, double* dst, Py_ssize_t n) {
   if (obj == nullptr) {
     PyErr_Clear();
     return false;
   }
-  const NumpyRefs& np = numpy_refs();
-  if (Py_TYPE(obj) == np.ndarray) {
-    const auto* a = reinterpret_cast<const NpArrayHead*>(obj);
-    if (a->descr == np.f64 && a->nd == 1 && a->dimensions[0] == n &&
-        (a->flags & (kNpContiguous | kNpAligned)) == (kNpContiguous | kNpAligned)) {
-      std::memcpy(dst, a->data, static_cast<size_t>(n) * sizeof(double));
-      Py_DECREF(obj);
-      return true;
-    }
+  if (const npy::ArrayHead* a = npy::vector_f64(obj, n)) {
+    std::memcpy(dst, a->data, static_cast<size_t>(n) * sizeof(double));
+    Py_DECREF(obj);
+    return true;
   }
   Py_buffer v;
   if (PyObject_GetBuffer(obj, &v, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
@@ -112,7 +79,7 @@ const Names& names() {
 }  // namespace
 
 void TaskSources::bind(nb::list frames, nb::object com, nb::object posture, int nq, int nv) {
-  numpy_refs();  // numpy's types, looked up once with the GIL
+  npy::refs();  // numpy's types, looked up once with the GIL
   frames_.clear();
   for (nb::handle h : frames) frames_.push_back(nb::borrow(h));
   com_ = com;

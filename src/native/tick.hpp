@@ -87,4 +87,7 @@ void bind_kernels(nanobind::module_& m);
 // qpik._native.CollisionKernel (collision.cpp).
 void bind_collision(nanobind::module_& m);
 
+// The fast frame-target setter (targets.cpp).
+void bind_targets(nanobind::module_& m);
+
 }  // namespace qpik

@@ -1,6 +1,7 @@
 """Types of qpik's compiled extension (C++ in src/native/, built by scikit-build-core)."""
 
 import enum
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,6 +61,8 @@ def se3_q_matrix(c: _F, out: _F) -> None: ...
 
 # The tick's kernels (src/native/kernels.hpp, tick.cpp); see qpik/ik/qp/kernels.py.
 def compiled_slots() -> tuple[int, ...]: ...
+def bind_pose_target(se3: type, make: Callable[[_F], object], tol: float) -> None: ...
+def set_pose_target(task: object, value: object) -> bool: ...
 def assemble(
     ws: _F,
     iw: _I,

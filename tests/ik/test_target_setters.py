@@ -51,6 +51,54 @@ def test_set_target_se3_stores_a_private_normalized_copy(seed: int) -> None:
     np.testing.assert_allclose(stored.as_matrix(), mink.SE3(wxyz_xyz=stored.wxyz_xyz).as_matrix())
 
 
+def test_set_target_se3_repeated_is_the_full_check_bit_for_bit() -> None:
+    """Repeated targets on one task (the native setter writes the task's own target in
+    place when no one else holds it): each stored value is the full check's, also for
+    quaternions off unit norm by up to the tolerance."""
+    rng = np.random.default_rng(7)
+    task, other = _task(), _task()
+    for _ in range(2000):
+        w = _pose(int(rng.integers(1 << 30))).wxyz_xyz.copy()
+        w[:4] *= 1.0 + rng.uniform(-9e-4, 9e-4) * rng.choice([0.0, 1e-12, 1e-6, 1.0])
+        task.set_target(mink.SE3(wxyz_xyz=w))
+        other.set_target(np.array(w))  # the full check of the same pose as a vector
+        np.testing.assert_array_equal(task.transform_target_to_world.wxyz_xyz, _reference(w))
+        np.testing.assert_array_equal(
+            task.transform_target_to_world.wxyz_xyz, other.transform_target_to_world.wxyz_xyz
+        )
+
+
+def test_set_target_se3_never_changes_a_target_someone_holds() -> None:
+    task = _task()
+    task.set_target(_pose(0))
+    held = task.transform_target_to_world
+    before = held.wxyz_xyz.copy()
+    task.set_target(_pose(1))
+    np.testing.assert_array_equal(held.wxyz_xyz, before)  # a new target, the old one kept
+    assert task.transform_target_to_world is not held
+    view = task.transform_target_to_world.wxyz_xyz[:4]
+    kept = view.copy()
+    task.set_target(_pose(2))
+    np.testing.assert_array_equal(view, kept)
+    np.testing.assert_array_equal(
+        task.transform_target_to_world.wxyz_xyz, _reference(_pose(2).wxyz_xyz)
+    )
+    T = _pose(3)
+    task.set_target(T)
+    task.set_target(task.transform_target_to_world)  # itself: unchanged
+    np.testing.assert_array_equal(task.transform_target_to_world.wxyz_xyz, _reference(T.wxyz_xyz))
+    # Held by no one, the task's target is written in place (the same object).
+    ident = id(task.transform_target_to_world)
+    task.set_target(_pose(4))
+    np.testing.assert_array_equal(
+        task.transform_target_to_world.wxyz_xyz, _reference(_pose(4).wxyz_xyz)
+    )
+    from qpik.ik.problem.pose_setters import native_set_pose
+
+    if native_set_pose is not None:
+        assert id(task.transform_target_to_world) == ident
+
+
 def test_set_target_se3_slightly_off_unit_is_normalized_silently(
     caplog: pytest.LogCaptureFixture,
 ) -> None:

@@ -21,7 +21,7 @@ import mink
 import mujoco
 import numpy as np
 
-__all__ = ["fast_matrix", "fast_pose", "fast_position", "make_se3"]
+__all__ = ["fast_matrix", "fast_pose", "fast_position", "make_se3", "native_set_pose"]
 
 QUAT_UNIT_TOL = 1e-3
 """A quaternion whose norm differs from 1 by more than this goes to the full check."""
@@ -45,6 +45,30 @@ def make_se3(wxyz_xyz: tuple[float, ...] | list[float]) -> mink.SE3:
     T = _new(mink.SE3)
     _setattr(T, "wxyz_xyz", _array(wxyz_xyz, dtype=_F64))
     return T
+
+
+def _own(a: np.ndarray) -> mink.SE3:
+    """A ``mink.SE3`` owning the checked array ``a`` (7,) (the native setter's maker)."""
+    T = _new(mink.SE3)
+    _setattr(T, "wxyz_xyz", a)
+    return T
+
+
+def _bind_native() -> Any:
+    try:
+        from ... import _native
+    except ImportError:  # not built (or for another MuJoCo): the Python setters
+        return None
+    if not hasattr(_native, "set_pose_target"):  # a stale build
+        return None
+    _native.bind_pose_target(mink.SE3, _own, QUAT_UNIT_TOL * _MARGIN)
+    return _native.set_pose_target
+
+
+native_set_pose: Any = _bind_native()
+"""``set_pose_target(task, value) -> bool`` of the native extension (or None without it):
+:func:`fast_pose`'s case checked and stored in one call, the task's target array written
+in place when no one else can see it (``src/native/targets.cpp``)."""
 
 
 def fast_pose(value: Any) -> mink.SE3 | None:

@@ -35,6 +35,7 @@ from ..._errors import InvalidInput, InvalidTarget
 from ...model.frames import kind_info
 from .. import inputs
 from .pose_setters import QUAT_UNIT_TOL, ROTATION_TOL, fast_matrix, fast_pose, fast_position
+from .pose_setters import native_set_pose as _native_set_pose
 
 _log = logging.getLogger("qpik")
 
@@ -337,6 +338,8 @@ class FrameTask(_PoseCosts, _Validated, mink.FrameTask):
                 or (``strict``) a non-unit quaternion. The previous target is kept.
         """
         if position is None and wxyz is None and rotation is None:
+            if _native_set_pose is not None and _native_set_pose(self, transform_target_to_world):
+                return  # a plain mink.SE3, checked and stored natively
             fast = fast_pose(transform_target_to_world)  # a mink.SE3 that needs no more
             if fast is not None:
                 self.transform_target_to_world = fast

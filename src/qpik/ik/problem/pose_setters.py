@@ -14,6 +14,7 @@ bit for bit (the quaternion divided by its norm computed as ``np.linalg.norm`` d
 
 from __future__ import annotations
 
+import importlib
 import math
 from typing import Any
 
@@ -55,8 +56,8 @@ def _own(a: np.ndarray) -> mink.SE3:
 
 
 def _bind_native() -> Any:
-    try:
-        from ... import _native
+    try:  # as qpik/ik/qp/kernels.py imports it
+        _native = importlib.import_module("qpik._native")
     except ImportError:  # not built (or for another MuJoCo): the Python setters
         return None
     if not hasattr(_native, "set_pose_target"):  # a stale build

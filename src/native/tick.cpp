@@ -6,11 +6,13 @@
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -289,11 +291,18 @@ class Tick {
 
   int64_t record_width() const { return record_; }
 
-  nb::object run(double dt, double damping, double tol2, double bound_tol, Arr records,
-                 int64_t row) {
+  // records None: the block of the last call that gave one (kept alive here).
+  nb::object run(double dt, double damping, double tol2, double bound_tol,
+                 std::optional<Arr> records_in, int64_t row) {
     if (!has_sources_) throw nb::value_error("Tick.run before Tick.set_sources");
-    if (records.ndim() != 2 || static_cast<int64_t>(records.shape(1)) != record_)
-      bad("records must be (n, " + std::to_string(record_) + ")");
+    if (records_in) {
+      if (records_in->ndim() != 2 || static_cast<int64_t>(records_in->shape(1)) != record_)
+        bad("records must be (n, " + std::to_string(record_) + ")");
+      records_ = *records_in;
+    } else if (!records_.is_valid()) {
+      bad("records None before a block was given");
+    }
+    Arr& records = records_;
     if (row < 0 || row >= static_cast<int64_t>(records.shape(0))) bad("row out of range");
     if (a_on_) return nb::int_(-1);  // the acceleration box reads the previous command
     const double scale = 1.0 / dt;
@@ -599,6 +608,7 @@ class Tick {
   bool has_sources_ = false;
   TaskSources sources_;
   int64_t task_rows_ = 0, record_ = 0;
+  Arr records_;
   // the stage timer
   bool timing_ = false;
   double stage_s_[S_COUNT] = {};
@@ -662,9 +672,10 @@ void bind_tick(nb::module_& m) {
       .def_prop_ro("record_width", &Tick::record_width,
                    "Width of a record row of run(): nv + nq + the telemetry block.")
       .def("run", &Tick::run, "dt"_a, "damping"_a, "tol2"_a, "bound_tol"_a,
-           "records"_a.noconvert(), "row"_a,
+           "records"_a.noconvert().none(), "row"_a,
            "The controller's fast tick: the tasks' inputs (set_sources) read, then step()'s "
-           "whole tick; when it commits, v, q and the telemetry block into records[row]. "
+           "whole tick; when it commits, v, q and the telemetry block into records[row] "
+           "(records None: the last block given). "
            "Returns -1 when an input needs the Python gather, else (outcome, iterations, "
            "solve time [s], |v|^2, |r_task|^2, active set size, mu, |c|^2, position margin, "
            "relaxed).")

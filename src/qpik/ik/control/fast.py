@@ -142,7 +142,10 @@ class FastTick:
             row = 0
         self._row = row
         records = self._records
-        out = self._run(dt, self._damping, self._tol2, self._bound_tol, records, row)
+        # The block is handed over at its first row only (the native side keeps it).
+        out = self._run(
+            dt, self._damping, self._tol2, self._bound_tol, None if row else records, row
+        )
         if type(out) is not tuple:
             self.pending = None
             return None

@@ -81,6 +81,30 @@ inline bool psd_shifted(const double* A, int g, double shift) {
   return true;
 }
 
+// M (N, N) = the Gram matrix of the N rows `rows` of `local` (stride nvs) over the columns
+// cols[0..nc): each entry the sum over the columns in order, all entries at once
+// (independent chains rather than one long chain per entry).
+template <int N>
+inline void row_gram(const double* local, size_t nvs, const int* rows, const size_t* cols,
+                     size_t nc, double* M) {
+  double acc[N][N] = {};
+  const double* r[N];
+#pragma GCC unroll 6
+  for (int a = 0; a < N; ++a) r[a] = local + static_cast<size_t>(rows[a]) * nvs;
+  for (size_t p = 0; p < nc; ++p) {
+    const size_t k = cols[p];
+    double v[N];
+#pragma GCC unroll 6
+    for (int a = 0; a < N; ++a) v[a] = r[a][k];
+#pragma GCC unroll 6
+    for (int a = 0; a < N; ++a)
+#pragma GCC unroll 6
+      for (int b = a; b < N; ++b) acc[a][b] += v[a] * v[b];
+  }
+  for (int a = 0; a < N; ++a)
+    for (int b = a; b < N; ++b) M[a * N + b] = M[b * N + a] = acc[a][b];
+}
+
 // One frame's singularity-robust damping from its geometric Jacobian in its own frame,
 // `local` (6 rows of stride nvs: [R^T J_p; R^T J_r]; only the columns `cand` are read):
 // sigma = the smallest singular value over the rows of non-zero cost that some joint moves
@@ -128,14 +152,14 @@ inline double srd_frame(const double* local, size_t nvs, const size_t* cand, siz
   int g = 0;
   if (static_cast<size_t>(n) <= nc) {
     g = n;
-    for (int a = 0; a < n; ++a)
-      for (int b = a; b < n; ++b) {
-        const double* ra = local + static_cast<size_t>(rows[a]) * nvs;
-        const double* rb = local + static_cast<size_t>(rows[b]) * nvs;
-        double acc = 0.0;
-        for (size_t p = 0; p < nc; ++p) acc += ra[cols[p]] * rb[cols[p]];
-        M[a * n + b] = M[b * n + a] = acc;
-      }
+    switch (n) {
+      case 6: row_gram<6>(local, nvs, rows, cols.data(), nc, M); break;
+      case 5: row_gram<5>(local, nvs, rows, cols.data(), nc, M); break;
+      case 4: row_gram<4>(local, nvs, rows, cols.data(), nc, M); break;
+      case 3: row_gram<3>(local, nvs, rows, cols.data(), nc, M); break;
+      case 2: row_gram<2>(local, nvs, rows, cols.data(), nc, M); break;
+      default: row_gram<1>(local, nvs, rows, cols.data(), nc, M); break;
+    }
   } else {
     g = static_cast<int>(nc);
     for (int a = 0; a < g; ++a)

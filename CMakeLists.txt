@@ -59,7 +59,8 @@ nanobind_add_module(_native NB_STATIC
   src/native/collision.cpp
   src/native/hierarchy.cpp
   src/native/pose.cpp
-  src/native/targets.cpp)
+  src/native/targets.cpp
+  src/native/result_obj.cpp)
 target_include_directories(_native PRIVATE "${QPIK_MUJOCO_DIR}/include" src/native)
 # Same rounding as numba/mink's C: no fused multiply-adds, no fast-math reassociation.
 target_compile_options(_native PRIVATE -ffp-contract=off -fno-fast-math -Wall -Wextra)

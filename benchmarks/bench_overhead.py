@@ -115,7 +115,9 @@ def _warm(ctrl: qpik.Controller, timed: _Timed, ticks: int = 4000) -> float:
     cache misses the native work leaves behind (run after the measured ticks)."""
     fast = ctrl._fast
     assert fast is not None
-    sc_out = fast._run(DT, fast._damping, fast._tol2, fast._bound_tol, fast._records, 0)
+    sc_out = fast._run(
+        DT, fast._damping, fast._tol2, fast._bound_tol, fast._records, 0, time.perf_counter()
+    )
     timed.fn = lambda *args: sc_out
     per = []
     for _ in range(ticks):

@@ -2,6 +2,7 @@
 // `mujoco` Python package has already loaded (never a second copy of the library).
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include <mujoco/mujoco.h>
@@ -48,5 +49,18 @@ const MjApi& mj();
 // Bind to the library at `path` (already loaded by the mujoco package). Returns "" on
 // success, else a one-line reason.
 std::string bind_mujoco(const std::string& path);
+
+// Frames of kind mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE: their count in m (-1 for another
+// kind), their world rotations and positions in d.
+inline int64_t frame_count(const mjModel* m, int64_t kind) {
+  return kind == mjOBJ_BODY ? m->nbody : kind == mjOBJ_GEOM ? m->ngeom
+                                       : kind == mjOBJ_SITE ? m->nsite : -1;
+}
+inline const double* frame_xmat(const mjData* d, int64_t kind) {
+  return kind == mjOBJ_BODY ? d->xmat : kind == mjOBJ_GEOM ? d->geom_xmat : d->site_xmat;
+}
+inline const double* frame_xpos(const mjData* d, int64_t kind) {
+  return kind == mjOBJ_BODY ? d->xpos : kind == mjOBJ_GEOM ? d->geom_xpos : d->site_xpos;
+}
 
 }  // namespace qpik

@@ -24,6 +24,7 @@
 #include "mj.hpp"
 #include "numeric.hpp"
 #include "qp.hpp"
+#include "result_obj.hpp"
 #include "sources.hpp"
 
 namespace nb = nanobind;
@@ -56,13 +57,8 @@ class Tick {
     const size_t dnv = nb::len(nb::object(data.attr("qvel")));
     if (dnq != static_cast<size_t>(m_->nq) || dnv != static_cast<size_t>(m_->nv))
       bad("data was not made for model");
-    int64_t count = 0;
-    switch (kind) {
-      case mjOBJ_BODY: count = m_->nbody; break;
-      case mjOBJ_GEOM: count = m_->ngeom; break;
-      case mjOBJ_SITE: count = m_->nsite; break;
-      default: bad("kind " + std::to_string(kind) + " is not mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE");
-    }
+    const int64_t count = frame_count(m_, kind);
+    if (count < 0) bad("kind " + std::to_string(kind) + " is not mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE");
     const int64_t nf = static_cast<int64_t>(ids.shape(0));
     check_indices(ids.data(), nf, 0, count, "ids");
     if (com && m_->nbody < 2) bad("a CoM task needs a model with at least one body");
@@ -226,9 +222,7 @@ class Tick {
     if (qp->n() != o.nv) bad("qp was made for n = " + std::to_string(qp->n()) + ", not nv");
     const int64_t* L = o.lay;
     const int64_t* I = iw.data();
-    const int64_t nobj = kind_ == mjOBJ_BODY ? m_->nbody : kind_ == mjOBJ_GEOM ? m_->ngeom
-                                                                                : m_->nsite;
-    check_indices(I + L[L_IDS], o.nf, 0, nobj, "frame ids");
+    check_indices(I + L[L_IDS], o.nf, 0, frame_count(m_, kind_), "frame ids");
     const double* hi = ws.data() + L[L_HI];
     const double* lo = ws.data() + L[L_LOW];
     for (int64_t i = 0; i < o.nv; ++i)
@@ -290,16 +284,26 @@ class Tick {
   }
 
   int64_t record_width() const { return record_; }
+  void set_result(nb::handle cls, nb::handle ctx, nb::handle ok, nb::handle qp, nb::handle clock,
+                  double stuck_v2, double stuck_e2) {
+    result_.bind(cls, ctx, ok, qp, clock, stuck_v2, stuck_e2);
+  }
 
   // records None: the block of the last call that gave one (kept alive here).
+  // t_start (the clock's, after set_result): a committed tick that does not stall comes
+  // back as its CommittedResult, the Assembler's scalars set.
   nb::object run(double dt, double damping, double tol2, double bound_tol,
-                 std::optional<Arr> records_in, int64_t row) {
+                 nb::handle records_in, int64_t row, std::optional<double> t_start) {
     if (!has_sources_) throw nb::value_error("Tick.run before Tick.set_sources");
-    if (records_in) {
-      if (records_in->ndim() != 2 || static_cast<int64_t>(records_in->shape(1)) != record_)
+    if (!records_in.is_none()) {
+      Arr block;
+      if (!nb::try_cast<Arr>(records_in, block, false))  // float64, C-contiguous, CPU
+        throw nb::type_error("records must be a C-contiguous float64 array");
+      if (block.ndim() != 2 || static_cast<int64_t>(block.shape(1)) != record_)
         bad("records must be (n, " + std::to_string(record_) + ")");
-      records_ = *records_in;
-    } else if (!records_.is_valid()) {
+      records_ = block;
+      records_handle_ = nb::borrow(records_in);
+    } else if (!records_handle_.is_valid()) {
       bad("records None before a block was given");
     }
     Arr& records = records_;
@@ -321,6 +325,13 @@ class Tick {
       std::memcpy(rec + nv, d_->qpos, static_cast<size_t>(nq) * sizeof(double));
       std::memcpy(rec + nv + nq, ws, static_cast<size_t>(o_.lay[L_H]) * sizeof(double));
       r2 = num::dot(ws + o_.lay[L_R], ws + o_.lay[L_R], static_cast<size_t>(task_rows_));
+      if (t_start && result_.ready() && !result_.may_stall(res.norm2, r2 * dt * dt)) {
+        PyObject* r = result_.make(dt, *t_start, res.solve_time, qp_->iterations(),
+                                   records_handle_.ptr(), row, qp_->active(), res.mu,
+                                   res.c_norm2, res.margin);
+        if (r == nullptr) nb::raise_python_error();
+        return nb::steal(r);
+      }
     }
     return nb::make_tuple(res.code, qp_->iterations(), res.solve_time, res.norm2, r2,
                           qp_->active(), res.mu, res.c_norm2, res.margin, res.relaxed);
@@ -359,10 +370,8 @@ class Tick {
     const int64_t* L = o.lay;
     const int64_t* I = iw_.data();
     double* ws = ws_.data();
-    const double* xmat = kind_ == mjOBJ_BODY ? d_->xmat : kind_ == mjOBJ_GEOM ? d_->geom_xmat
-                                                                               : d_->site_xmat;
-    const double* xpos = kind_ == mjOBJ_BODY ? d_->xpos : kind_ == mjOBJ_GEOM ? d_->geom_xpos
-                                                                               : d_->site_xpos;
+    const double* xmat = frame_xmat(kind_);
+    const double* xpos = frame_xpos(kind_);
     double mu = 0.0, c_norm2 = 0.0, margin = 0.0, solve_time = 0.0, norm2 = 0.0;
     Outcome code = Outcome::kCommitted;
     int qp_status = 0, relaxed = -1;
@@ -464,23 +473,14 @@ class Tick {
 
  private:
   void check_frame(int64_t kind, int64_t id, const char* what) const {
-    int64_t count = 0;
-    switch (kind) {
-      case mjOBJ_BODY: count = m_->nbody; break;
-      case mjOBJ_GEOM: count = m_->ngeom; break;
-      case mjOBJ_SITE: count = m_->nsite; break;
-      default: bad(std::string(what) + " frame kind " + std::to_string(kind) + " is not a body, geom or site");
-    }
+    const int64_t count = frame_count(m_, kind);
+    if (count < 0)
+      bad(std::string(what) + " frame kind " + std::to_string(kind) + " is not a body, geom or site");
     if (id < 0 || id >= count)
       bad(std::string(what) + " frame id " + std::to_string(id) + " out of range");
   }
-
-  const double* frame_xmat(int64_t kind) const {
-    return kind == mjOBJ_BODY ? d_->xmat : kind == mjOBJ_GEOM ? d_->geom_xmat : d_->site_xmat;
-  }
-  const double* frame_xpos(int64_t kind) const {
-    return kind == mjOBJ_BODY ? d_->xpos : kind == mjOBJ_GEOM ? d_->geom_xpos : d_->site_xpos;
-  }
+  const double* frame_xmat(int64_t kind) const { return qpik::frame_xmat(d_, kind); }
+  const double* frame_xpos(int64_t kind) const { return qpik::frame_xpos(d_, kind); }
 
   // The contacts' and the support polygon's rows at the current kinematics (scale = 1/dt).
   // Returns a sum of squares of what they wrote: not finite when any of it is not.
@@ -609,6 +609,8 @@ class Tick {
   TaskSources sources_;
   int64_t task_rows_ = 0, record_ = 0;
   Arr records_;
+  nb::object records_handle_;
+  ResultMaker result_;  // set_result()
   // the stage timer
   bool timing_ = false;
   double stage_s_[S_COUNT] = {};
@@ -672,13 +674,17 @@ void bind_tick(nb::module_& m) {
       .def_prop_ro("record_width", &Tick::record_width,
                    "Width of a record row of run(): nv + nq + the telemetry block.")
       .def("run", &Tick::run, "dt"_a, "damping"_a, "tol2"_a, "bound_tol"_a,
-           "records"_a.noconvert().none(), "row"_a,
+           "records"_a.none(), "row"_a, "t_start"_a = nb::none(),
            "The controller's fast tick: the tasks' inputs (set_sources) read, then step()'s "
            "whole tick; when it commits, v, q and the telemetry block into records[row] "
            "(records None: the last block given). "
            "Returns -1 when an input needs the Python gather, else (outcome, iterations, "
            "solve time [s], |v|^2, |r_task|^2, active set size, mu, |c|^2, position margin, "
-           "relaxed).")
+           "relaxed); with t_start (set_result) a committed tick that does not stall "
+           "returns its result object.")
+      .def("set_result", &Tick::set_result, "cls"_a, "ctx"_a, "ok"_a, "qp"_a, "clock"_a,
+           "stuck_v2"_a, "stuck_e2"_a,
+           "How run() builds a committed tick's result (result_obj.hpp).")
       .def_prop_rw("timing", &Tick::timing, &Tick::set_timing,
                    "Time each stage of step() (off by default: step() then runs without "
                    "the timer).")

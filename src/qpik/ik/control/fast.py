@@ -82,6 +82,10 @@ class FastTick:
         errors = qp.error_spec()
         self._constant_errors = qp.error_spec() is errors  # the same slices each tick
         self._ctx = (backend, errors, qp.telemetry, commit.ranges, (qp.nv, commit.model.nq))
+        if self._constant_errors:  # the native call builds the usual tick's result
+            qp._tick.set_result(
+                _Committed, self._ctx, _OK, qp, _perf_counter, ledger.stuck_v2, ledger.stuck_e2
+            )
         self._width = qp.record_width
         self._records = np.empty((_ROWS, self._width))
         self._row = -1
@@ -144,8 +148,24 @@ class FastTick:
         records = self._records
         # The block is handed over at its first row only (the native side keeps it).
         out = self._run(
-            dt, self._damping, self._tol2, self._bound_tol, None if row else records, row
+            dt, self._damping, self._tol2, self._bound_tol, None if row else records, row, t_start
         )
+        if type(out) is _Committed:  # built natively: committed, OK, not stalled
+            qp = self._qp
+            if qp.limit_violation or not qp.finite:  # after a tick that did not commit
+                qp.finite, qp.limit_violation = True, False
+            ledger = self._ledger
+            if ledger.stuck_count or ledger.fail_count:  # what Ledger.moved does then
+                ledger.stuck_count = ledger.fail_count = 0
+            if (
+                self._check_time
+                or ledger.overrunning
+                or self._strict
+                or ledger.last_status is not _OK
+            ):
+                self._close(out, q_good)
+            self.last = out
+            return out
         if type(out) is not tuple:
             self.pending = None
             return None
@@ -195,3 +215,20 @@ class FastTick:
             raise
         self.last = result
         return result
+
+    def _close(self, result: CommittedResult, q_good: np.ndarray | None) -> None:
+        """A natively built result's overrun and status log (the controller's period, a
+        previous tick that was not OK, strict mode); a raise rolls the commit back."""
+        ledger = self._ledger
+        try:
+            if self._check_time or ledger.overrunning:
+                result.overrun = ledger.overran(False, result.tick_time)
+            if self._strict or result.status is not ledger.last_status:
+                ledger.close(result.status, "", result, self._qp, None, lambda: "")
+        except BaseException:
+            last = self.last
+            if q_good is None and last is not None:
+                q_good = last.q
+            if q_good is not None:
+                self._commit.rollback(q_good)
+            raise

@@ -79,6 +79,7 @@ class FastTick:
         self._damping, self._tol2, self._bound_tol = damping, tol2, bound_tol
         self._check_time = period is not None
         self._strict = strict
+        self._always_close = self._check_time or strict  # every tick's result is closed
         errors = qp.error_spec()
         self._constant_errors = qp.error_spec() is errors  # the same slices each tick
         self._ctx = (backend, errors, qp.telemetry, commit.ranges, (qp.nv, commit.model.nq))
@@ -145,10 +146,15 @@ class FastTick:
             self._records = np.empty((_ROWS, self._width))
             row = 0
         self._row = row
-        records = self._records
         # The block is handed over at its first row only (the native side keeps it).
         out = self._run(
-            dt, self._damping, self._tol2, self._bound_tol, None if row else records, row, t_start
+            dt,
+            self._damping,
+            self._tol2,
+            self._bound_tol,
+            None if row else self._records,
+            row,
+            t_start,
         )
         if type(out) is _Committed:  # built natively: committed, OK, not stalled
             qp = self._qp
@@ -157,15 +163,11 @@ class FastTick:
             ledger = self._ledger
             if ledger.stuck_count or ledger.fail_count:  # what Ledger.moved does then
                 ledger.stuck_count = ledger.fail_count = 0
-            if (
-                self._check_time
-                or ledger.overrunning
-                or self._strict
-                or ledger.last_status is not _OK
-            ):
+            if self._always_close or ledger.overrunning or ledger.last_status is not _OK:
                 self._close(out, q_good)
             self.last = out
             return out
+        records = self._records
         if type(out) is not tuple:
             self.pending = None
             return None

@@ -107,6 +107,34 @@ def test_fast_result_pickles_and_copies_as_a_plain_result() -> None:
         _same(other, res)
 
 
+def test_native_result_and_record_blocks() -> None:
+    """The usual committed tick's result is built by the native call (a CommittedResult
+    over the record block it was handed at the block's first row); ``Tick.run`` refuses
+    ``records=None`` before any block and a block of the wrong width or dtype."""
+    from qpik.ik.control.result import CommittedResult
+
+    sc = shipped_arm("panda", amplitude=0.1)
+    ctrl = qpik.Controller(sc.model, tasks=sc.tasks, limits=sc.limits, q0=sc.q0)
+    fast = ctrl._fast
+    assert fast is not None
+    tick = ctrl._binding.qp._tick
+    args = (DT, fast._damping, fast._tol2, fast._bound_tol)
+    with pytest.raises(ValueError, match="records None"):
+        tick.run(*args, None, 1)
+    with pytest.raises(ValueError, match="records must be"):
+        tick.run(*args, np.empty((4, fast._width + 1)), 0)
+    with pytest.raises(TypeError, match="float64"):
+        tick.run(*args, np.empty((4, fast._width), dtype=np.float32), 0)
+    for k in range(260):  # across a block switch
+        sc.move(k * DT)
+        res = ctrl.step(dt=DT)
+        assert type(res) is CommittedResult
+        assert res.status is qpik.Status.OK
+        assert res.overrun is False
+        assert 0.0 < res.solve_time <= res.tick_time
+        np.testing.assert_array_equal(res.q, ctrl.q)
+
+
 def test_inputs_native_cannot_read_go_through_the_python_gather() -> None:
     """A float32 target, then an unset one: the fast tick hands over to the Python gather
     (the same velocities; the same error as before); gains and costs changed

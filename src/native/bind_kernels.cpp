@@ -150,6 +150,21 @@ void copy3(const double in[3][3], double* out) {
 
 }  // namespace
 
+void bind_outcome(nb::module_& m) {
+  nb::enum_<Outcome>(m, "Outcome", nb::is_arithmetic(),
+                     "What a native step (Tick.step) or priority run (Levels.run) did; an "
+                     "IntEnum (equal to its int code).")
+      .value("COMMITTED", Outcome::kCommitted,
+             "Tick: q integrated and its kinematics updated. Levels: every level solved.")
+      .value("NOT_FINITE", Outcome::kNotFinite,
+             "The QP is not finite or a joint is outside its range: nothing solved.")
+      .value("NOT_SOLVED", Outcome::kNotSolved, "The QP solver did not solve it.")
+      .value("CHECK_FAILED", Outcome::kCheckFailed,
+             "The solution failed the check (bounds, rows or equalities).")
+      .value("NONFINITE_STEP", Outcome::kNonFiniteStep,
+             "The integrated configuration was not finite (q restored).");
+}
+
 void bind_kernels(nb::module_& m) {
   nb::module_ mujoco = nb::module_::import_("mujoco");
   g_model_type = mujoco.attr("MjModel").inc_ref();

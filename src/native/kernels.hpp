@@ -81,6 +81,30 @@ inline bool psd_shifted(const double* A, int g, double shift) {
   return true;
 }
 
+// M (N, N) = the Gram matrix of the N rows `rows` of `local` (stride nvs) over the columns
+// cols[0..nc): each entry the sum over the columns in order, all entries at once
+// (independent chains rather than one long chain per entry).
+template <int N>
+inline void row_gram(const double* local, size_t nvs, const int* rows, const size_t* cols,
+                     size_t nc, double* M) {
+  double acc[N][N] = {};
+  const double* r[N];
+#pragma GCC unroll 6
+  for (int a = 0; a < N; ++a) r[a] = local + static_cast<size_t>(rows[a]) * nvs;
+  for (size_t p = 0; p < nc; ++p) {
+    const size_t k = cols[p];
+    double v[N];
+#pragma GCC unroll 6
+    for (int a = 0; a < N; ++a) v[a] = r[a][k];
+#pragma GCC unroll 6
+    for (int a = 0; a < N; ++a)
+#pragma GCC unroll 6
+      for (int b = a; b < N; ++b) acc[a][b] += v[a] * v[b];
+  }
+  for (int a = 0; a < N; ++a)
+    for (int b = a; b < N; ++b) M[a * N + b] = M[b * N + a] = acc[a][b];
+}
+
 // One frame's singularity-robust damping from its geometric Jacobian in its own frame,
 // `local` (6 rows of stride nvs: [R^T J_p; R^T J_r]; only the columns `cand` are read):
 // sigma = the smallest singular value over the rows of non-zero cost that some joint moves
@@ -128,14 +152,14 @@ inline double srd_frame(const double* local, size_t nvs, const size_t* cand, siz
   int g = 0;
   if (static_cast<size_t>(n) <= nc) {
     g = n;
-    for (int a = 0; a < n; ++a)
-      for (int b = a; b < n; ++b) {
-        const double* ra = local + static_cast<size_t>(rows[a]) * nvs;
-        const double* rb = local + static_cast<size_t>(rows[b]) * nvs;
-        double acc = 0.0;
-        for (size_t p = 0; p < nc; ++p) acc += ra[cols[p]] * rb[cols[p]];
-        M[a * n + b] = M[b * n + a] = acc;
-      }
+    switch (n) {
+      case 6: row_gram<6>(local, nvs, rows, cols.data(), nc, M); break;
+      case 5: row_gram<5>(local, nvs, rows, cols.data(), nc, M); break;
+      case 4: row_gram<4>(local, nvs, rows, cols.data(), nc, M); break;
+      case 3: row_gram<3>(local, nvs, rows, cols.data(), nc, M); break;
+      case 2: row_gram<2>(local, nvs, rows, cols.data(), nc, M); break;
+      default: row_gram<1>(local, nvs, rows, cols.data(), nc, M); break;
+    }
   } else {
     g = static_cast<int>(nc);
     for (int a = 0; a < g; ++a)
@@ -205,8 +229,12 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
   const size_t nvs = static_cast<size_t>(nv);
   double pose[7], tmp[7], jl[36];
   double mu = 0.0;
-  thread_local std::vector<size_t> cols;
+  thread_local std::vector<size_t> cols, iota;
   cols.resize(nvs);
+  if (iota.size() < nvs) {
+    iota.resize(nvs);
+    for (size_t k = 0; k < nvs; ++k) iota[k] = k;
+  }
   for (int64_t f = 0; f < nf; ++f) {
     const int64_t fid = ids[f];
     const double* R = xmat + 9 * fid;
@@ -230,41 +258,52 @@ inline double frame_rows(const double* xmat, const double* xpos, const int64_t* 
     size_t cnt = 0;
     for (size_t k = 0; k < nvs; ++k) {
       bool moves = false;
-      for (int rr = 0; rr < 6; ++rr) {
-        const double v = J[rr * nvs + k];
-        moves = moves || v != 0.0 || v != v;
-      }
-      if (moves) cols[cnt++] = k;
+      for (int rr = 0; rr < 6; ++rr) moves |= J[rr * nvs + k] != 0.0;  // NaN too
+      cols[cnt] = k;
+      cnt += moves;
     }
+    // jb (6, cnt): the frame's geometric Jacobian in its own frame on the columns that
+    // move it (compact); the singularity-robust damping reads it there.
     for (int blk = 0; blk < 2; ++blk) {
       const int o = 3 * blk;
-      for (int i = 0; i < 3; ++i)
+      for (int i = 0; i < 3; ++i) {
+        double* out = jb + (o + i) * cnt;
         for (size_t p = 0; p < cnt; ++p) {
           const size_t k = cols[p];
-          jb[(o + i) * nvs + k] = R[i] * J[o * nvs + k] + R[3 + i] * J[(o + 1) * nvs + k] +
-                                  R[6 + i] * J[(o + 2) * nvs + k];
+          out[p] = R[i] * J[o * nvs + k] + R[3 + i] * J[(o + 1) * nvs + k] +
+                   R[6 + i] * J[(o + 2) * nvs + k];
         }
+      }
     }
-    // jb is the frame's geometric Jacobian in its own frame on the columns that move it:
-    // the singularity-robust damping reads it there.
     if (srd != nullptr)
-      *srd_total += srd_frame(jb, nvs, cols.data(), cnt, cost + 6 * f, srd + 4 * f);
+      *srd_total += srd_frame(jb, cnt, iota.data(), cnt, cost + 6 * f, srd + 4 * f);
     const double g = gain_lm[2 * f] * scale;
     const double lm = gain_lm[2 * f + 1];
     double ss = 0.0;
+    double* Wf = W + 6 * static_cast<size_t>(f) * nvs;
+    std::fill(Wf, Wf + 6 * nvs, 0.0);
+    // W's entry (i, cols[p]): -c_i (jl_i . jb[:, p]), the six products summed in order;
+    // per column the six rows' sums at once (independent chains, held in registers).
+    const double* cf = cost + 6 * f;
+    for (size_t p = 0; p < cnt; ++p) {
+      double b[6];
+#pragma GCC unroll 6
+      for (int mm = 0; mm < 6; ++mm) b[mm] = jb[mm * cnt + p];
+      double a[6];
+#pragma GCC unroll 6
+      for (int i = 0; i < 6; ++i) a[i] = 0.0;
+#pragma GCC unroll 6
+      for (int mm = 0; mm < 6; ++mm)
+#pragma GCC unroll 6
+        for (int i = 0; i < 6; ++i) a[i] += jl[i * 6 + mm] * b[mm];
+      const size_t k = cols[p];
+#pragma GCC unroll 6
+      for (int i = 0; i < 6; ++i) Wf[i * nvs + k] = -cf[i] * a[i];
+    }
     for (int i = 0; i < 6; ++i) {
-      const size_t row = 6 * static_cast<size_t>(f) + i;
-      const double ci = cost[6 * f + i];
-      double* Wrow = W + row * nvs;
-      std::fill(Wrow, Wrow + nvs, 0.0);
-      for (size_t p = 0; p < cnt; ++p) {
-        const size_t k = cols[p];
-        double acc = 0.0;
-        for (int mm = 0; mm < 6; ++mm) acc += jl[i * 6 + mm] * jb[mm * nvs + k];
-        Wrow[k] = -ci * acc;
-      }
+      const double ci = cf[i];
       const double ri = e[i] * (ci * g);
-      r[row] = ri;
+      r[6 * static_cast<size_t>(f) + i] = ri;
       ss += ri * ri;
     }
     mu += lm * ss;
@@ -407,32 +446,94 @@ inline Check check_solution(const double* x, const double* lb, const double* ub,
   return {moved2, norm2, row_excess(G, h, out, m, n), h_max};
 }
 
+// One block of NB consecutive rows of W added to H's upper triangle. The block's union of
+// non-zero columns is given as runs of consecutive columns (run t: columns col[t] ..
+// col[t] + len[t] - 1, at first[t] in the panel), its entries copied into the panel P
+// (NB, cnt). Each H entry receives the block's products in row order, accumulated in a
+// register (the sums of one row at a time); the loops over a run are contiguous in H and P.
+template <int NB>
+inline void gram_block(const double* __restrict P, size_t cnt, const size_t* col,
+                       const size_t* first, const size_t* len, size_t runs, double* __restrict H,
+                       size_t n) {
+  for (size_t s = 0; s < runs; ++s)
+    for (size_t u = 0; u < len[s]; ++u) {
+      const size_t p = first[s] + u;
+      double a[NB];
+#pragma GCC unroll 8
+      for (int b = 0; b < NB; ++b) a[b] = P[b * cnt + p];
+      double* Hi = H + (col[s] + u) * n;
+      for (size_t t = s; t < runs; ++t) {
+        const size_t q0 = t == s ? u : 0;
+        const double* Pq = P + first[t];
+        double* Hq = Hi + col[t];
+        for (size_t q = q0; q < len[t]; ++q) {
+          double h = Hq[q];
+#pragma GCC unroll 8
+          for (int b = 0; b < NB; ++b) h += a[b] * Pq[b * cnt + q];
+          Hq[q] = h;
+        }
+      }
+    }
+}
+
 // H = W'W (nv, nv) and c = r W (nv,) for W (k, nv): sums over the rows in row order, the
-// upper triangle mirrored (H exactly symmetric). Zero entries of W are skipped (a tree's
-// Jacobians are mostly zeros): a non-finite entry still reaches H's diagonal and c.
+// upper triangle mirrored (H exactly symmetric). The rows go in blocks of 6 (a frame
+// task's rows; the CoM's 3): per block only the columns where one of its rows is non-zero
+// (or NaN) are visited, so each H entry receives the dense loop's products in the dense
+// loop's order but for exact zeros (a tree's Jacobians are mostly zeros), each added to
+// the entry held in a register. c stays dense, so a non-finite r or W entry reaches it.
 inline void gram(const double* W, const double* r, int64_t k, int64_t nv, double* H, double* c) {
+  constexpr int64_t kBlock = 6;
   const size_t n = static_cast<size_t>(nv);
   std::fill(H, H + n * n, 0.0);
   std::fill(c, c + n, 0.0);
-  // H's update visits only the row's non-zero entries (NaN counts as non-zero): each H
-  // entry receives the same products in the same row order as the dense loop, whose
-  // extra terms are exact zeros. c stays dense, so a non-finite r or W entry reaches it.
-  thread_local std::vector<size_t> nz;
-  nz.resize(n);
-  for (int64_t row = 0; row < k; ++row) {
-    const double* w = W + static_cast<size_t>(row) * n;
-    const double rr = r[row];
-    size_t cnt = 0;
+  thread_local std::vector<size_t> runs_v;
+  thread_local std::vector<double> panel;
+  runs_v.resize(3 * n);
+  panel.resize(kBlock * n);
+  size_t* col = runs_v.data();
+  size_t* first = col + n;
+  size_t* len = first + n;
+  double* P = panel.data();
+  for (int64_t row0 = 0; row0 < k; row0 += kBlock) {
+    const int nb = static_cast<int>(k - row0 < kBlock ? k - row0 : kBlock);
+    const double* Wb = W + static_cast<size_t>(row0) * n;
+    const double* rb = r + row0;
+    size_t cnt = 0, runs = 0;
+    bool open = false;
     for (size_t i = 0; i < n; ++i) {
-      const double a = w[i];
-      c[i] += rr * a;
-      if (a != 0.0 || a != a) nz[cnt++] = i;
+      double ci = c[i];
+      bool any = false;
+      for (int b = 0; b < nb; ++b) {
+        const double a = Wb[static_cast<size_t>(b) * n + i];
+        ci += rb[b] * a;
+        any |= a != 0.0;  // NaN too
+      }
+      c[i] = ci;
+      if (any) {
+        if (!open) {
+          col[runs] = i;
+          first[runs] = cnt;
+          len[runs++] = 0;
+          open = true;
+        }
+        ++len[runs - 1];
+        for (int b = 0; b < nb; ++b) P[static_cast<size_t>(b) * n + cnt] = Wb[static_cast<size_t>(b) * n + i];
+        ++cnt;
+      } else {
+        open = false;
+      }
     }
-    for (size_t p = 0; p < cnt; ++p) {
-      const size_t i = nz[p];
-      const double a = w[i];
-      double* Hi = H + i * n;
-      for (size_t q = p; q < cnt; ++q) Hi[nz[q]] += a * w[nz[q]];
+    // The panel's rows were written with stride n: compact them to stride cnt.
+    for (int b = 1; b < nb; ++b)
+      std::copy(P + static_cast<size_t>(b) * n, P + static_cast<size_t>(b) * n + cnt, P + static_cast<size_t>(b) * cnt);
+    switch (nb) {
+      case 6: gram_block<6>(P, cnt, col, first, len, runs, H, n); break;
+      case 5: gram_block<5>(P, cnt, col, first, len, runs, H, n); break;
+      case 4: gram_block<4>(P, cnt, col, first, len, runs, H, n); break;
+      case 3: gram_block<3>(P, cnt, col, first, len, runs, H, n); break;
+      case 2: gram_block<2>(P, cnt, col, first, len, runs, H, n); break;
+      default: gram_block<1>(P, cnt, col, first, len, runs, H, n); break;
     }
   }
   for (size_t i = 0; i < n; ++i)

@@ -135,10 +135,12 @@ NB_MODULE(_native, mod) {
            "the QPStatus value (int).");
   mod.def("status_name", [](int s) { return qpik::status_name(static_cast<qpik::QPStatus>(s)); });
 
+  qpik::bind_outcome(mod);
   qpik::bind_tick(mod);
   qpik::bind_kernels(mod);
   qpik::bind_collision(mod);
   qpik::bind_hierarchy(mod);
   qpik::bind_pose(mod);
   qpik::bind_batch(mod);
+  qpik::bind_targets(mod);
 }

@@ -6,11 +6,13 @@
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -23,6 +25,7 @@
 #include "mj.hpp"
 #include "numeric.hpp"
 #include "qp.hpp"
+#include "result_obj.hpp"
 #include "sources.hpp"
 
 namespace nb = nanobind;
@@ -55,13 +58,8 @@ class Tick final : public TickRun {
     const size_t dnv = nb::len(nb::object(data.attr("qvel")));
     if (dnq != static_cast<size_t>(m_->nq) || dnv != static_cast<size_t>(m_->nv))
       bad("data was not made for model");
-    int64_t count = 0;
-    switch (kind) {
-      case mjOBJ_BODY: count = m_->nbody; break;
-      case mjOBJ_GEOM: count = m_->ngeom; break;
-      case mjOBJ_SITE: count = m_->nsite; break;
-      default: bad("kind " + std::to_string(kind) + " is not mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE");
-    }
+    const int64_t count = frame_count(m_, kind);
+    if (count < 0) bad("kind " + std::to_string(kind) + " is not mjOBJ_BODY, mjOBJ_GEOM or mjOBJ_SITE");
     const int64_t nf = static_cast<int64_t>(ids.shape(0));
     check_indices(ids.data(), nf, 0, count, "ids");
     if (com && m_->nbody < 2) bad("a CoM task needs a model with at least one body");
@@ -225,9 +223,7 @@ class Tick final : public TickRun {
     if (qp->n() != o.nv) bad("qp was made for n = " + std::to_string(qp->n()) + ", not nv");
     const int64_t* L = o.lay;
     const int64_t* I = iw.data();
-    const int64_t nobj = kind_ == mjOBJ_BODY ? m_->nbody : kind_ == mjOBJ_GEOM ? m_->ngeom
-                                                                                : m_->nsite;
-    check_indices(I + L[L_IDS], o.nf, 0, nobj, "frame ids");
+    check_indices(I + L[L_IDS], o.nf, 0, frame_count(m_, kind_), "frame ids");
     const double* hi = ws.data() + L[L_HI];
     const double* lo = ws.data() + L[L_LOW];
     for (int64_t i = 0; i < o.nv; ++i)
@@ -289,16 +285,28 @@ class Tick final : public TickRun {
   }
 
   int64_t record_width() const override { return record_; }
+  void set_result(nb::handle cls, nb::handle ctx, nb::handle ok, nb::handle qp, nb::handle clock,
+                  double stuck_v2, double stuck_e2) {
+    result_.bind(cls, ctx, ok, qp, clock, stuck_v2, stuck_e2);
+  }
 
-  nb::object run(double dt, double damping, double tol2, double bound_tol, Arr records,
-                 int64_t row) {
+  // records None: the last block given (RecordBlock). t_start (the clock's, after set_result):
+  // a committed tick that does not stall comes back as its CommittedResult.
+  nb::object run(double dt, double damping, double tol2, double bound_tol,
+                 nb::handle records_in, int64_t row, std::optional<double> t_start) {
     if (!has_sources_) throw nb::value_error("Tick.run before Tick.set_sources");
-    if (records.ndim() != 2 || static_cast<int64_t>(records.shape(1)) != record_)
-      bad("records must be (n, " + std::to_string(record_) + ")");
+    Arr& records = records_.take(records_in, record_);
     if (row < 0 || row >= static_cast<int64_t>(records.shape(0))) bad("row out of range");
     if (!run_read(dt, records.data() + row * record_)) return nb::int_(-1);
     RunOut r;
     run_compute(dt, damping, tol2, bound_tol, r);
+    if (r.code == Outcome::kCommitted && t_start && result_.ready() &&
+        !result_.may_stall(r.norm2, r.r2 * dt * dt)) {
+      PyObject* o = result_.make(dt, *t_start, r.solve_time, r.iterations, records_.ptr(),
+                                 row, r.active, r.mu, r.c_norm2, r.margin);
+      if (o == nullptr) nb::raise_python_error();
+      return nb::steal(o);
+    }
     return nb::make_tuple(r.code, r.iterations, r.solve_time, r.norm2, r.r2, r.active, r.mu,
                           r.c_norm2, r.margin, r.relaxed);
   }
@@ -364,10 +372,8 @@ class Tick final : public TickRun {
     const int64_t* L = o.lay;
     const int64_t* I = iw_.data();
     double* ws = ws_.data();
-    const double* xmat = kind_ == mjOBJ_BODY ? d_->xmat : kind_ == mjOBJ_GEOM ? d_->geom_xmat
-                                                                               : d_->site_xmat;
-    const double* xpos = kind_ == mjOBJ_BODY ? d_->xpos : kind_ == mjOBJ_GEOM ? d_->geom_xpos
-                                                                               : d_->site_xpos;
+    const double* xmat = frame_xmat(kind_);
+    const double* xpos = frame_xpos(kind_);
     double mu = 0.0, c_norm2 = 0.0, margin = 0.0, solve_time = 0.0, norm2 = 0.0;
     Outcome code = Outcome::kCommitted;
     int qp_status = 0, relaxed = -1;
@@ -469,23 +475,14 @@ class Tick final : public TickRun {
 
  private:
   void check_frame(int64_t kind, int64_t id, const char* what) const {
-    int64_t count = 0;
-    switch (kind) {
-      case mjOBJ_BODY: count = m_->nbody; break;
-      case mjOBJ_GEOM: count = m_->ngeom; break;
-      case mjOBJ_SITE: count = m_->nsite; break;
-      default: bad(std::string(what) + " frame kind " + std::to_string(kind) + " is not a body, geom or site");
-    }
+    const int64_t count = frame_count(m_, kind);
+    if (count < 0)
+      bad(std::string(what) + " frame kind " + std::to_string(kind) + " is not a body, geom or site");
     if (id < 0 || id >= count)
       bad(std::string(what) + " frame id " + std::to_string(id) + " out of range");
   }
-
-  const double* frame_xmat(int64_t kind) const {
-    return kind == mjOBJ_BODY ? d_->xmat : kind == mjOBJ_GEOM ? d_->geom_xmat : d_->site_xmat;
-  }
-  const double* frame_xpos(int64_t kind) const {
-    return kind == mjOBJ_BODY ? d_->xpos : kind == mjOBJ_GEOM ? d_->geom_xpos : d_->site_xpos;
-  }
+  const double* frame_xmat(int64_t kind) const { return qpik::frame_xmat(d_, kind); }
+  const double* frame_xpos(int64_t kind) const { return qpik::frame_xpos(d_, kind); }
 
   // The contacts' and the support polygon's rows at the current kinematics (scale = 1/dt).
   // Returns a sum of squares of what they wrote: not finite when any of it is not.
@@ -615,6 +612,8 @@ class Tick final : public TickRun {
   int64_t task_rows_ = 0, record_ = 0;
   double* rec_ = nullptr;  // run_read()'s record, for run_compute()
   double post_lm_ = 0.0;
+  RecordBlock records_;
+  ResultMaker result_;  // set_result()
   // the stage timer
   bool timing_ = false;
   double stage_s_[S_COUNT] = {};
@@ -626,19 +625,6 @@ class Tick final : public TickRun {
 TickRun& tick_run(nb::handle tick) { return nb::cast<Tick&>(tick); }
 
 void bind_tick(nb::module_& m) {
-  nb::enum_<Outcome>(m, "Outcome", nb::is_arithmetic(),
-                     "What a native step (Tick.step) or priority run (Levels.run) did; an "
-                     "IntEnum (equal to its int code).")
-      .value("COMMITTED", Outcome::kCommitted,
-             "Tick: q integrated and its kinematics updated. Levels: every level solved.")
-      .value("NOT_FINITE", Outcome::kNotFinite,
-             "The QP is not finite or a joint is outside its range: nothing solved.")
-      .value("NOT_SOLVED", Outcome::kNotSolved, "The QP solver did not solve it.")
-      .value("CHECK_FAILED", Outcome::kCheckFailed,
-             "The solution failed the check (bounds, rows or equalities).")
-      .value("NONFINITE_STEP", Outcome::kNonFiniteStep,
-             "The integrated configuration was not finite (q restored).");
-
   nb::class_<Tick>(m, "Tick")
       .def(nb::init<nb::handle, nb::handle, int64_t, CIdx, bool>(), "model"_a, "data"_a,
            "kind"_a, "ids"_a.noconvert(), "com"_a)
@@ -680,12 +666,17 @@ void bind_tick(nb::module_& m) {
       .def_prop_ro("record_width", &Tick::record_width,
                    "Width of a record row of run(): nv + nq + the telemetry block.")
       .def("run", &Tick::run, "dt"_a, "damping"_a, "tol2"_a, "bound_tol"_a,
-           "records"_a.noconvert(), "row"_a,
+           "records"_a.none(), "row"_a, "t_start"_a = nb::none(),
            "The controller's fast tick: the tasks' inputs (set_sources) read, then step()'s "
-           "whole tick; when it commits, v, q and the telemetry block into records[row]. "
+           "whole tick; when it commits, v, q and the telemetry block into records[row] "
+           "(records None: the last block given). "
            "Returns -1 when an input needs the Python gather, else (outcome, iterations, "
            "solve time [s], |v|^2, |r_task|^2, active set size, mu, |c|^2, position margin, "
-           "relaxed).")
+           "relaxed); with t_start (set_result) a committed tick that does not stall "
+           "returns its result object.")
+      .def("set_result", &Tick::set_result, "cls"_a, "ctx"_a, "ok"_a, "qp"_a, "clock"_a,
+           "stuck_v2"_a, "stuck_e2"_a,
+           "How run() builds a committed tick's result (result_obj.hpp).")
       .def_prop_rw("timing", &Tick::timing, &Tick::set_timing,
                    "Time each stage of step() (off by default: step() then runs without "
                    "the timer).")

@@ -79,6 +79,8 @@ void assemble_core(double* ws, const int64_t* iw, const int64_t* lay, const doub
 
 // qpik._native.Tick and qpik._native.Outcome (tick.cpp).
 void bind_tick(nanobind::module_& m);
+// The Outcome enum (bind_kernels.cpp), registered before bind_tick.
+void bind_outcome(nanobind::module_& m);
 
 // The free kernels: assemble, compiled_slots, frame_rows, the SE(3) operations, ...
 // (bind_kernels.cpp).
@@ -86,5 +88,8 @@ void bind_kernels(nanobind::module_& m);
 
 // qpik._native.CollisionKernel (collision.cpp).
 void bind_collision(nanobind::module_& m);
+
+// The fast frame-target setter (targets.cpp).
+void bind_targets(nanobind::module_& m);
 
 }  // namespace qpik

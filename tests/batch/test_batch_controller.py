@@ -106,6 +106,30 @@ def test_a_nan_target_faults_only_its_member(workers: int) -> None:
     _same(batch.step(DT), [c.step(dt=DT) for c in refs], range(n))
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_members_past_a_record_block_and_back_through_python(workers: int) -> None:
+    """A member's fast tick keeps its records in blocks of 256 rows, handed to its native
+    tick once: a member stepped natively by the batch for more than a block, then by its
+    own ``Controller.step`` (a NaN target, then a reset), then natively again, still equals
+    the separate controller on every tick."""
+    m = bs.panda()
+    n, bad = 3, 1
+    batch = _batch(m, n, workers, latch_after=2)
+    refs = [m.controller(i, latch_after=2) for i in range(n)]
+    for k in range(600):
+        if k in (300, 301, 302):
+            _nan_target(refs[bad].tasks)
+            _nan_target(batch.controller(bad).tasks)
+        if k == 303:
+            batch.controller(bad).reset()
+            refs[bad].reset()
+        m.move(refs, k * DT)
+        m.move_batch(batch, k * DT)
+        got = batch.step(DT)
+        _same(got, [c.step(dt=DT) for c in refs], range(n))
+    assert all(s is qpik.Status.OK for s in got.status)
+
+
 def test_infeasible_limits_fault_only_their_member() -> None:
     """Member 1 starts beyond a joint limit with a velocity limit too small to return
     within the tick: its box is infeasible (its own status, as a separate controller's),

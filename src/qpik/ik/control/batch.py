@@ -327,12 +327,12 @@ class BatchController:
         if code == _MASKED:
             res = ctrl.step(dt=dt)
         else:
-            run = fast._run
-            fast._run = _replay(code, row, record)
+            run, given = fast._run, fast._given
+            fast._run = _replay(code, row, record, fast)
             try:
                 res = ctrl.step(dt=dt)
-            finally:
-                fast._run = run
+            finally:  # the stand-in handed no block to the member's Tick
+                fast._run, fast._given = run, given
         self._refresh(i)
         return res
 
@@ -376,9 +376,10 @@ class BatchController:
         )
 
 
-def _replay(code: float, row: np.ndarray, record: np.ndarray) -> Callable[..., Any]:
+def _replay(code: float, row: np.ndarray, record: np.ndarray, fast: Any) -> Callable[..., Any]:
     """A stand-in for a member's ``Tick.run`` that returns the outcome the batch's native
-    call already had (and writes its record), so ``Controller.step`` goes on from it."""
+    call already had (and writes its record into ``fast``'s block, which ``Tick.run`` is
+    given only at its first row), so ``Controller.step`` goes on from it as a tuple."""
     if code == _GATHER:
         return lambda *args: -1
     values = (
@@ -394,9 +395,17 @@ def _replay(code: float, row: np.ndarray, record: np.ndarray) -> Callable[..., A
         int(row[9]),
     )
 
-    def run(dt: float, damping: float, tol2: float, bound_tol: float, records: Any, at: int) -> Any:
+    def run(
+        dt: float,
+        damping: float,
+        tol2: float,
+        bound_tol: float,
+        records: Any,
+        at: int,
+        t_start: float | None = None,
+    ) -> Any:
         if code == 0:
-            records[at] = record
+            fast._records[at] = record
         return values
 
     return run

@@ -23,6 +23,9 @@ test: nothing is asserted here (tests/test_soak.py holds the memory contract).
 from __future__ import annotations
 
 import argparse
+import ctypes
+import ctypes.util
+import gc
 import os
 import sys
 import time
@@ -48,6 +51,20 @@ def _rss() -> int:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+def _trimmed_rss() -> int | None:
+    """The resident set after glibc's ``malloc_trim(0)`` (freed heap pages given back to
+    the system), or None without glibc: what is left is memory still in use."""
+    name = ctypes.util.find_library("c")
+    try:
+        trim = ctypes.CDLL(name).malloc_trim if name else None
+    except (OSError, AttributeError):
+        trim = None
+    if trim is None:
+        return None
+    trim(0)
+    return _rss()
+
+
 def _stats(ns: np.ndarray) -> tuple[float, float, float]:
     us = ns * 1e-3
     return (
@@ -69,13 +86,18 @@ def main(argv: list[str] | None = None) -> int:
     assert exp.controller.one_call, "the soak is of the one-call path"
     contacts = [t for t in exp.tasks if isinstance(t, qpik.Contact)]
     left = contacts[0]
-    times = np.empty(n, dtype=np.int64)
+    # Written through now: an untouched array's pages would join the resident set one by
+    # one as the ticks fill it in (8 MB for 10^6 ticks, the run's own growth otherwise).
+    times = np.ones(n, dtype=np.int64)
     statuses: Counter[str] = Counter()
     vmax = 0.0
     switches = 0
     for _ in range(200):  # warm up (first-use costs outside the sample)
         exp.tick()
+    gc.collect()
     rss0 = rss_max = _rss()
+    objects0 = len(gc.get_objects())
+    rss_first = objects_first = 0
     started = time.perf_counter()
     for k in range(n):
         phase = k % RATE
@@ -92,9 +114,14 @@ def main(argv: list[str] | None = None) -> int:
         vmax = max(vmax, float(np.abs(rec.result.velocity).max()))
         if k % 50_000 == 0:
             rss_max = max(rss_max, _rss())
+        if k == window - 1:  # the end of the first window
+            rss_first, objects_first = _rss(), len(gc.get_objects())
     wall = time.perf_counter() - started
     rss1 = _rss()
     rss_max = max(rss_max, rss1)
+    gc.collect()
+    objects1 = len(gc.get_objects())
+    trimmed = _trimmed_rss()
     tracemalloc.start()
     for k in range(args.traced):
         if k % RATE == 0:
@@ -118,7 +145,17 @@ def main(argv: list[str] | None = None) -> int:
         f"{last[2] / first[2]:.2f} |",
         "",
         f"Resident set: {rss0 / 2**20:.1f} MiB at the start, {rss1 / 2**20:.1f} MiB at the end, "
-        f"{rss_max / 2**20:.1f} MiB at most (growth {(rss1 - rss0) / 2**10:+.0f} kiB). "
+        f"{rss_max / 2**20:.1f} MiB at most (growth {(rss1 - rss0) / 2**10:+.0f} kiB; "
+        f"{(rss1 - rss_first) / 2**10:+.0f} kiB from the end of the first {window:,} ticks "
+        f"to the end)"
+        + (
+            ""
+            if trimmed is None
+            else f", {trimmed / 2**20:.1f} MiB after `malloc_trim(0)` at the end "
+            f"({(trimmed - rss0) / 2**10:+.0f} kiB from the start)"
+        )
+        + f". Live Python objects (`gc.get_objects()`): {objects0:,} at the start, "
+        f"{objects_first:,} after the first {window:,} ticks, {objects1:,} at the end. "
         f"Traced Python/numpy memory over the last {args.traced - args.traced // 10:,} traced "
         f"ticks: {(traced1 - traced0) / 2**10:+.1f} kiB. Statuses: "
         + ", ".join(f"{k} {v:,}" for k, v in sorted(statuses.items()))

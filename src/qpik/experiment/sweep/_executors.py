@@ -33,6 +33,13 @@ LOCAL_RAY_OBJECT_STORE = 256 * 2**20
 of the memory) would reserve gigabytes of shared memory on a shared machine."""
 
 
+RAY_RETRIES = 1
+"""Times Ray runs a task again whose worker died (killed, out of memory, a lost node):
+a run retried that then finishes is a normal row; one whose worker dies every time is an
+error row (``Ray task failed: ...``), run again by a resumed sweep. A run that raises is
+never retried: its exception is its row."""
+
+
 def default_workers() -> int:
     """Worker processes by default: the cores this process may use."""
     try:
@@ -136,7 +143,7 @@ def run_ray(
             check_reachable(address)
             ray.init(address=address, log_to_driver=False)
         started = True
-    task = ray.remote(num_cpus=1)(run_point)
+    task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(run_point)
     refs: dict[Any, RunPoint] = {}
     try:
         refs = {task.remote(p): p for p in points}

@@ -3,7 +3,9 @@ local process pool or Ray, collected in one table (``docs/sweeps.md``)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -11,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..._errors import InvalidInput, shorten, shown
+from ..._files import atomic_write
 from ._executors import default_workers, run_pool, run_ray, run_serial
 from ._grid import GridAxis, RunPoint, check_axes, parse_grid, plan_sweep
 from ._results import summary_table, write_sweep_plots, write_table
@@ -134,6 +137,7 @@ def sweep(
     out_dir = Path(out).absolute()
     plan = plan_sweep(spec_list, axes, out=out_dir, repeat=repeat, fixed=fixed, plots=run_plots)
     _make_dir(out_dir, shown_as=str(out))  # only once every point is valid
+    _check_writable(out_dir, shown_as=str(out))  # before any run: a read-only or full disk
     keys = [a.key for a in plan.axes]
     done = _finished_rows(plan.points) if resume else {}
     todo = [p for p in plan.points if p.run_id not in done]
@@ -145,7 +149,9 @@ def sweep(
     def on_row(row: dict[str, Any]) -> None:
         rows.append(row)
         if time.monotonic() - last_write[0] > _TABLE_EVERY:
-            write_table(rows, keys, out_dir)
+            # A failed rewrite keeps the last table; the final one reports the error.
+            with contextlib.suppress(OSError):
+                write_table(rows, keys, out_dir)
             last_write[0] = time.monotonic()
 
     try:
@@ -220,6 +226,19 @@ def _make_dir(path: Path, *, shown_as: str) -> None:
         ) from None
 
 
+def _check_writable(path: Path, *, shown_as: str) -> None:
+    """Write and remove a probe file in the sweep directory (a read-only directory or a
+    full disk fails here, before any run, and the table there is left as it was)."""
+    probe = path / f".qpik-sweep-probe.{os.getpid()}"
+    try:
+        atomic_write(probe, "")
+        probe.unlink()
+    except OSError as err:
+        raise InvalidInput(
+            f"sweep directory {shorten(shown_as, 120)}: cannot write in it: {err.strerror or err}"
+        ) from None
+
+
 def _finished_rows(points: Sequence[RunPoint]) -> dict[str, dict[str, Any]]:
     """Rows of runs a previous sweep finished (same id: same resolved spec and repeat)."""
     found: dict[str, dict[str, Any]] = {}
@@ -240,8 +259,15 @@ def _finished_rows(points: Sequence[RunPoint]) -> dict[str, dict[str, Any]]:
 
 def _finish(result: SweepResult, keys: list[str], console: Any, progress: bool) -> None:
     result.rows.sort(key=lambda r: str(r.get("run_id", "")))
-    result.files.update(write_table(result.rows, keys, result.out))
-    plots = write_sweep_plots(result.rows, keys, result.out)
+    try:
+        result.files.update(write_table(result.rows, keys, result.out))
+        plots = write_sweep_plots(result.rows, keys, result.out)
+    except OSError as err:
+        raise InvalidInput(
+            f"sweep directory {shorten(str(result.out), 120)}: cannot write the table: "
+            f"{err.strerror or err} (each finished run's row is in its run directory: "
+            "the same command resumes)"
+        ) from None
     result.files.update({f"plots:{k}": p for k, p in plots.items()})
     if progress and result.rows:
         console.print(summary_table(result.rows, keys))

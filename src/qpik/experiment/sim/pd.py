@@ -26,6 +26,7 @@ the links beyond it stay stable under MuJoCo's explicit position feedback:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -33,7 +34,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from ..._errors import InvalidInput
+from ..._errors import InvalidInput, shorten, shown
 from .actuators import JointActuator
 
 DEFAULT_BANDWIDTH = 30.0
@@ -136,23 +137,57 @@ def _per_joint(value: Gain, joints: Sequence[str], key: str) -> tuple[np.ndarray
     out = np.full(len(joints), np.nan)
     if value is None:
         return out, set()
+    bad = f"{key}: a gain must be a number in [0, {MAX_GAIN:g}]"
     if isinstance(value, Mapping):
-        unknown = sorted(set(value) - set(joints))
+        unknown = sorted(set(value) - set(joints), key=repr)
         if unknown:
             raise InvalidInput(
-                f"{key}: no motor-driven joint named {', '.join(map(repr, unknown))} "
-                f"(motor-driven joints: {', '.join(joints) or 'none'})"
+                f"{key}: no motor-driven joint named {shorten(', '.join(map(repr, unknown)), 120)} "
+                f"(motor-driven joints: {shorten(', '.join(joints) or 'none', 120)})"
             )
-        for i, j in enumerate(joints):
-            if j in value:
-                out[i] = float(value[j])
-        seen = set(value)
-    else:
-        out[:] = float(value)
+        given = dict(value)
+        seen = set(given)
+    elif isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        given = dict.fromkeys(joints, value)
         seen = set(joints)
-    if not np.all(np.isnan(out) | (np.isfinite(out) & (out >= 0.0))):
-        raise InvalidInput(f"{key}: gains must be finite and >= 0")
+    else:
+        raise InvalidInput(f"{bad} or a table joint -> number, got {shown(value)}")
+    for i, j in enumerate(joints):
+        if j in given:
+            v = given[j]
+            if not number_in(v, 0.0, MAX_GAIN):
+                raise InvalidInput(f"{bad}, got {shown(v)} for {j!r}")
+            out[i] = float(v)
     return out, seen
+
+
+MAX_GAIN = 1e9
+"""Largest PD gain [N m/rad, N m s/rad, or per metre] (``physics.kp``'s range in a spec):
+beyond it ``kp * error + kd * velocity`` may overflow to infinity or NaN."""
+
+
+def number_in(x: Any, lo: float, hi: float, *, lo_open: bool = False) -> bool:
+    """``x`` is a real number (not a bool), finite, in [lo, hi] (or (lo, hi])."""
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        return False
+    try:
+        v = float(x)
+    except OverflowError:  # an int beyond the floats
+        return False
+    return math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
+
+
+def check_default_gains(bandwidth: Any, damping_ratio: Any) -> None:
+    """Raise InvalidInput unless ``bandwidth`` [rad/s] is a number in (0, 1e4] and
+    ``damping_ratio`` one in [0, 100] (the spec's ranges)."""
+    if not number_in(bandwidth, 0.0, 1e4, lo_open=True):
+        raise InvalidInput(
+            f"physics.bandwidth: expected a number in (0, 1e4] [rad/s], got {shown(bandwidth)}"
+        )
+    if not number_in(damping_ratio, 0.0, 100.0):
+        raise InvalidInput(
+            f"physics.damping_ratio: expected a number in [0, 100], got {shown(damping_ratio)}"
+        )
 
 
 def pd_gains(
@@ -183,10 +218,7 @@ def pd_gains(
         InvalidInput: A gain table names a joint no motor drives, a gain is negative or
             not finite, or ``bandwidth`` / ``damping_ratio`` are out of range.
     """
-    if not (np.isfinite(bandwidth) and bandwidth > 0.0):
-        raise InvalidInput(f"physics.bandwidth: expected a number > 0, got {bandwidth!r}")
-    if not (np.isfinite(damping_ratio) and damping_ratio >= 0.0):
-        raise InvalidInput(f"physics.damping_ratio: expected a number >= 0, got {damping_ratio!r}")
+    check_default_gains(bandwidth, damping_ratio)
     joints = tuple(m.joint for m in motors)
     diag = joint_inertia(model, data)
     own = np.array([diag[m.dofadr] for m in motors], dtype=float)

@@ -20,9 +20,10 @@ from typing import Any, Protocol
 import mujoco
 import numpy as np
 
-from ..._errors import QpikError
+from ..._errors import InvalidInput, QpikError, shown
 from ...ik.problem.contacts import Contact
 from ...model.robot import Robot, load_model
+from ..specfile.schema import MAX_SUBSTEPS
 from .actuators import (
     ActuatorKind,
     JointActuator,
@@ -31,7 +32,15 @@ from .actuators import (
     kinds_count,
 )
 from .gravity import SupportedGravityCompensation
-from .pd import DEFAULT_BANDWIDTH, DEFAULT_DAMPING_RATIO, Gain, PdGains, pd_gains
+from .pd import (
+    DEFAULT_BANDWIDTH,
+    DEFAULT_DAMPING_RATIO,
+    Gain,
+    PdGains,
+    check_default_gains,
+    number_in,
+    pd_gains,
+)
 from .scene import frame_bodies
 
 
@@ -162,7 +171,10 @@ class PhysicsPlant:
     Raises:
         UnsupportedActuators: An actuator of ``scene`` cannot be driven (tendon, site or
             body transmission, muscle or integrator dynamics, a mixed gain and bias).
-        InvalidInput: A gain table names a joint no motor drives, or a gain is invalid.
+        InvalidInput: ``q0`` is not (nq,) finite numbers; ``dt`` is not a positive number
+            of at most :data:`~qpik.experiment.specfile.schema.MAX_SUBSTEPS` physics steps;
+            a flag is not a boolean; a gain table names a joint no motor drives, or a gain,
+            ``bandwidth`` or ``damping_ratio`` is invalid (checked with or without motors).
     """
 
     closed_loop = True
@@ -182,6 +194,10 @@ class PhysicsPlant:
         bandwidth: float = DEFAULT_BANDWIDTH,
         damping_ratio: float = DEFAULT_DAMPING_RATIO,
     ) -> None:
+        q0 = _check_arguments(
+            robot_model, scene, q0, dt, gravity_compensation, velocity_feedforward, supports
+        )
+        check_default_gains(bandwidth, damping_ratio)
         self.model = scene
         self.data = mujoco.MjData(scene)
         self._qmap = _qpos_map(robot_model, scene)
@@ -345,6 +361,55 @@ class PhysicsPlant:
 
     def render_data(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         return self.model, self.data
+
+
+def _check_arguments(
+    robot_model: mujoco.MjModel,
+    scene: mujoco.MjModel,
+    q0: Any,
+    dt: Any,
+    gravity_compensation: Any,
+    velocity_feedforward: Any,
+    supports: Any,
+) -> np.ndarray:
+    """``q0`` as a float array once every argument of :class:`PhysicsPlant` but the gains
+    is valid (raises InvalidInput naming the first that is not)."""
+    if not isinstance(robot_model, mujoco.MjModel) or not isinstance(scene, mujoco.MjModel):
+        raise InvalidInput("PhysicsPlant: robot_model and scene must be mujoco.MjModel")
+    timestep = float(scene.opt.timestep)
+    if not number_in(dt, 0.0, MAX_SUBSTEPS * timestep, lo_open=True):
+        raise InvalidInput(
+            f"PhysicsPlant: dt must be > 0 and at most {MAX_SUBSTEPS:,} physics time steps "
+            f"({MAX_SUBSTEPS * timestep:g} s), got {shown(dt)}"
+        )
+    if gravity_compensation is not None and not isinstance(gravity_compensation, bool):
+        raise InvalidInput(
+            "PhysicsPlant: gravity_compensation must be True, False or None, got "
+            f"{shown(gravity_compensation)}"
+        )
+    if not isinstance(velocity_feedforward, bool):
+        raise InvalidInput(
+            f"PhysicsPlant: velocity_feedforward must be a bool, got {shown(velocity_feedforward)}"
+        )
+    if isinstance(supports, (str, bytes)) or not all(isinstance(c, Contact) for c in supports):
+        raise InvalidInput("PhysicsPlant: supports must be a sequence of qpik.Contact")
+    try:
+        q = np.asarray(q0)
+        ok = q.dtype.kind in "biuf" and q.shape == (robot_model.nq,)
+        q = q.astype(float) if ok else q
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or not np.all(np.isfinite(q)) or np.any(np.abs(q) > _MAX_Q):
+        raise InvalidInput(
+            f"PhysicsPlant: q0 must be ({robot_model.nq},) finite real numbers of magnitude "
+            f"at most {_MAX_Q:g}, got {shown(q0)}"
+        )
+    return q
+
+
+_MAX_Q = 1e6
+"""Largest magnitude of an entry of ``q0`` [rad or m]: beyond it MuJoCo's kinematics lose
+their precision (a joint angle of 1e6 rad is a wound-up joint, not a start state)."""
 
 
 _IMPLICIT = {int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)}

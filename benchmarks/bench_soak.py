@@ -13,8 +13,12 @@ contact is released for half a second, then restored where the foot is (the cont
 rebuilds its assembly at each switch, 2 switches per second).
 
 Inside the timer: one ``Experiment.tick()`` (``time.perf_counter_ns`` around it). What is
-reported: the resident set size (``/proc/self/statm``) at the start and the end and its
-largest growth; ``tracemalloc``'s traced memory over the last ``--traced`` ticks; the tick
+reported: the resident set size (``/proc/self/statm``) at the start, after the first
+window, at the end and at most, then after glibc's ``malloc_trim(0)`` (heap pages glibc
+keeps after ``free`` are given back: what is left is memory in use, Python's and the
+native code's); the live Python objects (``gc.get_objects()``) at the start, after the
+first window and at the end; ``tracemalloc``'s traced memory over the last ``--traced``
+ticks; the tick
 time's median, p99 and p99.9 of the first and the last 10^5 ticks (the ratio shows whether
 a tick's cost grows over the run); the statuses; the largest command. A benchmark, not a
 test: nothing is asserted here (tests/test_soak.py holds the memory contract).
@@ -98,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     rss0 = rss_max = _rss()
     objects0 = len(gc.get_objects())
     rss_first = objects_first = 0
+    trimmed_first: int | None = None
     started = time.perf_counter()
     for k in range(n):
         phase = k % RATE
@@ -116,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             rss_max = max(rss_max, _rss())
         if k == window - 1:  # the end of the first window
             rss_first, objects_first = _rss(), len(gc.get_objects())
+            trimmed_first = _trimmed_rss()
     wall = time.perf_counter() - started
     rss1 = _rss()
     rss_max = max(rss_max, rss1)
@@ -128,7 +134,9 @@ def main(argv: list[str] | None = None) -> int:
             left.active = not left.active
         exp.tick()
         if k == args.traced // 10:
+            gc.collect()  # cyclic garbage (an assembly rebuilt at a switch) is not retained
             traced0 = tracemalloc.get_traced_memory()[0]
+    gc.collect()
     traced1 = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     first, last = _stats(times[:window]), _stats(times[-window:])
@@ -153,6 +161,13 @@ def main(argv: list[str] | None = None) -> int:
             if trimmed is None
             else f", {trimmed / 2**20:.1f} MiB after `malloc_trim(0)` at the end "
             f"({(trimmed - rss0) / 2**10:+.0f} kiB from the start)"
+        )
+        + (
+            ""
+            if trimmed is None or trimmed_first is None
+            else f"; after `malloc_trim(0)` {trimmed_first / 2**20:.1f} MiB at the end of the "
+            f"first {window:,} ticks and {trimmed / 2**20:.1f} MiB at the end "
+            f"({(trimmed - trimmed_first) / 2**10:+.0f} kiB)"
         )
         + f". Live Python objects (`gc.get_objects()`): {objects0:,} at the start, "
         f"{objects_first:,} after the first {window:,} ticks, {objects1:,} at the end. "

@@ -101,6 +101,11 @@ def report() -> Iterator[None]:
                 f"  {category:<8} {refused + accepted:>5} tried, {refused:>5} refused, "
                 f"{accepted:>5} accepted"
             )
+    if TALLY[("plant", "unstable")]:
+        lines.append(
+            f"  of the accepted plants, {TALLY[('plant', 'unstable')]} went unstable (MuJoCo's "
+            "warning, counted in PhysicsPlant.warnings(): a run's sanity check fails on it)"
+        )
     if REASONS:
         lines.append("  plant refusals by argument: " + ", ".join(
             f"{k} {n}" for k, n in REASONS.most_common()))  # fmt: skip
@@ -245,6 +250,11 @@ def _held(plant: PhysicsPlant, q0: np.ndarray, ticks: int = 10) -> None:
         plant.command(np.asarray(q0, dtype=float), v)
         assert np.all(np.isfinite(plant.measure()))
         assert np.all(np.isfinite(data.ctrl))
+        if any(plant.warnings().values()):
+            # MuJoCo found the state unstable (gains the time step cannot integrate, a start
+            # far beyond a joint limit), counted it and reset the state and ctrl to zero
+            # (which may lie outside a ctrlrange): reported, and a run's sanity check fails.
+            return
         ctrl = data.ctrl[limited]
         assert np.all((ctrl >= lo[limited] - 1e-9) & (ctrl <= hi[limited] + 1e-9)), ctrl
 
@@ -292,10 +302,12 @@ def test_plant_arguments(level: int) -> None:
                 assert "\n" not in message
                 assert 0 < len(message) <= LINE_LIMIT, message
                 TALLY[("plant", "refused")] += 1
-                REASONS[message.split(" ", 2)[1].rstrip(":")] += 1
+                REASONS[message.removeprefix("PhysicsPlant: ").split(" ")[0].rstrip(":")] += 1
                 return
             _held(plant, np.asarray(start, dtype=float))
         TALLY[("plant", "accepted")] += 1
+        if any(plant.warnings().values()):  # gains the time step cannot integrate: reported
+            TALLY[("plant", "unstable")] += 1
 
     case()
 
@@ -361,22 +373,33 @@ PANDA_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 
 @st.composite
 def physics_tables(draw: st.DrawFn) -> dict[str, Any]:
+    """A ``[physics]`` table: each key present or not, its value mostly a sensible one."""
+    nominal = {
+        "timestep": st.sampled_from([0.001, 0.002, 0.0025]),
+        "bandwidth": st.floats(1.0, 100.0),
+        "damping_ratio": st.floats(0.0, 2.0),
+    }
+    hostile = st.one_of(st.sampled_from([1e-6, 0.1, 0.5, 1e4, 1e5]), toml_scalars())
     table: dict[str, Any] = {}
-    for key in ("timestep", "bandwidth", "damping_ratio"):
+    for key, good in nominal.items():
         if draw(st.booleans()):
-            table[key] = draw(
-                st.one_of(st.sampled_from([0.001, 0.002, 1e-6, 0.1, 0.5]), toml_scalars())
-            )
+            table[key] = draw(mostly(good, hostile))
     for key in ("gravity_compensation", "velocity_feedforward", "floor"):
         if draw(st.booleans()):
-            table[key] = draw(st.one_of(st.booleans(), toml_scalars()))
+            table[key] = draw(mostly(st.booleans(), toml_scalars()))
+    joints = st.one_of(st.sampled_from(PANDA_JOINTS), st.text(max_size=4))
     for key in ("kp", "kd"):
         if draw(st.booleans()):
-            table[key] = draw(st.one_of(
-                toml_scalars(), st.floats(0, 1e9),
-                st.dictionaries(st.one_of(st.sampled_from(PANDA_JOINTS), st.text(max_size=4)),
-                                st.one_of(st.floats(0, 1e4), toml_scalars()), max_size=3),
-            ))  # fmt: skip
+            good_gain = st.one_of(
+                st.floats(0, 1e4),
+                st.dictionaries(st.sampled_from(PANDA_JOINTS), st.floats(0, 1e4), max_size=3),
+            )
+            bad_gain = st.one_of(
+                toml_scalars(),
+                st.floats(1e4, 1e10),
+                st.dictionaries(joints, st.one_of(st.floats(0, 1e4), toml_scalars()), max_size=3),
+            )
+            table[key] = draw(mostly(good_gain, bad_gain))
     return table
 
 

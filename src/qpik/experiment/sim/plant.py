@@ -223,11 +223,15 @@ class PhysicsPlant:
         kp_servo = np.array([a.gain for a in self._pos.acts], dtype=float)
         kv_servo = np.array([a.damping for a in self._pos.acts], dtype=float)
         self._lead = np.divide(kv_servo, kp_servo, out=np.zeros_like(kv_servo), where=kp_servo > 0)
+        # A servo's ctrl is clipped to its ctrlrange here, as MuJoCo clamps it: data.ctrl is
+        # then what the actuator applies (a target beyond the range is not recorded as sent).
+        self._pos_lim = ctrl_limits(list(self._pos.acts))
+        self._vel_lim = ctrl_limits(list(self._vel.acts))
         self.gravity_compensation = gravity_compensation
         self.velocity_feedforward = velocity_feedforward
         self._support = SupportedGravityCompensation(scene, supports) if supports else None
         self.data.qpos[self._qmap] = q0
-        self.data.ctrl[self._pos.ids] = q0[self._pos.qadr]
+        self.data.ctrl[self._pos.ids] = np.clip(q0[self._pos.qadr], *self._pos_lim)
         self.gains: PdGains | None = None
         """The PD gains of the motor-driven joints (None without motors)."""
         self.implicit_damping = False
@@ -328,9 +332,9 @@ class PhysicsPlant:
             ctrl = q[pos.qadr]
             if self.velocity_feedforward:
                 ctrl = ctrl + self._lead * velocity[pos.vadr]
-            d.ctrl[pos.ids] = ctrl
+            d.ctrl[pos.ids] = np.clip(ctrl, *self._pos_lim)
         if vel.acts:
-            d.ctrl[vel.ids] = velocity[vel.vadr]
+            d.ctrl[vel.ids] = np.clip(velocity[vel.vadr], *self._vel_lim)
         self._q_cmd = np.array(q[mot.qadr], dtype=float)
         self._v_cmd = np.array(velocity[mot.vadr], dtype=float)
         servo_ff = self.gravity_compensation is True and bool(pos.acts or vel.acts)

@@ -37,6 +37,13 @@ LOCAL_RAY_OBJECT_STORE = 256 * 2**20
 of the memory) would reserve gigabytes of shared memory on a shared machine."""
 
 
+RAY_RETRIES = 1
+"""Times Ray runs a task again whose worker died (killed, out of memory, a lost node):
+a run retried that then finishes is a normal row; one whose worker dies every time is an
+error row (``Ray task failed: ...``), run again by a resumed sweep. A run that raises is
+never retried: its exception is its row."""
+
+
 def default_workers() -> int:
     """Worker processes by default: the cores this process may use."""
     try:
@@ -153,7 +160,7 @@ def run_ray(
             check_reachable(address)
             ray.init(address=address, log_to_driver=False)
         started = True
-    remote = ray.remote(num_cpus=1)(task)
+    remote = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(task)
     refs: dict[Any, RunPoint] = {}
     try:
         refs = {remote.remote(p): p for p in points}

@@ -34,7 +34,6 @@ import copy
 import io
 import json
 import math
-import signal
 import sys
 import tempfile
 from collections import Counter
@@ -49,13 +48,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import qpik
+from fuzz_contract import LINE_LIMIT, qpik_exit, time_budget
 from paths import MODELS
 from qpik import cli
 from qpik._errors import QpikError
 from qpik.experiment.sim.plant import PhysicsPlant, robot_scene
 from qpik.experiment.specfile import shipped_specs
 
-LINE_LIMIT = 300
 """Longest error line [characters] (``qpik._errors.MESSAGE_LIMIT``)."""
 BUDGET = 120.0
 """Time budget of one case [s] (a hang guard; a plant case takes milliseconds, a walk
@@ -68,24 +67,6 @@ _LEVELS = [
 TALLY: Counter[tuple[str, str]] = Counter()
 REASONS: Counter[str] = Counter()
 """The plant's refusals by the argument named first in the message (printed with -s)."""
-
-
-class Hang(BaseException):
-    """A case exceeded its time budget (BaseException: nothing in qpik may swallow it)."""
-
-
-@contextlib.contextmanager
-def time_budget(seconds: float) -> Iterator[None]:
-    def on_alarm(signum: int, frame: Any) -> None:
-        raise Hang(f"no answer within {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -316,22 +297,9 @@ def test_plant_arguments(level: int) -> None:
 
 
 def qpik_main(category: str, argv: list[str]) -> int:
-    """``qpik argv`` in-process under the time budget: exit 0/1/2, one line on exit 2."""
-    err = io.StringIO()
-    with (
-        time_budget(BUDGET),
-        contextlib.redirect_stdout(io.StringIO()),
-        contextlib.redirect_stderr(err),
-    ):
-        try:
-            code = cli.main(argv)
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 2
-    text = err.getvalue()
-    assert code in (0, 1, 2), (code, text)
-    assert "Traceback" not in text, text
-    if code == 2:
-        assert len(text.splitlines()) == 1, text
+    """``qpik argv`` in-process under the time budget: exit 0/1/2, one line on exit 2,
+    no line too long (warnings of an accepted run included)."""
+    code, text = qpik_exit(argv, budget=BUDGET)
     assert all(len(line) <= LINE_LIMIT for line in text.splitlines()), text[:400]
     return code
 

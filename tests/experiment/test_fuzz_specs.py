@@ -23,10 +23,8 @@ Both print the inputs tried per category and the outcomes by exit code (``-s`` s
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import math
-import signal
 import sys
 import tempfile
 from collections import Counter
@@ -40,10 +38,9 @@ import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from qpik import cli
+from fuzz_contract import qpik_exit
 from qpik.experiment.specfile import shipped_specs
 
-LINE_LIMIT = 300
 """Longest stderr line [characters] (``qpik._errors.MESSAGE_LIMIT``)."""
 
 BUDGET = {"validate": 20.0, "run": 90.0}
@@ -74,50 +71,16 @@ _LEVELS = [
 # ----------------------------------------------------------------------- the contract
 
 
-class Hang(BaseException):
-    """A case exceeded its time budget (BaseException: nothing in qpik may swallow it)."""
-
-
-@contextlib.contextmanager
-def time_budget(seconds: float) -> Iterator[None]:
-    def on_alarm(signum: int, frame: Any) -> None:
-        raise Hang(f"no answer within {seconds} s")
-
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
 def qpik_main(category: str, argv: list[str], *, names: str | None = None) -> tuple[int, str]:
     """Run ``qpik argv`` in-process under the time budget; check the contract; tally."""
-    out, err = io.StringIO(), io.StringIO()
     verb = argv[0] if argv and argv[0] in BUDGET else "validate"
-    with (
-        time_budget(BUDGET[verb]),
-        contextlib.redirect_stdout(out),
-        contextlib.redirect_stderr(err),
-    ):
-        try:
-            code = cli.main(argv)
-        except SystemExit as exc:  # argparse usage errors
-            code = exc.code if isinstance(exc.code, int) else 2
-    text = err.getvalue()
-    assert code in (0, 1, 2), (code, text)
-    assert "Traceback" not in text, text
+    code, text = qpik_exit(argv, budget=BUDGET[verb])
     lines = text.splitlines()
-    if code == 2:
-        assert len(lines) == 1, text
-        if names is not None:
-            assert names in lines[0], lines[0]
+    if code == 2 and names is not None:
+        assert names in lines[0], lines[0]
     if code == 1:  # after any warnings of the run (a rate the physics cannot keep...)
         assert lines, text
         assert lines[-1].startswith("qpik run: acceptance failed: "), text
-    if code in (1, 2):
-        assert all(len(line) <= LINE_LIMIT for line in lines), text[:400]
     TALLY[(category, code)] += 1
     return code, text
 

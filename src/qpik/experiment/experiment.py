@@ -54,6 +54,7 @@ from .specfile import (
 from .specfile.schema import substeps_problem
 from .walking.driver import WalkDriver
 from .walking.stabilizer import DcmStabilizer
+from .walking.stance import stance_stabilizer
 
 
 @dataclass(frozen=True)
@@ -178,6 +179,8 @@ class Experiment:
         """Balance figures per tick (a spec with contacts), or None."""
         self.walk = _walk_driver(self)
         """The walk driver of a spec with a ``[walk]`` table, or None."""
+        self.stance = stance_stabilizer(self)
+        """Physics balance of a spec that releases a contact (no ``[walk]``), or None."""
         self.tick_count = 0
 
     @property
@@ -241,6 +244,8 @@ class Experiment:
         self._config.update(q)
         if self.walk is not None:
             self.walk.update(self.tick_count, self._config)
+        if self.stance is not None:
+            self.stance.update(t)
         errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
         result = self.controller.step(dt=self.dt)
         # After the step, which computed the support polygon at q (the probe reuses it).

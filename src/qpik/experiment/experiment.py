@@ -53,6 +53,7 @@ from .specfile import (
 )
 from .specfile.schema import substeps_problem
 from .walking.driver import WalkDriver
+from .walking.inertia import limb_inertia
 from .walking.stabilizer import DcmStabilizer
 from .walking.stance import stance_stabilizer
 
@@ -181,6 +182,8 @@ class Experiment:
         """The walk driver of a spec with a ``[walk]`` table, or None."""
         self.stance = stance_stabilizer(self)
         """Physics balance of a spec that releases a contact (no ``[walk]``), or None."""
+        self.inertia = limb_inertia(self)
+        """A physics stance: the limbs' inertia feedforward, or None."""
         self.tick_count = 0
 
     @property
@@ -250,6 +253,8 @@ class Experiment:
         result = self.controller.step(dt=self.dt)
         # After the step, which computed the support polygon at q (the probe reuses it).
         balance = None if self.probe is None else self.probe.sample(self._config)
+        if self.inertia is not None:
+            self.inertia.update(np.asarray(result.velocity))
         self.plant.command(np.asarray(result.q), np.asarray(result.velocity))
         self.tick_count += 1
         return TickRecord(t, q, errors, result, self.plant.measured_velocity(), balance)

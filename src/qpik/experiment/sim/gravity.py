@@ -58,8 +58,18 @@ class SupportedGravityCompensation:
         self.acceleration = np.zeros(3)
         """[m/s^2] The acceleration of the frame the robot is held in (world; default 0:
         the quasi-static compensation), set by a walk's stabilizer each tick."""
+        self.joint_acceleration: np.ndarray | None = None
+        """[rad/s^2 or m/s^2] (nv,) The reference's generalized acceleration (the base's
+        entries zero), or None (default: the compensation ignores the joints' own
+        inertia). Set, the bias forces include ``M qdd``: the inverse dynamics of the
+        reference motion, whose reaction on the base the supports carry."""
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
+
+    @property
+    def base_dofs(self) -> slice:
+        """The free joint's dofs (empty without one)."""
+        return slice(self._base, self._base + 6) if self._base >= 0 else slice(0, 0)
 
     @property
     def floating(self) -> bool:
@@ -74,15 +84,20 @@ class SupportedGravityCompensation:
         ``a``: the bias forces are those of the gravity ``g - a`` (``mj_rne``), so the
         supports carry the inertial force ``-m a`` too (a walk's CoM acceleration, whose
         wrench puts the centre of pressure at its ZMP rather than under the CoM)."""
-        if self.acceleration.any():
+        inertial = self.joint_acceleration is not None
+        if self.acceleration.any() or inertial:
             m = self.model
             g0 = np.array(m.opt.gravity)
             m.opt.gravity[:] = g0 - self.acceleration
+            qacc = np.array(data.qacc)
+            if inertial:
+                data.qacc[:] = self.joint_acceleration
             try:
                 bias = np.zeros(m.nv)
-                mujoco.mj_rne(m, data, 0, bias)
+                mujoco.mj_rne(m, data, int(inertial), bias)
             finally:
                 m.opt.gravity[:] = g0
+                data.qacc[:] = qacc
         else:
             bias = np.array(data.qfrc_bias, dtype=float)
         if not self.floating:

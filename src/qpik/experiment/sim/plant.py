@@ -305,6 +305,11 @@ class PhysicsPlant:
         """MuJoCo's counters of the instability warnings so far (:data:`INSTABILITY`)."""
         return {name: int(self.data.warning[int(w)].number) for name, w in INSTABILITY.items()}
 
+    @property
+    def dof_map(self) -> np.ndarray:
+        """For each dof of the controlled model, its dof in the simulated one, (nv,)."""
+        return self._vmap
+
     def measure(self) -> np.ndarray:
         return np.array(self.data.qpos[self._qmap], dtype=float)
 

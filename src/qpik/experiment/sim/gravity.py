@@ -61,8 +61,9 @@ class SupportedGravityCompensation:
         self.joint_acceleration: np.ndarray | None = None
         """[rad/s^2 or m/s^2] (nv,) The reference's generalized acceleration (the base's
         entries zero), or None (default: the compensation ignores the joints' own
-        inertia). Set, the bias forces include ``M qdd``: the inverse dynamics of the
-        reference motion, whose reaction on the base the supports carry."""
+        inertia). Set, the bias forces include ``M qdd`` (``mj_mulM``, armature included):
+        the inverse dynamics of the reference motion, whose reaction on the base the
+        supports carry."""
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
 
@@ -84,22 +85,21 @@ class SupportedGravityCompensation:
         ``a``: the bias forces are those of the gravity ``g - a`` (``mj_rne``), so the
         supports carry the inertial force ``-m a`` too (a walk's CoM acceleration, whose
         wrench puts the centre of pressure at its ZMP rather than under the CoM)."""
-        inertial = self.joint_acceleration is not None
-        if self.acceleration.any() or inertial:
+        if self.acceleration.any():
             m = self.model
             g0 = np.array(m.opt.gravity)
             m.opt.gravity[:] = g0 - self.acceleration
-            qacc = np.array(data.qacc)
-            if inertial:
-                data.qacc[:] = self.joint_acceleration
             try:
                 bias = np.zeros(m.nv)
-                mujoco.mj_rne(m, data, int(inertial), bias)
+                mujoco.mj_rne(m, data, 0, bias)
             finally:
                 m.opt.gravity[:] = g0
-                data.qacc[:] = qacc
         else:
             bias = np.array(data.qfrc_bias, dtype=float)
+        if self.joint_acceleration is not None:
+            inertial = np.zeros(self.model.nv)
+            mujoco.mj_mulM(self.model, data, inertial, self.joint_acceleration)
+            bias += inertial  # M qdd, the dofs' armature included
         if not self.floating:
             return bias
         base = slice(self._base, self._base + 6)

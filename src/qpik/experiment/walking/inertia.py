@@ -29,8 +29,9 @@ from ..sim.gravity import SupportedGravityCompensation
 
 TIME_CONSTANT = 0.05
 """[s] Of the low-pass on the reference's acceleration. On humanoid_single_leg in physics
-the landed foot's drift is 7.4 / 5.2 / 12.6 / 17.4 mm with 0.03 / 0.05 / 0.075 / 0.1 s;
-without a filter the simulation diverges (the command's steps)."""
+the landed foot's drift is 7.3 / 5.6 / 13.0 / 17.6 mm with 0.03 / 0.05 / 0.075 / 0.1 s
+(33.2 mm without the feedforward); only 0.05 s meets the spec's bars. Without a filter the
+simulation diverges (the command's tick-to-tick steps)."""
 
 
 def support_chain(model: mujoco.MjModel, contact: Contact) -> np.ndarray:

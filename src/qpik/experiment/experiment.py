@@ -53,7 +53,9 @@ from .specfile import (
 )
 from .specfile.schema import substeps_problem
 from .walking.driver import WalkDriver
+from .walking.inertia import limb_inertia
 from .walking.stabilizer import DcmStabilizer
+from .walking.stance import stance_stabilizer
 
 
 @dataclass(frozen=True)
@@ -178,6 +180,10 @@ class Experiment:
         """Balance figures per tick (a spec with contacts), or None."""
         self.walk = _walk_driver(self)
         """The walk driver of a spec with a ``[walk]`` table, or None."""
+        self.stance = stance_stabilizer(self)
+        """Physics balance of a spec that releases a contact (no ``[walk]``), or None."""
+        self.inertia = limb_inertia(self)
+        """A physics stance: the limbs' inertia feedforward, or None."""
         self.tick_count = 0
 
     @property
@@ -241,10 +247,14 @@ class Experiment:
         self._config.update(q)
         if self.walk is not None:
             self.walk.update(self.tick_count, self._config)
+        if self.stance is not None:
+            self.stance.update(t)
         errors = np.asarray([e for b in self._bindings for e in b.errors(self._config)], float)
         result = self.controller.step(dt=self.dt)
         # After the step, which computed the support polygon at q (the probe reuses it).
         balance = None if self.probe is None else self.probe.sample(self._config)
+        if self.inertia is not None:
+            self.inertia.update(np.asarray(result.velocity))
         self.plant.command(np.asarray(result.q), np.asarray(result.velocity))
         self.tick_count += 1
         return TickRecord(t, q, errors, result, self.plant.measured_velocity(), balance)

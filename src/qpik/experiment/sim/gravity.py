@@ -58,8 +58,19 @@ class SupportedGravityCompensation:
         self.acceleration = np.zeros(3)
         """[m/s^2] The acceleration of the frame the robot is held in (world; default 0:
         the quasi-static compensation), set by a walk's stabilizer each tick."""
+        self.joint_acceleration: np.ndarray | None = None
+        """[rad/s^2 or m/s^2] (nv,) The reference's generalized acceleration (the base's
+        entries zero), or None (default: the compensation ignores the joints' own
+        inertia). Set, the bias forces include ``M qdd`` (``mj_mulM``, armature included):
+        the inverse dynamics of the reference motion, whose reaction on the base the
+        supports carry."""
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
+
+    @property
+    def base_dofs(self) -> slice:
+        """The free joint's dofs (empty without one)."""
+        return slice(self._base, self._base + 6) if self._base >= 0 else slice(0, 0)
 
     @property
     def floating(self) -> bool:
@@ -85,6 +96,10 @@ class SupportedGravityCompensation:
                 m.opt.gravity[:] = g0
         else:
             bias = np.array(data.qfrc_bias, dtype=float)
+        if self.joint_acceleration is not None:
+            inertial = np.zeros(self.model.nv)
+            mujoco.mj_mulM(self.model, data, inertial, self.joint_acceleration)
+            bias += inertial  # M qdd, the dofs' armature included
         if not self.floating:
             return bias
         base = slice(self._base, self._base + 6)

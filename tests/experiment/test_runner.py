@@ -91,7 +91,7 @@ def test_decimation_follows_the_rates(tmp_path: Path) -> None:
 
 def test_mode_not_allowed_by_the_spec(tmp_path: Path) -> None:
     with pytest.raises(qpik.SpecError, match=r"run.modes: this spec does not support 'physics'"):
-        qpik.run("humanoid_single_leg", mode="physics", out=tmp_path, progress=False)
+        qpik.run("humanoid_look", mode="physics", out=tmp_path, progress=False)
 
 
 def test_unknown_solver_override(tmp_path: Path) -> None:

@@ -10,6 +10,21 @@ namespace nb = nanobind;
 
 namespace qpik {
 
+namespace {
+
+// time.perf_counter() [s] without the call.
+double perf_seconds() {
+#if PY_VERSION_HEX >= 0x030D0000
+  PyTime_t t = 0;
+  (void)PyTime_PerfCounterRaw(&t);
+  return PyTime_AsSecondsDouble(t);
+#else
+  return _PyTime_AsSecondsDouble(_PyTime_GetPerfCounter());
+#endif
+}
+
+}  // namespace
+
 void ResultMaker::bind(nb::handle cls, nb::handle ctx, nb::handle ok, nb::handle qp,
                        nb::handle clock, double stuck_v2, double stuck_e2) {
   if (!PyType_Check(cls.ptr())) throw nb::type_error("cls must be a type");
@@ -37,6 +52,10 @@ void ResultMaker::bind(nb::handle cls, nb::handle ctx, nb::handle ok, nb::handle
   qp_ = nb::steal(PyWeakref_NewRef(qp.ptr(), nullptr));
   if (!qp_.is_valid()) nb::raise_python_error();
   clock_ = nb::borrow(clock);
+  // time.perf_counter itself is read without a Python call (the same value: CPython's clock
+  // and its conversion to seconds).
+  nb::object pc = nb::module_::import_("time").attr("perf_counter");
+  perf_counter_ = clock.ptr() == pc.ptr();
   names_[0] = nb::steal(PyUnicode_InternFromString("c_norm2"));
   names_[1] = nb::steal(PyUnicode_InternFromString("regularization"));
   names_[2] = nb::steal(PyUnicode_InternFromString("position_margin"));
@@ -64,8 +83,8 @@ PyObject* ResultMaker::make(double dt, double t_start, double solve_time, long i
   auto* type = reinterpret_cast<PyTypeObject*>(cls_.ptr());
   PyObject* obj = type->tp_alloc(type, 0);  // as object.__new__(cls): every slot unset
   if (obj == nullptr) return nullptr;
-  PyObject* now = PyObject_CallNoArgs(clock_.ptr());
-  const double t = now == nullptr ? 0.0 : PyFloat_AsDouble(now);
+  PyObject* now = perf_counter_ ? Py_NewRef(Py_None) : PyObject_CallNoArgs(clock_.ptr());
+  const double t = now == nullptr ? 0.0 : perf_counter_ ? perf_seconds() : PyFloat_AsDouble(now);
   Py_XDECREF(now);
   PyObject* v[kN] = {
       Py_NewRef(ok_.ptr()),              PyFloat_FromDouble(dt),

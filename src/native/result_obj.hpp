@@ -34,6 +34,7 @@ class ResultMaker {
   nanobind::object names_[3];  // c_norm2, regularization, position_margin
   Py_ssize_t off_[kN] = {};
   double stuck_v2_ = 0.0, stuck_e2_ = 0.0;
+  bool perf_counter_ = false;  // clock_ is time.perf_counter
 };
 
 // The fast tick's record block (n, width): given once per block, None for the last one

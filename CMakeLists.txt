@@ -48,7 +48,7 @@ if(NOT _mj_rc EQUAL 0 OR NOT EXISTS "${QPIK_MUJOCO_DIR}/include/mujoco/mujoco.h"
 endif()
 message(STATUS "qpik: MuJoCo headers from ${QPIK_MUJOCO_DIR}/include")
 
-nanobind_add_module(_native NB_STATIC
+nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/module.cpp
   src/native/mj.cpp
   src/native/qp.cpp

@@ -37,11 +37,12 @@ class ResultMaker {
   bool perf_counter_ = false;  // clock_ is time.perf_counter
 };
 
-// The fast tick's record block (n, width): given once per block, None for the last one
-// given (kept alive here, so a result's view of its row stays valid).
+// The fast tick's record block (n, width): the one given last is kept alive here (a
+// result's view of its row stays valid); the same object again, or None, costs a compare.
 class RecordBlock {
  public:
   args::Arr& take(nanobind::handle block_in, int64_t width) {
+    if (block_in.ptr() == handle_.ptr()) return block_;
     if (!block_in.is_none()) {
       args::Arr block;
       if (!nanobind::try_cast<args::Arr>(block_in, block, false))  // float64, C-contiguous

@@ -327,12 +327,12 @@ class BatchController:
         if code == _MASKED:
             res = ctrl.step(dt=dt)
         else:
-            run, given = fast._run, fast._given
-            fast._run = _replay(code, row, record, fast)
+            run = fast._run
+            fast._run = _replay(code, row, record)
             try:
                 res = ctrl.step(dt=dt)
-            finally:  # the stand-in handed no block to the member's Tick
-                fast._run, fast._given = run, given
+            finally:
+                fast._run = run
         self._refresh(i)
         return res
 
@@ -376,10 +376,10 @@ class BatchController:
         )
 
 
-def _replay(code: float, row: np.ndarray, record: np.ndarray, fast: Any) -> Callable[..., Any]:
+def _replay(code: float, row: np.ndarray, record: np.ndarray) -> Callable[..., Any]:
     """A stand-in for a member's ``Tick.run`` that returns the outcome the batch's native
-    call already had (and writes its record into ``fast``'s block, which ``Tick.run`` is
-    given only at its first row), so ``Controller.step`` goes on from it as a tuple."""
+    call already had (and writes its record into ``fast``'s block), so ``Controller.step``
+    goes on from it as a tuple."""
     if code == _GATHER:
         return lambda *args: -1
     values = (
@@ -405,7 +405,7 @@ def _replay(code: float, row: np.ndarray, record: np.ndarray, fast: Any) -> Call
         t_start: float | None = None,
     ) -> Any:
         if code == 0:
-            fast._records[at] = record
+            records[at] = record
         return values
 
     return run

@@ -89,7 +89,6 @@ class FastTick:
             )
         self._width = qp.record_width
         self._records = np.empty((_ROWS, self._width))
-        self._given: np.ndarray | None = None  # the block Tick.run holds (it keeps the last)
         self._row = -1
         self.pending: tuple[Any, ...] | None = None
         self.last: StepResult | None = None
@@ -147,13 +146,8 @@ class FastTick:
             self._records = np.empty((_ROWS, self._width))
             row = 0
         self._row = row
-        # A block is handed over once (the native side keeps the last one given).
-        records = self._records
-        if records is not self._given:
-            self._given = records
-        else:
-            records = None
-        out = self._run(dt, self._damping, self._tol2, self._bound_tol, records, row, t_start)
+        # The native side keeps the block last given: the same one again costs a compare.
+        out = self._run(dt, self._damping, self._tol2, self._bound_tol, self._records, row, t_start)
         if type(out) is _Committed:  # built natively: committed, OK, not stalled
             qp = self._qp
             if qp.limit_violation or not qp.finite:  # after a tick that did not commit

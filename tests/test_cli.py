@@ -83,7 +83,7 @@ def test_bad_overrides_exit_2(
 def test_mode_the_spec_does_not_allow_exits_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code = cli.main(["run", "humanoid_single_leg", "--mode", "physics", "--out", str(tmp_path)])
+    code = cli.main(["run", "humanoid_look", "--mode", "physics", "--out", str(tmp_path)])
     assert code == 2
     _, err = capsys.readouterr()
     assert "run.modes: this spec does not support 'physics' mode" in err

@@ -127,6 +127,8 @@ Pool& pool() {
 // input needs the Python gather, -2: not run, the mask's 0), then 1 where the tick needs
 // no Python (see TickBatch::bind_lazy), else 0.
 constexpr int64_t kOutCols = 11;
+// Members a pool thread claims at once (TickBatch::run).
+constexpr int64_t kChunk = 8;
 
 // One tick of many members, each a Tick bound to its controller (Tick.set_sources done).
 class TickBatch {
@@ -252,25 +254,38 @@ class TickBatch {
       run_s_ = seconds(t0);
       return eager(o);
     }
+    // Members are claimed kChunk at a time: neighbours' rows of the outputs share cache
+    // lines, so one thread ticks them (no false sharing between the threads' writes).
     std::atomic<int64_t> next{0}, ready{0};
     std::atomic<bool> abort{false};
+    auto wait_read = [&](int64_t i) {
+      while (ready.load(std::memory_order_acquire) <= i) {
+        if (abort.load()) return false;
+        std::this_thread::yield();
+      }
+      return !abort.load();
+    };
     auto drain = [&] {
       for (;;) {
-        const int64_t i = next.fetch_add(1);
+        const int64_t i = next.fetch_add(kChunk);
         if (i >= n) return;
-        while (ready.load(std::memory_order_acquire) <= i) {
-          if (abort.load()) return;
-          std::this_thread::yield();
+        for (int64_t j = i, end = std::min(n, i + kChunk); j < end; ++j) {
+          if (!wait_read(j)) return;
+          compute(j);
         }
-        if (abort.load()) return;
-        compute(i);
       }
     };
-    // The caller's thread reads ahead of the ticks claimed so far (a few per worker:
-    // enough that no thread waits, near enough that a member is still in cache when it
-    // runs), computing one tick between reads; when every member is read it releases the
-    // GIL and runs ticks like the pool's threads.
-    const int64_t ahead = 2 * static_cast<int64_t>(w);
+    auto read_to = [&](int64_t& r, int64_t until) {
+      for (; r < until; ++r) {
+        read_one(r);
+        ready.store(r + 1, std::memory_order_release);
+      }
+    };
+    // The caller's thread reads ahead of the ticks claimed so far (a few chunks per
+    // worker: enough that no thread waits, near enough that a member is still in cache
+    // when it runs), ticking one chunk between reads; when every member is read it
+    // releases the GIL and ticks like the pool's threads.
+    const int64_t ahead = 2 * kChunk * static_cast<int64_t>(w);
     pool().run(w, [&](int slot) {
       if (slot != 0) {
         drain();
@@ -279,19 +294,13 @@ class TickBatch {
       int64_t r = 0;
       try {
         while (r < n) {
-          const int64_t until = std::min(n, next.load() + ahead);
-          for (; r < until; ++r) {
-            read_one(r);
-            ready.store(r + 1, std::memory_order_release);
-          }
+          read_to(r, std::min(n, next.load() + ahead));
           if (r == n) break;
-          const int64_t i = next.fetch_add(1);
+          const int64_t i = next.fetch_add(kChunk);
           if (i >= n) continue;  // every tick claimed: read the rest for the threads waiting
-          for (; r <= i; ++r) {  // the pool's threads may have claimed past the reads
-            read_one(r);
-            ready.store(r + 1, std::memory_order_release);
-          }
-          compute(i);  // (the core releases the GIL meanwhile)
+          const int64_t end = std::min(n, i + kChunk);
+          read_to(r, end);  // the pool's threads may have claimed past the reads
+          for (int64_t j = i; j < end; ++j) compute(j);  // (the core releases the GIL)
         }
       } catch (...) {
         abort.store(true);

@@ -183,7 +183,7 @@ class FastTick:
             result.status = status
             result.dt = dt
             result.solve_time = solve_time
-            result.tick_time = tick_time = _perf_counter() - t_start
+            result.tick_time = _perf_counter() - t_start
             result.iterations = iters
             result._rec = records
             result._row = row
@@ -193,25 +193,16 @@ class FastTick:
             else:
                 backend, _, telemetry, ranges, nvq = self._ctx
                 result._ctx = (backend, qp.error_spec(), telemetry, ranges, nvq)
-            result.overrun = (
-                ledger.overran(False, tick_time)
-                if self._check_time or ledger.overrunning
-                else False
-            )
-            if self._strict or status is not ledger.last_status:
-                ledger.close(status, "", result, qp, None, lambda: "")
+            result.overrun = False
         except BaseException:
-            last = self.last
-            if q_good is None and last is not None:
-                q_good = last.q
-            if q_good is not None:
-                self._commit.rollback(q_good)
+            self._rollback(q_good)
             raise
+        self._close(result, q_good)
         self.last = result
         return result
 
     def _close(self, result: CommittedResult, q_good: np.ndarray | None) -> None:
-        """A natively built result's overrun and status log (the controller's period, a
+        """A committed result's overrun and status log (the controller's period, a
         previous tick that was not OK, strict mode); a raise rolls the commit back."""
         ledger = self._ledger
         try:
@@ -220,9 +211,14 @@ class FastTick:
             if self._strict or result.status is not ledger.last_status:
                 ledger.close(result.status, "", result, self._qp, None, lambda: "")
         except BaseException:
-            last = self.last
-            if q_good is None and last is not None:
-                q_good = last.q
-            if q_good is not None:
-                self._commit.rollback(q_good)
+            self._rollback(q_good)
             raise
+
+    def _rollback(self, q_good: np.ndarray | None) -> None:
+        """After a raise past the commit: q back to the restore point ``q_good`` (None:
+        the last result's q)."""
+        last = self.last
+        if q_good is None and last is not None:
+            q_good = last.q
+        if q_good is not None:
+            self._commit.rollback(q_good)
